@@ -13,7 +13,11 @@ renames either. Both best effort, keep-last 100 (like ``qos_profile_sensor_data`
 reliable and best-effort publishers; the deeper queue absorbs bursts). The last accepted rate is held until the next
 command. Rejected (counted, throttled warning, never fatal): non-finite values and a
 stamp older than the last accepted one (a zero stamp means "unstamped" and is not
-ordered). A command older than ``input_timeout_s`` (by receive time on the node clock)
+ordered). A finite command beyond the emulator's validity domain (``rate_limit_rad_s`` in its
+figures, derived in :mod:`gyro_sim.emulator.domain`) never reaches the core:
+``input_limit_policy=clamp`` (default) clamps each such axis to the domain edge, ``reject`` drops the
+command and holds the last valid rate; either way it is counted (``out of domain``, WARN in
+/diagnostics) with a throttled warning. A command older than ``input_timeout_s`` (by receive time on the node clock)
 is *stale*: flagged in /diagnostics; ``stale_policy=hold`` keeps the last rate,
 ``stale_policy=zero`` emulates a true rate of zero until a new command arrives.
 
@@ -29,7 +33,10 @@ publishes every sample with ``t_k <= now`` in one batch, each stamped with its o
 end of the output period it represents). A tick that had to publish more than one
 sample is a *late tick*. If the node is behind by more than ``max_catchup_s`` it skips
 ahead to ``now`` (the skipped samples are counted as dropped, with a warning), so lag
-never builds up. ``use_sim_time`` is honoured: with it the grid follows ``/clock``
+never builds up. If the emulator ever fails or its output is not finite (it should not: inputs are
+kept inside its domain), the node rebuilds it on the same sample grid, counts an *emulator reset*
+(ERROR in /diagnostics for that window) and goes on publishing: ``/imu`` never stops while the
+process lives. ``use_sim_time`` is honoured: with it the grid follows ``/clock``
 (nothing is published before the first ``/clock``; a clock jump back restarts the grid).
 
 Parameters: see :mod:`ros_node.params` (one table) and ``config/gyro_sim.params.yaml``.
@@ -117,9 +124,10 @@ class GyroSimNode(Node):
         self.counters = dict(
             published=0, ticks=0, late_ticks=0, idle_ticks=0, dropped_samples=0, clock_resets=0,
             inputs_accepted=0, rejected_non_finite=0, rejected_out_of_order=0, rejected_other=0,
+            out_of_domain=0, emulator_resets=0,
             param_changes_accepted=0, param_changes_rejected=0, errors=0,
         )
-        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0)
+        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0)
         self._lag_ns = 0
         self._stale = True
 
@@ -172,6 +180,12 @@ class GyroSimNode(Node):
         emu = GyroEmulator(config, seed=ss)
         self._builds += 1
         return emu
+
+    def _rate_limits(self) -> np.ndarray:
+        """Validity domain edge per command axis (rad/s); axes the device does not sense are unlimited."""
+        lim = np.full(3, np.inf)
+        lim[:self._n_axes] = np.asarray(self._emu.rate_limit_rad_s, dtype=float)[:self._n_axes]
+        return lim
 
     def _update_static_fields(self, figs=None) -> None:
         figs = self._emu.figures() if figs is None else figs
@@ -272,6 +286,21 @@ class GyroSimNode(Node):
                     f"{self._last_input_stamp_ns / _NS:.9f} s "
                     f"({self.counters['rejected_out_of_order']} so far)", throttle_duration_sec=2.0)
                 return
+            lim = self._rate_limits()
+            over = np.abs(w) > lim
+            if over.any():
+                self.counters["out_of_domain"] += 1
+                self._window["out_of_domain"] += 1
+                clamp = self._values["input_limit_policy"] == "clamp"
+                self.get_logger().warn(
+                    f"command {w} rad/s outside the validity domain |omega| <= "
+                    f"{np.array2string(lim[over], precision=6)} rad/s on axis "
+                    f"{''.join(a for a, o in zip('xyz', over) if o)}: "
+                    + ("clamped to the domain edge" if clamp else "rejected, last valid rate held")
+                    + f" ({self.counters['out_of_domain']} so far)", throttle_duration_sec=2.0)
+                if not clamp:
+                    return
+                w = tuple(float(x) for x in np.clip(w, -lim, lim))
             if stamp != 0:
                 self._last_input_stamp_ns = stamp
             self._omega_cmd[:] = w
@@ -286,7 +315,8 @@ class GyroSimNode(Node):
         self._stale = age is None or age > self._values["input_timeout_s"] * _NS
         if self._stale and self._values["stale_policy"] == "zero":
             return np.zeros(3)
-        return self._omega_cmd.copy()
+        lim = self._rate_limits()  # a parameter change may have narrowed the domain since the command
+        return np.clip(self._omega_cmd, -lim, lim)
 
     # ------------------------------------------------------------------ real time
     def _grid(self, k: int) -> int:
@@ -354,7 +384,7 @@ class GyroSimNode(Node):
             self._window["late_ticks"] += 1
         w = self._true_rate(now)
         cols = w if self._n_axes == 3 else w[:1]
-        out = self._emu.run(np.tile(cols, (n, 1)))
+        out = self._run_emulator(np.tile(cols, (n, 1)))
         stamps = [self._grid(k) for k in range(self._k + 1, k_last + 1)]
         self._k = k_last
         self._publish_batch(stamps, out, w)
@@ -365,6 +395,27 @@ class GyroSimNode(Node):
         lag = self.get_clock().now().nanoseconds - stamps[-1]
         self._lag_ns = lag
         self._window["max_lag_ns"] = max(self._window["max_lag_ns"], lag)
+
+    def _run_emulator(self, omega: np.ndarray):
+        """``emulator.run`` with defence in depth: a failure or a non-finite output rebuilds the emulator.
+
+        The rebuilt emulator (same configuration and seed, next build's child seed) starts on the
+        same sample grid and emulates the same samples, so the tick still publishes; a reset is
+        counted and reported as ERROR in /diagnostics.
+        """
+        try:
+            out = self._emu.run(omega)
+            if np.all(np.isfinite(out.rate_rad_s)) and np.all(np.isfinite(self._emu.state())):
+                return out
+            why = "non-finite emulator state"
+        except Exception as exc:  # noqa: BLE001 - any failure of the core must not stop /imu
+            why = f"emulator failed: {exc!r}"
+        self.counters["emulator_resets"] += 1
+        self._window["resets"] += 1
+        self.get_logger().error(f"{why}; emulator rebuilt on the same time base "
+                                f"({self.counters['emulator_resets']} resets so far)", throttle_duration_sec=2.0)
+        self._emu = self._make_emulator(self._config, self._values["seed"])
+        return self._emu.run(np.clip(omega, -self._emu.rate_limit_rad_s, self._emu.rate_limit_rad_s))
 
     def _publish_batch(self, stamps, out, w) -> None:
         msg = self._imu_msg
@@ -472,15 +523,19 @@ class GyroSimNode(Node):
             kv("dropped samples", c["dropped_samples"]),
             kv("clock resets", c["clock_resets"]),
             kv("errors", c["errors"]),
+            kv("emulator resets", c["emulator_resets"]),
+            kv("emulator resets in window", w["resets"]),
         ]
         rt_level = _OK
         rt_msg = "ok"
-        if c["errors"]:
+        if w["resets"]:
+            rt_level, rt_msg = _ERROR, f"emulator reset ({c['emulator_resets']} so far): state was not finite"
+        elif c["errors"]:
             rt_level, rt_msg = _ERROR, "tick errors"
         elif w["max_lag_ns"] > self._values["max_catchup_s"] * _NS:
             rt_level, rt_msg = _WARN, "falling behind"
         rt.level, rt.message = bytes([rt_level]), rt_msg
-        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0)
+        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0)
 
         # input
         inp = DiagnosticStatus(name=f"{NODE_NAME}: input", hardware_id=hw)
@@ -496,6 +551,10 @@ class GyroSimNode(Node):
             kv("rejected non-finite", c["rejected_non_finite"]),
             kv("rejected out-of-order", c["rejected_out_of_order"]),
             kv("rejected other", c["rejected_other"]),
+            kv("out of domain", c["out_of_domain"]),
+            kv("out of domain in window", w["out_of_domain"]),
+            kv("input limit policy", self._values["input_limit_policy"]),
+            kv("rate limit [rad/s]", " ".join(f"{x:.6g}" for x in self._rate_limits()[:self._n_axes])),
             kv("age [s]", "none" if age is None else f"{age:.6g}"),
             kv("stale", stale),
             kv("stale policy", self._values["stale_policy"]),
@@ -507,6 +566,10 @@ class GyroSimNode(Node):
             inp.level = bytes([_WARN])
             inp.message = ("no input yet" if age is None else f"stale ({age:.3g} s old), "
                            f"policy {self._values['stale_policy']}")
+        elif w["out_of_domain"]:
+            inp.level = bytes([_WARN])
+            inp.message = (f"{w['out_of_domain']} commands outside the validity domain in this window "
+                           f"({c['out_of_domain']} in all, policy {self._values['input_limit_policy']})")
         elif rejected:
             inp.level, inp.message = bytes([_OK]), f"{rejected} inputs rejected"
         else:

@@ -126,6 +126,11 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     P("stale_policy", None, str, "hold",
       "What a stale command does: hold = keep the last rate; zero = true rate drops to 0 [-]",
       choices=("hold", "zero")),
+    P("input_limit_policy", None, str, "clamp",
+      "A finite command beyond the model's validity domain (figures rate_limit_rad_s, per axis): "
+      "clamp = that axis is clamped to the domain edge (sign kept); reject = the whole command is "
+      "dropped and the last valid rate held. Counted in /diagnostics (WARN) either way [-]",
+      choices=("clamp", "reject")),
     # --- node: real time, diagnostics, recording --------------------------------------
     P("max_catchup_s", None, float, 0.5,
       "If the node falls further behind than this, skip ahead (dropped samples counted) [s]",

@@ -42,6 +42,7 @@ from gyro_sim import __version__
 from gyro_sim.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_model
 from gyro_sim.emulator.config import EmulatorConfig
 from gyro_sim.emulator.discretization import discretize, discretize_many
+from gyro_sim.emulator.domain import rate_domain_rad_s
 from gyro_sim.emulator.readout import Demodulator, lpf_enbw_hz
 from gyro_sim.errors import ParameterError
 from gyro_sim.params import BOLTZMANN_J_K
@@ -164,6 +165,7 @@ class GyroEmulator:
         self.reset_state()
         self._derive_readout_constants()
         self.nonlinear = self._check_linearity()
+        self._derive_rate_domain()
 
         # --- error model (IEEE 952 terms) on the demodulated rate
         from gyro_sim.noise import ImuErrorModel
@@ -254,6 +256,16 @@ class GyroEmulator:
             return True
         return False
 
+    def _derive_rate_domain(self):
+        """Per-axis validity domain ``|Omega| <= rate_limit_rad_s`` (:mod:`gyro_sim.emulator.domain`)."""
+        target = self.drive_target_m if self._closed else None
+        doms = [rate_domain_rad_s(m, float(self.w_drive_nominal[i]), float(self._f0_nominal[i]),
+                                  self.config.device.gap_m, self.config.linearity_limit_fraction, target)
+                for i, m in enumerate(self.models)]
+        self.rate_limit_rad_s = np.array([d["rate_limit_rad_s"] for d in doms])
+        self.rate_stability_limit_rad_s = np.array([d["stability_limit_rad_s"] for d in doms])
+        self.rate_limit_set_by = [d["limited_by"] for d in doms]
+
     def _startup_calibration(self, rate_rad_s: float = 1.0, settle_s: float | None = None):
         """Noise-free +-rate runs of a clone; returns measured/model scale-factor ratio per axis.
 
@@ -292,7 +304,9 @@ class GyroEmulator:
         Raises
         ------
         ValueError
-            If any rate is NaN or infinite (the state is left untouched).
+            If any rate is NaN or infinite, or outside the validity domain
+            ``|omega| <= rate_limit_rad_s`` of its axis (:mod:`gyro_sim.emulator.domain`);
+            the state is left untouched.
         """
         w = np.asarray(omega_rad_s, dtype=float)
         if w.ndim == 1:
@@ -303,6 +317,13 @@ class GyroEmulator:
         if bad.any():
             k, ax = np.argwhere(bad)[0]
             raise ValueError(f"omega_rad_s[{k}, axis {_AXES[ax]}] = {w[k, ax]!r} is not finite; rejected, state unchanged")
+        over = np.abs(w) > self.rate_limit_rad_s[None, :]
+        if over.any():
+            k, ax = np.argwhere(over)[0]
+            raise ValueError(
+                f"omega_rad_s[{k}, axis {_AXES[ax]}] = {w[k, ax]:.6g} rad/s is outside the model's validity domain "
+                f"|omega| <= {self.rate_limit_rad_s[ax]:.6g} rad/s (set by {self.rate_limit_set_by[ax]}); "
+                "rejected, state unchanged")
         rate_i, quad, amp, phase, freq, locked = self._run_physics(w)
         n = w.shape[0]
         t = self.time_s + self.dt_s * np.arange(1, n + 1)
@@ -689,6 +710,9 @@ class GyroEmulator:
             "amplitude_gap_ratio": self.amplitude_gap_ratio,
             "linearity_limit_fraction": self.config.linearity_limit_fraction,
             "nonlinear_flag": self.nonlinear,
+            "rate_limit_rad_s": self.rate_limit_rad_s,
+            "rate_stability_limit_rad_s": self.rate_stability_limit_rad_s,
+            "rate_limit_set_by": list(self.rate_limit_set_by),
             "pull_in_v": np.array([min(m.statics[DRIVE].pull_in_v, m.statics[SENSE].pull_in_v) for m in self.models]),
             "pull_in_margin": np.array([min(m.summary()["drive_pull_in_margin"], m.summary()["sense_pull_in_margin"])
                                         for m in self.models]),

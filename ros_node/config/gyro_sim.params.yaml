@@ -39,6 +39,7 @@ gyro_sim:
     input_topic: ""           # (ro) "" = the default topic of input_type
     input_timeout_s: 0.5      # older input is stale [s]
     stale_policy: hold        # hold = keep last rate; zero = true rate 0 while stale
+    input_limit_policy: clamp # beyond the validity domain: clamp = to the edge; reject = hold last valid
     max_catchup_s: 0.5        # further behind than this: skip ahead, count dropped samples [s]
     diagnostics_period_s: 1.0 # (ro) /diagnostics period [s]
     record: false             # (ro) record the run to MCAP
