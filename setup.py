@@ -11,10 +11,18 @@ plain ``pip install .`` put
 under the install prefix.  ``lib/gyro_sim/node`` is a data file with its exec
 bit, never a console script: a console script named ``node`` would shadow
 Node.js on ``PATH``.
+
+The Python floor is ``python_requires`` here, a plain string, and not a static
+``requires-python`` in pyproject.toml (which lists it in ``dynamic``):
+setuptools turns the pyproject field into a ``SpecifierSet`` object, and
+colcon-python-setup-py, which reads ``setup.py --dry-run`` back with
+``ast.literal_eval``, fails on it (colcon/colcon-python-setup-py#33 and #56,
+colcon/colcon-core#208).
 """
 from setuptools import setup
 
 setup(
+    python_requires=">=3.11",  # a str: colcon literal_evals it
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/gyro_sim"]),
         ("share/gyro_sim", ["package.xml"]),
