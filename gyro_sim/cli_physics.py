@@ -3,6 +3,13 @@
 Units at this edge: volts, Hz (natural frequencies, spin with ``--omega-hz``),
 deg/s (``--omega-deg-s``, rates of the sensitivity map). Everything is
 converted to SI before it reaches the core.
+
+Limits (checked before any computation): ``static --points`` at most
+:data:`MAX_BRANCH_POINTS`; ``sensitivity --n-rate x --n-freq`` at most
+:data:`MAX_MAP_CELLS` cells; either also within
+:data:`gyro_sim.errors.MEMORY_FRACTION` of the available memory. ``--csv`` and
+``--png`` must be writable file paths and ``--params`` a readable file;
+these are checked first too.
 """
 from __future__ import annotations
 
@@ -13,11 +20,21 @@ import sys
 
 import numpy as np
 
+from gyro_sim.cli import check_output_file
 from gyro_sim.dynamics import DRIVE, SENSE, OperatingPoint, build_model
-from gyro_sim.errors import PullInError, UserError
+from gyro_sim.errors import PullInError, ResourceLimitError, UserError, check_memory
 from gyro_sim.modes import eigenvalues_beta_l, natural_frequency_hz, plane_tip_body
 from gyro_sim.params import DeviceParams
 from gyro_sim.statics import equilibrium, pull_in, trace_branch
+
+#: most samples along a static branch (``static --points``): ~40 s per spin rate with the distributed model
+MAX_BRANCH_POINTS = 1_000_000
+#: most cells of a sensitivity map (``--n-rate x --n-freq``): its JSON and CSV hold every cell
+MAX_MAP_CELLS = 10_000_000
+#: memory per branch point (the branch arrays, their JSON lists and the CSV rows, three spin rates)
+_BRANCH_POINT_BYTES = 3 * 600
+#: memory per map cell (float64 temporaries of the broadcast, then a Python float in the JSON list)
+_MAP_CELL_BYTES = 120
 
 
 def _common(p):
@@ -50,13 +67,17 @@ def _check_choice(name, value, choices):
         raise UserError(f"unknown {name} {value!r} (choose from {', '.join(choices)})")
 
 
+def _check_outputs(args) -> None:
+    """``--csv`` and ``--png`` are writable file paths (checked before the computation)."""
+    for option in ("csv", "png"):
+        if getattr(args, option, None):
+            check_output_file(getattr(args, option), f"--{option}", suffix=f".{option}")
+
+
 def _device(args) -> DeviceParams:
-    if args.params:
-        try:
-            return DeviceParams.from_file(args.params)
-        except FileNotFoundError:
-            raise UserError(f"device parameter file not found: {args.params}") from None
-    return DeviceParams()
+    """The device of ``--params`` (Table 1 without it); also checks the output paths first."""
+    _check_outputs(args)
+    return DeviceParams.from_file(args.params) if args.params else DeviceParams()
 
 
 def _op(args, omega=0.0) -> OperatingPoint:
@@ -163,6 +184,10 @@ def cmd_static(args) -> int:
     _op(args)  # validates --model, --basis, --q
     if args.points < 4:
         raise UserError(f"--points {args.points}: need >= 4 samples along the two branches")
+    if args.points > MAX_BRANCH_POINTS:
+        raise ResourceLimitError(f"--points {args.points}: at most {MAX_BRANCH_POINTS} samples per branch; "
+                                 "ask for fewer")
+    check_memory(args.points * _BRANCH_POINT_BYTES, f"--points {args.points}", "ask for fewer points")
     omegas = [_omega_rad_s(args)] if (args.omega_hz is not None or args.omega_deg_s is not None) else [
         0.0, 2 * math.pi * 100, 2 * math.pi * 1000]
     branches = [trace_branch(params, args.model, args.plane, w, n_points=args.points) for w in omegas]
@@ -227,7 +252,12 @@ def cmd_sensitivity(args) -> int:
     if not (0 < args.freq_min < args.freq_max):
         raise UserError(f"--freq-min {args.freq_min} / --freq-max {args.freq_max}: need 0 < min < max")
     if args.n_rate < 2 or args.n_freq < 2:
-        raise UserError("--n-rate and --n-freq must be >= 2")
+        raise UserError(f"--n-rate {args.n_rate} / --n-freq {args.n_freq}: both must be >= 2")
+    cells = args.n_rate * args.n_freq
+    what = f"--n-rate {args.n_rate} x --n-freq {args.n_freq} ({cells:.3g} cells)"
+    if cells > MAX_MAP_CELLS:
+        raise ResourceLimitError(f"{what}: at most {MAX_MAP_CELLS:.0e} cells; lower --n-rate or --n-freq")
+    check_memory(cells * _MAP_CELL_BYTES, what, "lower --n-rate or --n-freq")
     model = _build(params, op)
     rate = np.radians(np.linspace(0.0, args.rate_max_deg_s, args.n_rate))
     fr = np.linspace(args.freq_min, args.freq_max, args.n_freq)

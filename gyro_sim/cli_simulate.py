@@ -2,26 +2,45 @@
 
 Rates at this edge: ``--amplitude-deg-s`` (deg/s); CSV tables and MCAP inputs
 are in rad/s (ROS convention). Frequencies in Hz, durations in s.
+
+Before any emulation the command checks ``--out`` (a writable file path),
+``--params`` and the profile input (readable, well-formed: file, line and
+column of a syntax error), the topic, and the run's size
+(:func:`gyro_sim.simulate.check_run_limits`: at most
+:data:`gyro_sim.simulate.MAX_OUTPUT_SAMPLES` output samples and an MCAP that
+fits on the disk). The run itself is streamed in one-second blocks: memory
+does not grow with ``--duration``.
 """
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 from gyro_sim.errors import UserError
 
 
-def cmd_simulate(args) -> int:
+def _profile(args, amp_rad_s: float):
+    """The rate profile of ``--profile`` (generated per block; inputs read and checked here)."""
+    from gyro_sim.profiles import BUILTIN, builtin_profile, csv_profile, mcap_profile
+
+    prof = args.profile
+    if prof.lower().endswith(".csv"):
+        return csv_profile(prof, args.rate_hz, args.axes, args.duration)
+    if prof.lower().endswith(".mcap"):
+        return mcap_profile(prof, args.rate_hz, args.axes, args.topic, args.duration)
+    if prof in BUILTIN:
+        if args.duration is None:
+            raise UserError("--duration is required for built-in profiles")
+        return builtin_profile(prof, args.duration, args.rate_hz, args.axes, amp_rad_s, args.freq_hz,
+                               args.f_start_hz, args.f_stop_hz, args.segment_s)
+    raise UserError(f"unknown profile {prof!r} (choose {', '.join(BUILTIN)}, a .csv table or a .mcap run)")
+
+
+def _config(args):
+    """EmulatorConfig from the options (validated by the core: one line naming the field)."""
     from gyro_sim.emulator import EmulatorConfig
     from gyro_sim.params import DeviceParams
-    from gyro_sim.profiles import BUILTIN, make_profile, profile_from_csv, profile_from_mcap
-    from gyro_sim.simulate import run_to_mcap
 
-    if args.rate_hz <= 0:
-        raise UserError(f"--rate-hz {args.rate_hz!r}: must be > 0")
-    if args.axes not in (1, 3):
-        raise UserError(f"--axes {args.axes!r}: must be 1 or 3")
     device = DeviceParams.from_file(args.params) if args.params else DeviceParams()
     changes = dict(device=device, n_axes=args.axes, output_rate_hz=args.rate_hz, v_dc_v=args.vdc,
                    quality_factor=args.q, drive_mode=args.drive, model=args.model,
@@ -37,25 +56,25 @@ def cmd_simulate(args) -> int:
         changes["angle_random_walk_rad_s_rthz"] = math.radians(args.arw) / 60.0  # deg/sqrt(h) -> rad/s/sqrt(Hz)
     if args.bias_instability_deg_h is not None:
         changes["bias_instability_rad_s"] = math.radians(args.bias_instability_deg_h) / 3600.0
-    cfg = EmulatorConfig().replace(**changes)
+    return EmulatorConfig().replace(**changes)
 
+
+def cmd_simulate(args) -> int:
+    """Check everything up front (paths, inputs, limits), then stream the run to MCAP."""
+    from gyro_sim.cli import check_output_file
+    from gyro_sim.simulate import check_run_limits, run_to_mcap
+
+    if not (math.isfinite(args.rate_hz) and args.rate_hz > 0):
+        raise UserError(f"--rate-hz {args.rate_hz!r}: must be a finite number > 0")
+    if args.axes not in (1, 3):
+        raise UserError(f"--axes {args.axes!r}: must be 1 or 3")
     prof = args.profile
-    amp = math.radians(args.amplitude_deg_s)
-    if prof.lower().endswith(".csv"):
-        omega = profile_from_csv(prof, args.rate_hz, args.axes, args.duration)
-    elif prof.lower().endswith(".mcap"):
-        if not os.path.exists(prof):
-            raise UserError(f"input recording not found: {prof}")
-        omega = profile_from_mcap(prof, args.rate_hz, args.axes, args.topic, args.duration)
-    elif prof in BUILTIN:
-        if args.duration is None:
-            raise UserError("--duration is required for built-in profiles")
-        omega = make_profile(prof, args.duration, args.rate_hz, args.axes, amp, args.freq_hz, args.f_start_hz,
-                             args.f_stop_hz, args.segment_s)
-    else:
-        raise UserError(f"unknown profile {prof!r} (choose {', '.join(BUILTIN)}, a .csv table or a .mcap run)")
     out = Path(args.out) if args.out else Path("recordings") / f"sim_{Path(prof).stem}_seed{args.seed}.mcap"
-    out.parent.mkdir(parents=True, exist_ok=True)
+    check_output_file(out, "--out", suffix=".mcap")
+    cfg = _config(args)
+    amp = math.radians(args.amplitude_deg_s)
+    omega = _profile(args, amp)
+    check_run_limits(omega.n_steps, args.rate_hz, out)
     summary = run_to_mcap(cfg, omega, out, seed=args.seed, frame_id=args.frame_id, progress=not args.quiet,
                           extra_metadata={"profile": prof, "profile_amplitude_rad_s": amp})
     print(f"wrote {summary.path}: {summary.n_steps} samples x {args.axes} axes, {summary.sim_s:.1f} s simulated "

@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from gyro_sim.errors import ParameterError
+from gyro_sim.errors import InputFileError, ParameterError
 
 __all__ = ["DeviceParams", "BOLTZMANN_J_K"]
 
@@ -234,20 +234,23 @@ class DeviceParams:
 
         The file holds a flat mapping of field names to SI values, optionally
         under a top-level ``device`` key.
+
+        Raises
+        ------
+        InputFileError
+            The file is missing, a directory, unreadable, not UTF-8 text, or
+            malformed (the message gives the file, line and column).
+        ParameterError
+            Unsupported suffix, unknown field or invalid value.
         """
         path = Path(path)
-        text = path.read_text()
         suffix = path.suffix.lower()
-        if suffix in (".yaml", ".yml"):
-            data = _yaml_load(text) or {}
-        elif suffix == ".toml":
-            import tomllib
-
-            data = tomllib.loads(text)
-        elif suffix == ".json":
-            data = json.loads(text)
-        else:
+        if path.is_dir():
+            raise InputFileError(f"device parameter file {path}: is a directory, expected a .yaml/.toml/.json file")
+        if suffix not in (".yaml", ".yml", ".toml", ".json"):
             raise ParameterError("path", str(path), "device parameter files must be .yaml, .yml, .toml or .json")
+        text = _read_text(path)
+        data = _parse_text(text, suffix, path)
         if isinstance(data, dict) and set(data) == {"device"}:
             data = data["device"]
         return cls.from_dict(data, source=str(path))
@@ -268,3 +271,52 @@ class DeviceParams:
         else:
             raise ParameterError("path", str(path), "device parameter files must be .yaml, .yml, .toml or .json")
         path.write_text(text)
+
+
+def _read_text(path: Path) -> str:
+    """The file's text; a missing, unreadable or binary file is an :class:`InputFileError`."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputFileError(f"device parameter file not found: {path}; give an existing .yaml/.toml/.json "
+                             "file") from None
+    except OSError as exc:
+        raise InputFileError(f"device parameter file {path}: cannot read it ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise InputFileError(f"device parameter file {path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
+                             f"at offset {exc.start})") from None
+
+
+def _parse_text(text: str, suffix: str, path: Path):
+    """Parse YAML/TOML/JSON; a syntax error is one :class:`InputFileError` line with line and column (1-based)."""
+    import re
+
+    if suffix == ".json":
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputFileError(f"{path}: line {exc.lineno}, column {exc.colno}: malformed JSON: {exc.msg}") from None
+    if suffix == ".toml":
+        import tomllib
+
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            msg = str(exc)
+            m = re.search(r"\s*\(at line (\d+), column (\d+)\)\s*$", msg)
+            where = f"line {m.group(1)}, column {m.group(2)}: " if m else ""
+            msg = msg[:m.start()] if m else msg
+            raise InputFileError(f"{path}: {where}malformed TOML: {msg}") from None
+    import yaml
+
+    try:
+        return _yaml_load(text) or {}
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        context = getattr(exc, "context", None)
+        cmark = getattr(exc, "context_mark", None)
+        if context and cmark is not None and cmark is not mark:
+            context = f"{context} at line {cmark.line + 1}, column {cmark.column + 1}"
+        raise InputFileError(f"{path}: {where}malformed YAML: {problem}" + (f" ({context})" if context else "")) from None

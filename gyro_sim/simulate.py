@@ -7,22 +7,46 @@ block and interleaved in time: the commanded/true rate
 ``/imu``, the internals (``/gyro_sim/rate_i``, ``/gyro_sim/quadrature``,
 ``/gyro_sim/drive_amplitude``) and 1 Hz ``/diagnostics``. A metadata record
 holds every parameter, the seed, the derived figures and the package version.
+
+Memory
+------
+The run is streamed: the profile is a :class:`gyro_sim.profiles.RateProfile`
+generated one block (one second of output) at a time, each block is
+emulated, written and dropped, and MCAP chunks are closed by size
+(``chunk_size``, 1 MiB) rather than every 0.5 s of log time, so the writer's
+per-chunk index stays small. Peak memory does not grow with the duration
+(measured: the same peak RSS for 20 s and 3600 s runs). The limits are
+:data:`MAX_OUTPUT_SAMPLES` and the free disk space
+(:data:`MIN_MCAP_BYTES_PER_SAMPLE` per output sample), see :func:`check_run_limits`.
 """
 from __future__ import annotations
 
+import shutil
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from gyro_sim import __version__
 from gyro_sim import recording as rec
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+from gyro_sim.errors import ResourceLimitError, format_bytes
+from gyro_sim.profiles import RateProfile
 
-__all__ = ["run_to_mcap", "RunSummary", "figures_for_metadata", "imu_covariance"]
+__all__ = ["run_to_mcap", "RunSummary", "figures_for_metadata", "imu_covariance", "check_run_limits",
+           "MAX_OUTPUT_SAMPLES", "MIN_MCAP_BYTES_PER_SAMPLE"]
 
 _NS = 1_000_000_000
+#: most output samples of one run: 1e9 is about 29 days at 400 Hz, ~11 h of wall time at the emulator's
+#: ~60x real time (3 axes, carrier-resolved) and ~200 GB of MCAP
+MAX_OUTPUT_SAMPLES = 1_000_000_000
+#: lower bound of the MCAP size per output sample (bytes): six messages per sample, zstd chunks; measured
+#: 145 B for one noise-free axis at rest, 204 B for three noisy axes (1 MiB chunks)
+MIN_MCAP_BYTES_PER_SAMPLE = 100
+#: largest stamp an MCAP log time (uint64 ns) and the int64 stamps here can hold (s): ~292 years
+_MAX_STAMP_S = (2**63 - 1) / _NS
 
 
 def _plain(v):
@@ -69,13 +93,54 @@ def _pad3(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def run_to_mcap(config: EmulatorConfig, omega_rad_s: np.ndarray, path, seed=0, frame_id: str = "imu_link",
+def check_run_limits(n_steps: int, rate_hz: float, path, start_time_s: float = 0.0) -> None:
+    """Refuse a run beyond :data:`MAX_OUTPUT_SAMPLES`, the stamp range or the free disk space at ``path``.
+
+    Raises
+    ------
+    ResourceLimitError
+        The message names the duration, rate and sample count and says what to do.
+    """
+    duration_s = n_steps / rate_hz
+    what = f"--duration {duration_s:g} s at --rate-hz {rate_hz:g} Hz ({n_steps:.3g} output samples)"
+    if n_steps > MAX_OUTPUT_SAMPLES:
+        raise ResourceLimitError(f"{what}: the limit is {MAX_OUTPUT_SAMPLES:.0e} samples per run "
+                                 f"({MAX_OUTPUT_SAMPLES / rate_hz / 86400:.3g} days at {rate_hz:g} Hz); "
+                                 "shorten --duration or lower --rate-hz")
+    if start_time_s + duration_s >= _MAX_STAMP_S:
+        raise ResourceLimitError(f"{what}: stamps beyond {_MAX_STAMP_S:.4g} s do not fit in int64 ns; "
+                                 "shorten --duration")
+    directory = Path(path).resolve().parent
+    try:
+        free = shutil.disk_usage(directory).free
+    except OSError:
+        return
+    need = n_steps * MIN_MCAP_BYTES_PER_SAMPLE
+    if need > free:
+        raise ResourceLimitError(f"{what}: the MCAP needs at least {format_bytes(need)}, {directory} has "
+                                 f"{format_bytes(free)} free; shorten --duration or write elsewhere (--out)")
+
+
+def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str = "imu_link",
                 start_time_s: float = 0.0, block_steps: int | None = None, progress: bool = False,
                 extra_metadata: dict | None = None) -> RunSummary:
-    """Run the emulator over ``omega_rad_s`` (n_steps, n_axes) and record everything to ``path``."""
-    omega = np.asarray(omega_rad_s, dtype=float)
+    """Run the emulator over a rate profile and record everything to ``path`` (streamed, see module doc).
+
+    Parameters
+    ----------
+    config : EmulatorConfig
+    omega_rad_s : RateProfile or array_like (n_steps, n_axes)
+        True rates (rad/s) per output period; a :class:`~gyro_sim.profiles.RateProfile` is generated
+        block by block, an array is used as it is.
+    path : str or os.PathLike
+        Output MCAP.
+    block_steps : int, optional
+        Output periods per block (default one second of output); one ``/diagnostics`` per block.
+    """
+    prof = omega_rad_s if isinstance(omega_rad_s, RateProfile) else \
+        RateProfile.from_array(omega_rad_s, config.output_rate_hz)
     emu = GyroEmulator(config, seed=seed)
-    n = omega.shape[0]
+    n = prof.n_steps
     dt_ns = _NS / config.output_rate_hz
     base_ns = int(round(start_time_s * _NS))
     cov = imu_covariance(emu)
@@ -92,14 +157,15 @@ def run_to_mcap(config: EmulatorConfig, omega_rad_s: np.ndarray, path, seed=0, f
     block = block_steps or max(1, int(config.output_rate_hz))  # one second per block
     t_wall = time.perf_counter()
     last_print = 0.0
-    with rec.McapRecorder(path, metadata=meta) as r:
+    with rec.McapRecorder(path, metadata=meta, flush_period_s=None) as r:
         for k0 in range(0, n, block):
             k1 = min(n, k0 + block)
-            out = emu.run(omega[k0:k1])
+            w_blk = prof.block(k0, k1)
+            out = emu.run(w_blk)
             # stamp = time the sample represents (end of its period); command stamped at the start of its period
             stamps = base_ns + np.round(np.arange(k0 + 1, k1 + 1) * dt_ns).astype(np.int64)
             cmd_stamps = base_ns + np.round(np.arange(k0, k1) * dt_ns).astype(np.int64)
-            w3 = _pad3(omega[k0:k1])
+            w3 = _pad3(w_blk)
             r.write_vector3_stamped_batch(rec.TOPIC_ANGULAR_RATE_CMD, cmd_stamps, w3, frame_id)
             r.write_vector3_stamped_batch(rec.TOPIC_TRUE_RATE, stamps, w3, frame_id)
             r.write_imu_batch(stamps, _pad3(out.rate_rad_s), cov, frame_id)
