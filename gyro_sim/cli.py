@@ -88,18 +88,20 @@ def dispatch(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> 
 
 
 # ------------------------------------------------------------------ path checks (before any heavy work)
-def check_input_file(path, option: str, what: str = "input") -> Path:
-    """``path`` is an existing, readable regular file; else :class:`UserError` naming ``option``."""
+def check_input_file(path, option: str, what: str = "an input file") -> Path:
+    """``path`` is an existing, readable regular file; else :class:`UserError` naming ``option``.
+
+    ``what`` describes the expected file with its article, e.g. ``"an MCAP file"``."""
     p = Path(path)
     if not p.exists():
-        raise UserError(f"{option} {path}: no such file; give an existing {what} file")
+        raise UserError(f"{option} {path}: no such file; expected {what}")
     if p.is_dir():
-        raise UserError(f"{option} {path}: is a directory, expected a {what} file")
+        raise UserError(f"{option} {path}: is a directory, expected {what}")
     try:
         with open(p, "rb"):
             pass
     except OSError as exc:
-        raise UserError(f"{option} {path}: cannot read the {what} file ({exc.strerror or exc})") from None
+        raise UserError(f"{option} {path}: cannot read it ({exc.strerror or exc})") from None
     return p
 
 

@@ -4,19 +4,27 @@ Units at this edge: rates in the report tables in deg/s, deg/h, deg/sqrt(h);
 report.json in SI (keys carry units). Exit codes: 0 done (also for a
 truncated/corrupted file analysed as far as readable: the report and stderr
 say what was lost), 2 user error (one line, e.g. a missing topic with the
-list of topics the file has).
+list of topics the file has, an unwritable ``--out``, a file that is not
+MCAP, a run too large to analyse in memory).
 """
 from __future__ import annotations
 
+import math
 import sys
 
 from gyro_sim.errors import UserError
 
 
 def cmd_analyze(args) -> int:
+    """Check the run file and the output directory first, then analyse."""
     from gyro_sim.analysis.report import analyze
+    from gyro_sim.cli import check_input_file, check_output_dir
 
+    check_input_file(args.run, "RUN", "an MCAP file")
     out_dir = args.out or (str(args.run).rsplit(".", 1)[0] + "_analysis")
+    if args.settle_s is not None and not (math.isfinite(args.settle_s) and args.settle_s >= 0):
+        raise UserError(f"--settle-s {args.settle_s!r}: must be a finite number of seconds >= 0")
+    check_output_dir(out_dir, "--out")
     res = analyze(args.run, imu_topic=args.imu_topic, reference_topic=args.cmd_topic, out_dir=out_dir,
                   settle_s=args.settle_s, make_plots=not args.no_plots)
     if not res["complete"]:

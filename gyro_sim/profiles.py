@@ -308,15 +308,18 @@ def _mcap_rates(path: str, n_axes: int, topic: str | None) -> tuple[np.ndarray, 
     try:
         topics = rec.list_topics(path)
     except Exception as exc:  # noqa: BLE001 - any failure to parse is a one-line user error
-        raise InputFileError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
+        detail = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
+        raise InputFileError(f"{path}: {detail}" if detail.startswith("not an MCAP file")
+                        else f"{path}: not a readable MCAP file ({detail})") from None
+    has = ", ".join(sorted(topics)) or "no topics (the file is empty or ends before its first channel)"
     if topic is None:
         topic = next((c for c in (rec.TOPIC_TRUE_RATE, rec.TOPIC_ANGULAR_RATE_CMD, rec.TOPIC_IMU) if c in topics),
                      None)
         if topic is None:
             raise UserError(f"{path}: none of {rec.TOPIC_TRUE_RATE}, {rec.TOPIC_ANGULAR_RATE_CMD}, {rec.TOPIC_IMU}; "
-                            f"choose --topic from: {', '.join(sorted(topics)) or 'no topics'}")
+                            f"choose --topic; it has {has}")
     if topic not in topics:
-        raise UserError(f"{path}: no topic {topic!r}; it has {', '.join(sorted(topics)) or 'no topics'}")
+        raise UserError(f"--topic {topic}: not in {path}; it has {has}")
     counts = mcap_topic_message_counts(path)
     need = (_MCAP_MEMORY_PER_MESSAGE * counts.get(topic, 0) if counts is not None
             else _CSV_MEMORY_PER_FILE_BYTE * size)

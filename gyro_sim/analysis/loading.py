@@ -13,6 +13,14 @@ e.g. zero). The sample rate is ``1 / median(diff(t))``. Gaps longer than
 1.5 periods (dropped messages, a skipped chunk) are reported; the noise
 analysis uses the longest gap-free stretch.
 
+Memory
+------
+A run is analysed in memory. Before reading, the number of IMU samples
+(from the file's summary statistics, else ``file size / 100 B``) times
+:data:`ANALYSIS_BYTES_PER_SAMPLE` must fit in
+:data:`gyro_sim.errors.MEMORY_FRACTION` of the available memory
+(:class:`gyro_sim.errors.ResourceLimitError` otherwise).
+
 Reference alignment
 -------------------
 A reference topic (``geometry_msgs/msg/Vector3Stamped``: the commanded rate
@@ -31,10 +39,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gyro_sim import recording as rec
-from gyro_sim.errors import UserError
+from gyro_sim.errors import UserError, check_memory
 
 __all__ = ["RunData", "MissingTopicError", "load_run", "choose_imu_topic", "choose_reference_topic",
-           "REFERENCE_TOPICS", "longest_uniform_stretch"]
+           "REFERENCE_TOPICS", "longest_uniform_stretch", "ANALYSIS_BYTES_PER_SAMPLE"]
+
+#: peak memory of ``gyro-sim analyze`` per IMU sample (bytes), 1.5x the measured ~400 B (peak RSS over
+#: 1.44 M samples, 3 axes, with a per-sample reference, plots off)
+ANALYSIS_BYTES_PER_SAMPLE = 600
+#: compressed bytes per IMU sample assumed for a file without summary statistics (gyro_sim files: ~200 B)
+_FILE_BYTES_PER_SAMPLE_MIN = 100
 
 #: reference topics tried in order when none is given
 REFERENCE_TOPICS = (rec.TOPIC_TRUE_RATE, rec.TOPIC_ANGULAR_RATE_CMD)
@@ -120,7 +134,7 @@ class RunData:
 
 def _topics_line(topics: dict) -> str:
     if not topics:
-        return "none"
+        return "none (the file is empty or ends before its first channel)"
     return ", ".join(f"{t} ({ty})" for t, ty in sorted(topics.items()))
 
 
@@ -188,6 +202,19 @@ def longest_uniform_stretch(t_s: np.ndarray, fs_hz: float, tol: float = 0.5) -> 
     return slice(int(edges[k]), int(edges[k + 1]))
 
 
+def _check_run_memory(path: str, topic: str) -> None:
+    """Refuse a run whose analysis would not fit in memory (see module doc), before reading it."""
+    from gyro_sim.profiles import mcap_topic_message_counts
+
+    counts = mcap_topic_message_counts(path)
+    if counts is not None and topic in counts:
+        n, how = counts[topic], "samples"
+    else:
+        n, how = os.path.getsize(path) // _FILE_BYTES_PER_SAMPLE_MIN, "samples (estimated from the file size)"
+    check_memory(n * ANALYSIS_BYTES_PER_SAMPLE, f"analysing {path} ({n:.3g} {topic} {how})",
+                 "analyse a shorter recording (cut it first)")
+
+
 def load_run(path, imu_topic: str | None = None, reference_topic: str | None = None) -> RunData:
     """Read a run for analysis (see module doc).
 
@@ -207,17 +234,22 @@ def load_run(path, imu_topic: str | None = None, reference_topic: str | None = N
         Unreadable file, or no sample recovered.
     """
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise UserError(f"{path}: is a directory, expected an MCAP file")
     if not os.path.isfile(path):
         raise UserError(f"{path}: no such file")
     try:
         topics = rec.list_topics(path)
     except Exception as exc:  # noqa: BLE001 - any failure to parse is a user-facing one-liner
-        raise UserError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
+        detail = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
+        raise UserError(f"{path}: {detail}" if detail.startswith("not an MCAP file")
+                        else f"{path}: not a readable MCAP file ({detail})") from None
     notes: list[str] = []
     topic, note = choose_imu_topic(topics, imu_topic, path)
     if note:
         notes.append(note)
     ref_topic = choose_reference_topic(topics, reference_topic, path)
+    _check_run_memory(path, topic)
 
     report = rec.ReadReport()
     try:

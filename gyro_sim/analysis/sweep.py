@@ -32,6 +32,14 @@ drive frequency (the paper's Fig. 3 points). Metrics of a case are means over
 axes. A case that the emulator refuses (e.g. beyond the linearity limit)
 is recorded with its error and left out of the ranking.
 
+Limits
+------
+At most :data:`MAX_CASES` cases, counted before they are sampled; each case
+is emulated and analysed in memory, so ``(samples per case) x
+_CASE_BYTES_PER_SAMPLE x jobs`` must fit in
+:data:`gyro_sim.errors.MEMORY_FRACTION` of the available memory. ``--out`` is
+checked (a writable directory) before the first case runs.
+
 Ranking
 -------
 For each metric, least squares of ``ln(metric)`` on ``ln(param)`` for all
@@ -56,7 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gyro_sim.errors import UserError
+from gyro_sim.errors import ResourceLimitError, UserError, check_memory
 
 __all__ = ["ALIASES", "ParamSpec", "parse_param", "sample_cases", "SweepSettings", "run_case", "rank_parameters",
            "run_sweep", "add_sweep_arguments", "run_sweep_cli", "METRICS", "FIG3_TOLERANCE", "config_for",
@@ -78,6 +86,10 @@ METRICS = {
     "arw_rad_s_rthz": "ARW (rad/s/sqrt(Hz))",
     "bias_instability_rad_s": "bias instability (rad/s)",
 }
+#: most cases of one sweep (each case is ~5 s of emulated time, ~0.2 s to a few s of wall time)
+MAX_CASES = 100_000
+#: peak memory per output sample of a case (bytes): emulator outputs, the in-memory analysis and its copies
+_CASE_BYTES_PER_SAMPLE = 1000
 #: relative tolerance of emulated vs frequency-domain Fig. 3 ratios without noise (the emulator's exact
 #: integrator agrees to ~1e-9 once settled); with noise a point may also deviate by 4 sigma of its average
 FIG3_TOLERANCE = 1e-3
@@ -206,6 +218,12 @@ class SweepSettings:
     seed: int = 1
     base: dict = dataclasses.field(default_factory=dict)  # fixed changes applied to every case
     mcap_dir: str | None = None
+
+    def profile_steps(self) -> int:
+        """Output samples of one case's profile (without building it)."""
+        fs = float(self.base.get("output_rate_hz", 400.0))
+        n_d = int(round(self.dwell_s * fs))
+        return int(round(self.rest_s * fs)) + 2 * self.n_levels * n_d + int(round(self.noise_s * fs))
 
     def profile(self) -> np.ndarray:
         fs = float(self.base.get("output_rate_hz", 400.0))
@@ -598,7 +616,44 @@ def add_sweep_arguments(p) -> None:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
+def _case_count(specs: list, method: str, n: int | None) -> int:
+    """Cases that :func:`sample_cases` would make (no allocation)."""
+    if not specs:
+        return 1
+    if method != "grid":
+        return n if n is not None else 0
+    return math.prod(len(s.values) if s.values is not None else (s.n or 1) for s in specs)
+
+
+def _check_settings(args) -> None:
+    """Profile options: finite, positive (one line naming the option)."""
+    for opt, value, lo in (("--dwell-s", args.dwell_s, 0.0), ("--noise-s", args.noise_s, 0.0),
+                           ("--rate-max-deg-s", args.rate_max_deg_s, 0.0)):
+        if not (math.isfinite(value) and value > lo):
+            raise UserError(f"{opt} {value!r}: must be a finite number > 0")
+    if args.levels < 1:
+        raise UserError(f"--levels {args.levels}: must be >= 1")
+
+
+def _check_size(cases_n: int, settings: SweepSettings, jobs: int) -> None:
+    """Refuse a sweep beyond :data:`MAX_CASES` or the memory of ``jobs`` cases at once."""
+    if cases_n > MAX_CASES:
+        raise ResourceLimitError(f"{cases_n} cases: at most {MAX_CASES} per sweep; use fewer --param values or a "
+                                 "smaller --n")
+    steps = settings.profile_steps()
+    n_jobs = max(1, min(jobs, cases_n))
+    fs = float(settings.base.get("output_rate_hz", 400.0))
+    check_memory(steps * _CASE_BYTES_PER_SAMPLE * n_jobs,
+                 f"--noise-s {settings.noise_s:g} s, --dwell-s {settings.dwell_s:g} s x {2 * settings.n_levels} levels "
+                 f"at {fs:g} Hz ({steps:.3g} samples per case) x {n_jobs} job(s)",
+                 "shorten --noise-s / --dwell-s or lower --jobs")
+
+
 def run_sweep_cli(args) -> int:
+    """``gyro-sim sweep``: every option, the output directory and the size checked before the first case."""
+    from gyro_sim.cli import check_output_dir
+
+    _check_settings(args)
     specs = [parse_param(t) for t in args.param]
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
@@ -617,16 +672,22 @@ def run_sweep_cli(args) -> int:
     if "excitation_ratio" in names and drive_frequency_hook() is None:
         raise UserError("excitation_ratio needs an explicit drive frequency in the emulator "
                         "(EmulatorConfig.drive_frequency_hz), which this core does not have")
-    cases = sample_cases(specs, args.sample, args.n, args.seed)
     jobs = args.jobs if args.jobs > 0 else (os.cpu_count() or 1)
     settings = SweepSettings(n_axes=args.axes, rate_max_rad_s=math.radians(args.rate_max_deg_s),
                              n_levels=args.levels, dwell_s=args.dwell_s, noise_s=args.noise_s, seed=args.seed,
                              base=base, mcap_dir=os.path.join(args.out, "cases") if args.mcap else None)
+    n_cases = _case_count(specs, args.sample, args.n)
+    if args.sample == "grid" or args.n is not None:
+        _check_size(n_cases, settings, jobs)
+    cases = sample_cases(specs, args.sample, args.n, args.seed)
     # validate the first case here (one clear line instead of N worker errors)
     try:
         config_for(cases[0], settings)
     except (TypeError, ValueError) as exc:
         raise UserError(f"case 0 ({cases[0]}): {exc}") from None
+    check_output_dir(args.out, "--out")
+    if settings.mcap_dir:
+        check_output_dir(settings.mcap_dir, "--out")
     print(f"gyro-sim sweep: {len(cases)} cases, {jobs} job(s)", file=sys.stderr)
     rows = run_sweep(cases, settings, jobs=jobs)
     paths = write_sweep_outputs(rows, names, args.out, settings, make_plots=not args.no_plots)
