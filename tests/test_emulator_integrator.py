@@ -17,6 +17,7 @@ QUIET = dict(thermomechanical_noise=False, pickoff_noise_f_rthz=0.0)
 
 
 def _emu(n_axes=1, **kw):
+    kw.setdefault("fidelity", "carrier")  # this module checks the carrier-resolved reference path
     cfg = EmulatorConfig().replace(n_axes=n_axes, **QUIET, **kw)
     return GyroEmulator(cfg, seed=3, _calibrate=False)
 

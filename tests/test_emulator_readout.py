@@ -203,8 +203,8 @@ def test_summed_carrier_readout_equals_explicit_samples():
     (keep_samples) forms every carrier-rate sample. Same chain, only the order of the sums differs."""
     w = np.concatenate([np.zeros((60, 3)), np.tile([2.0, -1.0, 0.5], (140, 1)),
                         np.sin(np.linspace(0, 20, 200))[:, None] * [1.0, 3.0, -2.0]])
-    a = GyroEmulator(cfg(n_axes=3), seed=21)
-    b = GyroEmulator(cfg(n_axes=3), seed=21)
+    a = GyroEmulator(cfg(n_axes=3, fidelity="carrier"), seed=21)
+    b = GyroEmulator(cfg(n_axes=3, fidelity="carrier"), seed=21)
     b.keep_samples = True
     oa, ob = a.run(w), b.run(w)
     assert np.max(np.abs(oa.rate_i_rad_s - ob.rate_i_rad_s)) < 1e-10  # measured 1.3e-12

@@ -116,7 +116,10 @@ def test_non_finite_state_rebuilds_the_emulator_and_keeps_publishing(ros):
         ros.wait_for_imu(imu, 40)
         with gs._lock:
             old = gs.emulator
-            old._z[:] = np.nan  # what a defect in the core would do
+            if old._out_int is not None:  # what a defect in the core would do
+                old._out_int.s[:] = np.nan
+            else:
+                old._z[:] = np.nan
             t_poison = gs.get_clock().now().nanoseconds
         ros.spin_for(1.5)
         st, w = _stamps_and_rates(imu)

@@ -21,7 +21,7 @@ __all__ = ["EmulatorConfig", "ReadoutConfig", "DRIVE_MODES", "FIDELITIES"]
 DRIVE_MODES = ("open_loop", "closed_loop")
 #: default measurement range: 2000 deg/s
 DEFAULT_RANGE_RAD_S = math.radians(2000.0)
-FIDELITIES = ("carrier", "envelope")
+FIDELITIES = ("output", "carrier", "reference", "envelope")
 
 
 def _num(name, value, *, positive=False, nonneg=False, integer=False, lo=None, hi=None):
@@ -139,8 +139,12 @@ class EmulatorConfig:
     axis_mismatch_fraction : float
         Std of the relative fabrication error of beam width/thickness per axis
         (drawn from the seed; default 0 = identical devices).
-    fidelity : {'carrier', 'envelope'}
-        ``'carrier'`` (default): the sense signal is synthesised at every internal
+    fidelity : {'output', 'carrier', 'reference', 'envelope'}
+        ``'output'`` (default): the exact discrete-time equivalent of the whole
+        chain, stepped once per output period (:mod:`gyro_sim.emulator.output_rate`);
+        equal to ``'carrier'`` to rounding noise-free, the same Gaussian process with
+        noise. Closed loop (PLL/AGC) runs the carrier path. ``'carrier'``
+        (alias ``'reference'``): the sense signal is synthesised at every internal
         sample (>= 16 per drive cycle) and demodulated like the electronics do.
         ``'envelope'``: the same exact state recurrence and noise, but the
         demodulator sees the per-interval mean of the analytic baseband (the 2w
@@ -180,7 +184,7 @@ class EmulatorConfig:
     allow_nonlinear: bool = False
     axis_mismatch_fraction: float = 0.0
     omega_cache_tol_rad_s: float = 0.05
-    fidelity: str = "carrier"
+    fidelity: str = "output"
     readout: ReadoutConfig = field(default_factory=ReadoutConfig)
     errors: object = field(default_factory=_default_errors)
 

@@ -43,6 +43,7 @@ from gyro_sim.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_mod
 from gyro_sim.emulator.config import EmulatorConfig
 from gyro_sim.emulator.discretization import discretize, discretize_many
 from gyro_sim.emulator.domain import rate_domain_rad_s
+from gyro_sim.emulator.output_rate import OutputRateIntegrator
 from gyro_sim.emulator.readout import Demodulator, lpf_enbw_hz
 from gyro_sim.errors import ParameterError
 from gyro_sim.params import BOLTZMANN_J_K
@@ -162,10 +163,20 @@ class GyroEmulator:
         #: drive start-up time (s): 12 drive time constants 2Q/w (+0.1 s for the PLL/AGC to lock)
         self.startup_s = 12 * 2 * cfg.quality_factor / float(self.w_drive_nominal.min()) + (0.1 if self._closed else 0.0)
         self._envelope = cfg.fidelity == "envelope"
+        #: integrator actually used: the output-rate one is open loop only (the NCO frequency is fixed)
+        self.fidelity = "carrier" if cfg.fidelity in ("carrier", "reference") or (
+            cfg.fidelity == "output" and self._closed) else cfg.fidelity
+        self._out_int = None
         self.reset_state()
         self._derive_readout_constants()
         self.nonlinear = self._check_linearity()
         self._derive_rate_domain()
+        if self.fidelity == "output":
+            rng_ = cfg.errors.measurement_range_rad_s or 35.0
+            self._out_int = OutputRateIntegrator(
+                self.models, self.w_drive_nominal, self._f0_nominal, self.h_s, self.D, self.R, self.demod,
+                self.phi_ref, self._force_sigma, self._pick_sigma, rho_rad_s=max(4.0 * rng_, 100.0),
+                rng=self._rng_sense_noise if (self._noisy_force or self._noisy_pickoff) else None)
 
         # --- error model (IEEE 952 terms) on the demodulated rate
         from gyro_sim.noise import ImuErrorModel
@@ -201,12 +212,16 @@ class GyroEmulator:
         self._k_pll = 100.0 / (2 * self.config.quality_factor / self.w_drive_nominal)  # lock rate ~100 1/s
         if hasattr(self, "demod"):
             self.demod.reset()
+        if getattr(self, "_out_int", None) is not None:
+            self._out_int.reset()
 
     #: keep the carrier-rate sense signal of the last batch in ``last_samples`` (tests, debugging)
     keep_samples = False
 
     def state(self) -> np.ndarray:
         """Real dynamic state ``(q, p, q', p')`` per axis (m, m/s), measured from the static equilibrium."""
+        if self._out_int is not None:
+            return self._out_int.s.copy()
         return 2.0 * np.einsum("aij,aj->ai", self._vp_last, self._z).real
 
     def _discretize(self, i, omega):
@@ -277,6 +292,8 @@ class GyroEmulator:
             settle_s = max(0.2, 12 * tau_d + 20 / (2 * np.pi * self.config.readout.lpf_cutoff_hz))
         clone = GyroEmulator.__new__(GyroEmulator)
         clone.__dict__.update({k: v for k, v in self.__dict__.items() if k not in ("demod", "error_model")})
+        if self._out_int is not None:
+            clone._out_int = self._out_int.clone_noise_free()
         clone.demod = Demodulator(self.n_axes, self.D, self.R, self.demod.K, self.fs_internal_hz,
                                   self.config.readout.lpf_order, self.config.readout.lpf_cutoff_hz)
         clone._noisy_force = clone._noisy_pickoff = False
@@ -339,6 +356,8 @@ class GyroEmulator:
 
     def _run_physics(self, w: np.ndarray):
         n, a = w.shape
+        if self._out_int is not None:
+            return self._run_output_rate(w)
         out = np.empty((6, n, a))
         smax = 1 if self._closed else self.BATCH_STEPS  # the drive loops feed back every period
         for s0 in range(0, n, smax):
@@ -346,6 +365,29 @@ class GyroEmulator:
             self._run_batch(w[s0:s1], out[:, s0:s1])
         rate_i, quad, amp, phase, freq, locked = out
         return rate_i, quad, amp, phase, freq, locked.astype(bool)
+
+    #: output periods per call of the output-rate integrator (bounds its arrays to a few MB)
+    OUTPUT_BATCH_STEPS = 8192
+
+    def _run_output_rate(self, w: np.ndarray):
+        """Output-rate fidelity: exact period maps (:mod:`gyro_sim.emulator.output_rate`)."""
+        n, a = w.shape
+        rate_i = np.empty((n, a))
+        quad = np.empty((n, a))
+        amp = np.empty((n, a))
+        phase = np.empty((n, a))
+        for s0 in range(0, n, self.OUTPUT_BATCH_STEPS):
+            s1 = min(n, s0 + self.OUTPUT_BATCH_STEPS)
+            bb, s_end, th_end = self._out_int.run(w[s0:s1])
+            rate_i[s0:s1] = self.scale_factor[None, :] * bb.real
+            quad[s0:s1] = -self.scale_factor[None, :] * bb.imag
+            env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / self._w[None, :]) * np.exp(-1j * th_end)
+            amp[s0:s1] = np.abs(env)
+            phase[s0:s1] = np.angle(env)
+        self._steps += n
+        freq = np.broadcast_to(self._w / (2 * np.pi), (n, a)).copy()
+        locked = np.abs(amp / self.drive_amplitude_m[None, :] - 1) < 0.01
+        return rate_i, quad, amp, phase, freq, locked
 
     def _summed_readout(self, Xp, c, eb, st, wdrv, fc, out):
         """Carrier-resolved readout, summed in closed form (identical to the explicit samples).
@@ -733,6 +775,7 @@ class GyroEmulator:
             "rate_variance_rad2_s2": var_phys + var_err,
             "temperature_k": self.config.temperature_k,
             "drive_mode": self.config.drive_mode,
+            "fidelity": self.fidelity,
             "seed_entropy": str(self.seed_sequence.entropy),
         }
         fig.update({f"error_model.{k}": v for k, v in self.error_model.variance_breakdown(self.config.output_rate_hz).items()})

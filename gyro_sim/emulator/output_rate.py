@@ -1,0 +1,467 @@
+r"""Output-rate integrator: the whole linear chain advanced once per output period, exactly.
+
+:mod:`gyro_sim.emulator.period_map` gives, for a held rate ``Omega_k``, the
+exact linear map of one output period from its inputs ``u_k = (s_k^+, Re F~_k,
+Im F~_k, f_c)`` and noise ``xi_k`` to the next mechanical state ``s_{k+1}``
+and to the LPF *head* and *tail* inputs (``e^{-i theta_k}`` factored out).
+This module strings the periods together:
+
+1. **Rate steps.** A held-rate step ``dOmega_k = Omega_k - Omega_{k-1}`` at the
+   boundary is the Euler impulse (:mod:`gyro_sim.emulator.discretization`):
+   ``s_k^+ = s_k + dOmega_k (E s_k + e_0)``, ``E = [[0, 0], [-M^-1 N, 0]]``,
+   ``e_0 = (0, -M^-1 N x_s)``.
+2. **Mechanics**, a linear time-varying recursion
+   ``s_{k+1} = Phi_k (I + dOmega_k E) s_k + Phi_k e_0 dOmega_k + Psi_k F~_k + P_k f_c + nu_k``.
+   Over a batch of ``n`` periods this is one block-bidiagonal lower-triangular
+   system with identity diagonal, solved in one LAPACK call (``dtbtrs``, band
+   width 7): forward substitution, i.e. exactly the recursion, in C.
+3. **Readout.** ``head_k, tail_k = e^{-i theta_k} (H(Omega_k) u_k + nu'_k)``; the
+   LPF input of period ``k`` is ``head_k + tail_{k-1}`` and the LPF itself is
+   LTI, run in its eigenbasis as first-order ``lfilter`` recursions.
+
+``M(Omega_k)`` comes from the Taylor series of :class:`~gyro_sim.emulator.period_map.RateSeries`
+(truncated below ``1e-16`` of the leading term for the batch's largest ``|Omega|``),
+applied as ``sum_n Omega_k^n (M_n u_k)``; a batch with a single rate per axis
+sums the series once. Periods with ``|Omega| > rho / 2`` use exact maps at their
+own rate (cached).
+
+Noise
+-----
+The noise phasors of a period (drive and sense force, pickoff; ``6 R`` unit
+normals ``xi``) enter linearly: ``w_k = G(Omega_k) xi_k`` with ``G`` the noise
+columns of the period map (real form: ``s`` (4), head and tail (re, im)).
+``w_k`` is Gaussian with covariance ``Sigma = G G^T``; it is sampled as
+``w_k = L eta_k`` with ``Sigma = L L^T`` from the eigen-decomposition of the
+correlation matrix (directions with variance below ``1e-24`` of the largest,
+i.e. a standard deviation below double-precision rounding of the sum, get a
+zero column: 12 of 24 remain for the default device). Every period draws 24
+normals per axis in period-major order, so one seed gives the same samples
+however a run is split into calls (the node's one-period ticks and a batch
+``simulate`` agree). The circular noise phasors
+keep their distribution under the ``e^{i theta_k}`` rotation, so ``Sigma`` does
+not depend on the carrier phase: this is exact in distribution, and the
+published samples are the same Gaussian process as the carrier-resolved path's.
+``Sigma`` is taken at each period's own rate (one eigen-decomposition per distinct
+rate, cached) whenever a batch holds at most :attr:`OutputRateIntegrator.MAX_NOISE_RATES`
+distinct rates on an axis: held and stepped rates, and every one-period call (the
+node). A rate that changes every period in a long batch takes ``Sigma`` at the
+batch's mean rate instead. ``Sigma`` depends on ``Omega`` at first order only
+through correlations (``|d Sigma_ij| / (sigma_i sigma_j) = 1.3e-4`` per rad/s
+for the default device); a rate that varies within the batch by ``dOmega``
+therefore mis-states those correlations by ``1.3e-4 dOmega`` at most, and the
+rate variance (a diagonal term) only at second order. This is the only
+departure from exactness; in that case the realisation also depends on where
+a run is split into calls (its distribution does not).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+from scipy.linalg import lapack
+
+from gyro_sim.emulator.period_map import N_FIXED, RateSeries, period_maps
+
+__all__ = ["OutputRateIntegrator"]
+
+_NOISE_VAR_FLOOR = 1e-24
+
+
+def _ltv_solve(phi: np.ndarray, rhs: np.ndarray, s0: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Solve ``s_{k+1} = phi_k s_k + rhs_k`` for independent segments stacked along ``k``, in one band solve.
+
+    ``phi (N, 4, 4)``, ``rhs (N, 4)``; segment ``g`` starts at row ``starts[g]`` from the state
+    ``s0[g]``. Returns ``s_{k+1}`` for every row ``(N, 4)``.
+    """
+    n = phi.shape[0]
+    b = rhs.copy()
+    b[starts] += np.einsum("gij,gj->gi", phi[starts], s0)
+    ab = np.zeros((8, 4 * n))
+    ab[0] = 1.0
+    if n > 1:
+        sub = -phi[1:]
+        cut = starts[starts > 0] - 1  # no coupling across segments
+        if len(cut):
+            sub = sub.copy()
+            sub[cut] = 0.0
+        ab[_band_rows(n - 1), _band_cols(n - 1)] = sub
+    x, info = lapack.dtbtrs(ab, b.reshape(-1, 1), uplo="L", diag="U")
+    if info != 0:  # pragma: no cover - unit diagonal: never singular
+        raise RuntimeError(f"dtbtrs failed (info={info})")
+    return x.reshape(n, 4)
+
+
+_BAND_CACHE: dict = {}
+
+
+def _band_rows(m: int) -> np.ndarray:
+    """Band-storage row of block entry ``(r, c)``: ``4 + r - c`` (LAPACK lower band), ``(m, 4, 4)``."""
+    key = ("r", m)
+    if key not in _BAND_CACHE:
+        r, c = np.meshgrid(np.arange(4), np.arange(4), indexing="ij")
+        _BAND_CACHE.clear() if len(_BAND_CACHE) > 8 else None
+        _BAND_CACHE[key] = np.broadcast_to(4 + r - c, (m, 4, 4))
+    return _BAND_CACHE[key]
+
+
+def _band_cols(m: int) -> np.ndarray:
+    key = ("c", m)
+    if key not in _BAND_CACHE:
+        c = np.arange(4)[None, None, :]
+        _BAND_CACHE[key] = np.broadcast_to(4 * np.arange(m)[:, None, None] + c, (m, 4, 4))
+    return _BAND_CACHE[key]
+
+
+class _AxisMaps:
+    """Period maps of one device (Taylor series + exact fallback) and its noise factors."""
+
+    def __init__(self, fn, rho_rad_s: float):
+        self.fn = fn
+        self.series = RateSeries(fn, rho_rad_s)
+        self._exact: dict[float, np.ndarray] = {}
+        self._noise: dict[float, np.ndarray] = {}
+        c = self.series.coef
+        self.n_rows = c.shape[1]
+        self._phi = np.ascontiguousarray(c[:, 0:4, 0:4].real.reshape(c.shape[0], 16))
+        self._det_re = np.ascontiguousarray(np.transpose(c.real, (2, 0, 1)))  # (cols, n_points, rows)
+        self._det_im = np.ascontiguousarray(np.transpose(c.imag, (2, 0, 1)))
+
+    def exact(self, om: float) -> np.ndarray:
+        m = self._exact.get(om)
+        if m is None:
+            if len(self._exact) > 256:
+                self._exact.clear()
+            m = self._exact[om] = self.fn(np.array([om]))[0]
+        return m
+
+    def at(self, om: float) -> np.ndarray:
+        """Full map (rows, cols) at one rate."""
+        if abs(om) > self.series.max_rate_rad_s:
+            return self.exact(om)
+        nt = self.series.n_terms(abs(om))
+        return np.tensordot(om ** np.arange(nt), self.series.coef[:nt], axes=1)
+
+    def noise_factor(self, om: float) -> np.ndarray:
+        """``L (24, r)`` with ``L L^T`` the covariance of the period's noise (real form)."""
+        L = self._noise.get(om)
+        if L is None:
+            if len(self._noise) > 64:
+                self._noise.clear()
+            G = self.at(om)[:, N_FIXED:]
+            G = np.concatenate([G[:4].real, G[4:].real, G[4:].imag])  # (24, 6R)
+            S = G @ G.T
+            d = np.sqrt(np.maximum(np.diag(S), 0.0))
+            d_safe = np.where(d > 0, d, 1.0)
+            lam, V = np.linalg.eigh(S / np.outer(d_safe, d_safe))
+            keep = lam > _NOISE_VAR_FLOOR * max(lam.max(), 1e-300)
+            # zero columns for the dropped directions: every period draws 24 normals per axis, so the
+            # realisation does not depend on how the run is split into calls
+            L = self._noise[om] = d[:, None] * (V * np.where(keep, np.sqrt(np.maximum(lam, 0.0)), 0.0))
+        return L
+
+    def powers(self, om: np.ndarray):
+        """Rate powers ``(N, nt)`` for the series (0 where the exact map is used) and the out-of-series mask."""
+        outside = np.abs(om) > self.series.max_rate_rad_s
+        inside = np.where(outside, 0.0, om)
+        nt = self.series.n_terms(float(np.abs(inside).max()) if len(om) else 0.0)
+        pw = np.empty((len(om), nt))
+        pw[:, 0] = 1.0
+        for i in range(1, nt):
+            pw[:, i] = pw[:, i - 1] * inside
+        return pw, outside
+
+    def phi(self, om: np.ndarray, pw, outside) -> np.ndarray:
+        """``Phi_k (N, 4, 4)``: the period's mechanical transition at each rate."""
+        n, nt = pw.shape
+        ph = (pw @ self._phi[:nt]).reshape(n, 4, 4)
+        for k in np.nonzero(outside)[0]:
+            ph[k] = self.exact(float(om[k]))[:4, :4].real
+        return ph
+
+    def apply(self, om: np.ndarray, pw, outside, u: np.ndarray, cols: slice, rows: slice) -> np.ndarray:
+        """``M(Omega_k)[rows, cols] u_k`` for every period (complex ``(N, n_rows)``)."""
+        n, nt = pw.shape
+        c0, c1, _ = cols.indices(self._det_re.shape[0])
+        ncol = c1 - c0
+        ar = self._det_re[c0:c1, :nt, rows].reshape(ncol, -1)
+        ai = self._det_im[c0:c1, :nt, rows].reshape(ncol, -1)
+        yr = (u @ ar).reshape(n, nt, -1)
+        yi = (u @ ai).reshape(n, nt, -1)
+        y = np.matmul(pw[:, None, :], yr)[:, 0] + 1j * np.matmul(pw[:, None, :], yi)[:, 0]
+        for k in np.nonzero(outside)[0]:
+            y[k] = self.exact(float(om[k]))[rows, cols] @ u[k]
+        return y
+
+
+class OutputRateIntegrator:
+    """Exact output-rate stepping of ``n_axes`` open-loop devices (see module docstring).
+
+    Parameters
+    ----------
+    models : sequence of GyroModel
+        One per axis.
+    w_drive_rad_s : ndarray (a,)
+        Drive frequency per axis (rad/s), fixed (open loop).
+    f0_n : ndarray (a,)
+        Drive force amplitude per axis (N).
+    h_s, D, R
+        Internal step (s), samples per mid-rate interval, intervals per output period.
+    demod : Demodulator
+        Its FIR blocks and LPF state-space matrices are used (not its state).
+    phi_ref_rad : ndarray (a,)
+        Rate-channel reference phase per axis (rad).
+    force_sigma_n : ndarray (a, 2)
+        Std of each quadrature of the drive/sense force-noise phasor per interval (N).
+    pick_sigma_m : ndarray (a,)
+        Std of each quadrature of the pickoff-noise phasor per interval (m).
+    rho_rad_s : float
+        Taylor contour radius (rad/s); the series serves ``|Omega| <= rho / 2``.
+    rng : numpy.random.Generator or None
+        Noise stream; ``None`` or zero sigmas: noise-free.
+    """
+
+    def __init__(self, models, w_drive_rad_s, f0_n, h_s, D, R, demod, phi_ref_rad, force_sigma_n, pick_sigma_m,
+                 rho_rad_s: float, rng=None, _maps=None):
+        self.models = list(models)
+        a = self.n_axes = len(self.models)
+        self.w = np.asarray(w_drive_rad_s, dtype=float).copy()
+        self.f0 = np.asarray(f0_n, dtype=float).copy()
+        self.T_s = h_s * D * R
+        self.demod = demod
+        self.n_iir = demod._n_iir
+        self.force_sigma = np.asarray(force_sigma_n, dtype=float)
+        self.pick_sigma = np.asarray(pick_sigma_m, dtype=float)
+        self.rng = rng
+        self.noisy = rng is not None and bool(np.any(self.force_sigma) or np.any(self.pick_sigma))
+        self._euler = np.array([-(1.0 / m.mass_kg)[:, None] * m.euler_kg for m in self.models])  # (a, 2, 2)
+        self._xs = np.array([m.static_offset_m for m in self.models])
+        self._cfxs = np.array([m.centrifugal_kg * m.static_offset_m for m in self.models])
+        if _maps is None:
+            _maps, shared = [], {}
+            for i, m in enumerate(self.models):
+                key = (repr(m.mass_kg.tolist()), repr(m.stiffness_electrostatic_n_m.tolist()),
+                       repr(m.damping_n_s_m.tolist()), float(self.w[i]), float(phi_ref_rad[i]),
+                       tuple(self.force_sigma[i]), float(self.pick_sigma[i]))
+                if key not in shared:
+                    fn = _map_fn(m, float(self.w[i]), h_s, D, R, demod, float(phi_ref_rad[i]),
+                                 self.force_sigma[i], float(self.pick_sigma[i]))
+                    shared[key] = _AxisMaps(fn, rho_rad_s)
+                _maps.append(shared[key])
+        self.maps = _maps
+        self.reset()
+
+    def clone_noise_free(self) -> "OutputRateIntegrator":
+        """Same device and maps, fresh state, no noise (start-up calibration)."""
+        new = OutputRateIntegrator.__new__(OutputRateIntegrator)
+        new.__dict__.update(self.__dict__)
+        new.rng, new.noisy = None, False
+        new.reset()
+        return new
+
+    def reset(self):
+        a, n = self.n_axes, self.n_iir
+        self._one_key = None
+        self._out_x = self.demod._out_x.astype(complex)
+        self.s = np.zeros((a, 4))
+        self.x = np.zeros((a, n), dtype=complex)
+        self.tail = np.zeros((a, n + 1), dtype=complex)
+        self.theta = np.zeros(a)
+        self.omega_prev = np.zeros(a)
+
+    def run(self, omega: np.ndarray):
+        """Advance ``n`` periods at held rates ``omega (n, a)``.
+
+        Returns
+        -------
+        bb : ndarray (n, a) complex
+            LPF output at each period end (m; ``SF Re`` is the rate channel, ``-SF Im`` quadrature).
+        s_end : ndarray (n, a, 4)
+            Mechanical state at each period end.
+        theta_end : ndarray (n, a)
+            Carrier phase at each period end (rad).
+        """
+        n, a = omega.shape
+        if n == 1 and self._xi_source is None:
+            return self._step_one(omega[0])
+        step = self.w * self.T_s
+        k = np.arange(n + 1, dtype=float)[:, None]
+        theta = np.mod(self.theta[None, :] + step[None, :] * k, 2 * np.pi)  # (n + 1, a)
+        # axis-major rows: row i n + k is period k of axis i
+        om = np.ascontiguousarray(omega.T).reshape(-1)
+        dW = np.diff(np.concatenate([self.omega_prev[:, None], omega.T], axis=1), axis=1).reshape(-1)
+        th = np.ascontiguousarray(theta[:-1].T).reshape(-1)
+        rot = np.exp(1j * th)
+        F = np.repeat(self.f0, n) * rot
+        ax = np.repeat(np.arange(a), n)
+        N = n * a
+        u = np.zeros((N, 4))
+        u[:, 0] = F.real
+        u[:, 1] = F.imag
+        u[:, 2:4] = (om**2)[:, None] * self._cfxs[ax]
+        phi = np.empty((N, 4, 4))
+        y_forced = np.empty((N, self.maps[0].n_rows), dtype=complex)
+        groups = self._groups()
+        cache = []
+        for mp, axes in groups:
+            sel = np.concatenate([np.arange(i * n, (i + 1) * n) for i in axes])
+            o = om[sel]
+            if np.all(o == o[0]):  # held rate: the series summed once
+                M = mp.at(float(o[0]))
+                phi[sel] = M[:4, :4].real
+                y_forced[sel] = u[sel] @ M[:, 4:N_FIXED].T
+                cache.append((mp, sel, None, M))
+            else:
+                pw, outside = mp.powers(o)
+                phi[sel] = mp.phi(o, pw, outside)
+                y_forced[sel] = mp.apply(o, pw, outside, u[sel], slice(4, N_FIXED), slice(None))
+                cache.append((mp, sel, (pw, outside), None))
+        nu_s, nu_r = self._noise(om, n, groups)
+        # Euler kicks: s_k^+ = (I + dW E) s_k + dW e0
+        E = np.zeros((a, 4, 4))
+        E[:, 2:4, 0:2] = self._euler
+        e0 = np.zeros((a, 4))
+        e0[:, 2:4] = np.einsum("aij,aj->ai", self._euler, self._xs)
+        kick = dW != 0
+        phit = phi.copy()
+        phit[kick] += dW[kick, None, None] * (phi[kick] @ E[ax[kick]])
+        rhs = y_forced[:, :4].real + nu_s
+        rhs[kick] += dW[kick, None] * np.einsum("kij,kj->ki", phi[kick], e0[ax[kick]])
+        starts = np.arange(a) * n
+        s_next = _ltv_solve(phit, rhs, self.s, starts)
+        s_prev = np.empty_like(s_next)
+        s_prev[1:] = s_next[:-1]
+        s_prev[starts] = self.s
+        s_prev[kick] += dW[kick, None] * (np.einsum("kij,kj->ki", E[ax[kick]], s_prev[kick]) + e0[ax[kick]])
+        # readout: forced part + free part from s_k^+, then the carrier phase factor
+        r = y_forced[:, 4:] + nu_r
+        for mp, sel, pwo, M in cache:
+            if M is not None:
+                r[sel] += s_prev[sel] @ M[4:, 0:4].T
+            else:
+                r[sel] += mp.apply(om[sel], pwo[0], pwo[1], s_prev[sel], slice(0, 4), slice(4, None))
+        r *= np.conj(rot)[:, None]
+        m1 = self.n_iir + 1
+        head = r[:, :m1].reshape(a, n, m1)
+        tail = r[:, m1:].reshape(a, n, m1)
+        v = head.copy()
+        v[:, 0] += self.tail
+        v[:, 1:] += tail[:, :-1]
+        self.tail = tail[:, -1].copy()
+        self.s = s_next.reshape(a, n, 4)[:, -1].copy()
+        bb = self._lowpass(v)
+        self.theta = theta[-1].copy()
+        self.omega_prev = omega[-1].copy()
+        return bb, np.swapaxes(s_next.reshape(a, n, 4), 0, 1), theta[1:]
+
+    def _step_one(self, om: np.ndarray):
+        """One period for all axes (what the node calls every tick): the same maps, no batch machinery.
+
+        Identical equations to :meth:`run` with ``n = 1`` (tested equal to rounding).
+        """
+        a = self.n_axes
+        th = self.theta
+        rot = np.exp(1j * th)
+        F = self.f0 * rot
+        dW = om - self.omega_prev
+        s = self.s
+        if np.any(dW):
+            eul_s = np.einsum("aij,aj->ai", self._euler, s[:, :2] + self._xs)
+            s = s.copy()
+            s[:, 2:4] += dW[:, None] * eul_s
+        key = om.tobytes()
+        if key != self._one_key:
+            self._one_M = np.stack([self.maps[i].at(float(om[i]))[:, :N_FIXED] for i in range(a)])
+            self._one_L = np.stack([self.maps[i].noise_factor(float(om[i])) for i in range(a)]) if self.noisy else None
+            self._one_key = key
+        u = np.empty((a, N_FIXED))
+        u[:, :4] = s
+        u[:, 4] = F.real
+        u[:, 5] = F.imag
+        u[:, 6:8] = (om**2)[:, None] * self._cfxs
+        y = np.einsum("arc,ac->ar", self._one_M, u)
+        if self.noisy:
+            wn = np.einsum("aij,aj->ai", self._one_L, self.rng.standard_normal((a, 24)))
+            nr = 2 * (self.n_iir + 1)
+            y[:, :4] += wn[:, :4]
+            y[:, 4:] += wn[:, 4:4 + nr] + 1j * wn[:, 4 + nr:]
+        s_new = y[:, :4].real.copy()
+        r = y[:, 4:] * np.conj(rot)[:, None]
+        m1 = self.n_iir + 1
+        v = r[:, :m1] + self.tail
+        out = self.x @ self._out_x + v[:, self.n_iir]
+        self.x = self.x @ self.demod._AR_T + v[:, :self.n_iir]
+        self.tail = r[:, m1:].copy()
+        self.s = s_new
+        self.omega_prev = om.copy()
+        self.theta = np.mod(th + self.w * self.T_s, 2 * np.pi)
+        return out[None, :], s_new[None], self.theta[None, :].copy()
+
+    def _groups(self):
+        """Axes that share one device map: ``[(maps, [axes])]``."""
+        out = {}
+        for i, mp in enumerate(self.maps):
+            out.setdefault(id(mp), (mp, []))[1].append(i)
+        return list(out.values())
+
+    def _noise(self, om: np.ndarray, n: int, groups):
+        """Noise of every period: mechanical ``(N, 4)`` and readout ``(N, 2 (n_iir + 1))`` (before the phase factor)."""
+        if self._xi_source is not None:  # given noise phasors (tests): w_k = G(Omega_k) xi_k, exactly
+            return self._noise_from_phasors(om, n, groups)
+        if not self.noisy:
+            return 0.0, 0.0
+        N = len(om)
+        w = np.empty((N, 24))
+        eta = self.rng.standard_normal((n, self.n_axes, 24))  # period-major: independent of the call split
+        for i in range(self.n_axes):
+            o = om[i * n:(i + 1) * n]
+            uniq, inv = np.unique(o, return_inverse=True)
+            if len(uniq) <= self.MAX_NOISE_RATES:  # each period at its own rate: exact
+                Ls = np.stack([self.maps[i].noise_factor(float(x)) for x in uniq])
+                if len(uniq) == 1:
+                    w[i * n:(i + 1) * n] = eta[:, i] @ Ls[0].T
+                else:
+                    w[i * n:(i + 1) * n] = np.einsum("kij,kj->ki", Ls[inv], eta[:, i])
+            else:  # a rate that changes every period: the covariance at the batch's mean rate
+                w[i * n:(i + 1) * n] = eta[:, i] @ self.maps[i].noise_factor(float(np.mean(o))).T
+        nr = 2 * (self.n_iir + 1)
+        return w[:, :4], w[:, 4:4 + nr] + 1j * w[:, 4 + nr:4 + 2 * nr]
+
+    #: a batch with at most this many distinct rates on an axis takes each period's noise at its own rate
+    MAX_NOISE_RATES = 16
+
+    #: ``callable(n) -> (a, n, 6 R)`` unit normals of the noise phasors in the period frame, or None (sampled)
+    _xi_source = None
+
+    def _noise_from_phasors(self, om, n, groups):
+        xi = self._xi_source(n)  # (a, n, 6R)
+        N = len(om)
+        y = np.empty((N, self.maps[0].n_rows), dtype=complex)
+        for mp, axes in groups:
+            sel = np.concatenate([np.arange(i * n, (i + 1) * n) for i in axes])
+            pw, outside = mp.powers(om[sel])
+            u = np.concatenate([xi[i] for i in axes])
+            y[sel] = mp.apply(om[sel], pw, outside, u, slice(N_FIXED, None), slice(None))
+        return y[:, :4].real, y[:, 4:]
+
+    def _lowpass(self, v):
+        """LPF over periods, all axes: ``x_{k+1} = x_k A^R + v_k[:n]``, ``out_k = x_k c + v_k[n]`` (modal lfilter).
+
+        ``v (a, n, n_iir + 1)``; returns the outputs ``(n, a)``.
+        """
+        T, Tinv, mu = self.demod._modal
+        nn = self.n_iir
+        xi0 = self.x @ T  # (a, nn)
+        vin = v[:, :, :nn] @ T  # (a, n, nn)
+        xi = np.empty_like(vin)
+        for j in range(nn):
+            xi[:, :, j], _ = signal.lfilter([1.0], [1.0, -mu[j]], vin[:, :, j], axis=1, zi=(mu[j] * xi0[:, j])[:, None])
+        prev = np.concatenate([xi0[:, None, :], xi[:, :-1, :]], axis=1)
+        out = prev @ (Tinv @ self.demod._out_x) + v[:, :, nn]
+        self.x = xi[:, -1, :] @ Tinv
+        return out.T
+
+
+def _map_fn(model, w, h_s, D, R, demod, phi_ref, force_sigma, pick_sigma):
+    def fn(omegas):
+        return period_maps(model, omegas, w, h_s, D, R, demod._h_blocks, demod._Gam_T, demod._out_u, phi_ref,
+                           force_sigma, pick_sigma)
+    return fn
