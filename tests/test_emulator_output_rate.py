@@ -128,7 +128,7 @@ def test_same_noise_realisation_gives_the_same_samples():
 
 
 def test_sampled_noise_covariance_is_the_map_covariance():
-    """``L L^T`` reproduces ``G G^T`` (only directions below 1e-24 of the largest variance are dropped)."""
+    """``L L^T`` reproduces ``G G^T`` (to rounding: only negative rounding eigenvalues are zeroed)."""
     new = GyroEmulator(EmulatorConfig.make(n_axes=1), seed=0)
     mp = new._out_int.maps[0]
     for om in (0.0, 7.0):

@@ -32,10 +32,10 @@ normals ``xi``) enter linearly: ``w_k = G(Omega_k) xi_k`` with ``G`` the noise
 columns of the period map (real form: ``s`` (4), head and tail (re, im)).
 ``w_k`` is Gaussian with covariance ``Sigma = G G^T``; it is sampled as
 ``w_k = L eta_k`` with ``Sigma = L L^T`` from the eigen-decomposition of the
-correlation matrix (directions with variance below ``1e-24`` of the largest,
-i.e. a standard deviation below double-precision rounding of the sum, get a
-zero column: 12 of 24 remain for the default device). Every period draws 24
-normals per axis in period-major order, so one seed gives the same samples
+correlation matrix (20 to 22 of its 24 eigenvalues exceed ``1e-16`` of the
+largest for the default device: every output row carries its own noise, so
+the full 24 are kept). Every period draws 24 normals per axis in period-major
+order, so one seed gives the same samples
 however a run is split into calls (the node's one-period ticks and a batch
 ``simulate`` agree). The circular noise phasors
 keep their distribution under the ``e^{i theta_k}`` rotation, so ``Sigma`` does
@@ -63,7 +63,6 @@ from gyro_sim.emulator.period_map import N_FIXED, RateSeries, period_maps
 
 __all__ = ["OutputRateIntegrator"]
 
-_NOISE_VAR_FLOOR = 1e-24
 
 
 def _ltv_solve(phi: np.ndarray, rhs: np.ndarray, s0: np.ndarray, starts: np.ndarray) -> np.ndarray:
@@ -75,40 +74,23 @@ def _ltv_solve(phi: np.ndarray, rhs: np.ndarray, s0: np.ndarray, starts: np.ndar
     n = phi.shape[0]
     b = rhs.copy()
     b[starts] += np.einsum("gij,gj->gi", phi[starts], s0)
-    ab = np.zeros((8, 4 * n))
+    ab = np.zeros((8, n, 4))  # band storage, column 4 k + c -> [k, c]
     ab[0] = 1.0
     if n > 1:
-        sub = -phi[1:]
+        sub = phi[1:]
         cut = starts[starts > 0] - 1  # no coupling across segments
+        for r in range(4):
+            for c in range(4):
+                ab[4 + r - c, :n - 1, c] = -sub[:, r, c]
         if len(cut):
-            sub = sub.copy()
-            sub[cut] = 0.0
-        ab[_band_rows(n - 1), _band_cols(n - 1)] = sub
+            for r in range(4):
+                for c in range(4):
+                    ab[4 + r - c, cut, c] = 0.0
+    ab = ab.reshape(8, 4 * n)
     x, info = lapack.dtbtrs(ab, b.reshape(-1, 1), uplo="L", diag="U")
     if info != 0:  # pragma: no cover - unit diagonal: never singular
         raise RuntimeError(f"dtbtrs failed (info={info})")
     return x.reshape(n, 4)
-
-
-_BAND_CACHE: dict = {}
-
-
-def _band_rows(m: int) -> np.ndarray:
-    """Band-storage row of block entry ``(r, c)``: ``4 + r - c`` (LAPACK lower band), ``(m, 4, 4)``."""
-    key = ("r", m)
-    if key not in _BAND_CACHE:
-        r, c = np.meshgrid(np.arange(4), np.arange(4), indexing="ij")
-        _BAND_CACHE.clear() if len(_BAND_CACHE) > 8 else None
-        _BAND_CACHE[key] = np.broadcast_to(4 + r - c, (m, 4, 4))
-    return _BAND_CACHE[key]
-
-
-def _band_cols(m: int) -> np.ndarray:
-    key = ("c", m)
-    if key not in _BAND_CACHE:
-        c = np.arange(4)[None, None, :]
-        _BAND_CACHE[key] = np.broadcast_to(4 * np.arange(m)[:, None, None] + c, (m, 4, 4))
-    return _BAND_CACHE[key]
 
 
 class _AxisMaps:
@@ -119,6 +101,7 @@ class _AxisMaps:
         self.series = RateSeries(fn, rho_rad_s)
         self._exact: dict[float, np.ndarray] = {}
         self._noise: dict[float, np.ndarray] = {}
+        self._gemm: dict = {}
         c = self.series.coef
         self.n_rows = c.shape[1]
         self._phi = np.ascontiguousarray(c[:, 0:4, 0:4].real.reshape(c.shape[0], 16))
@@ -140,22 +123,27 @@ class _AxisMaps:
         nt = self.series.n_terms(abs(om))
         return np.tensordot(om ** np.arange(nt), self.series.coef[:nt], axes=1)
 
+    def _noise_eig(self, om: float):
+        G = self.at(om)[:, N_FIXED:]
+        G = np.concatenate([G[:4].real, G[4:].real, G[4:].imag])  # (24, 6R)
+        S = G @ G.T
+        d = np.sqrt(np.maximum(np.diag(S), 0.0))
+        d_safe = np.where(d > 0, d, 1.0)
+        lam, V = np.linalg.eigh(S / np.outer(d_safe, d_safe))  # ascending
+        return d, lam, V
+
     def noise_factor(self, om: float) -> np.ndarray:
-        """``L (24, r)`` with ``L L^T`` the covariance of the period's noise (real form)."""
+        """``L (24, 24)`` with ``L L^T`` the covariance of the period's noise (real form).
+
+        From the eigen-decomposition of the correlation matrix; eigenvalues that rounding made
+        negative (below ``1e-16`` of the largest) are set to zero.
+        """
         L = self._noise.get(om)
         if L is None:
             if len(self._noise) > 64:
                 self._noise.clear()
-            G = self.at(om)[:, N_FIXED:]
-            G = np.concatenate([G[:4].real, G[4:].real, G[4:].imag])  # (24, 6R)
-            S = G @ G.T
-            d = np.sqrt(np.maximum(np.diag(S), 0.0))
-            d_safe = np.where(d > 0, d, 1.0)
-            lam, V = np.linalg.eigh(S / np.outer(d_safe, d_safe))
-            keep = lam > _NOISE_VAR_FLOOR * max(lam.max(), 1e-300)
-            # zero columns for the dropped directions: every period draws 24 normals per axis, so the
-            # realisation does not depend on how the run is split into calls
-            L = self._noise[om] = d[:, None] * (V * np.where(keep, np.sqrt(np.maximum(lam, 0.0)), 0.0))
+            d, lam, V = self._noise_eig(om)
+            L = self._noise[om] = d[:, None] * (V * np.sqrt(np.maximum(lam, 0.0)))
         return L
 
     def powers(self, om: np.ndarray):
@@ -178,15 +166,23 @@ class _AxisMaps:
         return ph
 
     def apply(self, om: np.ndarray, pw, outside, u: np.ndarray, cols: slice, rows: slice) -> np.ndarray:
-        """``M(Omega_k)[rows, cols] u_k`` for every period (complex ``(N, n_rows)``)."""
+        """``M(Omega_k)[rows, cols] u_k`` for every period (complex ``(N, n_rows)``).
+
+        One GEMM: ``sum_n Omega_k^n M_n u_k = [Omega_k^n u_k]_{(n, c)} . [M_n]_{(n, c), r}``.
+        """
         n, nt = pw.shape
         c0, c1, _ = cols.indices(self._det_re.shape[0])
-        ncol = c1 - c0
-        ar = self._det_re[c0:c1, :nt, rows].reshape(ncol, -1)
-        ai = self._det_im[c0:c1, :nt, rows].reshape(ncol, -1)
-        yr = (u @ ar).reshape(n, nt, -1)
-        yi = (u @ ai).reshape(n, nt, -1)
-        y = np.matmul(pw[:, None, :], yr)[:, 0] + 1j * np.matmul(pw[:, None, :], yi)[:, 0]
+        key = (c0, c1, rows.start, rows.stop, nt)
+        mats = self._gemm.get(key)
+        if mats is None:
+            # (nt, cols, rows) stacked to (nt * cols, rows), real and imaginary parts side by side
+            blk = self.series.coef[:nt, rows, c0:c1]  # (nt, rows, cols)
+            blk = np.swapaxes(blk, 1, 2).reshape(nt * (c1 - c0), -1)
+            mats = self._gemm[key] = np.ascontiguousarray(np.concatenate([blk.real, blk.imag], axis=1))
+        x = (pw[:, :, None] * u[:, None, :]).reshape(n, -1)
+        yy = x @ mats
+        h = yy.shape[1] // 2
+        y = yy[:, :h] + 1j * yy[:, h:]
         for k in np.nonzero(outside)[0]:
             y[k] = self.exact(float(om[k]))[rows, cols] @ u[k]
         return y
@@ -315,22 +311,28 @@ class OutputRateIntegrator:
                 y_forced[sel] = mp.apply(o, pw, outside, u[sel], slice(4, N_FIXED), slice(None))
                 cache.append((mp, sel, (pw, outside), None))
         nu_s, nu_r = self._noise(om, n, groups)
-        # Euler kicks: s_k^+ = (I + dW E) s_k + dW e0
-        E = np.zeros((a, 4, 4))
-        E[:, 2:4, 0:2] = self._euler
-        e0 = np.zeros((a, 4))
-        e0[:, 2:4] = np.einsum("aij,aj->ai", self._euler, self._xs)
-        kick = dW != 0
-        phit = phi.copy()
-        phit[kick] += dW[kick, None, None] * (phi[kick] @ E[ax[kick]])
+        # Euler kicks: s_k^+ = (I + dW E) s_k + dW e0, E = [[0, 0], [eul, 0]], e0 = (0, eul x_s)
         rhs = y_forced[:, :4].real + nu_s
-        rhs[kick] += dW[kick, None] * np.einsum("kij,kj->ki", phi[kick], e0[ax[kick]])
+        phit = phi
+        kicked = np.any(dW != 0)
+        if kicked:
+            phit = phi.copy()
+            for i in range(a):
+                sl = slice(i * n, (i + 1) * n)
+                eul = self._euler[i]
+                d = dW[sl, None, None]
+                phit[sl, :, 0:2] += d * (phi[sl, :, 2:4] @ eul)
+                rhs[sl] += dW[sl, None] * (phi[sl, :, 2:4] @ (eul @ self._xs[i]))
         starts = np.arange(a) * n
         s_next = _ltv_solve(phit, rhs, self.s, starts)
         s_prev = np.empty_like(s_next)
         s_prev[1:] = s_next[:-1]
         s_prev[starts] = self.s
-        s_prev[kick] += dW[kick, None] * (np.einsum("kij,kj->ki", E[ax[kick]], s_prev[kick]) + e0[ax[kick]])
+        if kicked:
+            for i in range(a):
+                sl = slice(i * n, (i + 1) * n)
+                eul = self._euler[i]
+                s_prev[sl, 2:4] += dW[sl, None] * ((s_prev[sl, 0:2] + self._xs[i]) @ eul.T)
         # readout: forced part + free part from s_k^+, then the carrier phase factor
         r = y_forced[:, 4:] + nu_r
         for mp, sel, pwo, M in cache:
@@ -370,7 +372,7 @@ class OutputRateIntegrator:
         key = om.tobytes()
         if key != self._one_key:
             self._one_M = np.stack([self.maps[i].at(float(om[i]))[:, :N_FIXED] for i in range(a)])
-            self._one_L = np.stack([self.maps[i].noise_factor(float(om[i])) for i in range(a)]) if self.noisy else None
+            self._one_L = np.stack([self._padded_factor(i, float(om[i])) for i in range(a)]) if self.noisy else None
             self._one_key = key
         u = np.empty((a, N_FIXED))
         u[:, :4] = s
@@ -379,7 +381,7 @@ class OutputRateIntegrator:
         u[:, 6:8] = (om**2)[:, None] * self._cfxs
         y = np.einsum("arc,ac->ar", self._one_M, u)
         if self.noisy:
-            wn = np.einsum("aij,aj->ai", self._one_L, self.rng.standard_normal((a, 24)))
+            wn = np.einsum("aij,aj->ai", self._one_L, self.rng.standard_normal((a, self._r_noise)))
             nr = 2 * (self.n_iir + 1)
             y[:, :4] += wn[:, :4]
             y[:, 4:] += wn[:, 4:4 + nr] + 1j * wn[:, 4 + nr:]
@@ -394,6 +396,11 @@ class OutputRateIntegrator:
         self.omega_prev = om.copy()
         self.theta = np.mod(th + self.w * self.T_s, 2 * np.pi)
         return out[None, :], s_new[None], self.theta[None, :].copy()
+
+    _r_noise = 24  # normals per axis and period: the full rank of the period's noise vector
+
+    def _padded_factor(self, i: int, om: float) -> np.ndarray:
+        return self.maps[i].noise_factor(om)
 
     def _groups(self):
         """Axes that share one device map: ``[(maps, [axes])]``."""
@@ -410,18 +417,18 @@ class OutputRateIntegrator:
             return 0.0, 0.0
         N = len(om)
         w = np.empty((N, 24))
-        eta = self.rng.standard_normal((n, self.n_axes, 24))  # period-major: independent of the call split
+        eta = self.rng.standard_normal((n, self.n_axes, self._r_noise))  # period-major: independent of the split
         for i in range(self.n_axes):
             o = om[i * n:(i + 1) * n]
             uniq, inv = np.unique(o, return_inverse=True)
             if len(uniq) <= self.MAX_NOISE_RATES:  # each period at its own rate: exact
-                Ls = np.stack([self.maps[i].noise_factor(float(x)) for x in uniq])
+                Ls = np.stack([self._padded_factor(i, float(x)) for x in uniq])
                 if len(uniq) == 1:
                     w[i * n:(i + 1) * n] = eta[:, i] @ Ls[0].T
                 else:
                     w[i * n:(i + 1) * n] = np.einsum("kij,kj->ki", Ls[inv], eta[:, i])
             else:  # a rate that changes every period: the covariance at the batch's mean rate
-                w[i * n:(i + 1) * n] = eta[:, i] @ self.maps[i].noise_factor(float(np.mean(o))).T
+                w[i * n:(i + 1) * n] = eta[:, i] @ self._padded_factor(i, float(np.mean(o))).T
         nr = 2 * (self.n_iir + 1)
         return w[:, :4], w[:, 4:4 + nr] + 1j * w[:, 4 + nr:4 + 2 * nr]
 
