@@ -21,11 +21,11 @@ import sys
 import numpy as np
 
 from gyro_sim.cli import check_output_file
-from gyro_sim.dynamics import DRIVE, SENSE, OperatingPoint, build_model
 from gyro_sim.errors import PullInError, ResourceLimitError, UserError, check_memory
-from gyro_sim.modes import eigenvalues_beta_l, natural_frequency_hz, plane_tip_body
 from gyro_sim.params import DeviceParams
-from gyro_sim.statics import equilibrium, pull_in, trace_branch
+
+# the physics modules (scipy) are imported inside the commands: `gyro-sim` starts fast and reports
+# argument and file errors without loading them
 
 #: most samples along a static branch (``static --points``): ~40 s per spin rate with the distributed model
 MAX_BRANCH_POINTS = 1_000_000
@@ -80,7 +80,10 @@ def _device(args) -> DeviceParams:
     return DeviceParams.from_file(args.params) if args.params else DeviceParams()
 
 
-def _op(args, omega=0.0) -> OperatingPoint:
+def _op(args, omega=0.0):
+    """The OperatingPoint of the options (validated)."""
+    from gyro_sim.dynamics import OperatingPoint
+
     _check_choice("--model", args.model, ("lumped", "distributed"))
     _check_choice("--basis", args.basis, ("exact", "cantilever"))
     _check_choice("--bias-convention", args.bias_convention, ("mean_square", "dc_only"))
@@ -94,7 +97,7 @@ def _op(args, omega=0.0) -> OperatingPoint:
 
 def _build(params, op):
     """build_model with pull-in stated in the user's terms (--vdc, --vac), not as the internal V^2 equivalent."""
-    from gyro_sim.errors import PullInError
+    from gyro_sim.dynamics import build_model
 
     try:
         return build_model(params, op)
@@ -114,7 +117,10 @@ def _emit(args, payload: dict, table: str):
 
 # ------------------------------------------------------------------ modes
 def cmd_modes(args) -> int:
-    params = _device(args)
+    params = _device(args)  # file errors before the physics modules load
+    from gyro_sim.dynamics import DRIVE, SENSE, build_model
+    from gyro_sim.modes import eigenvalues_beta_l, natural_frequency_hz, plane_tip_body
+
     omega = _omega_rad_s(args)
     op = _op(args, omega)
     model = _build(params, op)
@@ -181,13 +187,14 @@ def cmd_modes(args) -> int:
 # ----------------------------------------------------------------- static
 def cmd_static(args) -> int:
     params = _device(args)
-    _op(args)  # validates --model, --basis, --q
     if args.points < 4:
         raise UserError(f"--points {args.points}: need >= 4 samples along the two branches")
     if args.points > MAX_BRANCH_POINTS:
         raise ResourceLimitError(f"--points {args.points}: at most {MAX_BRANCH_POINTS} samples per branch; "
                                  "ask for fewer")
     check_memory(args.points * _BRANCH_POINT_BYTES, f"--points {args.points}", "ask for fewer points")
+    _op(args)  # validates --model, --basis, --q
+    from gyro_sim.statics import equilibrium, pull_in, trace_branch
     omegas = [_omega_rad_s(args)] if (args.omega_hz is not None or args.omega_deg_s is not None) else [
         0.0, 2 * math.pi * 100, 2 * math.pi * 1000]
     branches = [trace_branch(params, args.model, args.plane, w, n_points=args.points) for w in omegas]
@@ -245,8 +252,6 @@ def cmd_static(args) -> int:
 
 # ------------------------------------------------------------ sensitivity
 def cmd_sensitivity(args) -> int:
-    from gyro_sim.sensitivity import sensitivity_map
-
     params = _device(args)
     op = _op(args)
     if not (0 < args.freq_min < args.freq_max):
@@ -258,6 +263,7 @@ def cmd_sensitivity(args) -> int:
     if cells > MAX_MAP_CELLS:
         raise ResourceLimitError(f"{what}: at most {MAX_MAP_CELLS:.0e} cells; lower --n-rate or --n-freq")
     check_memory(cells * _MAP_CELL_BYTES, what, "lower --n-rate or --n-freq")
+    from gyro_sim.sensitivity import sensitivity_map
     model = _build(params, op)
     rate = np.radians(np.linspace(0.0, args.rate_max_deg_s, args.n_rate))
     fr = np.linspace(args.freq_min, args.freq_max, args.n_freq)

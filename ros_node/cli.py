@@ -21,19 +21,17 @@ def ensure_ros_env() -> None:
 
 
 def _demo(args) -> int:
-    ensure_ros_env()
     from ros_node import demo
 
-    if not args.duration > 0:
-        raise ValueError(f"--duration {args.duration}: must be > 0")
+    demo.check_args(args.duration, args.out_dir, args.rate_hz)  # before any ROS set-up
+    ensure_ros_env()
     return demo.run(duration_s=args.duration, out_dir=args.out_dir, rate_hz=args.rate_hz)
 
 
 def _replay(args) -> int:
-    ensure_ros_env()
     from ros_node import replay
 
-    return replay.main(args)
+    return replay.main(args)  # checks the file, topics and options before ROS is set up
 
 
 def register(subparsers) -> None:

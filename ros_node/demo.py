@@ -4,6 +4,11 @@
 publishes :func:`profile` on ``angular_rate_cmd`` from this process, stops the node with
 SIGINT (which finalises the MCAP file) and prints commanded vs measured rate per axis over
 the settled constant segments, the noise, and where the recording is.
+
+:func:`check_args` validates everything before the node starts: ``--duration``
+(finite, > 0, at most :data:`MAX_DURATION_S`, and the recorded ``/imu`` that
+the summary reads back must fit in memory), ``--rate-hz`` (the node's
+``rate_hz`` range) and ``--out-dir`` (a writable directory).
 """
 from __future__ import annotations
 
@@ -19,6 +24,10 @@ from pathlib import Path
 import numpy as np
 
 BASE_DURATION_S = 20.0
+#: longest demo (s): it runs in real time; longer runs: the node itself, or ``gyro-sim simulate``
+MAX_DURATION_S = 86400.0
+#: memory per /imu sample read back by :func:`summary` (arrays of stamps, rates, covariance, frame ids; x2)
+_SUMMARY_BYTES_PER_SAMPLE = 2 * 160
 #: (start, end) on the 20 s base, and either a constant rate (rad/s, per axis) or sines
 #: ((amplitude rad/s, frequency Hz) per axis). Times scale with the demo duration.
 SEGMENTS = (
@@ -67,8 +76,29 @@ def node_env() -> dict:
     return env
 
 
+def check_args(duration_s: float, out_dir, rate_hz: float) -> None:
+    """One-line errors (``UserError``) for demo options, before any process starts (see module doc)."""
+    from gyro_sim.cli import check_output_dir
+    from gyro_sim.errors import ResourceLimitError, UserError, check_memory
+    from ros_node.params import PARAMETERS
+
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise UserError(f"--duration {duration_s!r}: must be a finite number of seconds > 0")
+    if duration_s > MAX_DURATION_S:
+        raise ResourceLimitError(f"--duration {duration_s:g} s: the demo runs in real time, at most "
+                                 f"{MAX_DURATION_S:g} s; for longer runs use gyro-sim simulate")
+    lo, hi = next(p.range for p in PARAMETERS if p.name == "rate_hz")
+    if not (math.isfinite(rate_hz) and lo <= rate_hz <= hi):
+        raise UserError(f"--rate-hz {rate_hz!r}: the node's rate_hz must lie in [{lo:g}, {hi:g}] Hz")
+    check_memory(duration_s * rate_hz * _SUMMARY_BYTES_PER_SAMPLE,
+                 f"--duration {duration_s:g} s at --rate-hz {rate_hz:g} Hz (summary of the recorded /imu)",
+                 "shorten --duration")
+    check_output_dir(out_dir, "--out-dir")
+
+
 def run(duration_s: float = BASE_DURATION_S, out_dir="recordings", rate_hz: float = 400.0,
         cmd_hz: float = 100.0, node_args=(), out=print) -> int:
+    check_args(duration_s, out_dir, rate_hz)
     import rclpy
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.qos import qos_profile_sensor_data

@@ -6,15 +6,29 @@ type and QoS (the channel's ``offered_qos_profiles``; best effort for sensor top
 it). Timing follows the recorded log times, scaled by ``rate``. With ``clock=True`` the
 recording's time is also published on ``/clock`` (100 Hz), so a node with
 ``use_sim_time:=true`` runs on the recorded time base.
+
+Before ROS is set up, ``gyro-sim replay`` checks the file (exists, is MCAP),
+the ``--topics`` (each must be in the file; the message lists the ones it
+has), the options, and that the messages fit in memory (they are held for
+the timing: the recording's uncompressed size plus
+:data:`_BYTES_PER_MESSAGE` each, within
+:data:`gyro_sim.errors.MEMORY_FRACTION` of the available memory) and that
+one pass lasts at most :data:`MAX_PLAYBACK_S`.
 """
 from __future__ import annotations
 
+import math
+import os
 import re
 import time
 
 from ros_node import recorder as R
 
 SENSOR_TOPICS = {"/imu", "/imu_truth", "/angular_rate_cmd"}
+#: longest playback of one pass (s of wall time: the recording's span / --rate)
+MAX_PLAYBACK_S = 30 * 86400.0
+#: Python overhead per held message (tuple, bytes object, ints) beyond its CDR bytes
+_BYTES_PER_MESSAGE = 200
 
 
 def _qos_of(topic: str, metadata: dict):
@@ -35,14 +49,49 @@ def _qos_of(topic: str, metadata: dict):
     )
 
 
+def _check_file(path, topics) -> None:
+    """The file is MCAP, has the requested topics and fits in memory (one-line ``UserError`` otherwise)."""
+    from gyro_sim import recording as rec
+    from gyro_sim.cli import check_input_file
+    from gyro_sim.errors import UserError, check_memory
+
+    check_input_file(path, "MCAP", "an MCAP recording")
+    try:
+        present = rec.list_topics(path)
+    except Exception as exc:  # noqa: BLE001 - any failure to parse is a one-line user error
+        detail = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
+        raise UserError(f"{path}: {detail}" if detail.startswith("not an MCAP file")
+                        else f"{path}: not a readable MCAP file ({detail})") from None
+    has = ", ".join(sorted(present)) or "no topics (the file is empty or ends before its first channel)"
+    missing = [t for t in (topics or ()) if t not in present]
+    if missing:
+        raise UserError(f"--topics {' '.join(missing)}: not in {path}; it has {has}")
+    check_memory(_held_bytes(path), f"replaying {path}", "replay fewer --topics or a shorter recording")
+
+
+def _held_bytes(path) -> float:
+    """Memory of all messages held for replay: uncompressed chunks + per-message overhead (summary),
+    else 4x the file size."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as fh:
+            summary = make_reader(fh).get_summary()
+        n = summary.statistics.message_count
+        return sum(ci.uncompressed_size for ci in summary.chunk_indexes) + _BYTES_PER_MESSAGE * n
+    except Exception:  # noqa: BLE001 - no usable summary (killed writer): estimate from the size
+        return 4.0 * os.path.getsize(path)
+
+
 def load(path, topics=None):
     """Messages sorted by log time (stable) and {topic: (schema name, channel metadata)}."""
+    _check_file(path, topics)
     msgs = R.read_raw(path, topics)
     if topics:
         known = {t for _, t, *_ in msgs}
         missing = [t for t in topics if t not in known]
         if missing:
-            raise ValueError(f"{path}: no messages on {', '.join(missing)}")
+            raise ValueError(f"{path}: no readable messages on {', '.join(missing)} (the file is truncated)")
     channels = {}
     for _, topic, schema, _, meta in msgs:
         channels.setdefault(topic, (schema, meta))
@@ -58,19 +107,40 @@ def _sleep_until(deadline: float) -> None:
         time.sleep(dt if dt < 0.002 else dt - 0.001)
 
 
+def check_options(rate: float, delay_s: float = 0.0, wait_for_subscribers: int = 0) -> None:
+    """Playback options: one-line ``ValueError`` naming the option."""
+    if not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"--rate {rate}: must be a finite number > 0")
+    if not (math.isfinite(delay_s) and delay_s >= 0):
+        raise ValueError(f"--delay {delay_s}: must be a finite number of seconds >= 0")
+    if wait_for_subscribers < 0:
+        raise ValueError(f"--wait-for-subscribers {wait_for_subscribers}: must be >= 0")
+
+
+def prepare(path, rate: float = 1.0, topics=None):
+    """Load and check a recording for :func:`play` (no ROS needed): ``(msgs, channels)``."""
+    msgs, channels = load(path, topics)
+    if not msgs:
+        raise ValueError(f"{path}: no messages to replay (the file is empty or ends before its first message)")
+    span_s = (msgs[-1][0] - msgs[0][0]) / 1e9
+    if span_s / rate > MAX_PLAYBACK_S:
+        raise ValueError(f"--rate {rate:g}: one pass over {span_s:.4g} s of recording would take "
+                         f"{span_s / rate:.4g} s, more than {MAX_PLAYBACK_S:g} s; raise --rate")
+    return msgs, channels
+
+
 def play(path, rate: float = 1.0, topics=None, loop: bool = False, clock: bool = False,
          wait_for_subscribers: int = 0, delay_s: float = 0.0, context=None, log=print,
-         should_stop=lambda: False) -> int:
-    """Publish the recording; returns the number of messages published."""
+         should_stop=lambda: False, prepared=None) -> int:
+    """Publish the recording; returns the number of messages published.
+
+    ``prepared`` is the result of :func:`prepare` (else the file is loaded here)."""
     import rclpy
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
 
-    if not rate > 0:
-        raise ValueError(f"--rate {rate}: must be > 0")
-    msgs, channels = load(path, topics)
-    if not msgs:
-        raise ValueError(f"{path}: no messages to replay")
+    check_options(rate, delay_s, wait_for_subscribers)
+    msgs, channels = prepared if prepared is not None else prepare(path, rate, topics)
     node = rclpy.create_node("gyro_sim_replay", context=context)
     try:
         pubs = {}
@@ -113,15 +183,16 @@ def play(path, rate: float = 1.0, topics=None, loop: bool = False, clock: bool =
 
 def main(args) -> int:
     """``gyro-sim replay`` (see ros_node.cli)."""
-    import os
     import signal
-
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
 
     from ros_node.cli import ensure_ros_env
 
-    ensure_ros_env()
+    check_options(args.rate, args.delay, args.wait_for_subscribers)
+    prepared = prepare(args.mcap, rate=args.rate, topics=args.topics)  # file errors before any ROS set-up
+    ensure_ros_env()  # before rclpy is imported
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
     stop = {"flag": False}
 
     def on_signal(signum, frame):
@@ -130,11 +201,9 @@ def main(args) -> int:
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     old = signal.signal(signal.SIGINT, on_signal), signal.signal(signal.SIGTERM, on_signal)
     try:
-        if not os.path.exists(args.mcap):
-            raise ValueError(f"{args.mcap}: no such file")
         n = play(args.mcap, rate=args.rate, topics=args.topics, loop=args.loop, clock=args.clock,
                  wait_for_subscribers=args.wait_for_subscribers, delay_s=args.delay,
-                 should_stop=lambda: stop["flag"])
+                 should_stop=lambda: stop["flag"], prepared=prepared)
         print(f"published {n} messages")
         return 0
     finally:

@@ -64,6 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gyro_sim.cli_analysis import add_sweep_arguments  # noqa: F401 - re-exported (the options live there)
 from gyro_sim.errors import ResourceLimitError, UserError, check_memory
 
 __all__ = ["ALIASES", "ParamSpec", "parse_param", "sample_cases", "SweepSettings", "run_case", "rank_parameters",
@@ -593,27 +594,6 @@ def _sweep_markdown(s: dict, paths: dict) -> str:
         L += ["## Plots", ""] + [f"![{k}]({os.path.basename(v)})" for k, v in paths.items()
                                  if str(v).endswith(".png")]
     return "\n".join(L) + "\n"
-
-
-def add_sweep_arguments(p) -> None:
-    p.add_argument("--param", action="append", default=[], metavar="NAME=SPEC",
-                   help="swept parameter: name=lo:hi[:n][:log] or name=v1,v2,... (repeatable); names: EmulatorConfig "
-                        "/ readout / error-model fields, device.<field>, excitation_ratio, aliases q, vdc, vac, "
-                        "drive_fraction, mismatch, temperature, arw, bi, rrw, lpf, pickoff")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="fixed parameter for every case (repeatable)")
-    p.add_argument("--sample", default="grid", choices=("grid", "random", "sobol"), help="sampling (default grid)")
-    p.add_argument("--n", type=int, default=None, help="cases for random/sobol")
-    p.add_argument("--seed", type=int, default=1, help="seed of the sample and of the emulator runs")
-    p.add_argument("--jobs", type=int, default=1, help="parallel worker processes (default 1; 0 = all cores)")
-    p.add_argument("--axes", type=int, default=3, choices=(1, 3), help="emulated axes per case (default 3)")
-    p.add_argument("--rate-max-deg-s", type=float, default=500.0, help="largest table rate (deg/s, default 500)")
-    p.add_argument("--levels", type=int, default=3, help="rate-table levels per sign (default 3)")
-    p.add_argument("--dwell-s", type=float, default=0.25, help="time per table level (s, default 0.25)")
-    p.add_argument("--noise-s", type=float, default=3.0, help="rest record for the Allan deviation (s, default 3)")
-    p.add_argument("--out", default="sweep_out", help="output directory (default sweep_out/)")
-    p.add_argument("--mcap", action="store_true", help="also write one MCAP per case into OUT/cases/")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def _case_count(specs: list, method: str, n: int | None) -> int:
