@@ -1291,6 +1291,19 @@ class ImuErrorModel:
         out, _, _ = self._run(x, False)
         return out[:, 0] if one_d else out
 
+    @property
+    def clip_only(self) -> bool:
+        """Only the range saturation acts (no noise, bias, axis terms or quantum): :meth:`clip` suffices."""
+        return self._passive and self.config.quantizer().quantum_rad_s == 0
+
+    def clip(self, x: np.ndarray):
+        """The whole model when :attr:`clip_only`: ``(clipped, saturated)`` (the node's per-period call)."""
+        self.samples_generated += x.shape[0]
+        rng_ = self.config.measurement_range_rad_s
+        if rng_ is None:
+            return x.copy(), np.zeros(x.shape, dtype=bool)
+        return np.clip(x, -rng_, rng_), np.abs(x) > rng_
+
     def apply_with_flags(self, true_rate_rad_s, fs_hz: float):
         """Like :meth:`apply`, also returning the saturation flags: ``(measured, saturated)``."""
         x, one_d = self._validate(true_rate_rad_s)

@@ -183,6 +183,8 @@ class GyroEmulator:
 
         self.error_model = ImuErrorModel(cfg.errors, n_axes=a, seed=ss_err, fs_hz=cfg.output_rate_hz)
 
+        self._clip_only = self.error_model.clip_only
+        self._f_drive_hz = self._w / (2 * np.pi)
         self.calibration = self._startup_calibration() if _calibrate else None
 
     # ------------------------------------------------------------------ setup
@@ -326,6 +328,9 @@ class GyroEmulator:
             the state is left untouched.
         """
         w = np.asarray(omega_rad_s, dtype=float)
+        if self._out_int is not None and w.shape == (1, self.n_axes) and self._clip_only \
+                and (np.abs(w[0]) <= self.rate_limit_rad_s).all():
+            return self._run_one(w)  # the node's per-period call: same equations, fewer steps
         if w.ndim == 1:
             w = w.reshape(1, -1) if w.size == self.n_axes else w.reshape(-1, 1)
         if w.ndim != 2 or w.shape[1] != self.n_axes:
@@ -365,6 +370,22 @@ class GyroEmulator:
             self._run_batch(w[s0:s1], out[:, s0:s1])
         rate_i, quad, amp, phase, freq, locked = out
         return rate_i, quad, amp, phase, freq, locked.astype(bool)
+
+    def _run_one(self, w: np.ndarray) -> EmulatorOutput:
+        """One period, output-rate fidelity, clip-only error model (validated by the caller)."""
+        bb, s_end, th_end = self._out_int.run(w)
+        rate_i = self.scale_factor * bb.real
+        s_end = s_end[0]
+        env = (s_end[:, DRIVE] - 1j * s_end[:, 2 + DRIVE] / self._w) * np.exp(-1j * th_end[0])
+        amp = np.abs(env)
+        published, saturated = self.error_model.clip(rate_i)
+        self._steps += 1
+        self.time_s = t = self.time_s + self.dt_s
+        return EmulatorOutput(t_s=np.array([t]), rate_rad_s=published, rate_i_rad_s=rate_i,
+                              quadrature_rad_s=-self.scale_factor * bb.imag, drive_amplitude_m=amp[None],
+                              drive_phase_rad=np.angle(env)[None], drive_frequency_hz=self._f_drive_hz[None],
+                              locked=(np.abs(amp / self.drive_amplitude_m - 1) < 0.01)[None], saturated=saturated,
+                              true_rate_rad_s=w.copy(), nonlinear=self.nonlinear)
 
     #: output periods per call of the output-rate integrator (bounds its arrays to a few MB)
     OUTPUT_BATCH_STEPS = 8192
