@@ -215,6 +215,38 @@ def _check_run_memory(path: str, topic: str) -> None:
                  "analyse a shorter recording (cut it first)")
 
 
+def _attach_reference(data: RunData, path: str, ref_topic: str, t_ns: np.ndarray, w: np.ndarray, t0: int,
+                      notes: list) -> None:
+    """Read the reference topic and align it to the IMU samples (zero-order hold; see module doc)."""
+    try:
+        ref = rec.read_vector3_arrays(path, ref_topic, skip_bad_chunks=True)
+    except (LookupError, ValueError) as exc:
+        notes.append(f"reference {ref_topic} unreadable ({exc}); reference-based figures skipped")
+        ref = None
+    if ref is not None and len(ref["t_ns"]):
+        rt = _times(ref)
+        rv = np.asarray(ref["xyz"], dtype=float)
+        o = np.argsort(rt, kind="stable")
+        rt, rv = rt[o], rv[o]
+        same = rt.size == t_ns.size and np.array_equal(rt, t_ns)
+        if not same and rt.size >= t_ns.size:
+            # per-sample reference with extra messages (e.g. the IMU lost a few): match stamps exactly
+            idx = np.searchsorted(rt, t_ns)
+            idx = np.minimum(idx, rt.size - 1)
+            same = bool(np.all(rt[idx] == t_ns)) and rt.size <= 1.05 * t_ns.size
+        idx = np.searchsorted(rt, t_ns, side="right") - 1
+        aligned = np.full_like(w, np.nan)
+        ok = idx >= 0
+        aligned[ok] = rv[idx[ok]]
+        data.reference_topic = ref_topic
+        data.reference = aligned
+        data.reference_per_sample = bool(same)
+        data.reference_t_s = (rt - t0) * 1e-9
+        data.reference_values = rv
+    elif ref is not None:
+        notes.append(f"reference {ref_topic} has no messages; reference-based figures skipped")
+
+
 def load_run(path, imu_topic: str | None = None, reference_topic: str | None = None) -> RunData:
     """Read a run for analysis (see module doc).
 
@@ -312,31 +344,5 @@ def load_run(path, imu_topic: str | None = None, reference_topic: str | None = N
         data.metadata = {}
 
     if ref_topic is not None:
-        try:
-            ref = rec.read_vector3_arrays(path, ref_topic, skip_bad_chunks=True)
-        except (LookupError, ValueError) as exc:
-            notes.append(f"reference {ref_topic} unreadable ({exc}); reference-based figures skipped")
-            ref = None
-        if ref is not None and len(ref["t_ns"]):
-            rt = _times(ref)
-            rv = np.asarray(ref["xyz"], dtype=float)
-            o = np.argsort(rt, kind="stable")
-            rt, rv = rt[o], rv[o]
-            same = rt.size == t_ns.size and np.array_equal(rt, t_ns)
-            if not same and rt.size >= t_ns.size:
-                # per-sample reference with extra messages (e.g. the IMU lost a few): match stamps exactly
-                idx = np.searchsorted(rt, t_ns)
-                idx = np.minimum(idx, rt.size - 1)
-                same = bool(np.all(rt[idx] == t_ns)) and rt.size <= 1.05 * t_ns.size
-            idx = np.searchsorted(rt, t_ns, side="right") - 1
-            aligned = np.full_like(w, np.nan)
-            ok = idx >= 0
-            aligned[ok] = rv[idx[ok]]
-            data.reference_topic = ref_topic
-            data.reference = aligned
-            data.reference_per_sample = bool(same)
-            data.reference_t_s = (rt - t0) * 1e-9
-            data.reference_values = rv
-        elif ref is not None:
-            notes.append(f"reference {ref_topic} has no messages; reference-based figures skipped")
+        _attach_reference(data, path, ref_topic, t_ns, w, t0, notes)
     return data
