@@ -387,8 +387,8 @@ class GyroEmulator:
                               locked=(np.abs(amp / self.drive_amplitude_m - 1) < 0.01)[None], saturated=saturated,
                               true_rate_rad_s=w.copy(), nonlinear=self.nonlinear)
 
-    #: output periods per call of the output-rate integrator (bounds its arrays to a few MB)
-    OUTPUT_BATCH_STEPS = 8192
+    #: output periods per call of the output-rate integrator: its work arrays (~0.7 MB for 3 axes) stay in cache
+    OUTPUT_BATCH_STEPS = 1024
 
     def _run_output_rate(self, w: np.ndarray):
         """Output-rate fidelity: exact period maps (:mod:`gyro_sim.emulator.output_rate`)."""
