@@ -309,7 +309,7 @@ def _mcap_rates(path: str, n_axes: int, topic: str | None) -> tuple[np.ndarray, 
         topics = rec.list_topics(path)
     except Exception as exc:  # noqa: BLE001 - any failure to parse is a one-line user error
         detail = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
-        raise InputFileError(f"{path}: {detail}" if detail.startswith("not an MCAP file")
+        raise InputFileError(f"{path}: {detail}; expected an MCAP recording" if detail.startswith("not an MCAP file")
                         else f"{path}: not a readable MCAP file ({detail})") from None
     has = ", ".join(sorted(topics)) or "no topics (the file is empty or ends before its first channel)"
     if topic is None:

@@ -274,7 +274,7 @@ def load_run(path, imu_topic: str | None = None, reference_topic: str | None = N
         topics = rec.list_topics(path)
     except Exception as exc:  # noqa: BLE001 - any failure to parse is a user-facing one-liner
         detail = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
-        raise UserError(f"{path}: {detail}" if detail.startswith("not an MCAP file")
+        raise UserError(f"{path}: {detail}; expected an MCAP recording" if detail.startswith("not an MCAP file")
                         else f"{path}: not a readable MCAP file ({detail})") from None
     notes: list[str] = []
     topic, note = choose_imu_topic(topics, imu_topic, path)
