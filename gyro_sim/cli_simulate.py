@@ -110,8 +110,9 @@ def register(sub) -> None:
     p.add_argument("--arw", type=float, help="extra configured ARW (deg/sqrt(h))")
     p.add_argument("--bias-instability-deg-h", type=float, help="configured bias instability (deg/h)")
     p.add_argument("--allow-nonlinear", action="store_true", help="force an operating point beyond the linearity limit")
-    p.add_argument("--fidelity", default="carrier", choices=("carrier", "envelope"),
-                   help="carrier-resolved (default) or envelope (faster, validated against carrier)")
+    p.add_argument("--fidelity", default="output", choices=("output", "carrier", "reference", "envelope"),
+                   help="output: exact, one step per output period (default); carrier (= reference): every "
+                        "internal sample; envelope: per-interval baseband")
     p.add_argument("--frame-id", default="imu_link")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_simulate)

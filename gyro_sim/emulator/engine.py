@@ -185,6 +185,7 @@ class GyroEmulator:
 
         self._clip_only = self.error_model.clip_only
         self._f_drive_hz = self._w / (2 * np.pi)
+        self._inv_w = 1.0 / self._w
         self.calibration = self._startup_calibration() if _calibrate else None
 
     # ------------------------------------------------------------------ setup
@@ -376,7 +377,7 @@ class GyroEmulator:
         bb, s_end, th_end = self._out_int.run(w)
         rate_i = self.scale_factor * bb.real
         s_end = s_end[0]
-        env = (s_end[:, DRIVE] - 1j * s_end[:, 2 + DRIVE] / self._w) * np.exp(-1j * th_end[0])
+        env = (s_end[:, DRIVE] - 1j * s_end[:, 2 + DRIVE] * self._inv_w) * np.exp(-1j * th_end[0])
         amp = np.abs(env)
         published, saturated = self.error_model.clip(rate_i)
         self._steps += 1

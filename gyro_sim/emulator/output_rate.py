@@ -352,50 +352,60 @@ class OutputRateIntegrator:
         bb = self._lowpass(v)
         self.theta = theta[-1].copy()
         self.omega_prev = omega[-1].copy()
+        self._one_key = None  # the one-period cache must see the rate step from here
         return bb, np.swapaxes(s_next.reshape(a, n, 4), 0, 1), theta[1:]
 
     def _step_one(self, om: np.ndarray):
-        """One period for all axes (what the node calls every tick): the same maps, no batch machinery.
+        """One period for all axes (what the node calls every tick): the same maps, fewer operations.
 
-        Identical equations to :meth:`run` with ``n = 1`` (tested equal to rounding).
+        Identical equations to :meth:`run` with ``n = 1`` (tested equal to rounding): the map at the
+        held rate is cached with its ``f_c`` column folded into a constant, and the noise factor as
+        one complex ``(a, rows, 24)`` array.
         """
-        a = self.n_axes
-        th = self.theta
-        rot = np.exp(1j * th)
-        F = self.f0 * rot
-        dW = om - self.omega_prev
+        if om.tobytes() != self._one_key:
+            self._prepare_one(om)
         s = self.s
-        if np.any(dW):
-            eul_s = np.einsum("aij,aj->ai", self._euler, s[:, :2] + self._xs)
+        if self._one_kick:
             s = s.copy()
-            s[:, 2:4] += dW[:, None] * eul_s
-        key = om.tobytes()
-        if key != self._one_key:
-            self._one_M = np.stack([self.maps[i].at(float(om[i]))[:, :N_FIXED] for i in range(a)])
-            self._one_L = np.stack([self._padded_factor(i, float(om[i])) for i in range(a)]) if self.noisy else None
-            self._one_key = key
-        u = np.empty((a, N_FIXED))
-        u[:, :4] = s
-        u[:, 4] = F.real
-        u[:, 5] = F.imag
-        u[:, 6:8] = (om**2)[:, None] * self._cfxs
-        y = np.einsum("arc,ac->ar", self._one_M, u)
+            s[:, 2:4] += self._one_dW[:, None] * np.einsum("aij,aj->ai", self._euler, s[:, :2] + self._xs)
+            self._one_kick = False
+        rot = np.exp(1j * self.theta)
+        F = self.f0 * rot
+        y = np.einsum("arc,ac->ar", self._one_Ms, s) + self._one_MF * F[:, None] \
+            + self._one_MFc * np.conj(F)[:, None] + self._one_c
         if self.noisy:
-            wn = np.einsum("aij,aj->ai", self._one_L, self.rng.standard_normal((a, self._r_noise)))
-            nr = 2 * (self.n_iir + 1)
-            y[:, :4] += wn[:, :4]
-            y[:, 4:] += wn[:, 4:4 + nr] + 1j * wn[:, 4 + nr:]
-        s_new = y[:, :4].real.copy()
+            y += np.einsum("arj,aj->ar", self._one_L, self.rng.standard_normal((self.n_axes, self._r_noise)))
         r = y[:, 4:] * np.conj(rot)[:, None]
-        m1 = self.n_iir + 1
-        v = r[:, :m1] + self.tail
-        out = self.x @ self._out_x + v[:, self.n_iir]
-        self.x = self.x @ self.demod._AR_T + v[:, :self.n_iir]
-        self.tail = r[:, m1:].copy()
-        self.s = s_new
+        nn = self.n_iir
+        v = r[:, :nn + 1] + self.tail
+        out = self.x @ self._out_x + v[:, nn]
+        self.x = self.x @ self.demod._AR_T + v[:, :nn]
+        self.tail = r[:, nn + 1:]
+        self.s = s_new = y[:, :4].real
+        self.theta = np.mod(self.theta + self.w * self.T_s, 2 * np.pi)
+        return out[None, :], s_new[None], self.theta[None, :]
+
+    def _prepare_one(self, om: np.ndarray) -> None:
+        """Cache the maps of a new held rate (and the Euler kick of the step to it)."""
+        a = self.n_axes
+        M = np.stack([self.maps[i].at(float(om[i]))[:, :N_FIXED] for i in range(a)])  # (a, rows, 8)
+        self._one_Ms = np.ascontiguousarray(M[:, :, :4])
+        # real-linear in (Re F, Im F): M4 Re F + M5 Im F = (M4 - i M5)/2 F + (M4 + i M5)/2 conj(F)
+        self._one_MF = 0.5 * (M[:, :, 4] - 1j * M[:, :, 5])
+        self._one_MFc = 0.5 * (M[:, :, 4] + 1j * M[:, :, 5])
+        fc = (om**2)[:, None] * self._cfxs
+        self._one_c = np.einsum("arc,ac->ar", M[:, :, 6:8], fc)
+        if self.noisy:
+            L = np.stack([self._padded_factor(i, float(om[i])) for i in range(a)])  # (a, 24, 24)
+            nr = self.n_iir + 1
+            Lc = np.empty((a, 4 + 2 * nr, L.shape[2]), dtype=complex)
+            Lc[:, :4] = L[:, :4]
+            Lc[:, 4:] = L[:, 4:4 + 2 * nr] + 1j * L[:, 4 + 2 * nr:]
+            self._one_L = Lc
+        self._one_dW = om - self.omega_prev
+        self._one_kick = bool(np.any(self._one_dW))
         self.omega_prev = om.copy()
-        self.theta = np.mod(th + self.w * self.T_s, 2 * np.pi)
-        return out[None, :], s_new[None], self.theta[None, :].copy()
+        self._one_key = om.tobytes()
 
     _r_noise = 24  # normals per axis and period: the full rank of the period's noise vector
 
