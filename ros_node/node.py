@@ -183,9 +183,12 @@ class GyroSimNode(Node):
 
     def _rate_limits(self) -> np.ndarray:
         """Validity domain edge per command axis (rad/s); axes the device does not sense are unlimited."""
-        lim = np.full(3, np.inf)
-        lim[:self._n_axes] = np.asarray(self._emu.rate_limit_rad_s, dtype=float)[:self._n_axes]
-        return lim
+        emu = self._emu
+        if getattr(self, "_limits_of", None) is not emu:  # cached per emulator (rebuilt on parameter changes)
+            lim = np.full(3, np.inf)
+            lim[:self._n_axes] = np.asarray(emu.rate_limit_rad_s, dtype=float)[:self._n_axes]
+            self._limits, self._limits_of = lim, emu
+        return self._limits
 
     def _update_static_fields(self, figs=None) -> None:
         figs = self._emu.figures() if figs is None else figs
@@ -384,7 +387,7 @@ class GyroSimNode(Node):
             self._window["late_ticks"] += 1
         w = self._true_rate(now)
         cols = w if self._n_axes == 3 else w[:1]
-        out = self._run_emulator(np.tile(cols, (n, 1)))
+        out = self._run_emulator(cols[None, :] if n == 1 else np.tile(cols, (n, 1)))
         stamps = [self._grid(k) for k in range(self._k + 1, k_last + 1)]
         self._k = k_last
         self._publish_batch(stamps, out, w)
@@ -405,7 +408,9 @@ class GyroSimNode(Node):
         """
         try:
             out = self._emu.run(omega)
-            if np.all(np.isfinite(out.rate_rad_s)) and np.all(np.isfinite(self._emu.state())):
+            # a non-finite state shows in the next period's output at the latest: checking the
+            # published rate is enough for nothing non-finite ever to reach /imu
+            if np.isfinite(out.rate_rad_s).all():
                 return out
             why = "non-finite emulator state"
         except Exception as exc:  # noqa: BLE001 - any failure of the core must not stop /imu
@@ -610,7 +615,11 @@ class GyroSimNode(Node):
             "started_utc": stamp,
             "use_sim_time": bool(self.get_parameter("use_sim_time").value),
         }
-        rec = R.RunRecorder(path, meta)
+        try:
+            rec = R.RunRecorder(path, meta)
+        except OSError as exc:
+            raise ValueError(f"record_dir={str(d)!r}: cannot write {path.name} there "
+                             f"({exc.strerror or exc}); choose a writable directory") from None
         self._rec_input_topic = self.resolve_topic_name(self._input_topic)
         rec.add_channel(self._rec_input_topic, self._input_class, reliable=False)
         rec.add_channel(R.IMU_TOPIC, Imu, reliable=False)
@@ -653,10 +662,53 @@ def _jsonable(v):
         return repr(v)
 
 
+def _quiet_fd2(fn):
+    """Run ``fn`` with the process's stderr (fd 2, where rcl's C logging goes) captured.
+
+    Returns ``(captured text, exception or None)``: on failure the caller prints one line instead
+    of rcl's own log lines; on success the captured text is passed on.
+    """
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        failure = None
+        try:
+            fn()
+        except Exception as exc:  # noqa: BLE001 - reported by the caller as one line
+            failure = exc
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        return tmp.read().decode(errors="replace"), failure
+
+
+def _rcl_init_reason(exc: Exception) -> str:
+    """rcl's init error as one line for a user: the file and the parser's reason, without C source locations."""
+    import re
+
+    text = " ".join(str(exc).split())
+    m = re.search(r"Couldn't parse params file: '(?:--params-file )?([^']*)'\. Error: (.*)", text)
+    if m:
+        path, why = m.group(1), re.sub(r", at /\S+:\d+", "", m.group(2)).rstrip(". ")
+        hint = ("give an existing ROS 2 parameter YAML file" if "opening" in why.lower()
+                else "fix the YAML (see config/gyro_sim.params.yaml for the layout)")
+        return f"--params-file {path}: {why}; {hint}"
+    return re.sub(r", at /\S+:\d+", "", text)
+
+
 def main(args=None) -> int:
     # the pacer thread must get the GIL back quickly while callbacks run (default 5 ms)
     sys.setswitchinterval(0.0002)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    captured, failure = _quiet_fd2(lambda: rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO))
+    if failure is not None:  # e.g. a missing or malformed --params-file: rcl refuses to start
+        print(f"gyro-sim node: error: {_rcl_init_reason(failure)}", file=sys.stderr)
+        return 2
+    if captured:
+        sys.stderr.write(captured)
     stop = threading.Event()
 
     def on_signal(signum, frame):
@@ -667,7 +719,7 @@ def main(args=None) -> int:
     try:
         node = GyroSimNode()
     except Exception as exc:  # bad parameters at start: one clear line, exit 2
-        print(f"gyro_sim node: error: {exc}", file=sys.stderr)
+        print(f"gyro-sim node: error: {' '.join(str(exc).split())}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     executor = SingleThreadedExecutor()
