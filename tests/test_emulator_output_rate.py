@@ -220,6 +220,50 @@ def test_state_matches_solve_ivp():
         assert np.allclose(got[2:], y[2:], rtol=0, atol=1e-9 * np.abs(y[2:]).max()), (k, got, y)
 
 
-def test_closed_loop_runs_the_reference_path():
-    emu = GyroEmulator(EmulatorConfig.make(n_axes=1, drive_mode="closed_loop", **QUIET), seed=0, _calibrate=False)
-    assert emu.fidelity == "carrier" and emu.figures()["fidelity"] == "carrier"
+@pytest.mark.parametrize("name", ["stepped", "sine", "chirp"])
+def test_closed_loop_noise_free_equals_reference(name):
+    """PLL + AGC closed around every period (NCO started 20 Hz off): the bivariate (rate, frequency)
+    series against the carrier path, lock-in transient included."""
+    n = 800
+    w = _profiles(n)[name]
+    new, ref = _pair(drive_mode="closed_loop", **QUIET)
+    a, b = new.run(w), ref.run(w)
+    assert np.max(np.abs(a.rate_i_rad_s - b.rate_i_rad_s)) < 1e-9 * FS
+    assert np.max(np.abs(a.quadrature_rad_s - b.quadrature_rad_s)) < 1e-9 * FS
+    assert np.max(np.abs(a.drive_frequency_hz - b.drive_frequency_hz)) < 1e-6  # Hz
+    assert np.max(np.abs(a.drive_amplitude_m - b.drive_amplitude_m)) < 1e-9 * new.drive_target_m
+    assert np.array_equal(a.locked, b.locked) and a.locked[-1].all()
+
+
+def test_closed_loop_same_noise_realisation_gives_the_same_samples():
+    a = 3
+    new, ref = _pair(seed=6, drive_mode="closed_loop")
+    recs = [_Recorder(g) for g in (ref._rng_drive_noise, ref._rng_sense_noise, ref._rng_pickoff)]
+    ref._rng_drive_noise, ref._rng_sense_noise, ref._rng_pickoff = recs
+    n = 400
+    w = _profiles(n)["sine"] * 0.5
+    o_ref = ref.run(w)
+    R = ref.R
+    w_k = 2 * np.pi * o_ref.drive_frequency_hz  # the NCO frequency of each period
+    th = np.zeros((n, a))
+    for k in range(1, n):
+        th[k] = np.mod(th[k - 1] + w_k[k - 1] * ref.dt_s, 2 * np.pi)
+
+    def frame(x):
+        z = (x[:, 0] + 1j * x[:, 1]) * np.exp(1j * th)[:, :, None]
+        out = np.empty((n, a, 2 * R))
+        out[..., 0::2], out[..., 1::2] = z.real, z.imag
+        return np.swapaxes(out, 0, 1)
+
+    xi = np.concatenate([frame(np.concatenate(r.draws)) for r in recs], axis=2)
+    pos = [0]
+
+    def source(m):
+        x = xi[:, pos[0]:pos[0] + m]
+        pos[0] += m
+        return x
+
+    new._out_int._xi_source = source
+    o_new = new.run(w)
+    assert o_ref.rate_i_rad_s[100:].std() > 0.1
+    assert np.max(np.abs(o_new.rate_i_rad_s - o_ref.rate_i_rad_s)) < 1e-9 * FS

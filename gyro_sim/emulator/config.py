@@ -143,7 +143,7 @@ class EmulatorConfig:
         ``'output'`` (default): the exact discrete-time equivalent of the whole
         chain, stepped once per output period (:mod:`gyro_sim.emulator.output_rate`);
         equal to ``'carrier'`` to rounding noise-free, the same Gaussian process with
-        noise. Closed loop (PLL/AGC) runs the carrier path. ``'carrier'``
+        noise; closed loop (PLL/AGC) included (:mod:`gyro_sim.emulator.closed_loop`). ``'carrier'``
         (alias ``'reference'``): the sense signal is synthesised at every internal
         sample (>= 16 per drive cycle) and demodulated like the electronics do.
         ``'envelope'``: the same exact state recurrence and noise, but the

@@ -40,6 +40,7 @@ import numpy as np
 
 from gyro_sim import __version__
 from gyro_sim.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_model
+from gyro_sim.emulator.closed_loop import ClosedLoopIntegrator
 from gyro_sim.emulator.config import EmulatorConfig
 from gyro_sim.emulator.discretization import discretize, discretize_many
 from gyro_sim.emulator.domain import rate_domain_rad_s
@@ -164,14 +165,23 @@ class GyroEmulator:
         self.startup_s = 12 * 2 * cfg.quality_factor / float(self.w_drive_nominal.min()) + (0.1 if self._closed else 0.0)
         self._envelope = cfg.fidelity == "envelope"
         #: integrator actually used: the output-rate one is open loop only (the NCO frequency is fixed)
-        self.fidelity = "carrier" if cfg.fidelity in ("carrier", "reference") or (
-            cfg.fidelity == "output" and self._closed) else cfg.fidelity
+        self.fidelity = "carrier" if cfg.fidelity == "reference" else cfg.fidelity
         self._out_int = None
         self.reset_state()
         self._derive_readout_constants()
         self.nonlinear = self._check_linearity()
         self._derive_rate_domain()
-        if self.fidelity == "output":
+        if self.fidelity == "output" and self._closed:
+            rng_ = cfg.errors.measurement_range_rad_s or 35.0
+            off = abs(2 * np.pi * cfg.pll_start_offset_hz)
+            self._out_int = ClosedLoopIntegrator(
+                self.models, self.w_drive_nominal, self.h_s, self.D, self.R, self.demod, self.phi_ref,
+                self._force_sigma, self._pick_sigma,
+                loop={"w_start": self._w_start.copy(), "k_pll": self._k_pll, "f0_start": self._f0_nominal.copy(),
+                      "target_m": self.drive_target_m},
+                rho_rad_s=max(4.0 * rng_, 100.0), rho_w_rad_s=2.5 * max(off, 2 * np.pi * 5.0),
+                rng=self._rng_sense_noise if (self._noisy_force or self._noisy_pickoff) else None)
+        elif self.fidelity == "output":
             rng_ = cfg.errors.measurement_range_rad_s or 35.0
             self._out_int = OutputRateIntegrator(
                 self.models, self.w_drive_nominal, self._f0_nominal, self.h_s, self.D, self.R, self.demod,
@@ -329,7 +339,7 @@ class GyroEmulator:
             the state is left untouched.
         """
         w = np.asarray(omega_rad_s, dtype=float)
-        if self._out_int is not None and w.shape == (1, self.n_axes) and self._clip_only \
+        if self._out_int is not None and not self._closed and w.shape == (1, self.n_axes) and self._clip_only \
                 and (np.abs(w[0]) <= self.rate_limit_rad_s).all():
             return self._run_one(w)  # the node's per-period call: same equations, fewer steps
         if w.ndim == 1:
@@ -398,6 +408,13 @@ class GyroEmulator:
         quad = np.empty((n, a))
         amp = np.empty((n, a))
         phase = np.empty((n, a))
+        if self._closed:
+            bb, s_end, th_end, w_used, locked = self._out_int.run(w)
+            env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / w_used) * np.exp(-1j * th_end)
+            self._steps += n
+            self._w, self._f0 = self._out_int.w.copy(), self._out_int.f0.copy()
+            return (self.scale_factor[None, :] * bb.real, -self.scale_factor[None, :] * bb.imag, np.abs(env),
+                    np.angle(env), w_used / (2 * np.pi), locked)
         for s0 in range(0, n, self.OUTPUT_BATCH_STEPS):
             s1 = min(n, s0 + self.OUTPUT_BATCH_STEPS)
             bb, s_end, th_end = self._out_int.run(w[s0:s1])

@@ -132,7 +132,8 @@ def period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, fir_b
     N = len(om)
     K = fir_blocks.shape[0]
     n_iir = gam.shape[1]
-    w, h = float(w_rad_s), float(h_s)
+    w = complex(w_rad_s) if np.iscomplexobj(w_rad_s) else float(w_rad_s)  # complex: Cauchy integral in w
+    h = float(h_s)
     n_in = N_FIXED + 6 * R
     # augmented generator (N, 10, 10)
     Aug = np.zeros((N, 10, 10), dtype=complex)
@@ -230,3 +231,57 @@ class RateSeries:
         size = self._size * q ** np.arange(self.n_points)
         big = np.nonzero(size > tol)[0]
         return int(min(self.n_points // 2, (big[-1] + 2) if len(big) else 1))
+
+
+class RateFrequencySeries:
+    """Bivariate Taylor expansion ``M(Omega, w0 + d) = sum_{n,m} C_nm Omega^n d^m`` (closed loop).
+
+    The NCO frequency of the PLL moves every period, so the period map is expanded in both the
+    rate and the frequency offset ``d = w - w0`` from a 2-D Cauchy integral (FFT over
+    ``n_om x n_w`` points on two circles); the map is entire in both. Serves
+    ``|Omega| <= rho_om / 2`` and ``|d| <= rho_w / 2``.
+    """
+
+    def __init__(self, fn2, w0_rad_s: float, rho_om_rad_s: float, rho_w_rad_s: float,
+                 n_om: int = 16, n_w: int = 16):
+        self.w0 = float(w0_rad_s)
+        self.rho_om, self.rho_w = float(rho_om_rad_s), float(rho_w_rad_s)
+        z_om = self.rho_om * np.exp(2j * np.pi * np.arange(n_om) / n_om)
+        z_w = self.rho_w * np.exp(2j * np.pi * np.arange(n_w) / n_w)
+        vals = np.stack([fn2(z_om, self.w0 + dw) for dw in z_w], axis=1)  # (n_om, n_w, ...)
+        coef = np.fft.fft2(vals, axes=(0, 1)) / (n_om * n_w)
+        s_om = self.rho_om ** -np.arange(n_om, dtype=float)
+        s_w = self.rho_w ** -np.arange(n_w, dtype=float)
+        self.coef = coef * (s_om[:, None] * s_w[None, :]).reshape((n_om, n_w) + (1,) * (coef.ndim - 2))
+        size = np.abs(coef).reshape(n_om, n_w, -1).max(axis=2)
+        self._size = size / size.max() * np.outer(0.5 ** np.arange(n_om), 0.5 ** np.arange(n_w))
+        self.max_rate_rad_s, self.max_dw_rad_s = 0.5 * self.rho_om, 0.5 * self.rho_w
+
+    def terms(self, om_abs: float, dw_abs: float, tol: float = 1e-16):
+        """Numbers of terms ``(n_om, n_w)`` for ``|Omega| <= om_abs``, ``|d| <= dw_abs``."""
+        q1 = max(om_abs, 1e-300) / self.max_rate_rad_s
+        q2 = max(dw_abs, 1e-300) / self.max_dw_rad_s
+        n1, n2 = self._size.shape
+        size = self._size * np.outer(q1 ** np.arange(n1), q2 ** np.arange(n2))
+        big = np.argwhere(size > tol)
+        if not len(big):
+            return 1, 1
+        return int(min(n1 // 2 + 2, big[:, 0].max() + 2)), int(min(n2 // 2 + 2, big[:, 1].max() + 2))
+
+    def _terms_fast(self, om_abs: float, dw_abs: float):
+        """:meth:`terms` from a lookup table on a 1/16-octave grid of both arguments (conservative)."""
+        tab = getattr(self, "_tab", None)
+        if tab is None:
+            g = 2.0 ** (np.arange(-40 * 16, 1) / 16.0)  # relative to the maxima: 2^-40 .. 1
+            self._tab_g = g
+            self._tab = tab = np.array([[self.terms(a * self.max_rate_rad_s, b * self.max_dw_rad_s) for b in g[::16]]
+                                        for a in g[::16]])
+        i = min(int(np.searchsorted(self._tab_g[::16], om_abs / self.max_rate_rad_s)), tab.shape[0] - 1)
+        j = min(int(np.searchsorted(self._tab_g[::16], dw_abs / self.max_dw_rad_s)), tab.shape[1] - 1)
+        return int(tab[i, j, 0]), int(tab[i, j, 1])
+
+    def at(self, om: float, w: float, cols: slice = slice(None)) -> np.ndarray:
+        d = w - self.w0
+        n1, n2 = self._terms_fast(abs(om), abs(d))
+        c = np.tensordot(d ** np.arange(n2), self.coef[:n1, :n2, :, cols], axes=([0], [1]))  # (n1, rows, cols)
+        return np.tensordot(om ** np.arange(n1), c, axes=1)

@@ -1,0 +1,154 @@
+r"""Output-rate stepping of the closed-loop drive (PLL + AGC), exactly as the carrier path runs it.
+
+The drive loops close around every output period: after period ``k`` the drive pickoff
+envelope ``env = (q - i q' / w_k) e^{-i theta_{k+1}}`` (the exact period-end state) gives the
+PLL phase error ``e = arg(i env)`` and the amplitude ``|env|``, and
+
+.. math::
+
+    I_{k+1} = I_k + e\,T,\quad w_{k+1} = w_{start} + k_{PLL} I_{k+1},\quad
+    F_{0,k+1} = \max\left(F_{0,k}\,(1 + 0.25 (a^* - |env|) / a^*),\ 0\right),
+
+the same rules as :class:`gyro_sim.emulator.engine.GyroEmulator`'s carrier path. Each period
+is therefore one step, with the period map of :mod:`gyro_sim.emulator.period_map` at the held
+rate ``Omega_k`` *and* the NCO frequency ``w_k``: a bivariate Taylor series
+(:class:`~gyro_sim.emulator.period_map.RateFrequencySeries`), exact maps beyond its reach.
+
+Noise enters exactly as the carrier path synthesises it: ``G(Omega_k, w_k) xi_k`` with the
+``6 R`` unit normals ``xi_k`` of the period's noise phasors (the map changes every period, so
+sampling ``xi`` itself is cheaper than factorising a covariance per period).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from gyro_sim.emulator.period_map import N_FIXED, RateFrequencySeries, period_maps
+
+__all__ = ["ClosedLoopIntegrator"]
+
+
+class ClosedLoopIntegrator:
+    """Closed-loop drive, one step per output period (see module docstring).
+
+    Parameters
+    ----------
+    models, h_s, D, R, demod, phi_ref_rad, force_sigma_n, pick_sigma_m
+        As :class:`~gyro_sim.emulator.output_rate.OutputRateIntegrator`.
+    w_nominal_rad_s : ndarray (a,)
+        Drive resonance per axis: the centre of the frequency expansion (rad/s).
+    loop : dict
+        ``w_start`` (a,), ``k_pll`` (a,), ``f0_start`` (a,), ``target_m`` (the AGC set-point).
+    rho_rad_s : float
+        Rate contour radius (rad/s).
+    rho_w_rad_s : float
+        NCO-offset contour radius (rad/s).
+    rng : numpy.random.Generator or None
+    """
+
+    def __init__(self, models, w_nominal_rad_s, h_s, D, R, demod, phi_ref_rad, force_sigma_n, pick_sigma_m,
+                 loop: dict, rho_rad_s: float, rho_w_rad_s: float, rng=None):
+        self.models = list(models)
+        self.n_axes = len(self.models)
+        self.T_s = h_s * D * R
+        self.demod = demod
+        self.n_iir = demod._n_iir
+        self.loop = loop
+        self.rng = rng
+        sig_f = np.asarray(force_sigma_n, dtype=float)
+        sig_p = np.asarray(pick_sigma_m, dtype=float)
+        self.noisy = rng is not None and bool(np.any(sig_f) or np.any(sig_p))
+        self._euler = np.array([-(1.0 / m.mass_kg)[:, None] * m.euler_kg for m in self.models])
+        self._xs = np.array([m.static_offset_m for m in self.models])
+        self._cfxs = np.array([m.centrifugal_kg * m.static_offset_m for m in self.models])
+        self._fns, self.series, shared = [], [], {}
+        for i, m in enumerate(self.models):
+            def fn2(om, w, m=m, i=i):
+                return period_maps(m, om, w, h_s, D, R, demod._h_blocks, demod._Gam_T, demod._out_u,
+                                   float(phi_ref_rad[i]), sig_f[i], float(sig_p[i]))
+            key = (repr(m.mass_kg.tolist()), repr(m.stiffness_electrostatic_n_m.tolist()), float(w_nominal_rad_s[i]),
+                   float(phi_ref_rad[i]), tuple(sig_f[i]), float(sig_p[i]))
+            if key not in shared:
+                shared[key] = RateFrequencySeries(fn2, float(w_nominal_rad_s[i]), rho_rad_s, rho_w_rad_s)
+            self.series.append(shared[key])
+            self._fns.append(fn2)
+        self._out_x = demod._out_x.astype(complex)
+        self.reset()
+
+    def clone_noise_free(self) -> "ClosedLoopIntegrator":
+        new = ClosedLoopIntegrator.__new__(ClosedLoopIntegrator)
+        new.__dict__.update(self.__dict__)
+        new.rng, new.noisy = None, False
+        new.reset()
+        return new
+
+    def reset(self):
+        a, n = self.n_axes, self.n_iir
+        self.s = np.zeros((a, 4))
+        self.x = np.zeros((a, n), dtype=complex)
+        self.tail = np.zeros((a, n + 1), dtype=complex)
+        self.theta = np.zeros(a)
+        self.omega_prev = np.zeros(a)
+        self.w = np.asarray(self.loop["w_start"], dtype=float).copy()
+        self.f0 = np.asarray(self.loop["f0_start"], dtype=float).copy()
+        self.pll_int = np.zeros(a)
+
+    #: ``callable(n) -> (a, n, 6 R)`` given noise phasors in the period frame (tests), or None
+    _xi_source = None
+
+    def _map(self, i: int, om: float, w: float) -> np.ndarray:
+        """The period map at ``(om, w)``: all columns with noise, the 8 deterministic ones without."""
+        ser = self.series[i]
+        noise = self.noisy or self._xi_source is not None
+        if abs(om) <= ser.max_rate_rad_s and abs(w - ser.w0) <= ser.max_dw_rad_s:
+            return ser.at(om, w, slice(None) if noise else slice(0, N_FIXED))
+        return self._fns[i](np.array([om]), w)[0]
+
+    def run(self, omega: np.ndarray):
+        """Advance ``n`` periods; returns ``bb (n, a)``, ``s_end (n, a, 4)``, ``theta_end (n, a)``,
+        ``w (n, a)`` (the NCO frequency of each period), ``locked (n, a)``."""
+        n, a = omega.shape
+        bb = np.empty((n, a), dtype=complex)
+        s_end = np.empty((n, a, 4))
+        th_end = np.empty((n, a))
+        w_used = np.empty((n, a))
+        locked = np.empty((n, a), dtype=bool)
+        nn = self.n_iir
+        target = self.loop["target_m"]
+        for k in range(n):
+            om = omega[k]
+            dW = om - self.omega_prev
+            s = self.s.copy()
+            if np.any(dW):
+                s[:, 2:4] += dW[:, None] * np.einsum("aij,aj->ai", self._euler, s[:, :2] + self._xs)
+            rot = np.exp(1j * self.theta)
+            F = self.f0 * rot
+            u = np.empty((a, N_FIXED))
+            u[:, :4] = s
+            u[:, 4], u[:, 5] = F.real, F.imag
+            u[:, 6:8] = (om**2)[:, None] * self._cfxs
+            M = [self._map(i, float(om[i]), float(self.w[i])) for i in range(a)]
+            y = np.stack([M[i][:, :N_FIXED] @ u[i] for i in range(a)])
+            if self._xi_source is not None or self.noisy:
+                xi = (self._xi_source(1)[:, 0] if self._xi_source is not None
+                      else self.rng.standard_normal((a, M[0].shape[1] - N_FIXED)))
+                y += np.stack([M[i][:, N_FIXED:] @ xi[i] for i in range(a)])
+            r = y[:, 4:] * np.conj(rot)[:, None]
+            v = r[:, :nn + 1] + self.tail
+            bb[k] = self.x @ self._out_x + v[:, nn]
+            self.x = self.x @ self.demod._AR_T + v[:, :nn]
+            self.tail = r[:, nn + 1:]
+            self.s = y[:, :4].real
+            w_used[k] = self.w
+            self.theta = np.mod(self.theta + self.w * self.T_s, 2 * np.pi)
+            # drive loops, as the carrier path: PLL on the phase, AGC on the amplitude
+            env = (self.s[:, 0] - 1j * self.s[:, 2] / self.w) * np.exp(-1j * self.theta)
+            amp = np.abs(env)
+            err = np.angle(env * 1j)
+            self.pll_int += err * self.T_s
+            self.w = self.loop["w_start"] + self.loop["k_pll"] * self.pll_int
+            self.f0 = np.maximum(self.f0 * (1.0 + 0.25 * (target - amp) / target), 0.0)
+            locked[k] = (np.abs(err) < 0.02) & (np.abs(amp / target - 1) < 0.01)
+            s_end[k] = self.s
+            th_end[k] = self.theta
+            self.omega_prev = om.copy()
+        return bb, s_end, th_end, w_used, locked
