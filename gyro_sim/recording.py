@@ -810,7 +810,10 @@ class _ChunkedMcapWriter:
         self._mi: dict[int, list[int]] = {}
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
-        self._chunk_indexes: list[ChunkIndex] = []
+        # ChunkIndex records of the closed chunks, already serialised (the bytes the summary
+        # will hold): a long recording keeps one per chunk (2-3 per second for a live node),
+        # and a ChunkIndex object with its offsets dict costs ~6x its ~150 serialised bytes
+        self._chunk_index_records = bytearray()
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: dict[int, int] = {}
         self.message_count = 0
@@ -926,7 +929,9 @@ class _ChunkedMcapWriter:
             pos += 15 + len(body)
         index.message_index_length = pos - mi_start
         self._stream.write(b"".join(parts))
-        self._chunk_indexes.append(index)
+        rb = RecordBuilder()
+        index.write(rb)
+        self._chunk_index_records += rb.end()
         self._chunk = bytearray()
         self._chunk_n = 0
         self._chunk_t0 = self._chunk_t1 = 0
@@ -962,7 +967,10 @@ class _ChunkedMcapWriter:
         group(Opcode.SCHEMA, list(self._schemas.values()))
         group(Opcode.CHANNEL, list(self._channels.values()))
         group(Opcode.STATISTICS, [stats])
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        g0 = sb.count  # the chunk indexes, serialised as they were closed
+        sb.write(self._chunk_index_records)
+        offsets.append(SummaryOffset(group_opcode=Opcode.CHUNK_INDEX, group_start=summary_start + g0,
+                                     group_length=sb.count - g0))
         group(Opcode.ATTACHMENT_INDEX, [])
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
         summary_offset_start = summary_start + sb.count

@@ -1,0 +1,320 @@
+"""Soak benchmark of the gyro_sim node's memory (issue 8 part 4).
+
+For each case (default: with and without recording) starts the node through its installed
+executable (``rate_hz:=400``, three axes), and a separate-process client that sends
+``angular_rate_cmd`` (geometry_msgs/Vector3Stamped) at 100 Hz and subscribes ``/imu`` with
+``qos_profile_sensor_data`` (the node publishes best effort: a reliable subscriber gets
+nothing). Samples the node's ``/proc/<pid>/status`` every ``--sample-s`` seconds for
+``--minutes`` minutes and prints, per case, the RSS slope after warm-up (least-squares line
+through the second half of the samples, in bytes per hour, +- its standard error) of VmRSS and
+of its anonymous part (RssAnon: heap, what a leak grows; VmRSS adds mapped files and shared
+memory), next to the growth the MCAP summary needs: the recorder must keep the summary
+until the file is closed, and the only part of it that grows is one ChunkIndex record per
+chunk, so the need is (bytes of the file's ChunkIndex records) / (recorded duration).
+
+    python benchmarks/bench_soak.py [--minutes 5] [--cases record norecord]
+                                    [--rate 400] [--cmd-hz 100] [--sample-s 3]
+
+Cases: ``record`` / ``norecord`` (commands on), ``record-nocmd`` / ``norecord-nocmd`` (no
+commands: the client only subscribes). Cases run one after the other (``--parallel``: at the
+same time, on domains ``--domain``, ``--domain`` + 1, ...; shares the CPUs). Loopback only
+(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), own ROS_DOMAIN_ID (``--domain``, default
+$ROS_DOMAIN_ID or 60).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+_NS = 1_000_000_000
+CASES = {  # name: (record, send commands)
+    "record": (True, True),
+    "norecord": (False, True),
+    "record-nocmd": (True, False),
+    "norecord-nocmd": (False, False),
+}
+
+
+def _env(domain: int) -> dict:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if sys.prefix not in paths:
+        paths.insert(0, sys.prefix)
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(paths)
+    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _node_executable(env: dict) -> Path:
+    os.environ["AMENT_PREFIX_PATH"] = env["AMENT_PREFIX_PATH"]
+    from ament_index_python.packages import get_package_prefix
+
+    return Path(get_package_prefix("gyro_sim")) / "lib" / "gyro_sim" / "node"
+
+
+def _status_kb(pid: int) -> dict[str, int]:
+    out = {}
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        key, _, rest = line.partition(":")
+        if key in ("VmRSS", "RssAnon", "RssFile", "RssShmem"):
+            out[key] = int(rest.split()[0])
+    return out
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _slope_b_per_h(t_s, kb) -> tuple[float, float]:
+    """Least-squares slope of kb(t) in bytes/hour and its standard error."""
+    import numpy as np
+
+    t = np.asarray(t_s, float)
+    y = np.asarray(kb, float) * 1024.0
+    if len(t) < 3:
+        return float("nan"), float("nan")
+    A = np.vstack([t, np.ones_like(t)]).T
+    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+    resid = y - A @ coef
+    se = math.sqrt(resid @ resid / (len(t) - 2) / np.sum((t - t.mean()) ** 2))
+    return float(coef[0] * 3600.0), float(se * 3600.0)
+
+
+def summary_need(path: Path) -> dict:
+    """ChunkIndex bytes of a finalised MCAP file, its summary size and recorded duration."""
+    from mcap.data_stream import RecordBuilder
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        f.seek(-8 - 29, os.SEEK_END)  # Footer: opcode, length, summary_start, offset_start, crc
+        summary_start = struct.unpack("<BQQQI", f.read(29))[2]
+    if summary is None or summary.statistics is None:
+        raise RuntimeError(f"{path}: no summary (was the node stopped cleanly?)")
+    ci_bytes = 0
+    for ix in summary.chunk_indexes:
+        rb = RecordBuilder()
+        ix.write(rb)
+        ci_bytes += rb.count
+    st = summary.statistics
+    duration_s = (st.message_end_time - st.message_start_time) / _NS
+    size = path.stat().st_size
+    summary_bytes = size - 8 - 29 - summary_start if summary_start else 0
+    return {"chunks": len(summary.chunk_indexes), "chunk_index_bytes": ci_bytes,
+            "summary_bytes": summary_bytes, "duration_s": duration_s, "messages": st.message_count,
+            "file_bytes": size,
+            "need_b_per_h": ci_bytes / duration_s * 3600.0 if duration_s > 0 else float("nan")}
+
+
+# --------------------------------------------------------------------------- client process
+def client(seconds: float, cmd_hz: float) -> dict:
+    """Runs in its own process: commands at cmd_hz (0: none), /imu counted."""
+    import rclpy
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Imu
+
+    rclpy.init(args=[])
+    node = rclpy.create_node("soak_client")
+    got = [0]
+    node.create_subscription(Imu, "imu", lambda m: got.__setitem__(0, got[0] + 1),
+                             qos_profile_sensor_data)
+    sent = [0]
+    if cmd_hz > 0:
+        pub = node.create_publisher(Vector3Stamped, "angular_rate_cmd", 10)
+        msg = Vector3Stamped()
+        msg.header.frame_id = "base_link"
+
+        def send():
+            now = node.get_clock().now()
+            msg.header.stamp = now.to_msg()
+            # slow sine, 0.2 rad/s, 20 s period on x: every held value of the emulator changes
+            msg.vector.x = 0.2 * math.sin(2 * math.pi * now.nanoseconds / _NS / 20.0)
+            pub.publish(msg)
+            sent[0] += 1
+
+        node.create_timer(1.0 / cmd_hz, send)
+    stop = [False]
+    signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))
+    t_end = time.monotonic() + seconds
+    print("CLIENT_READY", flush=True)
+    while not stop[0] and time.monotonic() < t_end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return {"imu_received": got[0], "commands_sent": sent[0], "seconds": seconds}
+
+
+# --------------------------------------------------------------------------- one case
+class Case:
+    def __init__(self, name: str, domain: int, a, workdir: Path):
+        self.name, self.domain, self.a = name, domain, a
+        self.record, self.cmds = CASES[name]
+        self.env = _env(domain)
+        self.dir = workdir / name
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.samples: list[tuple[float, dict]] = []
+        self.node = self.client = None
+
+    def start(self) -> None:
+        exe = _node_executable(self.env)
+        args = [str(exe), "--ros-args", "-p", f"rate_hz:={float(self.a.rate)!r}",
+                "-p", f"record:={'true' if self.record else 'false'}",
+                "-p", f"record_dir:={self.dir / 'rec'}"]
+        self._log = open(self.dir / "node.log", "wb")
+        self.node = subprocess.Popen(args, env=self.env, stdout=self._log, stderr=subprocess.STDOUT)
+        self.t0 = time.monotonic()
+        self.t_end = self.t0 + 60.0 * self.a.minutes
+        self.client = subprocess.Popen(
+            [sys.executable, __file__, "--client", "--seconds", str(60.0 * self.a.minutes + 30),
+             "--cmd-hz", str(self.a.cmd_hz if self.cmds else 0.0)],
+            env=self.env, stdout=subprocess.PIPE, text=True)
+        self.next_sample = self.t0
+
+    def poll(self, now: float) -> bool:
+        """Take a sample if due; False once the case is over."""
+        if self.node.poll() is not None:
+            raise RuntimeError(f"{self.name}: node exited ({self.node.returncode}), see "
+                               f"{self.dir / 'node.log'}")
+        if now >= self.next_sample:
+            s = _status_kb(self.node.pid)
+            s["cpu_s"] = _cpu_s(self.node.pid)
+            self.samples.append((now - self.t0, s))
+            self.next_sample += self.a.sample_s
+        return now < self.t_end
+
+    def finish(self) -> dict:
+        self.client.send_signal(signal.SIGTERM)
+        try:
+            out, _ = self.client.communicate(timeout=30)
+            res = json.loads(out.strip().splitlines()[-1])
+        except (subprocess.TimeoutExpired, ValueError, IndexError):
+            self.client.kill()
+            res = {"imu_received": -1, "commands_sent": -1}
+        self.node.send_signal(signal.SIGINT)
+        try:
+            self.node.wait(30)
+        except subprocess.TimeoutExpired:
+            self.node.kill()
+            self.node.wait(5)
+        self._log.close()
+        elapsed = self.samples[-1][0] if self.samples else float("nan")
+        half = [(t, s) for t, s in self.samples if t >= elapsed / 2]
+        row = {"case": self.name, "minutes": elapsed / 60.0, "samples": len(self.samples),
+               "rss_half_kb": half[0][1]["VmRSS"], "rss_end_kb": half[-1][1]["VmRSS"],
+               "node_cpu_percent": 100.0 * (self.samples[-1][1]["cpu_s"] - self.samples[0][1]["cpu_s"])
+               / elapsed,
+               "imu_hz": res["imu_received"] / elapsed if res["imu_received"] >= 0 else float("nan"),
+               "cmd_hz": res["commands_sent"] / elapsed if res["commands_sent"] >= 0 else float("nan")}
+        for key in ("VmRSS", "RssAnon", "RssFile", "RssShmem"):
+            row[f"{key}_slope_b_per_h"], row[f"{key}_se_b_per_h"] = _slope_b_per_h(
+                [t for t, _ in half], [s.get(key, 0) for _, s in half])
+        if self.record:
+            files = sorted((self.dir / "rec").glob("*.mcap"))
+            row.update(summary_need(files[-1]) if files else {"need_b_per_h": float("nan")})
+            row["mcap"] = str(files[-1]) if files else None
+        else:
+            row["need_b_per_h"] = 0.0
+        row["samples_raw"] = [(t, s) for t, s in self.samples]
+        return row
+
+
+def _fmt_bh(x: float) -> str:
+    return "nan" if x != x else f"{x / 1e6:+.2f}M" if abs(x) >= 1e6 else f"{x / 1e3:+.0f}k"
+
+
+def print_table(rows) -> None:
+    print()
+    print(f"{'case':<15} {'min':>5} {'VmRSS MB half->end':>19} {'VmRSS slope B/h':>18} "
+          f"{'RssAnon slope B/h':>18} {'summary need B/h':>17} {'excess B/h':>11} {'chunks/s':>9} "
+          f"{'/imu Hz':>8} {'cmd Hz':>7} {'node CPU':>8}")
+    for r in rows:
+        excess = r["RssAnon_slope_b_per_h"] - r["need_b_per_h"]
+        cps = r["chunks"] / r["duration_s"] if r.get("chunks") else 0.0
+        print(f"{r['case']:<15} {r['minutes']:5.1f} "
+              f"{r['rss_half_kb'] / 1024:8.1f} ->{r['rss_end_kb'] / 1024:7.1f} "
+              f"{_fmt_bh(r['VmRSS_slope_b_per_h']):>9} +-{_fmt_bh(r['VmRSS_se_b_per_h'])[1:]:>6} "
+              f"{_fmt_bh(r['RssAnon_slope_b_per_h']):>9} +-{_fmt_bh(r['RssAnon_se_b_per_h'])[1:]:>6} "
+              f"{_fmt_bh(r['need_b_per_h']):>17} {_fmt_bh(excess):>11} {cps:9.2f} "
+              f"{r['imu_hz']:8.1f} {r['cmd_hz']:7.1f} {r['node_cpu_percent']:7.0f}%")
+    print("slopes: least squares over the second half of the samples (+- standard error); "
+          "summary need: ChunkIndex bytes / recorded duration; excess = RssAnon slope - need")
+    for r in rows:
+        if r.get("chunks"):
+            print(f"  {r['case']}: {r['chunks']} chunks, {r['chunk_index_bytes'] / r['chunks']:.0f} B "
+                  f"per ChunkIndex, summary section {r['summary_bytes']} B, file "
+                  f"{r['file_bytes'] / 1e6:.1f} MB, {r['messages']} messages")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--minutes", type=float, default=5.0, help="soak duration per case [min]")
+    p.add_argument("--cases", nargs="+", default=["record", "norecord"], choices=list(CASES))
+    p.add_argument("--rate", type=float, default=400.0, help="node rate_hz")
+    p.add_argument("--cmd-hz", type=float, default=100.0, help="command rate [Hz]")
+    p.add_argument("--sample-s", type=float, default=3.0, help="RSS sampling period [s]")
+    p.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", 60)))
+    p.add_argument("--parallel", action="store_true", help="run the cases at the same time")
+    p.add_argument("--workdir", help="node logs and recordings (default: a temporary directory)")
+    p.add_argument("--json", help="also write the results (with the raw samples) here")
+    p.add_argument("--client", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--seconds", type=float, default=0.0, help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a.client:
+        print(json.dumps(client(a.seconds, a.cmd_hz)), flush=True)
+        return 0
+    workdir = Path(a.workdir) if a.workdir else Path(tempfile.mkdtemp(prefix="gyro_sim_soak_"))
+    print(f"gyro_sim soak: node at {a.rate:g} Hz, {a.minutes:g} min per case, commands "
+          f"{a.cmd_hz:g} Hz, RSS every {a.sample_s:g} s, {os.cpu_count()} CPUs, "
+          f"{'parallel' if a.parallel else 'sequential'}, domain {a.domain}, files in {workdir}",
+          flush=True)
+    cases = [Case(name, a.domain + (i if a.parallel else 0), a, workdir)
+             for i, name in enumerate(a.cases)]
+    groups = [cases] if a.parallel else [[c] for c in cases]
+    rows = []
+    for group in groups:
+        for c in group:
+            c.start()
+        try:
+            live = list(group)
+            last_print = time.monotonic()
+            while live:
+                now = time.monotonic()
+                live = [c for c in live if c.poll(now)]
+                if now - last_print >= 60:
+                    last_print = now
+                    print("  " + ", ".join(f"{c.name} {c.samples[-1][0] / 60:.0f} min "
+                                           f"VmRSS {c.samples[-1][1]['VmRSS'] / 1024:.1f} MB"
+                                           for c in group), flush=True)
+                time.sleep(0.2)
+        except BaseException:
+            for c in group:
+                for proc in (c.client, c.node):
+                    if proc is not None and proc.poll() is None:
+                        proc.kill()
+            raise
+        for c in group:
+            rows.append(c.finish())
+    print_table(rows)
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
