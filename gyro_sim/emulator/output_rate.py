@@ -256,6 +256,7 @@ class OutputRateIntegrator:
     def reset(self):
         a, n = self.n_axes, self.n_iir
         self._one_key = None
+        self._eigcache = {}
         self._out_x = self.demod._out_x.astype(complex)
         self.s = np.zeros((a, 4))
         self.x = np.zeros((a, n), dtype=complex)
@@ -313,26 +314,11 @@ class OutputRateIntegrator:
         nu_s, nu_r = self._noise(om, n, groups)
         # Euler kicks: s_k^+ = (I + dW E) s_k + dW e0, E = [[0, 0], [eul, 0]], e0 = (0, eul x_s)
         rhs = y_forced[:, :4].real + nu_s
-        phit = phi
-        kicked = np.any(dW != 0)
-        if kicked:
-            phit = phi.copy()
-            for i in range(a):
-                sl = slice(i * n, (i + 1) * n)
-                eul = self._euler[i]
-                d = dW[sl, None, None]
-                phit[sl, :, 0:2] += d * (phi[sl, :, 2:4] @ eul)
-                rhs[sl] += dW[sl, None] * (phi[sl, :, 2:4] @ (eul @ self._xs[i]))
         starts = np.arange(a) * n
-        s_next = _ltv_solve(phit, rhs, self.s, starts)
-        s_prev = np.empty_like(s_next)
-        s_prev[1:] = s_next[:-1]
-        s_prev[starts] = self.s
-        if kicked:
-            for i in range(a):
-                sl = slice(i * n, (i + 1) * n)
-                eul = self._euler[i]
-                s_prev[sl, 2:4] += dW[sl, None] * ((s_prev[sl, 0:2] + self._xs[i]) @ eul.T)
+        if all(M is not None for _, _, _, M in cache) and not np.any(dW.reshape(a, n)[:, 1:]):
+            s_next, s_prev = self._solve_held(phi, rhs, dW, starts, n)
+        else:
+            s_next, s_prev = self._solve_varying(phi, rhs, dW, starts, n)
         # readout: forced part + free part from s_k^+, then the carrier phase factor
         r = y_forced[:, 4:] + nu_r
         for mp, sel, pwo, M in cache:
@@ -406,6 +392,61 @@ class OutputRateIntegrator:
         self._one_kick = bool(np.any(self._one_dW))
         self.omega_prev = om.copy()
         self._one_key = om.tobytes()
+
+    def _kick(self, i: int, s: np.ndarray, dw) -> np.ndarray:
+        """``s^+ = s + dW (E s + e0)``: the velocities jump by ``-M^-1 N (x + x_s) dW``."""
+        out = np.array(s, dtype=float)
+        out[..., 2:4] += np.asarray(dw)[..., None] * ((out[..., 0:2] + self._xs[i]) @ self._euler[i].T)
+        return out
+
+    def _solve_varying(self, phi, rhs, dW, starts, n):
+        """Mechanics with a different ``Phi_k`` each period: one LAPACK band solve for all axes."""
+        a = self.n_axes
+        phit = phi
+        kicked = np.any(dW != 0)
+        if kicked:
+            phit = phi.copy()
+            for i in range(a):
+                sl = slice(i * n, (i + 1) * n)
+                eul = self._euler[i]
+                phit[sl, :, 0:2] += dW[sl, None, None] * (phi[sl, :, 2:4] @ eul)
+                rhs[sl] += dW[sl, None] * (phi[sl, :, 2:4] @ (eul @ self._xs[i]))
+        s_next = _ltv_solve(phit, rhs, self.s, starts)
+        s_prev = np.empty_like(s_next)
+        s_prev[1:] = s_next[:-1]
+        s_prev[starts] = self.s
+        if kicked:
+            for i in range(a):
+                sl = slice(i * n, (i + 1) * n)
+                s_prev[sl] = self._kick(i, s_prev[sl], dW[sl])
+        return s_next, s_prev
+
+    def _solve_held(self, phi, rhs, dW, starts, n):
+        """Held rate per axis (a kick at most at the first period): ``s_{k+1} = Phi s_k^+ + rhs_k``
+        is LTI, run in the eigenbasis of ``Phi`` as first-order ``lfilter`` recursions."""
+        s_next = np.empty_like(rhs)
+        s_prev = np.empty_like(rhs)
+        for i in range(self.n_axes):
+            sl = slice(i * n, (i + 1) * n)
+            s0 = self._kick(i, self.s[i], dW[starts[i]])
+            P = phi[starts[i]]
+            key = P.tobytes()
+            eig = self._eigcache.get(key)
+            if eig is None:
+                mu, V = np.linalg.eig(P)
+                eig = self._eigcache[key] = (mu, V, np.linalg.inv(V))
+                if len(self._eigcache) > 64:
+                    self._eigcache.clear()
+            mu, V, W = eig
+            z0 = W @ s0
+            zin = rhs[sl] @ W.T  # modal inputs (n, 4)
+            z = np.empty_like(zin)
+            for j in range(4):
+                z[:, j], _ = signal.lfilter([1.0], [1.0, -mu[j]], zin[:, j], zi=[mu[j] * z0[j]])
+            s_next[sl] = (z @ V.T).real
+            s_prev[sl.start] = s0
+            s_prev[sl.start + 1:sl.stop] = s_next[sl.start:sl.stop - 1]
+        return s_next, s_prev
 
     _r_noise = 24  # normals per axis and period: the full rank of the period's noise vector
 
