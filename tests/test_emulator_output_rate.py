@@ -128,16 +128,17 @@ def test_same_noise_realisation_gives_the_same_samples():
 
 
 def test_sampled_noise_covariance_is_the_map_covariance():
-    """``L L^T`` reproduces ``G G^T`` (to rounding: only negative rounding eigenvalues are zeroed)."""
+    """``L L^T`` reproduces ``G G^T`` to 1e-9 of ``sigma_i sigma_j`` (directions below that are dropped)."""
     new = GyroEmulator(EmulatorConfig.make(n_axes=1), seed=0)
     mp = new._out_int.maps[0]
-    for om in (0.0, 7.0):
+    assert mp.noise_rank == 16
+    for om in (0.0, 7.0, -FS, mp.series.max_rate_rad_s):
         G = mp.at(om)[:, N_FIXED:]
         G = np.concatenate([G[:4].real, G[4:].real, G[4:].imag])
         S = G @ G.T
         L = mp.noise_factor(om)
         d = np.sqrt(np.diag(S))
-        assert np.max(np.abs(L @ L.T - S) / np.outer(d, d)) < 1e-10
+        assert np.max(np.abs(L @ L.T - S) / np.outer(d, d)) < 1e-9
 
 
 def _stats(out, fs=400.0, skip=400, block_s=10.0):

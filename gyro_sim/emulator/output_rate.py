@@ -32,10 +32,12 @@ normals ``xi``) enter linearly: ``w_k = G(Omega_k) xi_k`` with ``G`` the noise
 columns of the period map (real form: ``s`` (4), head and tail (re, im)).
 ``w_k`` is Gaussian with covariance ``Sigma = G G^T``; it is sampled as
 ``w_k = L eta_k`` with ``Sigma = L L^T`` from the eigen-decomposition of the
-correlation matrix (20 to 22 of its 24 eigenvalues exceed ``1e-16`` of the
-largest for the default device: every output row carries its own noise, so
-the full 24 are kept). Every period draws 24 normals per axis in period-major
-order, so one seed gives the same samples
+correlation matrix. For the default device 16 of its 24 eigenvalues lie above
+``5e-6`` of the largest and the next is ``1e-10``: the directions below
+``1e-9`` are dropped, so every covariance entry is reproduced to ``1e-9``
+of ``sigma_i sigma_j`` (the rank is fixed per device, the most over the rates
+the series serves). Every period draws that many normals per axis in
+period-major order, so one seed gives the same samples
 however a run is split into calls (the node's one-period ticks and a batch
 ``simulate`` agree). The circular noise phasors
 keep their distribution under the ``e^{i theta_k}`` rotation, so ``Sigma`` does
@@ -132,18 +134,34 @@ class _AxisMaps:
         lam, V = np.linalg.eigh(S / np.outer(d_safe, d_safe))  # ascending
         return d, lam, V
 
-    def noise_factor(self, om: float) -> np.ndarray:
-        """``L (24, 24)`` with ``L L^T`` the covariance of the period's noise (real form).
+    #: eigen-directions of the noise correlation matrix below this fraction of the largest are dropped
+    NOISE_REL_FLOOR = 1e-9
 
-        From the eigen-decomposition of the correlation matrix; eigenvalues that rounding made
-        negative (below ``1e-16`` of the largest) are set to zero.
+    @property
+    def noise_rank(self) -> int:
+        """Directions above :attr:`NOISE_REL_FLOOR`, the most over the series' rates (fixed per device)."""
+        if getattr(self, "_noise_rank", None) is None:
+            r = 1
+            for om in (0.0, 0.5 * self.series.max_rate_rad_s, self.series.max_rate_rad_s):
+                _, lam, _ = self._noise_eig(om)
+                r = max(r, int(np.count_nonzero(lam > self.NOISE_REL_FLOOR * lam.max())))
+            self._noise_rank = r
+        return self._noise_rank
+
+    def noise_factor(self, om: float) -> np.ndarray:
+        """``L (24, noise_rank)`` with ``L L^T`` the covariance of the period's noise (real form).
+
+        The leading eigen-directions of the correlation matrix; the dropped ones carry less than
+        ``NOISE_REL_FLOOR`` of it, so every covariance entry is reproduced to that fraction of
+        ``sigma_i sigma_j`` (tested over the series' range).
         """
         L = self._noise.get(om)
         if L is None:
             if len(self._noise) > 64:
                 self._noise.clear()
             d, lam, V = self._noise_eig(om)
-            L = self._noise[om] = d[:, None] * (V * np.sqrt(np.maximum(lam, 0.0)))
+            r = self.noise_rank
+            L = self._noise[om] = d[:, None] * (V[:, -r:] * np.sqrt(np.maximum(lam[-r:], 0.0)))
         return L
 
     def powers(self, om: np.ndarray):
@@ -448,10 +466,15 @@ class OutputRateIntegrator:
             s_prev[sl.start + 1:sl.stop] = s_next[sl.start:sl.stop - 1]
         return s_next, s_prev
 
-    _r_noise = 24  # normals per axis and period: the full rank of the period's noise vector
+    @property
+    def _r_noise(self) -> int:
+        """Normals per axis and period: the largest noise rank over the axes."""
+        return max(mp.noise_rank for mp in self.maps)
 
     def _padded_factor(self, i: int, om: float) -> np.ndarray:
-        return self.maps[i].noise_factor(om)
+        L = self.maps[i].noise_factor(om)
+        r = self._r_noise
+        return L if L.shape[1] == r else np.concatenate([np.zeros((L.shape[0], r - L.shape[1])), L], axis=1)
 
     def _groups(self):
         """Axes that share one device map: ``[(maps, [axes])]``."""
