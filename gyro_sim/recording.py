@@ -892,6 +892,50 @@ class _ChunkedMcapWriter:
         self.message_count += 1
         self._counts[cid] = self._counts.get(cid, 0) + 1
 
+    def add_messages(self, cid: int, log_times: np.ndarray, payload: np.ndarray, seq0: int) -> None:
+        """Append ``n`` fixed-size messages at once: the same bytes as ``n`` :meth:`add_message` calls.
+
+        ``log_times (n,)`` uint64 (also the publish times), ``payload (n,)`` a structured array of
+        the CDR bytes, ``seq0`` the first sequence number (then +1 mod 2^32). The Message records
+        are laid out as one structured array and appended in one copy.
+        """
+        n = len(log_times)
+        if n == 0:
+            return
+        size = payload.dtype.itemsize
+        rec = np.dtype({"names": ["op", "len", "cid", "seq", "log", "pub", "data"],
+                        "formats": ["u1", "<u8", "<u2", "<u4", "<u8", "<u8", f"V{size}"],
+                        "offsets": [0, 1, 9, 11, 15, 23, 31], "itemsize": 31 + size})
+        block = np.empty(n, dtype=rec)
+        block["op"] = 5
+        block["len"] = 22 + size
+        block["cid"] = cid
+        block["seq"] = (seq0 + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF
+        block["log"] = log_times
+        block["pub"] = log_times
+        block["data"] = payload.view(f"V{size}")
+        chunk = self._chunk
+        offsets = len(chunk) + (31 + size) * np.arange(n, dtype=np.uint64)
+        chunk += block.tobytes()
+        index = self._mi.get(cid)
+        if index is None:
+            index = self._mi[cid] = []
+        index.extend(np.column_stack([log_times.astype(np.uint64), offsets]).ravel().tolist())
+        lo, hi = int(log_times.min()), int(log_times.max())
+        if self._chunk_n:
+            self._chunk_t0 = min(self._chunk_t0, lo)
+            self._chunk_t1 = max(self._chunk_t1, hi)
+        else:
+            self._chunk_t0, self._chunk_t1 = lo, max(hi, 0)
+        self._chunk_n += n
+        if self.message_count:
+            self._t0 = min(self._t0, lo)
+            self._t1 = max(self._t1, hi)
+        else:
+            self._t0, self._t1 = lo, max(self._t1, hi)
+        self.message_count += n
+        self._counts[cid] = self._counts.get(cid, 0) + n
+
     def finalize_chunk(self) -> None:
         """Close the open chunk (if it has messages): Chunk + MessageIndex records."""
         if not self._chunk_n:
@@ -1246,15 +1290,44 @@ class McapRecorder:
 
     def _write_batch(self, topic: str, msgtype: str, payload: np.ndarray,
                      log_times: np.ndarray) -> None:
-        raw = payload.tobytes()
-        size = payload.dtype.itemsize
-        logs = log_times.tolist()
         with self._lock:
             self._check_open()
             cid = self._channel(topic, msgtype)
-            add = self._add
-            for i, t in enumerate(logs):
-                add(topic, cid, t, t, raw[i * size:(i + 1) * size])
+            self._add_fixed(topic, cid, np.ascontiguousarray(log_times, dtype=np.uint64), payload)
+
+    def _add_fixed(self, topic: str, cid: int, logs: np.ndarray, payload: np.ndarray) -> None:
+        """Many :meth:`_add` calls at once, with the same chunk boundaries (caller holds the lock).
+
+        The size and log-time flush criteria are evaluated exactly where :meth:`_add` would (the
+        records have a fixed size); the wall-clock one once per run of messages.
+        """
+        w = self._writer
+        rec_size = 31 + payload.dtype.itemsize
+        i, n = 0, len(logs)
+        while i < n:
+            if self._pending_n == 0:
+                self._pending_log0 = int(logs[i])
+                self._pending_wall0 = time.monotonic()
+            k = n - i
+            room = self._chunk_size - len(w._chunk)
+            k_size = max(room // rec_size + 1, 1)  # the message after which the chunk exceeds the size
+            k = min(k, k_size)
+            flush = k == k_size
+            if self._flush_period_ns is not None:
+                late = np.nonzero(np.abs(logs[i:i + k].astype(np.int64) - self._pending_log0)
+                                  >= self._flush_period_ns)[0]
+                if len(late):
+                    k, flush = int(late[0]) + 1, True
+                if time.monotonic() - self._pending_wall0 >= self._flush_period_s:
+                    k, flush = 1, True
+            seq = self._sequence[cid]
+            w.add_messages(cid, logs[i:i + k], payload[i:i + k], seq)
+            self._sequence[cid] = (seq + k) & 0xFFFFFFFF
+            self._counts[topic] += k
+            self._pending_n += k
+            i += k
+            if flush:
+                self._flush_locked()
 
     def _batch_log_times(self, stamps: np.ndarray, log_times_ns: Any) -> np.ndarray:
         logs = stamps if log_times_ns is None else np.asarray(log_times_ns)

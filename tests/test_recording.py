@@ -1089,3 +1089,27 @@ def test_throughput(tmp_path):
     cpu, wall = _best_rate(lambda: R.read_imu_arrays(path), n)
     print(f"read_imu_arrays: {cpu:,.0f} msg/s per CPU second ({wall:,.0f} wall)")
     assert cpu >= 200_000, f"read_imu_arrays: {cpu:.0f} msg/s"
+
+
+@pytest.mark.parametrize("chunk_size, period_s", [(4096, None), (1 << 20, 0.05), (3000, 0.02)])
+def test_batch_writer_keeps_the_chunk_boundaries_of_single_writes(tmp_path, chunk_size, period_s):
+    """The batched Message records split into chunks exactly where one-by-one writes do
+    (size criterion, and the log-time span of ``flush_period_s``)."""
+    rng = np.random.default_rng(3)
+    n = 900
+    stamps = 5 * NS + np.arange(n, dtype=np.int64) * DT
+    av, cov = rng.normal(size=(n, 3)), rng.normal(size=(n, 9))
+    kw = dict(chunk_size=chunk_size, flush_period_s=period_s)
+    with R.McapRecorder(tmp_path / "a.mcap", **kw) as rec:
+        for i in range(n):
+            rec.write_imu(int(stamps[i]), av[i], cov[i], "imu_link")
+    with R.McapRecorder(tmp_path / "b.mcap", **kw) as rec:
+        for s0 in range(0, n, 250):  # several calls, each spanning chunk boundaries
+            rec.write_imu_batch(stamps[s0:s0 + 250], av[s0:s0 + 250], cov[s0:s0 + 250], "imu_link")
+    a, b = (tmp_path / "a.mcap").read_bytes(), (tmp_path / "b.mcap").read_bytes()
+    assert a == b
+    from mcap.reader import make_reader
+
+    with open(tmp_path / "b.mcap", "rb") as f:
+        n_chunks = len(make_reader(f).get_summary().chunk_indexes)
+    assert n_chunks > 1  # the boundaries were exercised
