@@ -95,6 +95,13 @@ def _ltv_solve(phi: np.ndarray, rhs: np.ndarray, s0: np.ndarray, starts: np.ndar
     return x.reshape(n, 4)
 
 
+def _rows(axes, n: int, n_axes: int):
+    """Rows of ``axes`` in the axis-major stacking: a slice (a view, no copy) when they are contiguous."""
+    if list(axes) == list(range(axes[0], axes[-1] + 1)):
+        return slice(axes[0] * n, (axes[-1] + 1) * n)
+    return np.concatenate([np.arange(i * n, (i + 1) * n) for i in axes])
+
+
 class _AxisMaps:
     """Period maps of one device (Taylor series + exact fallback) and its noise factors."""
 
@@ -317,7 +324,7 @@ class OutputRateIntegrator:
         groups = self._groups()
         cache = []
         for mp, axes in groups:
-            sel = np.concatenate([np.arange(i * n, (i + 1) * n) for i in axes])
+            sel = _rows(axes, n, self.n_axes)
             o = om[sel]
             if np.all(o == o[0]):  # held rate: the series summed once
                 M = mp.at(float(o[0]))
@@ -517,7 +524,7 @@ class OutputRateIntegrator:
         N = len(om)
         y = np.empty((N, self.maps[0].n_rows), dtype=complex)
         for mp, axes in groups:
-            sel = np.concatenate([np.arange(i * n, (i + 1) * n) for i in axes])
+            sel = _rows(axes, n, self.n_axes)
             pw, outside = mp.powers(om[sel])
             u = np.concatenate([xi[i] for i in axes])
             y[sel] = mp.apply(om[sel], pw, outside, u, slice(N_FIXED, None), slice(None))
