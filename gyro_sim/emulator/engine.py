@@ -559,6 +559,8 @@ class GyroEmulator:
         if not new_om:  # every period of the batch uses the current discretisation of each axis
             st = self._bcast.get(S)
             if st is None:
+                if len(self._bcast) >= 8:  # batch sizes vary with scheduling: keep a few, never grow
+                    self._bcast.clear()
                 st = self._bcast[S] = {k: np.broadcast_to(v[None], (S,) + v.shape) for k, v in cur.items()}
         else:  # one vectorised discretisation for every new rate of every axis, then one gather per key
             nd = self._discretize_axes(new_om, new_ax)
