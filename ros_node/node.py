@@ -114,6 +114,8 @@ class GyroSimNode(Node):
         self._n_axes = self._config.n_axes
         self._rate_hz = float(self._values["rate_hz"])
         self._omega_cmd = np.zeros(3)
+        self._cmd_version = 0
+        self._eff_key = None
         self._last_input_stamp_ns: int | None = None
         self._last_input_rx_ns: int | None = None
         self._t0_ns: int | None = None
@@ -307,6 +309,7 @@ class GyroSimNode(Node):
             if stamp != 0:
                 self._last_input_stamp_ns = stamp
             self._omega_cmd[:] = w
+            self._cmd_version += 1
             self._last_input_rx_ns = now
             self.counters["inputs_accepted"] += 1
         except Exception as exc:  # malformed input never crashes the node
@@ -318,8 +321,12 @@ class GyroSimNode(Node):
         self._stale = age is None or age > self._values["input_timeout_s"] * _NS
         if self._stale and self._values["stale_policy"] == "zero":
             return np.zeros(3)
-        lim = self._rate_limits()  # a parameter change may have narrowed the domain since the command
-        return np.clip(self._omega_cmd, -lim, lim)
+        key = (self._cmd_version, id(self._emu))  # a parameter change may have narrowed the domain
+        if self._eff_key != key:
+            lim = self._rate_limits()
+            self._omega_eff = np.clip(self._omega_cmd, -lim, lim)
+            self._eff_key = key
+        return self._omega_eff
 
     # ------------------------------------------------------------------ real time
     def _grid(self, k: int) -> int:
@@ -338,7 +345,7 @@ class GyroSimNode(Node):
         clock = self.get_clock()
         while not self._stop.is_set():
             if self._t0_ns is not None:
-                wait_ns = self._grid(self._k + 1) - clock.now().nanoseconds
+                wait_ns = self._grid(self._k + 1) - self._now_ns()
                 if wait_ns > 0:
                     self._stop.wait(wait_ns / _NS)
                     continue
@@ -351,8 +358,12 @@ class GyroSimNode(Node):
         if self._pacer is not None:
             self._pacer.join(timeout=2.0)
 
+    def _now_ns(self) -> int:
+        """Node clock (ns): the system clock directly unless ``use_sim_time`` (same value, no Time object)."""
+        return self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
+
     def _tick_impl(self) -> None:
-        now = self.get_clock().now().nanoseconds
+        now = self._now_ns()
         if now <= 0:  # use_sim_time and no /clock yet
             return
         self.counters["ticks"] += 1
@@ -395,7 +406,7 @@ class GyroSimNode(Node):
         self.counters["published"] += n
         self._window["published"] += n
         self._window["max_batch"] = max(self._window["max_batch"], n)
-        lag = self.get_clock().now().nanoseconds - stamps[-1]
+        lag = self._now_ns() - stamps[-1]
         self._lag_ns = lag
         self._window["max_lag_ns"] = max(self._window["max_lag_ns"], lag)
 

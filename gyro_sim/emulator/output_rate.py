@@ -367,11 +367,11 @@ class OutputRateIntegrator:
         return bb, np.swapaxes(s_next.reshape(a, n, 4), 0, 1), theta[1:]
 
     def _step_one(self, om: np.ndarray):
-        """One period for all axes (what the node calls every tick): the same maps, fewer operations.
+        """One period for all axes (what the node calls every tick): the same maps, few operations.
 
         Identical equations to :meth:`run` with ``n = 1`` (tested equal to rounding): the map at the
-        held rate is cached with its ``f_c`` column folded into a constant, and the noise factor as
-        one complex ``(a, rows, 24)`` array.
+        held rate is cached as one complex ``(a, rows, 7)`` array acting on ``(s, F, conj F, 1)``,
+        and the LPF and the tail as one ``(9, 5)`` map of ``(x, v)``.
         """
         if om.tobytes() != self._one_key:
             self._prepare_one(om)
@@ -381,20 +381,23 @@ class OutputRateIntegrator:
             s[:, 2:4] += self._one_dW[:, None] * np.einsum("aij,aj->ai", self._euler, s[:, :2] + self._xs)
             self._one_kick = False
         rot = np.exp(1j * self.theta)
-        F = self.f0 * rot
-        y = np.einsum("arc,ac->ar", self._one_Ms, s) + self._one_MF * F[:, None] \
-            + self._one_MFc * np.conj(F)[:, None] + self._one_c
+        u = self._one_u
+        u[:, :4] = s
+        u[:, 4] = F = self.f0 * rot
+        u[:, 5] = F.conjugate()
+        y = np.einsum("arc,ac->ar", self._one_M7, u)
         if self.noisy:
             y += np.einsum("arj,aj->ar", self._one_L, self.rng.standard_normal((self.n_axes, self._r_noise)))
-        r = y[:, 4:] * np.conj(rot)[:, None]
         nn = self.n_iir
-        v = r[:, :nn + 1] + self.tail
-        out = self.x @ self._out_x + v[:, nn]
-        self.x = self.x @ self.demod._AR_T + v[:, :nn]
-        self.tail = r[:, nn + 1:]
+        z = self._one_z  # (x, v) -> (x', out): one product for the LPF period step and its output
+        z[:, :nn] = self.x
+        z[:, nn:] = y[:, 4:5 + nn] * rot.conjugate()[:, None] + self.tail
+        xo = z @ self._one_Q
+        self.x = xo[:, :nn]
+        self.tail = y[:, 5 + nn:] * rot.conjugate()[:, None]
         self.s = s_new = y[:, :4].real
-        self.theta = np.mod(self.theta + self.w * self.T_s, 2 * np.pi)
-        return out[None, :], s_new[None], self.theta[None, :]
+        self.theta = np.mod(self.theta + self._one_step, 2 * np.pi)
+        return xo[None, :, nn], s_new[None], self.theta[None, :]
 
     def _prepare_one(self, om: np.ndarray) -> None:
         """Cache the maps of a new held rate (and the Euler kick of the step to it)."""
@@ -406,6 +409,19 @@ class OutputRateIntegrator:
         self._one_MFc = 0.5 * (M[:, :, 4] + 1j * M[:, :, 5])
         fc = (om**2)[:, None] * self._cfxs
         self._one_c = np.einsum("arc,ac->ar", M[:, :, 6:8], fc)
+        self._one_M7 = np.concatenate([self._one_Ms, self._one_MF[:, :, None], self._one_MFc[:, :, None],
+                                       self._one_c[:, :, None]], axis=2)
+        self._one_u = np.zeros((a, 7), dtype=complex)
+        self._one_u[:, 6] = 1.0
+        nn = self.n_iir
+        Q = np.zeros((2 * nn + 1, nn + 1), dtype=complex)  # [x, v] -> [x A^R + v[:n], x c + v[n]]
+        Q[:nn, :nn] = self.demod._AR_T
+        Q[:nn, nn] = self.demod._out_x
+        Q[nn:2 * nn, :nn] = np.eye(nn)
+        Q[2 * nn, nn] = 1.0
+        self._one_Q = Q
+        self._one_z = np.empty((a, 2 * nn + 1), dtype=complex)
+        self._one_step = self.w * self.T_s
         if self.noisy:
             L = np.stack([self._padded_factor(i, float(om[i])) for i in range(a)])  # (a, 24, 24)
             nr = self.n_iir + 1
