@@ -342,7 +342,6 @@ class GyroSimNode(Node):
 
     def _pace(self) -> None:
         """Pacer thread: wake at each grid point of the node clock and run a tick."""
-        clock = self.get_clock()
         while not self._stop.is_set():
             if self._t0_ns is not None:
                 wait_ns = self._grid(self._k + 1) - self._now_ns()

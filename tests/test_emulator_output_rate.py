@@ -79,6 +79,16 @@ def test_series_truncation_is_below_rounding():
         assert np.max(np.abs(mp.at(om) - exact)) < 1e-12 * np.abs(exact).max(), om
 
 
+def _period_frame(draws, theta):
+    """The reference's noise draws ``(n, 2, a, R)`` as the period-frame phasors ``(a, n, 2R)``:
+    (re, im) of ``(x_re + i x_im) e^{i theta_k}``."""
+    n, _, a, R = draws.shape
+    z = (draws[:, 0] + 1j * draws[:, 1]) * np.exp(1j * theta)[:, :, None]
+    out = np.empty((n, a, 2 * R))
+    out[..., 0::2], out[..., 1::2] = z.real, z.imag
+    return np.swapaxes(out, 0, 1)
+
+
 class _Recorder:
     """Wraps a Generator and keeps what it drew."""
 
@@ -93,7 +103,6 @@ class _Recorder:
 
 def test_same_noise_realisation_gives_the_same_samples():
     """Exactness of the noise path: the reference's draws, rotated by theta_k, drive the new path."""
-    a = 3
     new, ref = _pair(seed=5)
     recs = [_Recorder(g) for g in (ref._rng_drive_noise, ref._rng_sense_noise, ref._rng_pickoff)]
     ref._rng_drive_noise, ref._rng_sense_noise, ref._rng_pickoff = recs
@@ -101,16 +110,9 @@ def test_same_noise_realisation_gives_the_same_samples():
     t = np.arange(n) / 400.0
     w = np.stack([np.where(t > 0.3, 2.0, 0.0), 10 * np.sin(2 * np.pi * 3 * t), np.zeros(n)], 1)
     o_ref = ref.run(w)
-    R = ref.R
     th = np.mod(ref.w_drive_nominal[None, :] * ref.dt_s * np.arange(n)[:, None], 2 * np.pi)
 
-    def frame(x):  # (n, 2, a, R) -> (a, n, 2R): (re, im) of (x_re + i x_im) e^{i theta_k}
-        z = (x[:, 0] + 1j * x[:, 1]) * np.exp(1j * th)[:, :, None]
-        out = np.empty((n, a, 2 * R))
-        out[..., 0::2], out[..., 1::2] = z.real, z.imag
-        return np.swapaxes(out, 0, 1)
-
-    xi = np.concatenate([frame(np.concatenate(r.draws)) for r in recs], axis=2)
+    xi = np.concatenate([_period_frame(np.concatenate(r.draws), th) for r in recs], axis=2)
     assert xi.shape[2] == new._out_int.maps[0].series.coef.shape[2] - N_FIXED
     pos = [0]
 
@@ -244,19 +246,12 @@ def test_closed_loop_same_noise_realisation_gives_the_same_samples():
     n = 400
     w = _profiles(n)["sine"] * 0.5
     o_ref = ref.run(w)
-    R = ref.R
     w_k = 2 * np.pi * o_ref.drive_frequency_hz  # the NCO frequency of each period
     th = np.zeros((n, a))
     for k in range(1, n):
         th[k] = np.mod(th[k - 1] + w_k[k - 1] * ref.dt_s, 2 * np.pi)
 
-    def frame(x):
-        z = (x[:, 0] + 1j * x[:, 1]) * np.exp(1j * th)[:, :, None]
-        out = np.empty((n, a, 2 * R))
-        out[..., 0::2], out[..., 1::2] = z.real, z.imag
-        return np.swapaxes(out, 0, 1)
-
-    xi = np.concatenate([frame(np.concatenate(r.draws)) for r in recs], axis=2)
+    xi = np.concatenate([_period_frame(np.concatenate(r.draws), th) for r in recs], axis=2)
     pos = [0]
 
     def source(m):

@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from gyro_sim.emulator.output_rate import PeriodState
 from gyro_sim.emulator.period_map import N_FIXED, RateFrequencySeries, period_maps
 
 __all__ = ["ClosedLoopIntegrator"]
 
 
-class ClosedLoopIntegrator:
+class ClosedLoopIntegrator(PeriodState):
     """Closed-loop drive, one step per output period (see module docstring).
 
     Parameters
@@ -74,20 +75,9 @@ class ClosedLoopIntegrator:
         self._out_x = demod._out_x.astype(complex)
         self.reset()
 
-    def clone_noise_free(self) -> "ClosedLoopIntegrator":
-        new = ClosedLoopIntegrator.__new__(ClosedLoopIntegrator)
-        new.__dict__.update(self.__dict__)
-        new.rng, new.noisy = None, False
-        new.reset()
-        return new
-
     def reset(self):
-        a, n = self.n_axes, self.n_iir
-        self.s = np.zeros((a, 4))
-        self.x = np.zeros((a, n), dtype=complex)
-        self.tail = np.zeros((a, n + 1), dtype=complex)
-        self.theta = np.zeros(a)
-        self.omega_prev = np.zeros(a)
+        a = self.n_axes
+        self.reset_period_state()
         self.w = np.asarray(self.loop["w_start"], dtype=float).copy()
         self.f0 = np.asarray(self.loop["f0_start"], dtype=float).copy()
         self.pll_int = np.zeros(a)

@@ -213,7 +213,32 @@ class _AxisMaps:
         return y
 
 
-class OutputRateIntegrator:
+class PeriodState:
+    """The state both output-rate integrators carry between periods, per axis.
+
+    ``s`` mechanical state (4), ``x`` LPF state (``n_iir``, complex), ``tail`` the FIR part that
+    reaches into the next period (``n_iir + 1``, complex), ``theta`` carrier phase (rad),
+    ``omega_prev`` the last held rate (rad/s, for the Euler kick of the next step).
+    """
+
+    def reset_period_state(self) -> None:
+        a, n = self.n_axes, self.n_iir
+        self.s = np.zeros((a, 4))
+        self.x = np.zeros((a, n), dtype=complex)
+        self.tail = np.zeros((a, n + 1), dtype=complex)
+        self.theta = np.zeros(a)
+        self.omega_prev = np.zeros(a)
+
+    def clone_noise_free(self):
+        """Same device and maps, fresh state, no noise (start-up calibration)."""
+        new = type(self).__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new.rng, new.noisy = None, False
+        new.reset()
+        return new
+
+
+class OutputRateIntegrator(PeriodState):
     """Exact output-rate stepping of ``n_axes`` open-loop devices (see module docstring).
 
     Parameters
@@ -243,7 +268,7 @@ class OutputRateIntegrator:
     def __init__(self, models, w_drive_rad_s, f0_n, h_s, D, R, demod, phi_ref_rad, force_sigma_n, pick_sigma_m,
                  rho_rad_s: float, rng=None, _maps=None):
         self.models = list(models)
-        a = self.n_axes = len(self.models)
+        self.n_axes = len(self.models)
         self.w = np.asarray(w_drive_rad_s, dtype=float).copy()
         self.f0 = np.asarray(f0_n, dtype=float).copy()
         self.T_s = h_s * D * R
@@ -270,24 +295,11 @@ class OutputRateIntegrator:
         self.maps = _maps
         self.reset()
 
-    def clone_noise_free(self) -> "OutputRateIntegrator":
-        """Same device and maps, fresh state, no noise (start-up calibration)."""
-        new = OutputRateIntegrator.__new__(OutputRateIntegrator)
-        new.__dict__.update(self.__dict__)
-        new.rng, new.noisy = None, False
-        new.reset()
-        return new
-
     def reset(self):
-        a, n = self.n_axes, self.n_iir
         self._one_key = None
         self._eigcache = {}
         self._out_x = self.demod._out_x.astype(complex)
-        self.s = np.zeros((a, 4))
-        self.x = np.zeros((a, n), dtype=complex)
-        self.tail = np.zeros((a, n + 1), dtype=complex)
-        self.theta = np.zeros(a)
-        self.omega_prev = np.zeros(a)
+        self.reset_period_state()
 
     def run(self, omega: np.ndarray):
         """Advance ``n`` periods at held rates ``omega (n, a)``.
