@@ -77,6 +77,33 @@ class EmulatorOutput:
         return cls(**kw, nonlinear=any(o.nonlinear for o in outs))
 
 
+class _OnePeriodOutput(EmulatorOutput):
+    """:class:`EmulatorOutput` of one period whose drive and quadrature fields are computed on first read."""
+
+    def _env(self):
+        e = self.__dict__.get("_env_v")
+        if e is None:
+            s, emu = self._s_end, self._emu
+            e = self.__dict__["_env_v"] = (s[:, DRIVE] - 1j * s[:, 2 + DRIVE] * emu._inv_w) * np.exp(-1j * self._th_end)
+        return e
+
+    @property
+    def quadrature_rad_s(self):
+        return -self._emu.scale_factor * self._bb.imag
+
+    @property
+    def drive_amplitude_m(self):
+        return np.abs(self._env())[None]
+
+    @property
+    def drive_phase_rad(self):
+        return np.angle(self._env())[None]
+
+    @property
+    def locked(self):
+        return np.abs(self.drive_amplitude_m / self._emu.drive_amplitude_m - 1) < 0.01
+
+
 class GyroEmulator:
     """Carrier-resolved emulator of ``n_axes`` gyroscope devices.
 
@@ -383,20 +410,22 @@ class GyroEmulator:
         return rate_i, quad, amp, phase, freq, locked.astype(bool)
 
     def _run_one(self, w: np.ndarray) -> EmulatorOutput:
-        """One period, output-rate fidelity, clip-only error model (validated by the caller)."""
+        """One period, output-rate fidelity, clip-only error model (validated by the caller).
+
+        The drive pickoff figures (amplitude, phase, lock flag) and the quadrature are derived
+        from the period-end state only when read (:class:`_OnePeriodOutput`).
+        """
         bb, s_end, th_end = self._out_int.run(w)
         rate_i = self.scale_factor * bb.real
-        s_end = s_end[0]
-        env = (s_end[:, DRIVE] - 1j * s_end[:, 2 + DRIVE] * self._inv_w) * np.exp(-1j * th_end[0])
-        amp = np.abs(env)
         published, saturated = self.error_model.clip(rate_i)
         self._steps += 1
         self.time_s = t = self.time_s + self.dt_s
-        return EmulatorOutput(t_s=np.array([t]), rate_rad_s=published, rate_i_rad_s=rate_i,
-                              quadrature_rad_s=-self.scale_factor * bb.imag, drive_amplitude_m=amp[None],
-                              drive_phase_rad=np.angle(env)[None], drive_frequency_hz=self._f_drive_hz[None],
-                              locked=(np.abs(amp / self.drive_amplitude_m - 1) < 0.01)[None], saturated=saturated,
-                              true_rate_rad_s=w.copy(), nonlinear=self.nonlinear)
+        out = _OnePeriodOutput.__new__(_OnePeriodOutput)
+        d = out.__dict__
+        d["t_s"], d["rate_rad_s"], d["rate_i_rad_s"], d["saturated"] = np.array([t]), published, rate_i, saturated
+        d["true_rate_rad_s"], d["nonlinear"], d["drive_frequency_hz"] = w.copy(), self.nonlinear, self._f_drive_hz[None]
+        d["_bb"], d["_s_end"], d["_th_end"], d["_emu"] = bb, s_end[0], th_end[0], self
+        return out
 
     #: output periods per call of the output-rate integrator: its work arrays (~0.7 MB for 3 axes) stay in cache
     OUTPUT_BATCH_STEPS = 1024
