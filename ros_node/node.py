@@ -113,6 +113,7 @@ class GyroSimNode(Node):
         # state
         self._n_axes = self._config.n_axes
         self._rate_hz = float(self._values["rate_hz"])
+        self._rate_uhz = round(self._rate_hz * 1_000_000)  # the grid's integer rate (micro-hertz)
         self._omega_cmd = np.zeros(3)
         self._cmd_version = 0
         self._eff_key = None
@@ -330,7 +331,7 @@ class GyroSimNode(Node):
 
     # ------------------------------------------------------------------ real time
     def _grid(self, k: int) -> int:
-        return self._t0_ns + (k * _NS * 1_000_000 // round(self._rate_hz * 1_000_000))
+        return self._t0_ns + (k * _NS * 1_000_000 // self._rate_uhz)
 
     def _tick(self) -> None:
         try:
