@@ -553,7 +553,12 @@ class GyroSimNode(Node):
         rt.level, rt.message = bytes([rt_level]), rt_msg
         self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0)
 
-        # input
+        inp = self._input_status(now, hw, c, w, kv)
+        arr.status = [st, rt, inp]
+        return arr
+
+    def _input_status(self, now, hw: str, c: dict, w: dict, kv) -> DiagnosticStatus:
+        """The input part of /diagnostics: counts, age, policies, the validity domain."""
         inp = DiagnosticStatus(name=f"{NODE_NAME}: input", hardware_id=hw)
         age = (None if self._last_input_rx_ns is None
                else (now.nanoseconds - self._last_input_rx_ns) / _NS)
@@ -590,8 +595,7 @@ class GyroSimNode(Node):
             inp.level, inp.message = bytes([_OK]), f"{rejected} inputs rejected"
         else:
             inp.level, inp.message = bytes([_OK]), "ok"
-        arr.status = [st, rt, inp]
-        return arr
+        return inp
 
     def _publish_diagnostics(self) -> None:
         try:

@@ -89,6 +89,18 @@ def _period_frame(draws, theta):
     return np.swapaxes(out, 0, 1)
 
 
+def _feeder(xi):
+    """``callable(m)`` handing out the next ``m`` periods of ``xi (a, n, 6R)``, as the integrators take it."""
+    pos = [0]
+
+    def source(m):
+        x = xi[:, pos[0]:pos[0] + m]
+        pos[0] += m
+        return x
+
+    return source
+
+
 class _Recorder:
     """Wraps a Generator and keeps what it drew."""
 
@@ -114,14 +126,7 @@ def test_same_noise_realisation_gives_the_same_samples():
 
     xi = np.concatenate([_period_frame(np.concatenate(r.draws), th) for r in recs], axis=2)
     assert xi.shape[2] == new._out_int.maps[0].series.coef.shape[2] - N_FIXED
-    pos = [0]
-
-    def source(m):
-        x = xi[:, pos[0]:pos[0] + m]
-        pos[0] += m
-        return x
-
-    new._out_int._xi_source = source
+    new._out_int._xi_source = _feeder(xi)
     o_new = new.run(w)
     sigma = o_ref.rate_i_rad_s[:100].std()
     assert sigma > 0.1  # the noise is there
@@ -252,14 +257,7 @@ def test_closed_loop_same_noise_realisation_gives_the_same_samples():
         th[k] = np.mod(th[k - 1] + w_k[k - 1] * ref.dt_s, 2 * np.pi)
 
     xi = np.concatenate([_period_frame(np.concatenate(r.draws), th) for r in recs], axis=2)
-    pos = [0]
-
-    def source(m):
-        x = xi[:, pos[0]:pos[0] + m]
-        pos[0] += m
-        return x
-
-    new._out_int._xi_source = source
+    new._out_int._xi_source = _feeder(xi)
     o_new = new.run(w)
     assert o_ref.rate_i_rad_s[100:].std() > 0.1
     assert np.max(np.abs(o_new.rate_i_rad_s - o_ref.rate_i_rad_s)) < 1e-9 * FS

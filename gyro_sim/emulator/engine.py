@@ -34,74 +34,24 @@ then ``N^2 = S_F / (2 gamma_c w a_d)^2 + n_x^2 / (2 gamma_c w a_d |H_ss|)^2``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from gyro_sim import __version__
 from gyro_sim.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_model
 from gyro_sim.emulator.closed_loop import ClosedLoopIntegrator
 from gyro_sim.emulator.config import EmulatorConfig
 from gyro_sim.emulator.discretization import discretize, discretize_many
 from gyro_sim.emulator.domain import rate_domain_rad_s
+from gyro_sim.emulator.figures import compute_figures
+from gyro_sim.emulator.output import EmulatorOutput, _OnePeriodOutput
 from gyro_sim.emulator.output_rate import OutputRateIntegrator
-from gyro_sim.emulator.readout import Demodulator, lpf_enbw_hz
+from gyro_sim.emulator.readout import Demodulator
 from gyro_sim.errors import ParameterError
 from gyro_sim.params import BOLTZMANN_J_K
 
 __all__ = ["GyroEmulator", "EmulatorOutput"]
 
 _AXES = "xyz"
-
-
-@dataclass
-class EmulatorOutput:
-    """A batch of output samples; arrays ``(n_steps, n_axes)`` unless noted (SI)."""
-
-    t_s: np.ndarray  # (n_steps,)
-    rate_rad_s: np.ndarray
-    rate_i_rad_s: np.ndarray
-    quadrature_rad_s: np.ndarray
-    drive_amplitude_m: np.ndarray
-    drive_phase_rad: np.ndarray
-    drive_frequency_hz: np.ndarray
-    locked: np.ndarray
-    saturated: np.ndarray
-    true_rate_rad_s: np.ndarray
-    nonlinear: bool = False
-
-    @classmethod
-    def concatenate(cls, outs):
-        outs = list(outs)
-        kw = {k: np.concatenate([getattr(o, k) for o in outs]) for k in cls.__dataclass_fields__ if k != "nonlinear"}
-        return cls(**kw, nonlinear=any(o.nonlinear for o in outs))
-
-
-class _OnePeriodOutput(EmulatorOutput):
-    """:class:`EmulatorOutput` of one period whose drive and quadrature fields are computed on first read."""
-
-    def _env(self):
-        e = self.__dict__.get("_env_v")
-        if e is None:
-            s, emu = self._s_end, self._emu
-            e = self.__dict__["_env_v"] = (s[:, DRIVE] - 1j * s[:, 2 + DRIVE] * emu._inv_w) * np.exp(-1j * self._th_end)
-        return e
-
-    @property
-    def quadrature_rad_s(self):
-        return -self._emu.scale_factor * self._bb.imag
-
-    @property
-    def drive_amplitude_m(self):
-        return np.abs(self._env())[None]
-
-    @property
-    def drive_phase_rad(self):
-        return np.angle(self._env())[None]
-
-    @property
-    def locked(self):
-        return np.abs(self.drive_amplitude_m / self._emu.drive_amplitude_m - 1) < 0.01
 
 
 class GyroEmulator:
@@ -198,22 +148,7 @@ class GyroEmulator:
         self._derive_readout_constants()
         self.nonlinear = self._check_linearity()
         self._derive_rate_domain()
-        if self.fidelity == "output" and self._closed:
-            rng_ = cfg.errors.measurement_range_rad_s or 35.0
-            off = abs(2 * np.pi * cfg.pll_start_offset_hz)
-            self._out_int = ClosedLoopIntegrator(
-                self.models, self.w_drive_nominal, self.h_s, self.D, self.R, self.demod, self.phi_ref,
-                self._force_sigma, self._pick_sigma,
-                loop={"w_start": self._w_start.copy(), "k_pll": self._k_pll, "f0_start": self._f0_nominal.copy(),
-                      "target_m": self.drive_target_m},
-                rho_rad_s=max(4.0 * rng_, 100.0), rho_w_rad_s=2.5 * max(off, 2 * np.pi * 5.0),
-                rng=self._rng_sense_noise if (self._noisy_force or self._noisy_pickoff) else None)
-        elif self.fidelity == "output":
-            rng_ = cfg.errors.measurement_range_rad_s or 35.0
-            self._out_int = OutputRateIntegrator(
-                self.models, self.w_drive_nominal, self._f0_nominal, self.h_s, self.D, self.R, self.demod,
-                self.phi_ref, self._force_sigma, self._pick_sigma, rho_rad_s=max(4.0 * rng_, 100.0),
-                rng=self._rng_sense_noise if (self._noisy_force or self._noisy_pickoff) else None)
+        self._out_int = self._build_output_integrator() if self.fidelity == "output" else None
 
         # --- error model (IEEE 952 terms) on the demodulated rate
         from gyro_sim.noise import ImuErrorModel
@@ -310,6 +245,23 @@ class GyroEmulator:
                                      cfg.v_ac_v if cfg.v_ac_v is not None else cfg.drive_amplitude_fraction, msg)
             return True
         return False
+
+    def _build_output_integrator(self):
+        """The output-rate integrator (:mod:`~gyro_sim.emulator.output_rate`, closed loop:
+        :mod:`~gyro_sim.emulator.closed_loop`) on this emulator's models, readout and noise."""
+        cfg = self.config
+        rho = max(4.0 * (cfg.errors.measurement_range_rad_s or 35.0), 100.0)  # the series serve |Omega| <= rho/2
+        rng = self._rng_sense_noise if (self._noisy_force or self._noisy_pickoff) else None
+        if self._closed:
+            off = abs(2 * np.pi * cfg.pll_start_offset_hz)
+            loop = {"w_start": self._w_start.copy(), "k_pll": self._k_pll, "f0_start": self._f0_nominal.copy(),
+                    "target_m": self.drive_target_m}
+            return ClosedLoopIntegrator(self.models, self.w_drive_nominal, self.h_s, self.D, self.R, self.demod,
+                                        self.phi_ref, self._force_sigma, self._pick_sigma, loop=loop, rho_rad_s=rho,
+                                        rho_w_rad_s=2.5 * max(off, 2 * np.pi * 5.0), rng=rng)
+        return OutputRateIntegrator(self.models, self.w_drive_nominal, self._f0_nominal, self.h_s, self.D, self.R,
+                                    self.demod, self.phi_ref, self._force_sigma, self._pick_sigma, rho_rad_s=rho,
+                                    rng=rng)
 
     def _derive_rate_domain(self):
         """Per-axis validity domain ``|Omega| <= rate_limit_rad_s`` (:mod:`gyro_sim.emulator.domain`)."""
@@ -788,74 +740,7 @@ class GyroEmulator:
         return dict(self._figures)
 
     def _compute_figures(self) -> dict:
-        nd = self.rate_noise_density()
-        ro = self.config.readout
-        # variance of the published samples: integrate the rate-equivalent PSDs through the chain.
-        # Force noise has both quadratures; the one along the Coriolis force follows the rate transfer
-        # T = (h+ + conj(h-)) hl / 2, the other (h+ - conj(h-)) hl / 2, so |T|^2 + |T_perp|^2 =
-        # (|h+|^2 + |h-|^2) |hl|^2 / 2. Pickoff noise only sees the LPF. Two-sided -> factor 2.
-        f = np.linspace(0.0, self.config.output_rate_hz / 2, 4001)
-        hp, hm, hl = self._sidebands(f)
-        mech = 0.5 * (np.abs(hp) ** 2 + np.abs(hm) ** 2) * np.abs(hl[:, None]) ** 2
-        var_thermo = 2 * np.trapezoid(nd["thermomechanical"] ** 2 * mech, f, axis=0)
-        var_pick = 2 * np.trapezoid(np.abs(hl) ** 2, f) * nd["pickoff"] ** 2
-        var_phys = var_thermo + var_pick
-        var_err = np.asarray(self.error_model.sample_variance_rad2_s2(self.config.output_rate_hz), dtype=float)
-        bw = self.bandwidth_hz()
-        fig = {
-            "version": __version__,
-            "n_axes": self.n_axes,
-            "output_rate_hz": self.config.output_rate_hz,
-            "internal_rate_hz": self.fs_internal_hz,
-            "samples_per_drive_cycle": self.fs_internal_hz / (self.w_drive_nominal / (2 * np.pi)),
-            "mid_rate_hz": self.f_mid_hz,
-            "drive_frequency_hz": self.w_drive_nominal / (2 * np.pi),
-            "drive_resonance_hz": self.w_drive_resonance / (2 * np.pi),
-            "sense_frequency_hz": np.array([m.natural_frequencies_hz()[SENSE] for m in self.models]),
-            "mode_split_hz": np.array([m.natural_frequencies_hz()[SENSE] - m.natural_frequencies_hz()[DRIVE]
-                                       for m in self.models]),
-            "v_dc_v": self.config.v_dc_v,
-            "v_ac_v": self.v_ac_v,
-            "drive_amplitude_m": self.drive_amplitude_m,
-            "drive_amplitude_over_gap": self.drive_amplitude_m / self.config.device.gap_m,
-            "sense_amplitude_full_scale_m": self.sense_amplitude_full_scale_m,
-            "amplitude_gap_ratio": self.amplitude_gap_ratio,
-            "linearity_limit_fraction": self.config.linearity_limit_fraction,
-            "nonlinear_flag": self.nonlinear,
-            "rate_limit_rad_s": self.rate_limit_rad_s,
-            "rate_stability_limit_rad_s": self.rate_stability_limit_rad_s,
-            "rate_limit_set_by": list(self.rate_limit_set_by),
-            "pull_in_v": np.array([min(m.statics[DRIVE].pull_in_v, m.statics[SENSE].pull_in_v) for m in self.models]),
-            "pull_in_margin": np.array([min(m.summary()["drive_pull_in_margin"], m.summary()["sense_pull_in_margin"])
-                                        for m in self.models]),
-            "scale_factor_rad_s_per_m": self.scale_factor,
-            "scale_factor_calibration_ratio": None if self.calibration is None else self.calibration["gain_ratio"],
-            "reference_phase_rad": self.phi_ref,
-            "force_noise_psd_n2_hz": self.force_psd_n2_hz,
-            "pickoff_noise_m_rthz": self.pickoff_noise_m_rthz,
-            "arw_thermomechanical_rad_s_rthz": nd["thermomechanical"],
-            "arw_pickoff_rad_s_rthz": nd["pickoff"],
-            "arw_physical_rad_s_rthz": nd["total"],
-            "lpf_cutoff_hz": ro.lpf_cutoff_hz,
-            "lpf_order": ro.lpf_order,
-            "lpf_enbw_hz": lpf_enbw_hz(ro.lpf_order, ro.lpf_cutoff_hz),
-            "bandwidth_hz": bw,
-            "rate_variance_physical_rad2_s2": var_phys,
-            "rate_variance_error_model_rad2_s2": var_err,
-            "rate_variance_rad2_s2": var_phys + var_err,
-            "temperature_k": self.config.temperature_k,
-            "drive_mode": self.config.drive_mode,
-            "fidelity": self.fidelity,
-            "seed_entropy": str(self.seed_sequence.entropy),
-        }
-        fig.update({f"error_model.{k}": v for k, v in self.error_model.variance_breakdown(self.config.output_rate_hz).items()})
-        fig["error_model.turn_on_bias_rad_s"] = self.error_model.turn_on_bias_rad_s
-        fig["error_model.scale_factor_error"] = self.error_model.scale_factor_error
-        fig["error_model.axis_matrix"] = self.error_model.axis_matrix
-        import dataclasses as _dc
-
-        fig.update({f"config.errors.{k}": v for k, v in _dc.asdict(self.config.errors).items()})
-        return fig
+        return compute_figures(self)
 
     def bandwidth_hz(self) -> np.ndarray:
         """-3 dB bandwidth (Hz) of the rate-to-output transfer, per axis."""

@@ -89,6 +89,21 @@ def _state_matrix(model, omegas: np.ndarray) -> np.ndarray:
     return A
 
 
+def _augmented_generator(model, om: np.ndarray, w) -> np.ndarray:
+    """``A_aug (N, 10, 10)`` of ``X = (s, u_d, u_s, f_c)``: the mechanics, two phasor rotations, constants."""
+    Aug = np.zeros((len(om), 10, 10), dtype=complex)
+    Aug[:, 0:4, 0:4] = _state_matrix(model, om)
+    minv = 1.0 / model.mass_kg
+    Aug[:, 2, 4] = minv[0]  # drive force = u_d[0]
+    Aug[:, 3, 6] = minv[1]  # sense force = u_s[0]
+    Aug[:, 2, 8] = minv[0]  # constant forces
+    Aug[:, 3, 9] = minv[1]
+    wJ = np.array([[0.0, -w], [w, 0.0]])
+    Aug[:, 4:6, 4:6] = wJ
+    Aug[:, 6:8, 6:8] = wJ
+    return Aug
+
+
 def _rot(phi: float) -> np.ndarray:
     c, s = np.cos(phi), np.sin(phi)
     return np.array([[c, -s], [s, c]])
@@ -135,17 +150,7 @@ def period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, fir_b
     w = complex(w_rad_s) if np.iscomplexobj(w_rad_s) else float(w_rad_s)  # complex: Cauchy integral in w
     h = float(h_s)
     n_in = N_FIXED + 6 * R
-    # augmented generator (N, 10, 10)
-    Aug = np.zeros((N, 10, 10), dtype=complex)
-    Aug[:, 0:4, 0:4] = _state_matrix(model, om)
-    minv = 1.0 / model.mass_kg
-    Aug[:, 2, 4] = minv[0]  # drive force = u_d[0]
-    Aug[:, 3, 6] = minv[1]  # sense force = u_s[0]
-    Aug[:, 2, 8] = minv[0]  # constant forces
-    Aug[:, 3, 9] = minv[1]
-    wJ = np.array([[0.0, -w], [w, 0.0]])
-    Aug[:, 4:6, 4:6] = wJ
-    Aug[:, 6:8, 6:8] = wJ
+    Aug = _augmented_generator(model, om, w)
     E_h = expm(Aug * h)
     E_D = expm(Aug * (h * D))
     # rows [e^{A i h}]_{p,:}, i = 0..D-1 (p = sense displacement, state index 1)

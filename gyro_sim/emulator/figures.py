@@ -1,0 +1,88 @@
+"""Every configured and derived figure of a :class:`~gyro_sim.emulator.engine.GyroEmulator` (SI, units in keys).
+
+The rate variance of the published samples integrates the rate-equivalent PSDs through the
+mechanical and filter transfer (derivation in the comments below); the rest are read from the
+emulator's model, operating point, validity domain and error model.
+"""
+from __future__ import annotations
+
+import dataclasses as _dc
+
+import numpy as np
+
+from gyro_sim import __version__
+from gyro_sim.dynamics import DRIVE, SENSE
+from gyro_sim.emulator.readout import lpf_enbw_hz
+
+__all__ = ["compute_figures"]
+
+
+def compute_figures(emu) -> dict:
+    """The figures dict of ``emu`` (arrays per axis)."""
+    nd = emu.rate_noise_density()
+    ro = emu.config.readout
+    # variance of the published samples: integrate the rate-equivalent PSDs through the chain.
+    # Force noise has both quadratures; the one along the Coriolis force follows the rate transfer
+    # T = (h+ + conj(h-)) hl / 2, the other (h+ - conj(h-)) hl / 2, so |T|^2 + |T_perp|^2 =
+    # (|h+|^2 + |h-|^2) |hl|^2 / 2. Pickoff noise only sees the LPF. Two-sided -> factor 2.
+    f = np.linspace(0.0, emu.config.output_rate_hz / 2, 4001)
+    hp, hm, hl = emu._sidebands(f)
+    mech = 0.5 * (np.abs(hp) ** 2 + np.abs(hm) ** 2) * np.abs(hl[:, None]) ** 2
+    var_thermo = 2 * np.trapezoid(nd["thermomechanical"] ** 2 * mech, f, axis=0)
+    var_pick = 2 * np.trapezoid(np.abs(hl) ** 2, f) * nd["pickoff"] ** 2
+    var_phys = var_thermo + var_pick
+    var_err = np.asarray(emu.error_model.sample_variance_rad2_s2(emu.config.output_rate_hz), dtype=float)
+    bw = emu.bandwidth_hz()
+    fig = {
+        "version": __version__,
+        "n_axes": emu.n_axes,
+        "output_rate_hz": emu.config.output_rate_hz,
+        "internal_rate_hz": emu.fs_internal_hz,
+        "samples_per_drive_cycle": emu.fs_internal_hz / (emu.w_drive_nominal / (2 * np.pi)),
+        "mid_rate_hz": emu.f_mid_hz,
+        "drive_frequency_hz": emu.w_drive_nominal / (2 * np.pi),
+        "drive_resonance_hz": emu.w_drive_resonance / (2 * np.pi),
+        "sense_frequency_hz": np.array([m.natural_frequencies_hz()[SENSE] for m in emu.models]),
+        "mode_split_hz": np.array([m.natural_frequencies_hz()[SENSE] - m.natural_frequencies_hz()[DRIVE]
+                                   for m in emu.models]),
+        "v_dc_v": emu.config.v_dc_v,
+        "v_ac_v": emu.v_ac_v,
+        "drive_amplitude_m": emu.drive_amplitude_m,
+        "drive_amplitude_over_gap": emu.drive_amplitude_m / emu.config.device.gap_m,
+        "sense_amplitude_full_scale_m": emu.sense_amplitude_full_scale_m,
+        "amplitude_gap_ratio": emu.amplitude_gap_ratio,
+        "linearity_limit_fraction": emu.config.linearity_limit_fraction,
+        "nonlinear_flag": emu.nonlinear,
+        "rate_limit_rad_s": emu.rate_limit_rad_s,
+        "rate_stability_limit_rad_s": emu.rate_stability_limit_rad_s,
+        "rate_limit_set_by": list(emu.rate_limit_set_by),
+        "pull_in_v": np.array([min(m.statics[DRIVE].pull_in_v, m.statics[SENSE].pull_in_v) for m in emu.models]),
+        "pull_in_margin": np.array([min(m.summary()["drive_pull_in_margin"], m.summary()["sense_pull_in_margin"])
+                                    for m in emu.models]),
+        "scale_factor_rad_s_per_m": emu.scale_factor,
+        "scale_factor_calibration_ratio": None if emu.calibration is None else emu.calibration["gain_ratio"],
+        "reference_phase_rad": emu.phi_ref,
+        "force_noise_psd_n2_hz": emu.force_psd_n2_hz,
+        "pickoff_noise_m_rthz": emu.pickoff_noise_m_rthz,
+        "arw_thermomechanical_rad_s_rthz": nd["thermomechanical"],
+        "arw_pickoff_rad_s_rthz": nd["pickoff"],
+        "arw_physical_rad_s_rthz": nd["total"],
+        "lpf_cutoff_hz": ro.lpf_cutoff_hz,
+        "lpf_order": ro.lpf_order,
+        "lpf_enbw_hz": lpf_enbw_hz(ro.lpf_order, ro.lpf_cutoff_hz),
+        "bandwidth_hz": bw,
+        "rate_variance_physical_rad2_s2": var_phys,
+        "rate_variance_error_model_rad2_s2": var_err,
+        "rate_variance_rad2_s2": var_phys + var_err,
+        "temperature_k": emu.config.temperature_k,
+        "drive_mode": emu.config.drive_mode,
+        "fidelity": emu.fidelity,
+        "seed_entropy": str(emu.seed_sequence.entropy),
+    }
+    fig.update({f"error_model.{k}": v for k, v in emu.error_model.variance_breakdown(emu.config.output_rate_hz).items()})
+    fig["error_model.turn_on_bias_rad_s"] = emu.error_model.turn_on_bias_rad_s
+    fig["error_model.scale_factor_error"] = emu.error_model.scale_factor_error
+    fig["error_model.axis_matrix"] = emu.error_model.axis_matrix
+
+    fig.update({f"config.errors.{k}": v for k, v in _dc.asdict(emu.config.errors).items()})
+    return fig
