@@ -92,7 +92,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       "Demodulator low-pass cut-off = rate bandwidth [Hz]", (0.0, 1.0e5)),
     P("lpf_order", "readout.lpf_order|lpf_order", int, None, "Demodulator low-pass order [-]", (1, 8)),
     P("omega_cache_tol", "omega_cache_tol_rad_s", float, None,
-      "Rate change that rebuilds the exact discretisation; below it the difference enters as "
+      "Carrier (reference) path only, unused by the default output-rate integrator: rate change that "
+      "rebuilds the exact discretisation; below it the difference enters as "
       "first-order Coriolis forcing (second-order error, < 1e-7 rad/s noise-free at 0.05) [rad/s]", (0.0, 10.0)),
     # --- error model (IEEE-952 terms) ---------------------------------------------------
     P("noise.arw", "errors.angle_random_walk_rad_s_rthz|noise.arw_rad_s_rthz", float, None,
