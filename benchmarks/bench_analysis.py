@@ -2,7 +2,7 @@
 
 Data: the emulator runs ~5x faster than real time at best, so an hour of it
 would take minutes; the recording is generated instead with the IEEE-952
-error model (:mod:`gyro_sim.noise`: ARW, bias instability, rate random walk,
+error model (:mod:`gyro_sim.emulator.errors`: ARW, bias instability, rate random walk,
 turn-on bias, scale-factor error; B = 20 deg/h and K = 100 deg/h/sqrt(h) so
 that all three terms show within the 50-minute rest) on top of a rate profile (a 10-minute
 rate table of +-10/50/100/200 deg/s per axis, 5 s per level, then rest), and
@@ -11,7 +11,7 @@ Vector3Stamped messages. ``--source emulator`` instead runs the emulator for
 ``--emulator-s`` seconds and tiles nothing: the file is then that long.
 
 Printed: generation and write time, the analysis time (without and with
-plots), and messages per second of (1) gyro_sim.recording's array reader
+plots), and messages per second of (1) gyro_sim.mcap's array reader
 (Imu + reference, as analyze reads them), (2) the raw ``mcap`` reader
 (``make_reader().iter_messages()``, records only, no CDR decoding), and (3)
 ``mcap_ros2``'s decoder (``iter_decoded_messages``) on the same file, in the
@@ -32,10 +32,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from gyro_sim import recording as rec  # noqa: E402
-from gyro_sim.analysis import synth  # noqa: E402
+from gyro_sim import mcap as rec  # noqa: E402
+from gyro_sim.runs import synth  # noqa: E402
 from gyro_sim.analysis.report import analyze  # noqa: E402
-from gyro_sim.noise import ErrorModelConfig, ImuErrorModel  # noqa: E402
+from gyro_sim.emulator.errors import ErrorModelConfig, ImuErrorModel  # noqa: E402
 
 
 def make_profile(fs, minutes):
@@ -121,7 +121,7 @@ def main():
 
     print(f"analyze (no plots):            {t_an:7.2f} s  = {n_msgs / t_an / 1e6:6.2f} M messages/s end to end")
     print(f"analyze (report + plots):      {t_an_plots:7.2f} s")
-    print(f"gyro_sim.recording arrays:     {t_arr:7.2f} s  = {n_arr / t_arr / 1e6:6.2f} M messages/s decoded "
+    print(f"gyro_sim.mcap arrays:     {t_arr:7.2f} s  = {n_arr / t_arr / 1e6:6.2f} M messages/s decoded "
           f"({n_arr} messages)")
     print(f"mcap iter_messages (raw):      {t_raw:7.2f} s  = {n_raw / t_raw / 1e6:6.2f} M messages/s, no decoding "
           f"({n_raw} messages)")

@@ -25,11 +25,11 @@ import time
 import numpy as np
 from scipy.optimize import fsolve, minimize_scalar
 
-from gyro_sim import statics
-from gyro_sim.dynamics import DRIVE, SENSE, OperatingPoint, build_model
-from gyro_sim.electrostatics import generalized_force_per_v2
-from gyro_sim.params import DeviceParams
-from gyro_sim.sensitivity import sensitivity_map
+from gyro_sim.physics import statics
+from gyro_sim.physics.dynamics import DRIVE, SENSE, OperatingPoint, build_model
+from gyro_sim.physics.electrostatics import generalized_force_per_v2
+from gyro_sim.physics.params import DeviceParams
+from gyro_sim.physics.sensitivity import sensitivity_map
 
 MODELS = ("lumped", "distributed")
 SPINS_RAD_S = (0.0, 2 * math.pi * 100, 2 * math.pi * 1000)

@@ -66,7 +66,7 @@ def register(subparsers) -> None:
 
 def main(argv=None) -> int:
     """``python -m ros_node.cli demo|replay ...``: the same commands without the rest of gyro-sim."""
-    from gyro_sim.cli import _Parser, dispatch
+    from gyro_sim.cli.app import _Parser, dispatch
 
     parser = _Parser(prog="gyro-sim")
     register(parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser))

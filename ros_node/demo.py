@@ -78,8 +78,8 @@ def node_env() -> dict:
 
 def check_args(duration_s: float, out_dir, rate_hz: float) -> None:
     """One-line errors (``UserError``) for demo options, before any process starts (see module doc)."""
-    from gyro_sim.cli import check_output_dir
-    from gyro_sim.errors import ResourceLimitError, UserError, check_memory
+    from gyro_sim.cli.app import check_output_dir
+    from gyro_sim.validation import ResourceLimitError, UserError, check_memory
     from ros_node.params import PARAMETERS
 
     if not (math.isfinite(duration_s) and duration_s > 0):

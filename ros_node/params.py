@@ -51,7 +51,7 @@ class ParamSpec:
 
 def _device_from_file(path: str):
     """``device_params_file`` -> DeviceParams; empty string = the built-in device."""
-    from gyro_sim.params import DeviceParams  # core module, imported only when used
+    from gyro_sim.physics.params import DeviceParams  # core module, imported only when used
 
     if not path:
         return DeviceParams()

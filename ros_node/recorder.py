@@ -2,7 +2,7 @@
 
 The node serializes each message once with rclpy (C, fast) and hands the CDR
 bytes here, so recording costs no Python-level CDR encoding. The file format,
-schemas and topic names are those of :mod:`gyro_sim.recording`; the file is
+schemas and topic names are those of :mod:`gyro_sim.mcap`; the file is
 flushed (a chunk closed and written) at least every ``flush_period_s`` so a
 SIGKILL loses at most about that much, and :meth:`close` writes the summary.
 """
@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gyro_sim import recording as _rec
+from gyro_sim import mcap as _rec
 
-#: recorded topics (the names of gyro_sim.recording)
+#: recorded topics (the names of gyro_sim.mcap)
 IMU_TOPIC = _rec.TOPIC_IMU
 TRUE_RATE_TOPIC = _rec.TOPIC_TRUE_RATE
 IN_PHASE_TOPIC = _rec.TOPIC_RATE_I
@@ -28,7 +28,7 @@ def _msg_type_name(msg_class) -> str:
 
 
 def _msg_definition(type_name: str) -> str:
-    """ros2msg schema text from the installed .msg files (for types gyro_sim.recording lacks)."""
+    """ros2msg schema text from the installed .msg files (for types gyro_sim.mcap lacks)."""
     import importlib
 
     from ament_index_python.packages import get_package_share_directory
@@ -71,7 +71,7 @@ def nest(flat: dict) -> dict:
 
 
 class RunRecorder:
-    """The node's recording: serialized (CDR) messages into a :class:`gyro_sim.recording.McapRecorder`.
+    """The node's recording: serialized (CDR) messages into a :class:`gyro_sim.mcap.McapRecorder`.
 
     The node serializes each message once with rclpy (C, fast) and hands the bytes
     here, so recording costs no Python-level CDR encoding. McapRecorder closes a chunk
@@ -176,7 +176,7 @@ def read_vector3(path, topic):
 
 
 def read_metadata(path) -> dict:
-    """The run description the node stored (nested dict), see :func:`gyro_sim.recording.read_metadata`."""
+    """The run description the node stored (nested dict), see :func:`gyro_sim.mcap.read_metadata`."""
     return _rec.read_metadata(path)
 
 

@@ -12,7 +12,7 @@ the ``--topics`` (each must be in the file; the message lists the ones it
 has), the options, and that the messages fit in memory (they are held for
 the timing: the recording's uncompressed size plus
 :data:`_BYTES_PER_MESSAGE` each, within
-:data:`gyro_sim.errors.MEMORY_FRACTION` of the available memory) and that
+:data:`gyro_sim.validation.MEMORY_FRACTION` of the available memory) and that
 one pass lasts at most :data:`MAX_PLAYBACK_S`.
 """
 from __future__ import annotations
@@ -51,9 +51,9 @@ def _qos_of(topic: str, metadata: dict):
 
 def _check_file(path, topics) -> None:
     """The file is MCAP, has the requested topics and fits in memory (one-line ``UserError`` otherwise)."""
-    from gyro_sim import recording as rec
-    from gyro_sim.cli import check_input_file
-    from gyro_sim.errors import UserError, check_memory
+    from gyro_sim import mcap as rec
+    from gyro_sim.cli.app import check_input_file
+    from gyro_sim.validation import UserError, check_memory
 
     check_input_file(path, "MCAP", "an MCAP recording")
     try:

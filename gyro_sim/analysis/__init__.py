@@ -4,7 +4,7 @@ Modules
 -------
 loading        read an MCAP run (Imu + optional reference), tolerant of truncation/corruption
 scale_factor   settled-segment detection, scale factor/bias/nonlinearity/cross-axis/asymmetry fits
-noise_terms    overlapping Allan deviation and IEEE 952 terms (via gyro_sim.allan)
+noise_terms    overlapping Allan deviation and IEEE 952 terms (via gyro_sim.analysis.allan)
 dynamics_id    step metrics, frequency response (cross-spectral, step, sine fit), bandwidth, group delay
 report         ``analyze``: the whole pipeline, report.md / report.json / PNGs
 plots          matplotlib figures

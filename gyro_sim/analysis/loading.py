@@ -1,8 +1,8 @@
 """Load an MCAP run for analysis: IMU rate, optional reference rate, what was lost.
 
 Works on any MCAP with a ``sensor_msgs/msg/Imu`` topic (files of
-:mod:`gyro_sim.recording`, rosbag2 recordings of a real IMU, ...), through the
-tolerant streaming readers of :mod:`gyro_sim.recording`: a truncated or
+:mod:`gyro_sim.mcap`, rosbag2 recordings of a real IMU, ...), through the
+tolerant streaming readers of :mod:`gyro_sim.mcap`: a truncated or
 corrupted file is read as far as it is readable (corrupt chunks are skipped)
 and :attr:`RunData.notes` says what was lost.
 
@@ -18,8 +18,8 @@ Memory
 A run is analysed in memory. Before reading, the number of IMU samples
 (from the file's summary statistics, else ``file size / 100 B``) times
 :data:`ANALYSIS_BYTES_PER_SAMPLE` must fit in
-:data:`gyro_sim.errors.MEMORY_FRACTION` of the available memory
-(:class:`gyro_sim.errors.ResourceLimitError` otherwise).
+:data:`gyro_sim.validation.MEMORY_FRACTION` of the available memory
+(:class:`gyro_sim.validation.ResourceLimitError` otherwise).
 
 Reference alignment
 -------------------
@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gyro_sim import recording as rec
-from gyro_sim.errors import UserError, check_memory
+from gyro_sim import mcap as rec
+from gyro_sim.validation import UserError, check_memory
 
 __all__ = ["RunData", "MissingTopicError", "load_run", "choose_imu_topic", "choose_reference_topic",
            "REFERENCE_TOPICS", "longest_uniform_stretch", "ANALYSIS_BYTES_PER_SAMPLE"]
@@ -91,7 +91,7 @@ class RunData:
     notes : list of str
         Human-readable remarks: what was lost, gaps, topic choices.
     read_report : dict
-        The :class:`gyro_sim.recording.ReadReport` of the IMU read, as a dict.
+        The :class:`gyro_sim.mcap.ReadReport` of the IMU read, as a dict.
     topics : dict
         ``{topic: msgtype}`` of the file.
     metadata : dict
@@ -204,7 +204,7 @@ def longest_uniform_stretch(t_s: np.ndarray, fs_hz: float, tol: float = 0.5) -> 
 
 def _check_run_memory(path: str, topic: str) -> None:
     """Refuse a run whose analysis would not fit in memory (see module doc), before reading it."""
-    from gyro_sim.profiles import mcap_topic_message_counts
+    from gyro_sim.runs.profiles import mcap_topic_message_counts
 
     counts = mcap_topic_message_counts(path)
     if counts is not None and topic in counts:

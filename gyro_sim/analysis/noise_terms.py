@@ -1,4 +1,4 @@
-"""Allan-deviation noise analysis of one run (wraps :mod:`gyro_sim.allan`).
+"""Allan-deviation noise analysis of one run (wraps :mod:`gyro_sim.analysis.allan`).
 
 The overlapping Allan deviation (log-spaced taus) of each axis is computed
 over the longest gap-free stretch, after removing the reference-explained
@@ -7,7 +7,7 @@ available (``y - (b + S x)``), or over the longest stretch where the
 reference is constant (zero-rate rest) otherwise. Angle random walk
 (slope -1/2 read at tau = 1 s), bias instability (floor / 0.664) and rate
 random walk (slope +1/2 read at tau = 3 s) are read off by
-:func:`gyro_sim.allan.fit_noise_terms`, each with a 1-sigma (68.3 %) chi-square
+:func:`gyro_sim.analysis.allan.fit_noise_terms`, each with a 1-sigma (68.3 %) chi-square
 confidence interval. Slope runs need ``min_points = 3`` points (two adjacent
 points of a short, noisy curve can fake a slope -1 "quantization" run whose
 share then hides the ARW line).
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gyro_sim.allan import ONE_SIGMA_CI, overlapping_adev
+from gyro_sim.analysis.allan import ONE_SIGMA_CI, overlapping_adev
 
 __all__ = ["allan_analysis", "term_dict"]
 

@@ -4,7 +4,7 @@ Parameters
 ----------
 Any :class:`gyro_sim.emulator.EmulatorConfig` field that ``replace`` accepts
 (its own, the readout's and the error model's field names), plus
-``device.<field>`` for :class:`gyro_sim.params.DeviceParams` fields, and the
+``device.<field>`` for :class:`gyro_sim.physics.params.DeviceParams` fields, and the
 short aliases of :data:`ALIASES` (``q``, ``vdc``, ``vac``, ``drive_fraction``,
 ``mismatch``, ``temperature``, ``arw``, ``bi``, ``rrw``, ``lpf``).
 ``excitation_ratio`` (drive frequency / sense natural frequency, the paper's
@@ -27,7 +27,7 @@ steps and the step-derived bandwidth, Allan noise), and the emulator's
 internals give the sense/drive amplitude ratio at each table rate,
 ``|rate_i + i quad| / scale_factor_rad_s_per_m / drive_amplitude`` over the
 settled part of the level, compared with
-:func:`gyro_sim.sensitivity.sense_drive_ratio` of the case's own model at its
+:func:`gyro_sim.physics.sensitivity.sense_drive_ratio` of the case's own model at its
 drive frequency (the paper's Fig. 3 points). Metrics of a case are means over
 axes. A case that the emulator refuses (e.g. beyond the linearity limit)
 is recorded with its error and left out of the ranking.
@@ -37,7 +37,7 @@ Limits
 At most :data:`MAX_CASES` cases, counted before they are sampled; each case
 is emulated and analysed in memory, so ``(samples per case) x
 _CASE_BYTES_PER_SAMPLE x jobs`` must fit in
-:data:`gyro_sim.errors.MEMORY_FRACTION` of the available memory. ``--out`` is
+:data:`gyro_sim.validation.MEMORY_FRACTION` of the available memory. ``--out`` is
 checked (a writable directory) before the first case runs.
 
 Ranking
@@ -64,8 +64,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gyro_sim.cli_analysis import add_sweep_arguments  # noqa: F401 - re-exported (the options live there)
-from gyro_sim.errors import ResourceLimitError, UserError, check_memory
+from gyro_sim.cli.analysis import add_sweep_arguments  # noqa: F401 - re-exported (the options live there)
+from gyro_sim.validation import ResourceLimitError, UserError, check_memory
 
 __all__ = ["ALIASES", "ParamSpec", "parse_param", "sample_cases", "SweepSettings", "run_case", "rank_parameters",
            "run_sweep", "add_sweep_arguments", "run_sweep_cli", "METRICS", "FIG3_TOLERANCE", "config_for",
@@ -164,8 +164,8 @@ def parse_param(text: str) -> ParamSpec:
 
 def _check_name(name: str) -> None:
     from gyro_sim.emulator import EmulatorConfig, ReadoutConfig
-    from gyro_sim.noise import ErrorModelConfig
-    from gyro_sim.params import DeviceParams
+    from gyro_sim.emulator.errors import ErrorModelConfig
+    from gyro_sim.physics.params import DeviceParams
 
     if name == "excitation_ratio":
         return
@@ -261,7 +261,7 @@ def config_for(params: dict, settings: SweepSettings):
             raise UserError("excitation_ratio needs an explicit drive frequency in the emulator "
                             "(EmulatorConfig.drive_frequency_hz), which this core does not have; the emulator "
                             "drives at its drive resonance")
-        from gyro_sim.dynamics import SENSE, OperatingPoint, build_model
+        from gyro_sim.physics.dynamics import SENSE, OperatingPoint, build_model
 
         op = OperatingPoint(v_dc_drive_v=cfg.v_dc_v, v_dc_sense_v=cfg.v_dc_v, v_ac_v=0.0, q_drive=cfg.quality_factor,
                             q_sense=cfg.quality_factor, model=cfg.model)
@@ -276,8 +276,8 @@ def _mean_or_none(vals):
 
 
 def _fig3_points(out, fig, emu, cfg, settings: SweepSettings, fs: float):
-    from gyro_sim.dynamics import SENSE, OperatingPoint, build_model
-    from gyro_sim.sensitivity import sense_drive_ratio
+    from gyro_sim.physics.dynamics import SENSE, OperatingPoint, build_model
+    from gyro_sim.physics.sensitivity import sense_drive_ratio
 
     n_rest = int(round(settings.rest_s * fs))
     n_d = int(round(settings.dwell_s * fs))
@@ -384,7 +384,7 @@ def run_case(index: int, params: dict, settings: SweepSettings) -> dict:
         "fig3_points": pts,
     })
     if settings.mcap_dir:
-        from gyro_sim.analysis.synth import emulator_mcap
+        from gyro_sim.runs.synth import emulator_mcap
 
         Path(settings.mcap_dir).mkdir(parents=True, exist_ok=True)
         path = os.path.join(settings.mcap_dir, f"case_{index:04d}.mcap")
@@ -538,15 +538,15 @@ def write_sweep_outputs(rows: list, params: list, out_dir, settings: SweepSettin
 
 def _fig3_map(rows, pts):
     """Frequency-domain map around the emulated points, at the first case's operating point."""
-    from gyro_sim.dynamics import OperatingPoint, build_model
-    from gyro_sim.sensitivity import sensitivity_map
+    from gyro_sim.physics.dynamics import OperatingPoint, build_model
+    from gyro_sim.physics.sensitivity import sensitivity_map
 
     r0 = rows[0]
     q = pts[0]["q"]
     fr = np.array([p["freq_ratio"] for p in pts])
     lo, hi = min(fr.min(), 0.995), max(fr.max(), 1.005)
     rate = np.radians(np.linspace(0, max(p["rate_deg_s"] for p in pts) * 1.1, 120))
-    from gyro_sim.params import DeviceParams
+    from gyro_sim.physics.params import DeviceParams
 
     op = OperatingPoint(v_dc_drive_v=r0.get("v_dc_v", 10.0), v_dc_sense_v=r0.get("v_dc_v", 10.0),
                         v_ac_v=r0.get("v_ac_v", 0.0), q_drive=q, q_sense=q)
@@ -631,7 +631,7 @@ def _check_size(cases_n: int, settings: SweepSettings, jobs: int) -> None:
 
 def run_sweep_cli(args) -> int:
     """``gyro-sim sweep``: every option, the output directory and the size checked before the first case."""
-    from gyro_sim.cli import check_output_dir
+    from gyro_sim.cli.app import check_output_dir
 
     _check_settings(args)
     specs = [parse_param(t) for t in args.param]

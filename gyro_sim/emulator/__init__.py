@@ -7,7 +7,7 @@ carrier-resolved reference and :mod:`gyro_sim.emulator.readout` for the demodula
 """
 from gyro_sim.emulator.config import DEFAULT_RANGE_RAD_S, EmulatorConfig, ReadoutConfig
 from gyro_sim.emulator.engine import EmulatorOutput, GyroEmulator
-from gyro_sim.noise import ErrorModelConfig
+from gyro_sim.emulator.errors import ErrorModelConfig
 
 #: compatibility alias (the ROS layer's first drafts used this name)
 NoiseConfig = ErrorModelConfig

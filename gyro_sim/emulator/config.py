@@ -13,8 +13,8 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from gyro_sim.errors import ParameterError
-from gyro_sim.params import DeviceParams
+from gyro_sim.validation import ParameterError
+from gyro_sim.physics.params import DeviceParams
 
 __all__ = ["EmulatorConfig", "ReadoutConfig", "DRIVE_MODES", "FIDELITIES"]
 
@@ -89,7 +89,7 @@ class ReadoutConfig:
 
 
 def _default_errors():
-    from gyro_sim.noise import ErrorModelConfig
+    from gyro_sim.emulator.errors import ErrorModelConfig
 
     return ErrorModelConfig(measurement_range_rad_s=DEFAULT_RANGE_RAD_S)
 
@@ -161,7 +161,7 @@ class EmulatorConfig:
         < 1e-7 rad/s noise-free and < 1e-4 of the noise sigma with physical
         noise (tests). 0 rebuilds whenever the rate changes.
     readout : ReadoutConfig
-    errors : gyro_sim.noise.ErrorModelConfig
+    errors : gyro_sim.emulator.errors.ErrorModelConfig
         IEEE 952 terms (ARW, bias instability, RRW, turn-on bias, scale-factor
         error and nonlinearity, misalignment, range, quantisation), applied to
         the demodulated rate. All off by default except the range.

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gyro_sim.dynamics import GyroModel
+from gyro_sim.physics.dynamics import GyroModel
 
 __all__ = ["Discretization", "discretize"]
 

@@ -1,7 +1,7 @@
 r"""Validity domain of the emulated rate: the largest ``|Omega|`` the linearised model covers.
 
 The emulator integrates the *linearised* equations of motion about the static
-equilibrium at ``Omega = 0`` (:mod:`gyro_sim.dynamics`),
+equilibrium at ``Omega = 0`` (:mod:`gyro_sim.physics.dynamics`),
 
 .. math::
 

@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from gyro_sim.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_model
+from gyro_sim.physics.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_model
 from gyro_sim.emulator.closed_loop import ClosedLoopIntegrator
 from gyro_sim.emulator.config import EmulatorConfig
 from gyro_sim.emulator.discretization import discretize, discretize_many
@@ -46,8 +46,8 @@ from gyro_sim.emulator.figures import compute_figures
 from gyro_sim.emulator.output import EmulatorOutput, _OnePeriodOutput
 from gyro_sim.emulator.output_rate import OutputRateIntegrator
 from gyro_sim.emulator.readout import Demodulator
-from gyro_sim.errors import ParameterError
-from gyro_sim.params import BOLTZMANN_J_K
+from gyro_sim.validation import ParameterError
+from gyro_sim.physics.params import BOLTZMANN_J_K
 
 __all__ = ["GyroEmulator", "EmulatorOutput"]
 
@@ -151,7 +151,7 @@ class GyroEmulator:
         self._out_int = self._build_output_integrator() if self.fidelity == "output" else None
 
         # --- error model (IEEE 952 terms) on the demodulated rate
-        from gyro_sim.noise import ImuErrorModel
+        from gyro_sim.emulator.errors import ImuErrorModel
 
         self.error_model = ImuErrorModel(cfg.errors, n_axes=a, seed=ss_err, fs_hz=cfg.output_rate_hz)
 

@@ -11,7 +11,7 @@ import dataclasses as _dc
 import numpy as np
 
 from gyro_sim import __version__
-from gyro_sim.dynamics import DRIVE, SENSE
+from gyro_sim.physics.dynamics import DRIVE, SENSE
 from gyro_sim.emulator.readout import lpf_enbw_hz
 
 __all__ = ["compute_figures"]

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gyro_sim.dynamics import DRIVE
+from gyro_sim.physics.dynamics import DRIVE
 
 __all__ = ["EmulatorOutput"]
 

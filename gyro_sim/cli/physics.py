@@ -1,0 +1,317 @@
+"""``gyro-sim modes | static | sensitivity``: the physics core at the command line.
+
+Units at this edge: volts, Hz (natural frequencies, spin with ``--omega-hz``),
+deg/s (``--omega-deg-s``, rates of the sensitivity map). Everything is
+converted to SI before it reaches the core.
+
+Limits (checked before any computation): ``static --points`` at most
+:data:`MAX_BRANCH_POINTS`; ``sensitivity --n-rate x --n-freq`` at most
+:data:`MAX_MAP_CELLS` cells; either also within
+:data:`gyro_sim.validation.MEMORY_FRACTION` of the available memory. ``--csv`` and
+``--png`` must be writable file paths and ``--params`` a readable file;
+these are checked first too.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+
+import numpy as np
+
+from gyro_sim.cli.app import check_output_file
+from gyro_sim.validation import PullInError, ResourceLimitError, UserError, check_memory
+from gyro_sim.physics.params import DeviceParams
+
+# the physics modules (scipy) are imported inside the commands: `gyro-sim` starts fast and reports
+# argument and file errors without loading them
+
+#: most samples along a static branch (``static --points``): ~40 s per spin rate with the distributed model
+MAX_BRANCH_POINTS = 1_000_000
+#: most cells of a sensitivity map (``--n-rate x --n-freq``): its JSON and CSV hold every cell
+MAX_MAP_CELLS = 10_000_000
+#: memory per branch point (the branch arrays, their JSON lists and the CSV rows, three spin rates)
+_BRANCH_POINT_BYTES = 3 * 600
+#: memory per map cell (float64 temporaries of the broadcast, then a Python float in the JSON list)
+_MAP_CELL_BYTES = 120
+
+
+def _common(p):
+    p.add_argument("--params", metavar="FILE", help="device parameter file (.yaml/.toml/.json, SI units); default Table 1")
+    p.add_argument("--model", default="lumped", help="electrostatic model: lumped (Eq. 10-11) | distributed (Eq. 12-13)")
+    p.add_argument("--basis", default="exact", help="Galerkin basis: exact (tip-body modes) | cantilever (paper)")
+    p.add_argument("--vdc", type=float, default=10.0, help="DC bias on drive and sense electrodes (V), default 10")
+    p.add_argument("--vac", type=float, default=3.0, help="AC drive amplitude (V), default 3")
+    p.add_argument("--q", type=float, default=200.0, help="quality factor of both modes (>0), default 200")
+    p.add_argument("--bias-convention", default="mean_square",
+                   help="drive static point from V_DC^2 + V_AC^2/2 (mean_square, default) or V_DC^2 (dc_only, paper)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--omega-hz", type=float, help="spin rate in revolutions per second (Hz)")
+    g.add_argument("--omega-deg-s", type=float, help="spin rate in deg/s")
+    p.add_argument("--json", action="store_true", help="machine-readable JSON on stdout (units in key names)")
+    p.add_argument("--png", metavar="FILE", help="write the plot (PNG)")
+    p.add_argument("--csv", metavar="FILE", help="write the data (CSV)")
+
+
+def _omega_rad_s(args, default=0.0) -> float:
+    if args.omega_hz is not None:
+        return 2 * math.pi * args.omega_hz
+    if args.omega_deg_s is not None:
+        return math.radians(args.omega_deg_s)
+    return default
+
+
+def _check_choice(name, value, choices):
+    if value not in choices:
+        raise UserError(f"unknown {name} {value!r} (choose from {', '.join(choices)})")
+
+
+def _check_outputs(args) -> None:
+    """``--csv`` and ``--png`` are writable file paths (checked before the computation)."""
+    for option in ("csv", "png"):
+        if getattr(args, option, None):
+            check_output_file(getattr(args, option), f"--{option}", suffix=f".{option}")
+
+
+def _device(args) -> DeviceParams:
+    """The device of ``--params`` (Table 1 without it); also checks the output paths first."""
+    _check_outputs(args)
+    return DeviceParams.from_file(args.params) if args.params else DeviceParams()
+
+
+def _op(args, omega=0.0):
+    """The OperatingPoint of the options (validated)."""
+    from gyro_sim.physics.dynamics import OperatingPoint
+
+    _check_choice("--model", args.model, ("lumped", "distributed"))
+    _check_choice("--basis", args.basis, ("exact", "cantilever"))
+    _check_choice("--bias-convention", args.bias_convention, ("mean_square", "dc_only"))
+    if not args.q > 0:
+        raise UserError(f"--q {args.q!r}: quality factor must be > 0")
+    return OperatingPoint(
+        v_dc_drive_v=args.vdc, v_dc_sense_v=args.vdc, v_ac_v=args.vac, q_drive=args.q, q_sense=args.q,
+        omega_op_rad_s=omega, model=args.model, basis=args.basis, bias_convention=args.bias_convention,
+    )
+
+
+def _build(params, op):
+    """build_model with pull-in stated in the user's terms (--vdc, --vac), not as the internal V^2 equivalent."""
+    from gyro_sim.physics.dynamics import build_model
+
+    try:
+        return build_model(params, op)
+    except PullInError as exc:
+        eff = math.sqrt(op.drive_bias_v2)
+        extra = f" (drive bias with V_AC^2/2: {eff:.4g} V)" if op.bias_convention == "mean_square" and op.v_ac_v else ""
+        raise UserError(f"--vdc {op.v_dc_drive_v:g} V{extra}: {exc.reason}") from None
+
+
+def _emit(args, payload: dict, table: str):
+    if args.json:
+        json.dump(payload, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        sys.stdout.write(table)
+
+
+# ------------------------------------------------------------------ modes
+def cmd_modes(args) -> int:
+    params = _device(args)  # file errors before the physics modules load
+    from gyro_sim.physics.dynamics import DRIVE, SENSE, build_model
+    from gyro_sim.physics.modes import eigenvalues_beta_l, natural_frequency_hz, plane_tip_body
+
+    omega = _omega_rad_s(args)
+    op = _op(args, omega)
+    model = _build(params, op)
+    other = build_model(params, op.replace(bias_convention="dc_only" if op.bias_convention == "mean_square" else "mean_square"))
+    fn = model.natural_frequencies_hz(omega)
+    eig = model.eigenfrequencies_hz(omega)
+    rest = {pl: natural_frequency_hz(params, pl, 1, "exact") for pl in ("drive", "sense")}
+    unbiased = build_model(params, op.replace(v_dc_drive_v=0.0, v_dc_sense_v=0.0, v_ac_v=0.0)).natural_frequencies_hz(0.0)
+    beta = {pl: float(eigenvalues_beta_l(plane_tip_body(params, pl, args.basis), 1)[0]) for pl in ("drive", "sense")}
+    payload = {
+        "basis": args.basis, "model": args.model, "v_dc_v": args.vdc, "v_ac_v": args.vac, "omega_rad_s": omega,
+        "bias_convention": op.bias_convention,
+        "unbiased_drive_frequency_hz": rest["drive"], "unbiased_sense_frequency_hz": rest["sense"],
+        "galerkin_unbiased_drive_frequency_hz": float(unbiased[DRIVE]),
+        "galerkin_unbiased_sense_frequency_hz": float(unbiased[SENSE]),
+        "beta1_l_drive": beta["drive"], "beta1_l_sense": beta["sense"],
+        "drive_natural_frequency_hz": float(fn[DRIVE]), "sense_natural_frequency_hz": float(fn[SENSE]),
+        "mismatch_hz": float(fn[SENSE] - fn[DRIVE]),
+        "rotating_frame_eigenfrequencies_hz": eig.tolist(),
+        "drive_natural_frequency_other_convention_hz": float(other.natural_frequencies_hz(omega)[DRIVE]),
+        "coriolis_gamma": model.gamma,
+        "drive_pull_in_margin": model.summary()["drive_pull_in_margin"],
+        "sense_pull_in_margin": model.summary()["sense_pull_in_margin"],
+    }
+    table = (
+        f"gyro-sim modes  (basis={args.basis}, model={args.model}, V_DC={args.vdc:g} V, V_AC={args.vac:g} V, "
+        f"Omega={omega:g} rad/s, static point: {op.bias_convention})\n"
+        f"  {'':34s}{'drive (w, J22)':>16s}{'sense (v, J33)':>16s}\n"
+        f"  {'beta1 L':34s}{beta['drive']:16.7f}{beta['sense']:16.7f}\n"
+        f"  {'exact first frequency, 0 V (Hz)':34s}{rest['drive']:16.3f}{rest['sense']:16.3f}\n"
+        f"  {'Galerkin (' + args.basis + '), 0 V (Hz)':34s}{unbiased[DRIVE]:16.3f}{unbiased[SENSE]:16.3f}\n"
+        f"  {'biased natural frequency (Hz)':34s}{fn[DRIVE]:16.3f}{fn[SENSE]:16.3f}\n"
+        f"  {'modal mass (kg)':34s}{model.mass_kg[DRIVE]:16.5e}{model.mass_kg[SENSE]:16.5e}\n"
+        f"  {'electrostatic stiffness (N/m)':34s}{model.stiffness_electrostatic_n_m[DRIVE]:16.5f}"
+        f"{model.stiffness_electrostatic_n_m[SENSE]:16.5f}\n"
+        f"  sense - drive mismatch: {fn[SENSE] - fn[DRIVE]:.3f} Hz\n"
+        f"  rotating-frame eigenfrequencies: {eig[0]:.3f} Hz, {eig[1]:.3f} Hz\n"
+        f"  drive frequency with the other static-point convention ({other.op.bias_convention}): "
+        f"{other.natural_frequencies_hz(omega)[DRIVE]:.3f} Hz\n"
+        f"  Coriolis coupling gamma = {model.gamma:.6f}\n"
+    )
+    _emit(args, payload, table)
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["quantity", "drive", "sense"])
+            w.writerow(["unbiased_frequency_hz", rest["drive"], rest["sense"]])
+            w.writerow(["biased_frequency_hz", fn[DRIVE], fn[SENSE]])
+    if args.png:
+        from gyro_sim.physics.plots import plt
+
+        fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
+        x = np.linspace(0, params.beam_length_m, 200)
+        for s, lab in zip(model.shapes, ("drive psi", "sense phi")):
+            ax.plot(x * 1e6, s(x), label=lab)
+        ax.set_xlabel("x (um)")
+        ax.set_ylabel("mode shape (unit centre-of-mass displacement)")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(args.png)
+    return 0
+
+
+# ----------------------------------------------------------------- static
+def cmd_static(args) -> int:
+    params = _device(args)
+    if args.points < 4:
+        raise UserError(f"--points {args.points}: need >= 4 samples along the two branches")
+    if args.points > MAX_BRANCH_POINTS:
+        raise ResourceLimitError(f"--points {args.points}: at most {MAX_BRANCH_POINTS} samples per branch; "
+                                 "ask for fewer")
+    check_memory(args.points * _BRANCH_POINT_BYTES, f"--points {args.points}", "ask for fewer points")
+    _op(args)  # validates --model, --basis, --q
+    from gyro_sim.physics.statics import equilibrium, pull_in, trace_branch
+    omegas = [_omega_rad_s(args)] if (args.omega_hz is not None or args.omega_deg_s is not None) else [
+        0.0, 2 * math.pi * 100, 2 * math.pi * 1000]
+    branches = [trace_branch(params, args.model, args.plane, w, n_points=args.points) for w in omegas]
+    other_model = "distributed" if args.model == "lumped" else "lumped"
+    other = pull_in(params, other_model, args.plane, omegas[0])
+    rows = []
+    for w in omegas:
+        try:
+            st = equilibrium(params, args.vdc, args.model, args.plane, w)
+        except PullInError:  # stable at the first spin but not at a higher one
+            st = None
+        rows.append((w, st))
+    if rows[0][1] is None:
+        v_pi = branches[0].pull_in_v
+        raise UserError(f"--vdc {args.vdc:g} V is at or beyond pull-in ({v_pi:.4f} V, {args.model} model)")
+    payload = {
+        "model": args.model, "plane": args.plane,
+        "parallel_plate_pull_in_v": params.parallel_plate_pull_in_v(),
+        f"pull_in_{other_model}_v": other[0],
+        "cases": [
+            {
+                "omega_rad_s": w, "omega_hz": w / (2 * math.pi),
+                "pull_in_v": b.pull_in_v, "pull_in_far_end_m": b.pull_in_far_end_m, "pull_in_com_m": b.pull_in_com_m,
+                "at_v_dc": None if st is None else {
+                    "v_dc_v": args.vdc, "far_end_m": st.far_end_m, "com_m": st.com_m, "beam_end_m": st.beam_end_m,
+                    "slope_rad": st.theta_rad, "pull_in_margin": st.pull_in_margin},
+                "branch": b.as_dict(),
+            }
+            for (w, st), b in zip(rows, branches)
+        ],
+    }
+    lines = [f"gyro-sim static  ({args.model} model, {args.plane} plane; parallel-plate estimate "
+             f"{params.parallel_plate_pull_in_v():.4f} V; {other_model} model pull-in {other[0]:.4f} V)\n",
+             f"  {'Omega (Hz)':>11s} {'V_pi (V)':>10s} {'far end @pi (um)':>17s} "
+             f"{'far end (um)':>13s} {'c.o.m. (um)':>12s} {'beam end (um)':>14s}   at V_DC={args.vdc:g} V\n"]
+    for (w, st), b in zip(rows, branches):
+        at = (f"{st.far_end_m * 1e6:13.6f} {st.com_m * 1e6:12.6f} {st.beam_end_m * 1e6:14.6f}" if st is not None
+              else f"{'beyond pull-in at this spin':>41s}")
+        lines.append(f"  {w / (2 * math.pi):11.1f} {b.pull_in_v:10.4f} {b.pull_in_far_end_m * 1e6:17.5f} {at}\n")
+    _emit(args, payload, "".join(lines))
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(["omega_hz", "model", "v_dc_v", "far_end_m", "com_m", "beam_end_m", "stable"])
+            for b in branches:
+                for i in range(len(b.v_dc_v)):
+                    wr.writerow([b.omega_rad_s / (2 * math.pi), b.model, b.v_dc_v[i], b.far_end_m[i], b.com_m[i],
+                                 b.beam_end_m[i], int(b.stable[i])])
+    if args.png:
+        from gyro_sim.physics.plots import plot_static_branches
+
+        plot_static_branches(branches, args.png)
+    return 0
+
+
+# ------------------------------------------------------------ sensitivity
+def cmd_sensitivity(args) -> int:
+    params = _device(args)
+    op = _op(args)
+    if not (0 < args.freq_min < args.freq_max):
+        raise UserError(f"--freq-min {args.freq_min} / --freq-max {args.freq_max}: need 0 < min < max")
+    if args.n_rate < 2 or args.n_freq < 2:
+        raise UserError(f"--n-rate {args.n_rate} / --n-freq {args.n_freq}: both must be >= 2")
+    cells = args.n_rate * args.n_freq
+    what = f"--n-rate {args.n_rate} x --n-freq {args.n_freq} ({cells:.3g} cells)"
+    if cells > MAX_MAP_CELLS:
+        raise ResourceLimitError(f"{what}: at most {MAX_MAP_CELLS:.0e} cells; lower --n-rate or --n-freq")
+    check_memory(cells * _MAP_CELL_BYTES, what, "lower --n-rate or --n-freq")
+    from gyro_sim.physics.sensitivity import sensitivity_map
+    model = _build(params, op)
+    rate = np.radians(np.linspace(0.0, args.rate_max_deg_s, args.n_rate))
+    fr = np.linspace(args.freq_min, args.freq_max, args.n_freq)
+    smap = sensitivity_map(model, rate, fr)
+    i_max = np.unravel_index(np.argmax(smap.ratio), smap.ratio.shape)
+    payload = {"model": args.model, "v_dc_v": args.vdc, "v_ac_v": args.vac, "q": args.q, **smap.as_dict()}
+    ws = 2 * math.pi * smap.sense_frequency_hz
+    pick = [0, args.n_rate // 4, args.n_rate // 2, args.n_rate - 1]
+    j1 = int(np.argmin(np.abs(fr - 1.0)))
+    lines = [f"gyro-sim sensitivity  (Q={args.q:g}, V_DC={args.vdc:g} V, V_AC={args.vac:g} V, f_sense={smap.sense_frequency_hz:.3f} Hz, "
+             f"gamma={model.gamma:.5f})\n",
+             f"  {'rate (deg/s)':>13s} {'ratio @ w/ws=' + format(fr[j1], '.4f'):>20s} {'2 Omega gamma Q / w':>20s} {'max over w':>12s}\n"]
+    for i in pick:
+        W = rate[i]
+        lines.append(f"  {np.degrees(W):13.1f} {smap.ratio[i, j1]:20.6g} {2 * W * model.gamma * args.q / ws:20.6g} "
+                     f"{smap.ratio[i].max():12.6g}\n")
+    lines.append(f"  peak {smap.ratio[i_max]:.5g} at {smap.rate_deg_s[i_max[0]]:.0f} deg/s, w/ws = {fr[i_max[1]]:.5f}\n")
+    _emit(args, payload, "".join(lines))
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(["rate_deg_s", "normalized_excitation_frequency", "sense_over_drive_ratio"])
+            for i in range(len(rate)):
+                for j in range(len(fr)):
+                    wr.writerow([smap.rate_deg_s[i], fr[j], smap.ratio[i, j]])
+    if args.png:
+        from gyro_sim.physics.plots import plot_sensitivity_map
+
+        plot_sensitivity_map(smap, args.png)
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("modes", help="natural frequencies of drive and sense (Hz), biased and spinning")
+    _common(p)
+    p.set_defaults(func=cmd_modes)
+
+    p = sub.add_parser("static", help="static deflection and pull-in, stable and unstable branches (Fig. 2)")
+    _common(p)
+    p.add_argument("--plane", default="sense", choices=("sense", "drive"), help="bending plane (default sense)")
+    p.add_argument("--points", type=int, default=300, help="samples along the branch curve")
+    p.set_defaults(func=cmd_static)
+
+    p = sub.add_parser("sensitivity", help="sense/drive amplitude ratio vs rate and excitation frequency (Fig. 3)")
+    _common(p)
+    p.add_argument("--rate-max-deg-s", type=float, default=36000.0, help="top of the rate axis (deg/s), default 36000")
+    p.add_argument("--n-rate", type=int, default=200, help="rate samples (default 200)")
+    p.add_argument("--n-freq", type=int, default=200, help="excitation-frequency samples (default 200)")
+    p.add_argument("--freq-min", type=float, default=0.98, help="lowest normalised excitation frequency (default 0.98)")
+    p.add_argument("--freq-max", type=float, default=1.02, help="highest normalised excitation frequency (default 1.02)")
+    p.set_defaults(func=cmd_sensitivity)

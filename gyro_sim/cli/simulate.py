@@ -1,0 +1,118 @@
+"""``gyro-sim simulate``: headless emulator runs to MCAP (faster than real time).
+
+Rates at this edge: ``--amplitude-deg-s`` (deg/s); CSV tables and MCAP inputs
+are in rad/s (ROS convention). Frequencies in Hz, durations in s.
+
+Before any emulation the command checks ``--out`` (a writable file path),
+``--params`` and the profile input (readable, well-formed: file, line and
+column of a syntax error), the topic, and the run's size
+(:func:`gyro_sim.runs.simulate.check_run_limits`: at most
+:data:`gyro_sim.runs.simulate.MAX_OUTPUT_SAMPLES` output samples and an MCAP that
+fits on the disk). The run itself is streamed in one-second blocks: memory
+does not grow with ``--duration``.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from gyro_sim.validation import UserError
+
+
+def _profile(args, amp_rad_s: float):
+    """The rate profile of ``--profile`` (generated per block; inputs read and checked here)."""
+    from gyro_sim.runs.profiles import BUILTIN, builtin_profile, csv_profile, mcap_profile
+
+    prof = args.profile
+    if prof.lower().endswith(".csv"):
+        return csv_profile(prof, args.rate_hz, args.axes, args.duration)
+    if prof.lower().endswith(".mcap"):
+        return mcap_profile(prof, args.rate_hz, args.axes, args.topic, args.duration)
+    if prof in BUILTIN:
+        if args.duration is None:
+            raise UserError("--duration is required for built-in profiles")
+        return builtin_profile(prof, args.duration, args.rate_hz, args.axes, amp_rad_s, args.freq_hz,
+                               args.f_start_hz, args.f_stop_hz, args.segment_s)
+    raise UserError(f"unknown profile {prof!r} (choose {', '.join(BUILTIN)}, a .csv table or a .mcap run)")
+
+
+def _config(args):
+    """EmulatorConfig from the options (validated by the core: one line naming the field)."""
+    from gyro_sim.emulator import EmulatorConfig
+    from gyro_sim.physics.params import DeviceParams
+
+    device = DeviceParams.from_file(args.params) if args.params else DeviceParams()
+    changes = dict(device=device, n_axes=args.axes, output_rate_hz=args.rate_hz, v_dc_v=args.vdc,
+                   quality_factor=args.q, drive_mode=args.drive, model=args.model,
+                   temperature_k=args.temperature_k, axis_mismatch_fraction=args.mismatch,
+                   allow_nonlinear=args.allow_nonlinear, fidelity=args.fidelity)
+    if args.vac is not None:
+        changes["v_ac_v"] = args.vac
+    if args.drive_fraction is not None:
+        changes["drive_amplitude_fraction"] = args.drive_fraction
+    if args.lpf_hz is not None:
+        changes["lpf_cutoff_hz"] = args.lpf_hz
+    if args.arw is not None:
+        changes["angle_random_walk_rad_s_rthz"] = math.radians(args.arw) / 60.0  # deg/sqrt(h) -> rad/s/sqrt(Hz)
+    if args.bias_instability_deg_h is not None:
+        changes["bias_instability_rad_s"] = math.radians(args.bias_instability_deg_h) / 3600.0
+    return EmulatorConfig().replace(**changes)
+
+
+def cmd_simulate(args) -> int:
+    """Check everything up front (paths, inputs, limits), then stream the run to MCAP."""
+    from gyro_sim.cli.app import check_output_file
+    from gyro_sim.runs.simulate import check_run_limits, run_to_mcap
+
+    if not (math.isfinite(args.rate_hz) and args.rate_hz > 0):
+        raise UserError(f"--rate-hz {args.rate_hz!r}: must be a finite number > 0")
+    if args.axes not in (1, 3):
+        raise UserError(f"--axes {args.axes!r}: must be 1 or 3")
+    prof = args.profile
+    out = Path(args.out) if args.out else Path("recordings") / f"sim_{Path(prof).stem}_seed{args.seed}.mcap"
+    check_output_file(out, "--out", suffix=".mcap")
+    cfg = _config(args)
+    amp = math.radians(args.amplitude_deg_s)
+    omega = _profile(args, amp)
+    check_run_limits(omega.n_steps, args.rate_hz, out)
+    summary = run_to_mcap(cfg, omega, out, seed=args.seed, frame_id=args.frame_id, progress=not args.quiet,
+                          extra_metadata={"profile": prof, "profile_amplitude_rad_s": amp})
+    print(f"wrote {summary.path}: {summary.n_steps} samples x {args.axes} axes, {summary.sim_s:.1f} s simulated "
+          f"in {summary.wall_s:.1f} s ({summary.speed:.1f}x real time)")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="headless emulator run to MCAP (faster than real time)")
+    p.add_argument("--profile", default="step",
+                   help="step | ramp | sine | chirp | zero | demo | TABLE.csv (t_s, wx, wy, wz in rad/s) | RUN.mcap")
+    p.add_argument("--topic", help="topic to read rates from when --profile is an MCAP (Imu or Vector3Stamped)")
+    p.add_argument("--duration", type=float, help="simulated duration (s); default the input's length")
+    p.add_argument("--rate-hz", type=float, default=400.0, help="output rate (Hz), default 400")
+    p.add_argument("--axes", type=int, default=3, help="1 (x) or 3 (x, y, z)")
+    p.add_argument("--seed", type=int, default=0, help="one seed reproduces the run bit for bit")
+    p.add_argument("--out", help="output MCAP (default recordings/sim_<profile>_seed<N>.mcap)")
+    p.add_argument("--amplitude-deg-s", type=float, default=30.0, help="profile amplitude (deg/s), default 30")
+    p.add_argument("--freq-hz", type=float, default=2.0, help="sine frequency (Hz)")
+    p.add_argument("--f-start-hz", type=float, default=0.5, help="chirp start (Hz)")
+    p.add_argument("--f-stop-hz", type=float, default=150.0, help="chirp stop (Hz)")
+    p.add_argument("--segment-s", type=float, default=2.0, help="step segment length (s)")
+    p.add_argument("--params", help="device parameter file (.yaml/.toml/.json, SI)")
+    p.add_argument("--vdc", type=float, default=10.0, help="DC bias (V)")
+    p.add_argument("--vac", type=float, help="AC drive (V); default derived from --drive-fraction")
+    p.add_argument("--drive-fraction", type=float, help="drive amplitude / gap (default 0.05)")
+    p.add_argument("--q", type=float, default=200.0, help="quality factor")
+    p.add_argument("--drive", default="open_loop", help="open_loop | closed_loop (PLL + AGC)")
+    p.add_argument("--model", default="lumped", help="lumped | distributed electrostatics")
+    p.add_argument("--temperature-k", type=float, default=300.0, help="temperature (K)")
+    p.add_argument("--mismatch", type=float, default=0.0, help="per-axis fabrication mismatch (relative std)")
+    p.add_argument("--lpf-hz", type=float, help="rate low-pass cutoff (Hz), default 50")
+    p.add_argument("--arw", type=float, help="extra configured ARW (deg/sqrt(h))")
+    p.add_argument("--bias-instability-deg-h", type=float, help="configured bias instability (deg/h)")
+    p.add_argument("--allow-nonlinear", action="store_true", help="force an operating point beyond the linearity limit")
+    p.add_argument("--fidelity", default="output", choices=("output", "carrier", "reference", "envelope"),
+                   help="output: exact, one step per output period (default); carrier (= reference): every "
+                        "internal sample; envelope: per-interval baseband")
+    p.add_argument("--frame-id", default="imu_link")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_simulate)

@@ -1,0 +1,1 @@
+"""The device physics of the paper: parameters, modes, electrostatics, statics, dynamics, sensitivity, and their figures."""

@@ -1,0 +1,1 @@
+"""Rate profiles and headless runs: what drives the emulator and writes a run to MCAP."""

@@ -1,0 +1,203 @@
+"""Headless (faster than real time) emulator runs, logged to MCAP.
+
+``run_to_mcap`` feeds a rate profile (rad/s, one row per output period)
+through a :class:`~gyro_sim.emulator.GyroEmulator` in blocks and writes, per
+block and interleaved in time: the commanded/true rate
+(``/angular_rate_cmd`` and ``/gyro_sim/true_rate``), the published
+``/imu``, the internals (``/gyro_sim/rate_i``, ``/gyro_sim/quadrature``,
+``/gyro_sim/drive_amplitude``) and 1 Hz ``/diagnostics``. A metadata record
+holds every parameter, the seed, the derived figures and the package version.
+
+Memory
+------
+The run is streamed: the profile is a :class:`gyro_sim.runs.profiles.RateProfile`
+generated one block (one second of output) at a time, each block is
+emulated, written and dropped, and MCAP chunks are closed by size
+(``chunk_size``, 1 MiB) rather than every 0.5 s of log time, so the writer's
+per-chunk index stays small. Peak memory does not grow with the duration
+(measured: the same peak RSS for 20 s and 3600 s runs). The limits are
+:data:`MAX_OUTPUT_SAMPLES` and the free disk space
+(:data:`MIN_MCAP_BYTES_PER_SAMPLE` per output sample), see :func:`check_run_limits`.
+"""
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gyro_sim import __version__
+from gyro_sim import mcap as rec
+from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+from gyro_sim.validation import ResourceLimitError, format_bytes
+from gyro_sim.runs.profiles import RateProfile
+
+__all__ = ["run_to_mcap", "RunSummary", "figures_for_metadata", "imu_covariance", "check_run_limits",
+           "MAX_OUTPUT_SAMPLES", "MIN_MCAP_BYTES_PER_SAMPLE"]
+
+_NS = 1_000_000_000
+#: most output samples of one run: 1e9 is about 29 days at 400 Hz, ~11 h of wall time at the emulator's
+#: ~60x real time (3 axes, carrier-resolved) and ~200 GB of MCAP
+MAX_OUTPUT_SAMPLES = 1_000_000_000
+#: lower bound of the MCAP size per output sample (bytes): six messages per sample, zstd chunks; measured
+#: 145 B for one noise-free axis at rest, 204 B for three noisy axes (1 MiB chunks)
+MIN_MCAP_BYTES_PER_SAMPLE = 100
+#: largest stamp an MCAP log time (uint64 ns) and the int64 stamps here can hold (s): ~292 years
+_MAX_STAMP_S = (2**63 - 1) / _NS
+
+
+def _plain(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, (np.floating, np.integer, np.bool_)):
+        return v.item()
+    return v
+
+
+def figures_for_metadata(emu: GyroEmulator) -> dict:
+    """The emulator's figures as plain JSON-able values."""
+    return {k: _plain(v) for k, v in emu.figures().items()}
+
+
+def imu_covariance(emu: GyroEmulator) -> np.ndarray:
+    """Row-major 3x3 ``angular_velocity_covariance``: variance of the published samples on the diagonal."""
+    var = np.asarray(emu.figures()["rate_variance_rad2_s2"], dtype=float)
+    cov = np.zeros((3, 3))
+    cov[np.arange(len(var)), np.arange(len(var))] = var
+    if len(var) < 3:  # axes not emulated are not measured: -1 would mean "no data" for the whole field
+        cov[np.arange(len(var), 3), np.arange(len(var), 3)] = 0.0
+    return cov.ravel()
+
+
+@dataclass
+class RunSummary:
+    path: str
+    n_steps: int
+    sim_s: float
+    wall_s: float
+    messages: dict
+
+    @property
+    def speed(self) -> float:
+        return self.sim_s / max(self.wall_s, 1e-12)
+
+
+def _pad3(x: np.ndarray) -> np.ndarray:
+    if x.shape[1] == 3:
+        return x
+    out = np.zeros((x.shape[0], 3))
+    out[:, : x.shape[1]] = x
+    return out
+
+
+def check_run_limits(n_steps: int, rate_hz: float, path, start_time_s: float = 0.0) -> None:
+    """Refuse a run beyond :data:`MAX_OUTPUT_SAMPLES`, the stamp range or the free disk space at ``path``.
+
+    Raises
+    ------
+    ResourceLimitError
+        The message names the duration, rate and sample count and says what to do.
+    """
+    duration_s = n_steps / rate_hz
+    what = f"--duration {duration_s:g} s at --rate-hz {rate_hz:g} Hz ({n_steps:.3g} output samples)"
+    if n_steps > MAX_OUTPUT_SAMPLES:
+        raise ResourceLimitError(f"{what}: the limit is {MAX_OUTPUT_SAMPLES:.0e} samples per run "
+                                 f"({MAX_OUTPUT_SAMPLES / rate_hz / 86400:.3g} days at {rate_hz:g} Hz); "
+                                 "shorten --duration or lower --rate-hz")
+    if start_time_s + duration_s >= _MAX_STAMP_S:
+        raise ResourceLimitError(f"{what}: stamps beyond {_MAX_STAMP_S:.4g} s do not fit in int64 ns; "
+                                 "shorten --duration")
+    directory = Path(path).resolve().parent
+    try:
+        free = shutil.disk_usage(directory).free
+    except OSError:
+        return
+    need = n_steps * MIN_MCAP_BYTES_PER_SAMPLE
+    if need > free:
+        raise ResourceLimitError(f"{what}: the MCAP needs at least {format_bytes(need)}, {directory} has "
+                                 f"{format_bytes(free)} free; shorten --duration or write elsewhere (--out)")
+
+
+def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str = "imu_link",
+                start_time_s: float = 0.0, block_steps: int | None = None, progress: bool = False,
+                extra_metadata: dict | None = None) -> RunSummary:
+    """Run the emulator over a rate profile and record everything to ``path`` (streamed, see module doc).
+
+    Parameters
+    ----------
+    config : EmulatorConfig
+    omega_rad_s : RateProfile or array_like (n_steps, n_axes)
+        True rates (rad/s) per output period; a :class:`~gyro_sim.runs.profiles.RateProfile` is generated
+        block by block, an array is used as it is.
+    path : str or os.PathLike
+        Output MCAP.
+    block_steps : int, optional
+        Output periods per block (default one second of output); one ``/diagnostics`` per block.
+    """
+    prof = omega_rad_s if isinstance(omega_rad_s, RateProfile) else \
+        RateProfile.from_array(omega_rad_s, config.output_rate_hz)
+    emu = GyroEmulator(config, seed=seed)
+    n = prof.n_steps
+    dt_ns = _NS / config.output_rate_hz
+    base_ns = int(round(start_time_s * _NS))
+    cov = imu_covariance(emu)
+    meta = {
+        "gyro_sim_version": __version__,
+        "seed": seed if isinstance(seed, int) else str(getattr(seed, "entropy", seed)),
+        "config": {k: _plain(v) for k, v in config.to_dict().items() if k != "device"},
+        "device": config.device.to_dict(),
+        "figures": figures_for_metadata(emu),
+        "source": "gyro-sim simulate",
+    }
+    if extra_metadata:
+        meta.update(extra_metadata)
+    block = block_steps or max(1, int(config.output_rate_hz))  # one second per block
+    t_wall = time.perf_counter()
+    last_print = 0.0
+    with rec.McapRecorder(path, metadata=meta, flush_period_s=None) as r:
+        for k0 in range(0, n, block):
+            k1 = min(n, k0 + block)
+            w_blk = prof.block(k0, k1)
+            out = emu.run(w_blk)
+            # stamp = time the sample represents (end of its period); command stamped at the start of its period
+            stamps = base_ns + np.round(np.arange(k0 + 1, k1 + 1) * dt_ns).astype(np.int64)
+            cmd_stamps = base_ns + np.round(np.arange(k0, k1) * dt_ns).astype(np.int64)
+            w3 = _pad3(w_blk)
+            r.write_vector3_stamped_batch(rec.TOPIC_ANGULAR_RATE_CMD, cmd_stamps, w3, frame_id)
+            r.write_vector3_stamped_batch(rec.TOPIC_TRUE_RATE, stamps, w3, frame_id)
+            r.write_imu_batch(stamps, _pad3(out.rate_rad_s), cov, frame_id)
+            r.write_vector3_stamped_batch(rec.TOPIC_RATE_I, stamps, _pad3(out.rate_i_rad_s), frame_id)
+            r.write_vector3_stamped_batch(rec.TOPIC_QUADRATURE, stamps, _pad3(out.quadrature_rad_s), frame_id)
+            r.write_vector3_stamped_batch(rec.TOPIC_DRIVE_AMPLITUDE, stamps, _pad3(out.drive_amplitude_m), frame_id)
+            r.write_diagnostics(int(stamps[-1]), [_diag_status(emu, out)])
+            if progress:
+                now = time.perf_counter()
+                if now - last_print > 0.5 or k1 == n:
+                    last_print = now
+                    frac = k1 / n
+                    sim = k1 / config.output_rate_hz
+                    speed = sim / max(now - t_wall, 1e-9)
+                    bar = "#" * int(30 * frac)
+                    sys.stderr.write(f"\r[{bar:<30s}] {100 * frac:5.1f}%  {sim:8.1f} s simulated  {speed:6.1f}x real time")
+                    sys.stderr.flush()
+        counts = dict(r.message_counts)
+    if progress:
+        sys.stderr.write("\n")
+    return RunSummary(str(path), n, n / config.output_rate_hz, time.perf_counter() - t_wall, counts)
+
+
+def _diag_status(emu: GyroEmulator, out) -> dict:
+    level = "WARN" if out.nonlinear or out.saturated.any() else "OK"
+    msg = "nonlinear operating point forced" if out.nonlinear else ("saturated" if out.saturated.any() else "ok")
+    values = {
+        "drive_amplitude_m": f"{out.drive_amplitude_m[-1].mean():.6e}",
+        "drive_frequency_hz": f"{out.drive_frequency_hz[-1].mean():.4f}",
+        "drive_locked": str(bool(out.locked[-1].all())),
+        "quadrature_rad_s": f"{np.abs(out.quadrature_rad_s[-1]).max():.6e}",
+        "pull_in_margin": f"{float(np.min(emu.figures()['pull_in_margin'])):.4f}",
+        "saturated_samples": str(int(out.saturated.sum())),
+    }
+    return {"name": "gyro_sim: emulator", "level": level, "message": msg, "hardware_id": "gyro_sim", "values": values}

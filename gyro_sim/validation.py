@@ -1,0 +1,109 @@
+"""Exceptions of the gyro_sim core, and the resource limits that turn into user errors.
+
+Limits
+------
+Arrays that a command holds in memory as a whole (not streamed: an input
+table or recording, a sensitivity map, an analysed run) may take at most
+:data:`MEMORY_FRACTION` of the memory available when the command starts
+(``MemAvailable`` of ``/proc/meminfo``); the estimate is checked *before*
+anything is allocated (:func:`check_memory`). Streamed runs (``gyro-sim
+simulate``) are bounded by :data:`gyro_sim.runs.simulate.MAX_OUTPUT_SAMPLES` and
+by the free disk space instead.
+"""
+from __future__ import annotations
+
+import os
+
+__all__ = ["ParameterError", "PullInError", "UserError", "InputFileError", "ResourceLimitError",
+           "MEMORY_FRACTION", "available_memory_bytes", "check_memory", "format_bytes", "one_line",
+           "os_error_text"]
+
+#: fraction of the available memory that one command's non-streamed arrays may take
+MEMORY_FRACTION = 0.5
+
+
+class ParameterError(ValueError):
+    """A parameter is out of its valid range; the message names field and value."""
+
+    def __init__(self, field: str, value, reason: str):
+        self.field = field
+        self.value = value
+        self.reason = reason
+        super().__init__(f"{field}={value!r}: {reason}")
+
+
+class PullInError(ParameterError):
+    """The requested bias voltage is at or beyond pull-in: no stable equilibrium."""
+
+
+class UserError(Exception):
+    """An error meant to be shown to a CLI user as one line."""
+
+
+class InputFileError(UserError, ValueError):
+    """A file given by the user is missing, unreadable or malformed.
+
+    The message names the file and, for a syntax error, its line and column.
+    """
+
+
+class ResourceLimitError(UserError):
+    """A request would need more memory, disk or time than the documented limits allow."""
+
+
+def available_memory_bytes() -> int | None:
+    """Memory available to a new allocation without swapping (bytes), or None if unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def format_bytes(n_bytes: float) -> str:
+    """``1.5e9`` -> ``'1.4 GiB'``."""
+    n = float(n_bytes)
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if abs(n) < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}" if unit != "B" else f"{n:.0f} B"
+        n /= 1024
+    return f"{n:.3g} EiB"  # pragma: no cover
+
+
+def check_memory(n_bytes: float, what: str, hint: str) -> None:
+    """Refuse (:class:`ResourceLimitError`) an allocation of about ``n_bytes`` for ``what``.
+
+    The limit is :data:`MEMORY_FRACTION` of :func:`available_memory_bytes`
+    (no check when that is unknown). ``what`` names the request with its
+    values (e.g. ``"--n-rate 100000 x --n-freq 100000 map"``), ``hint`` what
+    to do instead.
+    """
+    avail = available_memory_bytes()
+    if avail is None:
+        return
+    limit = MEMORY_FRACTION * avail
+    if n_bytes > limit:
+        raise ResourceLimitError(f"{what} needs about {format_bytes(n_bytes)} of memory, more than "
+                                 f"{MEMORY_FRACTION:.0%} of the {format_bytes(avail)} available; {hint}")
+
+
+def one_line(text: str) -> str:
+    """The message on one line: line breaks become ``' | '``, runs of blank lines vanish."""
+    parts = [p.strip() for p in str(text).splitlines() if p.strip()]
+    return " | ".join(parts)
+
+
+def os_error_text(exc: OSError) -> str:
+    """``'<path>: <strerror>'`` (both paths for a rename), else the plain message."""
+    what = exc.strerror or str(exc) or type(exc).__name__
+    if exc.filename is not None and exc.filename2 is not None:
+        return f"{exc.filename} -> {exc.filename2}: {what}"
+    if exc.filename is not None:
+        return f"{exc.filename}: {what}"
+    return what
