@@ -1,4 +1,13 @@
-"""Exceptions of the gyro_sim core, and the resource limits that turn into user errors.
+"""Validation for the whole core: its exceptions, the field checks, and the resource limits.
+
+Field checks
+------------
+:func:`real`, :func:`positive`, :func:`nonnegative`, :func:`integer` and
+:func:`choice` return the value in its plain Python type or raise
+:class:`ParameterError`, whose message names the field and the value
+(``"q_factor=-1.0: must be > 0"``), the style of python-control's
+``statesp.py``. Every module validates through them; a CLI layer turns the
+same exceptions into one line and exit status 2.
 
 Limits
 ------
@@ -12,11 +21,13 @@ by the free disk space instead.
 """
 from __future__ import annotations
 
+import math
 import os
+from numbers import Integral, Real
 
 __all__ = ["ParameterError", "PullInError", "UserError", "InputFileError", "ResourceLimitError",
            "MEMORY_FRACTION", "available_memory_bytes", "check_memory", "format_bytes", "one_line",
-           "os_error_text"]
+           "os_error_text", "real", "positive", "nonnegative", "integer", "choice"]
 
 #: fraction of the available memory that one command's non-streamed arrays may take
 MEMORY_FRACTION = 0.5
@@ -30,6 +41,48 @@ class ParameterError(ValueError):
         self.value = value
         self.reason = reason
         super().__init__(f"{field}={value!r}: {reason}")
+
+
+def real(field: str, value, *, finite: bool = True) -> float:
+    """``value`` as a float; a bool, a non-number or (with ``finite``) NaN/inf is refused."""
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise ParameterError(field, value, "must be a real number")
+    v = float(value)
+    if finite and not math.isfinite(v):
+        raise ParameterError(field, value, "must be finite")
+    return v
+
+
+def positive(field: str, value) -> float:
+    """A finite real ``> 0``."""
+    v = real(field, value)
+    if not v > 0:
+        raise ParameterError(field, value, "must be > 0")
+    return v
+
+
+def nonnegative(field: str, value) -> float:
+    """A finite real ``>= 0``."""
+    v = real(field, value)
+    if v < 0:
+        raise ParameterError(field, value, "must be >= 0")
+    return v
+
+
+def integer(field: str, value, minimum: int | None = None) -> int:
+    """An integer (not a bool), at least ``minimum`` when given."""
+    if isinstance(value, bool) or not isinstance(value, Integral):
+        raise ParameterError(field, value, "must be an integer")
+    if minimum is not None and value < minimum:
+        raise ParameterError(field, value, f"must be an integer >= {minimum}")
+    return int(value)
+
+
+def choice(field: str, value, choices) -> str:
+    """One of ``choices`` (strings)."""
+    if value not in tuple(choices):
+        raise ParameterError(field, value, "must be one of " + ", ".join(repr(c) for c in choices))
+    return value
 
 
 class PullInError(ParameterError):
