@@ -95,14 +95,10 @@ class GyroSimNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         base = EmulatorConfig()
-        self._specs = P.available_specs(base)
+        self._specs = list(P.PARAMETERS)
         self._spec_by_name = {s.name: s for s in self._specs}
         for spec in self._specs:
             self.declare_parameter(spec.name, P.default_value(spec, base), P.descriptor(spec))
-        missing = [s.name for s in P.unsupported_specs(base)]
-        if missing:
-            self.get_logger().debug("not offered (the installed core has no such field): "
-                                    + ", ".join(missing))
         self._values = {s.name: self.get_parameter(s.name).value for s in self._specs}
         for spec in self._specs:  # choices are not checked by rclpy
             P.check_value(spec, self._values[spec.name])
@@ -130,7 +126,7 @@ class GyroSimNode(Node):
             out_of_domain=0, emulator_resets=0,
             param_changes_accepted=0, param_changes_rejected=0, errors=0,
         )
-        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0)
+        self._end_window()
         self._lag_ns = 0
         self._stale = True
 
@@ -474,37 +470,36 @@ class GyroSimNode(Node):
                 self._recorder.write(topic, serialize_message(v), s)
 
     # ------------------------------------------------------------------ diagnostics
-    def diagnostics(self) -> DiagnosticArray:
+    def build_diagnostics(self) -> DiagnosticArray:
+        """The /diagnostics message of the current window (reads state only; see :meth:`_end_window`)."""
         now = self.get_clock().now()
         arr = DiagnosticArray()
         arr.header.stamp = now.to_msg()
         hw = f"gyro_sim/{self.get_fully_qualified_name()}"
-        c = self.counters
-        figs = self._figures
+        arr.status = [self._device_status(hw), self._realtime_status(hw, self.counters, self._window),
+                      self._input_status(now, hw, self.counters, self._window, _kv)]
+        return arr
 
-        def kv(k, v):
-            if isinstance(v, float):
-                v = f"{v:.6g}"
-            return KeyValue(key=k, value=str(v))
+    def _end_window(self) -> None:
+        """Start a new diagnostics window: the per-window counters return to zero."""
+        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0)
 
-        # emulator / device
+    def _device_status(self, hw: str) -> DiagnosticStatus:
+        """The gyroscope part: drive loop, quadrature, saturation per axis, and the device figures."""
         st = DiagnosticStatus(name=f"{NODE_NAME}: gyroscope", hardware_id=hw)
         out = self._last_out
         level, msgs = _OK, []
         if out is not None:
-            amp = out.drive_amplitude_m[-1]
-            freq = out.drive_frequency_hz[-1]
-            locked = out.locked[-1]
-            quad = out.quadrature_rad_s[-1]
+            amp, freq = out.drive_amplitude_m[-1], out.drive_frequency_hz[-1]
+            locked, quad = out.locked[-1], out.quadrature_rad_s[-1]
             sat = out.saturated.any(axis=0)
-            axes = "xyz" if self._n_axes == 3 else "x"
-            for i, a in enumerate(axes):
+            for i, a in enumerate("xyz" if self._n_axes == 3 else "x"):
                 st.values += [
-                    kv(f"{a}: drive amplitude [m]", float(amp[i])),
-                    kv(f"{a}: drive frequency [Hz]", float(freq[i])),
-                    kv(f"{a}: locked", bool(locked[i])),
-                    kv(f"{a}: quadrature [rad/s]", float(quad[i])),
-                    kv(f"{a}: saturated", bool(sat[i])),
+                    _kv(f"{a}: drive amplitude [m]", float(amp[i])),
+                    _kv(f"{a}: drive frequency [Hz]", float(freq[i])),
+                    _kv(f"{a}: locked", bool(locked[i])),
+                    _kv(f"{a}: quadrature [rad/s]", float(quad[i])),
+                    _kv(f"{a}: saturated", bool(sat[i])),
                 ]
             if not np.all(locked):
                 level, msgs = _ERROR, msgs + ["drive loop not locked"]
@@ -513,49 +508,42 @@ class GyroSimNode(Node):
                 msgs.append("output saturated")
         else:
             level, msgs = _WARN, ["no sample yet"]
-        margin = figs.get("pull_in_margin")
-        if margin is not None:
-            st.values.append(kv("pull-in margin [-]", float(np.min(margin))))
-        for key in ("scale_factor_rad_s_per_unit", "bandwidth_hz"):
-            if key in figs:
-                st.values.append(kv(key, float(np.min(figs[key]))))
-        st.values.append(kv("v_dc [V]", float(getattr(self._config, "v_dc_v", float("nan")))))
-        st.values.append(kv("quality_factor [-]", float(getattr(self._config, "quality_factor", float("nan")))))
+        figs = self._figures
+        st.values += [_kv("pull-in margin [-]", float(np.min(figs["pull_in_margin"]))),
+                      _kv("bandwidth_hz", float(np.min(figs["bandwidth_hz"]))),
+                      _kv("v_dc [V]", float(self._config.v_dc_v)),
+                      _kv("quality_factor [-]", float(self._config.quality_factor))]
         st.level, st.message = bytes([level]), ", ".join(msgs) or "ok"
+        return st
 
-        # real time
+    def _realtime_status(self, hw: str, c: dict, w: dict) -> DiagnosticStatus:
+        """The real-time part: published samples, lag, late ticks, drops, errors and resets."""
         rt = DiagnosticStatus(name=f"{NODE_NAME}: real time", hardware_id=hw)
-        w = self._window
         rt.values = [
-            kv("rate [Hz]", self._rate_hz),
-            kv("published", c["published"]),
-            kv("published in window", w["published"]),
-            kv("lag [s]", self._lag_ns / _NS),
-            kv("max lag in window [s]", w["max_lag_ns"] / _NS),
-            kv("late ticks", c["late_ticks"]),
-            kv("late ticks in window", w["late_ticks"]),
-            kv("max batch in window", w["max_batch"]),
-            kv("ticks", c["ticks"]),
-            kv("dropped samples", c["dropped_samples"]),
-            kv("clock resets", c["clock_resets"]),
-            kv("errors", c["errors"]),
-            kv("emulator resets", c["emulator_resets"]),
-            kv("emulator resets in window", w["resets"]),
+            _kv("rate [Hz]", self._rate_hz),
+            _kv("published", c["published"]),
+            _kv("published in window", w["published"]),
+            _kv("lag [s]", self._lag_ns / _NS),
+            _kv("max lag in window [s]", w["max_lag_ns"] / _NS),
+            _kv("late ticks", c["late_ticks"]),
+            _kv("late ticks in window", w["late_ticks"]),
+            _kv("max batch in window", w["max_batch"]),
+            _kv("ticks", c["ticks"]),
+            _kv("dropped samples", c["dropped_samples"]),
+            _kv("clock resets", c["clock_resets"]),
+            _kv("errors", c["errors"]),
+            _kv("emulator resets", c["emulator_resets"]),
+            _kv("emulator resets in window", w["resets"]),
         ]
-        rt_level = _OK
-        rt_msg = "ok"
+        level, msg = _OK, "ok"
         if w["resets"]:
-            rt_level, rt_msg = _ERROR, f"emulator reset ({c['emulator_resets']} so far): state was not finite"
+            level, msg = _ERROR, f"emulator reset ({c['emulator_resets']} so far): state was not finite"
         elif c["errors"]:
-            rt_level, rt_msg = _ERROR, "tick errors"
+            level, msg = _ERROR, "tick errors"
         elif w["max_lag_ns"] > self._values["max_catchup_s"] * _NS:
-            rt_level, rt_msg = _WARN, "falling behind"
-        rt.level, rt.message = bytes([rt_level]), rt_msg
-        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0)
-
-        inp = self._input_status(now, hw, c, w, kv)
-        arr.status = [st, rt, inp]
-        return arr
+            level, msg = _WARN, "falling behind"
+        rt.level, rt.message = bytes([level]), msg
+        return rt
 
     def _input_status(self, now, hw: str, c: dict, w: dict, kv) -> DiagnosticStatus:
         """The input part of /diagnostics: counts, age, policies, the validity domain."""
@@ -600,7 +588,8 @@ class GyroSimNode(Node):
     def _publish_diagnostics(self) -> None:
         try:
             with self._lock:
-                arr = self.diagnostics()
+                arr = self.build_diagnostics()
+                self._end_window()
             self._diag_pub.publish(arr)
             if self._recorder is not None:
                 self._recorder.write(R.DIAGNOSTICS_TOPIC, serialize_message(arr),
@@ -660,12 +649,19 @@ class GyroSimNode(Node):
         self.stop_pacing()
         if self._recorder is not None and not self._recorder.closed:
             try:
-                arr = self.diagnostics()
+                arr = self.build_diagnostics()
                 self._recorder.write(R.DIAGNOSTICS_TOPIC, serialize_message(arr),
                                      _stamp_ns(arr.header.stamp))
             finally:
                 self._recorder.close()
             self.get_logger().info(f"recording finalised: {self._recorder.path}")
+
+
+def _kv(key: str, value) -> KeyValue:
+    """A diagnostics key/value; floats to 6 significant digits."""
+    if isinstance(value, float):
+        value = f"{value:.6g}"
+    return KeyValue(key=key, value=str(value))
 
 
 def _jsonable(v):

@@ -6,9 +6,8 @@ Every ROS parameter of the ``gyro_sim`` node is one :class:`ParamSpec` row in
 the core's validation (``ValueError`` naming the field) is the rejection reason
 of a runtime change -- or it is a node-level setting (``field=None``).
 
-Adding a core field to the node is one line here. Rows whose ``field`` the
-installed core does not have are not declared (see :func:`available_specs`),
-so the table can name fields of the full engine while an older core runs.
+Adding a core field to the node is one line here. Core and node ship together,
+so every row's ``field`` exists in ``EmulatorConfig`` (a test checks the table).
 
 This module never imports rclpy at import time; :func:`descriptor` imports
 ``rcl_interfaces`` lazily.
@@ -27,8 +26,7 @@ class ParamSpec:
     """One ROS parameter.
 
     name:        ROS parameter name (dots = YAML nesting, e.g. ``noise.arw``)
-    field:       dotted ``EmulatorConfig`` field path (alternatives separated by ``|``, the
-                 first one the installed core has is used), or None for a node-level setting
+    field:       dotted ``EmulatorConfig`` field path, or None for a node-level setting
     type:        float, int, str or bool (the ROS parameter type)
     default:     ROS default; None for a config row = take the core's default
     description: what it is, with units in brackets
@@ -88,15 +86,15 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       "AGC drive amplitude set-point as a fraction of the electrode gap [-]", (0.0, 1.0)),
     P("temperature_k", "temperature_k", float, None,
       "Device temperature (thermo-mechanical noise, stiffness drift) [K]", (0.0, 1000.0)),
-    P("lpf_cutoff_hz", "readout.lpf_cutoff_hz|lpf_cutoff_hz", float, None,
+    P("lpf_cutoff_hz", "readout.lpf_cutoff_hz", float, None,
       "Demodulator low-pass cut-off = rate bandwidth [Hz]", (0.0, 1.0e5)),
-    P("lpf_order", "readout.lpf_order|lpf_order", int, None, "Demodulator low-pass order [-]", (1, 8)),
+    P("lpf_order", "readout.lpf_order", int, None, "Demodulator low-pass order [-]", (1, 8)),
     P("omega_cache_tol", "omega_cache_tol_rad_s", float, None,
       "Carrier (reference) path only, unused by the default output-rate integrator: rate change that "
       "rebuilds the exact discretisation; below it the difference enters as "
       "first-order Coriolis forcing (second-order error, < 1e-7 rad/s noise-free at 0.05) [rad/s]", (0.0, 10.0)),
     # --- error model (IEEE-952 terms) ---------------------------------------------------
-    P("noise.arw", "errors.angle_random_walk_rad_s_rthz|noise.arw_rad_s_rthz", float, None,
+    P("noise.arw", "errors.angle_random_walk_rad_s_rthz", float, None,
       "Extra angle random walk (white rate noise density) on top of the physical noise "
       "[rad/s/sqrt(Hz)]", (0.0, 1.0)),
     P("noise.bias_instability", "errors.bias_instability_rad_s", float, None,
@@ -107,9 +105,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       "Turn-on bias standard deviation (drawn once per start from the seed) [rad/s]", (0.0, 10.0)),
     P("noise.scale_factor_sigma_ppm", "errors.scale_factor_sigma_ppm", float, None,
       "Scale factor error standard deviation (drawn per axis from the seed) [ppm]", (0.0, 1.0e6)),
-    P("noise.range", "errors.measurement_range_rad_s|noise.range_rad_s", float, None,
+    P("noise.range", "errors.measurement_range_rad_s", float, None,
       "Measurement range; beyond it the output saturates [rad/s]", (0.0, 1.0e4)),
-    P("noise.quantization", "errors.quantum_rad_s|noise.quantization_rad_s", float, None,
+    P("noise.quantization", "errors.quantum_rad_s", float, None,
       "Output quantum (0 = none) [rad/s]", (0.0, 1.0)),
     P("thermomechanical_noise", "thermomechanical_noise", bool, None,
       "Brownian force noise of both modes (4 k_B T c) on or off [-]"),
@@ -158,32 +156,6 @@ def _get_path(obj, path: str, default=_MISSING):
     return obj
 
 
-def has_field(config, path: str) -> bool:
-    return _get_path(config, path, default=_MISSING_SENTINEL) is not _MISSING_SENTINEL
-
-
-_MISSING_SENTINEL = object()
-
-
-def resolve_field(config, spec: ParamSpec) -> str | None:
-    """The first of the row's ``|``-separated field paths the config has (None: none)."""
-    if spec.field is None:
-        return None
-    for path in spec.field.split("|"):
-        if has_field(config, path):
-            return path
-    return None
-
-
-def available_specs(config, specs: Iterable[ParamSpec] = PARAMETERS) -> list[ParamSpec]:
-    """Rows the given core config supports (node-level rows always)."""
-    return [s for s in specs if s.field is None or resolve_field(config, s) is not None]
-
-
-def unsupported_specs(config, specs: Iterable[ParamSpec] = PARAMETERS) -> list[ParamSpec]:
-    return [s for s in specs if s.field is not None and resolve_field(config, s) is None]
-
-
 def _to_ros(spec: ParamSpec, value):
     """A core value -> the ROS parameter value of ``spec``'s type."""
     if spec.type is float:
@@ -201,7 +173,7 @@ def default_value(spec: ParamSpec, config):
         return spec.default
     if spec.convert is not None:  # e.g. device: no ROS-typed core default
         return spec.type()
-    return _to_ros(spec, _get_path(config, resolve_field(config, spec)))
+    return _to_ros(spec, _get_path(config, spec.field))
 
 
 def check_value(spec: ParamSpec, value) -> None:
@@ -253,7 +225,7 @@ def build_config(values: Mapping[str, Any], base=None, specs: Sequence[ParamSpec
     changes: dict[str, Any] = {}
     for name, value in values.items():
         spec = by_name.get(name)
-        path = None if spec is None else resolve_field(base, spec)
+        path = None if spec is None else spec.field
         if path is None:
             continue
         check_value(spec, value)
@@ -276,13 +248,13 @@ def build_config(values: Mapping[str, Any], base=None, specs: Sequence[ParamSpec
 def _ros_name_of(message: str, field, specs) -> str | None:
     """The ROS parameter named by a core error (its ``field`` attribute or message)."""
     for s in specs:
-        for path in (s.field or "").split("|"):
-            if path and field is not None and field in (path, path.rsplit(".", 1)[-1]):
-                return s.name
+        path = s.field
+        if path and field is not None and field in (path, path.rsplit(".", 1)[-1]):
+            return s.name
     for s in specs:
-        for path in (s.field or "").split("|"):
-            if path and message.startswith(path.rsplit(".", 1)[-1] + "="):
-                return s.name
+        path = s.field
+        if path and message.startswith(path.rsplit(".", 1)[-1] + "="):
+            return s.name
     return None
 
 
@@ -290,9 +262,8 @@ def config_values(config, specs: Iterable[ParamSpec] = PARAMETERS) -> dict[str, 
     """{ros name: value} of the config-mapped rows (for metadata and docs)."""
     out = {}
     for s in specs:
-        path = resolve_field(config, s)
-        if path is not None and s.convert is None:
-            out[s.name] = _to_ros(s, _get_path(config, path))
+        if s.field is not None and s.convert is None:
+            out[s.name] = _to_ros(s, _get_path(config, s.field))
     return out
 
 
@@ -337,12 +308,12 @@ def markdown_table(specs: Iterable[ParamSpec] = PARAMETERS, config=None) -> str:
             "| --- | --- | --- | --- | --- | --- | --- |"]
     for s in specs:
         dflt = s.default
-        if dflt is None and config is not None and resolve_field(config, s):
+        if dflt is None and config is not None and s.field:
             dflt = default_value(s, config)
         rng = (f"[{s.range[0]:g}, {s.range[1]:g}]" if s.range else "") or (
             ", ".join(s.choices) if s.choices else "")
         rows.append(f"| `{s.name}` | {s.type.__name__} | {'' if dflt is None else repr(dflt)} | {rng} | "
-                    f"{'yes' if s.read_only else ''} | {(s.field or '(node)').replace('|', ' or ')} | {s.description} |")
+                    f"{'yes' if s.read_only else ''} | {s.field or '(node)'} | {s.description} |")
     return "\n".join(rows)
 
 

@@ -136,3 +136,17 @@ def test_shipped_params_file_loads(ros):
     got = dict(zip(names, _get(ros, client, *names)))
     assert got == expected
     assert node.alive()
+
+
+def test_every_row_names_an_existing_config_field():
+    """Core and node ship together: each config-mapped row's dotted path exists in EmulatorConfig."""
+    from gyro_sim.emulator import EmulatorConfig
+    from ros_node import params as P
+
+    cfg = EmulatorConfig()
+    rows = [s for s in P.PARAMETERS if s.field is not None]
+    assert len(rows) >= 10
+    for s in rows:
+        P._get_path(cfg, s.field)  # AttributeError names the missing path
+    with pytest.raises(AttributeError):
+        P._get_path(cfg, "readout.no_such_field")
