@@ -1,8 +1,10 @@
 """``gyro-sim`` command line: one sub-command module per concept.
 
 Each module listed in :data:`COMMAND_MODULES` exposes ``register(subparsers)``
-which adds its sub-commands and sets ``func`` on the parser; ``func(args)``
-returns the process exit code. Errors meant for the user are raised as
+which adds its sub-commands. Other packages add theirs through the entry-point
+group :data:`ENTRY_POINT_GROUP` (the ROS layer registers ``demo`` and
+``replay`` there), so the core never names them: the dependency points one
+way. ``register`` sets ``func`` on each parser it adds; ``func(args)`` returns the process exit code. Errors meant for the user are raised as
 :class:`gyro_sim.validation.UserError` (or ``ValueError``) and printed as one line
 on stderr, with exit status 2, never as a traceback. ``OSError`` (a path the
 system refused) and ``MemoryError`` are caught as a last resort and reported
@@ -27,8 +29,10 @@ COMMAND_MODULES = [
     "gyro_sim.cli.physics",   # modes, static, sensitivity
     "gyro_sim.cli.simulate",  # simulate
     "gyro_sim.cli.analysis",  # analyze, sweep
-    "ros_node.cli",           # demo, replay (imports rclpy lazily, only when run)
 ]
+
+#: entry-point group of sub-command modules from other packages (``name = "package.module"``)
+ENTRY_POINT_GROUP = "gyro_sim.commands"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -47,14 +51,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"gyro-sim {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # a module not written yet must not break the others
-            if exc.name != name:
-                raise
-            continue
+        importlib.import_module(name).register(sub)
+    for module in command_plugins():
         module.register(sub)
     return parser
+
+
+def command_plugins() -> list:
+    """The sub-command modules registered in :data:`ENTRY_POINT_GROUP`, sorted by entry-point name."""
+    from importlib.metadata import entry_points
+
+    return [ep.load() for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name)]
 
 
 def main(argv: list[str] | None = None) -> int:

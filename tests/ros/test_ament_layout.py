@@ -44,6 +44,22 @@ def test_cli_imports_without_rclpy():
     assert r.returncode == 0 and "ok" in r.stdout, r.stderr
 
 
+def test_core_never_names_the_ros_layer():
+    """Data flows one way: no module of the core imports or names ``ros_node`` or rclpy."""
+    offenders = [str(p.relative_to(ROOT)) for p in (ROOT / "gyro_sim").rglob("*.py")
+                 if "ros_node" in p.read_text() or "import rclpy" in p.read_text()]
+    assert offenders == []
+
+
+def test_ros_commands_come_from_the_entry_point_group():
+    from gyro_sim.cli import app
+
+    plugins = app.command_plugins()
+    assert [m.__name__ for m in plugins] == ["ros_node.cli"]
+    help_text = app.build_parser().format_help()
+    assert "demo" in help_text and "replay" in help_text
+
+
 @pytest.mark.timeout(600)
 def test_wheel_carries_the_ament_data_files(tmp_path):
     r = subprocess.run(
