@@ -7,9 +7,11 @@ PLL phase error ``e = arg(i env)`` and the amplitude ``|env|``, and
 .. math::
 
     I_{k+1} = I_k + e\,T,\quad w_{k+1} = w_{start} + k_{PLL} I_{k+1},\quad
-    F_{0,k+1} = \max\left(F_{0,k}\,(1 + 0.25 (a^* - |env|) / a^*),\ 0\right),
+    F_{0,k+1} = \max\left(F_{0,k}\,(1 + g_{AGC} (a^* - |env|) / a^*),\ 0\right),
 
-the same rules as :class:`gyro_sim.emulator.engine.GyroEmulator`'s carrier path. Each period
+the same rules as :class:`gyro_sim.emulator.engine.GyroEmulator`'s carrier path, with the gains
+``k_PLL`` (from ``EmulatorConfig.pll_lock_rate_1_s``) and ``g_AGC`` (``agc_gain``), and locked while
+``|e| < lock_phase_tol_rad`` and ``| |env| / a* - 1 | < lock_amplitude_tol_fraction``. Each period
 is therefore one step, with the period map of :mod:`gyro_sim.emulator.period_map` at the held
 rate ``Omega_k`` *and* the NCO frequency ``w_k``: a bivariate Taylor series
 (:class:`~gyro_sim.emulator.period_map.RateFrequencySeries`), exact maps beyond its reach.
@@ -38,7 +40,8 @@ class ClosedLoopIntegrator(PeriodState):
     w_nominal_rad_s : ndarray (a,)
         Drive resonance per axis: the centre of the frequency expansion (rad/s).
     loop : dict
-        ``w_start`` (a,), ``k_pll`` (a,), ``f0_start`` (a,), ``target_m`` (the AGC set-point).
+        ``w_start`` (a,), ``k_pll`` (a,), ``f0_start`` (a,), ``target_m`` (the AGC set-point, m),
+        ``agc_gain``, ``lock_phase_rad`` and ``lock_amplitude_fraction`` (from the EmulatorConfig).
     rho_rad_s : float
         Rate contour radius (rad/s).
     rho_w_rad_s : float
@@ -136,8 +139,9 @@ class ClosedLoopIntegrator(PeriodState):
             err = np.angle(env * 1j)
             self.pll_int += err * self.T_s
             self.w = self.loop["w_start"] + self.loop["k_pll"] * self.pll_int
-            self.f0 = np.maximum(self.f0 * (1.0 + 0.25 * (target - amp) / target), 0.0)
-            locked[k] = (np.abs(err) < 0.02) & (np.abs(amp / target - 1) < 0.01)
+            self.f0 = np.maximum(self.f0 * (1.0 + self.loop["agc_gain"] * (target - amp) / target), 0.0)
+            locked[k] = ((np.abs(err) < self.loop["lock_phase_rad"])
+                         & (np.abs(amp / target - 1) < self.loop["lock_amplitude_fraction"]))
             s_end[k] = self.s
             th_end[k] = self.theta
             self.omega_prev = om.copy()

@@ -129,6 +129,20 @@ class EmulatorConfig:
         (the paper's Fig. 3 sweeps the excitation frequency at fixed V_AC).
     pll_start_offset_hz : float
         Closed loop only: free-running NCO start offset from resonance (Hz).
+    pll_lock_rate_1_s : float
+        Closed loop only: PLL integral gain expressed as the lock rate (1/s). The
+        NCO follows ``w = w_start + k_PLL sum(e T)`` with ``k_PLL = rate / tau_d``,
+        ``tau_d = 2 Q / w_d`` the drive envelope time constant (rad/s per rad s).
+        Default 100 1/s: locks within ~0.1 s for the default device.
+    agc_gain : float
+        Closed loop only: AGC correction of the force amplitude per output period,
+        ``F_0 <- max(F_0 (1 + g (a* - |env|) / a*), 0)`` (dimensionless). Default 0.25.
+    lock_phase_tol_rad : float
+        Closed loop: the drive counts as locked while ``|PLL phase error|`` is below this (rad).
+        Default 0.02.
+    lock_amplitude_tol_fraction : float
+        The drive counts as locked while its amplitude is within this fraction of the
+        set-point (open and closed loop; dimensionless). Default 0.01.
     model : {'lumped', 'distributed'}
         Electrostatic model for the statics and linearisation.
     linearity_limit_fraction : float
@@ -179,6 +193,10 @@ class EmulatorConfig:
     drive_mode: str = "open_loop"
     drive_frequency_hz: float | None = None
     pll_start_offset_hz: float = 20.0
+    pll_lock_rate_1_s: float = 100.0
+    agc_gain: float = 0.25
+    lock_phase_tol_rad: float = 0.02
+    lock_amplitude_tol_fraction: float = 0.01
     model: str = "lumped"
     linearity_limit_fraction: float = 0.1
     allow_nonlinear: bool = False
@@ -205,6 +223,10 @@ class EmulatorConfig:
         if self.drive_mode not in DRIVE_MODES:
             raise ParameterError("drive_mode", self.drive_mode, f"must be one of {DRIVE_MODES}")
         _num("pll_start_offset_hz", self.pll_start_offset_hz)
+        _num("pll_lock_rate_1_s", self.pll_lock_rate_1_s, positive=True)
+        _num("agc_gain", self.agc_gain, positive=True, hi=1.0)
+        _num("lock_phase_tol_rad", self.lock_phase_tol_rad, positive=True, hi=float(math.pi))
+        _num("lock_amplitude_tol_fraction", self.lock_amplitude_tol_fraction, positive=True, hi=1.0)
         if self.drive_frequency_hz is not None:
             _num("drive_frequency_hz", self.drive_frequency_hz, positive=True)
             if self.drive_mode != "open_loop":

@@ -42,7 +42,7 @@ from gyro_sim.emulator.closed_loop import ClosedLoopIntegrator
 from gyro_sim.emulator.config import EmulatorConfig
 from gyro_sim.emulator.discretization import discretize, discretize_many
 from gyro_sim.emulator.domain import rate_domain_rad_s
-from gyro_sim.emulator.figures import compute_figures
+from gyro_sim.emulator.figures import compute_figures, sense_sidebands
 from gyro_sim.emulator.output import EmulatorOutput, _OnePeriodOutput
 from gyro_sim.emulator.output_rate import OutputRateIntegrator
 from gyro_sim.emulator.readout import Demodulator
@@ -184,7 +184,7 @@ class GyroEmulator:
         self._disc = self._disc0
         self._jR1 = np.arange(self.R + 1, dtype=float)
         self._w_start = self._w.copy()
-        self._k_pll = 100.0 / (2 * self.config.quality_factor / self.w_drive_nominal)  # lock rate ~100 1/s
+        self._k_pll = self.config.pll_lock_rate_1_s / (2 * self.config.quality_factor / self.w_drive_nominal)
         if hasattr(self, "demod"):
             self.demod.reset()
         if getattr(self, "_out_int", None) is not None:
@@ -198,9 +198,6 @@ class GyroEmulator:
         if self._out_int is not None:
             return self._out_int.s.copy()
         return 2.0 * np.einsum("aij,aj->ai", self._vp_last, self._z).real
-
-    def _discretize(self, i, omega):
-        return discretize(self.models[i], omega, self.h_s, self.D, self.R)
 
     def _derive_readout_constants(self):
         """Reference phase and scale factor from the model at the operating point (Omega = 0)."""
@@ -255,7 +252,8 @@ class GyroEmulator:
         if self._closed:
             off = abs(2 * np.pi * cfg.pll_start_offset_hz)
             loop = {"w_start": self._w_start.copy(), "k_pll": self._k_pll, "f0_start": self._f0_nominal.copy(),
-                    "target_m": self.drive_target_m}
+                    "target_m": self.drive_target_m, "agc_gain": cfg.agc_gain,
+                    "lock_phase_rad": cfg.lock_phase_tol_rad, "lock_amplitude_fraction": cfg.lock_amplitude_tol_fraction}
             return ClosedLoopIntegrator(self.models, self.w_drive_nominal, self.h_s, self.D, self.R, self.demod,
                                         self.phi_ref, self._force_sigma, self._pick_sigma, loop=loop, rho_rad_s=rho,
                                         rho_w_rad_s=2.5 * max(off, 2 * np.pi * 5.0), rng=rng)
@@ -406,7 +404,7 @@ class GyroEmulator:
             phase[s0:s1] = np.angle(env)
         self._steps += n
         freq = np.broadcast_to(self._w / (2 * np.pi), (n, a)).copy()
-        locked = np.abs(amp / self.drive_amplitude_m[None, :] - 1) < 0.01
+        locked = np.abs(amp / self.drive_amplitude_m[None, :] - 1) < self.config.lock_amplitude_tol_fraction
         return rate_i, quad, amp, phase, freq, locked
 
     def _summed_readout(self, Xp, c, eb, st, wdrv, fc, out):
@@ -433,7 +431,6 @@ class GyroEmulator:
             self._gfix = 2.0 * np.einsum("bk,ark->abr", dm._h_blocks, rows * e[:, None, :])
             self._gfix_e = e
             self._gfix_key = key
-            self._h_blocks_T = np.ascontiguousarray(dm._h_blocks.T).astype(complex)
         e = self._gfix_e
         if self._closed:  # the NCO frequency moved since the discretisation was built
             gp = self._gpow(st["powers"], np.broadcast_to(wdrv, (S, a)))
@@ -507,13 +504,34 @@ class GyroEmulator:
         return 2.0 * np.swapaxes(PP @ self.demod._h_blocks.T, -1, -2)
 
     def _run_batch(self, wb: np.ndarray, out: np.ndarray):
-        """Advance ``S = len(wb)`` output periods (exact), synthesise, demodulate; fill ``out`` (6, S, a)."""
+        """Advance ``S = len(wb)`` output periods (exact), synthesise, demodulate; fill ``out`` (6, S, a).
+
+        The carrier-resolved (reference) path, as its stages: the discretisation each period
+        uses, the force phasors, the carrier phases, the particular solution, the sequential
+        period-boundary chain, the drive electronics, and the sense readout.
+        """
+        S = wb.shape[0]
+        st, dW = self._batch_tables(wb)
+        wdrv = self._w  # (a,) drive (NCO) frequency, constant over the batch
+        A, fc, h_sd, h_ss = self._force_phasors(wb, st, wdrv)
+        theta0, eb, ebc = self._carrier_phases(S, wdrv)
+        start0, g_end, mR, Td = self._particular_solution(st, A, fc, eb, ebc, wdrv)
+        c0, z_end = self._boundary_chain(st, dW, start0, g_end, mR)
+        c = st["mu_pow"] * c0[..., None] + Td  # (S, a, 2, R) modal amplitudes in every interval
+        self._drive_electronics(st, z_end, ebc, wdrv, out)
+        self._steps += S
+        self._sense_readout(st, A, fc, h_sd, h_ss, c, eb, theta0, wdrv, out)
+
+    def _batch_tables(self, wb: np.ndarray):
+        """Which discretisation each period uses (stacked ``(S, a, ...)`` tables) and the rate steps ``dW (S, a)``.
+
+        A rate within ``omega_cache_tol_rad_s`` of the current discretisation's reuses it (the
+        difference enters as Coriolis forcing in :meth:`_force_phasors`); the first-order
+        correction assumes a steady drive, so during start-up every change is rebuilt exactly.
+        """
         S, a = wb.shape
-        R, D = self.R, self.D
-        # the first-order Coriolis correction assumes a steady drive: exact rebuilds during start-up
         tol_run = self.config.omega_cache_tol_rad_s
         n_start = max(0, int(math.ceil(self.startup_s / self.dt_s)) - self._steps)  # periods still in start-up
-        # ---- 1. per axis: which discretisation each period uses, and the rate steps (Euler kicks)
         dW = np.zeros((S, a))
         # gid[s, i]: row of the table [current discretisations (a rows); new ones] used by axis i in period s
         gid = np.tile(np.arange(a), (S, 1))
@@ -549,15 +567,18 @@ class GyroEmulator:
             st = {k: v[gid] for k, v in table.items()}  # (S, a, ...)
             self._cur_stack = {k: v[gid[-1]] for k, v in table.items()}
             self._bcast = {}
+        return st, dW
 
-        wdrv = self._w  # (a,) drive (NCO) frequency, constant over the batch
-        M = self._M  # (a, 2, 2)
-        Z = st["K"] - (wdrv**2)[None, :, None, None] * M[None] + 1j * wdrv[None, :, None, None] * st["CG"]
+    def _force_phasors(self, wb, st, wdrv):
+        """Force phasors per interval ``A (S, a, 2, R)`` (drive ``F0`` + noise, sense noise, the Coriolis
+        correction of a cached discretisation), the centrifugal force ``fc (S, a, 2)`` and the
+        sense receptances ``h_sd``, ``h_ss`` at the drive frequency."""
+        S, a = wb.shape
+        R = self.R
+        Z = st["K"] - (wdrv**2)[None, :, None, None] * self._M[None] + 1j * wdrv[None, :, None, None] * st["CG"]
         det = Z[..., 0, 0] * Z[..., 1, 1] - Z[..., 0, 1] * Z[..., 1, 0]
         h_sd = -Z[..., 1, 0] / det  # sense response to drive force (S, a)
         h_ss = Z[..., 0, 0] / det  # sense response to sense force
-
-        # ---- 2. force phasors per interval (S, a, 2 forces, R): drive F0 + noise, sense noise
         A = np.zeros((S, a, 2, R), dtype=complex)
         A[:, :, DRIVE, :] = self._f0[None, :, None]
         if self._noisy_force:
@@ -577,19 +598,25 @@ class GyroEmulator:
             k = (2j * self._coriolis[None, :] * wdrv[None, :] * d_om)[..., None]  # (S, a, 1)
             A[:, :, SENSE, :] += k * Xq
             A[:, :, DRIVE, :] -= k * Xs
+        return A, fc, h_sd, h_ss
 
-        # ---- 3. carrier phase at every interval boundary
-        step_phase = wdrv * self.h_s * D * R
-        theta0 = np.empty((S, a))
+    def _carrier_phases(self, S: int, wdrv):
+        """Carrier phase at each period start ``theta0 (S, a)`` and ``e^{+-i theta}`` at every interval
+        boundary ``(S, a, R + 1)``; advances the emulator's phase by ``S`` periods."""
+        step_phase = wdrv * self.h_s * self.D * self.R
+        theta0 = np.empty((S, self.n_axes))
         th = self._theta
         for s_ in range(S):
             theta0[s_] = th
             th = np.mod(th + step_phase, 2 * np.pi)
         self._theta = th
-        eb = np.exp(1j * (theta0[..., None] + (wdrv * self.h_s * D)[None, :, None] * self._jR1))  # (S, a, R+1)
-        ebc = np.conj(eb)
+        eb = np.exp(1j * (theta0[..., None] + (wdrv * self.h_s * self.D)[None, :, None] * self._jR1))
+        return theta0, eb, np.conj(eb)
 
-        # ---- 4. particular solution at the boundaries and its jumps (modal), Toeplitz part of the recurrence
+    def _particular_solution(self, st, A, fc, eb, ebc, wdrv):
+        """Particular (forced) modal solution at the interval boundaries, its jumps through the
+        Toeplitz part of the recurrence, and the per-period affine map ``z_end = g_end + mR c0``."""
+        R = self.R
         lam, bmat = st["lam"], st["b"]
         up = (bmat @ A) / (1j * wdrv[None, :, None] - lam)[..., None]  # (S, a, 2, R)
         um = (bmat @ np.conj(A)) / (-1j * wdrv[None, :, None] - lam)[..., None]
@@ -602,73 +629,101 @@ class GyroEmulator:
         start0 = zp_start[..., 0] + zc  # (S, a, 2)
         mR = st["mu_d"] * st["mu_pow"][..., -1]
         g_end = zp_end[..., -1] + zc + st["mu_d"] * Td[..., -1]
+        return start0, g_end, mR, Td
 
-        # ---- 5. the only sequential part: period-boundary chain (+ Euler kicks on rate steps)
-        c0 = np.empty((S, a, 2), dtype=complex)
-        z_end = np.empty((S, a, 2), dtype=complex)
+    def _euler_kicks(self, st, dW):
+        """The Euler impulse of each rate step as a linear map on the modal state (kicked periods only).
+
+        ``z' = Wp_new [(I + dW E_ext)(Vp_old z + conj(Vp_old z)) + dW j0]``; returns
+        ``{period: (kz, kc, k0)}`` with ``z' = kz z + kc conj(z) + k0``.
+        """
         kick_rows = np.nonzero(dW.any(axis=1))[0]
-        if len(kick_rows):
-            # Euler impulse as a linear map on the modal state (vectorised over the kicked periods):
-            # z' = Wp_new [(I + dW E_ext)(Vp_old z + conj(Vp_old z)) + dW j0]
-            vp_old = np.concatenate([self._vp_last[None], st["Vp"][:-1]])[kick_rows]  # (k, a, 4, 2)
-            wp_new = st["Wp"][kick_rows]  # (k, a, 2, 4)
-            dwk = dW[kick_rows]  # (k, a)
-            J = np.zeros((len(kick_rows), a, 4, 4))
-            J[..., 0, 0] = J[..., 1, 1] = J[..., 2, 2] = J[..., 3, 3] = 1.0
-            J[..., 2:4, 0:2] += dwk[..., None, None] * self._euler[None]
-            j0 = np.zeros((len(kick_rows), a, 4))
-            j0[..., 2:4] = dwk[..., None] * np.einsum("aij,aj->ai", self._euler, self._xs)[None]
-            WJ = wp_new @ J
-            kz, kc = WJ @ vp_old, WJ @ np.conj(vp_old)
-            k0 = (wp_new @ j0[..., None])[..., 0]
-            kick_of = {int(r): n for n, r in enumerate(kick_rows)}
-        else:
-            kick_of = {}
+        if not len(kick_rows):
+            return {}
+        a = self.n_axes
+        vp_old = np.concatenate([self._vp_last[None], st["Vp"][:-1]])[kick_rows]  # (k, a, 4, 2)
+        wp_new = st["Wp"][kick_rows]  # (k, a, 2, 4)
+        dwk = dW[kick_rows]  # (k, a)
+        J = np.zeros((len(kick_rows), a, 4, 4))
+        J[..., 0, 0] = J[..., 1, 1] = J[..., 2, 2] = J[..., 3, 3] = 1.0
+        J[..., 2:4, 0:2] += dwk[..., None, None] * self._euler[None]
+        j0 = np.zeros((len(kick_rows), a, 4))
+        j0[..., 2:4] = dwk[..., None] * np.einsum("aij,aj->ai", self._euler, self._xs)[None]
+        WJ = wp_new @ J
+        kz, kc = WJ @ vp_old, WJ @ np.conj(vp_old)
+        k0 = (wp_new @ j0[..., None])[..., 0]
+        return {int(r): (kz[n], kc[n], k0[n]) for n, r in enumerate(kick_rows)}
+
+    def _boundary_chain(self, st, dW, start0, g_end, mR):
+        """The only sequential part: the modal state from period boundary to boundary (+ Euler kicks).
+
+        Returns the transient amplitudes at each period start ``c0 (S, a, 2)`` and the modal
+        state at each period end ``z_end (S, a, 2)``.
+        """
+        S = start0.shape[0]
+        c0 = np.empty_like(start0)
+        z_end = np.empty_like(start0)
+        kicks = self._euler_kicks(st, dW)
         z = self._z
         for s_ in range(S):
-            n_k = kick_of.get(s_)
-            if n_k is not None:
-                z = (kz[n_k] @ z[..., None])[..., 0] + (kc[n_k] @ np.conj(z)[..., None])[..., 0] + k0[n_k]
+            kick = kicks.get(s_)
+            if kick is not None:
+                kz, kc, k0 = kick
+                z = (kz @ z[..., None])[..., 0] + (kc @ np.conj(z)[..., None])[..., 0] + k0
             c0[s_] = z - start0[s_]
             z = g_end[s_] + mR[s_] * c0[s_]
             z_end[s_] = z
         self._z = z
         self._vp_last = st["Vp"][-1].copy()
-        c = st["mu_pow"] * c0[..., None] + Td  # (S, a, 2, R)
+        return c0, z_end
 
-        # ---- 6. drive pickoff (exact state at each period end) and drive electronics
+    def _drive_electronics(self, st, z_end, ebc, wdrv, out):
+        """Drive pickoff (exact state at each period end), lock flags, and in closed loop the PLL/AGC
+        update (``S == 1``: the loops feed back every period). Fills ``out[2:6]``."""
         s_end = 2.0 * np.einsum("saij,saj->sai", st["Vp"], z_end).real  # (S, a, 4)
-        env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / wdrv) * ebc[..., R]
+        env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / wdrv) * ebc[..., self.R]
         amp = np.abs(env)
         out[2] = amp
         out[3] = np.angle(env)
         out[4] = wdrv / (2 * np.pi)
-        if self._closed:  # S == 1
+        cfg = self.config
+        if self._closed:
             err = np.angle(env[-1] * 1j)  # 0 at resonance (displacement lags force by 90 deg)
             self._pll_int += err * self.dt_s
             self._w = self._w_start + self._k_pll * self._pll_int
             # AGC: integral control of the force amplitude towards the target drive amplitude
-            self._f0 = np.maximum(self._f0 * (1.0 + 0.25 * (self.drive_target_m - amp[-1]) / self.drive_target_m), 0.0)
-            out[5] = (np.abs(err) < 0.02) & (np.abs(amp / self.drive_target_m - 1) < 0.01)
+            self._f0 = np.maximum(self._f0 * (1.0 + cfg.agc_gain * (self.drive_target_m - amp[-1]) / self.drive_target_m),
+                                  0.0)
+            out[5] = ((np.abs(err) < cfg.lock_phase_tol_rad)
+                      & (np.abs(amp / self.drive_target_m - 1) < cfg.lock_amplitude_tol_fraction))
         else:
-            out[5] = np.abs(amp / self.drive_amplitude_m - 1) < 0.01
-        self._steps += S
+            out[5] = np.abs(amp / self.drive_amplitude_m - 1) < cfg.lock_amplitude_tol_fraction
 
-        # ---- 7. carrier-rate sense signal, mixing, FIR decimation, low-pass
+    def _sense_readout(self, st, A, fc, h_sd, h_ss, c, eb, theta0, wdrv, out):
+        """Sense pickoff (forced + transient response, pickoff noise), mixing, FIR decimation and
+        low-pass: fills ``out[0]`` (in-phase rate) and ``out[1]`` (quadrature)."""
         Xp = h_sd[..., None] * A[:, :, DRIVE, :] + h_ss[..., None] * A[:, :, SENSE, :]  # (S, a, R)
         if self._noisy_pickoff:
-            npk = self._rng_pickoff.standard_normal((S, 2, a, R))
+            S, a = theta0.shape
+            npk = self._rng_pickoff.standard_normal((S, 2, a, self.R))
             Xp = Xp + self._pick_sigma[None, :, None] * (npk[:, 0] + 1j * npk[:, 1])
         if self._envelope:
             self._envelope_readout(Xp, c, eb, st, wdrv, out)
-            return
-        if not self.keep_samples:
+        elif not self.keep_samples:
             self._summed_readout(Xp, c, eb, st, wdrv, fc, out)
-            return
-        # explicit carrier-rate samples (reference path, and what keep_samples records).
-        # real arithmetic, axis order (a, S, R, D), written straight into the FIR buffer. Within the batch
-        # e^{i theta(t)} = e^{i theta0} E_t(t) with a cached template E_t = e^{i w (t - t0)}: the per-axis
-        # factor e^{i theta0} goes into the phasors here and back out after the (linear) FIR.
+        else:
+            self._explicit_readout(Xp, c, st, theta0, wdrv, fc, out)
+
+    def _explicit_readout(self, Xp, c, st, theta0, wdrv, fc, out):
+        """Explicit carrier-rate samples (what ``keep_samples`` records), mixed, decimated, filtered.
+
+        Real arithmetic, axis order ``(a, S, R, D)``, written straight into the FIR buffer. Within
+        the batch ``e^{i theta(t)} = e^{i theta0} E_t(t)`` with a cached template
+        ``E_t = e^{i w (t - t0)}``: the per-axis factor ``e^{i theta0}`` goes into the phasors here
+        and back out after the (linear) FIR.
+        """
+        S, a = theta0.shape
+        R = self.R
         Er, Ei, nEi = self._carrier_template(wdrv, S)  # (a, S, R, D) cos, sin, -sin of w (t - t0)
         rot0 = np.exp(1j * theta0[0])  # (a,)
         Xt = np.swapaxes(Xp, 0, 1) * rot0[:, None, None]  # (a, S, R)
@@ -680,11 +735,10 @@ class GyroEmulator:
         Rm = np.concatenate([Pt.real, Pt.imag], axis=2)  # (a, S, 4, D)
         p += 2.0 * (np.swapaxes(Lm, 2, 3) @ Rm)  # transient (free) modal response 2 Re(V c e^{lambda t})
         p += np.swapaxes((st["kinv_s"] * fc).sum(-1), 0, 1)[..., None, None]
-        if self.keep_samples:
-            self.last_samples = {"p_m": np.swapaxes(p, 0, 1).copy(), "t0_s": self.time_s}
+        self.last_samples = {"p_m": np.swapaxes(p, 0, 1).copy(), "t0_s": self.time_s}
         # mixing: 2 p e^{-i (theta + phi_I)} = 2 e^{-i (theta0 + phi_I)} [p E_t^*]
         buf, new = self.demod.mix_buffer(S * R)
-        new5 = new.reshape(2, a, S, R, D)
+        new5 = new.reshape(2, a, S, R, self.D)
         np.multiply(p, Er, out=new5[0])
         np.multiply(p, nEi, out=new5[1])
         rot = 2.0 * np.conj(rot0 * self._ref_rot)
@@ -701,27 +755,6 @@ class GyroEmulator:
         n_pick = self.pickoff_noise_m_rthz / (cor * self.h_ss_abs)
         return {"thermomechanical": n_thermo, "pickoff": n_pick, "total": np.hypot(n_thermo, n_pick)}
 
-    def _sidebands(self, f_hz):
-        """Sense receptance at ``w +- 2 pi f`` normalised at the carrier, and the LPF response."""
-        from scipy import signal
-
-        f = np.atleast_1d(np.asarray(f_hz, dtype=float))
-        ro = self.config.readout
-        b, a_ = signal.butter(ro.lpf_order, 2 * np.pi * ro.lpf_cutoff_hz, analog=True)
-        _, hl = signal.freqs(b, a_, 2 * np.pi * f)
-        _, hfir = signal.freqz(self.demod.fir_taps, worN=f, fs=self.fs_internal_hz)
-        hl = hl * np.abs(hfir)  # the FIR's linear phase is a pure delay of (K D - 1) / 2 samples
-        hp = np.empty((len(f), self.n_axes), dtype=complex)
-        hm = np.empty_like(hp)
-        for i, d in enumerate(self._disc0):
-            w = self.w_drive_nominal[i]
-            h0 = d.receptance(w)[SENSE, SENSE]
-            for sign, dest in ((1.0, hp), (-1.0, hm)):
-                ww = (w + sign * 2 * np.pi * f)[:, None, None]
-                Z = d.model_K[None] - ww**2 * d.model_M[None] + 1j * ww * d.model_CG[None]
-                dest[:, i] = np.linalg.inv(Z)[:, SENSE, SENSE] / h0
-        return hp, hm, hl
-
     def rate_transfer(self, f_hz) -> np.ndarray:
         """Rate-to-output transfer (complex, per axis) at baseband frequency ``f_hz`` (Hz).
 
@@ -730,7 +763,7 @@ class GyroEmulator:
         in-phase demodulation this gives ``(h+ + conj(h-)) / 2``, times the
         Butterworth LPF. The FIR is flat (< 1e-4) over this band.
         """
-        hp, hm, hl = self._sidebands(f_hz)
+        hp, hm, hl = sense_sidebands(self, f_hz)
         return 0.5 * (hp + np.conj(hm)) * hl[:, None]
 
     def figures(self) -> dict:

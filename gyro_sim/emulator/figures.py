@@ -9,12 +9,13 @@ from __future__ import annotations
 import dataclasses as _dc
 
 import numpy as np
+from scipy import signal
 
 from gyro_sim import __version__
 from gyro_sim.physics.dynamics import DRIVE, SENSE
 from gyro_sim.emulator.readout import lpf_enbw_hz
 
-__all__ = ["compute_figures"]
+__all__ = ["compute_figures", "sense_sidebands"]
 
 
 def compute_figures(emu) -> dict:
@@ -26,7 +27,7 @@ def compute_figures(emu) -> dict:
     # T = (h+ + conj(h-)) hl / 2, the other (h+ - conj(h-)) hl / 2, so |T|^2 + |T_perp|^2 =
     # (|h+|^2 + |h-|^2) |hl|^2 / 2. Pickoff noise only sees the LPF. Two-sided -> factor 2.
     f = np.linspace(0.0, emu.config.output_rate_hz / 2, 4001)
-    hp, hm, hl = emu._sidebands(f)
+    hp, hm, hl = sense_sidebands(emu, f)
     mech = 0.5 * (np.abs(hp) ** 2 + np.abs(hm) ** 2) * np.abs(hl[:, None]) ** 2
     var_thermo = 2 * np.trapezoid(nd["thermomechanical"] ** 2 * mech, f, axis=0)
     var_pick = 2 * np.trapezoid(np.abs(hl) ** 2, f) * nd["pickoff"] ** 2
@@ -86,3 +87,27 @@ def compute_figures(emu) -> dict:
 
     fig.update({f"config.errors.{k}": v for k, v in _dc.asdict(emu.config.errors).items()})
     return fig
+
+
+def sense_sidebands(emu, f_hz):
+    """Sense receptance at ``w +- 2 pi f`` (Hz ``f``) normalised at the carrier, and the readout response.
+
+    Returns ``h+ (n, a)``, ``h- (n, a)`` and the LPF x |FIR| magnitude-phase ``(n,)``
+    (:meth:`GyroEmulator.rate_transfer` combines them).
+    """
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    ro = emu.config.readout
+    b, a_ = signal.butter(ro.lpf_order, 2 * np.pi * ro.lpf_cutoff_hz, analog=True)
+    _, hl = signal.freqs(b, a_, 2 * np.pi * f)
+    _, hfir = signal.freqz(emu.demod.fir_taps, worN=f, fs=emu.fs_internal_hz)
+    hl = hl * np.abs(hfir)  # the FIR's linear phase is a pure delay of (K D - 1) / 2 samples
+    hp = np.empty((len(f), emu.n_axes), dtype=complex)
+    hm = np.empty_like(hp)
+    for i, d in enumerate(emu._disc0):
+        w = emu.w_drive_nominal[i]
+        h0 = d.receptance(w)[SENSE, SENSE]
+        for sign, dest in ((1.0, hp), (-1.0, hm)):
+            ww = (w + sign * 2 * np.pi * f)[:, None, None]
+            Z = d.model_K[None] - ww**2 * d.model_M[None] + 1j * ww * d.model_CG[None]
+            dest[:, i] = np.linalg.inv(Z)[:, SENSE, SENSE] / h0
+    return hp, hm, hl

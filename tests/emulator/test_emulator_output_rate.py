@@ -261,3 +261,25 @@ def test_closed_loop_same_noise_realisation_gives_the_same_samples():
     o_new = new.run(w)
     assert o_ref.rate_i_rad_s[100:].std() > 0.1
     assert np.max(np.abs(o_new.rate_i_rad_s - o_ref.rate_i_rad_s)) < 1e-9 * FS
+
+
+def test_drive_loop_gains_are_config_fields_both_paths_follow():
+    """PLL/AGC gains and lock thresholds come from EmulatorConfig: a slower loop changes the
+    lock-in transient, and the output-rate and carrier paths still agree to 1e-9 FS."""
+    from gyro_sim.validation import ParameterError
+
+    n = 400
+    w = _profiles(n)["sine"]
+    kw = dict(drive_mode="closed_loop", pll_lock_rate_1_s=40.0, agc_gain=0.1, **QUIET)
+    new, ref = _pair(**kw)
+    a, b = new.run(w), ref.run(w)
+    assert np.max(np.abs(a.rate_i_rad_s - b.rate_i_rad_s)) < 1e-9 * FS
+    assert np.max(np.abs(a.drive_frequency_hz - b.drive_frequency_hz)) < 1e-6
+    assert np.array_equal(a.locked, b.locked)
+    default, _ = _pair(drive_mode="closed_loop", **QUIET)
+    c = default.run(w)
+    assert np.max(np.abs(c.drive_frequency_hz - a.drive_frequency_hz)) > 1e-3  # the gain is used (Hz)
+    for field, bad in (("agc_gain", 0.0), ("pll_lock_rate_1_s", -1.0), ("lock_phase_tol_rad", 4.0),
+                       ("lock_amplitude_tol_fraction", 0.0)):
+        with pytest.raises(ParameterError, match=field):
+            EmulatorConfig(**{field: bad})
