@@ -308,6 +308,25 @@ class GyroEmulator:
         omega_rad_s : array_like (n_steps, n_axes) or (n_axes,)
             True body rate about each sensing axis (rad/s), held over each period.
 
+        Returns
+        -------
+        EmulatorOutput
+            Per period: sample times (s), the published rate and its pre-error-model
+            value (rad/s), quadrature (rad/s), drive amplitude (m), phase (rad),
+            frequency (Hz), lock and saturation flags.
+
+        Examples
+        --------
+        Noise-free, one axis, 1 rad/s held for 1 s at 400 Hz: the start-up calibration
+        makes the scale factor exact, so the settled output reads the input.
+
+        >>> import numpy as np
+        >>> cfg = EmulatorConfig.make(n_axes=1, thermomechanical_noise=False, pickoff_noise_f_rthz=0.0)
+        >>> emu = GyroEmulator(cfg, seed=1)
+        >>> out = emu.run(np.full((400, 1), 1.0))
+        >>> float(out.t_s[-1]), round(float(out.rate_rad_s[-1, 0]), 4)
+        (1.0, 1.0)
+
         Raises
         ------
         ValueError

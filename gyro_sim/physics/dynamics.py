@@ -281,7 +281,30 @@ def _modal_integrals(params: DeviceParams, phi: ModeShape, n: int = 64):
 
 @lru_cache(maxsize=256)
 def build_model(params: DeviceParams | None = None, op: OperatingPoint | None = None) -> GyroModel:
-    """Assemble the 2-DOF model at an operating point (cached: both arguments are frozen)."""
+    """Assemble the 2-DOF model at an operating point (cached: both arguments are frozen).
+
+    Parameters
+    ----------
+    params : DeviceParams, optional
+        Geometry and material (SI); default the paper's Table-1 device.
+    op : OperatingPoint, optional
+        Bias voltages (V), spin rate about the beam axis (rad/s), Q, mode-shape basis.
+
+    Returns
+    -------
+    GyroModel
+        Modal mass, stiffness (bending + electrostatic), damping, gyroscopic and
+        centrifugal matrices of the drive/sense pair (kg, N/m, N s/m).
+
+    Examples
+    --------
+    >>> m = build_model()  # Table-1 device, 10 V on both electrodes
+    >>> s = m.summary()
+    >>> round(s["drive_natural_frequency_hz"]), round(s["mismatch_hz"], 1)
+    (34438, 26.2)
+    >>> round(s["coriolis_gamma"], 4)  # Coriolis coupling of the two modes (1 = ideal)
+    0.9995
+    """
     params = params or DeviceParams()
     op = op or OperatingPoint()
     m = params.beam_mass_per_length_kg_m

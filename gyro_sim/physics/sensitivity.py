@@ -68,7 +68,31 @@ class SensitivityMap:
 
 
 def sensitivity_map(model: GyroModel, rate_rad_s, freq_ratio) -> SensitivityMap:
-    """Vectorised sensitivity map over spin rates (rad/s) x normalised excitation frequencies."""
+    """Vectorised sensitivity map over spin rates (rad/s) x normalised excitation frequencies (Fig. 3).
+
+    Parameters
+    ----------
+    model : GyroModel
+        The device at its operating point (:func:`gyro_sim.physics.dynamics.build_model`).
+    rate_rad_s : array_like (n,)
+        Input rates (rad/s).
+    freq_ratio : array_like (m,)
+        Excitation frequency / sense natural frequency (dimensionless).
+
+    Returns
+    -------
+    SensitivityMap
+        ``ratio[i, j]``: sense / drive amplitude at ``rate_rad_s[i]``, ``freq_ratio[j]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gyro_sim.physics.dynamics import build_model
+    >>> smap = sensitivity_map(build_model(), np.radians([100.0, 1000.0]), [0.99, 1.0])
+    >>> np.round(smap.ratio, 5)  # linear in the rate, largest at the sense resonance
+    array([[0.00078, 0.00322],
+           [0.00778, 0.03222]])
+    """
     rate = np.asarray(rate_rad_s, dtype=float)
     fr = np.asarray(freq_ratio, dtype=float)
     ws = model.natural_frequencies_rad_s(0.0)[SENSE]

@@ -279,6 +279,22 @@ def pull_in(params: DeviceParams, model: str = "lumped", plane: str = "sense", o
             beam_rotary_inertia: bool = True):
     """Pull-in voltage (V), far-end and centre-of-mass deflection at pull-in (m).
 
+    Returns
+    -------
+    v_pull_in_v, delta_far_m, delta_com_m : float
+        The fold of the static branch (Fig. 2): bias voltage (V), deflection of the
+        beam's far end and of the body's centre of mass (m).
+
+    Examples
+    --------
+    >>> from gyro_sim.physics.params import DeviceParams
+    >>> p = DeviceParams()
+    >>> v_pi, delta_far_m, delta_com_m = pull_in(p)
+    >>> round(v_pi, 2)
+    27.93
+    >>> round(delta_com_m / p.gap_m, 3)  # a rigid parallel plate pulls in at a third of the gap
+    0.333
+
     Raises
     ------
     ParameterError
