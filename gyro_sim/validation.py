@@ -43,43 +43,49 @@ class ParameterError(ValueError):
         super().__init__(f"{field}={value!r}: {reason}")
 
 
-def real(field: str, value, *, finite: bool = True) -> float:
-    """``value`` as a float; a bool, a non-number or (with ``finite``) NaN/inf is refused."""
+def _bounds(field: str, value, v, lo, hi):
+    if lo is not None and v < lo:
+        raise ParameterError(field, value, f"must be >= {lo}")
+    if hi is not None and v > hi:
+        raise ParameterError(field, value, f"must be <= {hi}")
+
+
+def real(field: str, value, *, lo: float | None = None, hi: float | None = None, finite: bool = True) -> float:
+    """``value`` as a float, within ``[lo, hi]`` when given; a bool, a non-number or (with
+    ``finite``) NaN/inf is refused."""
     if isinstance(value, bool) or not isinstance(value, Real):
         raise ParameterError(field, value, "must be a real number")
     v = float(value)
     if finite and not math.isfinite(v):
         raise ParameterError(field, value, "must be finite")
+    _bounds(field, value, v, lo, hi)
     return v
 
 
-def positive(field: str, value) -> float:
-    """A finite real ``> 0``."""
-    v = real(field, value)
+def positive(field: str, value, *, hi: float | None = None) -> float:
+    """A finite real ``> 0`` (and ``<= hi`` when given)."""
+    v = real(field, value, hi=hi)
     if not v > 0:
         raise ParameterError(field, value, "must be > 0")
     return v
 
 
-def nonnegative(field: str, value) -> float:
-    """A finite real ``>= 0``."""
-    v = real(field, value)
-    if v < 0:
-        raise ParameterError(field, value, "must be >= 0")
-    return v
+def nonnegative(field: str, value, *, hi: float | None = None) -> float:
+    """A finite real ``>= 0`` (and ``<= hi`` when given)."""
+    return real(field, value, lo=0, hi=hi)
 
 
-def integer(field: str, value, minimum: int | None = None) -> int:
-    """An integer (not a bool), at least ``minimum`` when given."""
-    if isinstance(value, bool) or not isinstance(value, Integral):
+def integer(field: str, value, minimum: int | None = None, maximum: int | None = None) -> int:
+    """A whole number (an int, or a float with an integer value; not a bool) in ``[minimum, maximum]``."""
+    if isinstance(value, bool) or not isinstance(value, Real) or \
+            not (isinstance(value, Integral) or (math.isfinite(value) and float(value).is_integer())):
         raise ParameterError(field, value, "must be an integer")
-    if minimum is not None and value < minimum:
-        raise ParameterError(field, value, f"must be an integer >= {minimum}")
+    _bounds(field, value, value, minimum, maximum)
     return int(value)
 
 
 def choice(field: str, value, choices) -> str:
-    """One of ``choices`` (strings)."""
+    """One of ``choices``."""
     if value not in tuple(choices):
         raise ParameterError(field, value, "must be one of " + ", ".join(repr(c) for c in choices))
     return value

@@ -13,7 +13,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from gyro_sim.validation import ParameterError
+from gyro_sim.validation import ParameterError, integer, nonnegative, positive, real
 from gyro_sim.physics.params import DeviceParams
 
 __all__ = ["EmulatorConfig", "ReadoutConfig", "DRIVE_MODES", "FIDELITIES"]
@@ -22,23 +22,6 @@ DRIVE_MODES = ("open_loop", "closed_loop")
 #: default measurement range: 2000 deg/s
 DEFAULT_RANGE_RAD_S = math.radians(2000.0)
 FIDELITIES = ("output", "carrier", "reference", "envelope")
-
-
-def _num(name, value, *, positive=False, nonneg=False, integer=False, lo=None, hi=None):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(name, value, "must be a number")
-    if not math.isfinite(value):
-        raise ParameterError(name, value, "must be finite")
-    if integer and int(value) != value:
-        raise ParameterError(name, value, "must be an integer")
-    if positive and value <= 0:
-        raise ParameterError(name, value, "must be > 0")
-    if nonneg and value < 0:
-        raise ParameterError(name, value, "must be >= 0")
-    if lo is not None and value < lo:
-        raise ParameterError(name, value, f"must be >= {lo}")
-    if hi is not None and value > hi:
-        raise ParameterError(name, value, f"must be <= {hi}")
 
 
 @dataclass(frozen=True)
@@ -74,15 +57,15 @@ class ReadoutConfig:
     pickoff_noise_f_rthz: float = 2e-21
 
     def __post_init__(self):
-        _num("lpf_cutoff_hz", self.lpf_cutoff_hz, positive=True)
-        _num("lpf_order", self.lpf_order, integer=True, lo=1, hi=8)
-        _num("samples_per_cycle", self.samples_per_cycle, lo=16)
-        _num("mid_rate_factor", self.mid_rate_factor, integer=True, lo=4, hi=256)
-        _num("fir_taps_per_interval", self.fir_taps_per_interval, integer=True, lo=2, hi=16)
+        positive("lpf_cutoff_hz", self.lpf_cutoff_hz)
+        integer("lpf_order", self.lpf_order, 1, 8)
+        real("samples_per_cycle", self.samples_per_cycle, lo=16)
+        integer("mid_rate_factor", self.mid_rate_factor, 4, 256)
+        integer("fir_taps_per_interval", self.fir_taps_per_interval, 2, 16)
         if self.fir_taps_per_interval - 1 > self.mid_rate_factor:
             raise ParameterError("fir_taps_per_interval", self.fir_taps_per_interval,
                                  f"must be <= mid_rate_factor + 1 = {self.mid_rate_factor + 1}")
-        _num("pickoff_noise_f_rthz", self.pickoff_noise_f_rthz, nonneg=True)
+        nonnegative("pickoff_noise_f_rthz", self.pickoff_noise_f_rthz)
 
     def replace(self, **changes) -> "ReadoutConfig":
         return dataclasses.replace(self, **changes)
@@ -211,32 +194,32 @@ class EmulatorConfig:
             raise ParameterError("device", self.device, "must be a DeviceParams")
         if self.n_axes not in (1, 3) or isinstance(self.n_axes, bool):
             raise ParameterError("n_axes", self.n_axes, "must be 1 or 3")
-        _num("output_rate_hz", self.output_rate_hz, positive=True, hi=20000.0)
-        _num("v_dc_v", self.v_dc_v, positive=True)
+        positive("output_rate_hz", self.output_rate_hz, hi=20000.0)
+        positive("v_dc_v", self.v_dc_v)
         if self.v_ac_v is not None:
-            _num("v_ac_v", self.v_ac_v, positive=True)
-        _num("drive_amplitude_fraction", self.drive_amplitude_fraction, positive=True, hi=1.0)
-        _num("quality_factor", self.quality_factor, positive=True)
+            positive("v_ac_v", self.v_ac_v)
+        positive("drive_amplitude_fraction", self.drive_amplitude_fraction, hi=1.0)
+        positive("quality_factor", self.quality_factor)
         if self.quality_factor <= 0.5:
             raise ParameterError("quality_factor", self.quality_factor, "must be > 0.5 (underdamped modes)")
-        _num("temperature_k", self.temperature_k, nonneg=True)
+        nonnegative("temperature_k", self.temperature_k)
         if self.drive_mode not in DRIVE_MODES:
             raise ParameterError("drive_mode", self.drive_mode, f"must be one of {DRIVE_MODES}")
-        _num("pll_start_offset_hz", self.pll_start_offset_hz)
-        _num("pll_lock_rate_1_s", self.pll_lock_rate_1_s, positive=True)
-        _num("agc_gain", self.agc_gain, positive=True, hi=1.0)
-        _num("lock_phase_tol_rad", self.lock_phase_tol_rad, positive=True, hi=float(math.pi))
-        _num("lock_amplitude_tol_fraction", self.lock_amplitude_tol_fraction, positive=True, hi=1.0)
+        real("pll_start_offset_hz", self.pll_start_offset_hz)
+        positive("pll_lock_rate_1_s", self.pll_lock_rate_1_s)
+        positive("agc_gain", self.agc_gain, hi=1.0)
+        positive("lock_phase_tol_rad", self.lock_phase_tol_rad, hi=float(math.pi))
+        positive("lock_amplitude_tol_fraction", self.lock_amplitude_tol_fraction, hi=1.0)
         if self.drive_frequency_hz is not None:
-            _num("drive_frequency_hz", self.drive_frequency_hz, positive=True)
+            positive("drive_frequency_hz", self.drive_frequency_hz)
             if self.drive_mode != "open_loop":
                 raise ParameterError("drive_frequency_hz", self.drive_frequency_hz,
                                      "only with drive_mode='open_loop' (the PLL locks to resonance)")
         if self.model not in ("lumped", "distributed"):
             raise ParameterError("model", self.model, "must be 'lumped' or 'distributed'")
-        _num("linearity_limit_fraction", self.linearity_limit_fraction, positive=True, hi=1.0)
-        _num("axis_mismatch_fraction", self.axis_mismatch_fraction, nonneg=True, hi=0.1)
-        _num("omega_cache_tol_rad_s", self.omega_cache_tol_rad_s, nonneg=True)
+        positive("linearity_limit_fraction", self.linearity_limit_fraction, hi=1.0)
+        nonnegative("axis_mismatch_fraction", self.axis_mismatch_fraction, hi=0.1)
+        nonnegative("omega_cache_tol_rad_s", self.omega_cache_tol_rad_s)
         if self.fidelity not in FIDELITIES:
             raise ParameterError("fidelity", self.fidelity, f"must be one of {FIDELITIES}")
         if not isinstance(self.readout, ReadoutConfig):

@@ -69,7 +69,7 @@ from functools import lru_cache
 import numpy as np
 
 from gyro_sim.physics.electrostatics import MODELS, force_jacobian_per_v2, generalized_force_per_v2
-from gyro_sim.validation import ParameterError
+from gyro_sim.validation import ParameterError, choice, nonnegative, positive, real
 from gyro_sim.physics.modes import ModeShape, mode_shape, quadrature
 from gyro_sim.physics.params import DeviceParams
 from gyro_sim.physics.statics import centrifugal_body_inertia, equilibrium
@@ -79,11 +79,6 @@ __all__ = ["OperatingPoint", "GyroModel", "build_model", "DRIVE", "SENSE", "BIAS
 DRIVE, SENSE = 0, 1
 BIAS_CONVENTIONS = ("mean_square", "dc_only")
 BASES = ("exact", "cantilever")
-
-
-def _finite_nonneg(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-        raise ParameterError(name, value, "must be a finite number >= 0")
 
 
 @dataclass(frozen=True)
@@ -125,21 +120,13 @@ class OperatingPoint:
 
     def __post_init__(self):
         for name in ("v_dc_drive_v", "v_dc_sense_v", "v_ac_v"):
-            _finite_nonneg(name, getattr(self, name))
+            nonnegative(name, getattr(self, name))
         for name in ("q_drive", "q_sense"):
-            v = getattr(self, name)
-            _finite_nonneg(name, v)
-            if v <= 0:
-                raise ParameterError(name, v, "quality factor must be > 0")
-        v = self.omega_op_rad_s
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ParameterError("omega_op_rad_s", v, "must be finite")
-        if self.model not in MODELS:
-            raise ParameterError("model", self.model, f"must be one of {MODELS}")
-        if self.basis not in BASES:
-            raise ParameterError("basis", self.basis, f"must be one of {BASES}")
-        if self.bias_convention not in BIAS_CONVENTIONS:
-            raise ParameterError("bias_convention", self.bias_convention, f"must be one of {BIAS_CONVENTIONS}")
+            positive(name, getattr(self, name))
+        real("omega_op_rad_s", self.omega_op_rad_s)
+        choice("model", self.model, MODELS)
+        choice("basis", self.basis, BASES)
+        choice("bias_convention", self.bias_convention, BIAS_CONVENTIONS)
 
     def replace(self, **changes) -> "OperatingPoint":
         return dataclasses.replace(self, **changes)

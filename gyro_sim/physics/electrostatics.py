@@ -29,6 +29,7 @@ import numpy as np
 
 from gyro_sim.physics.modes import quadrature
 from gyro_sim.physics.params import DeviceParams
+from gyro_sim.validation import choice
 
 __all__ = ["MODELS", "generalized_force_per_v2", "force_jacobian_per_v2", "closed_form_distributed_per_v2", "min_gap_m"]
 
@@ -37,8 +38,7 @@ _NQ = 64
 
 
 def _check_model(model: str):
-    if model not in MODELS:
-        raise ValueError(f"model={model!r}: must be one of {MODELS}")
+    choice("model", model, MODELS)
 
 
 def min_gap_m(params: DeviceParams, v_l, theta):
