@@ -9,8 +9,5 @@ from gyro_sim.emulator.config import DEFAULT_RANGE_RAD_S, EmulatorConfig, Readou
 from gyro_sim.emulator.engine import EmulatorOutput, GyroEmulator
 from gyro_sim.emulator.errors import ErrorModelConfig
 
-#: compatibility alias (the ROS layer's first drafts used this name)
-NoiseConfig = ErrorModelConfig
-
 __all__ = ["EmulatorConfig", "ReadoutConfig", "GyroEmulator", "EmulatorOutput", "ErrorModelConfig",
-           "NoiseConfig", "DEFAULT_RANGE_RAD_S"]
+           "DEFAULT_RANGE_RAD_S"]
