@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass, field
 
 from gyro_sim.validation import ParameterError, integer, nonnegative, positive, real
+from gyro_sim.emulator.errors import ErrorModelConfig
 from gyro_sim.physics.params import DeviceParams
 
 __all__ = ["EmulatorConfig", "ReadoutConfig", "DRIVE_MODES", "FIDELITIES"]
@@ -71,9 +72,7 @@ class ReadoutConfig:
         return dataclasses.replace(self, **changes)
 
 
-def _default_errors():
-    from gyro_sim.emulator.errors import ErrorModelConfig
-
+def _default_errors() -> ErrorModelConfig:
     return ErrorModelConfig(measurement_range_rad_s=DEFAULT_RANGE_RAD_S)
 
 
@@ -187,7 +186,7 @@ class EmulatorConfig:
     omega_cache_tol_rad_s: float = 0.05
     fidelity: str = "output"
     readout: ReadoutConfig = field(default_factory=ReadoutConfig)
-    errors: object = field(default_factory=_default_errors)
+    errors: ErrorModelConfig = field(default_factory=_default_errors)
 
     def __post_init__(self):
         if not isinstance(self.device, DeviceParams):
@@ -224,6 +223,8 @@ class EmulatorConfig:
             raise ParameterError("fidelity", self.fidelity, f"must be one of {FIDELITIES}")
         if not isinstance(self.readout, ReadoutConfig):
             raise ParameterError("readout", self.readout, "must be a ReadoutConfig")
+        if not isinstance(self.errors, ErrorModelConfig):
+            raise ParameterError("errors", self.errors, "must be an ErrorModelConfig")
         if self.readout.lpf_cutoff_hz >= self.output_rate_hz / 2:
             raise ParameterError(
                 "lpf_cutoff_hz", self.readout.lpf_cutoff_hz,
@@ -240,7 +241,7 @@ class EmulatorConfig:
         ro = {k: changes.pop(k) for k in list(changes) if k in ReadoutConfig.__dataclass_fields__}
         if ro:
             changes["readout"] = self.readout.replace(**ro)
-        err_fields = getattr(type(self.errors), "__dataclass_fields__", {})
+        err_fields = ErrorModelConfig.__dataclass_fields__
         er = {k: changes.pop(k) for k in list(changes) if k in err_fields and k not in EmulatorConfig.__dataclass_fields__}
         if er:
             changes["errors"] = dataclasses.replace(self.errors, **er)
