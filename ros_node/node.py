@@ -456,7 +456,7 @@ class GyroSimNode(Node):
         n = len(stamps)
         series = (
             (R.TRUE_RATE_TOPIC, np.tile(w, (n, 1)).tolist()),
-            (R.IN_PHASE_TOPIC, out.rate_rad_s.tolist()),
+            (R.IN_PHASE_TOPIC, out.rate_i_rad_s.tolist()),  # before the error model, as gyro-sim simulate
             (R.QUADRATURE_TOPIC, out.quadrature_rad_s.tolist()),
             (R.DRIVE_AMPLITUDE_TOPIC, out.drive_amplitude_m.tolist()),
         )
@@ -604,13 +604,9 @@ class GyroSimNode(Node):
         d = Path(self._values["record_dir"]).expanduser()
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
         path = d / f"gyro_sim_{stamp}_{os.getpid()}.mcap"
-        meta = {
-            "gyro_sim_version": gyro_sim.__version__,
+        run = {  # the rest of the description is gyro_sim.mcap.run_metadata's (config, figures, seed)
             "node": self.get_fully_qualified_name(),
-            "seed": self._values["seed"],
-            "parameters": R.nest(self._values),
-            "emulator_config": repr(self._config),
-            "figures": R.nest({k: _jsonable(v) for k, v in self._figures.items()}),
+            "parameters": self._values,
             "input_topic": self.resolve_topic_name(self._input_topic),
             "input_type": self._values["input_type"],
             "rmw_implementation": os.environ.get("RMW_IMPLEMENTATION", ""),
@@ -620,7 +616,8 @@ class GyroSimNode(Node):
             "use_sim_time": bool(self.get_parameter("use_sim_time").value),
         }
         try:
-            rec = R.RunRecorder(path, meta)
+            rec = R.RunRecorder(path, config=self._config, figures=self._figures, seed=self._values["seed"],
+                                run=run)
         except OSError as exc:
             raise ValueError(f"record_dir={str(d)!r}: cannot write {path.name} there "
                              f"({exc.strerror or exc}); choose a writable directory") from None
@@ -662,15 +659,6 @@ def _kv(key: str, value) -> KeyValue:
     if isinstance(value, float):
         value = f"{value:.6g}"
     return KeyValue(key=key, value=str(value))
-
-
-def _jsonable(v):
-    if isinstance(v, (str, bool, int, float)) or v is None:
-        return v
-    try:
-        return np.asarray(v, dtype=float).tolist()
-    except (TypeError, ValueError):
-        return repr(v)
 
 
 def _quiet_fd2(fn):

@@ -1,14 +1,18 @@
 """Run recorder of the node: serialized ROS messages -> MCAP (ros2 profile, CDR).
 
 The node serializes each message once with rclpy (C, fast) and hands the CDR
-bytes here, so recording costs no Python-level CDR encoding. The file format,
-schemas and topic names are those of :mod:`gyro_sim.mcap`; the file is
-flushed (a chunk closed and written) at least every ``flush_period_s`` so a
-SIGKILL loses at most about that much, and :meth:`close` writes the summary.
+bytes here, so recording costs no Python-level CDR encoding. Everything else
+is :mod:`gyro_sim.mcap`: the file format, schemas, QoS metadata and topic
+names, the run description (:func:`gyro_sim.mcap.run_metadata`, the layout
+every gyro_sim MCAP shares, source ``"gyro_sim node"``) and the one tolerant
+reader. The file is flushed (a chunk closed and written) at least every
+``flush_period_s`` so a SIGKILL loses at most about that much, and
+:meth:`RunRecorder.close` writes the summary.
 """
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any, Mapping
 
 from gyro_sim import mcap as _rec
 
@@ -27,80 +31,63 @@ def _msg_type_name(msg_class) -> str:
     return f"{module[0]}/msg/{msg_class.__name__}"
 
 
-def _msg_definition(type_name: str) -> str:
-    """ros2msg schema text from the installed .msg files (for types gyro_sim.mcap lacks)."""
-    import importlib
-
-    from ament_index_python.packages import get_package_share_directory
-
-    def text_of(name: str) -> str:
-        pkg, _, typ = name.split("/")
-        return (Path(get_package_share_directory(pkg)) / "msg" / f"{typ}.msg").read_text()
-
-    def deps(name: str, seen: list[str]):
-        pkg, _, typ = name.split("/")
-        cls = getattr(importlib.import_module(f"{pkg}.msg"), typ)
-        for ftype in cls.get_fields_and_field_types().values():
-            base = ftype.split("<")[-1].rstrip(">").split("[")[0]
-            if "/" not in base:
-                continue
-            p, t = base.split("/")
-            full = f"{p}/msg/{t}"
-            if full not in seen:
-                seen.append(full)
-                deps(full, seen)
-        return seen
-
-    parts = [text_of(type_name)]
-    for dep in deps(type_name, []):
-        pkg, _, typ = dep.split("/")
-        parts.append("=" * 80 + f"\nMSG: {pkg}/{typ}\n" + text_of(dep))
-    return "\n".join(parts)
-
-
-def nest(flat: dict) -> dict:
-    """{'noise.arw': 1} -> {'noise': {'arw': 1}} (metadata keys may not hold dots)."""
-    out: dict = {}
-    for key, value in flat.items():
-        d = out
-        *heads, leaf = key.split(".")
-        for h in heads:
-            d = d.setdefault(h, {})
-        d[leaf] = value
-    return out
-
-
 class RunRecorder:
     """The node's recording: serialized (CDR) messages into a :class:`gyro_sim.mcap.McapRecorder`.
 
-    The node serializes each message once with rclpy (C, fast) and hands the bytes
-    here, so recording costs no Python-level CDR encoding. McapRecorder closes a chunk
-    at least every ``flush_period_s`` (SIGKILL loses at most about that much);
-    :meth:`close` writes summary and indexes.
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output file; its directory is created.
+    config : EmulatorConfig, optional
+    figures : mapping, optional
+        ``GyroEmulator.figures()``.
+    seed : int, optional
+    run : mapping, optional
+        What only the node knows (node name, ROS parameters, middleware, host).
+    flush_period_s : float
+        See :class:`gyro_sim.mcap.McapRecorder` (s).
+
+    Notes
+    -----
+    The description is :func:`gyro_sim.mcap.run_metadata` of these, as for
+    every gyro_sim MCAP. A channel is declared with :meth:`add_channel` (type
+    and offered QoS) and written with :meth:`write`.
     """
 
-    def __init__(self, path, metadata: dict, flush_period_s: float = 0.5):
+    def __init__(self, path, *, config: Any = None, figures: Mapping[str, Any] | None = None,
+                 seed: Any = None, run: Mapping[str, Any] | None = None,
+                 flush_period_s: float = 0.5):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._rec = _rec.McapRecorder(self.path, metadata, flush_period_s=flush_period_s)
-        self._types: dict[str, tuple[str, dict, str | None]] = {}
+        meta = _rec.run_metadata(_rec.SOURCE_NODE, config=config, figures=figures, seed=seed, run=run)
+        self._rec = _rec.McapRecorder(self.path, meta, flush_period_s=flush_period_s)
+        self._types: dict[str, tuple[str, dict]] = {}
 
     @property
     def closed(self) -> bool:
         return self._rec.closed
 
     def add_channel(self, topic: str, msg_class, reliable: bool = False, depth: int = 10) -> None:
+        """Declare `topic` of rclpy message class `msg_class` (one of the embedded definitions).
+
+        Raises
+        ------
+        ValueError
+            The type has no embedded definition in :data:`gyro_sim.mcap.MESSAGE_DEFINITIONS`.
+        """
         type_name = _msg_type_name(msg_class)
-        text = None if type_name in _rec.MESSAGE_DEFINITIONS else _msg_definition(type_name)
+        if type_name not in _rec.MESSAGE_DEFINITIONS:
+            raise ValueError(f"topic {topic!r}: type {type_name!r} has no embedded definition "
+                             f"(recordable: {sorted(_rec.MESSAGE_DEFINITIONS)})")
         qos = _rec.qos_profile(reliability="reliable" if reliable else "best_effort", depth=depth)
-        self._types[topic] = (type_name, qos, text)
+        self._types[topic] = (type_name, qos)
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None):
+        """Write rclpy's CDR bytes of a message on a declared topic (no-op once closed)."""
         if self._rec.closed:
             return
-        type_name, qos, text = self._types[topic]
-        self._rec.write_serialized(topic, type_name, data, int(log_time_ns), publish_time_ns,
-                                   schema_text=text, qos=qos)
+        type_name, qos = self._types[topic]
+        self._rec.write_serialized(topic, type_name, data, int(log_time_ns), publish_time_ns, qos=qos)
 
     def maybe_flush(self) -> None:
         if not self._rec.closed:
@@ -114,41 +101,7 @@ class RunRecorder:
         self._rec.close()
 
 
-# --- reading (tolerant of a file cut short by SIGKILL) ------------------------------------------
-def read_raw(path, topics=None):
-    """All messages of an MCAP file as ``(log_time_ns, topic, schema_name, data, channel_metadata)``
-    in file order. A file without summary (killed writer) is read up to its last complete chunk.
-    """
-    from mcap.reader import NonSeekingReader
-
-    wanted = None if not topics else set(topics)
-    out = []
-    with open(path, "rb") as fh:
-        reader = NonSeekingReader(fh, validate_crcs=True)
-        try:
-            for schema, channel, message in reader.iter_messages(log_time_order=False):
-                if wanted is not None and channel.topic not in wanted:
-                    continue
-                out.append((message.log_time, channel.topic, schema.name if schema else "",
-                            message.data, dict(channel.metadata)))
-        except Exception as exc:  # truncated tail: keep everything read so far
-            if not _is_truncation(exc):
-                raise
-    return out
-
-
-def _is_truncation(exc) -> bool:
-    from mcap import exceptions as mx
-
-    return isinstance(exc, (EOFError, mx.McapError, ValueError, IndexError, struct_error()))
-
-
-def struct_error():
-    import struct
-
-    return struct.error
-
-
+# --- reading: the tolerant reader of gyro_sim.mcap ----------------------------------------------
 def message_class(schema_name: str):
     """'sensor_msgs/msg/Imu' -> the rclpy message class."""
     import importlib
@@ -183,7 +136,7 @@ def read_metadata(path) -> dict:
 def is_complete(path) -> bool:
     """True if the file was finalised (summary, statistics, every message present)."""
     rep = _rec.ReadReport()
-    for _ in _rec.read_messages(path, topics=["/nonexistent"], report=rep):
+    for _ in _rec.read_serialized(path, topics=["/nonexistent"], report=rep):
         pass
     return bool(rep.complete)
 

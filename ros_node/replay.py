@@ -85,18 +85,20 @@ def _held_bytes(path) -> float:
 
 def load(path, topics=None):
     """Messages sorted by log time (stable) and {topic: (schema name, channel metadata)}."""
+    from gyro_sim import mcap as rec
+
     _check_file(path, topics)
-    msgs = R.read_raw(path, topics)
+    msgs, channels = [], {}
+    for m in rec.read_serialized(path, topics, warn=False):  # tolerant: a truncated file up to its cut
+        msgs.append((m.log_time_ns, m.topic, m.data))
+        if m.topic not in channels:
+            channels[m.topic] = (m.msgtype, dict(m.channel.metadata))
     if topics:
-        known = {t for _, t, *_ in msgs}
-        missing = [t for t in topics if t not in known]
+        missing = [t for t in topics if t not in channels]
         if missing:
             raise ValueError(f"{path}: no readable messages on {', '.join(missing)} (the file is truncated)")
-    channels = {}
-    for _, topic, schema, _, meta in msgs:
-        channels.setdefault(topic, (schema, meta))
     msgs.sort(key=lambda m: m[0])
-    return [(t, topic, data) for t, topic, _, data, _ in msgs], channels
+    return msgs, channels
 
 
 def _sleep_until(deadline: float) -> None:

@@ -5,8 +5,10 @@ through a :class:`~gyro_sim.emulator.GyroEmulator` in blocks and writes, per
 block and interleaved in time: the commanded/true rate
 (``/angular_rate_cmd`` and ``/gyro_sim/true_rate``), the published
 ``/imu``, the internals (``/gyro_sim/rate_i``, ``/gyro_sim/quadrature``,
-``/gyro_sim/drive_amplitude``) and 1 Hz ``/diagnostics``. A metadata record
-holds every parameter, the seed, the derived figures and the package version.
+``/gyro_sim/drive_amplitude``) and 1 Hz ``/diagnostics``, through
+:func:`gyro_sim.mcap.write_run`. Its metadata record (the one run layout of
+:mod:`gyro_sim.mcap.metadata`, source ``"gyro-sim simulate"``) holds every
+parameter, the seed, the derived figures and the package version.
 
 Memory
 ------
@@ -29,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gyro_sim import __version__
 from gyro_sim import mcap as rec
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+from gyro_sim.jsonable import to_jsonable
 from gyro_sim.validation import ResourceLimitError, format_bytes
 from gyro_sim.runs.profiles import RateProfile
 
@@ -49,17 +51,9 @@ MIN_MCAP_BYTES_PER_SAMPLE = 100
 _MAX_STAMP_S = (2**63 - 1) / _NS
 
 
-def _plain(v):
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, (np.floating, np.integer, np.bool_)):
-        return v.item()
-    return v
-
-
 def figures_for_metadata(emu: GyroEmulator) -> dict:
-    """The emulator's figures as plain JSON-able values."""
-    return {k: _plain(v) for k, v in emu.figures().items()}
+    """The emulator's figures as plain JSON values (:func:`gyro_sim.jsonable.to_jsonable`)."""
+    return to_jsonable(emu.figures())
 
 
 def imu_covariance(emu: GyroEmulator) -> np.ndarray:
@@ -83,14 +77,6 @@ class RunSummary:
     @property
     def speed(self) -> float:
         return self.sim_s / max(self.wall_s, 1e-12)
-
-
-def _pad3(x: np.ndarray) -> np.ndarray:
-    if x.shape[1] == 3:
-        return x
-    out = np.zeros((x.shape[0], 3))
-    out[:, : x.shape[1]] = x
-    return out
 
 
 def check_run_limits(n_steps: int, rate_hz: float, path, start_time_s: float = 0.0) -> None:
@@ -144,20 +130,12 @@ def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str
     dt_ns = _NS / config.output_rate_hz
     base_ns = int(round(start_time_s * _NS))
     cov = imu_covariance(emu)
-    meta = {
-        "gyro_sim_version": __version__,
-        "seed": seed if isinstance(seed, int) else str(getattr(seed, "entropy", seed)),
-        "config": {k: _plain(v) for k, v in config.to_dict().items() if k != "device"},
-        "device": config.device.to_dict(),
-        "figures": figures_for_metadata(emu),
-        "source": "gyro-sim simulate",
-    }
-    if extra_metadata:
-        meta.update(extra_metadata)
     block = block_steps or max(1, int(config.output_rate_hz))  # one second per block
     t_wall = time.perf_counter()
     last_print = 0.0
-    with rec.McapRecorder(path, metadata=meta, flush_period_s=None) as r:
+
+    def blocks():
+        nonlocal last_print
         for k0 in range(0, n, block):
             k1 = min(n, k0 + block)
             w_blk = prof.block(k0, k1)
@@ -165,14 +143,13 @@ def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str
             # stamp = time the sample represents (end of its period); command stamped at the start of its period
             stamps = base_ns + np.round(np.arange(k0 + 1, k1 + 1) * dt_ns).astype(np.int64)
             cmd_stamps = base_ns + np.round(np.arange(k0, k1) * dt_ns).astype(np.int64)
-            w3 = _pad3(w_blk)
-            r.write_vector3_stamped_batch(rec.TOPIC_ANGULAR_RATE_CMD, cmd_stamps, w3, frame_id)
-            r.write_vector3_stamped_batch(rec.TOPIC_TRUE_RATE, stamps, w3, frame_id)
-            r.write_imu_batch(stamps, _pad3(out.rate_rad_s), cov, frame_id)
-            r.write_vector3_stamped_batch(rec.TOPIC_RATE_I, stamps, _pad3(out.rate_i_rad_s), frame_id)
-            r.write_vector3_stamped_batch(rec.TOPIC_QUADRATURE, stamps, _pad3(out.quadrature_rad_s), frame_id)
-            r.write_vector3_stamped_batch(rec.TOPIC_DRIVE_AMPLITUDE, stamps, _pad3(out.drive_amplitude_m), frame_id)
-            r.write_diagnostics(int(stamps[-1]), [_diag_status(emu, out)])
+            yield (rec.Vector3Series(rec.TOPIC_ANGULAR_RATE_CMD, cmd_stamps, w_blk),
+                   rec.Vector3Series(rec.TOPIC_TRUE_RATE, stamps, w_blk),
+                   rec.ImuSeries(stamps, out.rate_rad_s, cov),
+                   rec.Vector3Series(rec.TOPIC_RATE_I, stamps, out.rate_i_rad_s),
+                   rec.Vector3Series(rec.TOPIC_QUADRATURE, stamps, out.quadrature_rad_s),
+                   rec.Vector3Series(rec.TOPIC_DRIVE_AMPLITUDE, stamps, out.drive_amplitude_m),
+                   rec.Diagnostics(int(stamps[-1]), [_diag_status(emu, out)]))
             if progress:
                 now = time.perf_counter()
                 if now - last_print > 0.5 or k1 == n:
@@ -183,7 +160,9 @@ def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str
                     bar = "#" * int(30 * frac)
                     sys.stderr.write(f"\r[{bar:<30s}] {100 * frac:5.1f}%  {sim:8.1f} s simulated  {speed:6.1f}x real time")
                     sys.stderr.flush()
-        counts = dict(r.message_counts)
+
+    counts = rec.write_run(path, blocks(), source=rec.SOURCE_SIMULATE, config=config,
+                           figures=emu.figures(), seed=seed, run=extra_metadata, frame_id=frame_id)
     if progress:
         sys.stderr.write("\n")
     return RunSummary(str(path), n, n / config.output_rate_hz, time.perf_counter() - t_wall, counts)

@@ -31,6 +31,8 @@ from mcap_ros2.decoder import DecoderFactory
 
 from gyro_sim import __version__
 from gyro_sim import mcap as R
+from gyro_sim.mcap import cdr as C
+from gyro_sim.validation import ParameterError
 
 NS = 1_000_000_000
 DT = NS // 400  # 400 Hz
@@ -98,6 +100,18 @@ def imu_dict(sec, nsec, frame, av, cov):
             "angular_velocity_covariance": list(cov),
             "linear_acceleration": {"x": 0.0, "y": 0.0, "z": 0.0},
             "linear_acceleration_covariance": [-1.0] + [0.0] * 8}
+
+
+def imu_cdr(stamp, av, cov, frame="imu_link") -> bytes:
+    """One Imu payload from the vectorised encoder (the writer's)."""
+    _, sec, nsec = C.split_stamps([stamp])
+    return C.imu_payloads(sec, nsec, np.reshape(av, (1, 3)), np.reshape(cov, (1, 9)),
+                          frame)[0].tobytes()
+
+
+def v3_cdr(stamp, xyz, frame="imu_link") -> bytes:
+    _, sec, nsec = C.split_stamps([stamp])
+    return C.vector3_stamped_payloads(sec, nsec, np.reshape(xyz, (1, 3)), frame)[0].tobytes()
 
 
 def bits(a) -> np.ndarray:
@@ -279,25 +293,33 @@ def test_core_does_not_import_rclpy():
 @pytest.mark.parametrize("frame", ["", "a", "ab", "abc", "imu", "imu_lin", "imu_link",
                                    "imu_link_", "abcdefghijklmno", "Gyro/ü-frame"])
 def test_encoders_byte_identical_to_mcap_ros2(frame):
+    """Every row of the vectorised payloads is mcap_ros2's serialisation of that message."""
     rng = np.random.default_rng(len(frame))
     enc_imu = serialize_dynamic(R.IMU_TYPE, R.MESSAGE_DEFINITIONS[R.IMU_TYPE])[R.IMU_TYPE]
     v3 = R.VECTOR3_STAMPED_TYPE
     enc_v3 = serialize_dynamic(v3, R.MESSAGE_DEFINITIONS[v3])[v3]
-    for stamp in (0, 1, NS - 1, 1_700_000_000 * NS + 123, -1, -NS - 7, (2**31 - 1) * NS):
-        sec, nsec = divmod(stamp, NS)
-        av = rng.normal(size=3).tolist()
-        cov = rng.normal(size=9).tolist()
-        assert R.encode_imu_cdr(stamp, av, cov, frame) == enc_imu(
-            imu_dict(sec, nsec, frame, av, cov)), (stamp, frame)
-        xyz = [-0.0, 5e-324, -1.7976931348623157e308]
-        assert R.encode_vector3_stamped_cdr(stamp, xyz, frame) == enc_v3(
-            {"header": {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": frame},
-             "vector": {"x": xyz[0], "y": xyz[1], "z": xyz[2]}}), (stamp, frame)
+    stamps = [0, 1, NS - 1, 1_700_000_000 * NS + 123, -1, -NS - 7, (2**31 - 1) * NS]
+    _, sec, nsec = C.split_stamps(stamps)
+    av = rng.normal(size=(len(stamps), 3))
+    cov = rng.normal(size=(len(stamps), 9))
+    xyz = np.tile([-0.0, 5e-324, -1.7976931348623157e308], (len(stamps), 1))
+    imu_rows = C.imu_payloads(sec, nsec, av, cov, frame)
+    v3_rows = C.vector3_stamped_payloads(sec, nsec, xyz, frame)
+    for k, stamp in enumerate(stamps):
+        s_, ns_ = divmod(stamp, NS)
+        assert (int(sec[k]), int(nsec[k])) == (s_, ns_)
+        assert imu_rows[k].tobytes() == enc_imu(
+            imu_dict(s_, ns_, frame, av[k].tolist(), cov[k].tolist())), (stamp, frame)
+        assert imu_cdr(stamp, av[k], cov[k], frame) == imu_rows[k].tobytes()
+        x = xyz[k].tolist()
+        assert v3_rows[k].tobytes() == enc_v3(
+            {"header": {"stamp": {"sec": s_, "nanosec": ns_}, "frame_id": frame},
+             "vector": {"x": x[0], "y": x[1], "z": x[2]}}), (stamp, frame)
 
 
 def test_imu_payload_follows_rep145():
     dec = cdr_decoder(R.IMU_TYPE)
-    m = dec(R.encode_imu_cdr(5 * NS + 6, [1.0, 2.0, 3.0], [0.1] * 9, "imu_link"))
+    m = dec(imu_cdr(5 * NS + 6, [1.0, 2.0, 3.0], [0.1] * 9, "imu_link"))
     assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (5, 6, "imu_link")
     assert m.orientation_covariance[0] == -1.0 and m.linear_acceleration_covariance[0] == -1.0
     assert (m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w) == (0, 0, 0, 1)
@@ -467,10 +489,10 @@ def test_output_byte_identical_to_mcap_writer(tmp_path, compression, ctype):
     for i in range(700):
         stamp = 10 * NS + i * DT
         steps.append((R.TOPIC_IMU, R.IMU_TYPE, stamp + 5,
-                      R.encode_imu_cdr(stamp, rng.normal(size=3), rng.normal(size=9))))
+                      imu_cdr(stamp, rng.normal(size=3), rng.normal(size=9))))
         if i % 3 == 0:
             steps.append((R.TOPIC_TRUE_RATE, R.VECTOR3_STAMPED_TYPE, stamp + 7,
-                          R.encode_vector3_stamped_cdr(stamp, rng.normal(size=3), "imu_link")))
+                          v3_cdr(stamp, rng.normal(size=3), "imu_link")))
     ours = tmp_path / "ours.mcap"
     with R.McapRecorder(ours, {"a": 1}, flush_period_s=None, chunk_size=20000,
                         compression=compression) as rec:
@@ -614,7 +636,7 @@ def test_fast_decoder_equals_mcap_ros2_on_varied_messages(tmp_path):
                 rec.write_serialized(R.TOPIC_IMU, R.IMU_TYPE, _be_imu(stamp, av, cov, frame), log)
             elif i % 19 == 0:  # trailing padding, as some rmw add
                 rec.write_serialized(R.TOPIC_IMU, R.IMU_TYPE,
-                                     R.encode_imu_cdr(stamp, av, cov, frame) + b"\0\0\0\0", log)
+                                     imu_cdr(stamp, av, cov, frame) + b"\0\0\0\0", log)
             else:
                 rec.write_imu(stamp, av, cov, frame, log_time_ns=log)
             if i % 5 == 0:
@@ -1014,9 +1036,9 @@ def test_write_errors_name_the_bad_value(tmp_path):
         rec.write_imu(0, [0.0] * 3, [0.0] * 8 + [float("inf")])
     with pytest.raises(ValueError, match="angular_velocity_covariance: expected 9 values, got 3"):
         rec.write_imu(0, [0.0] * 3, [0.0] * 3)
-    with pytest.raises(TypeError, match=r"angular_velocity_xyz\[0\]='a'"):
+    with pytest.raises(ParameterError, match=r"angular_velocity_xyz\[0\]='a': must be a real"):
         rec.write_imu(0, ["a", 0.0, 0.0], cov)
-    with pytest.raises(TypeError, match=r"stamp_ns=1\.5: expected an int"):
+    with pytest.raises(ParameterError, match=r"stamp_ns=1\.5: must be an integer"):
         rec.write_imu(1.5, [0.0] * 3, cov)
     with pytest.raises(ValueError, match="outside the int32 range"):
         rec.write_imu(2**31 * NS, [0.0] * 3, cov)
@@ -1073,19 +1095,34 @@ def _best_rate(fn, n, repeats=3):
 
 
 def test_throughput(tmp_path):
+    """The two write paths in use (the node's pre-serialised messages, simulate's batches) and
+    the analysis read path."""
     n = 40_000
     path = tmp_path / "speed.mcap"
-    w = np.random.default_rng(1).normal(size=(n, 3)).tolist()
+    rng = np.random.default_rng(1)
+    w = rng.normal(size=(n, 3))
     cov = [1e-6, 0.0, 0.0, 0.0, 1e-6, 0.0, 0.0, 0.0, 1e-6]
+    stamps = np.arange(n, dtype=np.int64) * DT
+    payloads = [row.tobytes() for row in C.imu_payloads(*C.split_stamps(stamps)[1:], w,
+                                                         np.tile(cov, (n, 1)))]
 
-    def write():
+    def write_serialized():  # the node: rclpy's CDR bytes, one message at a time
         with R.McapRecorder(path) as rec:
             for i in range(n):
-                rec.write_imu(i * DT, w[i], cov)
+                rec.write_serialized(R.TOPIC_IMU, R.IMU_TYPE, payloads[i], i * DT)
 
-    cpu, wall = _best_rate(write, n)
-    print(f"\nwrite_imu: {cpu:,.0f} msg/s per CPU second ({wall:,.0f} wall)")
-    assert cpu >= 50_000, f"write_imu: {cpu:.0f} msg/s < 50k"
+    cpu, wall = _best_rate(write_serialized, n)
+    print(f"\nwrite_serialized: {cpu:,.0f} msg/s per CPU second ({wall:,.0f} wall)")
+    assert cpu >= 50_000, f"write_serialized: {cpu:.0f} msg/s < 50k"
+
+    def write_batch():  # gyro-sim simulate: one second (400 messages) per call
+        with R.McapRecorder(path, flush_period_s=None) as rec:
+            for k in range(0, n, 400):
+                rec.write_imu_batch(stamps[k:k + 400], w[k:k + 400], cov)
+
+    cpu, wall = _best_rate(write_batch, n)
+    print(f"write_imu_batch: {cpu:,.0f} msg/s per CPU second ({wall:,.0f} wall)")
+    assert cpu >= 200_000, f"write_imu_batch: {cpu:.0f} msg/s < 200k"
     cpu, wall = _best_rate(lambda: R.read_imu_arrays(path), n)
     print(f"read_imu_arrays: {cpu:,.0f} msg/s per CPU second ({wall:,.0f} wall)")
     assert cpu >= 200_000, f"read_imu_arrays: {cpu:.0f} msg/s"

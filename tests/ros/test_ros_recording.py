@@ -7,6 +7,7 @@ import time
 import numpy as np
 import pytest
 
+from gyro_sim import mcap as rec
 from ros_node import recorder as R
 
 pytestmark = pytest.mark.ros
@@ -46,7 +47,7 @@ def test_signal_finalises_recording(ros, tmp_path, sig):
     assert node.stop(sig) == 0, node.log()
     path = _recording(rec_dir)
     assert R.has_summary(path), "no summary: file not finalised"
-    topics = {t for _, t, *_ in R.read_raw(path)}
+    topics = {m.topic for m in rec.read_serialized(path)}
     assert {"/imu", "/angular_rate_cmd", "/diagnostics", R.TRUE_RATE_TOPIC, R.IN_PHASE_TOPIC,
             R.QUADRATURE_TOPIC, R.DRIVE_AMPLITUDE_TOPIC} <= topics, topics
     stamps, rates, cov, frames = R.read_imu(path)
@@ -56,8 +57,11 @@ def test_signal_finalises_recording(ros, tmp_path, sig):
     np.testing.assert_array_equal(ts, stamps)
     np.testing.assert_allclose(true[-1], [0.3, -0.1, 0.7])
     meta = R.read_metadata(path)
-    assert meta["seed"] == 7
-    params = meta["parameters"]
+    assert set(meta) == set(rec.RUN_KEYS)  # the one run layout
+    assert meta["source"] == rec.SOURCE_NODE and meta["metadata_version"] == rec.METADATA_VERSION
+    assert meta["seed"] == 7 and meta["config"]["output_rate_hz"] == 200.0
+    assert meta["config"]["errors"]["angle_random_walk_rad_s_rthz"] == 0.0
+    params = meta["run"]["parameters"]
     assert params["rate_hz"] == 200.0 and params["record"] is True
     assert "arw" in params["noise"] or "errors" in params
     assert meta["gyro_sim_version"]
@@ -74,6 +78,23 @@ def test_signal_finalises_recording(ros, tmp_path, sig):
     common = [s for s in wire if s in idx]
     assert len(common) >= 0.9 * len(wire)
     assert all(rates[idx[s], 0] == wire[s] for s in common)
+
+
+def test_recorded_rate_i_is_the_pre_error_model_rate(ros, tmp_path):
+    """/gyro_sim/rate_i holds the in-phase channel *before* the error model (as gyro-sim simulate
+    writes it), not the published /imu rate: with a turn-on bias the two differ by exactly the
+    bias the metadata reports, sample for sample."""
+    node, rec_dir, _ = _record_run(ros, tmp_path, 1.5, rate_hz=200.0, seed=11,
+                                   **{"noise.turn_on_bias": 0.5})
+    assert node.stop(signal.SIGINT) == 0, node.log()
+    path = _recording(rec_dir)
+    stamps, rates, _, _ = R.read_imu(path)
+    ts, rate_i = R.read_vector3(path, R.IN_PHASE_TOPIC)
+    np.testing.assert_array_equal(ts, stamps)
+    bias = np.asarray(R.read_metadata(path)["figures"]["error_model"]["turn_on_bias_rad_s"])
+    assert bias.shape == (3,) and np.abs(bias).max() > 1e-3
+    diff = rates - rate_i
+    np.testing.assert_allclose(diff, np.broadcast_to(bias, diff.shape), rtol=0, atol=1e-12)
 
 
 def test_sigkill_leaves_readable_file(ros, tmp_path):
@@ -144,7 +165,7 @@ def test_replayed_ground_truth_is_re_emulated(ros, tmp_path):
     timer.cancel()
     assert node.stop(signal.SIGINT) == 0
     path = _recording(rec_dir)
-    assert "/imu_truth" in {t for _, t, *_ in R.read_raw(path)}
+    assert "/imu_truth" in {m.topic for m in rec.read_serialized(path)}
 
     node2 = ros.start_node({"input_type": "imu", "input_topic": "/imu_truth", "rate_hz": 200.0},
                            extra_args=["-r", "__ns:=/reemu"])  # output /reemu/imu

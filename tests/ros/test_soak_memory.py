@@ -19,7 +19,6 @@ import tracemalloc
 from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
 
-from gyro_sim import mcap as REC
 from ros_node import recorder as R
 
 _NS = 1_000_000_000
@@ -45,7 +44,7 @@ def test_retained_memory_per_chunk_is_what_the_summary_needs(tmp_path):
     # log-time trigger at 1/50 of the node's 0.5 s: the same chunks (every channel in each, so
     # index records of the node's size), 25x as many per message written, so ~3000 chunks in ~2 s
     flush_period_s = 0.02
-    rec = R.RunRecorder(tmp_path / "soak.mcap", {"test": "soak"}, flush_period_s=flush_period_s)
+    rec = R.RunRecorder(tmp_path / "soak.mcap", run={"test": "soak"}, flush_period_s=flush_period_s)
     imu_cls = _stand_in("sensor_msgs.msg", "Imu")
     v3_cls = _stand_in("geometry_msgs.msg", "Vector3Stamped")
     rec.add_channel("/angular_rate_cmd", v3_cls)

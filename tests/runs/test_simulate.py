@@ -98,3 +98,32 @@ def test_simulate_cli_end_to_end_and_errors(tmp_path, capsys):
         assert p.returncode == 2, (argv, p.stderr)
         lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
         assert len(lines) == 1 and msg in lines[0] and "Traceback" not in p.stderr, (argv, p.stderr)
+
+
+def test_run_writers_share_one_metadata_layout_and_rate_i(tmp_path):
+    """simulate and the synthesiser (also sweep --mcap) write the same description layout, and
+    /gyro_sim/rate_i is the pre-error-model in-phase rate (a turn-on bias separates it from /imu)."""
+    from gyro_sim.runs import synth
+
+    cfg = EmulatorConfig.make(n_axes=3, turn_on_bias_sigma_rad_s=0.5)
+    w = make_profile("step", 1.0, 400.0, 3, 0.4, segment_s=0.5)
+    sim = tmp_path / "sim.mcap"
+    run_to_mcap(cfg, w, sim, seed=3, extra_metadata={"profile": "step"})
+    out, fig, emu = synth.emulate(w, cfg, seed=3)
+    syn = synth.emulator_mcap(tmp_path / "syn.mcap", out, fig, cfg, 3)
+    metas = [rec.read_metadata(p) for p in (sim, syn)]
+    for meta, source in zip(metas, (rec.SOURCE_SIMULATE, rec.SOURCE_SYNTH)):
+        assert set(meta) == set(rec.RUN_KEYS) and meta["source"] == source
+        assert meta["metadata_version"] == rec.METADATA_VERSION and meta["seed"] == 3
+        assert meta["config"]["n_axes"] == 3 and meta["config"]["device"]["gap_m"] > 0
+        assert meta["config"]["errors"]["turn_on_bias_sigma_rad_s"] == 0.5
+        assert len(meta["figures"]["bandwidth_hz"]) == 3
+    assert metas[0]["run"] == {"profile": "step"}
+    assert metas[0]["config"] == metas[1]["config"]
+    assert metas[0]["figures"].keys() == metas[1]["figures"].keys()
+    for path in (sim, syn):
+        imu = rec.read_imu_arrays(path)["angular_velocity"]
+        rate_i = rec.read_vector3_arrays(path, rec.TOPIC_RATE_I)["xyz"]
+        bias = np.asarray(rec.read_metadata(path)["figures"]["error_model"]["turn_on_bias_rad_s"])
+        assert np.abs(bias).max() > 1e-3
+        np.testing.assert_allclose(imu - rate_i, np.broadcast_to(bias, imu.shape), rtol=0, atol=1e-12)
