@@ -24,12 +24,26 @@ rate random walk). The default is white FM (``alpha = 0``). For flicker FM
 at ``m = 1`` SP 1065 gives ``2 (N-2)^2 / (2.3 N - 4.9)``; allantools 2024.6
 omits the square (its value ~0.87 is not a degree-of-freedom count) and we
 follow SP 1065 (Greenhall's exact EDF agrees within 4 %).
+
+Per-run analysis
+----------------
+:func:`allan_analysis` is the noise step of ``gyro-sim analyze``
+(:mod:`gyro_sim.analysis.report`): the ADEV (log-spaced taus) of each axis
+of a uniform stretch (the report picks the longest gap-free stretch, or a
+settled rest segment when a reference is present, and removes its mean).
+Angle random walk (slope -1/2 read at tau = 1 s), bias instability (floor /
+0.664) and rate random walk (slope +1/2 read at tau = 3 s) are read off by
+:func:`fit_noise_terms`, each with a 1-sigma (68.3 %) chi-square confidence
+interval. Slope runs need ``min_points = 3`` points there (two adjacent
+points of a short, noisy curve can fake a slope -1 "quantization" run whose
+share then hides the ARW line).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 from numbers import Real
+from typing import Callable, NamedTuple
 
 import numpy as np
 from scipy.special import erf
@@ -48,6 +62,8 @@ __all__ = [
     "TermEstimate",
     "NoiseTerms",
     "fit_noise_terms",
+    "term_dict",
+    "allan_analysis",
 ]
 
 #: Confidence level of a one-sigma interval, erf(1/sqrt(2)) = 0.6827.
@@ -370,6 +386,210 @@ def _runs(mask: np.ndarray):
     return np.split(idx, breaks)
 
 
+class _Line(NamedTuple):
+    """A slope line of :func:`fit_noise_terms`: its run of points, EDF noise type, shape and read-off tau."""
+
+    run: np.ndarray | None
+    alpha: int
+    shape: Callable[[np.ndarray], np.ndarray]  # variance per unit coefficient^2 at tau (s)
+    read_tau_s: float
+
+
+def _shape_quantization(tt):
+    return 3.0 / tt**2
+
+
+def _shape_arw(tt):
+    return 1.0 / tt
+
+
+def _shape_rrw(tt):
+    return tt / 3.0
+
+
+def _shape_ramp(tt):
+    return 0.5 * tt**2
+
+
+class _TermFit:
+    """The state of one :func:`fit_noise_terms` call: the curve, its regions and the current readings."""
+
+    def __init__(self, t, a, n_samples, fs_hz, ci, slope_tol, slope_half_width, min_points, min_edf,
+                 flat_min_ratio, min_flicker_fraction, bias_method):
+        self.t, self.a = t, a
+        self.ci, self.slope_tol, self.min_points = ci, slope_tol, min_points
+        self.flat_min_ratio, self.min_flicker_fraction, self.bias_method = flat_min_ratio, min_flicker_fraction, bias_method
+        good = np.isfinite(t) & np.isfinite(a) & (t > 0) & (a > 0)
+        self.have_edf = n_samples is not None and fs_hz is not None
+        if self.have_edf:
+            self.N = int(n_samples) + 1
+            self.m = np.rint(t * float(fs_hz))
+            good &= (self.m >= 1) & (self.N - 2 * self.m >= 2)
+            good &= self.edf(0) >= min_edf
+        self.good = good
+        self.lt = np.log(t)
+        la = np.log(a)
+        self.slope = np.full(len(t), np.nan)
+        self.gi = np.flatnonzero(good)
+        if len(self.gi) >= 2:
+            gi = self.gi
+            self.slope[gi] = _local_slope(self.lt[gi], la[gi], self.edf(0)[gi], math.log(slope_half_width))
+        self.usable = good & np.isfinite(self.slope)
+        self.w_ff = self.edf(-1)
+        self.lines: dict[str, _Line] = {}
+        self.coef: dict[str, float | None] = {}   # current coefficient values
+        self.floor_b: float | None = None          # current bias instability value
+        self.floor_run = None
+
+    def edf(self, alpha):
+        """EDF of each point for noise type ``alpha`` (ones without ``n_samples``/``fs_hz``)."""
+        if self.have_edf:
+            return edf_simple(self.N, self.m, alpha)
+        return np.ones_like(self.t)
+
+    def best_run(self, mask, weights):
+        """Contiguous run of ``mask`` with the largest total weight (>= min_points)."""
+        best = None
+        for run in _runs(mask):
+            if len(run) < self.min_points:
+                continue
+            if best is None or np.sum(weights[run]) > np.sum(weights[best]):
+                best = run
+        return best
+
+    def find_floor(self):
+        """The flicker floor: the flat run (tau ratio >= flat_min_ratio) with the most flicker-FM EDF."""
+        t = self.t
+        flat = self.usable & (np.abs(self.slope) <= self.slope_tol)
+        for run in _runs(flat):
+            if t[run[-1]] / t[run[0]] < self.flat_min_ratio - 1e-9:
+                continue
+            if self.floor_run is None or np.sum(self.w_ff[run]) > np.sum(self.w_ff[self.floor_run]):
+                self.floor_run = run
+
+    def find_lines(self, split_lo: int, split_hi: int) -> None:
+        """Slope-line runs: -1 and -1/2 left of the floor, +1/2 and +1 right of it."""
+        idx = np.arange(len(self.t))
+        left = self.usable & (idx <= split_lo)
+        right = self.usable & (idx >= split_hi)
+        s, tol = self.slope, self.slope_tol
+        self.lines = {
+            "Q": _Line(self.best_run(left & (np.abs(s + 1.0) <= tol), self.edf(2)), 2, _shape_quantization,
+                       math.sqrt(3.0)),
+            "N": _Line(self.best_run(left & (np.abs(s + 0.5) <= tol), self.edf(0)), 0, _shape_arw, 1.0),
+            "K": _Line(self.best_run(right & (np.abs(s - 0.5) <= tol), self.edf(-2)), -2, _shape_rrw, 3.0),
+            "R": _Line(self.best_run(right & (np.abs(s - 1.0) <= tol), self.edf(-2)), -2, _shape_ramp,
+                       math.sqrt(2.0)),
+        }
+        self.coef = {k: None for k in self.lines}
+
+    def others_var(self, tau, exclude):
+        """Variance at ``tau`` of the current readings other than ``exclude``."""
+        v = np.zeros_like(np.asarray(tau, dtype=float))
+        for k, line in self.lines.items():
+            if k != exclude and self.coef[k] is not None:
+                v = v + self.coef[k] ** 2 * line.shape(tau)
+        if exclude != "B" and self.floor_b is not None:
+            v = v + (FLICKER_ADEV_FACTOR * self.floor_b) ** 2
+        return v
+
+    def read_line(self, k):
+        """Coefficient of line ``k``: EDF-weighted log mean of the points' readings, others' variance removed."""
+        run, alpha, shape, _ = self.lines[k]
+        if run is None:
+            return None
+        t, a = self.t, self.a
+        w = self.edf(alpha)[run]
+        resid = a[run] ** 2 - self.others_var(t[run], k)
+        # a point whose residual is not positive carries no information on this term
+        ok = resid > 0
+        if not np.any(ok):
+            return None
+        vals = resid[ok] / shape(t[run][ok])
+        return float(math.sqrt(math.exp(np.average(np.log(vals), weights=w[ok]))))
+
+    def read_floor(self):
+        """``(floor variance, raw variance, (index, read-at tau))`` of the floor, the lines' share removed."""
+        if self.floor_run is None:
+            return None, None, None
+        t, a, run = self.t, self.a, self.floor_run
+        # the flat core: away from the bends where the floor meets the lines
+        core = run[np.abs(self.slope[run]) <= 0.5 * self.slope_tol]
+        if len(core) == 0:
+            core = run[1:-1] if len(run) >= 3 else run
+        if self.bias_method == "min":
+            j = core[int(np.argmin(a[core]))]
+            raw_var = float(a[j] ** 2)
+            floor_var = raw_var - float(self.others_var(t[j], "B"))
+            read_tau = float(t[j])
+        else:
+            w = self.w_ff[core]
+            raw_var = float(np.average(a[core] ** 2, weights=w))
+            floor_var = float(np.average(a[core] ** 2 - self.others_var(t[core], "B"), weights=w))
+            j = core[int(np.argmax(w))]
+            read_tau = float(np.exp(np.average(self.lt[core], weights=w)))
+        return (floor_var, raw_var, (j, read_tau))
+
+    def refine(self, rounds: int = 4) -> None:
+        """Joint refinement: each reading with the others' variance removed."""
+        for _ in range(rounds):
+            for k in self.lines:
+                self.coef[k] = self.read_line(k)
+            fv, rv, _ = self.read_floor()
+            self.floor_b = (math.sqrt(fv) / FLICKER_ADEV_FACTOR
+                            if fv is not None and fv > self.min_flicker_fraction * rv else None)
+
+    def line_rel_sigma(self, k):
+        """1-sigma relative error of coefficient k, assuming fully correlated points."""
+        w = self.edf(self.lines[k].alpha)[self.lines[k].run]
+        return float(np.sum(w / np.sqrt(2.0 * w)) / np.sum(w))
+
+    def line_term(self, k):
+        """The :class:`TermEstimate` of line ``k`` (None when not read)."""
+        run, alpha, shape, read_tau = self.lines[k]
+        if self.coef[k] is None:
+            return None
+        lo = hi = None
+        if self.have_edf:
+            edf_eff = 1.0 / (2.0 * self.line_rel_sigma(k) ** 2)
+            l_, h_ = chi2_confidence_interval(self.coef[k], edf_eff, self.ci)
+            lo, hi = float(l_), float(h_)
+        t = self.t
+        return TermEstimate(self.coef[k], lo, hi, (float(t[run[0]]), float(t[run[-1]])), int(len(run)),
+                            float(read_tau))
+
+    def floor_term(self):
+        """The bias-instability :class:`TermEstimate` (None when no floor)."""
+        if self.floor_b is None:
+            return None
+        fv, rv, (j, read_tau) = self.read_floor()
+        lo = hi = None
+        if self.have_edf:
+            # variance budget of the floor: the point(s) read plus the subtracted line shares
+            var_sd2 = (2.0 * rv / math.sqrt(2.0 * self.w_ff[j])) ** 2
+            for k, line in self.lines.items():
+                if self.coef[k] is not None:
+                    var_sd2 += (2.0 * self.line_rel_sigma(k) * self.coef[k] ** 2 * float(line.shape(read_tau))) ** 2
+            rel = math.sqrt(var_sd2) / (2.0 * fv)
+            l_, h_ = chi2_confidence_interval(math.sqrt(fv), 1.0 / (2.0 * rel**2), self.ci)
+            lo, hi = float(l_) / FLICKER_ADEV_FACTOR, float(h_) / FLICKER_ADEV_FACTOR
+        t, run = self.t, self.floor_run
+        return TermEstimate(self.floor_b, lo, hi, (float(t[run[0]]), float(t[run[-1]])), int(len(run)),
+                            float(read_tau))
+
+
+def _check_curve(taus_s, adev, bias_method: str) -> tuple[np.ndarray, np.ndarray]:
+    t = np.asarray(taus_s, dtype=float).ravel()
+    a = np.asarray(adev, dtype=float).ravel()
+    if t.shape != a.shape:
+        raise ParameterError("adev", a.shape, f"must match taus_s shape {t.shape}")
+    if len(t) > 1 and not np.all(np.diff(t) > 0):
+        raise ParameterError("taus_s", "not increasing", "must be strictly increasing")
+    if bias_method not in ("min", "mean"):
+        raise ParameterError("bias_method", bias_method, "must be 'min' or 'mean'")
+    return t, a
+
+
 def fit_noise_terms(taus_s, adev, *, n_samples: int | None = None, fs_hz: float | None = None,
                     ci: float = ONE_SIGMA_CI, slope_tol: float = 0.1, slope_half_width: float = 2.0,
                     min_points: int = 2, min_edf: float = 4.0, flat_min_ratio: float = 3.0,
@@ -417,157 +637,76 @@ def fit_noise_terms(taus_s, adev, *, n_samples: int | None = None, fs_hz: float 
     -------
     NoiseTerms
     """
-    t = np.asarray(taus_s, dtype=float).ravel()
-    a = np.asarray(adev, dtype=float).ravel()
-    if t.shape != a.shape:
-        raise ParameterError("adev", a.shape, f"must match taus_s shape {t.shape}")
-    if len(t) > 1 and not np.all(np.diff(t) > 0):
-        raise ParameterError("taus_s", "not increasing", "must be strictly increasing")
-    if bias_method not in ("min", "mean"):
-        raise ParameterError("bias_method", bias_method, "must be 'min' or 'mean'")
-    good = np.isfinite(t) & np.isfinite(a) & (t > 0) & (a > 0)
-    have_edf = n_samples is not None and fs_hz is not None
-    if have_edf:
-        N = int(n_samples) + 1
-        m = np.rint(t * float(fs_hz))
-        good &= (m >= 1) & (N - 2 * m >= 2)
-
-        def edf(alpha):
-            return edf_simple(N, m, alpha)
-
-        good &= edf(0) >= min_edf
+    t, a = _check_curve(taus_s, adev, bias_method)
+    fit = _TermFit(t, a, n_samples, fs_hz, ci, slope_tol, slope_half_width, min_points, min_edf, flat_min_ratio,
+                   min_flicker_fraction, bias_method)
+    fit.find_floor()
+    if fit.floor_run is not None:
+        split_lo, split_hi = fit.floor_run[0], fit.floor_run[-1]
     else:
-        def edf(alpha):
-            return np.ones_like(t)
-    lt = np.log(t)
-    la = np.log(a)
-    slope = np.full(len(t), np.nan)
-    gi = np.flatnonzero(good)
-    if len(gi) >= 2:
-        slope[gi] = _local_slope(lt[gi], la[gi], edf(0)[gi], math.log(slope_half_width))
-    usable = good & np.isfinite(slope)
-
-    def best_run(mask, weights):
-        """Contiguous run of `mask` with the largest total weight (>= min_points)."""
-        best = None
-        for run in _runs(mask):
-            if len(run) < min_points:
-                continue
-            if best is None or np.sum(weights[run]) > np.sum(weights[best]):
-                best = run
-        return best
-
-    # ---- the flicker floor: widest-information flat run
-    flat = usable & (np.abs(slope) <= slope_tol)
-    floor_run = None
-    w_ff = edf(-1)
-    for run in _runs(flat):
-        if t[run[-1]] / t[run[0]] < flat_min_ratio - 1e-9:
-            continue
-        if floor_run is None or np.sum(w_ff[run]) > np.sum(w_ff[floor_run]):
-            floor_run = run
-    if floor_run is not None:
-        split_lo, split_hi = floor_run[0], floor_run[-1]
-    else:
-        if not np.any(good):
-            return NoiseTerms(None, None, None, None, None, slope)
-        j = gi[int(np.argmin(a[gi]))]
+        if not np.any(fit.good):
+            return NoiseTerms(None, None, None, None, None, fit.slope)
+        j = fit.gi[int(np.argmin(a[fit.gi]))]
         split_lo = split_hi = j
-    idx = np.arange(len(t))
-    left = usable & (idx <= split_lo)
-    right = usable & (idx >= split_hi)
+    fit.find_lines(split_lo, split_hi)
+    fit.refine()
+    q_est, n_est, k_est, r_est = (fit.line_term(k) for k in ("Q", "N", "K", "R"))
+    return NoiseTerms(q_est, n_est, fit.floor_term(), k_est, r_est, fit.slope)
 
-    # ---- slope lines: (name, region, edf alpha, variance shape v(tau) per unit coefficient^2, read-at tau)
-    lines = {
-        "Q": (best_run(left & (np.abs(slope + 1.0) <= slope_tol), edf(2)), 2, lambda tt: 3.0 / tt**2, math.sqrt(3.0)),
-        "N": (best_run(left & (np.abs(slope + 0.5) <= slope_tol), edf(0)), 0, lambda tt: 1.0 / tt, 1.0),
-        "K": (best_run(right & (np.abs(slope - 0.5) <= slope_tol), edf(-2)), -2, lambda tt: tt / 3.0, 3.0),
-        "R": (best_run(right & (np.abs(slope - 1.0) <= slope_tol), edf(-2)), -2, lambda tt: 0.5 * tt**2, math.sqrt(2.0)),
-    }
-    coef = {k: None for k in lines}   # current coefficient values
-    floor_b = None                     # current bias instability value
 
-    def others_var(tau, exclude):
-        v = np.zeros_like(np.asarray(tau, dtype=float))
-        for k, (_, _, shape, _) in lines.items():
-            if k != exclude and coef[k] is not None:
-                v = v + coef[k] ** 2 * shape(tau)
-        if exclude != "B" and floor_b is not None:
-            v = v + (FLICKER_ADEV_FACTOR * floor_b) ** 2
-        return v
+# --------------------------------------------------------------------------- #
+# one run's noise analysis (the report's noise step)
+# --------------------------------------------------------------------------- #
+def term_dict(te: TermEstimate | None) -> dict | None:
+    """A :class:`TermEstimate` as a JSON-ready dict (same keys; None stays None)."""
+    if te is None:
+        return None
+    return {"value": te.value, "ci_low": te.ci_low, "ci_high": te.ci_high, "tau_range_s": list(te.tau_range_s),
+            "n_points": te.n_points, "read_at_tau_s": te.read_at_tau_s}
 
-    def read_line(k):
-        run, alpha, shape, _ = lines[k]
-        if run is None:
-            return None
-        w = edf(alpha)[run]
-        resid = a[run] ** 2 - others_var(t[run], k)
-        # a point whose residual is not positive carries no information on this term
-        ok = resid > 0
-        if not np.any(ok):
-            return None
-        vals = resid[ok] / shape(t[run][ok])
-        return float(math.sqrt(math.exp(np.average(np.log(vals), weights=w[ok]))))
 
-    def read_floor():
-        if floor_run is None:
-            return None, None, None
-        run = floor_run
-        # the flat core: away from the bends where the floor meets the lines
-        core = run[np.abs(slope[run]) <= 0.5 * slope_tol]
-        if len(core) == 0:
-            core = run[1:-1] if len(run) >= 3 else run
-        if bias_method == "min":
-            j = core[int(np.argmin(a[core]))]
-            raw_var = float(a[j] ** 2)
-            floor_var = raw_var - float(others_var(t[j], "B"))
-            read_tau = float(t[j])
-        else:
-            w = w_ff[core]
-            raw_var = float(np.average(a[core] ** 2, weights=w))
-            floor_var = float(np.average(a[core] ** 2 - others_var(t[core], "B"), weights=w))
-            j = core[int(np.argmax(w))]
-            read_tau = float(np.exp(np.average(lt[core], weights=w)))
-        return (floor_var, raw_var, (j, read_tau))
+def allan_analysis(rate: np.ndarray, fs_hz: float, axes, points_per_decade: int = 10, ci: float = ONE_SIGMA_CI,
+                   min_points: int = 3):
+    """Allan deviation and IEEE 952 noise terms of each axis of one run (see "Per-run analysis").
 
-    # ---- joint refinement: each reading with the others' variance removed
-    for _ in range(4):
-        for k in lines:
-            coef[k] = read_line(k)
-        fv, rv, _ = read_floor()
-        floor_b = math.sqrt(fv) / FLICKER_ADEV_FACTOR if fv is not None and fv > min_flicker_fraction * rv else None
+    Parameters
+    ----------
+    rate : numpy.ndarray, shape (n, 3)
+        Rates (rad/s) of a uniform, gap-free stretch (mean already removed by the report).
+    fs_hz : float
+        Sample rate (Hz).
+    axes : sequence of int
+        Columns analysed.
+    points_per_decade : int
+        Density of the log-spaced taus.
+    ci : float
+        Confidence level of the bands and term intervals (default one sigma).
+    min_points : int
+        Points a slope run needs (:func:`fit_noise_terms`).
 
-    def line_rel_sigma(k):
-        """1-sigma relative error of coefficient k, assuming fully correlated points."""
-        run, alpha, _, _ = lines[k]
-        w = edf(alpha)[run]
-        return float(np.sum(w / np.sqrt(2.0 * w)) / np.sum(w))
-
-    def term(k):
-        run, alpha, shape, read_tau = lines[k]
-        if coef[k] is None:
-            return None
-        lo = hi = None
-        if have_edf:
-            edf_eff = 1.0 / (2.0 * line_rel_sigma(k) ** 2)
-            l_, h_ = chi2_confidence_interval(coef[k], edf_eff, ci)
-            lo, hi = float(l_), float(h_)
-        return TermEstimate(coef[k], lo, hi, (float(t[run[0]]), float(t[run[-1]])), int(len(run)), float(read_tau))
-
-    q_est, n_est, k_est, r_est = (term(k) for k in ("Q", "N", "K", "R"))
-    b_est = None
-    if floor_b is not None:
-        fv, rv, (j, read_tau) = read_floor()
-        lo = hi = None
-        if have_edf:
-            # variance budget of the floor: the point(s) read plus the subtracted line shares
-            var_sd2 = (2.0 * rv / math.sqrt(2.0 * w_ff[j])) ** 2
-            for k, (_, _, shape, _) in lines.items():
-                if coef[k] is not None:
-                    var_sd2 += (2.0 * line_rel_sigma(k) * coef[k] ** 2 * float(shape(read_tau))) ** 2
-            rel = math.sqrt(var_sd2) / (2.0 * fv)
-            l_, h_ = chi2_confidence_interval(math.sqrt(fv), 1.0 / (2.0 * rel**2), ci)
-            lo, hi = float(l_) / FLICKER_ADEV_FACTOR, float(h_) / FLICKER_ADEV_FACTOR
-        b_est = TermEstimate(floor_b, lo, hi, (float(t[floor_run[0]]), float(t[floor_run[-1]])),
-                             int(len(floor_run)), float(read_tau))
-    return NoiseTerms(q_est, n_est, b_est, k_est, r_est, slope)
+    Returns
+    -------
+    (AllanResult, dict)
+        The ADEV of the ``axes`` columns, and per axis index ``{"taus_s" (s), "adev", "ci_low",
+        "ci_high" (rad/s), "arw_rad_s_rthz", "bias_instability_rad_s", "rrw_rad_s_rts",
+        "quantization_rad", "rate_ramp_rad_s2"}`` with each term a :func:`term_dict` (None: not
+        resolved, and all None for a constant channel).
+    """
+    res = overlapping_adev(rate[:, list(axes)], fs_hz, taus="log", ci=ci, points_per_decade=points_per_decade)
+    out = {}
+    for k, i in enumerate(axes):
+        if not np.any(res.adev[:, k] > 0):  # a constant channel: no noise to read
+            out[i] = {"taus_s": res.taus_s, "adev": res.adev[:, k], "ci_low": res.ci_low[:, k],
+                      "ci_high": res.ci_high[:, k], "arw_rad_s_rthz": None, "bias_instability_rad_s": None,
+                      "rrw_rad_s_rts": None, "quantization_rad": None, "rate_ramp_rad_s2": None}
+            continue
+        nt = res.fit_noise_terms(axis=k, ci=ci, min_points=min_points)
+        out[i] = {
+            "taus_s": res.taus_s, "adev": res.adev[:, k], "ci_low": res.ci_low[:, k], "ci_high": res.ci_high[:, k],
+            "arw_rad_s_rthz": term_dict(nt.arw_rad_s_rthz),
+            "bias_instability_rad_s": term_dict(nt.bias_instability_rad_s),
+            "rrw_rad_s_rts": term_dict(nt.rrw_rad_s_rts),
+            "quantization_rad": term_dict(nt.quantization_rad),
+            "rate_ramp_rad_s2": term_dict(nt.rate_ramp_rad_s2),
+        }
+    return res, out

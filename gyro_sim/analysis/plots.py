@@ -124,6 +124,24 @@ def plot_scale_factor(fits: dict, path, title: str = "Measured vs commanded rate
 
 
 def plot_frequency_response(frs: list, path, model_bw_hz=None, title: str = "Frequency response (output / reference)"):
+    """Magnitude (dB re DC) and phase (deg) vs frequency (Hz) per axis, with the -3 dB bandwidths.
+
+    Parameters
+    ----------
+    frs : list of dict
+        The report's frequency-response plot payloads (``f_hz``, ``h_re``, ``h_im``, ``valid``, ...).
+    path : path-like
+        PNG written.
+    model_bw_hz : float, optional
+        The emulator's model bandwidth (Hz), drawn for comparison.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    str
+        ``path``.
+    """
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6.2), sharex=True)
     for fr in frs:
         c = AXIS_COLORS.get(fr["axis_index"], "k")
@@ -158,6 +176,7 @@ def plot_frequency_response(frs: list, path, model_bw_hz=None, title: str = "Fre
 
 
 def plot_steps(steps: list, path, title: str = "Step responses"):
+    """Normalised step responses vs time after the step (ms), with the 10/90 % lines and the 2 % band."""
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     for s in steps:
         c = AXIS_COLORS.get(s["axis_index"], "k")
@@ -181,6 +200,19 @@ def plot_steps(steps: list, path, title: str = "Step responses"):
 
 
 def plot_timeseries(t_s, rate, axes, path, ref=None, title: str = "Recorded rate", max_points: int = 20000):
+    """Measured (and reference) rate in deg/s vs time (s), one panel per axis, decimated to ``max_points``.
+
+    Parameters
+    ----------
+    t_s : numpy.ndarray, shape (n,)
+        Times (s).
+    rate, ref : numpy.ndarray, shape (n, 3)
+        Measured and reference rates (rad/s); ``ref`` optional.
+    axes : sequence of int
+        Columns drawn.
+    path : path-like
+        PNG written.
+    """
     n = len(t_s)
     step = max(1, n // max_points)
     fig, axs = plt.subplots(len(axes), 1, figsize=(8.5, 1.9 * len(axes) + 0.8), sharex=True, squeeze=False)
@@ -247,48 +279,15 @@ def plot_ranking(ranking: dict, path):
     return _save(fig, path)
 
 
-def plot_fig3(points: list, path, smap=None, tol_pct=None):
-    """Paper Fig. 3 view: sense/drive ratio vs rate and normalised excitation frequency; emulated vs predicted."""
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11.5, 4.6))
-    fr = np.array([p["freq_ratio"] for p in points])
-    rate = np.array([p["rate_deg_s"] for p in points])
-    meas = np.array([p["ratio_emulated"] for p in points])
-    pred = np.array([p["ratio_predicted"] for p in points])
-    if smap is not None:
-        im = a1.pcolormesh(smap.freq_ratio, smap.rate_deg_s, smap.ratio, shading="auto", cmap="viridis")
-        fig.colorbar(im, ax=a1, label="sense / drive (frequency-domain map)")
-        a1.set_xlim(smap.freq_ratio[0], smap.freq_ratio[-1])
-    q0 = points[0].get("q")
-    same_q = np.array([p.get("q") == q0 for p in points])  # the map is drawn at one Q: overlay only its points
-    sc = a1.scatter(fr[same_q], rate[same_q], c=meas[same_q], cmap="viridis", edgecolors="white", s=46, lw=1.0,
-                    zorder=3,
-                    vmin=None if smap is None else smap.ratio.min(), vmax=None if smap is None else smap.ratio.max())
-    if smap is None:
-        fig.colorbar(sc, ax=a1, label="sense / drive (emulated)")
-    a1.set_xlabel("normalised excitation frequency  w / w_sense")
-    a1.set_ylabel("angular rate (deg/s)")
-    a1.set_title(f"map (colour) and emulated points (circles), Q = {q0:g}")
-    # right: ratio vs rate for each frequency ratio, predicted line vs emulated markers
-    for k, f0 in enumerate(np.unique(np.round(fr, 7))):
-        sel = np.isclose(fr, f0, rtol=0, atol=5e-8)
-        o = np.argsort(rate[sel])
-        c = plt.cm.plasma(k / max(1, len(np.unique(np.round(fr, 7))) - 1) * 0.85)
-        a2.plot(rate[sel][o], pred[sel][o], "-", color=c, lw=1.2)
-        a2.plot(rate[sel][o], meas[sel][o], "o", color=c, ms=5, mfc="none",
-                label=f"w/ws = {f0:.5f}" + (f", Q = {points[int(np.flatnonzero(sel)[0])].get('q'):g}"
-                                             if points[int(np.flatnonzero(sel)[0])].get("q") else ""))
-    err = np.max(np.abs(meas / pred - 1)) * 100 if len(pred) else float("nan")
-    a2.set_xlabel("angular rate (deg/s)")
-    a2.set_ylabel("sense / drive amplitude ratio")
-    a2.set_title(f"lines: frequency-domain prediction, circles: emulated (max dev {err:.2g} %"
-                 + (f", tol {tol_pct:g} %)" if tol_pct is not None else ")"), fontsize=9)
-    a2.legend(loc="upper left", fontsize=7.5)
-    fig.suptitle("Fig. 3 reconstructed from emulated constant-rate runs")
-    fig.tight_layout()
-    return _save(fig, path)
+def plot_fig3(points: list, path, smap=None, tol_pct=None) -> str:
+    """The sweep's Fig. 3: :func:`gyro_sim.physics.plots.plot_fig3_points` in this module's style."""
+    from gyro_sim.physics.plots import plot_fig3_points
+
+    return plot_fig3_points(points, path, smap=smap, tol_pct=tol_pct)
 
 
 def plot_q_scaling(qs, ratio_meas, ratio_pred, ratio_matched, path):
+    """Sense/drive ratio per rad/s (1/(rad/s)) vs quality factor: emulated, map prediction, matched-mode formula."""
     fig, ax = plt.subplots(figsize=(5.8, 4.2))
     ax.loglog(qs, ratio_matched, "--", color="0.5", label="matched modes: 2 Omega gamma Q / w")
     ax.loglog(qs, ratio_pred, "-", color="#1f77b4", label="frequency-domain map at the operating point")

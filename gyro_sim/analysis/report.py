@@ -38,30 +38,14 @@ from pathlib import Path
 import numpy as np
 
 from gyro_sim.analysis import dynamics_id as dyn
+from gyro_sim.analysis.allan import allan_analysis
 from gyro_sim.analysis.loading import RunData, load_run, longest_uniform_stretch
-from gyro_sim.analysis.noise_terms import allan_analysis
 from gyro_sim.analysis.scale_factor import detect_segments, fit_scale_factors
+from gyro_sim.jsonable import to_jsonable
 
 __all__ = ["analyze", "analyze_data", "write_report", "render_markdown"]
 _AX = "xyz"
 RAD_S_TO_DEG_H = math.degrees(1.0) * 3600.0
-
-
-def _jsonable(o):
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _jsonable(o.tolist())
-    if isinstance(o, (np.floating, float)):
-        v = float(o)
-        return v if math.isfinite(v) else None
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
 
 
 def _noise_slice(data: RunData, segments) -> tuple[slice, str]:
@@ -80,134 +64,210 @@ def _noise_slice(data: RunData, segments) -> tuple[slice, str]:
                   f"{', '.join(f'{math.degrees(v):.4g}' for v in val)} deg/s)")
 
 
-def analyze_data(data: RunData, settle_s: float | None = None, min_coherence: float = 0.9) -> dict:
-    """Analysis of loaded data (see module doc); returns the report dict (with plot payloads under ``_plot``)."""
-    fs = data.fs_hz
-    axes = data.axes
+def _run_summary(data: RunData) -> dict:
+    """The report's header: file, topics, samples, rate, axes, gaps (and the run's metadata)."""
     res: dict = {
         "file": data.path, "imu_topic": data.imu_topic, "reference_topic": data.reference_topic,
         "complete": data.complete, "notes": list(data.notes), "read_report": data.read_report,
-        "topics": data.topics, "samples": data.n, "duration_s": data.duration_s, "sample_rate_hz": fs,
-        "axes": [_AX[i] for i in axes], "gaps": data.gaps,
+        "topics": data.topics, "samples": data.n, "duration_s": data.duration_s, "sample_rate_hz": data.fs_hz,
+        "axes": [_AX[i] for i in data.axes], "gaps": data.gaps,
     }
     if data.metadata:
         res["metadata"] = data.metadata
-    plot: dict = {}
-    segs = []
-    if data.reference is not None:
-        ref, y = data.reference, data.rate
-        seg0 = detect_segments(ref, fs, settle_s=0.0, min_settled_s=0.0)
-        med = float(np.median([(s.stop - s.start) / fs for s in seg0])) if seg0 else 0.0
-        if settle_s is None:
-            pass1 = min(0.2, 0.3 * med) if med else 0.1
-            s1 = detect_segments(ref, fs, settle_s=pass1, min_settled_s=0.02)
-            times = []
-            for i in axes:
-                e = dyn.step_ensemble(data.t_s, y, s1, fs, i, data.reference_per_sample, data.reference_t_s)
-                if e is None:
-                    continue
-                if e.metrics["settling_time_s"]["resolved"]:
-                    times.append(e.metrics["settling_time_s"]["value"])
-                elif e.fit.get("resolved") and e.fit["values"].get("settling_time_s") is not None:
-                    times.append(e.fit["values"]["settling_time_s"])
-            settle = pass1 if not times else float(np.clip(1.5 * max(times), 0.02, max(0.02, 0.5 * med)))
-            how = ("auto: 1.5 x longest 2 % settling time (step ensemble)" if times else
-                   "auto: no settling time resolved")
-        else:
-            settle, how = float(settle_s), "given"
-        segs, fits = fit_scale_factors(ref, y, fs, axes, settle_s=settle, min_settled_s=0.02)
-        res["segments"] = {"count": len(segs), "settle_s": settle, "settle_rule": how,
-                           "median_segment_s": med}
-        sf = {}
-        for i in axes:
-            f = fits.get(i)
-            sf[_AX[i]] = f.as_dict() if f is not None else None
-        res["scale_factor"] = sf
-        if not any(v is not None for v in sf.values()):
-            res["notes"].append("no scale-factor fit: the reference has fewer than two settled constant "
-                                "segments with different rates on any axis")
-        # ---- dynamics
-        steps = dyn.step_metrics(data.t_s, y, segs, fs, axes, data.reference_per_sample, data.reference_t_s)
-        ens = {}
-        for i in axes:
-            e = dyn.step_ensemble(data.t_s, y, segs, fs, i, data.reference_per_sample, data.reference_t_s)
-            if e is not None:
-                ens[i] = e
-        res["step_response"] = [e.as_dict() for e in ens.values()]
-        rows = [{"axis": _AX[s.axis], "axis_index": s.axis, "t_step_s": s.t_step_s,
-                 "from_rad_s": s.from_rad_s, "to_rad_s": s.to_rad_s, "delay_s": s.delay_s,
-                 "rise_time_s": s.rise_time_s, "settling_time_s": s.settling_time_s,
-                 "overshoot_pct": s.overshoot_pct, "settling_band": s.settling_band, "snr": s.snr} for s in steps]
-        # single steps only where their own SNR resolves at least the delay
-        res["steps"] = [r for r in rows if r["snr"] >= dyn.SNR_MIN["delay"]]
-        res["steps_dropped"] = len(rows) - len(res["steps"])
-        plot["steps"] = [{"axis": _AX[e.axis], "axis_index": e.axis, "t_rel_s": e.t_rel_s, "normalized": e.normalized,
-                          "label": f"axis {_AX[e.axis]}: mean of {e.n_steps} steps, SNR {e.snr:.3g}"}
-                         for e in ens.values()]
-        frs = []
-        stretches = dyn.varying_stretches(ref, fs, min_s=1.0)
-        if stretches:
-            sl = max(stretches, key=lambda s: s.stop - s.start)
-            for i in axes:
-                x = ref[sl, i]
-                if np.ptp(x) <= 0:
-                    continue
-                fr = dyn.frequency_response_csd(x, y[sl, i], fs, i, min_coherence=min_coherence)
-                # tonal reference (single sine): one gain/phase point by sine fit
-                _, pxx = dyn.signal.welch(x - x.mean(), fs=fs, nperseg=min(len(x), 1024))
-                if pxx.max() > 0.8 * pxx.sum():
-                    f0 = float(np.fft.rfftfreq(len(x), 1 / fs)[np.argmax(np.abs(np.fft.rfft(x - x.mean())))])
-                    g = dyn.sine_fit(data.t_s[sl], x, y[sl, i], f0)
-                    res.setdefault("sine_fits", []).append({"axis": _AX[i], "f_hz": f0, "gain": float(abs(g)),
-                                                            "phase_deg": float(np.degrees(np.angle(g))),
-                                                            "delay_s": float(-np.angle(g) / (2 * np.pi * f0))})
-                    continue
-                dc = fits.get(i).scale_factor if fits.get(i) is not None else None
-                dyn.bandwidth_and_delay(fr, dc)
-                frs.append((fr, f"{sl.start / fs:.1f}-{sl.stop / fs:.1f} s"))
-        else:
-            for i, e in ens.items():  # the fitted ensemble step: bandwidth and group delay with 1-sigma
-                ft = e.fit
-                src = f"mean of {e.n_steps} steps, SNR {e.snr:.3g}"
-                if not ft.get("resolved"):
-                    res.setdefault("frequency_response_unresolved", []).append(
-                        {"axis": _AX[i], "method": "step ensemble, 2nd order + dead time fit", "source": src,
-                         "bandwidth_hz": None, "group_delay_s": None, "snr": e.snr, "reason": ft["reason"]})
-                    continue
-                f = np.linspace(0.0, fs / 2, 2001)
-                wn = 2 * np.pi * ft["fn_hz"]
-                s_ = 2j * np.pi * f
-                h = wn**2 / (s_**2 + 2 * ft["zeta"] * wn * s_ + wn**2) * np.exp(-s_ * ft["dead_time_s"])
-                fr = dyn.FrequencyResponse(i, "step ensemble, 2nd order + dead time fit", f, h, None, f > 0,
-                                           bandwidth_hz=ft["values"]["bandwidth_hz"],
-                                           group_delay_s=ft["values"]["group_delay_s"], dc_gain=1.0)
-                fr.sigma = {"bandwidth_sigma_hz": ft["sigma"]["bandwidth_hz"],
-                            "group_delay_sigma_s": ft["sigma"]["group_delay_s"], "snr": e.snr}
-                frs.append((fr, src))
-        res["frequency_response"] = [dict(fr.summary(), source=src, **getattr(fr, "sigma", {})) for fr, src in frs]
-        res["frequency_response"] += res.pop("frequency_response_unresolved", [])
-        plot["frequency_response"] = [dict(fr.summary(), axis_index=fr.axis, f_hz=fr.f_hz, h_re=fr.h.real,
-                                           h_im=fr.h.imag, valid=fr.valid) for fr, _ in frs]
-        plot["fits"] = {i: (fits[i].as_dict() if fits.get(i) is not None else None) for i in axes}
-    else:
-        res["notes"].append("no reference topic (/gyro_sim/true_rate or /angular_rate_cmd): "
-                            "scale factor, nonlinearity and dynamics not computed")
+    return res
 
-    # ---- noise
+
+def _ensemble_settling_times(data: RunData, segments) -> list:
+    """2 % settling time (s) of each axis's step ensemble: measured where resolved, else fitted."""
+    times = []
+    for i in data.axes:
+        e = dyn.step_ensemble(data.t_s, data.rate, segments, data.fs_hz, i, data.reference_per_sample,
+                              data.reference_t_s)
+        if e is None:
+            continue
+        if e.metrics["settling_time_s"]["resolved"]:
+            times.append(e.metrics["settling_time_s"]["value"])
+        elif e.fit.get("resolved") and e.fit["values"].get("settling_time_s") is not None:
+            times.append(e.fit["values"]["settling_time_s"])
+    return times
+
+
+def _settling_margin(data: RunData, settle_s: float | None) -> tuple[float, str, float]:
+    """``(settle_s, rule, median segment length s)``: the margin dropped at the start of each segment."""
+    fs = data.fs_hz
+    seg0 = detect_segments(data.reference, fs, settle_s=0.0, min_settled_s=0.0)
+    med = float(np.median([(s.stop - s.start) / fs for s in seg0])) if seg0 else 0.0
+    if settle_s is not None:
+        return float(settle_s), "given", med
+    pass1 = min(0.2, 0.3 * med) if med else 0.1
+    times = _ensemble_settling_times(data, detect_segments(data.reference, fs, settle_s=pass1, min_settled_s=0.02))
+    settle = pass1 if not times else float(np.clip(1.5 * max(times), 0.02, max(0.02, 0.5 * med)))
+    how = ("auto: 1.5 x longest 2 % settling time (step ensemble)" if times else
+           "auto: no settling time resolved")
+    return settle, how, med
+
+
+def _scale_factor_part(res: dict, data: RunData, settle_s: float | None):
+    """Settled segments and the scale-factor fits into ``res``; returns ``(segments, fits)``."""
+    settle, how, med = _settling_margin(data, settle_s)
+    segs, fits = fit_scale_factors(data.reference, data.rate, data.fs_hz, data.axes, settle_s=settle,
+                                   min_settled_s=0.02)
+    res["segments"] = {"count": len(segs), "settle_s": settle, "settle_rule": how, "median_segment_s": med}
+    sf = {}
+    for i in data.axes:
+        f = fits.get(i)
+        sf[_AX[i]] = f.as_dict() if f is not None else None
+    res["scale_factor"] = sf
+    if not any(v is not None for v in sf.values()):
+        res["notes"].append("no scale-factor fit: the reference has fewer than two settled constant "
+                            "segments with different rates on any axis")
+    return segs, fits
+
+
+def _step_part(res: dict, plot: dict, data: RunData, segs) -> dict:
+    """Step ensembles and single steps into ``res`` and ``plot``; returns the ensembles by axis."""
+    fs, y = data.fs_hz, data.rate
+    steps = dyn.step_metrics(data.t_s, y, segs, fs, data.axes, data.reference_per_sample, data.reference_t_s)
+    ens = {}
+    for i in data.axes:
+        e = dyn.step_ensemble(data.t_s, y, segs, fs, i, data.reference_per_sample, data.reference_t_s)
+        if e is not None:
+            ens[i] = e
+    res["step_response"] = [e.as_dict() for e in ens.values()]
+    rows = [{"axis": _AX[s.axis], "axis_index": s.axis, "t_step_s": s.t_step_s,
+             "from_rad_s": s.from_rad_s, "to_rad_s": s.to_rad_s, "delay_s": s.delay_s,
+             "rise_time_s": s.rise_time_s, "settling_time_s": s.settling_time_s,
+             "overshoot_pct": s.overshoot_pct, "settling_band": s.settling_band, "snr": s.snr} for s in steps]
+    # single steps only where their own SNR resolves at least the delay
+    res["steps"] = [r for r in rows if r["snr"] >= dyn.SNR_MIN["delay"]]
+    res["steps_dropped"] = len(rows) - len(res["steps"])
+    plot["steps"] = [{"axis": _AX[e.axis], "axis_index": e.axis, "t_rel_s": e.t_rel_s, "normalized": e.normalized,
+                      "label": f"axis {_AX[e.axis]}: mean of {e.n_steps} steps, SNR {e.snr:.3g}"}
+                     for e in ens.values()]
+    return ens
+
+
+def _varying_reference_responses(data: RunData, fits: dict, sl: slice, min_coherence: float):
+    """Cross-spectral responses over the varying stretch ``sl`` (a sine fit for a tonal reference).
+
+    Returns ``([(FrequencyResponse, source)], [sine fit dict])``.
+    """
+    fs, ref, y = data.fs_hz, data.reference, data.rate
+    frs, sine_fits = [], []
+    for i in data.axes:
+        x = ref[sl, i]
+        if np.ptp(x) <= 0:
+            continue
+        fr = dyn.frequency_response_csd(x, y[sl, i], fs, i, min_coherence=min_coherence)
+        # tonal reference (single sine): one gain/phase point by sine fit
+        _, pxx = dyn.signal.welch(x - x.mean(), fs=fs, nperseg=min(len(x), 1024))
+        if pxx.max() > 0.8 * pxx.sum():
+            f0 = float(np.fft.rfftfreq(len(x), 1 / fs)[np.argmax(np.abs(np.fft.rfft(x - x.mean())))])
+            g = dyn.sine_fit(data.t_s[sl], x, y[sl, i], f0)
+            sine_fits.append({"axis": _AX[i], "f_hz": f0, "gain": float(abs(g)),
+                              "phase_deg": float(np.degrees(np.angle(g))),
+                              "delay_s": float(-np.angle(g) / (2 * np.pi * f0))})
+            continue
+        dc = fits.get(i).scale_factor if fits.get(i) is not None else None
+        dyn.bandwidth_and_delay(fr, dc)
+        frs.append((fr, f"{sl.start / fs:.1f}-{sl.stop / fs:.1f} s"))
+    return frs, sine_fits
+
+
+def _ensemble_responses(fs: float, ens: dict):
+    """Bandwidth and group delay (1 sigma) of the 2nd-order + dead-time fit to each averaged step.
+
+    Returns ``([(FrequencyResponse, source)], [unresolved entry dict])``.
+    """
+    frs, unresolved = [], []
+    for i, e in ens.items():
+        ft = e.fit
+        src = f"mean of {e.n_steps} steps, SNR {e.snr:.3g}"
+        if not ft.get("resolved"):
+            unresolved.append({"axis": _AX[i], "method": "step ensemble, 2nd order + dead time fit", "source": src,
+                               "bandwidth_hz": None, "group_delay_s": None, "snr": e.snr, "reason": ft["reason"]})
+            continue
+        f = np.linspace(0.0, fs / 2, 2001)
+        wn = 2 * np.pi * ft["fn_hz"]
+        s_ = 2j * np.pi * f
+        h = wn**2 / (s_**2 + 2 * ft["zeta"] * wn * s_ + wn**2) * np.exp(-s_ * ft["dead_time_s"])
+        fr = dyn.FrequencyResponse(i, "step ensemble, 2nd order + dead time fit", f, h, None, f > 0,
+                                   bandwidth_hz=ft["values"]["bandwidth_hz"],
+                                   group_delay_s=ft["values"]["group_delay_s"], dc_gain=1.0)
+        fr.sigma = {"bandwidth_sigma_hz": ft["sigma"]["bandwidth_hz"],
+                    "group_delay_sigma_s": ft["sigma"]["group_delay_s"], "snr": e.snr}
+        frs.append((fr, src))
+    return frs, unresolved
+
+
+def _frequency_part(res: dict, plot: dict, data: RunData, fits: dict, ens: dict, min_coherence: float) -> None:
+    """Frequency responses into ``res`` and ``plot``: from a varying reference, else from the step ensembles."""
+    sine_fits, unresolved = [], []
+    stretches = dyn.varying_stretches(data.reference, data.fs_hz, min_s=1.0)
+    if stretches:
+        sl = max(stretches, key=lambda s: s.stop - s.start)
+        frs, sine_fits = _varying_reference_responses(data, fits, sl, min_coherence)
+    else:
+        frs, unresolved = _ensemble_responses(data.fs_hz, ens)
+    if sine_fits:
+        res["sine_fits"] = sine_fits
+    res["frequency_response"] = [dict(fr.summary(), source=src, **getattr(fr, "sigma", {})) for fr, src in frs]
+    res["frequency_response"] += unresolved
+    plot["frequency_response"] = [dict(fr.summary(), axis_index=fr.axis, f_hz=fr.f_hz, h_re=fr.h.real,
+                                       h_im=fr.h.imag, valid=fr.valid) for fr, _ in frs]
+
+
+def _noise_part(res: dict, plot: dict, data: RunData, segs) -> None:
+    """Allan deviation and noise terms of the noise stretch into ``res`` and ``plot``."""
+    fs, axes = data.fs_hz, data.axes
     sl, how = _noise_slice(data, segs)
     y = data.rate[sl]
     res["noise"] = {"source": how, "samples": int(y.shape[0]), "duration_s": y.shape[0] / fs}
-    if y.shape[0] >= 16:
-        _, allan = allan_analysis(y - y.mean(axis=0), fs, axes)
-        res["noise"]["axes"] = {_AX[i]: {k: v for k, v in a.items() if k not in ("taus_s", "adev", "ci_low", "ci_high")}
-                                for i, a in allan.items()}
-        res["noise"]["std_rad_s"] = {_AX[i]: float(y[:, i].std()) for i in axes}
-        res["allan_deviation"] = {_AX[i]: {"taus_s": a["taus_s"], "adev_rad_s": a["adev"], "ci_low": a["ci_low"],
-                                           "ci_high": a["ci_high"]} for i, a in allan.items()}
-        plot["allan"] = allan
-        if y.shape[0] / fs < 30:
-            res["notes"].append(f"noise record only {y.shape[0] / fs:.1f} s: bias instability and rate random walk "
-                                "need minutes to hours")
+    if y.shape[0] < 16:
+        return
+    _, allan = allan_analysis(y - y.mean(axis=0), fs, axes)
+    res["noise"]["axes"] = {_AX[i]: {k: v for k, v in a.items() if k not in ("taus_s", "adev", "ci_low", "ci_high")}
+                            for i, a in allan.items()}
+    res["noise"]["std_rad_s"] = {_AX[i]: float(y[:, i].std()) for i in axes}
+    res["allan_deviation"] = {_AX[i]: {"taus_s": a["taus_s"], "adev_rad_s": a["adev"], "ci_low": a["ci_low"],
+                                       "ci_high": a["ci_high"]} for i, a in allan.items()}
+    plot["allan"] = allan
+    if y.shape[0] / fs < 30:
+        res["notes"].append(f"noise record only {y.shape[0] / fs:.1f} s: bias instability and rate random walk "
+                            "need minutes to hours")
+
+
+def analyze_data(data: RunData, settle_s: float | None = None, min_coherence: float = 0.9) -> dict:
+    """The analysis of a loaded run (see the module doc).
+
+    Parameters
+    ----------
+    data : RunData
+        Rates (rad/s) at ``data.fs_hz`` (Hz), with an optional reference.
+    settle_s : float, optional
+        Settling margin dropped at the start of each constant reference segment (s); default automatic.
+    min_coherence : float
+        Lowest coherence of a cross-spectral frequency-response point that is kept (0..1).
+
+    Returns
+    -------
+    dict
+        The report (SI, keys carry units): header, ``scale_factor``, ``step_response``, ``steps``,
+        ``frequency_response`` (with a reference), ``noise``, ``allan_deviation``, ``notes``; plot
+        payloads under ``_plot``.
+    """
+    res = _run_summary(data)
+    plot: dict = {}
+    segs = []
+    if data.reference is not None:
+        segs, fits = _scale_factor_part(res, data, settle_s)
+        ens = _step_part(res, plot, data, segs)
+        _frequency_part(res, plot, data, fits, ens, min_coherence)
+        plot["fits"] = {i: (fits[i].as_dict() if fits.get(i) is not None else None) for i in data.axes}
+    else:
+        res["notes"].append("no reference topic (/gyro_sim/true_rate or /angular_rate_cmd): "
+                            "scale factor, nonlinearity and dynamics not computed")
+    _noise_part(res, plot, data, segs)
     res["_plot"] = plot
     return res
 
@@ -281,6 +341,15 @@ def _step_section(res: dict) -> list:
 
 
 def render_markdown(res: dict, plots: dict) -> str:
+    """The Markdown report: rates in deg/s, deg/h and deg/sqrt(h), times in ms (``res`` stays SI).
+
+    Parameters
+    ----------
+    res : dict
+        :func:`analyze_data` report without ``_plot``.
+    plots : dict
+        ``{name: path}`` of the PNGs linked at the end.
+    """
     L = [f"# gyro-sim analysis: `{os.path.basename(res['file'])}`", ""]
     L += [f"- IMU topic `{res['imu_topic']}`, {res['samples']} samples, {res['duration_s']:.3f} s at "
           f"{res['sample_rate_hz']:.4g} Hz, axes {', '.join(res['axes'])}",
@@ -338,7 +407,22 @@ def render_markdown(res: dict, plots: dict) -> str:
 
 
 def write_report(res: dict, out_dir, make_plots: bool = True) -> dict:
-    """Write report.json, report.md and the PNGs into ``out_dir``; returns ``{name: path}``."""
+    """Write ``report.json``, ``report.md`` and the PNGs of an analysis.
+
+    Parameters
+    ----------
+    res : dict
+        :func:`analyze_data` report (plot payloads under ``_plot``, left out of the JSON).
+    out_dir : path-like
+        Output directory (made if needed).
+    make_plots : bool
+        Write the PNGs.
+
+    Returns
+    -------
+    dict
+        ``{name: path}`` of the files written.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plot = res.get("_plot", {})
@@ -368,7 +452,7 @@ def write_report(res: dict, out_dir, make_plots: bool = True) -> dict:
     clean = {k: v for k, v in res.items() if not k.startswith("_")}
     clean["plots"] = {k: os.path.basename(v) for k, v in paths.items()}
     with open(out / "report.json", "w") as fh:
-        json.dump(_jsonable(clean), fh, indent=1)
+        json.dump(to_jsonable(clean), fh, indent=1)
     with open(out / "report.md", "w") as fh:
         fh.write(render_markdown(clean, paths))
     paths["report_json"] = str(out / "report.json")
@@ -378,7 +462,55 @@ def write_report(res: dict, out_dir, make_plots: bool = True) -> dict:
 
 def analyze(path, imu_topic: str | None = None, reference_topic: str | None = None, out_dir=None,
             settle_s: float | None = None, make_plots: bool = True) -> dict:
-    """Load and analyse ``path``; with ``out_dir`` write the report and plots. Returns the report dict."""
+    """Load and analyse an MCAP run; with ``out_dir`` write the report and plots.
+
+    Parameters
+    ----------
+    path : path-like
+        MCAP file: gyro_sim or any rosbag2 recording with a ``sensor_msgs/Imu`` topic (rad/s).
+    imu_topic : str, optional
+        Imu topic (default ``/imu``, else the only Imu topic).
+    reference_topic : str, optional
+        ``geometry_msgs/Vector3Stamped`` reference rate (rad/s); default ``/gyro_sim/true_rate``,
+        else ``/angular_rate_cmd``; ``"none"`` for no reference.
+    out_dir : path-like, optional
+        Directory for ``report.json``, ``report.md`` and the PNGs (None: nothing written).
+    settle_s : float, optional
+        Settling margin dropped at the start of each constant reference segment (s); default automatic.
+    make_plots : bool
+        Write the PNGs (with ``out_dir``).
+
+    Returns
+    -------
+    dict
+        The report of :func:`analyze_data` (SI units, keys carry units), with ``outputs``
+        (``{name: path}``) when ``out_dir`` is given.
+
+    Raises
+    ------
+    gyro_sim.analysis.MissingTopicError
+        The Imu or the requested reference topic is not in the file (the message lists its topics).
+
+    Examples
+    --------
+    A 2 s synthetic run at 400 Hz (1 s rest, then +-0.5 rad/s on x for 0.5 s each) with a
+    scale factor of 1.01 and white noise of 1 mrad/s per sample, i.e. an angle random walk of
+    ``1e-3 / sqrt(400) = 5e-5`` rad/s/sqrt(Hz), written to MCAP and analysed:
+
+    >>> import tempfile
+    >>> from gyro_sim.runs import profiles, synth
+    >>> w = profiles.step_table(400.0, [0.5], 0.5, rest_s=1.0, axes=[0])
+    >>> t_s = np.arange(len(w)) / 400.0
+    >>> y = 1.01 * w + 1e-3 * np.random.default_rng(0).standard_normal(w.shape)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     res = analyze(synth.write_run_mcap(f"{tmp}/run.mcap", t_s, y, w))
+    >>> round(res["scale_factor"]["x"]["scale_factor"], 3)
+    1.01
+    >>> res["scale_factor"]["y"] is None  # y and z are not exercised
+    True
+    >>> round(res["noise"]["axes"]["x"]["arw_rad_s_rthz"]["value"] / 5e-5, 1)
+    1.0
+    """
     data = load_run(path, imu_topic, reference_topic)
     res = analyze_data(data, settle_s=settle_s)
     res["_plot"]["_timeseries"] = (data.t_s, data.rate, data.axes, data.reference)

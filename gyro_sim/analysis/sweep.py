@@ -1,4 +1,4 @@
-"""``gyro-sim sweep``: the emulator over a parameter sample, figures of merit, ranking, Fig. 3.
+"""Parameter sweeps of the emulator: figures of merit, ranking, Fig. 3 (``gyro-sim sweep``, :mod:`gyro_sim.cli.sweep`).
 
 Parameters
 ----------
@@ -19,9 +19,10 @@ Sobol points of :mod:`scipy.stats.qmc`, scaled the same way), seeded.
 
 One case
 --------
-Profile (held per output period): ``rest_s`` at zero (start-up transient),
-a rate table ``+-levels`` (``dwell_s`` each; default +-1/3, 2/3, 1 of
-``rate_max``), then ``noise_s`` at rest. The run is analysed in memory by
+Profile (held per output period; :func:`gyro_sim.runs.profiles.level_table`):
+``rest_s`` at zero (start-up transient), a rate table ``+-levels`` on all
+axes at once (``dwell_s`` each; default +-1/3, 2/3, 1 of ``rate_max``), then
+``noise_s`` at rest. The run is analysed in memory by
 :func:`gyro_sim.analysis.report.analyze_data` (scale factor, nonlinearity,
 steps and the step-derived bandwidth, Allan noise), and the emulator's
 internals give the sense/drive amplitude ratio at each table rate,
@@ -29,8 +30,9 @@ internals give the sense/drive amplitude ratio at each table rate,
 settled part of the level, compared with
 :func:`gyro_sim.physics.sensitivity.sense_drive_ratio` of the case's own model at its
 drive frequency (the paper's Fig. 3 points). Metrics of a case are means over
-axes. A case that the emulator refuses (e.g. beyond the linearity limit)
-is recorded with its error and left out of the ranking.
+axes. A case's result is a :class:`CaseResult`; a case that the emulator
+refuses (e.g. beyond the linearity limit) is recorded with its error and
+left out of the ranking.
 
 Limits
 ------
@@ -47,13 +49,16 @@ parameters jointly (plain ``param`` when it takes values <= 0): the
 coefficient is the normalised sensitivity (elasticity) ``d ln m / d ln p``;
 the variance share is ``b_p^2 var(x_p) / var(ln m)`` (first-order,
 Sobol-like for independent samples), with the fit's R^2.
+
+Outputs
+-------
+:func:`gyro_sim.analysis.sweep_report.write_sweep_outputs` writes a sweep's
+CSV, JSON, Markdown report and PNGs.
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
 import itertools
-import json
 import math
 import os
 import sys
@@ -64,12 +69,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gyro_sim.cli.analysis import add_sweep_arguments  # noqa: F401 - re-exported (the options live there)
+from gyro_sim.runs import profiles
 from gyro_sim.validation import ResourceLimitError, UserError, check_memory
 
-__all__ = ["ALIASES", "ParamSpec", "parse_param", "sample_cases", "SweepSettings", "run_case", "rank_parameters",
-           "run_sweep", "add_sweep_arguments", "run_sweep_cli", "METRICS", "FIG3_TOLERANCE", "config_for",
-           "drive_frequency_hook"]
+__all__ = ["ALIASES", "ParamSpec", "parse_param", "parse_fixed", "sample_cases", "SweepSettings", "CaseResult",
+           "CASE_METRICS", "run_case", "rank_parameters", "run_sweep", "q_scaling", "case_count",
+           "check_size", "METRICS", "FIG3_TOLERANCE", "MAX_CASES", "config_for", "drive_frequency_hook"]
 
 ALIASES = {
     "q": "quality_factor", "Q": "quality_factor", "vdc": "v_dc_v", "v_dc": "v_dc_v", "vac": "v_ac_v", "v_ac": "v_ac_v",
@@ -108,6 +113,8 @@ def drive_frequency_hook() -> str | None:
 
 @dataclass(frozen=True)
 class ParamSpec:
+    """One swept parameter: explicit ``values`` or a range ``lo..hi`` (``n`` grid points, ``log`` spacing)."""
+
     name: str
     values: tuple | None = None  # explicit values
     lo: float | None = None
@@ -135,7 +142,22 @@ class ParamSpec:
 
 
 def parse_param(text: str) -> ParamSpec:
-    """``name=lo:hi[:n][:log]`` or ``name=v1,v2,...`` (see module doc)."""
+    """A ``--param`` spec: ``name=lo:hi[:n][:log]`` or ``name=v1,v2,...`` (see the module doc).
+
+    Parameters
+    ----------
+    text : str
+        The spec; values in the units of the named field (aliases of :data:`ALIASES` resolved).
+
+    Returns
+    -------
+    ParamSpec
+
+    Raises
+    ------
+    UserError
+        An unknown name or a malformed spec (one line quoting it).
+    """
     if "=" not in text:
         raise UserError(f"--param {text!r}: expected name=lo:hi[:n][:log] or name=v1,v2,...")
     name, spec = text.split("=", 1)
@@ -162,7 +184,28 @@ def parse_param(text: str) -> ParamSpec:
         raise UserError(f"--param {text!r}: {exc}") from None
 
 
+def parse_fixed(text: str) -> tuple[str, float | str]:
+    """``NAME=VALUE`` of a parameter fixed for every case (``--set``).
+
+    Returns
+    -------
+    (str, float or str)
+        The field name (aliases resolved, checked like :func:`parse_param`) and the value, a float
+        when it reads as one (units of the field), else the text (e.g. ``drive_mode=closed_loop``).
+    """
+    if "=" not in text:
+        raise UserError(f"--set {text!r}: expected NAME=VALUE")
+    k, v = text.split("=", 1)
+    k = ALIASES.get(k.strip(), k.strip())
+    _check_name(k)
+    try:
+        return k, float(v)
+    except ValueError:
+        return k, v
+
+
 def _check_name(name: str) -> None:
+    """A sweepable name; else one line naming the parameter and what is accepted."""
     from gyro_sim.emulator import EmulatorConfig, ReadoutConfig
     from gyro_sim.emulator.errors import ErrorModelConfig
     from gyro_sim.physics.params import DeviceParams
@@ -182,7 +225,24 @@ def _check_name(name: str) -> None:
 
 
 def sample_cases(specs: list, method: str = "grid", n: int | None = None, seed: int = 0) -> list[dict]:
-    """Parameter dicts of the cases."""
+    """Parameter dicts of the cases.
+
+    Parameters
+    ----------
+    specs : list of ParamSpec
+        Swept parameters.
+    method : {"grid", "random", "sobol"}
+        Full factorial, uniform (log-uniform with ``:log``) random, or scrambled Sobol points.
+    n : int, optional
+        Cases of a random or Sobol sample.
+    seed : int
+        Seed of the random or Sobol sample.
+
+    Returns
+    -------
+    list of dict
+        ``{name: value}`` per case (``[{}]`` without specs).
+    """
     if not specs:
         return [{}]
     if method == "grid":
@@ -208,7 +268,29 @@ def sample_cases(specs: list, method: str = "grid", n: int | None = None, seed: 
 
 @dataclass(frozen=True)
 class SweepSettings:
-    """Profile and emulator settings shared by all cases."""
+    """Profile and emulator settings shared by all cases.
+
+    Attributes
+    ----------
+    n_axes : int
+        Emulated axes per case (1 or 3).
+    rate_max_rad_s : float
+        Largest table rate (rad/s); the levels are :func:`gyro_sim.runs.profiles.table_levels`.
+    n_levels : int
+        Table levels per sign.
+    dwell_s : float
+        Time per level and sign (s).
+    rest_s : float
+        Rest before the table (s): the start-up transient.
+    noise_s : float
+        Rest after the table (s): the Allan-deviation record.
+    seed : int
+        Case ``i`` runs the emulator with seed ``seed + i``.
+    base : dict
+        Fixed changes applied to every case (parameter name -> value).
+    mcap_dir : str or None
+        Directory for one MCAP per case (None: none written).
+    """
 
     n_axes: int = 3
     rate_max_rad_s: float = math.radians(500.0)
@@ -220,27 +302,136 @@ class SweepSettings:
     base: dict = dataclasses.field(default_factory=dict)  # fixed changes applied to every case
     mcap_dir: str | None = None
 
+    @property
+    def output_rate_hz(self) -> float:
+        """Output rate of the cases' profiles (Hz): ``base["output_rate_hz"]``, default 400."""
+        return float(self.base.get("output_rate_hz", 400.0))
+
+    @property
+    def levels_rad_s(self) -> np.ndarray:
+        """Positive table rates (rad/s)."""
+        return profiles.table_levels(self.rate_max_rad_s, self.n_levels)
+
     def profile_steps(self) -> int:
         """Output samples of one case's profile (without building it)."""
-        fs = float(self.base.get("output_rate_hz", 400.0))
-        n_d = int(round(self.dwell_s * fs))
-        return int(round(self.rest_s * fs)) + 2 * self.n_levels * n_d + int(round(self.noise_s * fs))
+        return profiles.level_table_steps(self.output_rate_hz, self.n_levels, self.dwell_s, self.rest_s, self.noise_s)
 
     def profile(self) -> np.ndarray:
-        fs = float(self.base.get("output_rate_hz", 400.0))
-        levels = self.rate_max_rad_s * np.arange(1, self.n_levels + 1) / self.n_levels
-        n_rest = int(round(self.rest_s * fs))
-        n_d = int(round(self.dwell_s * fs))
-        rows = [np.zeros((n_rest, self.n_axes))]
-        for lv in levels:
-            for sgn in (1, -1):
-                rows.append(np.full((n_d, self.n_axes), sgn * lv))
-        rows.append(np.zeros((int(round(self.noise_s * fs)), self.n_axes)))
-        return np.concatenate(rows)
+        """One case's profile, (n, n_axes) rad/s: :func:`gyro_sim.runs.profiles.level_table`."""
+        return profiles.level_table(self.output_rate_hz, self.levels_rad_s, self.dwell_s, self.n_axes, self.rest_s,
+                                    self.noise_s)
+
+
+#: figures of merit of a case that ran, in the order of its row (means over axes; None: not resolved)
+CASE_METRICS = ("scale_factor", "nonlinearity_pct_fs", "sensitivity_per_rad_s", "sense_amplitude_m_per_rad_s",
+                "bandwidth_hz", "bandwidth_model_hz", "arw_rad_s_rthz", "arw_expected_rad_s_rthz",
+                "bias_instability_rad_s", "rise_time_s", "drive_frequency_hz", "sense_frequency_hz", "freq_ratio",
+                "v_ac_v", "fig3_max_rel_dev", "fig3_all_within_tolerance", "fig3_points")
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """One case of a sweep: its parameters and figures of merit (means over axes; None: not resolved).
+
+    Attributes
+    ----------
+    case : int
+        Index of the case in the sweep.
+    params : dict
+        The case's parameters (name -> value, units of the named field).
+    ok : bool
+        The emulator ran the case (False: refused, see ``error``).
+    error : str or None
+        Why the emulator refused the case.
+    wall_s : float
+        Wall time of the case (s).
+    mcap : str or None
+        Path of the case's MCAP, when written.
+    scale_factor : float or None
+        Fitted scale factor (output / input, dimensionless).
+    nonlinearity_pct_fs : float or None
+        Scale-factor nonlinearity (% of full scale).
+    sensitivity_per_rad_s : float or None
+        Emulated sense/drive amplitude ratio per rad/s of rate (1/(rad/s)).
+    sense_amplitude_m_per_rad_s : float or None
+        Sense amplitude per rad/s, the inverse of the emulator's scale factor (m/(rad/s)).
+    bandwidth_hz, bandwidth_model_hz : float or None
+        -3 dB bandwidth measured by the analysis, and the emulator's model value (Hz).
+    arw_rad_s_rthz, arw_expected_rad_s_rthz : float or None
+        Angle random walk read off the Allan deviation, and the configured plus physical value (rad/s/sqrt(Hz)).
+    bias_instability_rad_s : float or None
+        Bias instability read off the Allan deviation (rad/s).
+    rise_time_s : float or None
+        10-90 % rise time of the averaged step (s).
+    drive_frequency_hz, sense_frequency_hz : float or None
+        Drive frequency and sense natural frequency (Hz).
+    freq_ratio : float or None
+        Normalised excitation frequency ``f_drive / f_sense`` (dimensionless).
+    v_ac_v : float or None
+        AC drive amplitude (V).
+    fig3_max_rel_dev : float or None
+        Largest ``|emulated / predicted - 1|`` of the case's Fig. 3 points (dimensionless).
+    fig3_all_within_tolerance : bool or None
+        Every Fig. 3 point within its tolerance.
+    fig3_points : list of dict
+        The Fig. 3 points (keys carry units: ``rate_rad_s``, ``ratio_emulated``, ...).
+    """
+
+    case: int
+    params: dict
+    ok: bool = False
+    error: str | None = None
+    wall_s: float = 0.0
+    mcap: str | None = None
+    scale_factor: float | None = None
+    nonlinearity_pct_fs: float | None = None
+    sensitivity_per_rad_s: float | None = None
+    sense_amplitude_m_per_rad_s: float | None = None
+    bandwidth_hz: float | None = None
+    bandwidth_model_hz: float | None = None
+    arw_rad_s_rthz: float | None = None
+    arw_expected_rad_s_rthz: float | None = None
+    bias_instability_rad_s: float | None = None
+    rise_time_s: float | None = None
+    drive_frequency_hz: float | None = None
+    sense_frequency_hz: float | None = None
+    freq_ratio: float | None = None
+    v_ac_v: float | None = None
+    fig3_max_rel_dev: float | None = None
+    fig3_all_within_tolerance: bool | None = None
+    fig3_points: list = dataclasses.field(default_factory=list)
+
+    def value(self, name: str, default=None):
+        """A column of the case's row by name: a figure of merit of a case that ran, else a parameter.
+
+        As in :meth:`as_row`, a figure of merit shadows a parameter of the same name (``v_ac_v``,
+        ``drive_frequency_hz``): the value the case actually ran at.
+        """
+        if self.ok and name in CASE_METRICS:
+            return getattr(self, name)
+        if name in self.params:
+            return self.params[name]
+        if name in ("case", "ok", "error", "wall_s") or (name == "mcap" and self.mcap is not None):
+            return getattr(self, name)
+        return default
+
+    def as_row(self) -> dict:
+        """The flat row of ``results.json`` and ``results.csv``: case, parameters, ok, error, figures, mcap, wall_s."""
+        row = {"case": self.case, **self.params, "ok": self.ok, "error": self.error}
+        if self.ok:
+            row.update({k: getattr(self, k) for k in CASE_METRICS})
+            if self.mcap is not None:
+                row["mcap"] = self.mcap
+        row["wall_s"] = self.wall_s
+        return row
 
 
 def config_for(params: dict, settings: SweepSettings):
-    """EmulatorConfig of a case (``device.*`` and ``excitation_ratio`` resolved)."""
+    """The EmulatorConfig of a case: ``settings.base``, then ``params`` (``device.*`` and ``excitation_ratio`` resolved).
+
+    ``excitation_ratio`` (drive frequency / sense natural frequency, dimensionless) becomes the
+    drive frequency (Hz) of :func:`drive_frequency_hook`; integer fields are rounded.
+    """
     from gyro_sim.emulator import EmulatorConfig
 
     changes = dict(settings.base)
@@ -275,14 +466,17 @@ def _mean_or_none(vals):
     return float(np.mean(v)) if v else None
 
 
+def _arw_expected(fig, cfg) -> float:
+    """Physical and configured ARW of the case in quadrature, mean over axes (rad/s/sqrt(Hz))."""
+    return float(np.sqrt(np.mean(np.asarray(fig["arw_physical_rad_s_rthz"], float) ** 2)
+                         + cfg.errors.angle_random_walk_rad_s_rthz ** 2))
+
+
 def _fig3_points(out, fig, emu, cfg, settings: SweepSettings, fs: float):
+    """Emulated vs frequency-domain sense/drive ratios at the positive table levels (the paper's Fig. 3 points)."""
     from gyro_sim.physics.dynamics import SENSE, OperatingPoint, build_model
     from gyro_sim.physics.sensitivity import sense_drive_ratio
 
-    n_rest = int(round(settings.rest_s * fs))
-    n_d = int(round(settings.dwell_s * fs))
-    settle = n_d // 2
-    levels = settings.rate_max_rad_s * np.arange(1, settings.n_levels + 1) / settings.n_levels
     sf_e = np.asarray(fig["scale_factor_rad_s_per_m"], float)
     f_drive = np.asarray(fig["drive_frequency_hz"], float)
     v_ac = float(np.mean(np.atleast_1d(fig["v_ac_v"])))
@@ -293,43 +487,103 @@ def _fig3_points(out, fig, emu, cfg, settings: SweepSettings, fs: float):
         op = OperatingPoint(v_dc_drive_v=cfg.v_dc_v, v_dc_sense_v=cfg.v_dc_v, v_ac_v=v_ac, q_drive=cfg.quality_factor,
                             q_sense=cfg.quality_factor, model=cfg.model)
         models.append(build_model(devices[i], op))
-    arw = float(np.sqrt(np.mean(np.asarray(fig["arw_physical_rad_s_rthz"], float) ** 2)
-                        + cfg.errors.angle_random_walk_rad_s_rthz ** 2))
-    t_avg = (n_d - settle) / fs
-    k = n_rest
-    for lv in levels:
-        for sgn in (1, -1):
-            sl = slice(k + settle, k + n_d)
-            k += n_d
-            if sgn < 0:
-                continue  # |ratio| is even in the rate; the positive level suffices
-            for i in range(cfg.n_axes):
-                ri = out.rate_i_rad_s[sl, i].mean()
-                qi = out.quadrature_rad_s[sl, i].mean()
-                p = math.hypot(ri, qi) / sf_e[i]
-                q = float(out.drive_amplitude_m[sl, i].mean())
-                m = models[i]
-                ws = m.natural_frequencies_rad_s(0.0)[SENSE]
-                wd = 2 * math.pi * f_drive[i]
-                pred = float(sense_drive_ratio(m, wd, sgn * lv))
-                pts.append({"axis": "xyz"[i], "rate_rad_s": float(lv), "rate_deg_s": math.degrees(lv),
-                            "freq_ratio": float(wd / ws), "ratio_emulated": p / q, "ratio_predicted": pred,
-                            "ratio_matched_formula": float(2 * lv * m.gamma * cfg.quality_factor / ws),
-                            "q": cfg.quality_factor,
-                            # 1-sigma relative error of the point from the white rate noise over the average
-                            "noise_rel_sigma": float(arw / math.sqrt(t_avg) / lv),
-                            "within_tolerance": bool(abs(p / q / pred - 1) <= max(FIG3_TOLERANCE,
-                                                                                  4 * arw / math.sqrt(t_avg) / lv))})
+    arw = _arw_expected(fig, cfg)
+    for start, stop, lv, sgn in profiles.level_table_segments(fs, settings.levels_rad_s, settings.dwell_s,
+                                                               settings.rest_s):
+        if sgn < 0:
+            continue  # |ratio| is even in the rate; the positive level suffices
+        settle = (stop - start) // 2
+        sl = slice(start + settle, stop)
+        t_avg = (stop - start - settle) / fs
+        for i in range(cfg.n_axes):
+            ri = out.rate_i_rad_s[sl, i].mean()
+            qi = out.quadrature_rad_s[sl, i].mean()
+            p = math.hypot(ri, qi) / sf_e[i]
+            q = float(out.drive_amplitude_m[sl, i].mean())
+            m = models[i]
+            ws = m.natural_frequencies_rad_s(0.0)[SENSE]
+            wd = 2 * math.pi * f_drive[i]
+            pred = float(sense_drive_ratio(m, wd, sgn * lv))
+            pts.append({"axis": "xyz"[i], "rate_rad_s": float(lv), "rate_deg_s": math.degrees(lv),
+                        "freq_ratio": float(wd / ws), "ratio_emulated": p / q, "ratio_predicted": pred,
+                        "ratio_matched_formula": float(2 * lv * m.gamma * cfg.quality_factor / ws),
+                        "q": cfg.quality_factor,
+                        # 1-sigma relative error of the point from the white rate noise over the average
+                        "noise_rel_sigma": float(arw / math.sqrt(t_avg) / lv),
+                        "within_tolerance": bool(abs(p / q / pred - 1) <= max(FIG3_TOLERANCE,
+                                                                              4 * arw / math.sqrt(t_avg) / lv))})
     return pts
 
 
-def run_case(index: int, params: dict, settings: SweepSettings) -> dict:
-    """Run and analyse one case (in a worker process); returns a JSON-ready row."""
+def _analyse_case(index: int, out, cfg) -> dict:
+    """:func:`gyro_sim.analysis.report.analyze_data` of the emulator output, in memory."""
     from gyro_sim.analysis.loading import RunData
     from gyro_sim.analysis.report import analyze_data
+
+    pad = lambda a: np.concatenate([a, np.zeros((a.shape[0], 3 - a.shape[1]))], axis=1) if a.shape[1] < 3 else a  # noqa
+    data = RunData(path=f"<case {index}>", imu_topic="/imu", t_s=out.t_s - out.t_s[0], t0_ns=0,
+                   rate=pad(out.rate_rad_s), fs_hz=cfg.output_rate_hz, axes=list(range(cfg.n_axes)),
+                   reference_topic="/gyro_sim/true_rate", reference=pad(out.true_rate_rad_s),
+                   reference_per_sample=True)
+    return analyze_data(data)
+
+
+def _case_metrics(res: dict, fig: dict, pts: list, cfg) -> dict:
+    """The :data:`CASE_METRICS` of a case from its analysis ``res``, figures ``fig`` and Fig. 3 points ``pts``."""
+    sf = [v for v in (res.get("scale_factor") or {}).values() if v]
+    fr = [f for f in res.get("frequency_response", []) if f.get("bandwidth_hz")]
+    noise = (res.get("noise") or {}).get("axes", {})
+
+    def mean_term(key):
+        v = [a[key]["value"] for a in noise.values() if a.get(key)]
+        return float(np.mean(v)) if v else None
+
+    sens = [p["ratio_emulated"] / p["rate_rad_s"] for p in pts]
+    return {
+        "scale_factor": float(np.mean([f["scale_factor"] for f in sf])) if sf else None,
+        "nonlinearity_pct_fs": float(np.mean([f["nonlinearity_pct_fs"] for f in sf])) if sf else None,
+        "sensitivity_per_rad_s": float(np.mean(sens)),
+        "sense_amplitude_m_per_rad_s": float(np.mean(1.0 / np.asarray(fig["scale_factor_rad_s_per_m"], float))),
+        "bandwidth_hz": float(np.mean([f["bandwidth_hz"] for f in fr])) if fr else None,
+        "bandwidth_model_hz": float(np.nanmean(fig["bandwidth_hz"])),
+        "arw_rad_s_rthz": mean_term("arw_rad_s_rthz"),
+        "arw_expected_rad_s_rthz": _arw_expected(fig, cfg),
+        "bias_instability_rad_s": mean_term("bias_instability_rad_s"),
+        "rise_time_s": _mean_or_none([e["metrics"]["rise_time_s"]["value"] for e in res.get("step_response", [])]),
+        "drive_frequency_hz": float(np.mean(fig["drive_frequency_hz"])),
+        "sense_frequency_hz": float(np.mean(fig["sense_frequency_hz"])),
+        "freq_ratio": float(np.mean(np.asarray(fig["drive_frequency_hz"]) / np.asarray(fig["sense_frequency_hz"]))),
+        "v_ac_v": float(np.mean(np.atleast_1d(fig["v_ac_v"]))),
+        "fig3_max_rel_dev": float(max(abs(p["ratio_emulated"] / p["ratio_predicted"] - 1) for p in pts)),
+        "fig3_all_within_tolerance": bool(all(p["within_tolerance"] for p in pts)),
+        "fig3_points": pts,
+    }
+
+
+def run_case(index: int, params: dict, settings: SweepSettings) -> CaseResult:
+    """Run and analyse one case (in a worker process).
+
+    Parameters
+    ----------
+    index : int
+        Case index (the emulator seed is ``settings.seed + index``).
+    params : dict
+        The case's parameters (see the module doc).
+    settings : SweepSettings
+        Profile and fixed settings.
+
+    Returns
+    -------
+    CaseResult
+        ``ok`` False with ``error`` when the emulator refuses the case.
+
+    Raises
+    ------
+    UserError
+        A parameter the user gave cannot be applied (the whole sweep stops).
+    """
     from gyro_sim.emulator import GyroEmulator
 
-    row = {"case": index, **params, "ok": False, "error": None}
     t0 = time.perf_counter()
     try:
         cfg = config_for(params, settings)
@@ -340,74 +594,52 @@ def run_case(index: int, params: dict, settings: SweepSettings) -> dict:
     except UserError:
         raise
     except Exception as exc:  # noqa: BLE001 - a refused case is a result, not a crash
-        row["error"] = f"{type(exc).__name__}: {exc}"
-        row["wall_s"] = time.perf_counter() - t0
-        return row
-    fs = cfg.output_rate_hz
-    na = cfg.n_axes
-    pad = lambda a: np.concatenate([a, np.zeros((a.shape[0], 3 - a.shape[1]))], axis=1) if a.shape[1] < 3 else a  # noqa
-    data = RunData(path=f"<case {index}>", imu_topic="/imu", t_s=out.t_s - out.t_s[0], t0_ns=0,
-                   rate=pad(out.rate_rad_s), fs_hz=fs, axes=list(range(na)), reference_topic="/gyro_sim/true_rate",
-                   reference=pad(out.true_rate_rad_s), reference_per_sample=True)
-    res = analyze_data(data)
-    sf = [v for v in (res.get("scale_factor") or {}).values() if v]
-    fr = [f for f in res.get("frequency_response", []) if f.get("bandwidth_hz")]
-    noise = (res.get("noise") or {}).get("axes", {})
-
-    def mean_term(key):
-        v = [a[key]["value"] for a in noise.values() if a.get(key)]
-        return float(np.mean(v)) if v else None
-
-    pts = _fig3_points(out, fig, emu, cfg, settings, fs)
-    sens = [p["ratio_emulated"] / p["rate_rad_s"] for p in pts]
-    cfg_err = cfg.errors
-    arw_exp = float(np.sqrt(np.mean(np.asarray(fig["arw_physical_rad_s_rthz"], float) ** 2)
-                            + cfg_err.angle_random_walk_rad_s_rthz ** 2))
-    row.update({
-        "ok": True,
-        "scale_factor": float(np.mean([f["scale_factor"] for f in sf])) if sf else None,
-        "nonlinearity_pct_fs": float(np.mean([f["nonlinearity_pct_fs"] for f in sf])) if sf else None,
-        "sensitivity_per_rad_s": float(np.mean(sens)),
-        "sense_amplitude_m_per_rad_s": float(np.mean(1.0 / np.asarray(fig["scale_factor_rad_s_per_m"], float))),
-        "bandwidth_hz": float(np.mean([f["bandwidth_hz"] for f in fr])) if fr else None,
-        "bandwidth_model_hz": float(np.nanmean(fig["bandwidth_hz"])),
-        "arw_rad_s_rthz": mean_term("arw_rad_s_rthz"),
-        "arw_expected_rad_s_rthz": arw_exp,
-        "bias_instability_rad_s": mean_term("bias_instability_rad_s"),
-        "rise_time_s": _mean_or_none([e["metrics"]["rise_time_s"]["value"] for e in res.get("step_response", [])]),
-        "drive_frequency_hz": float(np.mean(fig["drive_frequency_hz"])),
-        "sense_frequency_hz": float(np.mean(fig["sense_frequency_hz"])),
-        "freq_ratio": float(np.mean(np.asarray(fig["drive_frequency_hz"]) / np.asarray(fig["sense_frequency_hz"]))),
-        "v_ac_v": float(np.mean(np.atleast_1d(fig["v_ac_v"]))),
-        "fig3_max_rel_dev": float(max(abs(p["ratio_emulated"] / p["ratio_predicted"] - 1) for p in pts)),
-        "fig3_all_within_tolerance": bool(all(p["within_tolerance"] for p in pts)),
-        "fig3_points": pts,
-    })
+        return CaseResult(index, dict(params), error=f"{type(exc).__name__}: {exc}",
+                          wall_s=time.perf_counter() - t0)
+    res = _analyse_case(index, out, cfg)
+    metrics = _case_metrics(res, fig, _fig3_points(out, fig, emu, cfg, settings, cfg.output_rate_hz), cfg)
+    mcap = None
     if settings.mcap_dir:
         from gyro_sim.runs.synth import emulator_mcap
 
         Path(settings.mcap_dir).mkdir(parents=True, exist_ok=True)
         path = os.path.join(settings.mcap_dir, f"case_{index:04d}.mcap")
         emulator_mcap(path, out, fig, cfg, settings.seed + index)
-        row["mcap"] = path
-    row["wall_s"] = time.perf_counter() - t0
-    return row
+        mcap = path
+    return CaseResult(index, dict(params), ok=True, wall_s=time.perf_counter() - t0, mcap=mcap, **metrics)
 
 
 def rank_parameters(rows: list, params: list, metrics=tuple(METRICS)) -> dict:
-    """Elasticities and variance shares per metric (see module doc)."""
+    """Elasticities and variance shares per metric (see module doc).
+
+    Parameters
+    ----------
+    rows : list of CaseResult
+        The cases (those not ``ok`` or without a finite, positive metric are left out of that metric).
+    params : list of str
+        Parameter names; those that take one value only are not ranked.
+    metrics : sequence of str
+        Figures of merit ranked (default :data:`METRICS`).
+
+    Returns
+    -------
+    dict
+        ``{metric: {"n_cases", "r2", "params": [{"param", "elasticity", "log_regressor",
+        "variance_share", "variance_share_normalised"}, ...]}}``, parameters by decreasing share;
+        elasticity ``d ln(metric) / d ln(param)`` (dimensionless).
+    """
     out = {}
     for m in metrics:
-        ok = [r for r in rows if r.get("ok") and r.get(m) is not None and np.isfinite(r[m]) and r[m] > 0]
+        ok = [r for r in rows if r.ok and r.value(m) is not None and np.isfinite(r.value(m)) and r.value(m) > 0]
         entry = {"n_cases": len(ok), "r2": None, "params": []}
         out[m] = entry
-        varying = [p for p in params if len({r[p] for r in ok}) > 1]
+        varying = [p for p in params if len({r.value(p) for r in ok}) > 1]
         if len(ok) < len(varying) + 2 or not varying:
             continue
-        y = np.log([r[m] for r in ok])
+        y = np.log([r.value(m) for r in ok])
         cols, logs = [], {}
         for p in varying:
-            x = np.array([r[p] for r in ok], float)
+            x = np.array([r.value(p) for r in ok], float)
             logs[p] = bool(np.all(x > 0))
             cols.append(np.log(x) if logs[p] else x)
         X = np.column_stack([np.ones(len(ok))] + cols)
@@ -419,7 +651,7 @@ def rank_parameters(rows: list, params: list, metrics=tuple(METRICS)) -> dict:
         for k, p in enumerate(varying):
             b = float(coef[k + 1])
             xv = float(np.var(cols[k]))
-            el = b if logs[p] else b * float(np.mean([r[p] for r in ok]))
+            el = b if logs[p] else b * float(np.mean([r.value(p) for r in ok]))
             share = (b * b * xv / vy) if vy > 0 else 0.0
             rk.append({"param": p, "elasticity": el, "log_regressor": logs[p], "variance_share": share})
         tot = sum(r["variance_share"] for r in rk) or 1.0
@@ -429,15 +661,32 @@ def rank_parameters(rows: list, params: list, metrics=tuple(METRICS)) -> dict:
     return out
 
 
-def _progress(k, n, t0, row, stream):
+def _progress(k, n, t0, row: CaseResult, stream):
     el = time.perf_counter() - t0
     eta = el / k * (n - k)
-    msg = "ok" if row.get("ok") else f"FAILED ({row.get('error')})"
-    print(f"[{k}/{n}] case {row['case']} {msg}; {el:.1f} s elapsed, ~{eta:.0f} s left", file=stream, flush=True)
+    msg = "ok" if row.ok else f"FAILED ({row.error})"
+    print(f"[{k}/{n}] case {row.case} {msg}; {el:.1f} s elapsed, ~{eta:.0f} s left", file=stream, flush=True)
 
 
 def run_sweep(cases: list, settings: SweepSettings, jobs: int = 1, progress="stderr") -> list:
-    """Run all cases (in parallel with ``jobs`` > 1); rows in case order. ``progress``: a stream, or None."""
+    """Run all cases, in parallel worker processes with ``jobs`` > 1.
+
+    Parameters
+    ----------
+    cases : list of dict
+        Parameters of each case (:func:`sample_cases`).
+    settings : SweepSettings
+        Shared profile and settings.
+    jobs : int
+        Worker processes (1: in this process).
+    progress : "stderr", stream or None
+        Where a line per finished case goes (None: nowhere).
+
+    Returns
+    -------
+    list of CaseResult
+        In case order.
+    """
     if progress == "stderr":
         progress = sys.stderr
     rows = [None] * len(cases)
@@ -458,23 +707,31 @@ def run_sweep(cases: list, settings: SweepSettings, jobs: int = 1, progress="std
     return rows
 
 
-def _q_scaling(rows: list, params: list) -> dict | None:
-    """Sensitivity vs Q from a sweep that varies Q (other parameters at one setting)."""
+def q_scaling(rows: list, params: list) -> dict | None:
+    """Sensitivity vs Q from a sweep that varies Q (the other parameters at their most common setting).
+
+    Returns
+    -------
+    dict or None
+        ``q``, ``sensitivity_emulated``, ``sensitivity_predicted``, ``sensitivity_matched_formula``
+        (sense/drive ratio per rad/s, 1/(rad/s)), ``log_slope_emulated`` (d ln / d ln Q) and
+        ``max_rel_dev_vs_prediction``; None without two ok cases that differ in Q only.
+    """
     if "quality_factor" not in params:
         return None
-    ok = [r for r in rows if r.get("ok")]
+    ok = [r for r in rows if r.ok]
     others = [p for p in params if p != "quality_factor"]
     groups = {}
     for r in ok:
-        groups.setdefault(tuple(r[p] for p in others), []).append(r)
+        groups.setdefault(tuple(r.value(p) for p in others), []).append(r)
     key, grp = max(groups.items(), key=lambda kv: len(kv[1])) if groups else (None, [])
     if len(grp) < 2:
         return None
-    grp = sorted(grp, key=lambda r: r["quality_factor"])
-    qs = np.array([r["quality_factor"] for r in grp])
+    grp = sorted(grp, key=lambda r: r.value("quality_factor"))
+    qs = np.array([r.value("quality_factor") for r in grp])
 
     def per_rate(r, k):
-        p = [pt for pt in r["fig3_points"]]
+        p = [pt for pt in r.fig3_points]
         return float(np.mean([pt[k] / pt["rate_rad_s"] for pt in p]))
 
     meas = np.array([per_rate(r, "ratio_emulated") for r in grp])
@@ -486,118 +743,22 @@ def _q_scaling(rows: list, params: list) -> dict | None:
             "log_slope_emulated": slope, "max_rel_dev_vs_prediction": float(np.max(np.abs(meas / pred - 1)))}
 
 
-def write_sweep_outputs(rows: list, params: list, out_dir, settings: SweepSettings, make_plots: bool = True) -> dict:
-    from gyro_sim.analysis.report import _jsonable
+def case_count(specs: list, method: str, n: int | None) -> int:
+    """Cases that :func:`sample_cases` would make (nothing allocated).
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    ranking = rank_parameters(rows, params)
-    qsc = _q_scaling(rows, params)
-    pts = [dict(p, case=r["case"]) for r in rows if r.get("ok") for p in r["fig3_points"]]
-    fig3_dev = max((abs(p["ratio_emulated"] / p["ratio_predicted"] - 1) for p in pts), default=None)
-    cols = ["case", *params, "ok", "scale_factor", "sensitivity_per_rad_s", "sense_amplitude_m_per_rad_s",
-            "nonlinearity_pct_fs", "bandwidth_hz", "bandwidth_model_hz", "rise_time_s", "arw_rad_s_rthz",
-            "arw_expected_rad_s_rthz", "bias_instability_rad_s", "drive_frequency_hz", "sense_frequency_hz",
-            "freq_ratio", "v_ac_v", "fig3_max_rel_dev", "wall_s", "mcap", "error"]
-    with open(out / "results.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k) for k in cols})
-    summary = {"settings": dataclasses.asdict(settings), "parameters": params, "n_cases": len(rows),
-               "n_ok": sum(1 for r in rows if r.get("ok")), "ranking": ranking, "q_scaling": qsc,
-               "fig3": {"points": pts, "max_rel_dev": fig3_dev, "tolerance": FIG3_TOLERANCE,
-                        "drive_frequency_hook": drive_frequency_hook()},
-               "cases": rows}
-    with open(out / "results.json", "w") as fh:
-        json.dump(_jsonable(summary), fh, indent=1)
-    paths = {"csv": str(out / "results.csv"), "json": str(out / "results.json")}
-    if make_plots:
-        from gyro_sim.analysis import plots as P
+    Parameters
+    ----------
+    specs : list of ParamSpec
+        Swept parameters.
+    method : {"grid", "random", "sobol"}
+        Sampling.
+    n : int or None
+        Cases of a random or Sobol sample.
 
-        okrows = [r for r in rows if r.get("ok")]
-        varying = [p for p in params if len({r[p] for r in okrows}) > 1]
-        mets = [m for m in METRICS if any(r.get(m) is not None for r in okrows)]
-        if varying and mets:
-            paths["metrics"] = P.plot_sweep_metrics(okrows, varying, mets, out / "metrics_vs_params.png", METRICS)
-            rp = P.plot_ranking({m: ranking[m] for m in mets}, out / "ranking.png")
-            if rp:
-                paths["ranking"] = rp
-        if pts:
-            smap = _fig3_map(okrows, pts)
-            paths["fig3"] = P.plot_fig3(pts, out / "fig3.png", smap=smap, tol_pct=100 * FIG3_TOLERANCE)
-        if qsc:
-            paths["q_scaling"] = P.plot_q_scaling(qsc["q"], qsc["sensitivity_emulated"], qsc["sensitivity_predicted"],
-                                                  qsc["sensitivity_matched_formula"], out / "q_scaling.png")
-    md = _sweep_markdown(summary, paths)
-    with open(out / "report.md", "w") as fh:
-        fh.write(md)
-    paths["report_md"] = str(out / "report.md")
-    return paths
-
-
-def _fig3_map(rows, pts):
-    """Frequency-domain map around the emulated points, at the first case's operating point."""
-    from gyro_sim.physics.dynamics import OperatingPoint, build_model
-    from gyro_sim.physics.sensitivity import sensitivity_map
-
-    r0 = rows[0]
-    q = pts[0]["q"]
-    fr = np.array([p["freq_ratio"] for p in pts])
-    lo, hi = min(fr.min(), 0.995), max(fr.max(), 1.005)
-    rate = np.radians(np.linspace(0, max(p["rate_deg_s"] for p in pts) * 1.1, 120))
-    from gyro_sim.physics.params import DeviceParams
-
-    op = OperatingPoint(v_dc_drive_v=r0.get("v_dc_v", 10.0), v_dc_sense_v=r0.get("v_dc_v", 10.0),
-                        v_ac_v=r0.get("v_ac_v", 0.0), q_drive=q, q_sense=q)
-    return sensitivity_map(build_model(DeviceParams(), op), rate, np.linspace(lo, hi, 160))
-
-
-def _sweep_markdown(s: dict, paths: dict) -> str:
-    L = ["# gyro-sim sweep", "", f"{s['n_ok']} of {s['n_cases']} cases ran; parameters: "
-         + ", ".join(f"`{p}`" for p in s["parameters"]), ""]
-    fails = [r for r in s["cases"] if not r.get("ok")]
-    if fails:
-        L += ["Failed cases:", ""] + [f"- case {r['case']} ({', '.join(f'{p}={r[p]:g}' for p in s['parameters'])}): "
-                                      f"{r['error']}" for r in fails] + [""]
-    L += ["## Ranking (normalised sensitivity d ln(metric) / d ln(param); share of variance of ln(metric))", ""]
-    for m, e in s["ranking"].items():
-        if not e["params"]:
-            continue
-        L += [f"**{METRICS.get(m, m)}** (R^2 = {e['r2']:.3f}, {e['n_cases']} cases)" if e["r2"] is not None
-              else f"**{METRICS.get(m, m)}**", "", "| parameter | elasticity | variance share |", "|---|---|---|"]
-        L += [f"| {p['param']} | {p['elasticity']:+.3g} | {100 * p['variance_share']:.1f} % |" for p in e["params"]]
-        L.append("")
-    q = s.get("q_scaling")
-    if q:
-        L += ["## Sensitivity vs Q", "",
-              f"d ln(sense/drive) / d ln Q = {q['log_slope_emulated']:.4f} (matched modes: 1); emulated vs "
-              f"frequency-domain prediction at the operating point: max deviation {100 * q['max_rel_dev_vs_prediction']:.2g} %",
-              "", "| Q | emulated (1/(rad/s)) | predicted | matched formula 2 gamma Q / w |", "|---|---|---|---|"]
-        L += [f"| {a:g} | {b:.6g} | {c:.6g} | {d:.6g} |" for a, b, c, d in
-              zip(q["q"], q["sensitivity_emulated"], q["sensitivity_predicted"], q["sensitivity_matched_formula"])]
-        L.append("")
-    f3 = s["fig3"]
-    if f3["points"]:
-        L += ["## Fig. 3 (sense/drive ratio vs rate and normalised excitation frequency)", "",
-              f"{len(f3['points'])} emulated points; max |emulated / frequency-domain - 1| = "
-              f"{100 * f3['max_rel_dev']:.3g} %; {sum(p['within_tolerance'] for p in f3['points'])} of "
-              f"{len(f3['points'])} within tolerance (max of {100 * f3['tolerance']:g} % and 4 sigma of the white-noise "
-              f"error of the point's average, ARW / sqrt(T) / rate)."]
-        if not f3["drive_frequency_hook"]:
-            L += ["", "The emulator drives at its own drive resonance (no explicit drive-frequency hook), so each "
-                  "case contributes points at its own normalised excitation frequency w_drive / w_sense; an "
-                  "`EmulatorConfig.drive_frequency_hz` would let the sweep cover the map's frequency axis "
-                  "(`--param excitation_ratio=0.98:1.02:9`)."]
-        L.append("")
-    if paths:
-        L += ["## Plots", ""] + [f"![{k}]({os.path.basename(v)})" for k, v in paths.items()
-                                 if str(v).endswith(".png")]
-    return "\n".join(L) + "\n"
-
-
-def _case_count(specs: list, method: str, n: int | None) -> int:
-    """Cases that :func:`sample_cases` would make (no allocation)."""
+    Returns
+    -------
+    int
+    """
     if not specs:
         return 1
     if method != "grid":
@@ -605,71 +766,30 @@ def _case_count(specs: list, method: str, n: int | None) -> int:
     return math.prod(len(s.values) if s.values is not None else (s.n or 1) for s in specs)
 
 
-def _check_settings(args) -> None:
-    """Profile options: finite, positive (one line naming the option)."""
-    for opt, value, lo in (("--dwell-s", args.dwell_s, 0.0), ("--noise-s", args.noise_s, 0.0),
-                           ("--rate-max-deg-s", args.rate_max_deg_s, 0.0)):
-        if not (math.isfinite(value) and value > lo):
-            raise UserError(f"{opt} {value!r}: must be a finite number > 0")
-    if args.levels < 1:
-        raise UserError(f"--levels {args.levels}: must be >= 1")
+def check_size(cases_n: int, settings: SweepSettings, jobs: int) -> None:
+    """Refuse a sweep beyond :data:`MAX_CASES` or the memory of ``jobs`` cases at once.
 
+    Parameters
+    ----------
+    cases_n : int
+        Cases of the sweep (:func:`case_count`).
+    settings : SweepSettings
+        Gives the samples per case (:meth:`SweepSettings.profile_steps`).
+    jobs : int
+        Worker processes (cases held in memory at once).
 
-def _check_size(cases_n: int, settings: SweepSettings, jobs: int) -> None:
-    """Refuse a sweep beyond :data:`MAX_CASES` or the memory of ``jobs`` cases at once."""
+    Raises
+    ------
+    ResourceLimitError
+        Too many cases, or ``samples x _CASE_BYTES_PER_SAMPLE x jobs`` over the memory limit.
+    """
     if cases_n > MAX_CASES:
         raise ResourceLimitError(f"{cases_n} cases: at most {MAX_CASES} per sweep; use fewer --param values or a "
                                  "smaller --n")
     steps = settings.profile_steps()
     n_jobs = max(1, min(jobs, cases_n))
-    fs = float(settings.base.get("output_rate_hz", 400.0))
+    fs = settings.output_rate_hz
     check_memory(steps * _CASE_BYTES_PER_SAMPLE * n_jobs,
                  f"--noise-s {settings.noise_s:g} s, --dwell-s {settings.dwell_s:g} s x {2 * settings.n_levels} levels "
                  f"at {fs:g} Hz ({steps:.3g} samples per case) x {n_jobs} job(s)",
                  "shorten --noise-s / --dwell-s or lower --jobs")
-
-
-def run_sweep_cli(args) -> int:
-    """``gyro-sim sweep``: every option, the output directory and the size checked before the first case."""
-    from gyro_sim.cli.app import check_output_dir
-
-    _check_settings(args)
-    specs = [parse_param(t) for t in args.param]
-    names = [s.name for s in specs]
-    if len(set(names)) != len(names):
-        raise UserError("--param: a parameter is given twice")
-    base = {}
-    for t in args.set:
-        if "=" not in t:
-            raise UserError(f"--set {t!r}: expected NAME=VALUE")
-        k, v = t.split("=", 1)
-        k = ALIASES.get(k.strip(), k.strip())
-        _check_name(k)
-        try:
-            base[k] = float(v)
-        except ValueError:
-            base[k] = v
-    if "excitation_ratio" in names and drive_frequency_hook() is None:
-        raise UserError("excitation_ratio needs an explicit drive frequency in the emulator "
-                        "(EmulatorConfig.drive_frequency_hz), which this core does not have")
-    jobs = args.jobs if args.jobs > 0 else (os.cpu_count() or 1)
-    settings = SweepSettings(n_axes=args.axes, rate_max_rad_s=math.radians(args.rate_max_deg_s),
-                             n_levels=args.levels, dwell_s=args.dwell_s, noise_s=args.noise_s, seed=args.seed,
-                             base=base, mcap_dir=os.path.join(args.out, "cases") if args.mcap else None)
-    n_cases = _case_count(specs, args.sample, args.n)
-    if args.sample == "grid" or args.n is not None:
-        _check_size(n_cases, settings, jobs)
-    cases = sample_cases(specs, args.sample, args.n, args.seed)
-    # validate the first case here (one clear line instead of N worker errors)
-    try:
-        config_for(cases[0], settings)
-    except (TypeError, ValueError) as exc:
-        raise UserError(f"case 0 ({cases[0]}): {exc}") from None
-    check_output_dir(args.out, "--out")
-    if settings.mcap_dir:
-        check_output_dir(settings.mcap_dir, "--out")
-    print(f"gyro-sim sweep: {len(cases)} cases, {jobs} job(s)", file=sys.stderr)
-    rows = run_sweep(cases, settings, jobs=jobs)
-    paths = write_sweep_outputs(rows, names, args.out, settings, make_plots=not args.no_plots)
-    print(open(paths["report_md"]).read())
-    return 0 if any(r.get("ok") for r in rows) else 1

@@ -28,7 +28,8 @@ from gyro_sim.validation import UserError, one_line, os_error_text
 COMMAND_MODULES = [
     "gyro_sim.cli.physics",   # modes, static, sensitivity
     "gyro_sim.cli.simulate",  # simulate
-    "gyro_sim.cli.analysis",  # analyze, sweep
+    "gyro_sim.cli.analysis",  # analyze
+    "gyro_sim.cli.sweep",     # sweep
 ]
 
 #: entry-point group of sub-command modules from other packages (``name = "package.module"``)

@@ -117,6 +117,7 @@ def _emit(args, payload: dict, table: str):
 
 # ------------------------------------------------------------------ modes
 def cmd_modes(args) -> int:
+    """``gyro-sim modes``: natural frequencies (Hz) of drive and sense, unbiased, biased and spinning; exit 0."""
     params = _device(args)  # file errors before the physics modules load
     from gyro_sim.physics.dynamics import DRIVE, SENSE, build_model
     from gyro_sim.physics.modes import eigenvalues_beta_l, natural_frequency_hz, plane_tip_body
@@ -186,6 +187,7 @@ def cmd_modes(args) -> int:
 
 # ----------------------------------------------------------------- static
 def cmd_static(args) -> int:
+    """``gyro-sim static``: static deflection (um) vs V_DC and pull-in (V), Fig. 2; exit 0."""
     params = _device(args)
     if args.points < 4:
         raise UserError(f"--points {args.points}: need >= 4 samples along the two branches")
@@ -252,6 +254,7 @@ def cmd_static(args) -> int:
 
 # ------------------------------------------------------------ sensitivity
 def cmd_sensitivity(args) -> int:
+    """``gyro-sim sensitivity``: sense/drive ratio vs rate (deg/s) and excitation frequency (Fig. 3); exit 0."""
     params = _device(args)
     op = _op(args)
     if not (0 < args.freq_min < args.freq_max):
@@ -297,6 +300,7 @@ def cmd_sensitivity(args) -> int:
 
 
 def register(sub) -> None:
+    """Add the ``modes``, ``static`` and ``sensitivity`` sub-commands to the ``argparse`` sub-parsers ``sub``."""
     p = sub.add_parser("modes", help="natural frequencies of drive and sense (Hz), biased and spinning")
     _common(p)
     p.set_defaults(func=cmd_modes)

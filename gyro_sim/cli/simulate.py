@@ -83,6 +83,7 @@ def cmd_simulate(args) -> int:
 
 
 def register(sub) -> None:
+    """Add the ``simulate`` sub-command to the ``argparse`` sub-parsers ``sub``."""
     p = sub.add_parser("simulate", help="headless emulator run to MCAP (faster than real time)")
     p.add_argument("--profile", default="step",
                    help="step | ramp | sine | chirp | zero | demo | TABLE.csv (t_s, wx, wy, wz in rad/s) | RUN.mcap")

@@ -1,6 +1,12 @@
-"""Matplotlib figures of the physics core (Fig. 2 and Fig. 3 reproductions).
+"""Matplotlib figures of the physics core: Fig. 2 and Fig. 3, the one place they are drawn.
 
-Only the edges use degrees, Hz and micrometres; inputs are SI.
+* :func:`plot_static_branches`: Fig. 2, static deflection vs DC bias;
+* :func:`plot_sensitivity_map`: Fig. 3 from the frequency-domain map (surface and map);
+* :func:`plot_fig3_points`: Fig. 3 reconstructed from emulated constant-rate runs
+  (``gyro-sim sweep``), the map with the emulated points and ratio vs rate.
+
+Only the edges use degrees, Hz and micrometres; inputs are SI (the points of
+:func:`plot_fig3_points` carry their units in their keys).
 """
 from __future__ import annotations
 
@@ -10,11 +16,34 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_static_branches", "plot_sensitivity_map"]
+__all__ = ["plot_static_branches", "plot_sensitivity_map", "plot_fig3_points"]
+
+_FREQ_LABEL = "normalised excitation frequency  w / w_sense"
+_RATE_LABEL = "angular rate (deg/s)"
+
+
+def _map_panel(fig, ax, smap, label: str):
+    """The Fig. 3 map (colour: sense/drive ratio) vs normalised excitation frequency and rate (deg/s)."""
+    im = ax.pcolormesh(smap.freq_ratio, smap.rate_deg_s, smap.ratio, shading="auto", cmap="viridis")
+    fig.colorbar(im, ax=ax, label=label)
+    ax.set_xlabel(_FREQ_LABEL)
+    ax.set_ylabel(_RATE_LABEL)
+    return im
 
 
 def plot_static_branches(branches, path, title=None):
-    """Fig. 2: far-end (tip of end body) static deflection vs V_DC, stable solid, unstable dashed."""
+    """Fig. 2: far-end (tip of end body) static deflection vs V_DC, stable solid, unstable dashed.
+
+    Parameters
+    ----------
+    branches : sequence of StaticBranch
+        :func:`gyro_sim.physics.statics.trace_branch` results (deflections in m, voltages in V);
+        plotted in um vs V.
+    path : path-like
+        PNG written.
+    title : str, optional
+        Figure title.
+    """
     fig, ax = plt.subplots(figsize=(7.0, 4.8), dpi=130)
     markers = ["D", "o", "s", "^", "v"]
     colors = ["tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown"]
@@ -41,7 +70,17 @@ def plot_static_branches(branches, path, title=None):
 
 
 def plot_sensitivity_map(smap, path, title=None):
-    """Fig. 3: sensitivity (sense/drive amplitude) vs rate (deg/s) and normalised excitation frequency."""
+    """Fig. 3: sensitivity (sense/drive amplitude) vs rate (deg/s) and normalised excitation frequency.
+
+    Parameters
+    ----------
+    smap : SensitivityMap
+        :func:`gyro_sim.physics.sensitivity.sensitivity_map` (rates in deg/s, frequencies normalised).
+    path : path-like
+        PNG written (surface left, map right).
+    title : str, optional
+        Figure title.
+    """
     fig = plt.figure(figsize=(11.0, 4.6), dpi=130)
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     F, R = np.meshgrid(smap.freq_ratio, smap.rate_deg_s)
@@ -51,11 +90,72 @@ def plot_sensitivity_map(smap, path, title=None):
     ax3.set_zlabel("sense / drive")
     ax3.view_init(elev=28, azim=-128)
     ax2 = fig.add_subplot(1, 2, 2)
-    im = ax2.pcolormesh(smap.freq_ratio, smap.rate_deg_s, smap.ratio, shading="auto", cmap="viridis")
-    fig.colorbar(im, ax=ax2, label="sense / drive amplitude ratio")
-    ax2.set_xlabel("normalised excitation frequency  w / w_sense")
-    ax2.set_ylabel("angular rate (deg/s)")
+    _map_panel(fig, ax2, smap, "sense / drive amplitude ratio")
     fig.suptitle(title or f"Fig. 3 reproduced: Q = {smap.q_sense:g}, f_sense = {smap.sense_frequency_hz:.1f} Hz")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def plot_fig3_points(points: list, path, smap=None, tol_pct=None) -> str:
+    """Fig. 3 reconstructed from emulated constant-rate runs: emulated vs frequency-domain sense/drive ratios.
+
+    Left: the map (colour, when ``smap`` is given) with the emulated points at the map's Q (circles);
+    right: ratio vs rate for each normalised excitation frequency, prediction (lines) and emulation
+    (circles).
+
+    Parameters
+    ----------
+    points : list of dict
+        Fig. 3 points of ``gyro-sim sweep`` with keys ``freq_ratio`` (w / w_sense), ``rate_deg_s``
+        (deg/s), ``ratio_emulated``, ``ratio_predicted`` (dimensionless) and ``q``.
+    path : path-like
+        PNG written.
+    smap : SensitivityMap, optional
+        Frequency-domain map drawn under the points.
+    tol_pct : float, optional
+        Tolerance (%) quoted in the title.
+
+    Returns
+    -------
+    str
+        ``path``.
+    """
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11.5, 4.6))
+    fr = np.array([p["freq_ratio"] for p in points])
+    rate = np.array([p["rate_deg_s"] for p in points])
+    meas = np.array([p["ratio_emulated"] for p in points])
+    pred = np.array([p["ratio_predicted"] for p in points])
+    if smap is not None:
+        _map_panel(fig, a1, smap, "sense / drive (frequency-domain map)")
+        a1.set_xlim(smap.freq_ratio[0], smap.freq_ratio[-1])
+    q0 = points[0].get("q")
+    same_q = np.array([p.get("q") == q0 for p in points])  # the map is drawn at one Q: overlay only its points
+    sc = a1.scatter(fr[same_q], rate[same_q], c=meas[same_q], cmap="viridis", edgecolors="white", s=46, lw=1.0,
+                    zorder=3,
+                    vmin=None if smap is None else smap.ratio.min(), vmax=None if smap is None else smap.ratio.max())
+    if smap is None:
+        fig.colorbar(sc, ax=a1, label="sense / drive (emulated)")
+    a1.set_xlabel(_FREQ_LABEL)
+    a1.set_ylabel(_RATE_LABEL)
+    a1.set_title(f"map (colour) and emulated points (circles), Q = {q0:g}")
+    # right: ratio vs rate for each frequency ratio, predicted line vs emulated markers
+    for k, f0 in enumerate(np.unique(np.round(fr, 7))):
+        sel = np.isclose(fr, f0, rtol=0, atol=5e-8)
+        o = np.argsort(rate[sel])
+        c = plt.cm.plasma(k / max(1, len(np.unique(np.round(fr, 7))) - 1) * 0.85)
+        a2.plot(rate[sel][o], pred[sel][o], "-", color=c, lw=1.2)
+        a2.plot(rate[sel][o], meas[sel][o], "o", color=c, ms=5, mfc="none",
+                label=f"w/ws = {f0:.5f}" + (f", Q = {points[int(np.flatnonzero(sel)[0])].get('q'):g}"
+                                             if points[int(np.flatnonzero(sel)[0])].get("q") else ""))
+    err = np.max(np.abs(meas / pred - 1)) * 100 if len(pred) else float("nan")
+    a2.set_xlabel(_RATE_LABEL)
+    a2.set_ylabel("sense / drive amplitude ratio")
+    a2.set_title(f"lines: frequency-domain prediction, circles: emulated (max dev {err:.2g} %"
+                 + (f", tol {tol_pct:g} %)" if tol_pct is not None else ")"), fontsize=9)
+    a2.legend(loc="upper left", fontsize=7.5)
+    fig.suptitle("Fig. 3 reconstructed from emulated constant-rate runs")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return str(path)

@@ -1,12 +1,11 @@
 """Offline analysis (gyro_sim.analysis): Allan figures, exact scale-factor fits, emulator ARW, dynamics."""
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
 
-from gyro_sim.runs import synth
+from gyro_sim.runs import profiles, synth
 from gyro_sim.analysis.loading import RunData
 from gyro_sim.analysis.report import analyze, analyze_data
 from gyro_sim.analysis.scale_factor import detect_segments, fit_axis, segment_means
@@ -118,7 +117,7 @@ def test_cross_axis_sensitivity_exact():
 def emulated_run(tmp_path_factory):
     """Emulator, 3 axes, physical noise off, configured ARW: 20 s rest + a step table, written as MCAP."""
     fs = 400.0
-    prof = np.concatenate([np.zeros((int(20 * fs), 3)), synth.step_table(fs, np.radians([20, 100]), 0.3)])
+    prof = profiles.step_table(fs, np.radians([20, 100]), 0.3, rest_s=20.0)
     out, fig, emu = synth.emulate(prof, seed=5, thermomechanical_noise=False, pickoff_noise_f_rthz=0.0,
                                   angle_random_walk_rad_s_rthz=2e-3)
     path = tmp_path_factory.mktemp("emu") / "run.mcap"
@@ -150,7 +149,7 @@ def test_emulator_arw_recovered_within_10_percent(emulated_run, tmp_path):
 
 def test_chirp_bandwidth_and_group_delay_match_the_model():
     fs = 400.0
-    prof = np.concatenate([np.zeros((80, 3)), synth.chirp(fs, 4.0, 1.0, 150.0, 0.5)])
+    prof = np.concatenate([np.zeros((80, 3)), profiles.chirp(fs, 4.0, 1.0, 150.0, 0.5)])
     out, fig, emu = synth.emulate(prof, seed=3, thermomechanical_noise=False, pickoff_noise_f_rthz=0.0,
                                   angle_random_walk_rad_s_rthz=1e-4)
     res = analyze_data(_rundata(out.t_s - out.t_s[0], out.rate_rad_s, out.true_rate_rad_s))

@@ -1,14 +1,13 @@
 """`gyro-sim analyze` on damaged and foreign files: truncated, corrupted, missing topics, rosbag2 recordings."""
 from __future__ import annotations
 
-import math
 import os
 
 import numpy as np
 import pytest
 
 from gyro_sim.analysis import MissingTopicError
-from gyro_sim.runs import synth
+from gyro_sim.runs import profiles, synth
 from gyro_sim.analysis.report import analyze
 from gyro_sim.cli.app import main
 
@@ -18,7 +17,7 @@ FS = 400.0
 @pytest.fixture(scope="module")
 def full_run(tmp_path_factory):
     """22 s synthetic run: 10 s rest, then a +-20/+-100 deg/s table on each axis (1 s each); S = 1.01."""
-    prof = np.concatenate([np.zeros((int(10 * FS), 3)), synth.step_table(FS, np.radians([20, 100]), 1.0)])
+    prof = profiles.step_table(FS, np.radians([20, 100]), 1.0, rest_s=10.0)
     t = np.arange(len(prof)) / FS
     y = prof * 1.01 + 1e-3 * np.random.default_rng(0).standard_normal(prof.shape)
     path = tmp_path_factory.mktemp("runs") / "full.mcap"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gyro_sim.analysis import dynamics_id as dyn
-from gyro_sim.runs import synth
+from gyro_sim.runs import profiles, synth
 from gyro_sim.analysis.loading import RunData
 from gyro_sim.analysis.report import analyze_data, render_markdown
 
@@ -23,10 +23,8 @@ def _rundata(out):
 
 def _profile(level_deg_s, n_pairs, dwell_s=0.4, rest_s=1.0):
     """rest, then n_pairs x (+level, 0) on one axis: 2 n_pairs steps."""
-    n_d = int(dwell_s * FS)
     lv = math.radians(level_deg_s)
-    x = np.concatenate([np.zeros(int(rest_s * FS))] + [np.r_[np.full(n_d, lv), np.zeros(n_d)] for _ in range(n_pairs)])
-    return x[:, None]
+    return profiles.piecewise_constant(FS, [(rest_s, 0.0)] + [(dwell_s, lv), (dwell_s, 0.0)] * n_pairs, n_axes=1)
 
 
 def _predicted_step(emu):

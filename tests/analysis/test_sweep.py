@@ -27,8 +27,8 @@ def test_matched_mode_sensitivity_scales_with_q(q_rows):
     Against the matched-mode formula 2 gamma Q / w within 3 % (the residual split detunes Q = 400 by 2 %), and
     against the frequency-domain map at the operating point within FIG3_TOLERANCE.
     """
-    assert all(r["ok"] for r in q_rows)
-    qsc = sw._q_scaling(q_rows, ["quality_factor"])
+    assert all(r.ok for r in q_rows)
+    qsc = sw.q_scaling(q_rows, ["quality_factor"])
     meas = np.array(qsc["sensitivity_emulated"])
     assert np.allclose(meas / np.array(qsc["sensitivity_matched_formula"]), 1.0, rtol=0.03)
     assert np.allclose(meas / np.array(qsc["sensitivity_predicted"]), 1.0, rtol=sw.FIG3_TOLERANCE)
@@ -38,7 +38,7 @@ def test_matched_mode_sensitivity_scales_with_q(q_rows):
 
 
 def test_fig3_points_agree_with_frequency_domain_map(q_rows):
-    pts = [p for r in q_rows for p in r["fig3_points"]]
+    pts = [p for r in q_rows for p in r.fig3_points]
     assert len(pts) == 9
     for p in pts:
         assert p["ratio_emulated"] == pytest.approx(p["ratio_predicted"], rel=sw.FIG3_TOLERANCE)
@@ -46,9 +46,9 @@ def test_fig3_points_agree_with_frequency_domain_map(q_rows):
         assert p["freq_ratio"] == pytest.approx(1.000245, abs=2e-5)  # the emulator's own operating point
     # other figures of the cases
     for r in q_rows:
-        assert r["scale_factor"] == pytest.approx(1.0, abs=0.01)
-        assert r["bandwidth_hz"] == pytest.approx(r["bandwidth_model_hz"], rel=0.08)
-        assert r["arw_rad_s_rthz"] == pytest.approx(1e-4, rel=0.15)
+        assert r.scale_factor == pytest.approx(1.0, abs=0.01)
+        assert r.bandwidth_hz == pytest.approx(r.bandwidth_model_hz, rel=0.08)
+        assert r.arw_rad_s_rthz == pytest.approx(1e-4, rel=0.15)
 
 
 def test_parse_and_sample():
@@ -68,9 +68,9 @@ def test_parse_and_sample():
 def test_ranking_recovers_known_elasticities():
     rng = np.random.default_rng(0)
     rows = []
-    for _ in range(40):
+    for i in range(40):
         a, b = rng.uniform(1, 10), rng.uniform(1, 10)
-        rows.append({"ok": True, "a": a, "b": b, "scale_factor": 3 * a**2 / math.sqrt(b)})
+        rows.append(sw.CaseResult(i, {"a": a, "b": b}, ok=True, scale_factor=3 * a**2 / math.sqrt(b)))
     rk = sw.rank_parameters(rows, ["a", "b"], metrics=("scale_factor",))["scale_factor"]
     el = {p["param"]: p["elasticity"] for p in rk["params"]}
     assert el["a"] == pytest.approx(2.0, abs=1e-9) and el["b"] == pytest.approx(-0.5, abs=1e-9)
@@ -117,4 +117,6 @@ def test_sweep_cli_parallel(tmp_path, capsys):
 
 def test_refused_case_is_recorded_not_fatal():
     rows = sw.run_sweep([{"drive_amplitude_fraction": 0.5}], SETTINGS, progress=None)
-    assert not rows[0]["ok"] and "linearity" in rows[0]["error"]
+    assert not rows[0].ok and "linearity" in rows[0].error
+    assert rows[0].as_row() == {"case": 0, "drive_amplitude_fraction": 0.5, "ok": False, "error": rows[0].error,
+                                "wall_s": rows[0].wall_s}
