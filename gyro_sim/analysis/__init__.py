@@ -4,12 +4,14 @@ Modules
 -------
 loading        read an MCAP run (Imu + optional reference), tolerant of truncation/corruption
 scale_factor   settled-segment detection, scale factor/bias/nonlinearity/cross-axis/asymmetry fits
-noise_terms    overlapping Allan deviation and IEEE 952 terms (via gyro_sim.analysis.allan)
+allan          overlapping Allan deviation, confidence intervals, IEEE 952 noise terms
 dynamics_id    step metrics, frequency response (cross-spectral, step, sine fit), bandwidth, group delay
 report         ``analyze``: the whole pipeline, report.md / report.json / PNGs
 plots          matplotlib figures
-synth          rate profiles, MCAP writing of synthetic and emulated runs
 sweep          ``gyro-sim sweep``: parameter sampling, parallel emulator cases, ranking, Fig. 3
+sweep_report   the sweep's result files (CSV, JSON, report.md, PNGs)
+
+Rate profiles and synthetic runs live in :mod:`gyro_sim.runs`.
 """
 from gyro_sim.analysis.loading import MissingTopicError, RunData, load_run
 from gyro_sim.analysis.report import analyze, analyze_data

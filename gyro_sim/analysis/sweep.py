@@ -480,7 +480,7 @@ def _fig3_points(out, fig, emu, cfg, settings: SweepSettings, fs: float):
     sf_e = np.asarray(fig["scale_factor_rad_s_per_m"], float)
     f_drive = np.asarray(fig["drive_frequency_hz"], float)
     v_ac = float(np.mean(np.atleast_1d(fig["v_ac_v"])))
-    devices = getattr(emu, "devices", None) or [cfg.device] * cfg.n_axes
+    devices = emu.devices
     pts = []
     models = []
     for i in range(cfg.n_axes):
