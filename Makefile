@@ -23,7 +23,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml setup.py setup.cfg package.xml ros_node/bin/node ros_node/config/gyro_sim.params.yaml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip >/dev/null
-	$(PY) -m pip install -e '.[ros,test]'
+	$(PY) -m pip install -e '.[ros,test,cluster]'
 	@# editable installs skip data_files: lay the ament files (marker, package.xml,
 	@# lib/gyro_sim/node) into the venv prefix exactly as a plain `pip install .` does
 	install -D -m 644 resource/gyro_sim $(VENV)/share/ament_index/resource_index/packages/gyro_sim
@@ -36,7 +36,8 @@ run: $(STAMP)
 	$(VENV)/bin/gyro-sim demo --out-dir recordings
 
 test: $(STAMP)
-	$(PY) -m pytest -q -ra
+	$(VENV)/bin/ruff check .
+	$(PY) -m pytest -q -ra --doctest-modules tests gyro_sim
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

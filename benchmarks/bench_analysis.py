@@ -33,9 +33,9 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from gyro_sim import mcap as rec  # noqa: E402
-from gyro_sim.runs import synth  # noqa: E402
 from gyro_sim.analysis.report import analyze  # noqa: E402
 from gyro_sim.emulator.errors import ErrorModelConfig, ImuErrorModel  # noqa: E402
+from gyro_sim.runs import synth  # noqa: E402
 
 
 def make_profile(fs, minutes):

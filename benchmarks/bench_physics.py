@@ -26,7 +26,7 @@ import numpy as np
 from scipy.optimize import fsolve, minimize_scalar
 
 from gyro_sim.physics import statics
-from gyro_sim.physics.dynamics import DRIVE, SENSE, OperatingPoint, build_model
+from gyro_sim.physics.dynamics import SENSE, OperatingPoint, build_model
 from gyro_sim.physics.electrostatics import generalized_force_per_v2
 from gyro_sim.physics.params import DeviceParams
 from gyro_sim.physics.sensitivity import sensitivity_map
@@ -77,11 +77,11 @@ def naive_curves(p, n_points, deltas_by_case):
     _clear_caches()
     out, failures = [], 0
     v0sq = p.parallel_plate_pull_in_v() ** 2
-    for (model, w), deltas in zip([(m, w) for m in MODELS for w in SPINS_RAD_S], deltas_by_case):
+    for (model, w), deltas in zip([(m, w) for m in MODELS for w in SPINS_RAD_S], deltas_by_case, strict=False):
         S = statics.tip_stiffness(p, "sense", w)
         statics._tip_stiffness_cached.cache_clear()  # count one expm per case, like the vectorised path
         S = np.array(S)
-        g, e = p.gap_m, p.eccentricity_m
+        g = p.gap_m
         guess = np.array([0.0, 0.0])
         v2 = np.empty(len(deltas))
         vl = np.empty(len(deltas))
@@ -128,19 +128,22 @@ def main(argv=None):
     t_vec, curves = _best(lambda: vectorised_curves(p, args.points), args.repeat)
     deltas = [c.far_end_m for c in curves]
     t_naive, (naive, failures) = _best(lambda: naive_curves(p, args.points, deltas), 1)
-    dv = max(np.max(np.abs(n[0] - c.v_dc_v)) / c.pull_in_v for n, c in zip(naive, curves))
-    dvl = max(np.max(np.abs(n[1] - c.beam_end_m)) / p.gap_m for n, c in zip(naive, curves))
-    dpi = max(abs(n[2] / c.pull_in_v - 1) for n, c in zip(naive, curves))
+    dv = max(np.max(np.abs(n[0] - c.v_dc_v)) / c.pull_in_v for n, c in zip(naive, curves, strict=False))
+    dvl = max(np.max(np.abs(n[1] - c.beam_end_m)) / p.gap_m for n, c in zip(naive, curves, strict=False))
+    dpi = max(abs(n[2] / c.pull_in_v - 1) for n, c in zip(naive, curves, strict=False))
     n_cases = len(curves)
     print(f"pull-in curves: {len(MODELS)} models x {len(SPINS_RAD_S)} spins (0, 100, 1000 Hz), "
           f"{args.points} points each, stable + unstable branch, pull-in search included")
-    print(f"  vectorised trace_branch      {t_vec * 1e3:9.2f} ms  ({t_vec / n_cases * 1e3:.2f} ms per curve, best of {args.repeat})")
+    print(f"  vectorised trace_branch      {t_vec * 1e3:9.2f} ms  "
+          f"({t_vec / n_cases * 1e3:.2f} ms per curve, best of {args.repeat})")
     print(f"  naive per-point fsolve loop  {t_naive * 1e3:9.2f} ms  ({failures} points where fsolve returned ier != 1)")
     print(f"  ratio naive / vectorised     {t_naive / t_vec:9.1f} x")
     print(f"  agreement: max |dV| / V_pi = {dv:.1e}, max |dv_L| / g = {dvl:.1e}, pull-in rel {dpi:.1e}")
     for c in curves:
-        print(f"    {c.model:11s} Omega = {c.omega_rad_s / (2 * math.pi):6.0f} Hz: V_pi = {c.pull_in_v:.5f} V, "
-              f"far end at pull-in {c.pull_in_far_end_m * 1e6:.5f} um")
+        print(
+            f"    {c.model:11s} Omega = {c.omega_rad_s / (2 * math.pi):6.0f} Hz: V_pi = {c.pull_in_v:.5f} V, "
+            f"far end at pull-in {c.pull_in_far_end_m * 1e6:.5f} um"
+        )
 
     model = build_model(p, OperatingPoint(q_drive=200.0, q_sense=200.0))
     rate = np.radians(np.linspace(0.0, 36000.0, 200))

@@ -64,12 +64,6 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-
-#: input subscription: best effort like ``qos_profile_sensor_data`` (so both reliable and best-effort
-#: publishers are received) but keep-last 100 instead of 5, so that a burst of commands arriving
-#: while the executor is busy is queued rather than dropped (every rejection is then counted)
-_INPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=100,
-                        durability=qos_profile_sensor_data.durability)
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu
@@ -78,6 +72,12 @@ import gyro_sim
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
 from ros_node import params as P
 from ros_node import recorder as R
+
+#: input subscription: best effort like ``qos_profile_sensor_data`` (so both reliable and best-effort
+#: publishers are received) but keep-last 100 instead of 5, so that a burst of commands arriving
+#: while the executor is busy is queued rather than dropped (every rejection is then counted)
+_INPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=100,
+                        durability=qos_profile_sensor_data.durability)
 
 NODE_NAME = "gyro_sim"
 UNMEASURED_VARIANCE = 1.0e6  # (rad/s)^2 on the y and z axes of a 1-axis (x) device
@@ -297,7 +297,7 @@ class GyroSimNode(Node):
                 self.get_logger().warn(
                     f"command {w} rad/s outside the validity domain |omega| <= "
                     f"{np.array2string(lim[over], precision=6)} rad/s on axis "
-                    f"{''.join(a for a, o in zip('xyz', over) if o)}: "
+                    f"{''.join(a for a, o in zip('xyz', over, strict=False) if o)}: "
                     + ("clamped to the domain edge" if clamp else "rejected, last valid rate held")
                     + f" ({self.counters['out_of_domain']} so far)", throttle_duration_sec=2.0)
                 if not clamp:
@@ -436,7 +436,7 @@ class GyroSimNode(Node):
         rates = out.rate_rad_s.tolist()
         rec = self._recorder
         three = self._n_axes == 3
-        for s, r in zip(stamps, rates):
+        for s, r in zip(stamps, rates, strict=False):
             st.sec, st.nanosec = divmod(s, _NS)
             if three:
                 av.x, av.y, av.z = r
@@ -461,7 +461,7 @@ class GyroSimNode(Node):
             (R.DRIVE_AMPLITUDE_TOPIC, out.drive_amplitude_m.tolist()),
         )
         for topic, rows in series:
-            for s, r in zip(stamps, rows):
+            for s, r in zip(stamps, rows, strict=False):
                 v.header.stamp.sec, v.header.stamp.nanosec = divmod(s, _NS)
                 if three or len(r) == 3:
                     v.vector.x, v.vector.y, v.vector.z = r

@@ -107,7 +107,9 @@ def averaging_factors(n_samples: int, taus="octave", fs_hz: float = 1.0, *, poin
             k = np.arange(0, int(math.floor(math.log10(m_max))) + 1)
             m = (np.array([1, 2, 4])[None, :] * 10 ** k[:, None]).ravel()
         elif taus == "log":
-            m = np.rint(np.logspace(0, math.log10(m_max), max(2, int(points_per_decade * math.log10(max(m_max, 10))) + 1)))
+            m = np.rint(
+                np.logspace(0, math.log10(m_max), max(2, int(points_per_decade * math.log10(max(m_max, 10))) + 1))
+            )
         elif taus == "all":
             m = np.arange(1, m_max + 1)
         else:
@@ -242,8 +244,9 @@ class AllanResult:
         return [fit_noise_terms(self.taus_s, self.adev[:, j], **kw) for j in range(self.adev.shape[1])]
 
 
-def overlapping_adev(rate, fs_hz: float, taus="octave", *, ci: float = ONE_SIGMA_CI, edf_alpha: int = 0,
-                     points_per_decade: int = 10) -> AllanResult:
+def overlapping_adev(
+    rate, fs_hz: float, taus="octave", *, ci: float = ONE_SIGMA_CI, edf_alpha: int = 0, points_per_decade: int = 10
+) -> AllanResult:
     """Overlapping Allan deviation of rate (frequency-type) data.
 
     Parameters
@@ -283,7 +286,7 @@ def overlapping_adev(rate, fs_hz: float, taus="octave", *, ci: float = ONE_SIGMA
     N = n + 1
     avar = np.empty((len(m), y.shape[1]))
     for i, mj in enumerate(m):
-        d = X[2 * mj:] - 2.0 * X[mj:N - mj] + X[:N - 2 * mj]
+        d = X[2 * mj :] - 2.0 * X[mj : N - mj] + X[: N - 2 * mj]
         avar[i] = np.einsum("ij,ij->j", d, d) / (2.0 * mj * mj * (N - 2 * mj))
     adev = np.sqrt(avar)
     n_clusters = N - 2 * m
@@ -291,8 +294,19 @@ def overlapping_adev(rate, fs_hz: float, taus="octave", *, ci: float = ONE_SIGMA
     lo, hi = chi2_confidence_interval(adev, edf[:, None], ci) if len(m) else (adev.copy(), adev.copy())
     if one_d:
         adev, lo, hi = adev[:, 0], lo[:, 0], hi[:, 0]
-    return AllanResult(m / float(fs_hz), m, adev, n_clusters, np.asarray(edf, dtype=float), lo, hi,
-                       float(ci), int(edf_alpha), float(fs_hz), int(n))
+    return AllanResult(
+        m / float(fs_hz),
+        m,
+        adev,
+        n_clusters,
+        np.asarray(edf, dtype=float),
+        lo,
+        hi,
+        float(ci),
+        int(edf_alpha),
+        float(fs_hz),
+        int(n),
+    )
 
 
 # --------------------------------------------------------------------------- #
@@ -414,11 +428,28 @@ def _shape_ramp(tt):
 class _TermFit:
     """The state of one :func:`fit_noise_terms` call: the curve, its regions and the current readings."""
 
-    def __init__(self, t, a, n_samples, fs_hz, ci, slope_tol, slope_half_width, min_points, min_edf,
-                 flat_min_ratio, min_flicker_fraction, bias_method):
+    def __init__(
+        self,
+        t,
+        a,
+        n_samples,
+        fs_hz,
+        ci,
+        slope_tol,
+        slope_half_width,
+        min_points,
+        min_edf,
+        flat_min_ratio,
+        min_flicker_fraction,
+        bias_method,
+    ):
         self.t, self.a = t, a
         self.ci, self.slope_tol, self.min_points = ci, slope_tol, min_points
-        self.flat_min_ratio, self.min_flicker_fraction, self.bias_method = flat_min_ratio, min_flicker_fraction, bias_method
+        self.flat_min_ratio, self.min_flicker_fraction, self.bias_method = (
+            flat_min_ratio,
+            min_flicker_fraction,
+            bias_method,
+        )
         good = np.isfinite(t) & np.isfinite(a) & (t > 0) & (a > 0)
         self.have_edf = n_samples is not None and fs_hz is not None
         if self.have_edf:
@@ -437,8 +468,8 @@ class _TermFit:
         self.usable = good & np.isfinite(self.slope)
         self.w_ff = self.edf(-1)
         self.lines: dict[str, _Line] = {}
-        self.coef: dict[str, float | None] = {}   # current coefficient values
-        self.floor_b: float | None = None          # current bias instability value
+        self.coef: dict[str, float | None] = {}  # current coefficient values
+        self.floor_b: float | None = None  # current bias instability value
         self.floor_run = None
 
     def edf(self, alpha):
@@ -474,12 +505,12 @@ class _TermFit:
         right = self.usable & (idx >= split_hi)
         s, tol = self.slope, self.slope_tol
         self.lines = {
-            "Q": _Line(self.best_run(left & (np.abs(s + 1.0) <= tol), self.edf(2)), 2, _shape_quantization,
-                       math.sqrt(3.0)),
+            "Q": _Line(
+                self.best_run(left & (np.abs(s + 1.0) <= tol), self.edf(2)), 2, _shape_quantization, math.sqrt(3.0)
+            ),
             "N": _Line(self.best_run(left & (np.abs(s + 0.5) <= tol), self.edf(0)), 0, _shape_arw, 1.0),
             "K": _Line(self.best_run(right & (np.abs(s - 0.5) <= tol), self.edf(-2)), -2, _shape_rrw, 3.0),
-            "R": _Line(self.best_run(right & (np.abs(s - 1.0) <= tol), self.edf(-2)), -2, _shape_ramp,
-                       math.sqrt(2.0)),
+            "R": _Line(self.best_run(right & (np.abs(s - 1.0) <= tol), self.edf(-2)), -2, _shape_ramp, math.sqrt(2.0)),
         }
         self.coef = {k: None for k in self.lines}
 
@@ -536,8 +567,9 @@ class _TermFit:
             for k in self.lines:
                 self.coef[k] = self.read_line(k)
             fv, rv, _ = self.read_floor()
-            self.floor_b = (math.sqrt(fv) / FLICKER_ADEV_FACTOR
-                            if fv is not None and fv > self.min_flicker_fraction * rv else None)
+            self.floor_b = (
+                math.sqrt(fv) / FLICKER_ADEV_FACTOR if fv is not None and fv > self.min_flicker_fraction * rv else None
+            )
 
     def line_rel_sigma(self, k):
         """1-sigma relative error of coefficient k, assuming fully correlated points."""
@@ -555,8 +587,7 @@ class _TermFit:
             l_, h_ = chi2_confidence_interval(self.coef[k], edf_eff, self.ci)
             lo, hi = float(l_), float(h_)
         t = self.t
-        return TermEstimate(self.coef[k], lo, hi, (float(t[run[0]]), float(t[run[-1]])), int(len(run)),
-                            float(read_tau))
+        return TermEstimate(self.coef[k], lo, hi, (float(t[run[0]]), float(t[run[-1]])), int(len(run)), float(read_tau))
 
     def floor_term(self):
         """The bias-instability :class:`TermEstimate` (None when no floor)."""
@@ -574,8 +605,7 @@ class _TermFit:
             l_, h_ = chi2_confidence_interval(math.sqrt(fv), 1.0 / (2.0 * rel**2), self.ci)
             lo, hi = float(l_) / FLICKER_ADEV_FACTOR, float(h_) / FLICKER_ADEV_FACTOR
         t, run = self.t, self.floor_run
-        return TermEstimate(self.floor_b, lo, hi, (float(t[run[0]]), float(t[run[-1]])), int(len(run)),
-                            float(read_tau))
+        return TermEstimate(self.floor_b, lo, hi, (float(t[run[0]]), float(t[run[-1]])), int(len(run)), float(read_tau))
 
 
 def _check_curve(taus_s, adev, bias_method: str) -> tuple[np.ndarray, np.ndarray]:
@@ -590,10 +620,21 @@ def _check_curve(taus_s, adev, bias_method: str) -> tuple[np.ndarray, np.ndarray
     return t, a
 
 
-def fit_noise_terms(taus_s, adev, *, n_samples: int | None = None, fs_hz: float | None = None,
-                    ci: float = ONE_SIGMA_CI, slope_tol: float = 0.1, slope_half_width: float = 2.0,
-                    min_points: int = 2, min_edf: float = 4.0, flat_min_ratio: float = 3.0,
-                    min_flicker_fraction: float = 0.25, bias_method: str = "min") -> NoiseTerms:
+def fit_noise_terms(
+    taus_s,
+    adev,
+    *,
+    n_samples: int | None = None,
+    fs_hz: float | None = None,
+    ci: float = ONE_SIGMA_CI,
+    slope_tol: float = 0.1,
+    slope_half_width: float = 2.0,
+    min_points: int = 2,
+    min_edf: float = 4.0,
+    flat_min_ratio: float = 3.0,
+    min_flicker_fraction: float = 0.25,
+    bias_method: str = "min",
+) -> NoiseTerms:
     """Read IEEE 952 noise coefficients off an Allan deviation curve.
 
     Method
@@ -638,8 +679,20 @@ def fit_noise_terms(taus_s, adev, *, n_samples: int | None = None, fs_hz: float 
     NoiseTerms
     """
     t, a = _check_curve(taus_s, adev, bias_method)
-    fit = _TermFit(t, a, n_samples, fs_hz, ci, slope_tol, slope_half_width, min_points, min_edf, flat_min_ratio,
-                   min_flicker_fraction, bias_method)
+    fit = _TermFit(
+        t,
+        a,
+        n_samples,
+        fs_hz,
+        ci,
+        slope_tol,
+        slope_half_width,
+        min_points,
+        min_edf,
+        flat_min_ratio,
+        min_flicker_fraction,
+        bias_method,
+    )
     fit.find_floor()
     if fit.floor_run is not None:
         split_lo, split_hi = fit.floor_run[0], fit.floor_run[-1]
@@ -661,12 +714,19 @@ def term_dict(te: TermEstimate | None) -> dict | None:
     """A :class:`TermEstimate` as a JSON-ready dict (same keys; None stays None)."""
     if te is None:
         return None
-    return {"value": te.value, "ci_low": te.ci_low, "ci_high": te.ci_high, "tau_range_s": list(te.tau_range_s),
-            "n_points": te.n_points, "read_at_tau_s": te.read_at_tau_s}
+    return {
+        "value": te.value,
+        "ci_low": te.ci_low,
+        "ci_high": te.ci_high,
+        "tau_range_s": list(te.tau_range_s),
+        "n_points": te.n_points,
+        "read_at_tau_s": te.read_at_tau_s,
+    }
 
 
-def allan_analysis(rate: np.ndarray, fs_hz: float, axes, points_per_decade: int = 10, ci: float = ONE_SIGMA_CI,
-                   min_points: int = 3):
+def allan_analysis(
+    rate: np.ndarray, fs_hz: float, axes, points_per_decade: int = 10, ci: float = ONE_SIGMA_CI, min_points: int = 3
+):
     """Allan deviation and IEEE 952 noise terms of each axis of one run (see "Per-run analysis").
 
     Parameters
@@ -696,13 +756,24 @@ def allan_analysis(rate: np.ndarray, fs_hz: float, axes, points_per_decade: int 
     out = {}
     for k, i in enumerate(axes):
         if not np.any(res.adev[:, k] > 0):  # a constant channel: no noise to read
-            out[i] = {"taus_s": res.taus_s, "adev": res.adev[:, k], "ci_low": res.ci_low[:, k],
-                      "ci_high": res.ci_high[:, k], "arw_rad_s_rthz": None, "bias_instability_rad_s": None,
-                      "rrw_rad_s_rts": None, "quantization_rad": None, "rate_ramp_rad_s2": None}
+            out[i] = {
+                "taus_s": res.taus_s,
+                "adev": res.adev[:, k],
+                "ci_low": res.ci_low[:, k],
+                "ci_high": res.ci_high[:, k],
+                "arw_rad_s_rthz": None,
+                "bias_instability_rad_s": None,
+                "rrw_rad_s_rts": None,
+                "quantization_rad": None,
+                "rate_ramp_rad_s2": None,
+            }
             continue
         nt = res.fit_noise_terms(axis=k, ci=ci, min_points=min_points)
         out[i] = {
-            "taus_s": res.taus_s, "adev": res.adev[:, k], "ci_low": res.ci_low[:, k], "ci_high": res.ci_high[:, k],
+            "taus_s": res.taus_s,
+            "adev": res.adev[:, k],
+            "ci_low": res.ci_low[:, k],
+            "ci_high": res.ci_high[:, k],
             "arw_rad_s_rthz": term_dict(nt.arw_rad_s_rthz),
             "bias_instability_rad_s": term_dict(nt.bias_instability_rad_s),
             "rrw_rad_s_rts": term_dict(nt.rrw_rad_s_rts),

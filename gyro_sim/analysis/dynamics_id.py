@@ -51,9 +51,25 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-__all__ = ["StepResult", "step_metrics", "StepEvent", "step_events", "StepEnsemble", "step_ensemble",
-           "fit_second_order", "second_order_bandwidth_hz", "noise_autocovariance", "SNR_MIN", "FIT_REL_SIGMA_MAX", "FrequencyResponse", "frequency_response_csd", "frequency_response_step",
-           "sine_fit", "bandwidth_and_delay", "varying_stretches"]
+__all__ = [
+    "StepResult",
+    "step_metrics",
+    "StepEvent",
+    "step_events",
+    "StepEnsemble",
+    "step_ensemble",
+    "fit_second_order",
+    "second_order_bandwidth_hz",
+    "noise_autocovariance",
+    "SNR_MIN",
+    "FIT_REL_SIGMA_MAX",
+    "FrequencyResponse",
+    "frequency_response_csd",
+    "frequency_response_step",
+    "sine_fit",
+    "bandwidth_and_delay",
+    "varying_stretches",
+]
 
 
 @dataclass
@@ -83,8 +99,18 @@ def _crossing(t, yn, level):
     return float(t[k - 1] + (level - y0) / (y1 - y0) * (t[k] - t[k - 1])) if y1 != y0 else float(t[k])
 
 
-def step_metrics(t_s, y, segments, fs_hz, axes, per_sample: bool, ref_t_s=None, band: float = 0.02,
-                 min_rel_step: float = 0.05, max_steps: int = 6):
+def step_metrics(
+    t_s,
+    y,
+    segments,
+    fs_hz,
+    axes,
+    per_sample: bool,
+    ref_t_s=None,
+    band: float = 0.02,
+    min_rel_step: float = 0.05,
+    max_steps: int = 6,
+):
     """Per-step responses between consecutive settled segments (see module doc), from :func:`step_events`."""
     out = []
     for i in axes:
@@ -103,9 +129,22 @@ def step_metrics(t_s, y, segments, fs_hz, axes, per_sample: bool, ref_t_s=None, 
             ovs = float(100.0 * max(np.max(yp) - 1.0, 0.0))
             rise = None if t10 is None or t90 is None else t90 - t10
             ok = {k: snr >= v for k, v in SNR_MIN.items()}
-            out.append(StepResult(i, ev.t_step_s, ev.from_rad_s, ev.to_rad_s, t50 if ok["delay"] else None,
-                                  rise if ok["rise"] else None, settle if ok["settling"] else None,
-                                  ovs if ok["overshoot"] else None, tr.tolist(), yn.tolist(), band, float(snr)))
+            out.append(
+                StepResult(
+                    i,
+                    ev.t_step_s,
+                    ev.from_rad_s,
+                    ev.to_rad_s,
+                    t50 if ok["delay"] else None,
+                    rise if ok["rise"] else None,
+                    settle if ok["settling"] else None,
+                    ovs if ok["overshoot"] else None,
+                    tr.tolist(),
+                    yn.tolist(),
+                    band,
+                    float(snr),
+                )
+            )
     return out
 
 
@@ -124,10 +163,16 @@ class FrequencyResponse:
     group_delay_curve_s: np.ndarray | None = None
 
     def summary(self) -> dict:
-        return {"axis": "xyz"[self.axis], "method": self.method, "bandwidth_hz": self.bandwidth_hz,
-                "group_delay_s": self.group_delay_s, "dc_gain": self.dc_gain,
-                "f_valid_hz": [float(self.f_hz[self.valid].min()), float(self.f_hz[self.valid].max())]
-                if self.valid.any() else None}
+        return {
+            "axis": "xyz"[self.axis],
+            "method": self.method,
+            "bandwidth_hz": self.bandwidth_hz,
+            "group_delay_s": self.group_delay_s,
+            "dc_gain": self.dc_gain,
+            "f_valid_hz": [float(self.f_hz[self.valid].min()), float(self.f_hz[self.valid].max())]
+            if self.valid.any()
+            else None,
+        }
 
 
 def varying_stretches(ref: np.ndarray, fs_hz: float, min_s: float = 1.0, hold_s: float = 0.05):
@@ -144,7 +189,7 @@ def varying_stretches(ref: np.ndarray, fs_hz: float, min_s: float = 1.0, hold_s:
     br = np.flatnonzero(np.diff(idx) > gap)
     starts = np.concatenate([[idx[0]], idx[br + 1]])
     stops = np.concatenate([idx[br], [idx[-1]]]) + 1
-    return [slice(int(a), int(b)) for a, b in zip(starts, stops) if (b - a) >= min_s * fs_hz]
+    return [slice(int(a), int(b)) for a, b in zip(starts, stops, strict=False) if (b - a) >= min_s * fs_hz]
 
 
 def frequency_response_csd(x, y, fs_hz, axis: int, nperseg: int | None = None, min_coherence: float = 0.9):
@@ -247,21 +292,22 @@ class StepEvent:
     noise_sd_after: float = 0.0  # std of the output over the settled part of the segment after the step
 
 
-def step_events(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=None, min_rel_step: float = 0.05,
-                pre_s: float = 0.02):
+def step_events(
+    t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=None, min_rel_step: float = 0.05, pre_s: float = 0.02
+):
     """Every step of ``axis`` between consecutive settled segments, normalised (0 before, 1 after)."""
     dt = 1.0 / fs_hz
     vals = np.array([s.value[axis] for s in segments]) if segments else np.zeros(0)
     span = float(np.max(np.abs(vals))) if vals.size else 0.0
     out = []
-    for a, b in zip(segments[:-1], segments[1:]):
+    for a, b in zip(segments[:-1], segments[1:], strict=False):
         if a.stop != b.start:
             continue
         dx = b.value[axis] - a.value[axis]
         if span == 0 or abs(dx) < min_rel_step * span:
             continue
-        y0 = float(np.mean(y[a.settled_start:a.stop, axis]))
-        y1 = float(np.mean(y[b.settled_start:b.stop, axis]))
+        y0 = float(np.mean(y[a.settled_start : a.stop, axis]))
+        y1 = float(np.mean(y[b.settled_start : b.stop, axis]))
         if y1 == y0 or not (np.isfinite(y0) and np.isfinite(y1)):
             continue
         k0 = b.start
@@ -272,9 +318,22 @@ def step_events(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=No
             ts = float(ref_t_s[j]) if j >= 0 else t_s[k0] - dt
         sl = slice(max(k0 - int(pre_s * fs_hz) - 1, a.start), b.stop)
         tr = t_s[sl] - ts
-        sd = float(np.std(y[b.settled_start:b.stop, axis])) if b.stop - b.settled_start > 4 else 0.0
-        out.append(StepEvent(axis, float(ts), float(a.value[axis]), float(b.value[axis]), y0, y1, tr,
-                             (y[sl, axis] - y0) / (y1 - y0), int(np.sum(tr < 0)), int(np.sum(tr >= 0)), sd))
+        sd = float(np.std(y[b.settled_start : b.stop, axis])) if b.stop - b.settled_start > 4 else 0.0
+        out.append(
+            StepEvent(
+                axis,
+                float(ts),
+                float(a.value[axis]),
+                float(b.value[axis]),
+                y0,
+                y1,
+                tr,
+                (y[sl, axis] - y0) / (y1 - y0),
+                int(np.sum(tr < 0)),
+                int(np.sum(tr >= 0)),
+                sd,
+            )
+        )
     return out
 
 
@@ -283,16 +342,16 @@ def noise_autocovariance(y, segments, axis: int, max_lag: int) -> np.ndarray:
     num = np.zeros(max_lag + 1)
     den = np.zeros(max_lag + 1)
     for s in segments:
-        e = np.asarray(y[s.settled_start:s.stop, axis], float)
+        e = np.asarray(y[s.settled_start : s.stop, axis], float)
         e = e[np.isfinite(e)]
         if len(e) < 8:
             continue
         e = e - e.mean()
         L = min(max_lag, len(e) - 1)
         F = np.fft.rfft(e, 2 * len(e))
-        c = np.fft.irfft(np.abs(F) ** 2)[:L + 1]
-        num[:L + 1] += c
-        den[:L + 1] += len(e) - np.arange(L + 1)
+        c = np.fft.irfft(np.abs(F) ** 2)[: L + 1]
+        num[: L + 1] += c
+        den[: L + 1] += len(e) - np.arange(L + 1)
     return np.where(den > 0, num / np.maximum(den, 1.0), 0.0)
 
 
@@ -325,8 +384,12 @@ def _crossing_metrics(t, yn, band: float):
     settle = None
     if len(outside) and outside[-1] < len(yp) - 1:
         settle = float(tp[outside[-1] + 1])
-    return {"delay_s": t50, "rise_time_s": None if t10 is None or t90 is None else t90 - t10,
-            "overshoot_pct": float(100.0 * max(np.max(yp) - 1.0, 0.0)), "settling_time_s": settle}
+    return {
+        "delay_s": t50,
+        "rise_time_s": None if t10 is None or t90 is None else t90 - t10,
+        "overshoot_pct": float(100.0 * max(np.max(yp) - 1.0, 0.0)),
+        "settling_time_s": settle,
+    }
 
 
 def _model_metrics(p, band: float, t_end: float):
@@ -387,8 +450,12 @@ def fit_second_order(t, yn, acov, fs_hz):
         return None
     cov = JtJi @ J.T @ C @ J @ JtJi
     q = best.x
-    return (float(np.exp(q[0])), float(np.exp(q[1])), float(q[2])), cov, float(np.sqrt(np.mean(best.fun**2))), \
-        bool(np.any(np.isclose(q, lo, atol=1e-6)) or np.any(np.isclose(q, hi, atol=1e-6)))
+    return (
+        (float(np.exp(q[0])), float(np.exp(q[1])), float(q[2])),
+        cov,
+        float(np.sqrt(np.mean(best.fun**2))),
+        bool(np.any(np.isclose(q, lo, atol=1e-6)) or np.any(np.isclose(q, hi, atol=1e-6))),
+    )
 
 
 def _propagate(fun, q, cov, rel=1e-5):
@@ -420,23 +487,46 @@ class StepEnsemble:
     band: float = 0.02
 
     def as_dict(self) -> dict:
-        return {"axis": "xyz"[self.axis], "axis_index": self.axis, "n_steps": self.n_steps,
-                "amplitudes_rad_s": list(self.amplitudes_rad_s), "noise_sigma_rad_s": self.noise_sigma_rad_s,
-                "snr": self.snr, "settling_band": self.band, "metrics": self.metrics, "fit": self.fit}
+        return {
+            "axis": "xyz"[self.axis],
+            "axis_index": self.axis,
+            "n_steps": self.n_steps,
+            "amplitudes_rad_s": list(self.amplitudes_rad_s),
+            "noise_sigma_rad_s": self.noise_sigma_rad_s,
+            "snr": self.snr,
+            "settling_band": self.band,
+            "metrics": self.metrics,
+            "fit": self.fit,
+        }
 
 
 def _gate(value, snr, key):
     need = SNR_MIN[key]
     if snr < need:
-        return {"value": None, "resolved": False, "snr_min": need,
-                "reason": f"not resolved (step/noise SNR = {snr:.3g} < {need:g})"}
+        return {
+            "value": None,
+            "resolved": False,
+            "snr_min": need,
+            "reason": f"not resolved (step/noise SNR = {snr:.3g} < {need:g})",
+        }
     if value is None:
         return {"value": None, "resolved": False, "snr_min": need, "reason": "not reached in the window"}
     return {"value": float(value), "resolved": True, "snr_min": need, "reason": None}
 
 
-def step_ensemble(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=None, band: float = 0.02,
-                  min_rel_step: float = 0.05, max_window_s: float = 1.0, pre_s: float = 0.02):
+def step_ensemble(
+    t_s,
+    y,
+    segments,
+    fs_hz,
+    axis: int,
+    per_sample: bool,
+    ref_t_s=None,
+    band: float = 0.02,
+    min_rel_step: float = 0.05,
+    max_window_s: float = 1.0,
+    pre_s: float = 0.02,
+):
     """Ensemble average of all steps of ``axis`` (module doc); None without a step."""
     ev = step_events(t_s, y, segments, fs_hz, axis, per_sample, ref_t_s, min_rel_step, pre_s)
     if not ev:
@@ -451,18 +541,23 @@ def step_ensemble(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=
     A = np.array([e.y_after - e.y_before for e in ev])
     w = A**2
     avg = np.zeros(len(grid))
-    for e, wk in zip(ev, w):
+    for e, wk in zip(ev, w, strict=False):
         avg += wk * np.interp(grid, e.t_rel_s, e.normalized)
     avg /= w.sum()
     acov = noise_autocovariance(y, segments, axis, max_lag=len(grid))
     sigma = float(np.sqrt(max(acov[0], 0.0)))
     snr = float(np.sqrt(w.sum()) / sigma) if sigma > 0 else float("inf")
     raw = _crossing_metrics(grid, avg, band)
-    metrics = {"delay_s": _gate(raw["delay_s"], snr, "delay"),
-               "rise_time_s": _gate(raw["rise_time_s"], snr, "rise"),
-               "overshoot_pct": _gate(raw["overshoot_pct"], snr, "overshoot"),
-               "settling_time_s": _gate(raw["settling_time_s"], snr, "settling",
-                                        )}
+    metrics = {
+        "delay_s": _gate(raw["delay_s"], snr, "delay"),
+        "rise_time_s": _gate(raw["rise_time_s"], snr, "rise"),
+        "overshoot_pct": _gate(raw["overshoot_pct"], snr, "overshoot"),
+        "settling_time_s": _gate(
+            raw["settling_time_s"],
+            snr,
+            "settling",
+        ),
+    }
     fit = None
     if snr >= SNR_MIN["bandwidth"] or not np.isfinite(snr):
         ft = fit_second_order(grid, avg, acov / w.sum(), fs_hz)
@@ -471,33 +566,56 @@ def step_ensemble(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=
             q = np.array([np.log(fn), np.log(zeta), tau])
             mm = _model_metrics((fn, zeta, tau), band, float(grid[-1]))
             sig = {}
-            for key in ("bandwidth_hz", "group_delay_s", "delay_s", "rise_time_s", "overshoot_pct",
-                        "settling_time_s"):
+            for key in ("bandwidth_hz", "group_delay_s", "delay_s", "rise_time_s", "overshoot_pct", "settling_time_s"):
                 if mm.get(key) is None:
                     sig[key] = None
                     continue
-                f_ = (lambda qq, k=key: _model_metrics((np.exp(qq[0]), np.exp(qq[1]), qq[2]), band,
-                                                      float(grid[-1]))[k] or np.nan) \
-                    if key not in ("bandwidth_hz", "group_delay_s") else \
-                    (lambda qq: second_order_bandwidth_hz(np.exp(qq[0]), np.exp(qq[1]))) if key == "bandwidth_hz" \
+                f_ = (
+                    (
+                        lambda qq, k=key: (
+                            _model_metrics((np.exp(qq[0]), np.exp(qq[1]), qq[2]), band, float(grid[-1]))[k] or np.nan
+                        )
+                    )
+                    if key not in ("bandwidth_hz", "group_delay_s")
+                    else (lambda qq: second_order_bandwidth_hz(np.exp(qq[0]), np.exp(qq[1])))
+                    if key == "bandwidth_hz"
                     else (lambda qq: qq[2] + 2 * np.exp(qq[1]) / (2 * np.pi * np.exp(qq[0])))
+                )
                 sig[key] = _propagate(f_, q, cov)
             rel = sig["bandwidth_hz"] / mm["bandwidth_hz"] if sig["bandwidth_hz"] is not None else np.inf
-            ok = bool(np.isfinite(rel) and rel <= FIT_REL_SIGMA_MAX and not at_bound
-                      and mm["bandwidth_hz"] < 0.5 * fs_hz)
+            ok = bool(
+                np.isfinite(rel) and rel <= FIT_REL_SIGMA_MAX and not at_bound and mm["bandwidth_hz"] < 0.5 * fs_hz
+            )
             reason = None
             if not ok:
-                reason = ("not resolved (fit at a parameter bound)" if at_bound else
-                          f"not resolved (bandwidth beyond Nyquist {0.5 * fs_hz:g} Hz)"
-                          if mm["bandwidth_hz"] >= 0.5 * fs_hz else
-                          f"not resolved (relative uncertainty {100 * rel:.3g} % > {100 * FIT_REL_SIGMA_MAX:g} %, "
-                          f"SNR = {snr:.3g})")
-            fit = {"model": "2nd order + dead time", "fn_hz": fn, "zeta": zeta, "dead_time_s": tau,
-                   "rms_residual": rms, "resolved": ok, "reason": reason,
-                   "values": mm, "sigma": sig}
+                reason = (
+                    "not resolved (fit at a parameter bound)"
+                    if at_bound
+                    else f"not resolved (bandwidth beyond Nyquist {0.5 * fs_hz:g} Hz)"
+                    if mm["bandwidth_hz"] >= 0.5 * fs_hz
+                    else f"not resolved (relative uncertainty {100 * rel:.3g} % > {100 * FIT_REL_SIGMA_MAX:g} %, "
+                    f"SNR = {snr:.3g})"
+                )
+            fit = {
+                "model": "2nd order + dead time",
+                "fn_hz": fn,
+                "zeta": zeta,
+                "dead_time_s": tau,
+                "rms_residual": rms,
+                "resolved": ok,
+                "reason": reason,
+                "values": mm,
+                "sigma": sig,
+            }
     if fit is None:
-        fit = {"model": "2nd order + dead time", "resolved": False, "values": None, "sigma": None,
-               "reason": f"not resolved (step/noise SNR = {snr:.3g} < {SNR_MIN['bandwidth']:g}; about "
-                         f"{int(np.ceil(len(ev) * (SNR_MIN['bandwidth'] / max(snr, 1e-9)) ** 2))} such steps needed)"
-               if snr < SNR_MIN["bandwidth"] else "not resolved (fit failed)"}
+        fit = {
+            "model": "2nd order + dead time",
+            "resolved": False,
+            "values": None,
+            "sigma": None,
+            "reason": f"not resolved (step/noise SNR = {snr:.3g} < {SNR_MIN['bandwidth']:g}; about "
+            f"{int(np.ceil(len(ev) * (SNR_MIN['bandwidth'] / max(snr, 1e-9)) ** 2))} such steps needed)"
+            if snr < SNR_MIN["bandwidth"]
+            else "not resolved (fit failed)",
+        }
     return StepEnsemble(axis, len(ev), A.tolist(), sigma, snr, grid, avg, metrics, fit, band)

@@ -38,7 +38,7 @@ def plot_allan(allan: dict, path, title: str = "Overlapping Allan deviation"):
     """One panel per axis: ADEV (deg/h) with 1-sigma band, slope guides and read-off points."""
     axes = sorted(allan)
     fig, axs = plt.subplots(1, len(axes), figsize=(5.2 * len(axes), 4.4), squeeze=False, sharey=True)
-    for ax, i in zip(axs[0], axes):
+    for ax, i in zip(axs[0], axes, strict=False):
         a = allan[i]
         t = np.asarray(a["taus_s"])
         ad = np.asarray(a["adev"]) * RAD_S_TO_DEG_H
@@ -181,10 +181,18 @@ def plot_steps(steps: list, path, title: str = "Step responses"):
     for s in steps:
         c = AXIS_COLORS.get(s["axis_index"], "k")
         t = np.asarray(s["t_rel_s"]) * 1e3
-        ax.plot(t, s["normalized"], "-", color=c, lw=1.2, alpha=0.85,
-                label=s.get("label") or f"axis {s['axis']}: {math.degrees(s['from_rad_s']):.4g} -> {math.degrees(s['to_rad_s']):.4g} deg/s"
-                      + (f", rise {s['rise_time_s'] * 1e3:.1f} ms" if s.get("rise_time_s") else "")
-                      + (f", settle {s['settling_time_s'] * 1e3:.1f} ms" if s.get("settling_time_s") else ""))
+        ax.plot(
+            t,
+            s["normalized"],
+            "-",
+            color=c,
+            lw=1.2,
+            alpha=0.85,
+            label=s.get("label")
+            or f"axis {s['axis']}: {math.degrees(s['from_rad_s']):.4g} -> {math.degrees(s['to_rad_s']):.4g} deg/s"
+            + (f", rise {s['rise_time_s'] * 1e3:.1f} ms" if s.get("rise_time_s") else "")
+            + (f", settle {s['settling_time_s'] * 1e3:.1f} ms" if s.get("settling_time_s") else ""),
+        )
     ax.axhspan(0.98, 1.02, color="0.85", alpha=0.6, lw=0, label="+-2 % band")
     for lv in (0.1, 0.9):
         ax.axhline(lv, color="0.6", ls=":", lw=0.8)
@@ -216,7 +224,7 @@ def plot_timeseries(t_s, rate, axes, path, ref=None, title: str = "Recorded rate
     n = len(t_s)
     step = max(1, n // max_points)
     fig, axs = plt.subplots(len(axes), 1, figsize=(8.5, 1.9 * len(axes) + 0.8), sharex=True, squeeze=False)
-    for ax, i in zip(axs[:, 0], axes):
+    for ax, i in zip(axs[:, 0], axes, strict=False):
         c = AXIS_COLORS.get(i, "k")
         ax.plot(t_s[::step], np.degrees(rate[::step, i]), color=c, lw=0.7, label="measured")
         if ref is not None:
@@ -233,8 +241,9 @@ def plot_timeseries(t_s, rate, axes, path, ref=None, title: str = "Recorded rate
 def plot_sweep_metrics(rows: list, params: list, metrics: list, path, labels: dict | None = None):
     """Grid: metric (rows) vs parameter (columns), log axes where the values are positive."""
     labels = labels or {}
-    fig, axs = plt.subplots(len(metrics), len(params), figsize=(3.3 * len(params) + 0.6, 2.6 * len(metrics) + 0.6),
-                            squeeze=False)
+    fig, axs = plt.subplots(
+        len(metrics), len(params), figsize=(3.3 * len(params) + 0.6, 2.6 * len(metrics) + 0.6), squeeze=False
+    )
     for r, m in enumerate(metrics):
         for c, p in enumerate(params):
             ax = axs[r][c]
@@ -261,16 +270,23 @@ def plot_ranking(ranking: dict, path):
     if not metrics:
         return None
     fig, axs = plt.subplots(1, len(metrics), figsize=(3.6 * len(metrics) + 0.8, 3.6), squeeze=False)
-    for ax, m in zip(axs[0], metrics):
+    for ax, m in zip(axs[0], metrics, strict=False):
         rk = ranking[m]["params"]
         names = [p["param"] for p in rk][::-1]
         vals = [p["elasticity"] if p["elasticity"] is not None else 0.0 for p in rk][::-1]
         share = [p["variance_share"] or 0.0 for p in rk][::-1]
         colors = ["#d62728" if v < 0 else "#1f77b4" for v in vals]
         ax.barh(names, vals, color=colors, alpha=0.85)
-        for yy, (v, s) in enumerate(zip(vals, share)):
-            ax.annotate(f"{100 * s:.0f} %", (v, yy), xytext=(3 if v >= 0 else -3, 0), textcoords="offset points",
-                        ha="left" if v >= 0 else "right", va="center", fontsize=7.5)
+        for yy, (v, s) in enumerate(zip(vals, share, strict=False)):
+            ax.annotate(
+                f"{100 * s:.0f} %",
+                (v, yy),
+                xytext=(3 if v >= 0 else -3, 0),
+                textcoords="offset points",
+                ha="left" if v >= 0 else "right",
+                va="center",
+                fontsize=7.5,
+            )
         ax.axvline(0, color="0.4", lw=0.8)
         ax.set_title(m, fontsize=9)
         ax.set_xlabel("d ln(metric) / d ln(param)")

@@ -62,7 +62,7 @@ def detect_segments(ref: np.ndarray, fs_hz: float, settle_s: float = 0.1, min_se
     settle_n = int(round(settle_s * fs_hz))
     min_n = max(1, int(round(min_settled_s * fs_hz)))
     out = []
-    for s0, s1 in zip(starts.tolist(), stops.tolist()):
+    for s0, s1 in zip(starts.tolist(), stops.tolist(), strict=False):
         if not valid[s0]:
             continue
         ss = s0 + settle_n

@@ -21,8 +21,8 @@ import sys
 import numpy as np
 
 from gyro_sim.cli.app import check_output_file
-from gyro_sim.validation import PullInError, ResourceLimitError, UserError, check_memory
 from gyro_sim.physics.params import DeviceParams
+from gyro_sim.validation import PullInError, ResourceLimitError, UserError, check_memory
 
 # the physics modules (scipy) are imported inside the commands: `gyro-sim` starts fast and reports
 # argument and file errors without loading them
@@ -38,14 +38,21 @@ _MAP_CELL_BYTES = 120
 
 
 def _common(p):
-    p.add_argument("--params", metavar="FILE", help="device parameter file (.yaml/.toml/.json, SI units); default Table 1")
-    p.add_argument("--model", default="lumped", help="electrostatic model: lumped (Eq. 10-11) | distributed (Eq. 12-13)")
+    p.add_argument(
+        "--params", metavar="FILE", help="device parameter file (.yaml/.toml/.json, SI units); default Table 1"
+    )
+    p.add_argument(
+        "--model", default="lumped", help="electrostatic model: lumped (Eq. 10-11) | distributed (Eq. 12-13)"
+    )
     p.add_argument("--basis", default="exact", help="Galerkin basis: exact (tip-body modes) | cantilever (paper)")
     p.add_argument("--vdc", type=float, default=10.0, help="DC bias on drive and sense electrodes (V), default 10")
     p.add_argument("--vac", type=float, default=3.0, help="AC drive amplitude (V), default 3")
     p.add_argument("--q", type=float, default=200.0, help="quality factor of both modes (>0), default 200")
-    p.add_argument("--bias-convention", default="mean_square",
-                   help="drive static point from V_DC^2 + V_AC^2/2 (mean_square, default) or V_DC^2 (dc_only, paper)")
+    p.add_argument(
+        "--bias-convention",
+        default="mean_square",
+        help="drive static point from V_DC^2 + V_AC^2/2 (mean_square, default) or V_DC^2 (dc_only, paper)",
+    )
     g = p.add_mutually_exclusive_group()
     g.add_argument("--omega-hz", type=float, help="spin rate in revolutions per second (Hz)")
     g.add_argument("--omega-deg-s", type=float, help="spin rate in deg/s")
@@ -90,8 +97,15 @@ def _op(args, omega=0.0):
     if not args.q > 0:
         raise UserError(f"--q {args.q!r}: quality factor must be > 0")
     return OperatingPoint(
-        v_dc_drive_v=args.vdc, v_dc_sense_v=args.vdc, v_ac_v=args.vac, q_drive=args.q, q_sense=args.q,
-        omega_op_rad_s=omega, model=args.model, basis=args.basis, bias_convention=args.bias_convention,
+        v_dc_drive_v=args.vdc,
+        v_dc_sense_v=args.vdc,
+        v_ac_v=args.vac,
+        q_drive=args.q,
+        q_sense=args.q,
+        omega_op_rad_s=omega,
+        model=args.model,
+        basis=args.basis,
+        bias_convention=args.bias_convention,
     )
 
 
@@ -125,20 +139,31 @@ def cmd_modes(args) -> int:
     omega = _omega_rad_s(args)
     op = _op(args, omega)
     model = _build(params, op)
-    other = build_model(params, op.replace(bias_convention="dc_only" if op.bias_convention == "mean_square" else "mean_square"))
+    other = build_model(
+        params, op.replace(bias_convention="dc_only" if op.bias_convention == "mean_square" else "mean_square")
+    )
     fn = model.natural_frequencies_hz(omega)
     eig = model.eigenfrequencies_hz(omega)
     rest = {pl: natural_frequency_hz(params, pl, 1, "exact") for pl in ("drive", "sense")}
-    unbiased = build_model(params, op.replace(v_dc_drive_v=0.0, v_dc_sense_v=0.0, v_ac_v=0.0)).natural_frequencies_hz(0.0)
+    unbiased = build_model(params, op.replace(v_dc_drive_v=0.0, v_dc_sense_v=0.0, v_ac_v=0.0)).natural_frequencies_hz(
+        0.0
+    )
     beta = {pl: float(eigenvalues_beta_l(plane_tip_body(params, pl, args.basis), 1)[0]) for pl in ("drive", "sense")}
     payload = {
-        "basis": args.basis, "model": args.model, "v_dc_v": args.vdc, "v_ac_v": args.vac, "omega_rad_s": omega,
+        "basis": args.basis,
+        "model": args.model,
+        "v_dc_v": args.vdc,
+        "v_ac_v": args.vac,
+        "omega_rad_s": omega,
         "bias_convention": op.bias_convention,
-        "unbiased_drive_frequency_hz": rest["drive"], "unbiased_sense_frequency_hz": rest["sense"],
+        "unbiased_drive_frequency_hz": rest["drive"],
+        "unbiased_sense_frequency_hz": rest["sense"],
         "galerkin_unbiased_drive_frequency_hz": float(unbiased[DRIVE]),
         "galerkin_unbiased_sense_frequency_hz": float(unbiased[SENSE]),
-        "beta1_l_drive": beta["drive"], "beta1_l_sense": beta["sense"],
-        "drive_natural_frequency_hz": float(fn[DRIVE]), "sense_natural_frequency_hz": float(fn[SENSE]),
+        "beta1_l_drive": beta["drive"],
+        "beta1_l_sense": beta["sense"],
+        "drive_natural_frequency_hz": float(fn[DRIVE]),
+        "sense_natural_frequency_hz": float(fn[SENSE]),
         "mismatch_hz": float(fn[SENSE] - fn[DRIVE]),
         "rotating_frame_eigenfrequencies_hz": eig.tolist(),
         "drive_natural_frequency_other_convention_hz": float(other.natural_frequencies_hz(omega)[DRIVE]),
@@ -175,7 +200,7 @@ def cmd_modes(args) -> int:
 
         fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
         x = np.linspace(0, params.beam_length_m, 200)
-        for s, lab in zip(model.shapes, ("drive psi", "sense phi")):
+        for s, lab in zip(model.shapes, ("drive psi", "sense phi"), strict=False):
             ax.plot(x * 1e6, s(x), label=lab)
         ax.set_xlabel("x (um)")
         ax.set_ylabel("mode shape (unit centre-of-mass displacement)")
@@ -192,13 +217,18 @@ def cmd_static(args) -> int:
     if args.points < 4:
         raise UserError(f"--points {args.points}: need >= 4 samples along the two branches")
     if args.points > MAX_BRANCH_POINTS:
-        raise ResourceLimitError(f"--points {args.points}: at most {MAX_BRANCH_POINTS} samples per branch; "
-                                 "ask for fewer")
+        raise ResourceLimitError(
+            f"--points {args.points}: at most {MAX_BRANCH_POINTS} samples per branch; ask for fewer"
+        )
     check_memory(args.points * _BRANCH_POINT_BYTES, f"--points {args.points}", "ask for fewer points")
     _op(args)  # validates --model, --basis, --q
     from gyro_sim.physics.statics import equilibrium, pull_in, trace_branch
-    omegas = [_omega_rad_s(args)] if (args.omega_hz is not None or args.omega_deg_s is not None) else [
-        0.0, 2 * math.pi * 100, 2 * math.pi * 1000]
+
+    omegas = (
+        [_omega_rad_s(args)]
+        if (args.omega_hz is not None or args.omega_deg_s is not None)
+        else [0.0, 2 * math.pi * 100, 2 * math.pi * 1000]
+    )
     branches = [trace_branch(params, args.model, args.plane, w, n_points=args.points) for w in omegas]
     other_model = "distributed" if args.model == "lumped" else "lumped"
     other = pull_in(params, other_model, args.plane, omegas[0])
@@ -213,28 +243,44 @@ def cmd_static(args) -> int:
         v_pi = branches[0].pull_in_v
         raise UserError(f"--vdc {args.vdc:g} V is at or beyond pull-in ({v_pi:.4f} V, {args.model} model)")
     payload = {
-        "model": args.model, "plane": args.plane,
+        "model": args.model,
+        "plane": args.plane,
         "parallel_plate_pull_in_v": params.parallel_plate_pull_in_v(),
         f"pull_in_{other_model}_v": other[0],
         "cases": [
             {
-                "omega_rad_s": w, "omega_hz": w / (2 * math.pi),
-                "pull_in_v": b.pull_in_v, "pull_in_far_end_m": b.pull_in_far_end_m, "pull_in_com_m": b.pull_in_com_m,
-                "at_v_dc": None if st is None else {
-                    "v_dc_v": args.vdc, "far_end_m": st.far_end_m, "com_m": st.com_m, "beam_end_m": st.beam_end_m,
-                    "slope_rad": st.theta_rad, "pull_in_margin": st.pull_in_margin},
+                "omega_rad_s": w,
+                "omega_hz": w / (2 * math.pi),
+                "pull_in_v": b.pull_in_v,
+                "pull_in_far_end_m": b.pull_in_far_end_m,
+                "pull_in_com_m": b.pull_in_com_m,
+                "at_v_dc": None
+                if st is None
+                else {
+                    "v_dc_v": args.vdc,
+                    "far_end_m": st.far_end_m,
+                    "com_m": st.com_m,
+                    "beam_end_m": st.beam_end_m,
+                    "slope_rad": st.theta_rad,
+                    "pull_in_margin": st.pull_in_margin,
+                },
                 "branch": b.as_dict(),
             }
-            for (w, st), b in zip(rows, branches)
+            for (w, st), b in zip(rows, branches, strict=False)
         ],
     }
-    lines = [f"gyro-sim static  ({args.model} model, {args.plane} plane; parallel-plate estimate "
-             f"{params.parallel_plate_pull_in_v():.4f} V; {other_model} model pull-in {other[0]:.4f} V)\n",
-             f"  {'Omega (Hz)':>11s} {'V_pi (V)':>10s} {'far end @pi (um)':>17s} "
-             f"{'far end (um)':>13s} {'c.o.m. (um)':>12s} {'beam end (um)':>14s}   at V_DC={args.vdc:g} V\n"]
-    for (w, st), b in zip(rows, branches):
-        at = (f"{st.far_end_m * 1e6:13.6f} {st.com_m * 1e6:12.6f} {st.beam_end_m * 1e6:14.6f}" if st is not None
-              else f"{'beyond pull-in at this spin':>41s}")
+    lines = [
+        f"gyro-sim static  ({args.model} model, {args.plane} plane; parallel-plate estimate "
+        f"{params.parallel_plate_pull_in_v():.4f} V; {other_model} model pull-in {other[0]:.4f} V)\n",
+        f"  {'Omega (Hz)':>11s} {'V_pi (V)':>10s} {'far end @pi (um)':>17s} "
+        f"{'far end (um)':>13s} {'c.o.m. (um)':>12s} {'beam end (um)':>14s}   at V_DC={args.vdc:g} V\n",
+    ]
+    for (w, st), b in zip(rows, branches, strict=False):
+        at = (
+            f"{st.far_end_m * 1e6:13.6f} {st.com_m * 1e6:12.6f} {st.beam_end_m * 1e6:14.6f}"
+            if st is not None
+            else f"{'beyond pull-in at this spin':>41s}"
+        )
         lines.append(f"  {w / (2 * math.pi):11.1f} {b.pull_in_v:10.4f} {b.pull_in_far_end_m * 1e6:17.5f} {at}\n")
     _emit(args, payload, "".join(lines))
     if args.csv:
@@ -243,8 +289,17 @@ def cmd_static(args) -> int:
             wr.writerow(["omega_hz", "model", "v_dc_v", "far_end_m", "com_m", "beam_end_m", "stable"])
             for b in branches:
                 for i in range(len(b.v_dc_v)):
-                    wr.writerow([b.omega_rad_s / (2 * math.pi), b.model, b.v_dc_v[i], b.far_end_m[i], b.com_m[i],
-                                 b.beam_end_m[i], int(b.stable[i])])
+                    wr.writerow(
+                        [
+                            b.omega_rad_s / (2 * math.pi),
+                            b.model,
+                            b.v_dc_v[i],
+                            b.far_end_m[i],
+                            b.com_m[i],
+                            b.beam_end_m[i],
+                            int(b.stable[i]),
+                        ]
+                    )
     if args.png:
         from gyro_sim.physics.plots import plot_static_branches
 
@@ -267,6 +322,7 @@ def cmd_sensitivity(args) -> int:
         raise ResourceLimitError(f"{what}: at most {MAX_MAP_CELLS:.0e} cells; lower --n-rate or --n-freq")
     check_memory(cells * _MAP_CELL_BYTES, what, "lower --n-rate or --n-freq")
     from gyro_sim.physics.sensitivity import sensitivity_map
+
     model = _build(params, op)
     rate = np.radians(np.linspace(0.0, args.rate_max_deg_s, args.n_rate))
     fr = np.linspace(args.freq_min, args.freq_max, args.n_freq)
@@ -276,14 +332,22 @@ def cmd_sensitivity(args) -> int:
     ws = 2 * math.pi * smap.sense_frequency_hz
     pick = [0, args.n_rate // 4, args.n_rate // 2, args.n_rate - 1]
     j1 = int(np.argmin(np.abs(fr - 1.0)))
-    lines = [f"gyro-sim sensitivity  (Q={args.q:g}, V_DC={args.vdc:g} V, V_AC={args.vac:g} V, f_sense={smap.sense_frequency_hz:.3f} Hz, "
-             f"gamma={model.gamma:.5f})\n",
-             f"  {'rate (deg/s)':>13s} {'ratio @ w/ws=' + format(fr[j1], '.4f'):>20s} {'2 Omega gamma Q / w':>20s} {'max over w':>12s}\n"]
+    lines = [
+        f"gyro-sim sensitivity  (Q={args.q:g}, V_DC={args.vdc:g} V, V_AC={args.vac:g} V, "
+        f"f_sense={smap.sense_frequency_hz:.3f} Hz, "
+        f"gamma={model.gamma:.5f})\n",
+        f"  {'rate (deg/s)':>13s} {'ratio @ w/ws=' + format(fr[j1], '.4f'):>20s} "
+        f"{'2 Omega gamma Q / w':>20s} {'max over w':>12s}\n",
+    ]
     for i in pick:
         W = rate[i]
-        lines.append(f"  {np.degrees(W):13.1f} {smap.ratio[i, j1]:20.6g} {2 * W * model.gamma * args.q / ws:20.6g} "
-                     f"{smap.ratio[i].max():12.6g}\n")
-    lines.append(f"  peak {smap.ratio[i_max]:.5g} at {smap.rate_deg_s[i_max[0]]:.0f} deg/s, w/ws = {fr[i_max[1]]:.5f}\n")
+        lines.append(
+            f"  {np.degrees(W):13.1f} {smap.ratio[i, j1]:20.6g} {2 * W * model.gamma * args.q / ws:20.6g} "
+            f"{smap.ratio[i].max():12.6g}\n"
+        )
+    lines.append(
+        f"  peak {smap.ratio[i_max]:.5g} at {smap.rate_deg_s[i_max[0]]:.0f} deg/s, w/ws = {fr[i_max[1]]:.5f}\n"
+    )
     _emit(args, payload, "".join(lines))
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
@@ -317,5 +381,7 @@ def register(sub) -> None:
     p.add_argument("--n-rate", type=int, default=200, help="rate samples (default 200)")
     p.add_argument("--n-freq", type=int, default=200, help="excitation-frequency samples (default 200)")
     p.add_argument("--freq-min", type=float, default=0.98, help="lowest normalised excitation frequency (default 0.98)")
-    p.add_argument("--freq-max", type=float, default=1.02, help="highest normalised excitation frequency (default 1.02)")
+    p.add_argument(
+        "--freq-max", type=float, default=1.02, help="highest normalised excitation frequency (default 1.02)"
+    )
     p.set_defaults(func=cmd_sensitivity)

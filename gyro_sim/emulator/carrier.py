@@ -331,10 +331,12 @@ class CarrierPath:
             self._pll_int += err * self.dt_s
             self._w = self._w_start + self._k_pll * self._pll_int
             # AGC: integral control of the force amplitude towards the target drive amplitude
-            self._f0 = np.maximum(self._f0 * (1.0 + cfg.agc_gain * (self.drive_target_m - amp[-1]) / self.drive_target_m),
-                                  0.0)
-            out[5] = ((np.abs(err) < cfg.lock_phase_tol_rad)
-                      & (np.abs(amp / self.drive_target_m - 1) < cfg.lock_amplitude_tol_fraction))
+            self._f0 = np.maximum(
+                self._f0 * (1.0 + cfg.agc_gain * (self.drive_target_m - amp[-1]) / self.drive_target_m), 0.0
+            )
+            out[5] = (np.abs(err) < cfg.lock_phase_tol_rad) & (
+                np.abs(amp / self.drive_target_m - 1) < cfg.lock_amplitude_tol_fraction
+            )
         else:
             out[5] = np.abs(amp / self.drive_amplitude_m - 1) < cfg.lock_amplitude_tol_fraction
 

@@ -13,9 +13,9 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from gyro_sim.validation import ParameterError, integer, nonnegative, positive, real
 from gyro_sim.emulator.errors import ErrorModelConfig
 from gyro_sim.physics.params import DeviceParams
+from gyro_sim.validation import ParameterError, integer, nonnegative, positive, real
 
 __all__ = ["EmulatorConfig", "ReadoutConfig", "DRIVE_MODES", "FIDELITIES"]
 
@@ -242,7 +242,8 @@ class EmulatorConfig:
         if ro:
             changes["readout"] = self.readout.replace(**ro)
         err_fields = ErrorModelConfig.__dataclass_fields__
-        er = {k: changes.pop(k) for k in list(changes) if k in err_fields and k not in EmulatorConfig.__dataclass_fields__}
+        own = EmulatorConfig.__dataclass_fields__
+        er = {k: changes.pop(k) for k in list(changes) if k in err_fields and k not in own}
         if er:
             changes["errors"] = dataclasses.replace(self.errors, **er)
         return dataclasses.replace(self, **changes)

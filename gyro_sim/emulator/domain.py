@@ -57,7 +57,7 @@ def stability_limit_rad_s(model) -> float:
     """``Omega_c = min_i sqrt(K0_ii / S_ii)`` (rad/s): the rate at which ``K(Omega)`` loses definiteness."""
     k0 = model.stiffness_bending_n_m + model.stiffness_electrostatic_n_m
     s = np.asarray(model.centrifugal_kg, dtype=float)
-    lim = [np.sqrt(k / si) if si > 0 else np.inf for k, si in zip(k0, s)]
+    lim = [np.sqrt(k / si) if si > 0 else np.inf for k, si in zip(k0, s, strict=False)]
     return float(np.min(lim))
 
 

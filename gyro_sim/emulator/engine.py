@@ -41,7 +41,6 @@ import math
 
 import numpy as np
 
-from gyro_sim.physics.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_model
 from gyro_sim.emulator.carrier import CarrierPath
 from gyro_sim.emulator.closed_loop import ClosedLoopIntegrator
 from gyro_sim.emulator.config import EmulatorConfig
@@ -51,8 +50,9 @@ from gyro_sim.emulator.figures import compute_figures, sense_sidebands
 from gyro_sim.emulator.output import EmulatorOutput, _OnePeriodOutput
 from gyro_sim.emulator.output_rate import OutputRateIntegrator
 from gyro_sim.emulator.readout import Demodulator
-from gyro_sim.validation import ParameterError
+from gyro_sim.physics.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_model
 from gyro_sim.physics.params import BOLTZMANN_J_K
+from gyro_sim.validation import ParameterError
 
 __all__ = ["GyroEmulator", "EmulatorOutput"]
 
@@ -99,7 +99,12 @@ class GyroEmulator(CarrierPath):
         self.drive_target_m = cfg.drive_amplitude_fraction * gap
         wd0 = np.array([m.natural_frequencies_rad_s()[DRIVE] for m in models0])
         if cfg.v_ac_v is None:
-            h_dd = np.array([abs(discretize(m, 0.0, 1e-6, 1, 1).receptance(w)[DRIVE, DRIVE]) for m, w in zip(models0, wd0)])
+            h_dd = np.array(
+                [
+                    abs(discretize(m, 0.0, 1e-6, 1, 1).receptance(w)[DRIVE, DRIVE])
+                    for m, w in zip(models0, wd0, strict=False)
+                ]
+            )
             f0_needed = self.drive_target_m / h_dd
             v_ac = float(np.mean(f0_needed / np.array([m.drive_force_per_vac_n_v for m in models0])))
         else:
@@ -123,8 +128,9 @@ class GyroEmulator(CarrierPath):
         self.f_mid_hz = R * cfg.output_rate_hz
         if ro.lpf_cutoff_hz >= self.f_mid_hz / 8:
             raise ParameterError("lpf_cutoff_hz", ro.lpf_cutoff_hz, f"must be < f_mid/8 = {self.f_mid_hz / 8:g} Hz")
-        self.demod = Demodulator(a, D, R, int(ro.fir_taps_per_interval), self.fs_internal_hz, ro.lpf_order,
-                                 ro.lpf_cutoff_hz)
+        self.demod = Demodulator(
+            a, D, R, int(ro.fir_taps_per_interval), self.fs_internal_hz, ro.lpf_order, ro.lpf_cutoff_hz
+        )
         self._kD = np.arange(R * D).reshape(R, D) * self.h_s  # sample times within a period
 
         # --- noise intensities (per axis)
@@ -144,7 +150,9 @@ class GyroEmulator(CarrierPath):
         # --- drive electronics
         self._closed = cfg.drive_mode == "closed_loop"
         #: drive start-up time (s): 12 drive time constants 2Q/w (+0.1 s for the PLL/AGC to lock)
-        self.startup_s = 12 * 2 * cfg.quality_factor / float(self.w_drive_nominal.min()) + (0.1 if self._closed else 0.0)
+        self.startup_s = 12 * 2 * cfg.quality_factor / float(self.w_drive_nominal.min()) + (
+            0.1 if self._closed else 0.0
+        )
         self._envelope = cfg.fidelity == "envelope"
         #: integrator actually used: the output-rate one is open loop only (the NCO frequency is fixed)
         self.fidelity = "carrier" if cfg.fidelity == "reference" else cfg.fidelity
@@ -229,8 +237,12 @@ class GyroEmulator(CarrierPath):
     def _check_linearity(self) -> bool:
         cfg = self.config
         gap = cfg.device.gap_m
-        a_d = np.array([abs(self._disc[i].receptance(self.w_drive_nominal[i])[DRIVE, DRIVE]) * self._f0_nominal[i]
-                        for i in range(self.n_axes)])
+        a_d = np.array(
+            [
+                abs(self._disc[i].receptance(self.w_drive_nominal[i])[DRIVE, DRIVE]) * self._f0_nominal[i]
+                for i in range(self.n_axes)
+            ]
+        )
         if self._closed:
             a_d = np.full(self.n_axes, self.drive_target_m)
         self.drive_amplitude_m = a_d
@@ -239,12 +251,17 @@ class GyroEmulator(CarrierPath):
         ratio = float(max(a_d.max(), self.sense_amplitude_full_scale_m.max()) / gap)
         self.amplitude_gap_ratio = ratio
         if ratio > cfg.linearity_limit_fraction:
-            msg = (f"drive amplitude {a_d.max() * 1e9:.1f} nm (V_AC = {self.v_ac_v:.4g} V) is "
-                   f"{ratio:.3g} of the {gap * 1e6:g} um gap, beyond the linearity limit "
-                   f"{cfg.linearity_limit_fraction:g}; lower v_ac_v / drive_amplitude_fraction or set allow_nonlinear")
+            msg = (
+                f"drive amplitude {a_d.max() * 1e9:.1f} nm (V_AC = {self.v_ac_v:.4g} V) is "
+                f"{ratio:.3g} of the {gap * 1e6:g} um gap, beyond the linearity limit "
+                f"{cfg.linearity_limit_fraction:g}; lower v_ac_v / drive_amplitude_fraction or set allow_nonlinear"
+            )
             if not cfg.allow_nonlinear:
-                raise ParameterError("v_ac_v" if cfg.v_ac_v is not None else "drive_amplitude_fraction",
-                                     cfg.v_ac_v if cfg.v_ac_v is not None else cfg.drive_amplitude_fraction, msg)
+                raise ParameterError(
+                    "v_ac_v" if cfg.v_ac_v is not None else "drive_amplitude_fraction",
+                    cfg.v_ac_v if cfg.v_ac_v is not None else cfg.drive_amplitude_fraction,
+                    msg,
+                )
             return True
         return False
 
@@ -256,22 +273,59 @@ class GyroEmulator(CarrierPath):
         rng = self._rng_sense_noise if (self._noisy_force or self._noisy_pickoff) else None
         if self._closed:
             off = abs(2 * np.pi * cfg.pll_start_offset_hz)
-            loop = {"w_start": self._w_start.copy(), "k_pll": self._k_pll, "f0_start": self._f0_nominal.copy(),
-                    "target_m": self.drive_target_m, "agc_gain": cfg.agc_gain,
-                    "lock_phase_rad": cfg.lock_phase_tol_rad, "lock_amplitude_fraction": cfg.lock_amplitude_tol_fraction}
-            return ClosedLoopIntegrator(self.models, self.w_drive_nominal, self.h_s, self.D, self.R, self.demod,
-                                        self.phi_ref, self._force_sigma, self._pick_sigma, loop=loop, rho_rad_s=rho,
-                                        rho_w_rad_s=2.5 * max(off, 2 * np.pi * 5.0), rng=rng)
-        return OutputRateIntegrator(self.models, self.w_drive_nominal, self._f0_nominal, self.h_s, self.D, self.R,
-                                    self.demod, self.phi_ref, self._force_sigma, self._pick_sigma, rho_rad_s=rho,
-                                    rng=rng)
+            loop = {
+                "w_start": self._w_start.copy(),
+                "k_pll": self._k_pll,
+                "f0_start": self._f0_nominal.copy(),
+                "target_m": self.drive_target_m,
+                "agc_gain": cfg.agc_gain,
+                "lock_phase_rad": cfg.lock_phase_tol_rad,
+                "lock_amplitude_fraction": cfg.lock_amplitude_tol_fraction,
+            }
+            return ClosedLoopIntegrator(
+                self.models,
+                self.w_drive_nominal,
+                self.h_s,
+                self.D,
+                self.R,
+                self.demod,
+                self.phi_ref,
+                self._force_sigma,
+                self._pick_sigma,
+                loop=loop,
+                rho_rad_s=rho,
+                rho_w_rad_s=2.5 * max(off, 2 * np.pi * 5.0),
+                rng=rng,
+            )
+        return OutputRateIntegrator(
+            self.models,
+            self.w_drive_nominal,
+            self._f0_nominal,
+            self.h_s,
+            self.D,
+            self.R,
+            self.demod,
+            self.phi_ref,
+            self._force_sigma,
+            self._pick_sigma,
+            rho_rad_s=rho,
+            rng=rng,
+        )
 
     def _derive_rate_domain(self):
         """Per-axis validity domain ``|Omega| <= rate_limit_rad_s`` (:mod:`gyro_sim.emulator.domain`)."""
         target = self.drive_target_m if self._closed else None
-        doms = [rate_domain_rad_s(m, float(self.w_drive_nominal[i]), float(self._f0_nominal[i]),
-                                  self.config.device.gap_m, self.config.linearity_limit_fraction, target)
-                for i, m in enumerate(self.models)]
+        doms = [
+            rate_domain_rad_s(
+                m,
+                float(self.w_drive_nominal[i]),
+                float(self._f0_nominal[i]),
+                self.config.device.gap_m,
+                self.config.linearity_limit_fraction,
+                target,
+            )
+            for i, m in enumerate(self.models)
+        ]
         self.rate_limit_rad_s = np.array([d["rate_limit_rad_s"] for d in doms])
         self.rate_stability_limit_rad_s = np.array([d["stability_limit_rad_s"] for d in doms])
         self.rate_limit_set_by = [d["limited_by"] for d in doms]
@@ -289,8 +343,15 @@ class GyroEmulator(CarrierPath):
         clone.__dict__.update({k: v for k, v in self.__dict__.items() if k not in ("demod", "error_model")})
         if self._out_int is not None:
             clone._out_int = self._out_int.clone_noise_free()
-        clone.demod = Demodulator(self.n_axes, self.D, self.R, self.demod.K, self.fs_internal_hz,
-                                  self.config.readout.lpf_order, self.config.readout.lpf_cutoff_hz)
+        clone.demod = Demodulator(
+            self.n_axes,
+            self.D,
+            self.R,
+            self.demod.K,
+            self.fs_internal_hz,
+            self.config.readout.lpf_order,
+            self.config.readout.lpf_cutoff_hz,
+        )
         clone._noisy_force = clone._noisy_pickoff = False
         n = int(math.ceil(settle_s / self.dt_s))
         res = {}
@@ -299,10 +360,14 @@ class GyroEmulator(CarrierPath):
             clone.demod.reset()
             w = np.full((n, self.n_axes), sgn * rate_rad_s)
             out = clone._run_physics(w)
-            res[sgn] = out[0][-max(1, n // 5):].mean(axis=0)  # rate_i in model scale
+            res[sgn] = out[0][-max(1, n // 5) :].mean(axis=0)  # rate_i in model scale
         measured_gain = (res[+1] - res[-1]) / (2 * rate_rad_s)
-        return {"rate_rad_s": rate_rad_s, "settle_s": settle_s, "gain_ratio": measured_gain,
-                "offset_rad_s": (res[+1] + res[-1]) / 2}
+        return {
+            "rate_rad_s": rate_rad_s,
+            "settle_s": settle_s,
+            "gain_ratio": measured_gain,
+            "offset_rad_s": (res[+1] + res[-1]) / 2,
+        }
 
     # -------------------------------------------------------------- stepping
     def run(self, omega_rad_s) -> EmulatorOutput:
@@ -340,8 +405,13 @@ class GyroEmulator(CarrierPath):
             the state is left untouched.
         """
         w = np.asarray(omega_rad_s, dtype=float)
-        if self._out_int is not None and not self._closed and w.shape == (1, self.n_axes) and self._clip_only \
-                and (np.abs(w[0]) <= self.rate_limit_rad_s).all():
+        if (
+            self._out_int is not None
+            and not self._closed
+            and w.shape == (1, self.n_axes)
+            and self._clip_only
+            and (np.abs(w[0]) <= self.rate_limit_rad_s).all()
+        ):
             return self._run_one(w)  # the node's per-period call: same equations, fewer steps
         if w.ndim == 1:
             w = w.reshape(1, -1) if w.size == self.n_axes else w.reshape(-1, 1)
@@ -350,22 +420,35 @@ class GyroEmulator(CarrierPath):
         bad = ~np.isfinite(w)
         if bad.any():
             k, ax = np.argwhere(bad)[0]
-            raise ValueError(f"omega_rad_s[{k}, axis {_AXES[ax]}] = {w[k, ax]!r} is not finite; rejected, state unchanged")
+            raise ValueError(
+                f"omega_rad_s[{k}, axis {_AXES[ax]}] = {w[k, ax]!r} is not finite; rejected, state unchanged"
+            )
         over = np.abs(w) > self.rate_limit_rad_s[None, :]
         if over.any():
             k, ax = np.argwhere(over)[0]
             raise ValueError(
                 f"omega_rad_s[{k}, axis {_AXES[ax]}] = {w[k, ax]:.6g} rad/s is outside the model's validity domain "
                 f"|omega| <= {self.rate_limit_rad_s[ax]:.6g} rad/s (set by {self.rate_limit_set_by[ax]}); "
-                "rejected, state unchanged")
+                "rejected, state unchanged"
+            )
         rate_i, quad, amp, phase, freq, locked = self._run_physics(w)
         n = w.shape[0]
         t = self.time_s + self.dt_s * np.arange(1, n + 1)
         published, saturated = self.error_model.apply_with_flags(rate_i, self.config.output_rate_hz)
         self.time_s = self.time_s + n * self.dt_s
-        return EmulatorOutput(t_s=t, rate_rad_s=published, rate_i_rad_s=rate_i, quadrature_rad_s=quad,
-                              drive_amplitude_m=amp, drive_phase_rad=phase, drive_frequency_hz=freq, locked=locked,
-                              saturated=saturated, true_rate_rad_s=w.copy(), nonlinear=self.nonlinear)
+        return EmulatorOutput(
+            t_s=t,
+            rate_rad_s=published,
+            rate_i_rad_s=rate_i,
+            quadrature_rad_s=quad,
+            drive_amplitude_m=amp,
+            drive_phase_rad=phase,
+            drive_frequency_hz=freq,
+            locked=locked,
+            saturated=saturated,
+            true_rate_rad_s=w.copy(),
+            nonlinear=self.nonlinear,
+        )
 
     #: output periods advanced together (bounds the carrier-rate arrays to ~10 MB)
     BATCH_STEPS = 64
@@ -415,8 +498,14 @@ class GyroEmulator(CarrierPath):
             env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / w_used) * np.exp(-1j * th_end)
             self._steps += n
             self._w, self._f0 = self._out_int.w.copy(), self._out_int.f0.copy()
-            return (self.scale_factor[None, :] * bb.real, -self.scale_factor[None, :] * bb.imag, np.abs(env),
-                    np.angle(env), w_used / (2 * np.pi), locked)
+            return (
+                self.scale_factor[None, :] * bb.real,
+                -self.scale_factor[None, :] * bb.imag,
+                np.abs(env),
+                np.angle(env),
+                w_used / (2 * np.pi),
+                locked,
+            )
         for s0 in range(0, n, self.OUTPUT_BATCH_STEPS):
             s1 = min(n, s0 + self.OUTPUT_BATCH_STEPS)
             bb, s_end, th_end = self._out_int.run(w[s0:s1])

@@ -12,8 +12,8 @@ import numpy as np
 from scipy import signal
 
 from gyro_sim import __version__
-from gyro_sim.physics.dynamics import DRIVE, SENSE
 from gyro_sim.emulator.readout import lpf_enbw_hz
+from gyro_sim.physics.dynamics import DRIVE, SENSE
 
 __all__ = ["compute_figures", "sense_sidebands"]
 
@@ -80,7 +80,9 @@ def compute_figures(emu) -> dict:
         "fidelity": emu.fidelity,
         "seed_entropy": str(emu.seed_sequence.entropy),
     }
-    fig.update({f"error_model.{k}": v for k, v in emu.error_model.variance_breakdown(emu.config.output_rate_hz).items()})
+    fig.update(
+        {f"error_model.{k}": v for k, v in emu.error_model.variance_breakdown(emu.config.output_rate_hz).items()}
+    )
     fig["error_model.turn_on_bias_rad_s"] = emu.error_model.turn_on_bias_rad_s
     fig["error_model.scale_factor_error"] = emu.error_model.scale_factor_error
     fig["error_model.axis_matrix"] = emu.error_model.axis_matrix

@@ -57,4 +57,7 @@ class _OnePeriodOutput(EmulatorOutput):
 
     @property
     def locked(self):
-        return np.abs(self.drive_amplitude_m / self._emu.drive_amplitude_m - 1) < self._emu.config.lock_amplitude_tol_fraction
+        return (
+            np.abs(self.drive_amplitude_m / self._emu.drive_amplitude_m - 1)
+            < self._emu.config.lock_amplitude_tol_fraction
+        )

@@ -125,13 +125,14 @@ class Demodulator:
         self._h_sums = self._h_blocks.sum(axis=1)
 
     def mix_buffer(self, n_intervals: int):
-        """Buffer for ``n`` new intervals of mixed samples, history in front; and a view ``(2, a, n, D)`` of the new part."""
+        """Buffer for ``n`` new intervals of mixed samples, history in front; and a view ``(2, a, n, D)``
+        of the new part."""
         a, D, K = self.n_axes, self.D, self.K
         if n_intervals < K - 1:
             raise ValueError(f"need at least {K - 1} intervals per call, got {n_intervals}")
         buf = np.empty((2, a, (K - 1 + n_intervals) * D))
         buf[:, :, : (K - 1) * D] = self._hist_r
-        return buf, buf[:, :, (K - 1) * D:].reshape(2, a, n_intervals, D)
+        return buf, buf[:, :, (K - 1) * D :].reshape(2, a, n_intervals, D)
 
     def fir(self, buf: np.ndarray, n_intervals: int, rot: np.ndarray) -> np.ndarray:
         """Decimating FIR of a filled :meth:`mix_buffer`, output per interval end, ``(n_axes, n)`` complex.
@@ -144,8 +145,8 @@ class Demodulator:
         a, D, K = self.n_axes, self.D, self.K
         n = n_intervals
         hist = buf[:, :, : (K - 1) * D].reshape(2 * a, (K - 1) * D)
-        new = buf[:, :, (K - 1) * D:].reshape(2 * a, n * D)
-        self._hist_r = buf[:, :, n * D:].copy()
+        new = buf[:, :, (K - 1) * D :].reshape(2 * a, n * D)
+        self._hist_r = buf[:, :, n * D :].copy()
         t_hist, t_new = self._fir_matrices(n)
         y_hist = (hist @ t_hist).reshape(2, a, K - 1)  # history only reaches the first K-1 outputs
         if t_new is not None:  # short calls: one matrix product
@@ -156,7 +157,7 @@ class Demodulator:
             h = self._h_blocks
             y = blocks[:, :, 0:n, :] @ h[0]
             for k in range(1, K):
-                y += blocks[:, :, k:k + n, :] @ h[k]
+                y += blocks[:, :, k : k + n, :] @ h[k]
         out = rot[:, None] * (y[0] + 1j * y[1])
         out[:, : K - 1] += self._rot_prev[:, None] * (y_hist[0] + 1j * y_hist[1])
         self._rot_prev = rot.copy()
@@ -170,14 +171,14 @@ class Demodulator:
             t_hist = np.zeros(((K - 1) * D, K - 1))
             for j in range(K - 1):
                 for b in range(K - 1 - j):
-                    t_hist[(j + b) * D:(j + b + 1) * D, j] = self._h_blocks[b]
+                    t_hist[(j + b) * D : (j + b + 1) * D, j] = self._h_blocks[b]
             t_new = None
             if n <= 64:
                 full = np.zeros(((K - 1 + n) * D, n))
                 for j in range(n):
                     for b in range(K):
-                        full[(j + b) * D:(j + b + 1) * D, j] = self._h_blocks[b]
-                t_new = full[(K - 1) * D:].copy()
+                        full[(j + b) * D : (j + b + 1) * D, j] = self._h_blocks[b]
+                t_new = full[(K - 1) * D :].copy()
             cache[n] = (t_hist, t_new)
         return cache[n]
 
@@ -189,11 +190,11 @@ class Demodulator:
         """
         K = self.K
         x = np.concatenate([self._env_hist, ybar], axis=1)
-        self._env_hist = x[:, -(K - 1):] if K > 1 else x[:, :0]
+        self._env_hist = x[:, -(K - 1) :] if K > 1 else x[:, :0]
         n = ybar.shape[1]
         y = self._h_sums[0] * x[:, 0:n]
         for k in range(1, K):
-            y = y + self._h_sums[k] * x[:, k:k + n]
+            y = y + self._h_sums[k] * x[:, k : k + n]
         return y
 
     def lowpass(self, y: np.ndarray) -> np.ndarray:

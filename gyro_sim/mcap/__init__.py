@@ -18,19 +18,45 @@ here imports rclpy. One concept per module:
 Callers use the names re-exported here (``from gyro_sim import mcap as rec``).
 """
 from gyro_sim.mcap.arrays import read_imu_arrays, read_vector3_arrays
-from gyro_sim.mcap.metadata import (METADATA_NAME, METADATA_VERSION, RUN_KEYS, SOURCE_NODE,
-                                    SOURCE_SIMULATE, SOURCE_SYNTH, VERSION_KEY, flatten_metadata,
-                                    nest_dotted, run_metadata, unflatten_metadata)
-from gyro_sim.mcap.qos import (QOS_DEFAULT, QOS_SENSOR_DATA, TOPIC_QOS, offered_qos_profiles_yaml,
-                               qos_profile)
-from gyro_sim.mcap.reader import (ReadReport, SerializedMessage, list_topics, read_messages,
-                                  read_metadata, read_serialized)
-from gyro_sim.mcap.schemas import (DIAGNOSTIC_ARRAY_TYPE, IMU_TYPE, MESSAGE_DEFINITIONS, MSG_TEXTS,
-                                   TOPIC_ANGULAR_RATE_CMD, TOPIC_DIAGNOSTICS, TOPIC_DRIVE_AMPLITUDE,
-                                   TOPIC_IMU, TOPIC_QUADRATURE, TOPIC_RATE_I, TOPIC_TRUE_RATE,
-                                   TOPIC_TYPES, VECTOR3_STAMPED_TYPE, full_message_definition)
-from gyro_sim.mcap.writer import (LIBRARY, Diagnostics, ImuSeries, McapRecorder, Vector3Series,
-                                  write_run)
+from gyro_sim.mcap.metadata import (
+                                    METADATA_NAME,
+                                    METADATA_VERSION,
+                                    RUN_KEYS,
+                                    SOURCE_NODE,
+                                    SOURCE_SIMULATE,
+                                    SOURCE_SYNTH,
+                                    VERSION_KEY,
+                                    flatten_metadata,
+                                    nest_dotted,
+                                    run_metadata,
+                                    unflatten_metadata,
+)
+from gyro_sim.mcap.qos import QOS_DEFAULT, QOS_SENSOR_DATA, TOPIC_QOS, offered_qos_profiles_yaml, qos_profile
+from gyro_sim.mcap.reader import (
+                                    ReadReport,
+                                    SerializedMessage,
+                                    list_topics,
+                                    read_messages,
+                                    read_metadata,
+                                    read_serialized,
+)
+from gyro_sim.mcap.schemas import (
+                                    DIAGNOSTIC_ARRAY_TYPE,
+                                    IMU_TYPE,
+                                    MESSAGE_DEFINITIONS,
+                                    MSG_TEXTS,
+                                    TOPIC_ANGULAR_RATE_CMD,
+                                    TOPIC_DIAGNOSTICS,
+                                    TOPIC_DRIVE_AMPLITUDE,
+                                    TOPIC_IMU,
+                                    TOPIC_QUADRATURE,
+                                    TOPIC_RATE_I,
+                                    TOPIC_TRUE_RATE,
+                                    TOPIC_TYPES,
+                                    VECTOR3_STAMPED_TYPE,
+                                    full_message_definition,
+)
+from gyro_sim.mcap.writer import LIBRARY, Diagnostics, ImuSeries, McapRecorder, Vector3Series, write_run
 
 __all__ = [
     "TOPIC_ANGULAR_RATE_CMD", "TOPIC_IMU", "TOPIC_TRUE_RATE", "TOPIC_RATE_I",

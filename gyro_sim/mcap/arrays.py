@@ -29,8 +29,7 @@ from mcap_ros2.decoder import DecoderFactory as _Ros2DecoderFactory
 
 from gyro_sim.mcap.cdr import NS
 from gyro_sim.mcap.reader import ReadReport, _Block, _gather, _Scanner
-from gyro_sim.mcap.schemas import (IMU_TYPE, SECTIONS, TOPIC_IMU, VECTOR3_STAMPED_TYPE,
-                                   definition_sections)
+from gyro_sim.mcap.schemas import IMU_TYPE, SECTIONS, TOPIC_IMU, VECTOR3_STAMPED_TYPE, definition_sections
 
 __all__ = ["read_imu_arrays", "read_vector3_arrays"]
 
@@ -158,7 +157,7 @@ class _ArrayBuilder:
         t = np.zeros(n, dtype=np.int64)
         vals = np.zeros((n, self.width), dtype=np.float64)
         frames = np.empty(n, dtype=object)
-        for gidx, head, v, fr in zip(self.idx, self.head, self.vals, self.frames):
+        for gidx, head, v, fr in zip(self.idx, self.head, self.vals, self.frames, strict=False):
             t[gidx], vals[gidx], frames[gidx] = head, v, fr
         for j, data, dec in self._slow:  # mcap_ros2's dynamic decoder
             try:

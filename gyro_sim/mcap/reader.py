@@ -567,7 +567,7 @@ class _Scanner:
         nxt = np.concatenate((offs, [n]))
         gaps = np.flatnonzero(nxt > prev)
         try:
-            for a, b in zip(prev[gaps].tolist(), nxt[gaps].tolist()):
+            for a, b in zip(prev[gaps].tolist(), nxt[gaps].tolist(), strict=False):
                 self._scan_records(out, a, b, None)
         except (_IndexIncomplete, _BadRecord):
             return None

@@ -59,14 +59,28 @@ from mcap.writer import LIBRARY_IDENTIFIER as _MCAP_LIBRARY
 from mcap_ros2._dynamic import serialize_dynamic
 
 from gyro_sim import __version__
-from gyro_sim.mcap.cdr import (NS, check_time, diagnostic_array, finite_rows, imu_payloads,
-                               split_stamps, vector3_stamped_payloads)
+from gyro_sim.mcap.cdr import (
+    NS,
+    check_time,
+    diagnostic_array,
+    finite_rows,
+    imu_payloads,
+    split_stamps,
+    vector3_stamped_payloads,
+)
 from gyro_sim.mcap.chunked import COMPRESSIONS, ChunkedWriter
 from gyro_sim.mcap.metadata import METADATA_NAME, VERSION_KEY, flatten_metadata, run_metadata
 from gyro_sim.mcap.qos import QOS_DEFAULT, TOPIC_QOS, offered_qos_profiles_yaml
-from gyro_sim.mcap.schemas import (DIAGNOSTIC_ARRAY_TYPE, IMU_TYPE, MESSAGE_DEFINITIONS,
-                                   TOPIC_DIAGNOSTICS, TOPIC_IMU, VECTOR3_STAMPED_TYPE,
-                                   full_message_definition, normalize_msgtype)
+from gyro_sim.mcap.schemas import (
+    DIAGNOSTIC_ARRAY_TYPE,
+    IMU_TYPE,
+    MESSAGE_DEFINITIONS,
+    TOPIC_DIAGNOSTICS,
+    TOPIC_IMU,
+    VECTOR3_STAMPED_TYPE,
+    full_message_definition,
+    normalize_msgtype,
+)
 from gyro_sim.validation import ParameterError, choice, integer, positive, real
 
 __all__ = ["LIBRARY", "McapRecorder", "ImuSeries", "Vector3Series", "Diagnostics", "write_run"]

@@ -69,10 +69,10 @@ from functools import lru_cache
 import numpy as np
 
 from gyro_sim.physics.electrostatics import MODELS, force_jacobian_per_v2, generalized_force_per_v2
-from gyro_sim.validation import ParameterError, choice, nonnegative, positive, real
 from gyro_sim.physics.modes import ModeShape, mode_shape, quadrature
 from gyro_sim.physics.params import DeviceParams
 from gyro_sim.physics.statics import centrifugal_body_inertia, equilibrium
+from gyro_sim.validation import ParameterError, choice, nonnegative, positive, real
 
 __all__ = ["OperatingPoint", "GyroModel", "build_model", "DRIVE", "SENSE", "BIAS_CONVENTIONS"]
 
@@ -181,7 +181,8 @@ class GyroModel:
 
     def K(self, omega_rad_s: float = 0.0, omega_dot_rad_s2: float = 0.0) -> np.ndarray:
         """Stiffness (N/m) including electrostatic softening, centrifugal term and Euler coupling."""
-        k = np.diag(self.stiffness_bending_n_m + self.stiffness_electrostatic_n_m - omega_rad_s**2 * self.centrifugal_kg)
+        k = np.diag(self.stiffness_bending_n_m + self.stiffness_electrostatic_n_m
+                    - omega_rad_s**2 * self.centrifugal_kg)
         return k + omega_dot_rad_s2 * self.euler_kg
 
     @property
@@ -231,9 +232,11 @@ class GyroModel:
         Vectorised over ``w``: ``H = (K - w^2 M + i w (C + G))^-1``.
         """
         w = np.atleast_1d(np.asarray(w_rad_s, dtype=float))
-        Z = self.K(omega_rad_s)[None] - w[:, None, None] ** 2 * self.M[None] + 1j * w[:, None, None] * (
-            self.C + self.G(omega_rad_s)
-        )[None]
+        Z = (
+            self.K(omega_rad_s)[None]
+            - w[:, None, None] ** 2 * self.M[None]
+            + 1j * w[:, None, None] * (self.C + self.G(omega_rad_s))[None]
+        )
         return np.linalg.inv(Z)
 
     def drive_force_amplitude_n(self, v_ac_v: float | None = None) -> float:

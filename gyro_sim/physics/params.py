@@ -224,7 +224,9 @@ class DeviceParams:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ParameterError(
-                unknown[0], data[unknown[0]], f"unknown device parameter in {source} (known: {', '.join(sorted(known))})"
+                unknown[0],
+                data[unknown[0]],
+                f"unknown device parameter in {source} (known: {', '.join(sorted(known))})",
             )
         return cls(**data)
 
@@ -278,13 +280,15 @@ def _read_text(path: Path) -> str:
     try:
         return path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise InputFileError(f"device parameter file not found: {path}; give an existing .yaml/.toml/.json "
-                             "file") from None
+        raise InputFileError(
+            f"device parameter file not found: {path}; give an existing .yaml/.toml/.json file"
+        ) from None
     except OSError as exc:
         raise InputFileError(f"device parameter file {path}: cannot read it ({exc.strerror or exc})") from None
     except UnicodeDecodeError as exc:
-        raise InputFileError(f"device parameter file {path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
-                             f"at offset {exc.start})") from None
+        raise InputFileError(
+            f"device parameter file {path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})"
+        ) from None
 
 
 def _parse_text(text: str, suffix: str, path: Path):
@@ -305,7 +309,7 @@ def _parse_text(text: str, suffix: str, path: Path):
             msg = str(exc)
             m = re.search(r"\s*\(at line (\d+), column (\d+)\)\s*$", msg)
             where = f"line {m.group(1)}, column {m.group(2)}: " if m else ""
-            msg = msg[:m.start()] if m else msg
+            msg = msg[: m.start()] if m else msg
             raise InputFileError(f"{path}: {where}malformed TOML: {msg}") from None
     import yaml
 
@@ -319,4 +323,6 @@ def _parse_text(text: str, suffix: str, path: Path):
         cmark = getattr(exc, "context_mark", None)
         if context and cmark is not None and cmark is not mark:
             context = f"{context} at line {cmark.line + 1}, column {cmark.column + 1}"
-        raise InputFileError(f"{path}: {where}malformed YAML: {problem}" + (f" ({context})" if context else "")) from None
+        raise InputFileError(
+            f"{path}: {where}malformed YAML: {problem}" + (f" ({context})" if context else "")
+        ) from None

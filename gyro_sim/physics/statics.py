@@ -47,9 +47,9 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import brentq, minimize_scalar
 
-from gyro_sim.physics.electrostatics import force_jacobian_per_v2, generalized_force_per_v2, _check_model
-from gyro_sim.validation import ParameterError, PullInError
+from gyro_sim.physics.electrostatics import _check_model, force_jacobian_per_v2, generalized_force_per_v2
 from gyro_sim.physics.params import DeviceParams
+from gyro_sim.validation import ParameterError, PullInError
 
 __all__ = [
     "centrifugal_body_inertia",
@@ -108,7 +108,9 @@ def _tip_stiffness_cached(params: DeviceParams, plane: str, omega: float, bri: b
     return S
 
 
-def tip_stiffness(params: DeviceParams, plane: str = "sense", omega_rad_s: float = 0.0, beam_rotary_inertia: bool = True) -> np.ndarray:
+def tip_stiffness(
+    params: DeviceParams, plane: str = "sense", omega_rad_s: float = 0.0, beam_rotary_inertia: bool = True
+) -> np.ndarray:
     """Tip stiffness ``S`` (2x2): generalised restoring force on ``(v_L, theta)``, spin included.
 
     ``S x`` is the electrostatic force and moment that hold the beam end at
@@ -119,7 +121,9 @@ def tip_stiffness(params: DeviceParams, plane: str = "sense", omega_rad_s: float
     return _tip_stiffness_cached(params, plane, float(omega_rad_s), bool(beam_rotary_inertia))
 
 
-def stiffness_at_com(params: DeviceParams, plane: str = "sense", omega_rad_s: float = 0.0, beam_rotary_inertia: bool = True) -> float:
+def stiffness_at_com(
+    params: DeviceParams, plane: str = "sense", omega_rad_s: float = 0.0, beam_rotary_inertia: bool = True
+) -> float:
     """Stiffness (N/m) seen by a force at the centre of mass: ``1 / (d^T S^-1 d)``, ``d = (1, e)``."""
     S = tip_stiffness(params, plane, omega_rad_s, beam_rotary_inertia)
     d = np.array([1.0, params.eccentricity_m])
@@ -162,8 +166,14 @@ class StaticState:
         return 1.0 - self.v_dc_v / self.pull_in_v
 
 
-def solve_at_far_deflection(params: DeviceParams, delta_m, model: str = "lumped", plane: str = "sense",
-                            omega_rad_s: float = 0.0, beam_rotary_inertia: bool = True):
+def solve_at_far_deflection(
+    params: DeviceParams,
+    delta_m,
+    model: str = "lumped",
+    plane: str = "sense",
+    omega_rad_s: float = 0.0,
+    beam_rotary_inertia: bool = True,
+):
     """Equilibria with far-end deflection ``delta_m`` (array): returns ``v_L, theta, V^2``.
 
     Vectorised Newton iteration on the scalar compatibility equation
@@ -275,8 +285,13 @@ def _check_spin(params: DeviceParams, plane: str, omega: float, bri: bool) -> No
         )
 
 
-def pull_in(params: DeviceParams, model: str = "lumped", plane: str = "sense", omega_rad_s: float = 0.0,
-            beam_rotary_inertia: bool = True):
+def pull_in(
+    params: DeviceParams,
+    model: str = "lumped",
+    plane: str = "sense",
+    omega_rad_s: float = 0.0,
+    beam_rotary_inertia: bool = True,
+):
     """Pull-in voltage (V), far-end and centre-of-mass deflection at pull-in (m).
 
     Returns
@@ -305,8 +320,15 @@ def pull_in(params: DeviceParams, model: str = "lumped", plane: str = "sense", o
     return _pull_in_cached(params, model, plane, float(omega_rad_s), bool(beam_rotary_inertia))
 
 
-def trace_branch(params: DeviceParams, model: str = "lumped", plane: str = "sense", omega_rad_s: float = 0.0,
-                 n_points: int = 300, beam_rotary_inertia: bool = True, max_far_end_fraction: float = 0.98) -> StaticBranch:
+def trace_branch(
+    params: DeviceParams,
+    model: str = "lumped",
+    plane: str = "sense",
+    omega_rad_s: float = 0.0,
+    n_points: int = 300,
+    beam_rotary_inertia: bool = True,
+    max_far_end_fraction: float = 0.98,
+) -> StaticBranch:
     """Stable and unstable equilibrium branches, continued in far-end deflection up to near contact."""
     v_pi, d_pi, c_pi = pull_in(params, model, plane, omega_rad_s, beam_rotary_inertia)
     g = params.gap_m
@@ -354,8 +376,14 @@ def _equilibrium_cached(params, v_dc, model, plane, omega, bri):
     return StaticState(v_dc, vl, th, vl + e * th, vl + 2 * e * th, v_pi, model, plane, omega)
 
 
-def equilibrium(params: DeviceParams, v_dc_v: float, model: str = "lumped", plane: str = "sense",
-                omega_rad_s: float = 0.0, beam_rotary_inertia: bool = True) -> StaticState:
+def equilibrium(
+    params: DeviceParams,
+    v_dc_v: float,
+    model: str = "lumped",
+    plane: str = "sense",
+    omega_rad_s: float = 0.0,
+    beam_rotary_inertia: bool = True,
+) -> StaticState:
     """Stable static equilibrium at bias ``v_dc_v`` (V).
 
     Raises

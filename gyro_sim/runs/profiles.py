@@ -44,8 +44,16 @@ from typing import Callable
 
 import numpy as np
 
-from gyro_sim.validation import (InputFileError, ParameterError, UserError, check_memory, choice, format_bytes,
-                                  positive, real)
+from gyro_sim.validation import (
+    InputFileError,
+    ParameterError,
+    UserError,
+    check_memory,
+    choice,
+    format_bytes,
+    positive,
+    real,
+)
 
 __all__ = ["BUILTIN", "AXIS_GAINS", "RateProfile", "builtin_profile", "csv_profile", "mcap_profile",
            "make_profile", "profile_from_csv", "profile_from_mcap", "hold_onto_grid", "grid_steps",

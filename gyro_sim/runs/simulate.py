@@ -34,8 +34,8 @@ import numpy as np
 from gyro_sim import mcap as rec
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
 from gyro_sim.jsonable import to_jsonable
-from gyro_sim.validation import ResourceLimitError, format_bytes
 from gyro_sim.runs.profiles import RateProfile
+from gyro_sim.validation import ResourceLimitError, format_bytes
 
 __all__ = ["run_to_mcap", "RunSummary", "figures_for_metadata", "imu_covariance", "check_run_limits",
            "MAX_OUTPUT_SAMPLES", "MIN_MCAP_BYTES_PER_SAMPLE"]
@@ -158,11 +158,20 @@ def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str
                     sim = k1 / config.output_rate_hz
                     speed = sim / max(now - t_wall, 1e-9)
                     bar = "#" * int(30 * frac)
-                    sys.stderr.write(f"\r[{bar:<30s}] {100 * frac:5.1f}%  {sim:8.1f} s simulated  {speed:6.1f}x real time")
+                    sys.stderr.write(f"\r[{bar:<30s}] {100 * frac:5.1f}%  {sim:8.1f} s simulated  "
+                                     f"{speed:6.1f}x real time")
                     sys.stderr.flush()
 
-    counts = rec.write_run(path, blocks(), source=rec.SOURCE_SIMULATE, config=config,
-                           figures=emu.figures(), seed=seed, run=extra_metadata, frame_id=frame_id)
+    counts = rec.write_run(
+        path,
+        blocks(),
+        source=rec.SOURCE_SIMULATE,
+        config=config,
+        figures=emu.figures(),
+        seed=seed,
+        run=extra_metadata,
+        frame_id=frame_id,
+    )
     if progress:
         sys.stderr.write("\n")
     return RunSummary(str(path), n, n / config.output_rate_hz, time.perf_counter() - t_wall, counts)

@@ -158,7 +158,8 @@ def test_reads_arw_alone():
     f = _read(ErrorModelConfig(angle_random_walk_rad_s_rthz=1e-3), 100.0, 1_000_000, seed=1)
     # 1-sigma CI of the line is 0.13 % here; 5 % is the stated accuracy (> 30 sd)
     _check(f.arw_rad_s_rthz, 1e-3, 0.05)
-    assert f.arw_rad_s_rthz.ci_low < 1e-3 < f.arw_rad_s_rthz.ci_high or abs(f.arw_rad_s_rthz.value / 1e-3 - 1) < 3 * 0.0013
+    arw = f.arw_rad_s_rthz
+    assert arw.ci_low < 1e-3 < arw.ci_high or abs(arw.value / 1e-3 - 1) < 3 * 0.0013
     assert f.bias_instability_rad_s is None and f.rrw_rad_s_rts is None and f.quantization_rad is None
 
 
@@ -169,7 +170,7 @@ def test_reads_bias_instability_alone():
     # low by about one point-sd, plus the bank's 2 % ripple: 15 % bound
     _check(f.bias_instability_rad_s, 1e-4, 0.15)
     lo, hi = f.bias_instability_rad_s.tau_range_s
-    assert lo <= 1.0 and hi >= 100.0          # the floor spans the flat band of the bank
+    assert lo <= 1.0 and hi >= 100.0  # the floor spans the flat band of the bank
     assert f.arw_rad_s_rthz is None and f.rrw_rad_s_rts is None
 
 
@@ -192,8 +193,12 @@ def test_reads_rrw_alone():
 def test_reads_combined_arw_bias_rrw():
     """N, B, K together: white meets the floor at 1 s, the RRW line at 100 s; 55 h at 10 Hz."""
     N, B, K = 1e-4, 1.5e-4, 1.73e-5
-    cfg = ErrorModelConfig(angle_random_walk_rad_s_rthz=N, bias_instability_rad_s=B,
-                           bias_instability_tau_max_s=300.0, rate_random_walk_rad_s_rts=K)
+    cfg = ErrorModelConfig(
+        angle_random_walk_rad_s_rthz=N,
+        bias_instability_rad_s=B,
+        bias_instability_tau_max_s=300.0,
+        rate_random_walk_rad_s_rts=K,
+    )
     f = _read(cfg, 10.0, 2_000_000, seed=1)
     # N: 2-3 short-tau points, CI 0.1 %, the floor share removed: 5 %
     _check(f.arw_rad_s_rthz, N, 0.05)
@@ -208,8 +213,12 @@ def test_reads_combined_arw_bias_rrw():
 def test_combined_readings_over_seeds():
     """The stated accuracies hold on other realisations too."""
     N, B, K = 1e-4, 1.5e-4, 1.73e-5
-    cfg = ErrorModelConfig(angle_random_walk_rad_s_rthz=N, bias_instability_rad_s=B,
-                           bias_instability_tau_max_s=300.0, rate_random_walk_rad_s_rts=K)
+    cfg = ErrorModelConfig(
+        angle_random_walk_rad_s_rthz=N,
+        bias_instability_rad_s=B,
+        bias_instability_tau_max_s=300.0,
+        rate_random_walk_rad_s_rts=K,
+    )
     for seed in (2, 3):
         f = _read(cfg, 10.0, 2_000_000, seed=seed)
         _check(f.arw_rad_s_rthz, N, 0.05)
@@ -219,8 +228,9 @@ def test_combined_readings_over_seeds():
 
 def test_no_floor_between_two_lines():
     """White + RRW only: the bottom of the bathtub is not a bias instability."""
-    f = _read(ErrorModelConfig(angle_random_walk_rad_s_rthz=1e-4, rate_random_walk_rad_s_rts=1e-5),
-              20.0, 800_000, seed=3)
+    f = _read(
+        ErrorModelConfig(angle_random_walk_rad_s_rthz=1e-4, rate_random_walk_rad_s_rts=1e-5), 20.0, 800_000, seed=3
+    )
     assert f.bias_instability_rad_s is None
     _check(f.arw_rad_s_rthz, 1e-4, 0.05)
     _check(f.rrw_rad_s_rts, 1e-5, 0.25)
@@ -234,7 +244,7 @@ def test_reads_angle_quantization():
     y = np.diff(eps) * fs + 1e-6 * np.sqrt(fs) * rng.standard_normal(n)
     r = overlapping_adev(y, fs)
     f = r.fit_noise_terms()
-    Q = q / fs / math.sqrt(12.0)     # IEEE 952: sigma = sqrt(3) Q / tau
+    Q = q / fs / math.sqrt(12.0)  # IEEE 952: sigma = sqrt(3) Q / tau
     # white-PM EDF at m = 1..4 is ~2e5: sd 0.2 %; 3 % bound
     _check(f.quantization_rad, Q, 0.03)
     _check(f.arw_rad_s_rthz, 1e-6, 0.05)
@@ -253,7 +263,7 @@ def test_reads_rate_ramp():
 
 def test_fit_without_lengths_has_no_ci_and_reads_clean_curves():
     taus = np.geomspace(0.01, 1e5, 29)
-    N, B, K = 1e-4, 1e-4, 1e-5       # floor meets white at 2.3 s, RRW at 130 s
+    N, B, K = 1e-4, 1e-4, 1e-5  # floor meets white at 2.3 s, RRW at 130 s
     # analytic curve: white + (flat) flicker + RRW
     adev = np.sqrt(N**2 / taus + (FLICKER_ADEV_FACTOR * B) ** 2 + K**2 * taus / 3)
     f = fit_noise_terms(taus, adev)

@@ -1,15 +1,14 @@
 """Offline analysis (gyro_sim.analysis): Allan figures, exact scale-factor fits, emulator ARW, dynamics."""
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
-from gyro_sim.runs import profiles, synth
 from gyro_sim.analysis.loading import RunData
 from gyro_sim.analysis.report import analyze, analyze_data
 from gyro_sim.analysis.scale_factor import detect_segments, fit_axis, segment_means
 from gyro_sim.emulator.errors import ErrorModelConfig, ImuErrorModel
+from gyro_sim.runs import profiles, synth
 
 
 def _rundata(t, y, ref=None):

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from gyro_sim.analysis import MissingTopicError
-from gyro_sim.runs import profiles, synth
 from gyro_sim.analysis.report import analyze
 from gyro_sim.cli.app import main
+from gyro_sim.runs import profiles, synth
 
 FS = 400.0
 

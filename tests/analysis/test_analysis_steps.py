@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from gyro_sim.analysis import dynamics_id as dyn
-from gyro_sim.runs import profiles, synth
 from gyro_sim.analysis.loading import RunData
 from gyro_sim.analysis.report import analyze_data, render_markdown
+from gyro_sim.runs import profiles, synth
 
 FS = 400.0
 

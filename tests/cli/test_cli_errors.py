@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import _unique_domain_id, ros_base_env
 
 GYRO_SIM = str(Path(sys.executable).with_name("gyro-sim"))

@@ -86,8 +86,19 @@ def _run_in_process(argv):
     return rc, so.getvalue(), se.getvalue()
 
 
-DIMENSIONLESS = {"beta1_l_drive", "beta1_l_sense", "coriolis_gamma", "drive_pull_in_margin", "sense_pull_in_margin",
-                 "pull_in_margin", "q", "q_sense", "normalized_excitation_frequency", "sense_over_drive_ratio", "stable"}
+DIMENSIONLESS = {
+    "beta1_l_drive",
+    "beta1_l_sense",
+    "coriolis_gamma",
+    "drive_pull_in_margin",
+    "sense_pull_in_margin",
+    "pull_in_margin",
+    "q",
+    "q_sense",
+    "normalized_excitation_frequency",
+    "sense_over_drive_ratio",
+    "stable",
+}
 UNIT_SUFFIXES = ("_hz", "_v", "_m", "_rad_s", "_deg_s", "_rad", "_kg", "_n", "_n_m", "_s")
 
 
@@ -155,13 +166,40 @@ def test_modes_table_is_human_readable(runs):
 
 
 def test_modes_options_reach_the_library(capsys):
-    rc = cli.main(["modes", "--json", "--basis", "cantilever", "--model", "distributed", "--vdc", "5", "--vac", "1",
-                   "--q", "50", "--omega-hz", "100", "--bias-convention", "dc_only"])
+    rc = cli.main(
+        [
+            "modes",
+            "--json",
+            "--basis",
+            "cantilever",
+            "--model",
+            "distributed",
+            "--vdc",
+            "5",
+            "--vac",
+            "1",
+            "--q",
+            "50",
+            "--omega-hz",
+            "100",
+            "--bias-convention",
+            "dc_only",
+        ]
+    )
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     w = 2 * math.pi * 100
-    op = OperatingPoint(v_dc_drive_v=5, v_dc_sense_v=5, v_ac_v=1, q_drive=50, q_sense=50, omega_op_rad_s=w,
-                        model="distributed", basis="cantilever", bias_convention="dc_only")
+    op = OperatingPoint(
+        v_dc_drive_v=5,
+        v_dc_sense_v=5,
+        v_ac_v=1,
+        q_drive=50,
+        q_sense=50,
+        omega_op_rad_s=w,
+        model="distributed",
+        basis="cantilever",
+        bias_convention="dc_only",
+    )
     model = build_model(P, op)
     assert d["omega_rad_s"] == pytest.approx(w, rel=REL)
     assert d["drive_natural_frequency_hz"] == pytest.approx(model.natural_frequencies_hz(w)[DRIVE], rel=REL)
@@ -204,8 +242,24 @@ def test_static_options_and_params_file(tmp_path, capsys):
     path = tmp_path / "device.yaml"
     path.write_text("device:\n  gap_m: 2.5e-6\n")
     p = DeviceParams(gap_m=2.5e-6)
-    rc = cli.main(["static", "--json", "--params", str(path), "--model", "distributed", "--plane", "drive",
-                   "--omega-hz", "1000", "--points", "20", "--vdc", "20"])
+    rc = cli.main(
+        [
+            "static",
+            "--json",
+            "--params",
+            str(path),
+            "--model",
+            "distributed",
+            "--plane",
+            "drive",
+            "--omega-hz",
+            "1000",
+            "--points",
+            "20",
+            "--vdc",
+            "20",
+        ]
+    )
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert d["parallel_plate_pull_in_v"] == pytest.approx(p.parallel_plate_pull_in_v(), rel=REL)

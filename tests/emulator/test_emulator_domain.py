@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gyro_sim.physics.dynamics import DRIVE, SENSE
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
 from gyro_sim.emulator.domain import displacement_ratio, stability_limit_rad_s
+from gyro_sim.physics.dynamics import DRIVE, SENSE
 
 
 @pytest.fixture(scope="module")

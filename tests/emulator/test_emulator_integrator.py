@@ -161,8 +161,8 @@ def test_positive_rate_gives_positive_output_and_zero_gives_zero(n_axes):
 @pytest.mark.parametrize("q", [200.0, 20.0, 2.0])
 def test_vectorised_gyroscopic_eigensolver_equals_lapack(q):
     """Newton on the quartic (with LAPACK fallback where it does not converge) equals numpy.linalg.eig."""
-    from gyro_sim.physics.dynamics import OperatingPoint, build_model
     from gyro_sim.emulator.discretization import discretize, discretize_many
+    from gyro_sim.physics.dynamics import OperatingPoint, build_model
 
     m = build_model(None, OperatingPoint(q_drive=q, q_sense=q))
     W = np.array([0.0, 1e-3, 1.0, -5.0, 35.0, 628.0, 3000.0])

@@ -245,7 +245,7 @@ def test_full_definition_is_rosbag2_concatenation(msgtype):
     sections = re.split(r"^={80}\n", full, flags=re.MULTILINE)
     root = msgtype.replace("/msg/", "/")
     assert fields(sections[0]) == fields(msg_file(root).read_text())
-    for dep, sec in zip(deps, sections[1:]):
+    for dep, sec in zip(deps, sections[1:], strict=False):
         head, body = sec.split("\n", 1)
         assert head == f"MSG: {dep}"
         assert fields(body) == fields(msg_file(dep).read_text())
@@ -364,7 +364,7 @@ def test_mcap_profile_encodings_qos_and_values(recorded):
             order.append((channel.topic, message.log_time))
     assert order == run.order()
     assert len(got[R.TOPIC_IMU]) == len(run.imu) == 800
-    for (log, m), (stamp, av, cov, frame, wlog) in zip(got[R.TOPIC_IMU], run.imu):
+    for (log, m), (stamp, av, cov, frame, wlog) in zip(got[R.TOPIC_IMU], run.imu, strict=False):
         assert log == wlog
         assert m.header.stamp.sec * NS + m.header.stamp.nanosec == stamp
         assert m.header.frame_id == frame
@@ -373,15 +373,15 @@ def test_mcap_profile_encodings_qos_and_values(recorded):
         assert m.orientation_covariance[0] == -1 and m.linear_acceleration_covariance[0] == -1
     for topic in VEC3_TOPICS:
         assert len(got[topic]) == len(run.vec[topic])
-        for (log, m), (stamp, xyz, frame, wlog) in zip(got[topic], run.vec[topic]):
+        for (log, m), (stamp, xyz, frame, wlog) in zip(got[topic], run.vec[topic], strict=False):
             assert log == wlog and m.header.frame_id == frame
             assert m.header.stamp.sec * NS + m.header.stamp.nanosec == stamp
             assert [m.vector.x, m.vector.y, m.vector.z] == xyz
     assert len(got[R.TOPIC_DIAGNOSTICS]) == len(run.diag) == 4
-    for (log, m), (stamp, statuses, wlog) in zip(got[R.TOPIC_DIAGNOSTICS], run.diag):
+    for (log, m), (stamp, statuses, wlog) in zip(got[R.TOPIC_DIAGNOSTICS], run.diag, strict=False):
         assert log == wlog
         assert [s.name for s in m.status] == [s["name"] for s in statuses]
-        for s, w in zip(m.status, statuses):
+        for s, w in zip(m.status, statuses, strict=False):
             level = {"OK": 0}.get(w["level"], w["level"])
             assert s.level == level and s.message == w["message"]
             assert s.hardware_id == w["hardware_id"]

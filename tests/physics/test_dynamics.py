@@ -18,9 +18,9 @@ from scipy.optimize import brentq
 
 from gyro_sim.physics.dynamics import DRIVE, SENSE, OperatingPoint, build_model
 from gyro_sim.physics.electrostatics import force_jacobian_per_v2
-from gyro_sim.validation import ParameterError
 from gyro_sim.physics.modes import mode_shape
 from gyro_sim.physics.params import DeviceParams
+from gyro_sim.validation import ParameterError
 
 P = DeviceParams()
 OP = OperatingPoint()  # the paper's Fig. 3 point: 10 V on both, V_AC = 3 V, Q = 200
@@ -121,7 +121,9 @@ def test_matched_modes_split_exactly(omega):
     dev = _matched(base, S, gc)
     gam = gc / M
     root = math.sqrt((K - omega**2 * S) / M + (gam * omega) ** 2)
-    assert dev.eigenfrequencies_hz(omega) * 2 * math.pi == pytest.approx([root - gam * omega, root + gam * omega], rel=1e-11)
+    assert dev.eigenfrequencies_hz(omega) * 2 * math.pi == pytest.approx(
+        [root - gam * omega, root + gam * omega], rel=1e-11
+    )
 
 
 def _exact_undamped_pair(model, omega):
@@ -183,13 +185,18 @@ def test_state_space_steady_state_matches_solve_ivp():
     def rhs(tau, y):
         x0, x1, v0, v1 = y
         ct = math.cos(tau)
-        return [v0, v1, f0 * ct - k00 * x0 - k01 * x1 - c00 * v0 - c01 * v1,
-                f1 * ct - k10 * x0 - k11 * x1 - c10 * v0 - c11 * v1]
+        return [
+            v0,
+            v1,
+            f0 * ct - k00 * x0 - k01 * x1 - c00 * v0 - c01 * v1,
+            f1 * ct - k10 * x0 - k11 * x1 - c10 * v0 - c11 * v1,
+        ]
 
     # transient ~ exp(-tau / (2 Q)) = exp(-tau / 40): 170 cycles -> e^-26.7 = 2.5e-12
     n_cyc = 170
-    sol = solve_ivp(rhs, (0.0, 2 * math.pi * n_cyc), np.zeros(4), method="DOP853", rtol=1e-11, atol=1e-13,
-                    dense_output=True)
+    sol = solve_ivp(
+        rhs, (0.0, 2 * math.pi * n_cyc), np.zeros(4), method="DOP853", rtol=1e-11, atol=1e-13, dense_output=True
+    )
     assert sol.success
     tau = np.linspace(2 * math.pi * (n_cyc - 2), 2 * math.pi * n_cyc, 400, endpoint=False)
     y = sol.sol(tau)[:2]
@@ -197,8 +204,10 @@ def test_state_space_steady_state_matches_solve_ivp():
     for k in range(2):
         coef, *_ = np.linalg.lstsq(basis, y[k], rcond=None)
         Z = (coef[0] + 1j * coef[1]) * xs
-        print(f"{'drive' if k == 0 else 'sense'}: |X| ivp {abs(Z):.9e} vs phasor {abs(X[k]):.9e} "
-              f"(rel {abs(Z) / abs(X[k]) - 1:.1e}), phase difference {np.angle(Z / X[k]):.1e} rad")
+        print(
+            f"{'drive' if k == 0 else 'sense'}: |X| ivp {abs(Z):.9e} vs phasor {abs(X[k]):.9e} "
+            f"(rel {abs(Z) / abs(X[k]) - 1:.1e}), phase difference {np.angle(Z / X[k]):.1e} rad"
+        )
         # integration error ~1e-11 per cycle accumulates to ~1e-9; 1e-6 is the tolerance
         assert abs(Z) == pytest.approx(abs(X[k]), rel=1e-6)
         assert abs(np.angle(Z / X[k])) < 1e-6
@@ -247,7 +256,10 @@ def test_drive_softening_by_the_ac_mean_square():
         # forcing 2 V_DC V_AC eps A / (2 (g - v_c)^2) at the c.o.m.
         assert model.drive_force_amplitude_n() == pytest.approx(2 * 10.0 * 3.0 * epsA / (2 * (g - vc) ** 2), rel=1e-9)
     diff = dc.natural_frequencies_hz(0.0)[DRIVE] - ms.natural_frequencies_hz(0.0)[DRIVE]
-    print(f"drive softening by V_AC^2/2: {diff:.3f} Hz (parallel-plate prediction {f['dc_only'] - f['mean_square']:.3f} Hz)")
+    print(
+        f"drive softening by V_AC^2/2: {diff:.3f} Hz "
+        f"(parallel-plate prediction {f['dc_only'] - f['mean_square']:.3f} Hz)"
+    )
     assert 10.0 < diff < 100.0
     assert diff == pytest.approx(f["dc_only"] - f["mean_square"], rel=1e-6)
     # the sense electrode carries no AC: its mode is the same in both conventions
@@ -276,8 +288,10 @@ def _biased_exact_frequency_hz(p, plane, v2, state, f_guess_hz):
         a = b * L
         ch, sh, c, s = math.cosh(a), math.sinh(a), math.cos(a), math.sin(a)
         cols = []
-        for u in ((ch - c, b * (sh + s), b * b * (ch + c), b**3 * (sh - s)),
-                  (sh - s, b * (ch - c), b * b * (sh + s), b**3 * (ch + c))):
+        for u in (
+            (ch - c, b * (sh + s), b * b * (ch + c), b**3 * (sh - s)),
+            (sh - s, b * (ch - c), b * b * (sh + s), b**3 * (ch + c)),
+        ):
             t = np.array([u[0], u[1]])
             phic = u[0] + e * u[1]
             ft = Jf @ t
@@ -307,10 +321,20 @@ def test_biased_galerkin_frequency_vs_exact_frequency_equation(model_name):
 
 # ----------------------------------------------------------------- validation
 BAD_OP = [
-    ("q_drive", -200.0), ("q_sense", 0.0), ("q_drive", float("nan")), ("q_sense", float("inf")),
-    ("v_dc_drive_v", -1.0), ("v_dc_sense_v", float("nan")), ("v_ac_v", -3.0), ("v_ac_v", "3"),
-    ("omega_op_rad_s", float("nan")), ("omega_op_rad_s", float("inf")), ("q_drive", True),
-    ("model", "fringing"), ("basis", "fourier"), ("bias_convention", "rms"),
+    ("q_drive", -200.0),
+    ("q_sense", 0.0),
+    ("q_drive", float("nan")),
+    ("q_sense", float("inf")),
+    ("v_dc_drive_v", -1.0),
+    ("v_dc_sense_v", float("nan")),
+    ("v_ac_v", -3.0),
+    ("v_ac_v", "3"),
+    ("omega_op_rad_s", float("nan")),
+    ("omega_op_rad_s", float("inf")),
+    ("q_drive", True),
+    ("model", "fringing"),
+    ("basis", "fourier"),
+    ("bias_convention", "rms"),
 ]
 
 

@@ -21,7 +21,13 @@ from scipy.optimize import brentq
 
 from gyro_sim.physics import modes
 from gyro_sim.physics.dynamics import DRIVE, SENSE, OperatingPoint, build_model
-from gyro_sim.physics.modes import TipBody, eigenvalues_beta_l, mode_shape, natural_frequency_hz, notes_frequency_equation
+from gyro_sim.physics.modes import (
+    TipBody,
+    eigenvalues_beta_l,
+    mode_shape,
+    natural_frequency_hz,
+    notes_frequency_equation,
+)
 from gyro_sim.physics.params import DeviceParams
 
 P = DeviceParams()
@@ -234,7 +240,8 @@ def _cantilever_rayleigh_hz(params, plane):
     d1 = lambda x: b * (math.sinh(b * x) + math.sin(b * x) - sig * (math.cosh(b * x) - math.cos(b * x)))
     d2 = lambda x: b * b * (math.cosh(b * x) + math.cos(b * x) - sig * (math.sinh(b * x) + math.sin(b * x)))
     kq = EI * quad(lambda x: d2(x) ** 2, 0, L, epsabs=0, epsrel=1e-13)[0]
-    mq = m * quad(lambda x: phi(x) ** 2, 0, L, epsabs=0, epsrel=1e-13)[0] + M * (phi(L) + e * d1(L)) ** 2 + J * d1(L) ** 2
+    mq = (m * quad(lambda x: phi(x) ** 2, 0, L, epsabs=0, epsrel=1e-13)[0]
+          + M * (phi(L) + e * d1(L)) ** 2 + J * d1(L) ** 2)
     return math.sqrt(kq / mq) / (2 * math.pi)
 
 
@@ -259,7 +266,7 @@ def test_beam_rotary_inertia_effect_matches_rayleigh_estimate():
     """Adding the sections' rotary inertia rho I lowers omega by ~ 1/2 rho I int phi'^2 / M_modal."""
     on = build_model(P, _op0(basis="exact", beam_rotary_inertia=True)).natural_frequencies_hz(0.0)
     off = build_model(P, _op0(basis="exact", beam_rotary_inertia=False)).natural_frequencies_hz(0.0)
-    L, e, M = P.beam_length_m, P.eccentricity_m, P.body_mass_kg
+    L, M = P.beam_length_m, P.body_mass_kg
     m, Jb = P.beam_mass_per_length_kg_m, P.beam_rotary_inertia_kg_m
     for i, plane, J in ((DRIVE, "drive", P.j22_kg_m2), (SENSE, "sense", P.j33_kg_m2)):
         s = mode_shape(P, plane, "exact")

@@ -11,8 +11,8 @@ import math
 
 import pytest
 
-from gyro_sim.validation import ParameterError
 from gyro_sim.physics.params import DeviceParams
+from gyro_sim.validation import ParameterError
 
 # Table 1 of the paper, SI (typed in independently of gyro_sim.physics.params)
 L, a, b = 300e-6, 5e-6, 5e-6
@@ -108,7 +108,9 @@ def test_bad_values_name_the_field(field, value):
     assert info.value.field == field
     assert isinstance(info.value, ValueError)  # callers may catch ValueError
     # the message also carries the offending value
-    assert repr(value) in str(info.value) or (isinstance(value, float) and math.isnan(value) and "nan" in str(info.value))
+    assert repr(value) in str(info.value) or (
+        isinstance(value, float) and math.isnan(value) and "nan" in str(info.value)
+    )
 
 
 def test_replace_validates_too():
@@ -122,8 +124,9 @@ def test_integer_values_are_accepted_and_stored_as_float():
 
 
 # a non-default device, so a round trip that silently falls back to Table 1 fails
-CUSTOM = DeviceParams(beam_length_m=250e-6, gap_m=1.5e-6, eccentricity_m=20e-6, youngs_modulus_pa=169e9,
-                      permittivity_f_m=8.8541878128e-12)
+CUSTOM = DeviceParams(
+    beam_length_m=250e-6, gap_m=1.5e-6, eccentricity_m=20e-6, youngs_modulus_pa=169e9, permittivity_f_m=8.8541878128e-12
+)
 
 
 @pytest.mark.parametrize("suffix", [".yaml", ".yml", ".toml", ".json"])

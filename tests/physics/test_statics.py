@@ -20,9 +20,9 @@ from scipy.optimize import brentq
 
 from gyro_sim.physics import electrostatics as es
 from gyro_sim.physics import statics
-from gyro_sim.validation import ParameterError, PullInError
 from gyro_sim.physics.params import DeviceParams
 from gyro_sim.physics.statics import StaticState
+from gyro_sim.validation import ParameterError, PullInError
 
 P = DeviceParams()
 L, G, E_ECC = P.beam_length_m, P.gap_m, P.eccentricity_m
@@ -62,7 +62,7 @@ def jcf_of(p, plane):
 
 def tip_residuals(p, y_tip, V, model, omega, plane="sense"):
     """The two tip BCs (dimensional: N and N m) at y = (v, v', v'', v''') at x = L."""
-    EI, m, M, Jb = p.bending_stiffness_n_m2, p.beam_mass_per_length_kg_m, p.body_mass_kg, p.beam_rotary_inertia_kg_m
+    EI, M, Jb = p.bending_stiffness_n_m2, p.body_mass_kg, p.beam_rotary_inertia_kg_m
     e = p.eccentricity_m
     v, dv, d2v, d3v = y_tip
     vc = v + e * dv

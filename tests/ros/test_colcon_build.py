@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import NodeProcess, ros_base_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]

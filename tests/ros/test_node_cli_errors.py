@@ -12,7 +12,6 @@ import subprocess
 import sys
 
 import pytest
-
 from conftest import _unique_domain_id, node_executable, ros_base_env
 
 pytestmark = pytest.mark.ros

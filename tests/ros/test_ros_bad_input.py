@@ -6,7 +6,6 @@ import time
 
 import numpy as np
 import pytest
-
 from conftest import diag_values
 
 pytestmark = pytest.mark.ros

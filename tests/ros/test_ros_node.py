@@ -5,7 +5,6 @@ import functools
 
 import numpy as np
 import pytest
-
 from conftest import diag_values
 
 pytestmark = pytest.mark.ros

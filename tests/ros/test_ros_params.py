@@ -5,7 +5,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import diag_values
 
 pytestmark = pytest.mark.ros
@@ -41,9 +40,9 @@ def _get(ros, client, *names):
 
 
 def test_pull_in_and_q_rejected_with_reason_node_keeps_publishing(ros):
-    from gyro_sim.emulator import EmulatorConfig
-
     from test_ros_node import figures_for
+
+    from gyro_sim.emulator import EmulatorConfig
 
     figs = figures_for()
     pull_in = float(np.min(figs["pull_in_v"])) if "pull_in_v" in figs else 27.9
@@ -133,7 +132,7 @@ def test_shipped_params_file_loads(ros):
     ros.wait_for_imu(imu, 10)
     client = _client(ros)
     names = sorted(expected)
-    got = dict(zip(names, _get(ros, client, *names)))
+    got = dict(zip(names, _get(ros, client, *names), strict=False))
     assert got == expected
     assert node.alive()
 

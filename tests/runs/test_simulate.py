@@ -112,7 +112,7 @@ def test_run_writers_share_one_metadata_layout_and_rate_i(tmp_path):
     out, fig, emu = synth.emulate(w, cfg, seed=3)
     syn = synth.emulator_mcap(tmp_path / "syn.mcap", out, fig, cfg, 3)
     metas = [rec.read_metadata(p) for p in (sim, syn)]
-    for meta, source in zip(metas, (rec.SOURCE_SIMULATE, rec.SOURCE_SYNTH)):
+    for meta, source in zip(metas, (rec.SOURCE_SIMULATE, rec.SOURCE_SYNTH), strict=False):
         assert set(meta) == set(rec.RUN_KEYS) and meta["source"] == source
         assert meta["metadata_version"] == rec.METADATA_VERSION and meta["seed"] == 3
         assert meta["config"]["n_axes"] == 3 and meta["config"]["device"]["gap_m"] > 0

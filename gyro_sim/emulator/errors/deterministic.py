@@ -110,7 +110,9 @@ class AxisErrors:
         if config.scale_factor_error_ppm is not None:
             sf = np.array(config.scale_factor_error_ppm)
             if sf.size not in (1, n):
-                raise ParameterError("scale_factor_error_ppm", config.scale_factor_error_ppm, f"must have 1 or {n} entries")
+                raise ParameterError(
+                    "scale_factor_error_ppm", config.scale_factor_error_ppm, f"must have 1 or {n} entries"
+                )
             s = s + 1e-6 * sf
         self.scale_factor_error = s
         A = np.eye(n)
@@ -279,7 +281,7 @@ class Quantizer:
     def __init__(self, config: ErrorModelConfig, n_axes: int):
         self.config = config
         self.n_axes = integer("n_axes", n_axes, 1)
-        self._acc = np.zeros(self.n_axes)   # accumulated angle in quanta of q*dt
+        self._acc = np.zeros(self.n_axes)  # accumulated angle in quanta of q*dt
         self._count = np.zeros(self.n_axes)  # quanta published so far
 
     def apply(self, x) -> np.ndarray:

@@ -156,7 +156,7 @@ def _bank_avar(m_grid: np.ndarray, taus: np.ndarray, weights: np.ndarray, fs_hz:
     """Allan variance of the bank at ``m_grid`` samples (units of the weights)."""
     tau = m_grid / fs_hz
     out = np.zeros_like(tau)
-    for T, w in zip(taus, weights):
+    for T, w in zip(taus, weights, strict=False):
         out += gauss_markov_allan_variance(tau, T, w, fs_hz)
     return out
 

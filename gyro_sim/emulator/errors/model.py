@@ -250,7 +250,8 @@ class ErrorModelConfig:
         nonnegative("cross_axis_sigma", self.cross_axis_sigma)
         mat = _matrix("axis_matrix", self.axis_matrix)
         if mat is not None and (self.misalignment_sigma_rad or self.cross_axis_sigma):
-            raise ParameterError("axis_matrix", mat, "give either axis_matrix or misalignment_sigma_rad/cross_axis_sigma")
+            raise ParameterError("axis_matrix", mat,
+                                 "give either axis_matrix or misalignment_sigma_rad/cross_axis_sigma")
         object.__setattr__(self, "scale_factor_error_ppm", sf)
         object.__setattr__(self, "axis_matrix", mat)
 
@@ -312,8 +313,15 @@ class ImuErrorModel:
     Generating a run in blocks of any size is bit-identical to one block.
     """
 
-    def __init__(self, config: ErrorModelConfig | None = None, n_axes: int = 3, seed=0, *,
-                 fs_hz: float | None = None, generators: Mapping[str, np.random.Generator] | None = None):
+    def __init__(
+        self,
+        config: ErrorModelConfig | None = None,
+        n_axes: int = 3,
+        seed=0,
+        *,
+        fs_hz: float | None = None,
+        generators: Mapping[str, np.random.Generator] | None = None,
+    ):
         self.config = config if config is not None else ErrorModelConfig()
         if not isinstance(self.config, ErrorModelConfig):
             raise TypeError("config must be an ErrorModelConfig")
@@ -381,9 +389,14 @@ class ImuErrorModel:
     def passive(self) -> bool:
         """True when only saturation and quantisation act (no noise, bias or axis terms)."""
         c = self.config
-        return (c.angle_random_walk_rad_s_rthz == 0 and c.bias_instability_rad_s == 0
-                and c.rate_random_walk_rad_s_rts == 0 and c.rate_ramp_rad_s2 == 0
-                and c.turn_on_bias_sigma_rad_s == 0 and axis_errors_are_identity(c))
+        return (
+            c.angle_random_walk_rad_s_rthz == 0
+            and c.bias_instability_rad_s == 0
+            and c.rate_random_walk_rad_s_rts == 0
+            and c.rate_ramp_rad_s2 == 0
+            and c.turn_on_bias_sigma_rad_s == 0
+            and axis_errors_are_identity(c)
+        )
 
     @property
     def clip_only(self) -> bool:
@@ -432,7 +445,7 @@ class ImuErrorModel:
             out[s:e] = self._quantizer.apply(y)
             sat[s:e] = flags
             if detailed:
-                for k, t in zip(parts, terms):
+                for k, t in zip(parts, terms, strict=False):
                     comps[k][s:e] = t
         return out, sat, comps
 
@@ -557,7 +570,7 @@ class ImuErrorModel:
         if cfg.bias_instability_rad_s > 0:
             bank = bias_instability_bank(cfg, fs)
             B2 = cfg.bias_instability_rad_s**2
-            for T, w in zip(bank.corr_times_s, bank.unit_variances):
+            for T, w in zip(bank.corr_times_s, bank.unit_variances, strict=False):
                 av = av + gauss_markov_allan_variance(tau, T, B2 * w, fs)
         q = cfg.quantum_rad_s
         if q > 0:

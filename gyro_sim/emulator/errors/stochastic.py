@@ -193,7 +193,10 @@ class BiasInstability:
         n_p = len(self.corr_times_s)
         self._phi = np.exp(-1.0 / (self.fs_hz * self.corr_times_s))
         self._gain = np.sqrt(self.process_variances_rad2_s2 * -np.expm1(-2.0 / (self.fs_hz * self.corr_times_s)))
-        x0 = np.sqrt(self.process_variances_rad2_s2)[:, None] * rng.standard_normal((n_p, self.n_axes)) if n_p else np.zeros((0, self.n_axes))
+        if n_p:
+            x0 = np.sqrt(self.process_variances_rad2_s2)[:, None] * rng.standard_normal((n_p, self.n_axes))
+        else:
+            x0 = np.zeros((0, self.n_axes))
         # lfilter (transposed direct form II) state: z = phi * x_previous
         self._z = self._phi[:, None] * x0
 

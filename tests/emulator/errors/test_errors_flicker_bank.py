@@ -30,7 +30,9 @@ def test_gauss_markov_continuous_limit():
     assert gauss_markov_allan_variance(1e-4, 1.0) == pytest.approx(2e-4 / 3, rel=1e-3)
     assert gauss_markov_allan_variance(1e4, 1.0) == pytest.approx(2e-4, rel=1e-3)
     # the sampled process converges to it for T fs >> 1 and m >> 1
-    assert gauss_markov_allan_variance(2.0, 1.0, 1.0, 1e4) == pytest.approx(gauss_markov_allan_variance(2.0, 1.0), rel=1e-6)
+    assert gauss_markov_allan_variance(2.0, 1.0, 1.0, 1e4) == pytest.approx(
+        gauss_markov_allan_variance(2.0, 1.0), rel=1e-6
+    )
 
 
 @pytest.mark.parametrize("fs", [400.0, 100.0, 20.0])
@@ -40,7 +42,12 @@ def test_flicker_bank_floor_and_psd(fs):
     # the documented flat band: within 2 % of 0.6643 B from ~2 tau_min to ~1.5 tau_max
     assert lo <= 0.21 and hi >= 1400.0, bank.flat_band_s
     taus = np.geomspace(max(lo, 0.2), 1000.0, 60)
-    adev = np.sqrt(sum(gauss_markov_allan_variance(taus, T, w, fs) for T, w in zip(bank.corr_times_s, bank.unit_variances)))
+    adev = np.sqrt(
+        sum(
+            gauss_markov_allan_variance(taus, T, w, fs)
+            for T, w in zip(bank.corr_times_s, bank.unit_variances, strict=False)
+        )
+    )
     assert np.max(np.abs(adev / FLICKER_ADEV_FACTOR - 1)) < 0.02
     # one-sided PSD of the bank vs B^2 / (pi f) (IEEE 952 two-sided B^2 / (2 pi f)), inner band
     f = np.geomspace(3 / (2 * np.pi * 1000.0), 1 / (3 * 2 * np.pi * 0.1), 200)

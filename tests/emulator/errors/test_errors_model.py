@@ -18,7 +18,6 @@ from gyro_sim.emulator.errors.model import TERM_STREAMS, ErrorModelConfig, ImuEr
 from gyro_sim.emulator.errors.stochastic import bias_instability_bank
 from gyro_sim.validation import ParameterError
 
-
 # --------------------------------------------------------------------------- #
 # the combined model: streaming, reproducibility, independence, variance
 # --------------------------------------------------------------------------- #
@@ -98,8 +97,10 @@ def test_sample_variance_matches_long_run():
     reported = model.sample_variance_rad2_s2(fs)
     brk = model.variance_breakdown(fs)
     assert reported.shape == (3,)
-    assert brk["white_rad2_s2"] == pytest.approx(N * N * fs) and brk["quantization_rad2_s2"] == pytest.approx(q * q / 12)
-    assert brk["bias_instability_rad2_s2"] > brk["white_rad2_s2"]   # the coloured part dominates: it is tested
+    assert brk["white_rad2_s2"] == pytest.approx(N * N * fs) and brk["quantization_rad2_s2"] == pytest.approx(
+        q * q / 12
+    )
+    assert brk["bias_instability_rad2_s2"] > brk["white_rad2_s2"]  # the coloured part dominates: it is tested
     # sd of the sample variance of a Gaussian stationary series: sqrt(2/n sum_k R(k)^2)
     bank = bias_instability_bank(cfg, fs)
     phi = np.exp(-1 / (fs * np.array(bank.corr_times_s)))
@@ -127,7 +128,7 @@ def test_non_finite_input_names_the_axis_and_leaves_state_untouched():
         m.apply(w, -1.0)
     assert np.array_equal(m.apply(w, 100.0), ref.apply(w, 100.0))
     with pytest.raises(ValueError, match="fs_hz"):
-        m.apply(w, 50.0)   # bound to 100 Hz
+        m.apply(w, 50.0)  # bound to 100 Hz
     with pytest.raises(ValueError, match="shape"):
         m.apply(np.zeros((10, 2)), 100.0)
 
@@ -136,13 +137,13 @@ def test_one_hour_400hz_triaxial_is_fast():
     cfg = ErrorModelConfig(**FULL)
     n = 400 * 3600
     w = np.zeros((n, 3))
-    ImuErrorModel(cfg, 3, seed=0).apply(w[:10], 400.0)   # calibrates (and caches) the flicker bank
+    ImuErrorModel(cfg, 3, seed=0).apply(w[:10], 400.0)  # calibrates (and caches) the flicker bank
     t0 = time.perf_counter()
     y = ImuErrorModel(cfg, 3, seed=0).apply(w, 400.0)
     dt = time.perf_counter() - t0
     print(f"one hour, 400 Hz, 3 axes, all terms: {dt:.2f} s")
     assert y.shape == (n, 3)
-    assert dt < 5.0   # about 1.3 s on the development machine (2 cores)
+    assert dt < 5.0  # about 1.3 s on the development machine (2 cores)
 
 
 # --------------------------------------------------------------------------- #
@@ -154,7 +155,7 @@ BAD = [
     ("bias_instability_rad_s", -1e-5),
     ("bias_instability_rad_s", float("inf")),
     ("bias_instability_tau_min_s", 0.0),
-    ("bias_instability_tau_max_s", 0.05),          # below tau_min = 0.1
+    ("bias_instability_tau_max_s", 0.05),  # below tau_min = 0.1
     ("bias_instability_poles_per_decade", 0),
     ("bias_instability_poles_per_decade", 2.5),
     ("rate_random_walk_rad_s_rts", -1e-6),
@@ -167,7 +168,7 @@ BAD = [
     ("scale_factor_sigma_ppm", -10.0),
     ("scale_factor_error_ppm", -2e6),
     ("scale_factor_error_ppm", (1.0, 2.0)),
-    ("nonlinearity_cubic_fs", 1e-3),               # no measurement range (full scale)
+    ("nonlinearity_cubic_fs", 1e-3),  # no measurement range (full scale)
     ("nonlinearity_quadratic_fs", "big"),
     ("misalignment_sigma_rad", -1e-3),
     ("cross_axis_sigma", -1e-3),
