@@ -12,18 +12,23 @@ This module strings the periods together:
    ``e_0 = (0, -M^-1 N x_s)``.
 2. **Mechanics**, a linear time-varying recursion
    ``s_{k+1} = Phi_k (I + dOmega_k E) s_k + Phi_k e_0 dOmega_k + Psi_k F~_k + P_k f_c + nu_k``.
-   Over a batch of ``n`` periods this is one block-bidiagonal lower-triangular
+   Over a batch of ``n`` periods this is, per axis, one block-bidiagonal lower-triangular
    system with identity diagonal, solved in one LAPACK call (``dtbtrs``, band
    width 7): forward substitution, i.e. exactly the recursion, in C.
 3. **Readout.** ``head_k, tail_k = e^{-i theta_k} (H(Omega_k) u_k + nu'_k)``; the
    LPF input of period ``k`` is ``head_k + tail_{k-1}`` and the LPF itself is
-   LTI, run in its eigenbasis as first-order ``lfilter`` recursions.
+   LTI: its output from parallel real ``lfilter`` sections (one per real eigenvalue or
+   conjugate pair of its per-period transition, the eigenbasis taken pair by pair), its end
+   state as one product with the transition's powers.
 
 ``M(Omega_k)`` comes from the Taylor series of :class:`~gyro_sim.emulator.period_map.RateSeries`
-(truncated below ``1e-16`` of the leading term for the batch's largest ``|Omega|``),
-applied as ``sum_n Omega_k^n (M_n u_k)``; a batch with a single rate per axis
-sums the series once. Periods with ``|Omega| > rho / 2`` use exact maps at their
-own rate (cached).
+(truncated below ``1e-16`` of the leading term for the largest ``|Omega|`` of the axis in the
+batch), applied as ``sum_n Omega_k^n (M_n u_k)``: per axis, the stacked inputs
+``x_k = (Omega_k^n, dOmega_k Omega_k^n, Omega_k^n u_k, eta_k)`` meet the stacked coefficients in
+one matrix product each for ``Phi_k (I + dOmega_k E)`` (in band storage), for the right-hand side
+of the mechanics and, once ``s_k^+`` is known, for the readout. An axis with a single rate in the
+batch sums the series once (``n = 0`` only, ``M_0 = M(Omega)``). Periods with ``|Omega| > rho / 2``
+use exact maps at their own rate (cached).
 
 Noise
 -----
@@ -66,40 +71,48 @@ from gyro_sim.emulator.period_map import N_FIXED, RateSeries, period_maps
 __all__ = ["OutputRateIntegrator"]
 
 
+#: band-row entry of ``phi[r, c]`` (:func:`_band`)
+_BAND_AT = np.array([[8 * c + 4 + r - c for c in range(4)] for r in range(4)])
 
-def _ltv_solve(phi: np.ndarray, rhs: np.ndarray, s0: np.ndarray, starts: np.ndarray) -> np.ndarray:
-    """Solve ``s_{k+1} = phi_k s_k + rhs_k`` for independent segments stacked along ``k``, in one band solve.
 
-    ``phi (N, 4, 4)``, ``rhs (N, 4)``; segment ``g`` starts at row ``starts[g]`` from the state
-    ``s0[g]``. Returns ``s_{k+1}`` for every row ``(N, 4)``.
+def _band(phi: np.ndarray) -> np.ndarray:
+    """Band rows ``(m, 32)`` of ``-phi (m, 4, 4)``: entry ``8 c + 4 + r - c`` holds ``-phi[r, c]``.
+
+    Row ``k`` is column block ``k - 1`` of the LAPACK lower band storage (``kd = 7``, the Fortran
+    ``(8, 4 n)`` array seen as C ``(4 n, 8)``) of the system ``s_{k+1} - phi_k s_k = rhs_k``.
+    Linear in ``phi``, so the band of a power series is the series of the bands.
     """
-    n = phi.shape[0]
-    b = rhs.copy()
-    b[starts] += np.einsum("gij,gj->gi", phi[starts], s0)
-    ab = np.zeros((8, n, 4))  # band storage, column 4 k + c -> [k, c]
-    ab[0] = 1.0
-    if n > 1:
-        sub = phi[1:]
-        cut = starts[starts > 0] - 1  # no coupling across segments
-        for r in range(4):
-            for c in range(4):
-                ab[4 + r - c, :n - 1, c] = -sub[:, r, c]
-        if len(cut):
-            for r in range(4):
-                for c in range(4):
-                    ab[4 + r - c, cut, c] = 0.0
-    ab = ab.reshape(8, 4 * n)
-    x, info = lapack.dtbtrs(ab, b.reshape(-1, 1), uplo="L", diag="U")
+    out = np.zeros((phi.shape[0], 32))
+    out[:, _BAND_AT.ravel()] = -phi.reshape(-1, 16)
+    return out
+
+
+def _unband(row: np.ndarray) -> np.ndarray:
+    """``phi (4, 4)`` back from one band row (inverse of :func:`_band`)."""
+    return -row[_BAND_AT]
+
+
+def _interleave(blk: np.ndarray) -> np.ndarray:
+    """Complex ``(m, rows, cols)`` as the real ``(m cols, 2 rows)`` right factor: row ``(n, c)``,
+    columns ``(re, im)`` of each output row side by side (a product's result is viewable as complex)."""
+    m, rows, cols = blk.shape
+    return np.ascontiguousarray(np.swapaxes(blk, 1, 2)).reshape(m * cols, rows).view(float)
+
+
+def _ltv_solve(band: np.ndarray, rhs: np.ndarray, s0: np.ndarray) -> np.ndarray:
+    """Solve ``s_{k+1} = phi_k s_k + rhs_k`` (``k = 0 .. n-1``) from ``s_0 = s0``, in one band solve.
+
+    ``band (n + 1, 32)``: rows ``0 .. n-1`` are :func:`_band` of ``phi_k`` (row ``n`` is not
+    referenced; rows ``1 .. n`` are the band storage as they lie in memory, no copy). ``rhs (n, 4)``
+    is overwritten. Forward substitution, i.e. exactly the recursion. Returns ``s_{k+1} (n, 4)``.
+    """
+    n = rhs.shape[0]
+    rhs[0] += _unband(band[0]) @ s0
+    ab = band[1:].reshape(4 * n, 8).T  # Fortran (8, 4 n)
+    x, info = lapack.dtbtrs(ab, rhs.reshape(-1, 1), uplo="L", diag="U")
     if info != 0:  # pragma: no cover - unit diagonal: never singular
         raise RuntimeError(f"dtbtrs failed (info={info})")
     return x.reshape(n, 4)
-
-
-def _rows(axes, n: int, n_axes: int):
-    """Rows of ``axes`` in the axis-major stacking: a slice (a view, no copy) when they are contiguous."""
-    if list(axes) == list(range(axes[0], axes[-1] + 1)):
-        return slice(axes[0] * n, (axes[-1] + 1) * n)
-    return np.concatenate([np.arange(i * n, (i + 1) * n) for i in axes])
 
 
 class _AxisMaps:
@@ -111,11 +124,7 @@ class _AxisMaps:
         self._exact: dict[float, np.ndarray] = {}
         self._noise: dict[float, np.ndarray] = {}
         self._gemm: dict = {}
-        c = self.series.coef
-        self.n_rows = c.shape[1]
-        self._phi = np.ascontiguousarray(c[:, 0:4, 0:4].real.reshape(c.shape[0], 16))
-        self._det_re = np.ascontiguousarray(np.transpose(c.real, (2, 0, 1)))  # (cols, n_points, rows)
-        self._det_im = np.ascontiguousarray(np.transpose(c.imag, (2, 0, 1)))
+        self.n_rows = self.series.coef.shape[1]
 
     def exact(self, om: float) -> np.ndarray:
         m = self._exact.get(om)
@@ -176,38 +185,27 @@ class _AxisMaps:
         outside = np.abs(om) > self.series.max_rate_rad_s
         inside = np.where(outside, 0.0, om)
         nt = self.series.n_terms(float(np.abs(inside).max()) if len(om) else 0.0)
-        pw = np.empty((len(om), nt))
-        pw[:, 0] = 1.0
+        pw = np.empty((nt, len(om)))
+        pw[0] = 1.0
         for i in range(1, nt):
-            pw[:, i] = pw[:, i - 1] * inside
-        return pw, outside
-
-    def phi(self, om: np.ndarray, pw, outside) -> np.ndarray:
-        """``Phi_k (N, 4, 4)``: the period's mechanical transition at each rate."""
-        n, nt = pw.shape
-        ph = (pw @ self._phi[:nt]).reshape(n, 4, 4)
-        for k in np.nonzero(outside)[0]:
-            ph[k] = self.exact(float(om[k]))[:4, :4].real
-        return ph
+            np.multiply(pw[i - 1], inside, out=pw[i])
+        return pw.T, outside
 
     def apply(self, om: np.ndarray, pw, outside, u: np.ndarray, cols: slice, rows: slice) -> np.ndarray:
         """``M(Omega_k)[rows, cols] u_k`` for every period (complex ``(N, n_rows)``).
 
-        One GEMM: ``sum_n Omega_k^n M_n u_k = [Omega_k^n u_k]_{(n, c)} . [M_n]_{(n, c), r}``.
+        One GEMM: ``sum_n Omega_k^n M_n u_k = [Omega_k^n u_k]_{(n, c)} . [M_n]_{(n, c), r}``, the
+        result's (re, im) interleaved (a complex view, no copy).
         """
         n, nt = pw.shape
-        c0, c1, _ = cols.indices(self._det_re.shape[0])
+        c0, c1, _ = cols.indices(self.series.coef.shape[2])
         key = (c0, c1, rows.start, rows.stop, nt)
         mats = self._gemm.get(key)
         if mats is None:
-            # (nt, cols, rows) stacked to (nt * cols, rows), real and imaginary parts side by side
-            blk = self.series.coef[:nt, rows, c0:c1]  # (nt, rows, cols)
-            blk = np.swapaxes(blk, 1, 2).reshape(nt * (c1 - c0), -1)
-            mats = self._gemm[key] = np.ascontiguousarray(np.concatenate([blk.real, blk.imag], axis=1))
-        x = (pw[:, :, None] * u[:, None, :]).reshape(n, -1)
-        yy = x @ mats
-        h = yy.shape[1] // 2
-        y = yy[:, :h] + 1j * yy[:, h:]
+            mats = self._gemm[key] = _interleave(self.series.coef[:nt, rows, c0:c1])
+        x = np.empty((nt, u.shape[1], n))  # (n, c) rows, periods along the fast axis
+        np.multiply(pw.T[:, None, :], u.T[None], out=x)
+        y = (x.reshape(-1, n).T @ mats).view(complex)
         for k in np.nonzero(outside)[0]:
             y[k] = self.exact(float(om[k]))[rows, cols] @ u[k]
         return y
@@ -297,7 +295,8 @@ class OutputRateIntegrator(PeriodState):
 
     def reset(self):
         self._one_key = None
-        self._eigcache = {}
+        self._mat_cache = {}
+        self._bufs = {}
         self._out_x = self.demod._out_x.astype(complex)
         self.reset_period_state()
 
@@ -317,66 +316,135 @@ class OutputRateIntegrator(PeriodState):
         if n == 1 and self._xi_source is None:
             return self._step_one(omega[0])
         step = self.w * self.T_s
-        k = np.arange(n + 1, dtype=float)[:, None]
-        theta = np.mod(self.theta[None, :] + step[None, :] * k, 2 * np.pi)  # (n + 1, a)
-        # axis-major rows: row i n + k is period k of axis i
-        om = np.ascontiguousarray(omega.T).reshape(-1)
-        dW = np.diff(np.concatenate([self.omega_prev[:, None], omega.T], axis=1), axis=1).reshape(-1)
-        th = np.ascontiguousarray(theta[:-1].T).reshape(-1)
-        rot = np.exp(1j * th)
-        F = np.repeat(self.f0, n) * rot
-        ax = np.repeat(np.arange(a), n)
-        N = n * a
-        u = np.zeros((N, 4))
-        u[:, 0] = F.real
-        u[:, 1] = F.imag
-        u[:, 2:4] = (om**2)[:, None] * self._cfxs[ax]
-        phi = np.empty((N, 4, 4))
-        y_forced = np.empty((N, self.maps[0].n_rows), dtype=complex)
-        groups = self._groups()
-        cache = []
-        for mp, axes in groups:
-            sel = _rows(axes, n, self.n_axes)
-            o = om[sel]
-            if np.all(o == o[0]):  # held rate: the series summed once
-                M = mp.at(float(o[0]))
-                phi[sel] = M[:4, :4].real
-                y_forced[sel] = u[sel] @ M[:, 4:N_FIXED].T
-                cache.append((mp, sel, None, M))
-            else:
-                pw, outside = mp.powers(o)
-                phi[sel] = mp.phi(o, pw, outside)
-                y_forced[sel] = mp.apply(o, pw, outside, u[sel], slice(4, N_FIXED), slice(None))
-                cache.append((mp, sel, (pw, outside), None))
-        nu_s, nu_r = self._noise(om, n, groups)
-        # Euler kicks: s_k^+ = (I + dW E) s_k + dW e0, E = [[0, 0], [eul, 0]], e0 = (0, eul x_s)
-        rhs = y_forced[:, :4].real + nu_s
-        starts = np.arange(a) * n
-        if all(M is not None for _, _, _, M in cache) and not np.any(dW.reshape(a, n)[:, 1:]):
-            s_next, s_prev = self._solve_held(phi, rhs, dW, starts, n)
-        else:
-            s_next, s_prev = self._solve_varying(phi, rhs, dW, starts, n)
-        # readout: forced part + free part from s_k^+, then the carrier phase factor
-        r = y_forced[:, 4:] + nu_r
-        for mp, sel, pwo, M in cache:
-            if M is not None:
-                r[sel] += s_prev[sel] @ M[4:, 0:4].T
-            else:
-                r[sel] += mp.apply(om[sel], pwo[0], pwo[1], s_prev[sel], slice(0, 4), slice(4, None))
-        r *= np.conj(rot)[:, None]
+        theta = self.theta[:, None] + step[:, None] * np.arange(n + 1, dtype=float)  # (a, n + 1)
+        nonneg = np.all(self.theta >= 0) and np.all(step >= 0)
+        (np.fmod if nonneg else np.mod)(theta, 2 * np.pi, out=theta)  # the same for non-negative phases
+        om = np.ascontiguousarray(omega.T)  # (a, n): axis by axis
+        dW = np.empty_like(om)
+        dW[:, 0] = om[:, 0] - self.omega_prev
+        np.subtract(om[:, 1:], om[:, :-1], out=dW[:, 1:])
+        rot = np.empty((a, n), dtype=complex)  # e^{i theta_k}
+        np.cos(theta[:, :-1], out=rot.real)
+        np.sin(theta[:, :-1], out=rot.imag)
+        f = np.empty((a, 2, n))  # (Re F~, Im F~), periods along the fast axis
+        np.multiply(self.f0[:, None], rot.real, out=f[:, 0])
+        np.multiply(self.f0[:, None], rot.imag, out=f[:, 1])
+        eta = None
+        if self.noisy and self._xi_source is None:  # period-major: independent of the split
+            eta = self.rng.standard_normal((n, a, self._r_noise))
+        extra = self._noise_from_phasors(om, n) if self._xi_source is not None else None
+        nr = self.maps[0].n_rows - 4
+        out = self._buf("out", (a, 2 * nr, n))  # readout (head, tail) before the phase factor: real, imaginary parts
+        s_next = np.empty((a, n, 4))
+        held = np.all(om == om[:, :1], axis=1)
+        for i in range(a):
+            nu = None if extra is None else extra[i]
+            s_next[i] = self._axis(i, om[i], bool(held[i]), dW[i], f[i], eta, nu, out[i])
+        r = self._buf("r", (a, nr, n), complex)  # with the phase factor
+        r.real, r.imag = out[:, :nr], out[:, nr:]
+        r *= rot.conj()[:, None, :]
         m1 = self.n_iir + 1
-        head = r[:, :m1].reshape(a, n, m1)
-        tail = r[:, m1:].reshape(a, n, m1)
-        v = head.copy()
-        v[:, 0] += self.tail
-        v[:, 1:] += tail[:, :-1]
-        self.tail = tail[:, -1].copy()
-        self.s = s_next.reshape(a, n, 4)[:, -1].copy()
+        v = np.empty((a, m1, n), dtype=complex)  # LPF input: head_k + tail_{k-1}
+        np.add(r[:, :m1, 0], self.tail, out=v[:, :, 0])
+        np.add(r[:, :m1, 1:], r[:, m1:, :-1], out=v[:, :, 1:])
+        self.tail = r[:, m1:, -1].copy()
+        self.s = s_next[:, -1].copy()
         bb = self._lowpass(v)
-        self.theta = theta[-1].copy()
+        self.theta = theta[:, -1].copy()
         self.omega_prev = omega[-1].copy()
         self._one_key = None  # the one-period cache must see the rate step from here
-        return bb, np.swapaxes(s_next.reshape(a, n, 4), 0, 1), theta[1:]
+        return bb, np.swapaxes(s_next, 0, 1), theta[:, 1:].T
+
+    def _buf(self, name: str, shape: tuple, dtype=float) -> np.ndarray:
+        """A work array reused between calls (never handed out)."""
+        key = (name, shape)
+        b = self._bufs.get(key)
+        if b is None:
+            if len(self._bufs) > 32:
+                self._bufs.clear()
+            b = self._bufs[key] = np.empty(shape, dtype=dtype)
+        return b
+
+    def _axis(self, i: int, o, held: bool, dw, f, eta, nu, out) -> np.ndarray:
+        """Axis ``i`` over the batch: mechanics (one band solve) and readout ``out (2 nr, n)``.
+
+        ``x`` stacks, periods along the fast axis, the rows ``dOmega Omega^j`` (``j < m``),
+        ``Omega^j`` (``j < m + 2``: ``f_c`` is ``Omega^2`` times a constant), ``Omega^j F~``,
+        ``eta`` and ``Omega^j s^+`` (``m = 1`` and ``Omega^0 = 1`` only for a held rate, whose maps
+        are summed once): ``Phi_k (I + dOmega_k E)`` (band rows), the mechanical right-hand side and
+        the readout are each one product of a slice of ``x`` with stacked coefficients
+        (:meth:`_mats`). ``nu (n, rows)``: noise given as phasors (tests) or at several rates.
+        Returns ``s_{k+1} (n, 4)``.
+        """
+        n, mp = len(o), self.maps[i]
+        lkey, nu_rates = self._noise_plan(i, o, held, eta)
+        nu = nu_rates if nu is None else nu
+        idx, inside = (), o
+        if held:
+            kind = ("held", float(o[0]))
+        else:
+            big = float(np.abs(o).max())
+            if big > mp.series.max_rate_rad_s:  # some periods beyond the series
+                outside = np.abs(o) > mp.series.max_rate_rad_s
+                inside = np.where(outside, 0.0, o)
+                big = float(np.abs(inside).max())
+                idx = np.nonzero(outside)[0]
+            kind = ("series", mp.series.n_terms(big))
+        b_band, b_pre, b_post = self._mats(i, kind, lkey)
+        m, p = (1, 1) if held else (kind[1], kind[1] + 2)
+        r = b_pre.shape[0] - 3 * m - p
+        x = self._buf("x", (7 * m + p + r, n))
+        pw = x[m:m + p]
+        pw[0] = 1.0
+        if not held:
+            pw[0, idx] = 0.0  # the exact maps there (below)
+            for j in range(1, p):
+                np.multiply(pw[j - 1], inside, out=pw[j])
+        np.multiply(pw[:m], dw, out=x[:m])
+        q = 3 * m + p  # rows of x before eta
+        np.multiply(pw[:m, None, :], f[None], out=x[m + p:q].reshape(m, 2, n))
+        if r:
+            x[q:q + r] = eta[:, i].T
+        band = self._buf("band", (n + 1, 32))
+        band[n] = 0.0
+        np.matmul(x[:2 * m].T, b_band, out=band[:n])
+        rhs = np.matmul(x[:q + r].T, b_pre, out=self._buf("rhs", (n, 4)))
+        eul, xs = self._euler[i], self._xs[i]
+        exact = {k: self._fix_exact(i, float(o[k]), dw[k], f[:, k], band[k], rhs[k]) for k in idx}
+        if nu is not None:
+            rhs += nu[:, :4].real
+        s = _ltv_solve(band, rhs, self.s[i])
+        sp = x[q + r:] if held else self._buf("sp", (4, n))  # s_k^+
+        sp[:, 0] = self.s[i]
+        sp[:, 1:] = s[:-1].T
+        if held:
+            sp[2:4, 0] += dw[0] * (eul @ (sp[0:2, 0] + xs))
+        else:
+            sp[2:4] += dw * (eul @ (sp[0:2] + xs[:, None]))
+            np.multiply(pw[:m, None, :], sp[None], out=x[q + r:].reshape(m, 4, n))
+        np.matmul(b_post, x[m:], out=out)
+        nr = out.shape[0] // 2
+        for k, (mx, uk) in exact.items():
+            y = mx[4:, :N_FIXED] @ np.concatenate([sp[:, k], uk])
+            out[:nr, k] += y.real
+            out[nr:, k] += y.imag
+        if nu is not None:
+            out[:nr] += nu[:, 4:].real.T
+            out[nr:] += nu[:, 4:].imag.T
+        return s
+
+    def _fix_exact(self, i: int, om: float, dw: float, fk, band_k, rhs_k):
+        """A period beyond the series: its band row and right-hand side from the exact map (the
+        series rows of ``x`` are 0 there). Returns the map and the period's inputs ``u`` for the readout."""
+        mx = self.maps[i].exact(om)
+        ph = mx[:4, :4].real
+        eul = self._euler[i]
+        pht = ph.copy()
+        pht[:, 0:2] += dw * (ph[:, 2:4] @ eul)
+        band_k[:] = _band(pht[None])[0]
+        uk = np.concatenate([fk, om**2 * self._cfxs[i]])
+        rhs_k += mx[:4, 4:N_FIXED].real @ uk + dw * (ph[:, 2:4] @ (eul @ self._xs[i]))
+        return mx, uk
 
     def _step_one(self, om: np.ndarray):
         """One period for all axes (what the node calls every tick): the same maps, few operations.
@@ -446,60 +514,80 @@ class OutputRateIntegrator(PeriodState):
         self.omega_prev = om.copy()
         self._one_key = om.tobytes()
 
-    def _kick(self, i: int, s: np.ndarray, dw) -> np.ndarray:
-        """``s^+ = s + dW (E s + e0)``: the velocities jump by ``-M^-1 N (x + x_s) dW``."""
-        out = np.array(s, dtype=float)
-        out[..., 2:4] += np.asarray(dw)[..., None] * ((out[..., 0:2] + self._xs[i]) @ self._euler[i].T)
-        return out
+    def _mats(self, i: int, kind: tuple, lkey):
+        """Stacked coefficients of axis ``i`` for the rows of ``x`` (:meth:`_axis`), cached.
 
-    def _solve_varying(self, phi, rhs, dW, starts, n):
-        """Mechanics with a different ``Phi_k`` each period: one LAPACK band solve for all axes."""
-        a = self.n_axes
-        phit = phi
-        kicked = np.any(dW != 0)
-        if kicked:
-            phit = phi.copy()
-            for i in range(a):
-                sl = slice(i * n, (i + 1) * n)
-                eul = self._euler[i]
-                phit[sl, :, 0:2] += dW[sl, None, None] * (phi[sl, :, 2:4] @ eul)
-                rhs[sl] += dW[sl, None] * (phi[sl, :, 2:4] @ (eul @ self._xs[i]))
-        s_next = _ltv_solve(phit, rhs, self.s, starts)
-        s_prev = np.empty_like(s_next)
-        s_prev[1:] = s_next[:-1]
-        s_prev[starts] = self.s
-        if kicked:
-            for i in range(a):
-                sl = slice(i * n, (i + 1) * n)
-                s_prev[sl] = self._kick(i, s_prev[sl], dW[sl])
-        return s_next, s_prev
+        ``kind``: ``("series", m)`` (the first ``m`` Taylor coefficients) or ``("held", Omega)``
+        (the map at that rate); ``lkey``: the rate of the noise factor, or None (no ``eta`` rows).
+        Returns the band ``(2 m, 32)`` and mechanics ``(3 m + p + r, 4)`` right factors and the
+        readout left factor ``(2 nr, 6 m + p + r)`` (real parts of the rows, then imaginary parts).
+        """
+        key = (i, kind, lkey)
+        got = self._mat_cache.get(key)
+        if got is None:
+            b_band, pre, post = self._base_mats(i, kind)
+            if lkey is not None:
+                L = self._padded_factor(i, lkey)
+                nr = self.maps[i].n_rows - 4
+                pre = pre + [L[:4].T]
+                post = post[:2] + [_interleave((L[4:4 + nr] + 1j * L[4 + nr:4 + 2 * nr])[None]), post[2]]
+            if len(self._mat_cache) > 64:
+                self._mat_cache.clear()
+            post = np.concatenate(post)
+            post = np.concatenate([post[:, 0::2], post[:, 1::2]], axis=1).T
+            got = self._mat_cache[key] = (b_band, np.concatenate(pre), np.ascontiguousarray(post))
+        return got
 
-    def _solve_held(self, phi, rhs, dW, starts, n):
-        """Held rate per axis (a kick at most at the first period): ``s_{k+1} = Phi s_k^+ + rhs_k``
-        is LTI, run in the eigenbasis of ``Phi`` as first-order ``lfilter`` recursions."""
-        s_next = np.empty_like(rhs)
-        s_prev = np.empty_like(rhs)
-        for i in range(self.n_axes):
-            sl = slice(i * n, (i + 1) * n)
-            s0 = self._kick(i, self.s[i], dW[starts[i]])
-            P = phi[starts[i]]
-            key = P.tobytes()
-            eig = self._eigcache.get(key)
-            if eig is None:
-                mu, V = np.linalg.eig(P)
-                eig = self._eigcache[key] = (mu, V, np.linalg.inv(V))
-                if len(self._eigcache) > 64:
-                    self._eigcache.clear()
-            mu, V, W = eig
-            z0 = W @ s0
-            zin = rhs[sl] @ W.T  # modal inputs (n, 4)
-            z = np.empty_like(zin)
-            for j in range(4):
-                z[:, j], _ = signal.lfilter([1.0], [1.0, -mu[j]], zin[:, j], zi=[mu[j] * z0[j]])
-            s_next[sl] = (z @ V.T).real
-            s_prev[sl.start] = s0
-            s_prev[sl.start + 1:sl.stop] = s_next[sl.start:sl.stop - 1]
-        return s_next, s_prev
+    def _base_mats(self, i: int, kind: tuple):
+        """The noise-free blocks of :meth:`_mats` (cached apart: the noise factor of a varying rate
+        changes from batch to batch, the series does not)."""
+        key = ("base", i, kind)
+        got = self._mat_cache.get(key)
+        if got is None:
+            mp = self.maps[i]
+            if kind[0] == "series":
+                c = mp.series.coef[:kind[1], :, :N_FIXED]
+                fc = np.zeros((kind[1] + 2, mp.n_rows), dtype=complex)  # f_c = Omega^2 cfxs: powers 2 ..
+                fc[2:] = c[:, :, 6:8] @ self._cfxs[i]
+            else:
+                c = mp.at(kind[1])[None, :, :N_FIXED]
+                fc = c[:, :, 6:8] @ (kind[1] ** 2 * self._cfxs[i])
+            m = c.shape[0]
+            ph = c[:, :4, :4].real
+            eul = self._euler[i]
+            phe = np.zeros_like(ph)  # Phi_n E
+            phe[:, :, 0:2] = ph[:, :, 2:4] @ eul
+            e0 = ph[:, :, 2:4] @ (eul @ self._xs[i])  # Phi_n e_0
+            pre = [e0, fc[:, :4].real, np.swapaxes(c[:, :4, 4:6].real, 1, 2).reshape(2 * m, 4)]
+            post = [np.ascontiguousarray(fc[:, 4:]).view(float), _interleave(c[:, 4:, 4:6]),
+                    _interleave(c[:, 4:, 0:4])]
+            if len(self._mat_cache) > 64:
+                self._mat_cache.clear()
+            got = self._mat_cache[key] = (np.concatenate([_band(phe), _band(ph)]), pre, post)
+        return got
+
+    def _noise_plan(self, i: int, o, held: bool, eta):
+        """Sampled noise of axis ``i``: the rate of one factor for the whole batch (its ``eta`` rows go
+        into the products), or ``(None, nu (n, rows))`` with ``nu`` at each period's own rate."""
+        if eta is None:
+            return None, None
+        if held:
+            return float(o[0]), None
+        head = np.sort(o[:4 * self.MAX_NOISE_RATES])
+        if np.count_nonzero(head[1:] != head[:-1]) >= self.MAX_NOISE_RATES:  # quick: already too many rates
+            return float(np.mean(o)), None
+        uniq, inv = np.unique(o, return_inverse=True)
+        if len(uniq) > self.MAX_NOISE_RATES:  # a rate that changes every period: the covariance at the mean rate
+            return float(np.mean(o)), None
+        nr = self.maps[i].n_rows - 4
+        w = np.empty((len(o), 4 + 2 * nr))
+        for j, om in enumerate(uniq):  # each period at its own rate: exact
+            sel = inv == j
+            w[sel] = eta[sel, i] @ self._padded_factor(i, float(om)).T
+        nu = np.empty((len(o), 4 + nr), dtype=complex)
+        nu[:, :4] = w[:, :4]
+        nu[:, 4:] = w[:, 4:4 + nr] + 1j * w[:, 4 + nr:4 + 2 * nr]
+        return None, nu
 
     @property
     def _r_noise(self) -> int:
@@ -518,62 +606,108 @@ class OutputRateIntegrator(PeriodState):
             out.setdefault(id(mp), (mp, []))[1].append(i)
         return list(out.values())
 
-    def _noise(self, om: np.ndarray, n: int, groups):
-        """Noise of every period: mechanical ``(N, 4)`` and readout ``(N, 2 (n_iir + 1))`` (before the phase factor)."""
-        if self._xi_source is not None:  # given noise phasors (tests): w_k = G(Omega_k) xi_k, exactly
-            return self._noise_from_phasors(om, n, groups)
-        if not self.noisy:
-            return 0.0, 0.0
-        N = len(om)
-        w = np.empty((N, 24))
-        eta = self.rng.standard_normal((n, self.n_axes, self._r_noise))  # period-major: independent of the split
-        for i in range(self.n_axes):
-            o = om[i * n:(i + 1) * n]
-            uniq, inv = np.unique(o, return_inverse=True)
-            if len(uniq) <= self.MAX_NOISE_RATES:  # each period at its own rate: exact
-                Ls = np.stack([self._padded_factor(i, float(x)) for x in uniq])
-                if len(uniq) == 1:
-                    w[i * n:(i + 1) * n] = eta[:, i] @ Ls[0].T
-                else:
-                    w[i * n:(i + 1) * n] = np.einsum("kij,kj->ki", Ls[inv], eta[:, i])
-            else:  # a rate that changes every period: the covariance at the batch's mean rate
-                w[i * n:(i + 1) * n] = eta[:, i] @ self._padded_factor(i, float(np.mean(o))).T
-        nr = 2 * (self.n_iir + 1)
-        return w[:, :4], w[:, 4:4 + nr] + 1j * w[:, 4 + nr:4 + 2 * nr]
-
     #: a batch with at most this many distinct rates on an axis takes each period's noise at its own rate
     MAX_NOISE_RATES = 16
 
     #: ``callable(n) -> (a, n, 6 R)`` unit normals of the noise phasors in the period frame, or None (sampled)
     _xi_source = None
 
-    def _noise_from_phasors(self, om, n, groups):
+    def _noise_from_phasors(self, om, n):
+        """Given noise phasors (tests): ``w_k = G(Omega_k) xi_k`` exactly, ``(a, n, rows)`` complex."""
         xi = self._xi_source(n)  # (a, n, 6R)
-        N = len(om)
-        y = np.empty((N, self.maps[0].n_rows), dtype=complex)
-        for mp, axes in groups:
-            sel = _rows(axes, n, self.n_axes)
-            pw, outside = mp.powers(om[sel])
+        y = np.empty((self.n_axes, n, self.maps[0].n_rows), dtype=complex)
+        for mp, axes in self._groups():
+            o = om[axes].reshape(-1)
+            pw, outside = mp.powers(o)
             u = np.concatenate([xi[i] for i in axes])
-            y[sel] = mp.apply(om[sel], pw, outside, u, slice(N_FIXED, None), slice(None))
-        return y[:, :4].real, y[:, 4:]
+            y[axes] = mp.apply(o, pw, outside, u, slice(N_FIXED, None), slice(None)).reshape(len(axes), n, -1)
+        return y
+
+    def _lpf_sections(self):
+        """The LPF ``x_{k+1} = x_k A + w_k``, ``y_k = x_k c`` as parallel real sections, one per
+        eigenvalue of ``A`` (a conjugate pair: second order), cached.
+
+        In the eigenbasis ``xi = x T`` a real input ``w`` gives conjugate coordinates for a pair
+        ``(mu, conj mu)``, so the pair's share of ``y`` is ``2 Re(gamma xi_k)``, ``gamma = T^-1 c``:
+        ``q_k - 2 Re(mu) q_{k-1} + |mu|^2 q_{k-2} = w_{k-1} e_1 + w_{k-2} e_2``, ``e_1 = 2 Re(gamma t)``,
+        ``e_2 = -2 Re(conj(mu) gamma t)`` (``t`` the eigenvector). Returns ``[(den, taps, zi_map)]``:
+        ``taps (n_iir, order)`` the input taps ``e_l`` (``w_{k-1-l}``), ``zi_map (n_iir, order)`` the
+        ``lfilter`` initial state from ``x_0`` (the free response ``x_0 A^k c``).
+        """
+        got = self._mat_cache.get("lpf")
+        if got is None:
+            T, Tinv, mu = self.demod._modal
+            g = Tinv @ self.demod._out_x
+            got = []
+            for j in np.nonzero(mu.imag >= 0)[0]:
+                gt = g[j] * T[:, j]
+                if mu[j].imag == 0:  # a real eigenvalue: first order
+                    e = gt.real[:, None]
+                    got.append((np.array([1.0, -mu[j].real]), e, e.copy()))
+                    continue
+                den = np.array([1.0, -2 * mu[j].real, abs(mu[j]) ** 2])
+                taps = np.stack([2 * gt.real, -2 * (np.conj(mu[j]) * gt).real], axis=1)
+                zmap = np.stack([2 * gt.real, 2 * (mu[j] * gt).real + den[1] * 2 * gt.real], axis=1)
+                got.append((den, taps, zmap))
+            self._mat_cache["lpf"] = got
+        return got
+
+    def _lpf_powers(self, n: int):
+        """``A^n`` and the stacked ``[A^(n-1-j)]_(i, j), :`` (``(n_iir n, n_iir)``) that give
+        ``x_n = x_0 A^n + sum_j w_j A^(n-1-j)`` as one product, cached.
+
+        The powers from the eigenbasis, ``A^k = T diag(mu^k) T^-1`` (``A`` is far from normal: products
+        of ``A`` would lose digits that the modal form keeps)."""
+        key = ("lpf_pow", n)
+        got = self._mat_cache.get(key)
+        if got is None:
+            T, Tinv, mu = self.demod._modal
+            nn = len(mu)
+            pw = np.einsum("il,kl,lj->kij", T, mu[None, :] ** np.arange(n + 1)[:, None], Tinv).real
+            stack = np.ascontiguousarray(np.swapaxes(pw[n - 1::-1], 0, 1)).reshape(nn * n, nn)  # rows (i, j)
+            if len(self._mat_cache) > 64:
+                self._mat_cache.clear()
+            got = self._mat_cache[key] = (pw[n], stack.astype(complex))
+        return got
+
+    #: periods per product for the LPF end state (bounds the cached power stacks)
+    LPF_BLOCK = 1024
 
     def _lowpass(self, v):
-        """LPF over periods, all axes: ``x_{k+1} = x_k A^R + v_k[:n]``, ``out_k = x_k c + v_k[n]`` (modal lfilter).
+        """LPF over periods, all axes: ``x_{k+1} = x_k A^R + v_k[:n]``, ``out_k = x_k c + v_k[n]``.
 
-        ``v (a, n, n_iir + 1)``; returns the outputs ``(n, a)``.
+        The outputs from the parallel real sections (:meth:`_lpf_sections`, ``lfilter`` over the real
+        and imaginary parts of every axis at once), the end state as one product per block of
+        :attr:`LPF_BLOCK` periods. ``v (a, n_iir + 1, n)``; returns the outputs ``(n, a)``.
         """
-        T, Tinv, mu = self.demod._modal
-        nn = self.n_iir
-        xi0 = self.x @ T  # (a, nn)
-        vin = v[:, :, :nn] @ T  # (a, n, nn)
-        xi = np.empty_like(vin)
-        for j in range(nn):
-            xi[:, :, j], _ = signal.lfilter([1.0], [1.0, -mu[j]], vin[:, :, j], axis=1, zi=(mu[j] * xi0[:, j])[:, None])
-        prev = np.concatenate([xi0[:, None, :], xi[:, :-1, :]], axis=1)
-        out = prev @ (Tinv @ self.demod._out_x) + v[:, :, nn]
-        self.x = xi[:, -1, :] @ Tinv
-        return out.T
+        a, m1, n = v.shape
+        nn = m1 - 1
+        secs = self._lpf_sections()
+        x0 = np.concatenate([self.x.real, self.x.imag])  # (2 a, nn): real parts of the axes, then imaginary
+        taps = np.concatenate([t for _, t, _ in secs], axis=1)
+        gv = taps.T @ v[:, :nn]  # (a, sum of orders, n): e_l . w_k
+        y = np.empty((2 * a, n))  # the direct term, then the sections' outputs added
+        y[:a], y[a:] = v[:, nn].real, v[:, nn].imag
+        g = np.empty((2 * a, n))
+        col = 0
+        for den, t, zmap in secs:  # g_k = sum_l e_l . w_(k-1-l)
+            g[:, 0] = 0.0
+            g[:a, 1:], g[a:, 1:] = gv[:, col, :-1].real, gv[:, col, :-1].imag
+            if t.shape[1] > 1:
+                g[:a, 2:] += gv[:, col + 1, :-2].real
+                g[a:, 2:] += gv[:, col + 1, :-2].imag
+            col += t.shape[1]
+            q, _ = signal.lfilter([1.0], den, g, axis=1, zi=x0 @ zmap)
+            y += q
+        x = self.x
+        for s0 in range(0, n, self.LPF_BLOCK):
+            s1 = min(n, s0 + self.LPF_BLOCK)
+            An, stack = self._lpf_powers(s1 - s0)
+            x = x @ An + v[:, :nn, s0:s1].reshape(a, -1) @ stack
+        self.x = x
+        bb = np.empty((n, a), dtype=complex)
+        bb.real, bb.imag = y[:a].T, y[a:].T
+        return bb
 
 
 def _map_fn(model, w, h_s, D, R, demod, phi_ref, force_sigma, pick_sigma):

@@ -283,3 +283,17 @@ def test_drive_loop_gains_are_config_fields_both_paths_follow():
                        ("lock_amplitude_tol_fraction", 0.0)):
         with pytest.raises(ParameterError, match=field):
             EmulatorConfig(**{field: bad})
+
+
+@pytest.mark.parametrize("order", [2, 6])
+def test_noisy_run_with_any_lpf_order(order):
+    """The noise path is sized from the LPF order (a fixed 24-row layout once broke orders != 4).
+
+    The sample variance over 100 s matches the stated ``rate_variance_rad2_s2`` within 5 standard
+    errors of 10 s block variances.
+    """
+    emu = GyroEmulator(EmulatorConfig.make(n_axes=1, lpf_order=order), seed=3)
+    x = emu.run(np.zeros((40400, 1))).rate_rad_s[400:, 0]
+    blocks = x.reshape(10, -1).var(axis=1)
+    stated = emu.figures()["rate_variance_rad2_s2"][0]
+    assert abs(blocks.mean() - stated) < 5 * blocks.std(ddof=1) / np.sqrt(len(blocks))
