@@ -20,7 +20,9 @@ export PYTHONDONTWRITEBYTECODE := 1
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml setup.py setup.cfg package.xml ros_node/bin/node ros_node/config/gyro_sim.params.yaml
+$(STAMP): pyproject.toml setup.py setup.cfg package.xml ros_node/bin/node ros_node/config/gyro_sim.params.yaml \
+		share/gyro_sim/devices/paper_air.yaml share/gyro_sim/devices/paper_vacuum.yaml \
+		share/gyro_sim/devices/consumer_1deg_rt_h.yaml share/gyro_sim/devices/tactical_0p1deg_rt_h.yaml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip >/dev/null
 	$(PY) -m pip install -e '.[ros,test,cluster]'
@@ -30,6 +32,10 @@ $(STAMP): pyproject.toml setup.py setup.cfg package.xml ros_node/bin/node ros_no
 	install -D -m 644 package.xml $(VENV)/share/gyro_sim/package.xml
 	install -D -m 644 ros_node/config/gyro_sim.params.yaml $(VENV)/share/gyro_sim/config/gyro_sim.params.yaml
 	install -D -m 755 ros_node/bin/node $(VENV)/lib/gyro_sim/node
+	install -D -m 644 share/gyro_sim/devices/paper_air.yaml $(VENV)/share/gyro_sim/devices/paper_air.yaml
+	install -D -m 644 share/gyro_sim/devices/paper_vacuum.yaml $(VENV)/share/gyro_sim/devices/paper_vacuum.yaml
+	install -D -m 644 share/gyro_sim/devices/consumer_1deg_rt_h.yaml $(VENV)/share/gyro_sim/devices/consumer_1deg_rt_h.yaml
+	install -D -m 644 share/gyro_sim/devices/tactical_0p1deg_rt_h.yaml $(VENV)/share/gyro_sim/devices/tactical_0p1deg_rt_h.yaml
 	@touch $(STAMP)
 
 run: $(STAMP)

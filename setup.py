@@ -28,5 +28,8 @@ setup(
         ("share/gyro_sim", ["package.xml"]),
         ("share/gyro_sim/config", ["ros_node/config/gyro_sim.params.yaml"]),
         ("lib/gyro_sim", ["ros_node/bin/node"]),
+        # device presets (gyro_sim.design.presets)
+        ("share/gyro_sim/devices", [f"share/gyro_sim/devices/{name}.yaml" for name in (
+            "paper_air", "paper_vacuum", "consumer_1deg_rt_h", "tactical_0p1deg_rt_h")]),
     ],
 )

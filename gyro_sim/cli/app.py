@@ -4,7 +4,8 @@ Each module listed in :data:`COMMAND_MODULES` exposes ``register(subparsers)``
 which adds its sub-commands. Other packages add theirs through the entry-point
 group :data:`ENTRY_POINT_GROUP` (the ROS layer registers ``demo`` and
 ``replay`` there), so the core never names them: the dependency points one
-way. ``register`` sets ``func`` on each parser it adds; ``func(args)`` returns the process exit code. Errors meant for the user are raised as
+way. ``register`` sets ``func`` on each parser it adds; ``func(args)`` returns
+the process exit code. Errors meant for the user are raised as
 :class:`gyro_sim.validation.UserError` (or ``ValueError``) and printed as one line
 on stderr, with exit status 2, never as a traceback. ``OSError`` (a path the
 system refused) and ``MemoryError`` are caught as a last resort and reported
@@ -30,6 +31,7 @@ COMMAND_MODULES = [
     "gyro_sim.cli.simulate",  # simulate
     "gyro_sim.cli.analysis",  # analyze
     "gyro_sim.cli.sweep",     # sweep
+    "gyro_sim.cli.design",    # design
 ]
 
 #: entry-point group of sub-command modules from other packages (``name = "package.module"``)

@@ -23,7 +23,7 @@ from conftest import _unique_domain_id, ros_base_env
 
 GYRO_SIM = str(Path(sys.executable).with_name("gyro-sim"))
 #: every sub-command (gyro_sim.cli.COMMAND_MODULES): the cases below must cover each
-COMMANDS = ("modes", "static", "sensitivity", "simulate", "analyze", "sweep", "demo", "replay")
+COMMANDS = ("modes", "static", "sensitivity", "simulate", "analyze", "sweep", "design", "demo", "replay")
 
 # malformed device files: (file name, text, "line L, column C" the message must give)
 BAD_YAML = ("bad.yaml", "device:\n  gap_m: 2.0e-6\n  beam_length_m: 300e-6: 1\n", "line 3, column 24")
@@ -78,6 +78,10 @@ CASES = [
     ("analyze-out-unwritable", "analyze", ["{tmp}/good.mcap", "--out", "/proc/x"], ["--out /proc/x"]),
     ("analyze-out-is-a-file", "analyze", ["{tmp}/good.mcap", "--out", "{tmp}/afile"], ["afile", "not a directory"]),
     # --- sweep
+    ("design-bad-arw", "design", ["--arw-deg-rt-h", "-1", "--bandwidth-hz", "50", "--range-deg-s", "2000",
+                                  "--out", "{tmp}/d.yaml"], ["--arw-deg-rt-h", "must be"]),
+    ("design-out-unwritable", "design", ["--arw-deg-rt-h", "1", "--bandwidth-hz", "50", "--range-deg-s", "2000",
+                                         "--out", "/proc/x/d.yaml"], ["/proc/x/d.yaml"]),
     ("sweep-out-unwritable", "sweep", ["--out", "/proc/x"], ["--out /proc/x"]),
     ("sweep-out-is-a-file", "sweep", ["--out", "{tmp}/afile"], ["afile", "not a directory"]),
     ("sweep-huge-noise-record", "sweep", ["--noise-s", "1e12", "--out", "{tmp}/sw"], ["--noise-s 1e+12", "memory"]),
@@ -191,3 +195,30 @@ def test_simulate_streams_in_flat_memory(tmp_path):
             tracemalloc.stop()
     assert long - short < 64 * 1024, (short, long)
     assert (tmp_path / "long.mcap").stat().st_size > 5 * (tmp_path / "short.mcap").stat().st_size
+
+
+# --- sweep backends and --resume (gyro_sim.analysis.sweep_exec / sweep_store): one line, exit 2, before any case
+SWEEP_BACKEND_CASES = [
+    ("sweep-cluster-malformed", "sweep", ["--cluster", "nohost", "--out", "{tmp}/swc"], ["--cluster 'nohost'"]),
+    ("sweep-cluster-local-0", "sweep", ["--cluster", "local:0", "--out", "{tmp}/swc"], ["--cluster 'local:0'"]),
+    ("sweep-cluster-and-jobs", "sweep", ["--cluster", "local:2", "--jobs", "2", "--out", "{tmp}/swc"],
+     ["--jobs and --cluster"]),
+    ("sweep-batch-size-0", "sweep", ["--batch-size", "0", "--out", "{tmp}/swc"], ["--batch-size 0"]),
+    ("sweep-resume-another-sweep", "sweep", ["--param", "q=100,200", "--resume", "--out", "{tmp}/prev"],
+     ["--resume", "another sweep", "different swept parameters"]),
+    ("sweep-over-an-unfinished-sweep", "sweep", ["--param", "q=100,200", "--out", "{tmp}/prev"],
+     ["unfinished sweep (1 of 5 cases)", "--resume"]),
+    ("sweep-resume-csv-without-meta", "sweep", ["--resume", "--out", "{tmp}/nometa"], ["not a resumable sweep"]),
+]
+
+
+@pytest.mark.parametrize("case", SWEEP_BACKEND_CASES, ids=[c[0] for c in SWEEP_BACKEND_CASES])
+def test_sweep_backend_user_error_is_one_line_exit_2(case, tmp_path):
+    prev = tmp_path / "prev"  # an unfinished 5-case sweep of another parameter
+    prev.mkdir()
+    (prev / "sweep_meta.json").write_text('{"format": 1, "parameters": ["v_dc_v"], "n_cases": 5}')
+    (prev / "results.csv").write_text("case,v_dc_v\n0,1.0\n")
+    (tmp_path / "nometa").mkdir()
+    (tmp_path / "nometa" / "results.csv").write_text("case\n0\n")
+    p = _run(case, tmp_path, ros_base_env(_unique_domain_id()))
+    test_user_error_is_one_line_exit_2(case, {case[0]: p})

@@ -23,7 +23,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
 ROOT = Path(__file__).resolve().parents[2]
 PKG_FILES = ("package.xml", "setup.py", "setup.cfg", "pyproject.toml", "README.md")
-PKG_DIRS = ("resource", "gyro_sim", "ros_node")
+PKG_DIRS = ("resource", "gyro_sim", "ros_node", "share")
 IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build", ".venv", ".git")
 SITE = f"lib/python{sys.version_info.major}.{sys.version_info.minor}/site-packages"
 
@@ -108,6 +108,9 @@ def test_colcon_installs_the_ament_layout(colcon_ws):
     params = share / "gyro_sim" / "config" / "gyro_sim.params.yaml"
     assert params.read_text() == (ROOT / "ros_node" / "config" / "gyro_sim.params.yaml").read_text()
     assert (w.site / "gyro_sim" / "__init__.py").is_file()
+    presets = sorted(p.name for p in (share / "gyro_sim" / "devices").glob("*.yaml"))
+    assert presets == sorted(p.name for p in (ROOT / "share" / "gyro_sim" / "devices").glob("*.yaml")), presets
+    assert (w.site / "gyro_sim" / "mcap" / "msg" / "sensor_msgs__Imu.msg").is_file()
     assert (w.site / "ros_node" / "node.py").is_file()
     # the Python floor reaches the installed metadata too
     pkg_info = next(w.site.glob("gyro_sim-*.egg-info")) / "PKG-INFO"
@@ -141,12 +144,14 @@ def test_colcon_installed_node_publishes_imu(colcon_ws, ros):
     # this env imports the colcon-installed code, and ament resolves gyro_sim to the install space
     probe = ("import gyro_sim, ros_node.node; "
              "from ament_index_python.packages import get_package_prefix as p; "
+             "from gyro_sim.design.presets import PRESETS_DIR; print(PRESETS_DIR); "
              "print(gyro_sim.__file__); print(ros_node.node.__file__); print(p('gyro_sim'))")
     # cwd outside the repo: `python -c` puts the cwd first on sys.path
     r = subprocess.run([sys.executable, "-c", probe], env=env, cwd=w.ws, capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 0, r.stderr
-    core, node_mod, prefix = r.stdout.splitlines()[-3:]
+    presets, core, node_mod, prefix = r.stdout.splitlines()[-4:]
+    assert Path(presets).is_relative_to(w.pkg), presets  # the device presets of this install
     assert Path(core).is_relative_to(w.site), core
     assert Path(node_mod).is_relative_to(w.site), node_mod
     assert Path(prefix) == w.pkg, prefix
