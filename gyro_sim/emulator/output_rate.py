@@ -449,51 +449,70 @@ class OutputRateIntegrator(PeriodState):
     def _step_one(self, om: np.ndarray):
         """One period for all axes (what the node calls every tick): the same maps, few operations.
 
-        Identical equations to :meth:`run` with ``n = 1`` (tested equal to rounding): the map at the
-        held rate is cached as one complex ``(a, rows, 7)`` array acting on ``(s, F, conj F, 1)``,
-        and the LPF and the tail as one ``(9, 5)`` map of ``(x, v)``.
+        Identical equations to :meth:`run` with ``n = 1`` (tested equal to rounding). The map at the
+        held rate is cached as one real block-diagonal matrix acting on
+        ``v = (eta (a r), then per axis s (4), F0 cos theta, F0 sin theta, 1)``; its rows give the
+        new state ``s`` and the LPF head and tail inputs as interleaved (re, im) pairs, read as
+        complex without a copy. The LPF period step and its output are one ``(2 n + 1, n + 1)``
+        complex map of ``(x, v)``.
         """
         if om.tobytes() != self._one_key:
             self._prepare_one(om)
-        s = self.s
+        a, nn = self.n_axes, self.n_iir
+        v = self._one_v
+        det = self._one_det  # (a, 7) view into v
         if self._one_kick:
-            s = s.copy()
+            s = self.s.copy()
             s[:, 2:4] += self._one_dW[:, None] * np.einsum("aij,aj->ai", self._euler, s[:, :2] + self._xs)
             self._one_kick = False
-        rot = np.exp(1j * self.theta)
-        u = self._one_u
-        u[:, :4] = s
-        u[:, 4] = F = self.f0 * rot
-        u[:, 5] = F.conjugate()
-        y = np.einsum("arc,ac->ar", self._one_M7, u)
+            det[:, :4] = s
+        else:
+            det[:, :4] = self.s
+        c, sn = np.cos(self.theta), np.sin(self.theta)
+        det[:, 4] = self.f0 * c
+        det[:, 5] = self.f0 * sn
         if self.noisy:
-            y += np.einsum("arj,aj->ar", self._one_L, self.rng.standard_normal((self.n_axes, self._r_noise)))
-        nn = self.n_iir
+            self.rng.standard_normal(out=self._one_eta)  # the same draws, in the same order, as (a, r)
+        y = (self._one_B @ v).reshape(a, -1)
+        r = y[:, 4:].view(complex)  # head (n + 1) and tail (n + 1), before the carrier phase factor
+        r *= (c - 1j * sn)[:, None]
         z = self._one_z  # (x, v) -> (x', out): one product for the LPF period step and its output
         z[:, :nn] = self.x
-        z[:, nn:] = y[:, 4:5 + nn] * rot.conjugate()[:, None] + self.tail
+        np.add(r[:, :nn + 1], self.tail, out=z[:, nn:])
         xo = z @ self._one_Q
         self.x = xo[:, :nn]
-        self.tail = y[:, 5 + nn:] * rot.conjugate()[:, None]
-        self.s = s_new = y[:, :4].real
-        self.theta = np.mod(self.theta + self._one_step, 2 * np.pi)
+        self.tail = r[:, nn + 1:]
+        self.s = s_new = y[:, :4]
+        self.theta = np.fmod(self.theta + self._one_step, 2 * np.pi)
         return xo[None, :, nn], s_new[None], self.theta[None, :]
 
     def _prepare_one(self, om: np.ndarray) -> None:
-        """Cache the maps of a new held rate (and the Euler kick of the step to it)."""
-        a = self.n_axes
-        M = np.stack([self.maps[i].at(float(om[i]))[:, :N_FIXED] for i in range(a)])  # (a, rows, 8)
-        self._one_Ms = np.ascontiguousarray(M[:, :, :4])
-        # real-linear in (Re F, Im F): M4 Re F + M5 Im F = (M4 - i M5)/2 F + (M4 + i M5)/2 conj(F)
-        self._one_MF = 0.5 * (M[:, :, 4] - 1j * M[:, :, 5])
-        self._one_MFc = 0.5 * (M[:, :, 4] + 1j * M[:, :, 5])
+        """Cache the map of a new held rate as :meth:`_step_one` uses it (and the Euler kick of the step)."""
+        a, nn = self.n_axes, self.n_iir
+        nr = nn + 1
+        rows = 4 + 4 * nr  # s (4), then (re, im) of the head (nr) and tail (nr) inputs
+        r = self._r_noise if self.noisy else 0
+        B = np.zeros((a * rows, a * r + a * 7))
         fc = (om**2)[:, None] * self._cfxs
-        self._one_c = np.einsum("arc,ac->ar", M[:, :, 6:8], fc)
-        self._one_M7 = np.concatenate([self._one_Ms, self._one_MF[:, :, None], self._one_MFc[:, :, None],
-                                       self._one_c[:, :, None]], axis=2)
-        self._one_u = np.zeros((a, 7), dtype=complex)
-        self._one_u[:, 6] = 1.0
-        nn = self.n_iir
+        for i in range(a):
+            M = self.maps[i].at(float(om[i]))[:, :N_FIXED]  # complex (4 + 2 nr, 8)
+            blk = np.empty((rows, 7))
+            det = np.concatenate([M[:, :6], (M[:, 6:8] @ fc[i])[:, None]], axis=1)  # (s, Re F, Im F, 1)
+            blk[:4] = det[:4].real
+            blk[4::2], blk[5::2] = det[4:].real, det[4:].imag
+            rs = slice(i * rows, (i + 1) * rows)
+            B[rs, a * r + 7 * i:a * r + 7 * (i + 1)] = blk
+            if r:
+                L = self._padded_factor(i, float(om[i]))  # (4 + 4 nr, r): s, re(head, tail), im(head, tail)
+                lb = np.empty((rows, r))
+                lb[:4] = L[:4]
+                lb[4::2], lb[5::2] = L[4:4 + 2 * nr], L[4 + 2 * nr:]
+                B[rs, r * i:r * (i + 1)] = lb
+        self._one_B = B
+        self._one_v = np.zeros(a * r + a * 7)
+        self._one_eta = self._one_v[:a * r]
+        self._one_det = self._one_v[a * r:].reshape(a, 7)
+        self._one_det[:, 6] = 1.0
         Q = np.zeros((2 * nn + 1, nn + 1), dtype=complex)  # [x, v] -> [x A^R + v[:n], x c + v[n]]
         Q[:nn, :nn] = self.demod._AR_T
         Q[:nn, nn] = self.demod._out_x
@@ -502,13 +521,6 @@ class OutputRateIntegrator(PeriodState):
         self._one_Q = Q
         self._one_z = np.empty((a, 2 * nn + 1), dtype=complex)
         self._one_step = self.w * self.T_s
-        if self.noisy:
-            L = np.stack([self._padded_factor(i, float(om[i])) for i in range(a)])  # (a, 24, 24)
-            nr = self.n_iir + 1
-            Lc = np.empty((a, 4 + 2 * nr, L.shape[2]), dtype=complex)
-            Lc[:, :4] = L[:, :4]
-            Lc[:, 4:] = L[:, 4:4 + 2 * nr] + 1j * L[:, 4 + 2 * nr:]
-            self._one_L = Lc
         self._one_dW = om - self.omega_prev
         self._one_kick = bool(np.any(self._one_dW))
         self.omega_prev = om.copy()

@@ -229,7 +229,8 @@ def saturate(x, range_rad_s: float | None):
     if range_rad_s is None:
         return x.copy(), np.zeros(x.shape, dtype=bool)
     flags = np.abs(x) > range_rad_s
-    return np.clip(x, -range_rad_s, range_rad_s), flags
+    out = np.maximum(x, -range_rad_s)  # np.clip's dispatch costs more than the two ufuncs
+    return np.minimum(out, range_rad_s, out=out), flags
 
 
 def quantize_rate(x, quantum_rad_s: float) -> np.ndarray:
