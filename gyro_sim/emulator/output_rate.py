@@ -352,7 +352,10 @@ class OutputRateIntegrator(PeriodState):
         bb = self._lowpass(v)
         self.theta = theta[:, -1].copy()
         self.omega_prev = omega[-1].copy()
-        self._one_key = None  # the one-period cache must see the rate step from here
+        if self._one_key is not None and omega[-1].tobytes() == self._one_key:
+            self._one_kick = False  # the batch ended at the cached rate: its map holds, no step to it
+        else:
+            self._one_key = None  # the one-period cache must see the rate step from here
         return bb, np.swapaxes(s_next, 0, 1), theta[:, 1:].T
 
     def _buf(self, name: str, shape: tuple, dtype=float) -> np.ndarray:

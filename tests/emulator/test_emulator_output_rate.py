@@ -297,3 +297,21 @@ def test_noisy_run_with_any_lpf_order(order):
     blocks = x.reshape(10, -1).var(axis=1)
     stated = emu.figures()["rate_variance_rad2_s2"][0]
     assert abs(blocks.mean() - stated) < 5 * blocks.std(ddof=1) / np.sqrt(len(blocks))
+
+
+def test_one_period_calls_mixed_with_batches_equal_one_batch():
+    """The node's one-period path and batch calls interleaved (late ticks) give the samples of one
+    batch call, noise included (period-major draws), held and stepped rates, to rounding."""
+    w = np.concatenate([np.full((9, 3), 0.5), np.full((6, 3), 0.5), np.full((5, 3), 0.5),
+                        np.tile([1.0, -2.0, 0.5], (4, 1)), np.full((3, 3), 2.0), np.full((4, 3), 2.0)])
+    splits = [1, 1, 1, 1, 1, 7, 1, 1, 1, 1, 1, 1, 3, 1, 1, 2, 1, 1, 1, 1, 2]
+    assert sum(splits) == len(w)
+    whole = GyroEmulator(EmulatorConfig.make(), seed=11).run(w).rate_rad_s
+    emu = GyroEmulator(EmulatorConfig.make(), seed=11)
+    parts, k = [], 0
+    for n in splits:
+        parts.append(emu.run(w[k:k + n]).rate_rad_s)
+        k += n
+    got = np.concatenate(parts)
+    assert np.max(np.abs(got - whole)) < 1e-9 * FS
+    assert np.std(whole) > 0.1  # the noise is there, so the draws line up
