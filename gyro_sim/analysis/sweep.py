@@ -50,8 +50,12 @@ coefficient is the normalised sensitivity (elasticity) ``d ln m / d ln p``;
 the variance share is ``b_p^2 var(x_p) / var(ln m)`` (first-order,
 Sobol-like for independent samples), with the fit's R^2.
 
-Outputs
--------
+Execution and outputs
+---------------------
+:func:`run_sweep` runs the cases here, in a local process pool or on any
+executor (a Dask cluster), in batches (:mod:`gyro_sim.analysis.sweep_exec`);
+each finished case goes to ``results.csv`` at once and ``--resume`` skips
+those there (:mod:`gyro_sim.analysis.sweep_store`).
 :func:`gyro_sim.analysis.sweep_report.write_sweep_outputs` writes a sweep's
 CSV, JSON, Markdown report and PNGs.
 """
@@ -61,9 +65,7 @@ import dataclasses
 import itertools
 import math
 import os
-import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -247,7 +249,8 @@ def sample_cases(specs: list, method: str = "grid", n: int | None = None, seed: 
         return [{}]
     if method == "grid":
         grids = [s.grid() for s in specs]
-        return [dict(zip([s.name for s in specs], (float(v) for v in combo))) for combo in itertools.product(*grids)]
+        names = [s.name for s in specs]
+        return [dict(zip(names, (float(v) for v in combo), strict=True)) for combo in itertools.product(*grids)]
     if n is None or n < 1:
         raise UserError(f"--sample {method} needs --n >= 1")
     for s in specs:
@@ -285,7 +288,8 @@ class SweepSettings:
     noise_s : float
         Rest after the table (s): the Allan-deviation record.
     seed : int
-        Case ``i`` runs the emulator with seed ``seed + i``.
+        Case ``i`` runs the emulator with seed ``seed + i`` (its ``numpy.random.SeedSequence``), whatever
+        process, worker or batch runs it, so results do not depend on ``--jobs`` or the cluster.
     base : dict
         Fixed changes applied to every case (parameter name -> value).
     mcap_dir : str or None
@@ -427,7 +431,7 @@ class CaseResult:
 
 
 def config_for(params: dict, settings: SweepSettings):
-    """The EmulatorConfig of a case: ``settings.base``, then ``params`` (``device.*`` and ``excitation_ratio`` resolved).
+    """The EmulatorConfig of a case: ``settings.base``, then ``params`` (``device.*``, ``excitation_ratio`` resolved).
 
     ``excitation_ratio`` (drive frequency / sense natural frequency, dimensionless) becomes the
     drive frequency (Hz) of :func:`drive_frequency_hook`; integer fields are rounded.
@@ -661,50 +665,37 @@ def rank_parameters(rows: list, params: list, metrics=tuple(METRICS)) -> dict:
     return out
 
 
-def _progress(k, n, t0, row: CaseResult, stream):
-    el = time.perf_counter() - t0
-    eta = el / k * (n - k)
-    msg = "ok" if row.ok else f"FAILED ({row.error})"
-    print(f"[{k}/{n}] case {row.case} {msg}; {el:.1f} s elapsed, ~{eta:.0f} s left", file=stream, flush=True)
-
-
-def run_sweep(cases: list, settings: SweepSettings, jobs: int = 1, progress="stderr") -> list:
-    """Run all cases, in parallel worker processes with ``jobs`` > 1.
+def run_sweep(cases: list, settings: SweepSettings, jobs: int = 1, progress="stderr", executor=None,
+              store=None, batch_size: int | None = None) -> list:
+    """Run all cases: here (``jobs`` 1), in a local pool of ``jobs`` processes, or on ``executor``.
 
     Parameters
     ----------
     cases : list of dict
         Parameters of each case (:func:`sample_cases`).
     settings : SweepSettings
-        Shared profile and settings.
+        Shared profile and settings; case ``i`` is seeded ``settings.seed + i`` wherever it runs.
     jobs : int
-        Worker processes (1: in this process).
-    progress : "stderr", stream or None
-        Where a line per finished case goes (None: nowhere).
+        Worker processes without ``executor`` (1: in this process).
+    progress : "stderr", "bar", stream or None
+        A line per finished case (stderr or the stream), a progress bar on stderr, or nothing.
+    executor : concurrent.futures.Executor-like, optional
+        Anything with ``submit`` returning a ``concurrent.futures.Future`` (``distributed.Client.get_executor()``,
+        a stdlib pool, ...); cases go to it in batches (:mod:`gyro_sim.analysis.sweep_exec`).
+    store : gyro_sim.analysis.sweep_store.SweepStore, optional
+        Each finished case is appended to it at once; the cases it holds are not run again.
+    batch_size : int, optional
+        Cases per executor task (default: chosen from a probe's per-case time).
 
     Returns
     -------
     list of CaseResult
         In case order.
     """
-    if progress == "stderr":
-        progress = sys.stderr
-    rows = [None] * len(cases)
-    t0 = time.perf_counter()
-    if jobs <= 1 or len(cases) == 1:
-        for i, c in enumerate(cases):
-            rows[i] = run_case(i, c, settings)
-            if progress:
-                _progress(i + 1, len(cases), t0, rows[i], progress)
-        return rows
-    with ProcessPoolExecutor(max_workers=jobs) as ex:
-        futs = {ex.submit(run_case, i, c, settings): i for i, c in enumerate(cases)}
-        for k, f in enumerate(as_completed(futs), 1):
-            i = futs[f]
-            rows[i] = f.result()
-            if progress:
-                _progress(k, len(cases), t0, rows[i], progress)
-    return rows
+    from gyro_sim.analysis.sweep_exec import run_cases
+
+    return run_cases(cases, settings, jobs=jobs, executor=executor, store=store, progress=progress,
+                     batch_size=batch_size)
 
 
 def q_scaling(rows: list, params: list) -> dict | None:
@@ -738,7 +729,8 @@ def q_scaling(rows: list, params: list) -> dict | None:
     pred = np.array([per_rate(r, "ratio_predicted") for r in grp])
     matched = np.array([per_rate(r, "ratio_matched_formula") for r in grp])
     slope = float(np.polyfit(np.log(qs), np.log(meas), 1)[0])
-    return {"others": dict(zip(others, key)) if key else {}, "q": qs.tolist(), "sensitivity_emulated": meas.tolist(),
+    return {"others": dict(zip(others, key, strict=True)) if key else {}, "q": qs.tolist(),
+            "sensitivity_emulated": meas.tolist(),
             "sensitivity_predicted": pred.tolist(), "sensitivity_matched_formula": matched.tolist(),
             "log_slope_emulated": slope, "max_rel_dev_vs_prediction": float(np.max(np.abs(meas / pred - 1)))}
 

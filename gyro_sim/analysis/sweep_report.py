@@ -1,7 +1,9 @@
 """The files of a parameter sweep: ``results.csv``, ``results.json``, ``report.md`` and the PNGs.
 
-``results.csv`` has one row per case (:meth:`gyro_sim.analysis.sweep.CaseResult.as_row`: the
-case, its parameters, the figures of merit, the wall time, the MCAP path and the error);
+``results.csv`` has one row per case, sorted by case index
+(:mod:`gyro_sim.analysis.sweep_store`: the case, its parameters, the figures of merit, the wall
+time, the MCAP path, the error and the Fig. 3 points as JSON; the same file that a running sweep
+appends to and ``--resume`` reads);
 ``results.json`` the settings, the ranking, the Q scaling, the Fig. 3 points and every case's
 row (SI units, keys carry units); ``report.md`` the summary in Markdown; the PNGs the figures of
 merit vs the parameters, the ranking, the reconstructed Fig. 3
@@ -10,7 +12,6 @@ sensitivity vs Q.
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import os
@@ -18,8 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
-from gyro_sim.analysis.sweep import (FIG3_TOLERANCE, METRICS, SweepSettings, drive_frequency_hook, q_scaling,
-                                     rank_parameters)
+from gyro_sim.analysis.sweep import (
+    FIG3_TOLERANCE,
+    METRICS,
+    SweepSettings,
+    drive_frequency_hook,
+    q_scaling,
+    rank_parameters,
+)
+from gyro_sim.analysis.sweep_store import write_csv
 from gyro_sim.jsonable import to_jsonable
 
 __all__ = ["write_sweep_outputs"]
@@ -31,7 +39,7 @@ def write_sweep_outputs(rows: list, params: list, out_dir, settings: SweepSettin
     Parameters
     ----------
     rows : list of CaseResult
-        The cases (:func:`run_sweep`).
+        The cases (:func:`run_sweep`, or :meth:`SweepStore.rows` read back from ``results.csv``).
     params : list of str
         Swept parameter names (the CSV's parameter columns).
     out_dir : path-like
@@ -54,15 +62,7 @@ def write_sweep_outputs(rows: list, params: list, out_dir, settings: SweepSettin
     pts = [dict(p, case=r.case) for r in rows if r.ok for p in r.fig3_points]
     flat = [r.as_row() for r in rows]
     fig3_dev = max((abs(p["ratio_emulated"] / p["ratio_predicted"] - 1) for p in pts), default=None)
-    cols = ["case", *params, "ok", "scale_factor", "sensitivity_per_rad_s", "sense_amplitude_m_per_rad_s",
-            "nonlinearity_pct_fs", "bandwidth_hz", "bandwidth_model_hz", "rise_time_s", "arw_rad_s_rthz",
-            "arw_expected_rad_s_rthz", "bias_instability_rad_s", "drive_frequency_hz", "sense_frequency_hz",
-            "freq_ratio", "v_ac_v", "fig3_max_rel_dev", "wall_s", "mcap", "error"]
-    with open(out / "results.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
-        w.writeheader()
-        for r in flat:
-            w.writerow({k: r.get(k) for k in cols})
+    write_csv(out / "results.csv", sorted(rows, key=lambda r: r.case), params)  # atomic; sorted by case
     summary = {"settings": dataclasses.asdict(settings), "parameters": params, "n_cases": len(rows),
                "n_ok": sum(1 for r in rows if r.ok), "ranking": ranking, "q_scaling": qsc,
                "fig3": {"points": pts, "max_rel_dev": fig3_dev, "tolerance": FIG3_TOLERANCE,
@@ -139,18 +139,20 @@ def _sweep_markdown(s: dict, paths: dict) -> str:
     if q:
         L += ["## Sensitivity vs Q", "",
               f"d ln(sense/drive) / d ln Q = {q['log_slope_emulated']:.4f} (matched modes: 1); emulated vs "
-              f"frequency-domain prediction at the operating point: max deviation {100 * q['max_rel_dev_vs_prediction']:.2g} %",
+              "frequency-domain prediction at the operating point: max deviation "
+              f"{100 * q['max_rel_dev_vs_prediction']:.2g} %",
               "", "| Q | emulated (1/(rad/s)) | predicted | matched formula 2 gamma Q / w |", "|---|---|---|---|"]
         L += [f"| {a:g} | {b:.6g} | {c:.6g} | {d:.6g} |" for a, b, c, d in
-              zip(q["q"], q["sensitivity_emulated"], q["sensitivity_predicted"], q["sensitivity_matched_formula"])]
+              zip(q["q"], q["sensitivity_emulated"], q["sensitivity_predicted"], q["sensitivity_matched_formula"],
+                  strict=True)]
         L.append("")
     f3 = s["fig3"]
     if f3["points"]:
         L += ["## Fig. 3 (sense/drive ratio vs rate and normalised excitation frequency)", "",
               f"{len(f3['points'])} emulated points; max |emulated / frequency-domain - 1| = "
               f"{100 * f3['max_rel_dev']:.3g} %; {sum(p['within_tolerance'] for p in f3['points'])} of "
-              f"{len(f3['points'])} within tolerance (max of {100 * f3['tolerance']:g} % and 4 sigma of the white-noise "
-              f"error of the point's average, ARW / sqrt(T) / rate)."]
+              f"{len(f3['points'])} within tolerance (max of {100 * f3['tolerance']:g} % and 4 sigma of the "
+              "white-noise error of the point's average, ARW / sqrt(T) / rate)."]
         if not f3["drive_frequency_hook"]:
             L += ["", "The emulator drives at its own drive resonance (no explicit drive-frequency hook), so each "
                   "case contributes points at its own normalised excitation frequency w_drive / w_sense; an "
