@@ -70,6 +70,7 @@ from sensor_msgs.msg import Imu
 
 import gyro_sim
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+from gyro_sim.emulator.figures import angular_velocity_covariance
 from ros_node import params as P
 from ros_node import recorder as R
 
@@ -80,7 +81,6 @@ _INPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=Histo
                         durability=qos_profile_sensor_data.durability)
 
 NODE_NAME = "gyro_sim"
-UNMEASURED_VARIANCE = 1.0e6  # (rad/s)^2 on the y and z axes of a 1-axis (x) device
 _NS = 1_000_000_000
 _OK, _WARN, _ERROR = 0, 1, 2  # DiagnosticStatus levels (the msg constants are bytes)
 
@@ -94,12 +94,15 @@ class GyroSimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        base = EmulatorConfig()
         self._specs = list(P.PARAMETERS)
         self._spec_by_name = {s.name: s for s in self._specs}
+        preset = self._spec_by_name["device_preset"]
+        self.declare_parameter(preset.name, preset.default, P.descriptor(preset))
+        self._base = base = _base_config(self.get_parameter(preset.name).value)  # the other defaults
         for spec in self._specs:
-            self.declare_parameter(spec.name, P.default_value(spec, base), P.descriptor(spec))
-        self._values = {s.name: self.get_parameter(s.name).value for s in self._specs}
+            if spec is not preset:
+                self.declare_parameter(spec.name, P.default_value(spec, base), P.descriptor(spec))
+        self._values = {s.name: P.normalize(s, self.get_parameter(s.name).value) for s in self._specs}
         for spec in self._specs:  # choices are not checked by rclpy
             P.check_value(spec, self._values[spec.name])
         self._config = P.build_config(self._values, base, self._specs)  # ValueError: bad start params
@@ -191,15 +194,7 @@ class GyroSimNode(Node):
 
     def _update_static_fields(self, figs=None) -> None:
         figs = self._emu.figures() if figs is None else figs
-        var = np.asarray(figs.get("rate_variance_rad2_s2", np.zeros(self._n_axes)), float).reshape(-1)
-        cov = [0.0] * 9
-        if self._n_axes == 3:
-            for i in range(3):
-                cov[4 * i] = float(var[i])
-        else:
-            cov[0] = float(var[0])
-            cov[4] = cov[8] = UNMEASURED_VARIANCE
-        self._imu_msg.angular_velocity_covariance = cov
+        self._imu_msg.angular_velocity_covariance = angular_velocity_covariance(figs)
         self._imu_msg.header.frame_id = self._values["frame_id"]
         self._figures = figs
 
@@ -224,11 +219,12 @@ class GyroSimNode(Node):
             spec = self._spec_by_name.get(p.name)
             if spec is None:
                 continue  # e.g. use_sim_time: handled by rclpy
+            raw = P.normalize(spec, p.value)
             try:
-                P.check_value(spec, p.value)
+                P.check_value(spec, raw)
             except ValueError as exc:
                 return self._reject(str(exc))
-            value = float(p.value) if spec.type is float else p.value
+            value = float(raw) if spec.type is float else raw
             if new[p.name] != value:
                 new[p.name] = value
                 changed.append(spec)
@@ -237,7 +233,7 @@ class GyroSimNode(Node):
         emu, config, figures = self._emu, self._config, self._figures
         if any(s.field is not None or s.name == "seed" for s in changed):
             try:
-                config = P.build_config(new, EmulatorConfig(), self._specs)
+                config = P.build_config(new, self._base, self._specs)
                 emu = self._make_emulator(config, new["seed"])
                 figures = emu.figures()
             except ValueError as exc:
@@ -652,6 +648,18 @@ class GyroSimNode(Node):
             finally:
                 self._recorder.close()
             self.get_logger().info(f"recording finalised: {self._recorder.path}")
+
+
+def _base_config(device_preset: str) -> EmulatorConfig:
+    """The configuration the parameters start from: the preset's (``device_preset``), else the defaults."""
+    if not device_preset:
+        return EmulatorConfig()
+    from gyro_sim.design.presets import emulator_config
+
+    try:
+        return emulator_config(device_preset)
+    except (OSError, ValueError) as exc:  # InputFileError is a ValueError: one line, named parameter
+        raise ValueError(f"device_preset={device_preset!r}: {exc}") from None
 
 
 def _kv(key: str, value) -> KeyValue:

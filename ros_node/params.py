@@ -25,7 +25,7 @@ _MISSING = object()
 class ParamSpec:
     """One ROS parameter.
 
-    name:        ROS parameter name (dots = YAML nesting, e.g. ``noise.arw``)
+    name:        ROS parameter name (dots = YAML nesting, e.g. ``errors.arw``)
     field:       dotted ``EmulatorConfig`` field path, or None for a node-level setting
     type:        float, int, str or bool (the ROS parameter type)
     default:     ROS default; None for a config row = take the core's default
@@ -33,7 +33,11 @@ class ParamSpec:
     range:       (lo, hi) inclusive, for float/int; None = unbounded
     read_only:   structural: fixed for the lifetime of the node
     choices:     allowed values of a string parameter
-    convert:     ROS value -> config value (e.g. a file name -> DeviceParams)
+    convert:     ROS value -> config value (e.g. a file name -> DeviceParams); :data:`KEEP` = leave
+                 the base configuration's field as it is
+    yaml_bools:  for a string parameter whose choices YAML 1.1 reads as booleans (``off``):
+                 ``{bool: choice}``; the parameter is then declared with dynamic typing and a
+                 boolean given on the command line or in a params file reads as that choice
     """
 
     name: str
@@ -45,14 +49,19 @@ class ParamSpec:
     read_only: bool = False
     choices: tuple[str, ...] | None = None
     convert: Callable[[Any], Any] | None = None
+    yaml_bools: Mapping[bool, str] | None = None
+
+
+#: a ``convert`` result meaning "keep the base configuration's value" (e.g. no device file given)
+KEEP = object()
 
 
 def _device_from_file(path: str):
-    """``device_params_file`` -> DeviceParams; empty string = the built-in device."""
+    """``device_params_file`` -> DeviceParams; empty string = keep the base device (the preset's or Table 1)."""
     from gyro_sim.physics.params import DeviceParams  # core module, imported only when used
 
     if not path:
-        return DeviceParams()
+        return KEEP
     return DeviceParams.from_file(path)
 
 
@@ -69,6 +78,11 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       "Seed of the noise generator (numpy SeedSequence); a change rebuilds the emulator [-]",
       (0, 2**31 - 1)),
     # --- device and electronics (mapped onto EmulatorConfig) ----------------------------
+    P("device_preset", None, str, "",
+      "Device preset: a name in share/gyro_sim/devices (paper_air, paper_vacuum, consumer_1deg_rt_h, "
+      "tactical_0p1deg_rt_h) or a file written by `gyro-sim design`; it sets the device and its "
+      "operating point, which the other parameters then override; empty = the Table-1 device in air [-]",
+      read_only=True),
     P("device_params_file", "device", str, "",
       "Device parameter file (YAML/JSON, SI units) read by DeviceParams.from_file; "
       "empty = built-in Table 1 device [path]", convert=_device_from_file),
@@ -94,21 +108,26 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       "rebuilds the exact discretisation; below it the difference enters as "
       "first-order Coriolis forcing (second-order error, < 1e-7 rad/s noise-free at 0.05) [rad/s]", (0.0, 10.0)),
     # --- error model (IEEE-952 terms) ---------------------------------------------------
-    P("noise.arw", "errors.angle_random_walk_rad_s_rthz", float, None,
+    P("errors.arw", "errors.angle_random_walk_rad_s_rthz", float, None,
       "Extra angle random walk (white rate noise density) on top of the physical noise "
       "[rad/s/sqrt(Hz)]", (0.0, 1.0)),
-    P("noise.bias_instability", "errors.bias_instability_rad_s", float, None,
+    P("errors.bias_instability", "errors.bias_instability_rad_s", float, None,
       "Bias instability (flicker floor of the Allan deviation) [rad/s]", (0.0, 1.0)),
-    P("noise.rrw", "errors.rate_random_walk_rad_s_rts", float, None,
+    P("errors.rrw", "errors.rate_random_walk_rad_s_rts", float, None,
       "Rate random walk [rad/s/sqrt(s)]", (0.0, 1.0)),
-    P("noise.turn_on_bias", "errors.turn_on_bias_sigma_rad_s", float, None,
+    P("errors.turn_on_bias", "errors.turn_on_bias_sigma_rad_s", float, None,
       "Turn-on bias standard deviation (drawn once per start from the seed) [rad/s]", (0.0, 10.0)),
-    P("noise.scale_factor_sigma_ppm", "errors.scale_factor_sigma_ppm", float, None,
+    P("errors.scale_factor_sigma_ppm", "errors.scale_factor_sigma_ppm", float, None,
       "Scale factor error standard deviation (drawn per axis from the seed) [ppm]", (0.0, 1.0e6)),
-    P("noise.range", "errors.measurement_range_rad_s", float, None,
+    P("errors.range", "errors.measurement_range_rad_s", float, None,
       "Measurement range; beyond it the output saturates [rad/s]", (0.0, 1.0e4)),
-    P("noise.quantization", "errors.quantum_rad_s", float, None,
+    P("errors.quantization", "errors.quantum_rad_s", float, None,
       "Output quantum (0 = none) [rad/s]", (0.0, 1.0)),
+    P("noise", "noise", str, None,
+      "Noise switch: physical = every source as configured; off = no random source (deterministic, "
+      "seed-independent; the covariance then holds the integrator's accuracy floor); ieee_only = "
+      "physics noise off, the errors.* IEEE-952 terms on [-]", choices=("physical", "off", "ieee_only"),
+      yaml_bools={False: "off"}),
     P("thermomechanical_noise", "thermomechanical_noise", bool, None,
       "Brownian force noise of both modes (4 k_B T c) on or off [-]"),
     # --- node: input ------------------------------------------------------------------
@@ -176,6 +195,13 @@ def default_value(spec: ParamSpec, config):
     return _to_ros(spec, _get_path(config, spec.field))
 
 
+def normalize(spec: ParamSpec, value):
+    """The ROS value as the table means it: a YAML boolean of a ``yaml_bools`` row becomes its choice."""
+    if spec.yaml_bools is not None and isinstance(value, bool) and value in spec.yaml_bools:
+        return spec.yaml_bools[value]
+    return value
+
+
 def check_value(spec: ParamSpec, value) -> None:
     """Checks the table itself can do (type, range, choices); raises ValueError."""
     if spec.type is float and isinstance(value, int) and not isinstance(value, bool):
@@ -228,12 +254,15 @@ def build_config(values: Mapping[str, Any], base=None, specs: Sequence[ParamSpec
         path = None if spec is None else spec.field
         if path is None:
             continue
+        value = normalize(spec, value)
         check_value(spec, value)
         if spec.convert is not None:
             try:
                 value = spec.convert(value)
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 raise ValueError(f"{name}={values[name]!r}: {exc}") from exc
+            if value is KEEP:
+                continue
         elif spec.type is float:
             value = float(value)
         changes[path] = value
@@ -283,7 +312,8 @@ def descriptor(spec: ParamSpec):
         bool: ParameterType.PARAMETER_BOOL,
     }[spec.type]
     d = ParameterDescriptor(
-        name=spec.name, type=ptype, description=spec.description, read_only=spec.read_only
+        name=spec.name, type=ptype, description=spec.description, read_only=spec.read_only,
+        dynamic_typing=spec.yaml_bools is not None,  # `noise:=off` arrives as a YAML boolean
     )
     if spec.range is not None and spec.type is float:
         d.floating_point_range = [

@@ -37,26 +37,30 @@ def _profile(args, amp_rad_s: float):
 
 
 def _config(args):
-    """EmulatorConfig from the options (validated by the core: one line naming the field)."""
+    """EmulatorConfig from the options (validated by the core: one line naming the field).
+
+    The base is ``--device`` (a preset name or file, :mod:`gyro_sim.design.presets`), else the
+    Table-1 defaults; ``--params`` replaces the device geometry; every option given wins.
+    """
+    from gyro_sim.design.presets import emulator_config
     from gyro_sim.emulator import EmulatorConfig
     from gyro_sim.physics.params import DeviceParams
 
-    device = DeviceParams.from_file(args.params) if args.params else DeviceParams()
-    changes = dict(device=device, n_axes=args.axes, output_rate_hz=args.rate_hz, v_dc_v=args.vdc,
-                   quality_factor=args.q, drive_mode=args.drive, model=args.model,
-                   temperature_k=args.temperature_k, axis_mismatch_fraction=args.mismatch,
-                   allow_nonlinear=args.allow_nonlinear, fidelity=args.fidelity)
-    if args.vac is not None:
-        changes["v_ac_v"] = args.vac
-    if args.drive_fraction is not None:
-        changes["drive_amplitude_fraction"] = args.drive_fraction
-    if args.lpf_hz is not None:
-        changes["lpf_cutoff_hz"] = args.lpf_hz
+    base = emulator_config(args.device) if args.device else EmulatorConfig()
+    changes = dict(n_axes=args.axes, output_rate_hz=args.rate_hz, axis_mismatch_fraction=args.mismatch,
+                   allow_nonlinear=args.allow_nonlinear, fidelity=args.fidelity, noise=args.noise)
+    if args.params:
+        changes["device"] = DeviceParams.from_file(args.params)
+    for value, field in ((args.vdc, "v_dc_v"), (args.q, "quality_factor"), (args.drive, "drive_mode"),
+                         (args.model, "model"), (args.temperature_k, "temperature_k"), (args.vac, "v_ac_v"),
+                         (args.drive_fraction, "drive_amplitude_fraction"), (args.lpf_hz, "lpf_cutoff_hz")):
+        if value is not None:
+            changes[field] = value
     if args.arw is not None:
         changes["angle_random_walk_rad_s_rthz"] = math.radians(args.arw) / 60.0  # deg/sqrt(h) -> rad/s/sqrt(Hz)
     if args.bias_instability_deg_h is not None:
         changes["bias_instability_rad_s"] = math.radians(args.bias_instability_deg_h) / 3600.0
-    return EmulatorConfig().replace(**changes)
+    return base.replace(**changes)
 
 
 def cmd_simulate(args) -> int:
@@ -98,16 +102,22 @@ def register(sub) -> None:
     p.add_argument("--f-start-hz", type=float, default=0.5, help="chirp start (Hz)")
     p.add_argument("--f-stop-hz", type=float, default=150.0, help="chirp stop (Hz)")
     p.add_argument("--segment-s", type=float, default=2.0, help="step segment length (s)")
-    p.add_argument("--params", help="device parameter file (.yaml/.toml/.json, SI)")
-    p.add_argument("--vdc", type=float, default=10.0, help="DC bias (V)")
+    p.add_argument("--device", metavar="NAME|FILE",
+                   help="device preset (paper_air, paper_vacuum, consumer_1deg_rt_h, tactical_0p1deg_rt_h) or a "
+                        "preset file from `gyro-sim design`; default the Table-1 device in air")
+    p.add_argument("--params", help="device parameter file (.yaml/.toml/.json, SI); replaces the geometry")
+    p.add_argument("--noise", default="physical", choices=("physical", "off", "ieee_only"),
+                   help="physical: every source (default); off: no random source, deterministic and "
+                        "seed-independent; ieee_only: the physics noise off, the IEEE-952 terms on")
+    p.add_argument("--vdc", type=float, help="DC bias (V); default 10, or the preset's")
     p.add_argument("--vac", type=float, help="AC drive (V); default derived from --drive-fraction")
-    p.add_argument("--drive-fraction", type=float, help="drive amplitude / gap (default 0.05)")
-    p.add_argument("--q", type=float, default=200.0, help="quality factor")
-    p.add_argument("--drive", default="open_loop", help="open_loop | closed_loop (PLL + AGC)")
-    p.add_argument("--model", default="lumped", help="lumped | distributed electrostatics")
-    p.add_argument("--temperature-k", type=float, default=300.0, help="temperature (K)")
+    p.add_argument("--drive-fraction", type=float, help="drive amplitude / gap (default 0.05, or the preset's)")
+    p.add_argument("--q", type=float, help="quality factor (default 200, or the preset's)")
+    p.add_argument("--drive", help="open_loop (default) | closed_loop (PLL + AGC)")
+    p.add_argument("--model", help="lumped (default) | distributed electrostatics")
+    p.add_argument("--temperature-k", type=float, help="temperature (K), default 300")
     p.add_argument("--mismatch", type=float, default=0.0, help="per-axis fabrication mismatch (relative std)")
-    p.add_argument("--lpf-hz", type=float, help="rate low-pass cutoff (Hz), default 50")
+    p.add_argument("--lpf-hz", type=float, help="rate low-pass cutoff (Hz), default 50 (or the preset's)")
     p.add_argument("--arw", type=float, help="extra configured ARW (deg/sqrt(h))")
     p.add_argument("--bias-instability-deg-h", type=float, help="configured bias instability (deg/h)")
     p.add_argument("--allow-nonlinear", action="store_true", help="force an operating point beyond the linearity limit")

@@ -15,11 +15,19 @@ from dataclasses import dataclass, field
 
 from gyro_sim.emulator.errors import ErrorModelConfig
 from gyro_sim.physics.params import DeviceParams
-from gyro_sim.validation import ParameterError, integer, nonnegative, positive, real
+from gyro_sim.validation import ParameterError, choice, integer, nonnegative, positive, real
 
-__all__ = ["EmulatorConfig", "ReadoutConfig", "DRIVE_MODES", "FIDELITIES"]
+__all__ = ["EmulatorConfig", "ReadoutConfig", "DRIVE_MODES", "FIDELITIES", "NOISE_MODES", "SEEDED_ERROR_FIELDS"]
 
 DRIVE_MODES = ("open_loop", "closed_loop")
+#: ``physical``: every source on (default); ``off``: every random source off, the output is
+#: deterministic and seed-independent; ``ieee_only``: the physics noise off, the IEEE-952 terms on
+NOISE_MODES = ("physical", "off", "ieee_only")
+#: error-model fields drawn from the seed (set to 0 by ``noise='off'``); the deterministic terms
+#: (given scale-factor error, nonlinearity, axis matrix, ramp, range, quantum) stay as configured
+SEEDED_ERROR_FIELDS = ("angle_random_walk_rad_s_rthz", "bias_instability_rad_s", "rate_random_walk_rad_s_rts",
+                       "turn_on_bias_sigma_rad_s", "scale_factor_sigma_ppm", "misalignment_sigma_rad",
+                       "cross_axis_sigma")
 #: default measurement range: 2000 deg/s
 DEFAULT_RANGE_RAD_S = math.radians(2000.0)
 FIDELITIES = ("output", "carrier", "reference", "envelope")
@@ -101,6 +109,12 @@ class EmulatorConfig:
         Temperature for the thermomechanical noise (K). Default 300.
     thermomechanical_noise : bool
         Brownian force noise ``S_F = 4 k_B T c`` on both modes (default True).
+    noise : {'physical', 'off', 'ieee_only'}
+        The noise switch (default ``'physical'``, every source as configured). ``'off'``: every
+        random source off -- thermomechanical and pickoff noise, the seeded IEEE-952 terms
+        (:data:`SEEDED_ERROR_FIELDS`) and the fabrication mismatch draw -- so the output is
+        deterministic and independent of the seed. ``'ieee_only'``: the physics noise
+        (thermomechanical, pickoff) off, the configured IEEE-952 terms on.
     drive_mode : {'open_loop', 'closed_loop'}
         Open loop at the computed resonance (default) or PLL + AGC.
     drive_frequency_hz : float or None
@@ -172,6 +186,7 @@ class EmulatorConfig:
     quality_factor: float = 200.0
     temperature_k: float = 300.0
     thermomechanical_noise: bool = True
+    noise: str = "physical"
     drive_mode: str = "open_loop"
     drive_frequency_hz: float | None = None
     pll_start_offset_hz: float = 20.0
@@ -202,6 +217,7 @@ class EmulatorConfig:
         if self.quality_factor <= 0.5:
             raise ParameterError("quality_factor", self.quality_factor, "must be > 0.5 (underdamped modes)")
         nonnegative("temperature_k", self.temperature_k)
+        choice("noise", self.noise, NOISE_MODES)
         if self.drive_mode not in DRIVE_MODES:
             raise ParameterError("drive_mode", self.drive_mode, f"must be one of {DRIVE_MODES}")
         real("pll_start_offset_hz", self.pll_start_offset_hz)
@@ -247,6 +263,17 @@ class EmulatorConfig:
         if er:
             changes["errors"] = dataclasses.replace(self.errors, **er)
         return dataclasses.replace(self, **changes)
+
+    @property
+    def physics_noise(self) -> bool:
+        """Whether the thermomechanical and pickoff noise act (``noise == 'physical'``)."""
+        return self.noise == "physical"
+
+    def effective_errors(self) -> ErrorModelConfig:
+        """The error model as it runs: with ``noise='off'`` the seeded terms are 0."""
+        if self.noise != "off":
+            return self.errors
+        return self.errors.replace(**{f: 0.0 for f in SEEDED_ERROR_FIELDS})
 
     @property
     def dt_s(self) -> float:

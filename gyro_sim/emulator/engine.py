@@ -86,7 +86,7 @@ class GyroEmulator(CarrierPath):
         self.devices = []
         for _ in range(a):
             d = cfg.device
-            if cfg.axis_mismatch_fraction > 0:
+            if cfg.axis_mismatch_fraction > 0 and cfg.noise != "off":  # a seeded draw: off means off
                 ew, et = rng_mis.normal(0.0, cfg.axis_mismatch_fraction, 2)
                 d = d.replace(beam_width_m=d.beam_width_m * (1 + ew), beam_thickness_m=d.beam_thickness_m * (1 + et))
             self.devices.append(d)
@@ -136,13 +136,14 @@ class GyroEmulator(CarrierPath):
         # --- noise intensities (per axis)
         kT = BOLTZMANN_J_K * cfg.temperature_k
         damp = np.array([m.damping_n_s_m for m in self.models])  # (a, 2)
-        self.force_psd_n2_hz = 4.0 * kT * damp if cfg.thermomechanical_noise else np.zeros_like(damp)
+        on = cfg.thermomechanical_noise and cfg.physics_noise
+        self.force_psd_n2_hz = 4.0 * kT * damp if on else np.zeros_like(damp)
         self._force_sigma = np.sqrt(self.force_psd_n2_hz * self.f_mid_hz)  # per quadrature, per interval
         eps = cfg.device.permittivity_f_m
         area = cfg.device.electrode_area_m2
         dcdp = np.array([eps * area / (gap - m.statics[SENSE].com_m) ** 2 for m in self.models])  # F/m
         self.pickoff_dc_dp_f_m = dcdp
-        self.pickoff_noise_m_rthz = ro.pickoff_noise_f_rthz / dcdp
+        self.pickoff_noise_m_rthz = (ro.pickoff_noise_f_rthz if cfg.physics_noise else 0.0) / dcdp
         self._pick_sigma = self.pickoff_noise_m_rthz * np.sqrt(self.f_mid_hz)
         self._noisy_force = bool(np.any(self._force_sigma))
         self._noisy_pickoff = bool(np.any(self._pick_sigma))
@@ -166,7 +167,7 @@ class GyroEmulator(CarrierPath):
         # --- error model (IEEE 952 terms) on the demodulated rate
         from gyro_sim.emulator.errors import ImuErrorModel
 
-        self.error_model = ImuErrorModel(cfg.errors, n_axes=a, seed=ss_err, fs_hz=cfg.output_rate_hz)
+        self.error_model = ImuErrorModel(cfg.effective_errors(), n_axes=a, seed=ss_err, fs_hz=cfg.output_rate_hz)
 
         self._clip_only = self.error_model.clip_only
         self._f_drive_hz = self._w / (2 * np.pi)

@@ -15,7 +15,29 @@ from gyro_sim import __version__
 from gyro_sim.emulator.readout import lpf_enbw_hz
 from gyro_sim.physics.dynamics import DRIVE, SENSE
 
-__all__ = ["compute_figures", "sense_sidebands"]
+__all__ = ["compute_figures", "sense_sidebands", "angular_velocity_covariance", "NUMERICAL_FLOOR_FS",
+           "UNMEASURED_VARIANCE_RAD2_S2"]
+
+#: accuracy of the integrators, as a fraction of full scale (noise-free agreement of the output-rate
+#: and carrier paths, tested): the published variance never claims less than its square
+NUMERICAL_FLOOR_FS = 1e-9
+#: variance published for axes a 1-axis device does not measure (y, z): "huge", not 0 (REP-145:
+#: all zeros would read as "covariance unknown" for the whole field) and not -1 ("no data")
+UNMEASURED_VARIANCE_RAD2_S2 = 1.0e6
+
+
+def angular_velocity_covariance(figures: dict) -> list:
+    """Row-major 3x3 ``sensor_msgs/Imu.angular_velocity_covariance`` ((rad/s)^2) from ``figures``.
+
+    The diagonal is ``published_variance_rad2_s2`` (the variance of the published samples,
+    floored at ``(NUMERICAL_FLOOR_FS x full scale)^2`` so that ``noise='off'`` does not publish the
+    all-zero "unknown" of REP-145); axes not measured get :data:`UNMEASURED_VARIANCE_RAD2_S2`.
+    """
+    var = np.asarray(figures["published_variance_rad2_s2"], dtype=float).reshape(-1)
+    cov = [0.0] * 9
+    for i in range(3):
+        cov[4 * i] = float(var[i]) if i < len(var) else UNMEASURED_VARIANCE_RAD2_S2
+    return cov
 
 
 def compute_figures(emu) -> dict:
@@ -34,6 +56,7 @@ def compute_figures(emu) -> dict:
     var_phys = var_thermo + var_pick
     var_err = np.asarray(emu.error_model.sample_variance_rad2_s2(emu.config.output_rate_hz), dtype=float)
     bw = emu.bandwidth_hz()
+    full_scale = emu.config.errors.measurement_range_rad_s or emu.rate_limit_rad_s  # rad/s
     fig = {
         "version": __version__,
         "n_axes": emu.n_axes,
@@ -75,6 +98,8 @@ def compute_figures(emu) -> dict:
         "rate_variance_physical_rad2_s2": var_phys,
         "rate_variance_error_model_rad2_s2": var_err,
         "rate_variance_rad2_s2": var_phys + var_err,
+        "published_variance_rad2_s2": np.maximum(var_phys + var_err, (NUMERICAL_FLOOR_FS * full_scale) ** 2),
+        "noise": emu.config.noise,
         "temperature_k": emu.config.temperature_k,
         "drive_mode": emu.config.drive_mode,
         "fidelity": emu.fidelity,

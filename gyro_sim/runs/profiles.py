@@ -575,6 +575,29 @@ def mcap_topic_message_counts(path) -> dict[str, int] | None:
     return counts
 
 
+def _default_rate_topic(path: str, topics: dict) -> str:
+    """The topic to read rates from when none is given.
+
+    A gyro_sim run's true rate (then its command, then ``/imu``) when present; otherwise the one
+    angular-rate-bearing topic (``sensor_msgs/Imu`` or ``geometry_msgs/Vector3Stamped``) when there
+    is exactly one; otherwise a :class:`UserError` listing the candidates with their types.
+    """
+    from gyro_sim import mcap as rec
+
+    for c in (rec.TOPIC_TRUE_RATE, rec.TOPIC_ANGULAR_RATE_CMD, rec.TOPIC_IMU):
+        if c in topics:
+            return c
+    rated = sorted(t for t, ty in topics.items() if ty in (rec.IMU_TYPE, rec.VECTOR3_STAMPED_TYPE))
+    if len(rated) == 1:
+        return rated[0]
+    if not rated:
+        has = ", ".join(f"{t} ({ty})" for t, ty in sorted(topics.items())) or "no topics"
+        raise UserError(f"{path}: no angular-rate topic (sensor_msgs/msg/Imu or geometry_msgs/msg/Vector3Stamped); "
+                        f"it has {has}")
+    listed = ", ".join(f"{t} ({topics[t]})" for t in rated)
+    raise UserError(f"{path}: {len(rated)} topics carry angular rates: {listed}; choose one with --topic")
+
+
 def _mcap_rates(path: str, n_axes: int, topic: str | None) -> tuple[np.ndarray, np.ndarray]:
     """(t_s, rates) of the chosen topic, read after the topic and memory checks."""
     from gyro_sim import mcap as rec
@@ -588,11 +611,7 @@ def _mcap_rates(path: str, n_axes: int, topic: str | None) -> tuple[np.ndarray, 
                         else f"{path}: not a readable MCAP file ({detail})") from None
     has = ", ".join(sorted(topics)) or "no topics (the file is empty or ends before its first channel)"
     if topic is None:
-        topic = next((c for c in (rec.TOPIC_TRUE_RATE, rec.TOPIC_ANGULAR_RATE_CMD, rec.TOPIC_IMU) if c in topics),
-                     None)
-        if topic is None:
-            raise UserError(f"{path}: none of {rec.TOPIC_TRUE_RATE}, {rec.TOPIC_ANGULAR_RATE_CMD}, {rec.TOPIC_IMU}; "
-                            f"choose --topic; it has {has}")
+        topic = _default_rate_topic(path, topics)
     if topic not in topics:
         raise UserError(f"--topic {topic}: not in {path}; it has {has}")
     counts = mcap_topic_message_counts(path)
@@ -632,7 +651,8 @@ def mcap_profile(path, rate_hz: float, n_axes: int = 3, topic: str | None = None
         Rate components used (1, 2 or 3).
     topic : str, optional
         ``sensor_msgs/Imu`` (angular velocity) or ``geometry_msgs/Vector3Stamped`` topic, rad/s;
-        default ``/gyro_sim/true_rate``, else ``/angular_rate_cmd``, else ``/imu``.
+        default ``/gyro_sim/true_rate``, else ``/angular_rate_cmd``, else ``/imu``, else the only
+        angular-rate-bearing topic (several: the error lists them with their types).
     duration_s : float, optional
         Run length (s); default the recording's span plus one period.
 

@@ -33,6 +33,7 @@ import numpy as np
 
 from gyro_sim import mcap as rec
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+from gyro_sim.emulator.figures import angular_velocity_covariance
 from gyro_sim.jsonable import to_jsonable
 from gyro_sim.runs.profiles import RateProfile
 from gyro_sim.validation import ResourceLimitError, format_bytes
@@ -57,13 +58,8 @@ def figures_for_metadata(emu: GyroEmulator) -> dict:
 
 
 def imu_covariance(emu: GyroEmulator) -> np.ndarray:
-    """Row-major 3x3 ``angular_velocity_covariance``: variance of the published samples on the diagonal."""
-    var = np.asarray(emu.figures()["rate_variance_rad2_s2"], dtype=float)
-    cov = np.zeros((3, 3))
-    cov[np.arange(len(var)), np.arange(len(var))] = var
-    if len(var) < 3:  # axes not emulated are not measured: -1 would mean "no data" for the whole field
-        cov[np.arange(len(var), 3), np.arange(len(var), 3)] = 0.0
-    return cov.ravel()
+    """Row-major 3x3 ``angular_velocity_covariance`` of the run (:func:`angular_velocity_covariance`)."""
+    return np.array(angular_velocity_covariance(emu.figures()))
 
 
 @dataclass

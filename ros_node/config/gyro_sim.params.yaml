@@ -15,6 +15,7 @@ gyro_sim:
     rate_hz: 400.0            # (ro) /imu output rate [Hz]
     axes: 3                   # (ro) 3 = x, y, z; 1 = x only
     seed: 0                   # noise generator seed [-]
+    device_preset: ""         # (ro) paper_air | paper_vacuum | consumer_1deg_rt_h | tactical_0p1deg_rt_h | FILE; "" = Table 1 in air
     device_params_file: ""    # DeviceParams.from_file YAML/JSON (SI); "" = built-in Table 1 device
     v_dc: 10.0                # DC bias voltage [V], below pull-in (27.9 V for the Table 1 device)
     v_ac: 0.0                 # AC drive amplitude [V]; 0.0 = derived from drive_amplitude_fraction
@@ -23,10 +24,11 @@ gyro_sim:
     drive_mode: open_loop     # open_loop | closed_loop (PLL + AGC)
     temperature_k: 300.0      # thermomechanical noise temperature [K]
     thermomechanical_noise: true
+    noise: physical           # physical | off (no random source, deterministic) | ieee_only (errors.* only)
     lpf_cutoff_hz: 50.0       # demodulator low-pass cut-off [Hz], below rate_hz / 2
     lpf_order: 4              # Butterworth order [-]
     omega_cache_tol: 0.05     # rate change that rebuilds the exact discretisation; below it first-order Coriolis correction [rad/s]
-    noise:                    # IEEE-952 error model on top of the physical noise (0 = off)
+    errors:                   # IEEE-952 error model on top of the physical noise (0 = off)
       arw: 0.0                # angle random walk [rad/s/sqrt(Hz)]
       bias_instability: 0.0   # [rad/s]
       rrw: 0.0                # rate random walk [rad/s/sqrt(s)]

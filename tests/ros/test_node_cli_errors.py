@@ -26,6 +26,8 @@ CASES = {
     "missing device file": (["-p", "device_params_file:={tmp}/nodev.yaml"], "not found"),
     "unwritable record_dir": (["-p", "record:=true", "-p", "record_dir:=/proc/x"], "record_dir='/proc/x'"),
     "beyond pull-in": (["-p", "v_dc:=40.0"], "pull-in"),
+    "unknown device preset": (["-p", "device_preset:=no_such_part"], "device_preset='no_such_part'"),
+    "bad noise mode": (["-p", "noise:=quiet"], "noise='quiet': must be one of"),
 }
 
 

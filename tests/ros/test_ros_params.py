@@ -94,13 +94,13 @@ def test_accepted_change_applied_without_restart(ros):
     from rclpy.parameter import Parameter
 
     res = _wait(ros, client.set_parameters_atomically(
-        [Parameter("noise.arw", value=arw), Parameter("v_dc", value=20.0)])).result
+        [Parameter("errors.arw", value=arw), Parameter("v_dc", value=20.0)])).result
     assert res.successful, res.reason
-    assert _get(ros, client, "noise.arw", "v_dc") == [arw, 20.0]
+    assert _get(ros, client, "errors.arw", "v_dc") == [arw, 20.0]
     n0 = len(imu)
     nd = len(diags)
     ros.spin_until(lambda: len(diags) >= nd + 2, 5.0, "diagnostics after change")
-    var = np.asarray(figures_for(rate_hz=200.0, v_dc=20.0, **{"noise.arw": arw})["rate_variance_rad2_s2"])
+    var = np.asarray(figures_for(rate_hz=200.0, v_dc=20.0, **{"errors.arw": arw})["rate_variance_rad2_s2"])
     after = [m for _, m in imu[n0 + 5:]]
     assert after
     np.testing.assert_allclose(np.diag(np.reshape(after[-1].angular_velocity_covariance, (3, 3))), var)

@@ -85,7 +85,7 @@ def test_recorded_rate_i_is_the_pre_error_model_rate(ros, tmp_path):
     writes it), not the published /imu rate: with a turn-on bias the two differ by exactly the
     bias the metadata reports, sample for sample."""
     node, rec_dir, _ = _record_run(ros, tmp_path, 1.5, rate_hz=200.0, seed=11,
-                                   **{"noise.turn_on_bias": 0.5})
+                                   **{"errors.turn_on_bias": 0.5})
     assert node.stop(signal.SIGINT) == 0, node.log()
     path = _recording(rec_dir)
     stamps, rates, _, _ = R.read_imu(path)
