@@ -310,15 +310,15 @@ class OutputRateIntegrator(PeriodState):
         s_end : ndarray (n, a, 4)
             Mechanical state at each period end.
         theta_end : ndarray (n, a)
-            Carrier phase at each period end (rad).
+            Carrier phase at each period end (rad; not reduced mod 2 pi within the batch).
         """
         n, a = omega.shape
         if n == 1 and self._xi_source is None:
             return self._step_one(omega[0])
         step = self.w * self.T_s
+        # unreduced within the batch (|theta| <= 2 pi + n w T ~ 6e5 rad: rounding ~1e-10 rad, and
+        # cos/sin reduce exactly); only the carried phase is reduced mod 2 pi
         theta = self.theta[:, None] + step[:, None] * np.arange(n + 1, dtype=float)  # (a, n + 1)
-        nonneg = np.all(self.theta >= 0) and np.all(step >= 0)
-        (np.fmod if nonneg else np.mod)(theta, 2 * np.pi, out=theta)  # the same for non-negative phases
         om = np.ascontiguousarray(omega.T)  # (a, n): axis by axis
         dW = np.empty_like(om)
         dW[:, 0] = om[:, 0] - self.omega_prev
@@ -350,7 +350,7 @@ class OutputRateIntegrator(PeriodState):
         self.tail = r[:, m1:, -1].copy()
         self.s = s_next[:, -1].copy()
         bb = self._lowpass(v)
-        self.theta = theta[:, -1].copy()
+        self.theta = np.mod(theta[:, -1], 2 * np.pi)
         self.omega_prev = omega[-1].copy()
         if self._one_key is not None and omega[-1].tobytes() == self._one_key:
             self._one_kick = False  # the batch ended at the cached rate: its map holds, no step to it
