@@ -514,19 +514,8 @@ def _gate(value, snr, key):
     return {"value": float(value), "resolved": True, "snr_min": need, "reason": None}
 
 
-def step_ensemble(
-    t_s,
-    y,
-    segments,
-    fs_hz,
-    axis: int,
-    per_sample: bool,
-    ref_t_s=None,
-    band: float = 0.02,
-    min_rel_step: float = 0.05,
-    max_window_s: float = 1.0,
-    pre_s: float = 0.02,
-):
+def step_ensemble(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=None, band: float = 0.02,
+                  min_rel_step: float = 0.05, max_window_s: float = 1.0, pre_s: float = 0.02):
     """Ensemble average of all steps of ``axis`` (module doc); None without a step."""
     ev = step_events(t_s, y, segments, fs_hz, axis, per_sample, ref_t_s, min_rel_step, pre_s)
     if not ev:

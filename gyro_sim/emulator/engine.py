@@ -99,12 +99,8 @@ class GyroEmulator(CarrierPath):
         self.drive_target_m = cfg.drive_amplitude_fraction * gap
         wd0 = np.array([m.natural_frequencies_rad_s()[DRIVE] for m in models0])
         if cfg.v_ac_v is None:
-            h_dd = np.array(
-                [
-                    abs(discretize(m, 0.0, 1e-6, 1, 1).receptance(w)[DRIVE, DRIVE])
-                    for m, w in zip(models0, wd0, strict=False)
-                ]
-            )
+            h_dd = np.array([abs(discretize(m, 0.0, 1e-6, 1, 1).receptance(w)[DRIVE, DRIVE])
+                             for m, w in zip(models0, wd0, strict=True)])
             f0_needed = self.drive_target_m / h_dd
             v_ac = float(np.mean(f0_needed / np.array([m.drive_force_per_vac_n_v for m in models0])))
         else:
@@ -128,9 +124,8 @@ class GyroEmulator(CarrierPath):
         self.f_mid_hz = R * cfg.output_rate_hz
         if ro.lpf_cutoff_hz >= self.f_mid_hz / 8:
             raise ParameterError("lpf_cutoff_hz", ro.lpf_cutoff_hz, f"must be < f_mid/8 = {self.f_mid_hz / 8:g} Hz")
-        self.demod = Demodulator(
-            a, D, R, int(ro.fir_taps_per_interval), self.fs_internal_hz, ro.lpf_order, ro.lpf_cutoff_hz
-        )
+        self.demod = Demodulator(a, D, R, int(ro.fir_taps_per_interval), self.fs_internal_hz, ro.lpf_order,
+                                 ro.lpf_cutoff_hz)
         self._kD = np.arange(R * D).reshape(R, D) * self.h_s  # sample times within a period
 
         # --- noise intensities (per axis)
