@@ -21,18 +21,10 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the node and the CLI run it (small matrices)
 
 import numpy as np  # noqa: E402
+from _common import best_of  # noqa: E402  (benchmarks/ is the script directory)
 from scipy import signal  # noqa: E402
 
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator  # noqa: E402
-
-
-def best_of(fn, n):
-    best = np.inf
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main(argv=None):

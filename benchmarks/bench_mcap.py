@@ -36,6 +36,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from _common import best_of  # noqa: E402  (benchmarks/ is the script directory)
 from mcap.reader import SeekingReader  # noqa: E402
 from mcap.records import Message, Metadata  # noqa: E402
 from mcap.stream_reader import StreamReader  # noqa: E402
@@ -52,15 +53,6 @@ NS = 1_000_000_000
 RATE_HZ = 400
 V3_TOPICS = (rec.TOPIC_ANGULAR_RATE_CMD, rec.TOPIC_TRUE_RATE, rec.TOPIC_RATE_I, rec.TOPIC_QUADRATURE,
              rec.TOPIC_DRIVE_AMPLITUDE)
-
-
-def best(fn, repeats: int) -> float:
-    t = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        t = min(t, time.perf_counter() - t0)
-    return t
 
 
 class Run:
@@ -298,7 +290,7 @@ def main(argv=None) -> int:
         p_hand, p_lib = d / "hand.mcap", d / "lib.mcap"
 
         def row(name, where, n, hand, lib):
-            th, tl = best(hand, args.repeats), best(lib, args.repeats)
+            th, tl = best_of(hand, args.repeats), best_of(lib, args.repeats)
             rows.append((name, where, n, th, tl))
 
         row("write framing, batch (chunked.ChunkedWriter.add_messages)", "simulate", n_msgs,

@@ -43,22 +43,11 @@ import sys
 import time
 from pathlib import Path
 
+from _common import ros_env  # benchmarks/ is the script directory
+
 _NS = 1_000_000_000
 #: the issue's limit on the CPU ratio node / bare publisher
 RATIO_LIMIT = 2.0
-
-
-def _env(domain: int) -> dict:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    if sys.prefix not in paths:
-        paths.insert(0, sys.prefix)
-    env["AMENT_PREFIX_PATH"] = os.pathsep.join(paths)
-    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
-    return env
 
 
 def _cpu_s(pid: int) -> float:
@@ -247,7 +236,7 @@ def run_rate(rate: float, axes: int, duration: float, domain: int, warmup: float
     """The gyro_sim node (installed executable) at ``rate`` with ``axes`` axes."""
     from ament_index_python.packages import get_package_prefix
 
-    env = _env(domain)
+    env = ros_env(domain)
     os.environ["AMENT_PREFIX_PATH"] = env["AMENT_PREFIX_PATH"]
     exe = Path(get_package_prefix("gyro_sim")) / "lib" / "gyro_sim" / "node"
     cmd = [str(exe), "--ros-args", "-p", f"rate_hz:={float(rate)!r}", "-p", f"axes:={axes}"]
@@ -259,7 +248,7 @@ def run_rate(rate: float, axes: int, duration: float, domain: int, warmup: float
 def run_bare(rate: float, duration: float, domain: int, warmup: float = 2.0) -> dict:
     """The bare rclpy Imu publisher (this script, ``--bare-publisher``) at ``rate``."""
     cmd = [sys.executable, __file__, "--bare-publisher", repr(float(rate))]
-    out = _measure(cmd, rate, duration, _env(domain), warmup)
+    out = _measure(cmd, rate, duration, ros_env(domain), warmup)
     out.update(publisher="bare")
     return out
 

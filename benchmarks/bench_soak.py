@@ -35,6 +35,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _common import ros_env  # benchmarks/ is the script directory
+
 _NS = 1_000_000_000
 CASES = {  # name: (record, send commands)
     "record": (True, True),
@@ -42,20 +44,6 @@ CASES = {  # name: (record, send commands)
     "record-nocmd": (True, False),
     "norecord-nocmd": (False, False),
 }
-
-
-def _env(domain: int) -> dict:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    if sys.prefix not in paths:
-        paths.insert(0, sys.prefix)
-    env["AMENT_PREFIX_PATH"] = os.pathsep.join(paths)
-    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
 
 
 def _node_executable(env: dict) -> Path:
@@ -165,7 +153,7 @@ class Case:
     def __init__(self, name: str, domain: int, a, workdir: Path):
         self.name, self.domain, self.a = name, domain, a
         self.record, self.cmds = CASES[name]
-        self.env = _env(domain)
+        self.env = ros_env(domain)
         self.dir = workdir / name
         self.dir.mkdir(parents=True, exist_ok=True)
         self.samples: list[tuple[float, dict]] = []
