@@ -38,6 +38,14 @@ kept inside its domain), the node rebuilds it on the same sample grid, counts an
 (ERROR in /diagnostics for that window) and goes on publishing: ``/imu`` never stops while the
 process lives. ``use_sim_time`` is honoured: with it the grid follows ``/clock``
 (nothing is published before the first ``/clock``; a clock jump back restarts the grid).
+A non-ideal sensor (``sample_clock_ppm``, ``stamp_source:=receive_time``, ``publish_batch`` > 1)
+scales the grid, stamps and holds samples and bursts them: see :mod:`ros_node.timing`. With
+``lifecycle:=true`` the node is a managed node: see :mod:`ros_node.lifecycle`.
+
+Topics are relative (``imu``, ``angular_rate_cmd``): ``-r __ns:=/robot1`` moves them to
+``/robot1/...``; ``/diagnostics`` stays global, its status names and hardware_id carry the
+node's name (:mod:`ros_node.diagnostics`). A recording keeps the node's fixed topic names
+(``/imu``, ``/gyro_sim/true_rate``, ...), one file per node, the node's name in its metadata.
 
 Parameters: see :mod:`ros_node.params` (one table) and ``config/gyro_sim.params.yaml``.
 A runtime change is validated by the core (e.g. V_DC at or beyond pull-in, Q <= 0 are
@@ -58,7 +66,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
@@ -73,6 +81,9 @@ from gyro_sim.emulator import EmulatorConfig, GyroEmulator
 from gyro_sim.emulator.figures import angular_velocity_covariance
 from ros_node import params as P
 from ros_node import recorder as R
+from ros_node import timing as T
+from ros_node.diagnostics import DiagnosticsMixin
+from ros_node.diagnostics import stamp_ns as _stamp_ns
 
 #: input subscription: best effort like ``qos_profile_sensor_data`` (so both reliable and best-effort
 #: publishers are received) but keep-last 100 instead of 5, so that a burst of commands arriving
@@ -82,18 +93,39 @@ _INPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=Histo
 
 NODE_NAME = "gyro_sim"
 _NS = 1_000_000_000
-_OK, _WARN, _ERROR = 0, 1, 2  # DiagnosticStatus levels (the msg constants are bytes)
 
 
-def _stamp_ns(stamp) -> int:
-    return int(stamp.sec) * _NS + int(stamp.nanosec)
+class GyroSimNode(DiagnosticsMixin, Node):
+    """The emulated gyroscope. All physics lives in :class:`gyro_sim.emulator.GyroEmulator`.
 
+    Construction declares and checks the parameters (type, range, choices) and, unless the class
+    is managed (:class:`ros_node.lifecycle.ManagedGyroSimNode`), runs :meth:`_setup`: emulator,
+    publishers, input, recording, pacing. :meth:`_teardown` undoes it.
+    """
 
-class GyroSimNode(Node):
-    """The emulated gyroscope. All physics lives in :class:`gyro_sim.emulator.GyroEmulator`."""
+    #: managed (lifecycle) subclass: :meth:`_setup` runs on configure, not at construction
+    MANAGED = False
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        self._declare_parameters()
+        self._lock = threading.RLock()  # pacer thread vs executor callbacks
+        self._emu = self._recorder = self._pacer = self._timer = self._diag_timer = None
+        self._imu_pub = self._diag_pub = self._sub = self._stage = None
+        self._stop = threading.Event()
+        self._builds = 0
+        self.counters = dict(
+            published=0, ticks=0, late_ticks=0, idle_ticks=0, dropped_samples=0, clock_resets=0,
+            skipped_inactive=0, inputs_accepted=0, rejected_non_finite=0, rejected_out_of_order=0,
+            rejected_other=0, out_of_domain=0, emulator_resets=0,
+            param_changes_accepted=0, param_changes_rejected=0, errors=0,
+        )
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        if not self.MANAGED:
+            self._setup()
+
+    def _declare_parameters(self) -> None:
+        """Declare every row of :data:`ros_node.params.PARAMETERS`; table checks (ValueError: bad start)."""
         self._specs = list(P.PARAMETERS)
         self._spec_by_name = {s.name: s for s in self._specs}
         preset = self._spec_by_name["device_preset"]
@@ -105,34 +137,34 @@ class GyroSimNode(Node):
         self._values = {s.name: P.normalize(s, self.get_parameter(s.name).value) for s in self._specs}
         for spec in self._specs:  # choices are not checked by rclpy
             P.check_value(spec, self._values[spec.name])
-        self._config = P.build_config(self._values, base, self._specs)  # ValueError: bad start params
-        self._builds = 0
-        self._emu = self._make_emulator(self._config, self._values["seed"])
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
 
+    def _setup(self) -> None:
+        """Build the emulator and every entity; ValueError (the core's reason) on a bad configuration."""
+        self._config = P.build_config(self._values, self._base, self._specs)  # ValueError: bad params
+        self._emu = self._make_emulator(self._config, self._values["seed"])
+        v = self._values
         # state
         self._n_axes = self._config.n_axes
-        self._rate_hz = float(self._values["rate_hz"])
-        self._rate_uhz = round(self._rate_hz * 1_000_000)  # the grid's integer rate (micro-hertz)
+        self._rate_hz = float(v["rate_hz"])
+        # the node-time sample grid, exact in integers: grid(k) = t0 + k * num // den (ros_node.timing)
+        self._grid_num, self._grid_den = T.grid_fraction(self._rate_hz, float(v["sample_clock_ppm"]))
+        self._period_ns = self._grid_num / self._grid_den
         self._omega_cmd = np.zeros(3)
         self._cmd_version = 0
         self._eff_key = None
         self._last_input_stamp_ns: int | None = None
         self._last_input_rx_ns: int | None = None
         self._t0_ns: int | None = None
-        self._k = 0  # index of the last published sample
+        self._k = 0  # index of the last emulated sample
         self._last_out = None
-        self._lock = threading.RLock()  # pacer thread vs executor callbacks
         self._stop = threading.Event()
-        self.counters = dict(
-            published=0, ticks=0, late_ticks=0, idle_ticks=0, dropped_samples=0, clock_resets=0,
-            inputs_accepted=0, rejected_non_finite=0, rejected_out_of_order=0, rejected_other=0,
-            out_of_domain=0, emulator_resets=0,
-            param_changes_accepted=0, param_changes_rejected=0, errors=0,
-        )
         self._end_window()
         self._lag_ns = 0
         self._stale = True
-
+        ideal = T.is_ideal(v)
+        self._stage = None if ideal else T.OutputStage(v["stamp_source"], v["latency_s"], v["latency_jitter_s"],
+                                                       v["publish_batch"], v["seed"])
         # outputs
         self._imu_pub = self.create_publisher(Imu, "imu", qos_profile_sensor_data)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -140,41 +172,48 @@ class GyroSimNode(Node):
         self._imu_msg.orientation_covariance[0] = -1.0
         self._imu_msg.linear_acceleration_covariance[0] = -1.0
         self._update_static_fields()
-
         # input
-        input_type = self._values["input_type"]
+        input_type = v["input_type"]
         self._input_class = Imu if input_type == "imu" else Vector3Stamped
-        topic = self._values["input_topic"] or ("imu_truth" if input_type == "imu" else "angular_rate_cmd")
+        topic = v["input_topic"] or ("imu_truth" if input_type == "imu" else "angular_rate_cmd")
         self._input_topic = topic
-
-        # recording
-        self._recorder: R.RunRecorder | None = None
-        if self._values["record"]:
+        if v["record"]:
             self._recorder = self._open_recorder()
-        self._sub = self.create_subscription(
-            self._input_class, topic, self._on_input, _INPUT_QOS,
-            raw=self._recorder is not None,
-        )
-
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._sub = self.create_subscription(self._input_class, topic, self._on_input, _INPUT_QOS,
+                                             raw=self._recorder is not None)
         # Pacing: with the system clock a dedicated thread sleeps to each grid point (no
         # executor overhead per sample); with use_sim_time an rclpy timer on the ROS clock
-        # (it fires as /clock advances).
-        self._sim_time = bool(self.get_parameter("use_sim_time").value)
-        self._timer = None
-        self._pacer = None
+        # (it fires as /clock advances). A non-ideal output stage also wakes for its releases.
+        tick = self._tick if ideal else self._tick_staged
+        self._emit = self._publish_batch if ideal else self._stage_batch
         if self._sim_time:
-            self._timer = self.create_timer(1.0 / self._rate_hz, self._tick)
+            self._timer = self.create_timer(1.0 / self._rate_hz, tick)
         else:
-            self._pacer = threading.Thread(target=self._pace, name="gyro_sim_pacer", daemon=True)
+            self._pacer = threading.Thread(target=self._pace if ideal else self._pace_staged,
+                                           name="gyro_sim_pacer", daemon=True)
             self._pacer.start()
-        self._diag_timer = self.create_timer(self._values["diagnostics_period_s"], self._publish_diagnostics)
+        self._diag_timer = self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics)
         self.get_logger().info(
             f"gyro_sim {gyro_sim.__version__}: {self._n_axes} axes at {self._rate_hz:g} Hz, "
             f"input {self._input_class.__name__} on '{self.resolve_topic_name(topic)}', "
             f"output on '{self.resolve_topic_name('imu')}'"
+            + ("" if ideal else f", stamps {v['stamp_source']}, bursts of {v['publish_batch']}")
+            + (f", sample clock {v['sample_clock_ppm']:+g} ppm" if v["sample_clock_ppm"] else "")
             + (f", recording to {self._recorder.path}" if self._recorder else "")
         )
+
+    def _teardown(self) -> None:
+        """Stop pacing, finalise the recording, destroy the entities, drop the emulator. Idempotent."""
+        self.close()
+        for name, destroy in (("_timer", self.destroy_timer), ("_diag_timer", self.destroy_timer),
+                              ("_sub", self.destroy_subscription), ("_imu_pub", self.destroy_publisher),
+                              ("_diag_pub", self.destroy_publisher)):
+            entity = getattr(self, name)
+            if entity is not None:
+                destroy(entity)
+                setattr(self, name, None)
+        with self._lock:
+            self._emu = self._recorder = self._stage = self._pacer = None
 
     # ------------------------------------------------------------------ emulator
     def _make_emulator(self, config, seed: int) -> GyroEmulator:
@@ -229,6 +268,11 @@ class GyroSimNode(Node):
                 new[p.name] = value
                 changed.append(spec)
         if not changed:
+            return SetParametersResult(successful=True)
+        if self._emu is None:  # managed node, not configured: configure builds (and validates) it
+            with self._lock:
+                self._values = new
+                self.counters["param_changes_accepted"] += 1
             return SetParametersResult(successful=True)
         emu, config, figures = self._emu, self._config, self._figures
         if any(s.field is not None or s.name == "seed" for s in changed):
@@ -323,7 +367,7 @@ class GyroSimNode(Node):
 
     # ------------------------------------------------------------------ real time
     def _grid(self, k: int) -> int:
-        return self._t0_ns + (k * _NS * 1_000_000 // self._rate_uhz)
+        return self._t0_ns + (k * self._grid_num // self._grid_den)
 
     def _tick(self) -> None:
         try:
@@ -347,12 +391,39 @@ class GyroSimNode(Node):
 
     def stop_pacing(self) -> None:
         self._stop.set()
-        if self._pacer is not None:
+        if self._pacer is not None and self._pacer is not threading.current_thread():
             self._pacer.join(timeout=2.0)
 
     def _now_ns(self) -> int:
         """Node clock (ns): the system clock directly unless ``use_sim_time`` (same value, no Time object)."""
         return self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
+
+    def _restart_grid_if_needed(self, now: int) -> bool:
+        """Start the grid at ``now`` (first tick, or the node clock jumped back); True if it did."""
+        if self._t0_ns is None or now < self._grid(self._k) - _NS // 10:
+            self._restart_grid(now)
+            return True
+        return False
+
+    def _restart_grid(self, now: int) -> None:
+        if self._t0_ns is not None:
+            self.counters["clock_resets"] += 1
+            self.get_logger().warn("node clock jumped back: sample grid restarted")
+            if self._stage is not None:
+                self._stage.drop_all()
+        self._t0_ns, self._k = now, 0
+
+    def _last_due(self, now: int) -> int:
+        """Index of the last grid point at or before ``now`` (not before the last emulated one).
+
+        :meth:`_tick_impl` has this search inlined (the hot path); this is for the inactive path.
+        """
+        k_last = self._k + int((now - self._grid(self._k)) // self._period_ns)
+        while self._grid(k_last + 1) <= now:
+            k_last += 1
+        while k_last > self._k and self._grid(k_last) > now:
+            k_last -= 1
+        return k_last
 
     def _tick_impl(self) -> None:
         now = self._now_ns()
@@ -360,13 +431,9 @@ class GyroSimNode(Node):
             return
         self.counters["ticks"] += 1
         if self._t0_ns is None or now < self._grid(self._k) - _NS // 10:
-            if self._t0_ns is not None:
-                self.counters["clock_resets"] += 1
-                self.get_logger().warn("node clock jumped back: sample grid restarted")
-            self._t0_ns, self._k = now, 0
+            self._restart_grid(now)
             return
-        period_ns = _NS / self._rate_hz
-        k_last = self._k + int((now - self._grid(self._k)) // period_ns)
+        k_last = self._k + int((now - self._grid(self._k)) // self._period_ns)
         while self._grid(k_last + 1) <= now:
             k_last += 1
         while k_last > self._k and self._grid(k_last) > now:
@@ -393,7 +460,7 @@ class GyroSimNode(Node):
         out = self._run_emulator(cols[None, :] if n == 1 else np.tile(cols, (n, 1)))
         stamps = [self._grid(k) for k in range(self._k + 1, k_last + 1)]
         self._k = k_last
-        self._publish_batch(stamps, out, w)
+        self._emit(stamps, out, w)  # _publish_batch, or _stage_batch for a non-ideal output stage
         self._last_out = out
         self.counters["published"] += n
         self._window["published"] += n
@@ -401,6 +468,78 @@ class GyroSimNode(Node):
         lag = self._now_ns() - stamps[-1]
         self._lag_ns = lag
         self._window["max_lag_ns"] = max(self._window["max_lag_ns"], lag)
+
+    # -- the non-ideal output stage (stamp_source receive_time, publish_batch > 1: ros_node.timing)
+    def _tick_staged(self) -> None:
+        try:
+            with self._lock:
+                self._tick_impl()
+                if self._stage is not None:
+                    self._release(self._stage.due(self._now_ns()))
+        except Exception as exc:  # keep publishing whatever happens
+            self.counters["errors"] += 1
+            self.get_logger().error(f"tick failed: {exc!r}", throttle_duration_sec=2.0)
+
+    def _pace_staged(self) -> None:
+        """Pacer thread of the output stage: wake at the next grid point or the next release."""
+        while not self._stop.is_set():
+            if self._t0_ns is not None and self._stage is not None:
+                due = self._grid(self._k + 1)
+                nxt = self._stage.next_release_ns()
+                if nxt is not None and nxt < due:
+                    due = nxt
+                wait_ns = due - self._now_ns()
+                if wait_ns > 0:
+                    self._stop.wait(wait_ns / _NS)
+                    continue
+            self._tick_staged()
+            if self._t0_ns is None:
+                self._stop.wait(0.001)
+
+    def _stage_batch(self, grid, out, w) -> None:
+        """Queue the samples of one tick: stamps from the stage, rows kept for publishing and recording."""
+        stage = self._stage
+        stamps = stage.stamps(grid)
+        n = len(grid)
+        rates = out.rate_rad_s.tolist()
+        if self._recorder is not None:
+            rows = zip(out.rate_i_rad_s.tolist(), out.quadrature_rad_s.tolist(), out.drive_amplitude_m.tolist(),
+                       strict=True)
+        else:
+            rows = ((None, None, None),) * n
+        wt = tuple(float(x) for x in w)
+        samples = [(s, g, r, i, q, a, wt) for s, g, r, (i, q, a) in zip(stamps, grid, rates, rows, strict=True)]
+        stage.add(self._k - n + 1, samples)
+
+    def _release(self, samples) -> None:
+        """Publish released samples back-to-back with their own stamps; record /imu and the internals."""
+        if not samples:
+            return
+        msg = self._imu_msg
+        st = msg.header.stamp
+        av = msg.angular_velocity
+        rec = self._recorder
+        three = self._n_axes == 3
+        for s, _g, r, _i, _q, _a, _w in samples:
+            st.sec, st.nanosec = divmod(s, _NS)
+            if three:
+                av.x, av.y, av.z = r
+            else:
+                av.x, av.y, av.z = r[0], 0.0, 0.0
+            self._imu_pub.publish(msg)
+            if rec is not None:
+                rec.write(R.IMU_TOPIC, serialize_message(msg), s)
+        if rec is not None:
+            v = Vector3Stamped()
+            v.header.frame_id = self._values["frame_id"]
+            for col, topic in ((6, R.TRUE_RATE_TOPIC), (3, R.IN_PHASE_TOPIC), (4, R.QUADRATURE_TOPIC),
+                               (5, R.DRIVE_AMPLITUDE_TOPIC)):
+                for smp in samples:
+                    g, row = smp[1], smp[col]
+                    v.header.stamp.sec, v.header.stamp.nanosec = divmod(g, _NS)
+                    v.vector.x, v.vector.y, v.vector.z = row if (three or len(row) == 3) else (row[0], 0.0, 0.0)
+                    rec.write(topic, serialize_message(v), g)
+            rec.maybe_flush()
 
     def _run_emulator(self, omega: np.ndarray):
         """``emulator.run`` with defence in depth: a failure or a non-finite output rebuilds the emulator.
@@ -465,141 +604,14 @@ class GyroSimNode(Node):
                     v.vector.x, v.vector.y, v.vector.z = r[0], 0.0, 0.0
                 self._recorder.write(topic, serialize_message(v), s)
 
-    # ------------------------------------------------------------------ diagnostics
-    def build_diagnostics(self) -> DiagnosticArray:
-        """The /diagnostics message of the current window (reads state only; see :meth:`_end_window`)."""
-        now = self.get_clock().now()
-        arr = DiagnosticArray()
-        arr.header.stamp = now.to_msg()
-        hw = f"gyro_sim/{self.get_fully_qualified_name()}"
-        arr.status = [self._device_status(hw), self._realtime_status(hw, self.counters, self._window),
-                      self._input_status(now, hw, self.counters, self._window, _kv)]
-        return arr
-
-    def _end_window(self) -> None:
-        """Start a new diagnostics window: the per-window counters return to zero."""
-        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0)
-
-    def _device_status(self, hw: str) -> DiagnosticStatus:
-        """The gyroscope part: drive loop, quadrature, saturation per axis, and the device figures."""
-        st = DiagnosticStatus(name=f"{NODE_NAME}: gyroscope", hardware_id=hw)
-        out = self._last_out
-        level, msgs = _OK, []
-        if out is not None:
-            amp, freq = out.drive_amplitude_m[-1], out.drive_frequency_hz[-1]
-            locked, quad = out.locked[-1], out.quadrature_rad_s[-1]
-            sat = out.saturated.any(axis=0)
-            for i, a in enumerate("xyz" if self._n_axes == 3 else "x"):
-                st.values += [
-                    _kv(f"{a}: drive amplitude [m]", float(amp[i])),
-                    _kv(f"{a}: drive frequency [Hz]", float(freq[i])),
-                    _kv(f"{a}: locked", bool(locked[i])),
-                    _kv(f"{a}: quadrature [rad/s]", float(quad[i])),
-                    _kv(f"{a}: saturated", bool(sat[i])),
-                ]
-            if not np.all(locked):
-                level, msgs = _ERROR, msgs + ["drive loop not locked"]
-            if np.any(sat):
-                level = max(level, _WARN)
-                msgs.append("output saturated")
-        else:
-            level, msgs = _WARN, ["no sample yet"]
-        figs = self._figures
-        st.values += [_kv("pull-in margin [-]", float(np.min(figs["pull_in_margin"]))),
-                      _kv("bandwidth_hz", float(np.min(figs["bandwidth_hz"]))),
-                      _kv("v_dc [V]", float(self._config.v_dc_v)),
-                      _kv("quality_factor [-]", float(self._config.quality_factor))]
-        st.level, st.message = bytes([level]), ", ".join(msgs) or "ok"
-        return st
-
-    def _realtime_status(self, hw: str, c: dict, w: dict) -> DiagnosticStatus:
-        """The real-time part: published samples, lag, late ticks, drops, errors and resets."""
-        rt = DiagnosticStatus(name=f"{NODE_NAME}: real time", hardware_id=hw)
-        rt.values = [
-            _kv("rate [Hz]", self._rate_hz),
-            _kv("published", c["published"]),
-            _kv("published in window", w["published"]),
-            _kv("lag [s]", self._lag_ns / _NS),
-            _kv("max lag in window [s]", w["max_lag_ns"] / _NS),
-            _kv("late ticks", c["late_ticks"]),
-            _kv("late ticks in window", w["late_ticks"]),
-            _kv("max batch in window", w["max_batch"]),
-            _kv("ticks", c["ticks"]),
-            _kv("dropped samples", c["dropped_samples"]),
-            _kv("clock resets", c["clock_resets"]),
-            _kv("errors", c["errors"]),
-            _kv("emulator resets", c["emulator_resets"]),
-            _kv("emulator resets in window", w["resets"]),
-        ]
-        level, msg = _OK, "ok"
-        if w["resets"]:
-            level, msg = _ERROR, f"emulator reset ({c['emulator_resets']} so far): state was not finite"
-        elif c["errors"]:
-            level, msg = _ERROR, "tick errors"
-        elif w["max_lag_ns"] > self._values["max_catchup_s"] * _NS:
-            level, msg = _WARN, "falling behind"
-        rt.level, rt.message = bytes([level]), msg
-        return rt
-
-    def _input_status(self, now, hw: str, c: dict, w: dict, kv) -> DiagnosticStatus:
-        """The input part of /diagnostics: counts, age, policies, the validity domain."""
-        inp = DiagnosticStatus(name=f"{NODE_NAME}: input", hardware_id=hw)
-        age = (None if self._last_input_rx_ns is None
-               else (now.nanoseconds - self._last_input_rx_ns) / _NS)
-        stale = age is None or age > self._values["input_timeout_s"]
-        rejected = c["rejected_non_finite"] + c["rejected_out_of_order"] + c["rejected_other"]
-        inp.values = [
-            kv("topic", self.resolve_topic_name(self._input_topic)),
-            kv("type", self._input_class.__name__),
-            kv("accepted", c["inputs_accepted"]),
-            kv("rejected", rejected),
-            kv("rejected non-finite", c["rejected_non_finite"]),
-            kv("rejected out-of-order", c["rejected_out_of_order"]),
-            kv("rejected other", c["rejected_other"]),
-            kv("out of domain", c["out_of_domain"]),
-            kv("out of domain in window", w["out_of_domain"]),
-            kv("input limit policy", self._values["input_limit_policy"]),
-            kv("rate limit [rad/s]", " ".join(f"{x:.6g}" for x in self._rate_limits()[:self._n_axes])),
-            kv("age [s]", "none" if age is None else f"{age:.6g}"),
-            kv("stale", stale),
-            kv("stale policy", self._values["stale_policy"]),
-            kv("commanded rate [rad/s]", " ".join(f"{x:.6g}" for x in self._omega_cmd)),
-            kv("parameter changes accepted", c["param_changes_accepted"]),
-            kv("parameter changes rejected", c["param_changes_rejected"]),
-        ]
-        if stale:
-            inp.level = bytes([_WARN])
-            inp.message = ("no input yet" if age is None else f"stale ({age:.3g} s old), "
-                           f"policy {self._values['stale_policy']}")
-        elif w["out_of_domain"]:
-            inp.level = bytes([_WARN])
-            inp.message = (f"{w['out_of_domain']} commands outside the validity domain in this window "
-                           f"({c['out_of_domain']} in all, policy {self._values['input_limit_policy']})")
-        elif rejected:
-            inp.level, inp.message = bytes([_OK]), f"{rejected} inputs rejected"
-        else:
-            inp.level, inp.message = bytes([_OK]), "ok"
-        return inp
-
-    def _publish_diagnostics(self) -> None:
-        try:
-            with self._lock:
-                arr = self.build_diagnostics()
-                self._end_window()
-            self._diag_pub.publish(arr)
-            if self._recorder is not None:
-                self._recorder.write(R.DIAGNOSTICS_TOPIC, serialize_message(arr),
-                                     _stamp_ns(arr.header.stamp))
-                self._recorder.flush()
-        except Exception as exc:
-            self.counters["errors"] += 1
-            self.get_logger().error(f"diagnostics failed: {exc!r}", throttle_duration_sec=5.0)
-
     # ------------------------------------------------------------------ recording
     def _open_recorder(self) -> R.RunRecorder:
         d = Path(self._values["record_dir"]).expanduser()
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
         path = d / f"gyro_sim_{stamp}_{os.getpid()}.mcap"
+        n = 1
+        while path.exists():  # a managed node configured again within the same second
+            path, n = d / f"gyro_sim_{stamp}_{os.getpid()}_{n}.mcap", n + 1
         run = {  # the rest of the description is gyro_sim.mcap.run_metadata's (config, figures, seed)
             "node": self.get_fully_qualified_name(),
             "parameters": self._values,
@@ -662,13 +674,6 @@ def _base_config(device_preset: str) -> EmulatorConfig:
         raise ValueError(f"device_preset={device_preset!r}: {exc}") from None
 
 
-def _kv(key: str, value) -> KeyValue:
-    """A diagnostics key/value; floats to 6 significant digits."""
-    if isinstance(value, float):
-        value = f"{value:.6g}"
-    return KeyValue(key=key, value=str(value))
-
-
 def _quiet_fd2(fn):
     """Run ``fn`` with the process's stderr (fd 2, where rcl's C logging goes) captured.
 
@@ -707,6 +712,21 @@ def _rcl_init_reason(exc: Exception) -> str:
     return re.sub(r", at /\S+:\d+", "", text)
 
 
+def _wants_lifecycle() -> bool:
+    """The ``lifecycle`` parameter, read before the node exists (it decides the node's class).
+
+    A probe node of the same name (no rosout, no parameter services) sees the same overrides
+    (``-p``, ``--params-file``, remapping) as the real node and is destroyed at once.
+    """
+    spec = next(s for s in P.PARAMETERS if s.name == "lifecycle")
+    probe = rclpy.create_node(NODE_NAME, enable_rosout=False, start_parameter_services=False)
+    try:
+        probe.declare_parameter(spec.name, spec.default, P.descriptor(spec))
+        return bool(probe.get_parameter(spec.name).value)
+    finally:
+        probe.destroy_node()
+
+
 def main(args=None) -> int:
     # the pacer thread must get the GIL back quickly while callbacks run (default 5 ms)
     sys.setswitchinterval(0.0002)
@@ -724,7 +744,12 @@ def main(args=None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
-        node = GyroSimNode()
+        if _wants_lifecycle():
+            from ros_node.lifecycle import ManagedGyroSimNode
+
+            node = ManagedGyroSimNode()
+        else:
+            node = GyroSimNode()
     except Exception as exc:  # bad parameters at start: one clear line, exit 2
         print(f"gyro-sim node: error: {' '.join(str(exc).split())}", file=sys.stderr)
         rclpy.try_shutdown()

@@ -160,6 +160,26 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       read_only=True),
     P("record_dir", None, str, "recordings",
       "Directory of the MCAP recordings (created if missing) [path]", read_only=True),
+    # --- node: sensor timing (see ros_node.timing) ------------------------------------
+    P("sample_clock_ppm", None, float, 0.0,
+      "Offset of the sensor's sample clock: in node time samples come every 1/(rate_hz (1 + ppm 1e-6)); "
+      "the emulator still steps 1/rate_hz of sensor time [ppm]", (-1.0e4, 1.0e4), read_only=True),
+    P("stamp_source", None, str, "sample_time",
+      "header.stamp of /imu: sample_time = the sample's grid time; receive_time = grid time + latency_s "
+      "+ exponential jitter (mean latency_jitter_s), and the message is published at that time [-]",
+      read_only=True, choices=("sample_time", "receive_time")),
+    P("latency_s", None, float, 0.0,
+      "receive_time only: fixed transport latency from the sample to its receive stamp [s]", (0.0, 1.0),
+      read_only=True),
+    P("latency_jitter_s", None, float, 0.0,
+      "receive_time only: mean of the one-sided exponential latency jitter (seeded from seed) [s]",
+      (0.0, 1.0), read_only=True),
+    P("publish_batch", None, int, 1,
+      "Samples per burst (FIFO-reading driver): publish_batch consecutive samples back-to-back every "
+      "publish_batch periods, each with its own stamp [-]", (1, 1000), read_only=True),
+    P("lifecycle", None, bool, False,
+      "Start as a managed (lifecycle) node: unconfigured until configure, /imu only while active [-]",
+      read_only=True),
 )
 del P
 

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gyro_sim import mcap as rec
+from gyro_sim.analysis.timing import load_timing_input
 from gyro_sim.validation import UserError, check_memory
 
 __all__ = ["RunData", "MissingTopicError", "load_run", "choose_imu_topic", "choose_reference_topic",
@@ -98,6 +99,8 @@ class RunData:
         The gyro_sim run description, when present.
     gaps : list of (float, float)
         (start time, duration) of each gap (s).
+    timing : gyro_sim.analysis.timing.TimingInput or None
+        Stamps and log times for the timing section (latency, sample-clock offset).
     """
 
     path: str
@@ -118,6 +121,7 @@ class RunData:
     topics: dict = field(default_factory=dict)
     metadata: dict = field(default_factory=dict)
     gaps: list = field(default_factory=list)
+    timing: object = None
 
     @property
     def n(self) -> int:
@@ -342,6 +346,7 @@ def load_run(path, imu_topic: str | None = None, reference_topic: str | None = N
         data.metadata = rec.read_metadata(path)
     except Exception:  # noqa: BLE001 - foreign files have none
         data.metadata = {}
+    data.timing = load_timing_input(path, topics, imu, data.metadata, notes)
 
     if ref_topic is not None:
         _attach_reference(data, path, ref_topic, t_ns, w, t0, notes)

@@ -27,6 +27,9 @@ Which samples feed which figure
   (chirp, random), else the bandwidth and group delay (+- 1 sigma) of the
   2nd-order + dead-time fit to the averaged step, or "not resolved" with
   the SNR.
+* Timing (:mod:`gyro_sim.analysis.timing`): stamp latency of the IMU against the true sample
+  times of ``/gyro_sim/true_rate`` (matched by order) and the sample-clock offset (ppm) against
+  the nominal rate of the metadata; a recording without these topics gets what it allows.
 """
 from __future__ import annotations
 
@@ -41,6 +44,7 @@ from gyro_sim.analysis import dynamics_id as dyn
 from gyro_sim.analysis.allan import allan_analysis
 from gyro_sim.analysis.loading import RunData, load_run, longest_uniform_stretch
 from gyro_sim.analysis.scale_factor import detect_segments, fit_scale_factors
+from gyro_sim.analysis.timing import analyze_timing, render_timing_markdown
 from gyro_sim.jsonable import to_jsonable
 
 __all__ = ["analyze", "analyze_data", "write_report", "render_markdown"]
@@ -253,8 +257,8 @@ def analyze_data(data: RunData, settle_s: float | None = None, min_coherence: fl
     -------
     dict
         The report (SI, keys carry units): header, ``scale_factor``, ``step_response``, ``steps``,
-        ``frequency_response`` (with a reference), ``noise``, ``allan_deviation``, ``notes``; plot
-        payloads under ``_plot``.
+        ``frequency_response`` (with a reference), ``noise``, ``allan_deviation``, ``timing``
+        (:mod:`gyro_sim.analysis.timing`), ``notes``; plot payloads under ``_plot``.
     """
     res = _run_summary(data)
     plot: dict = {}
@@ -268,6 +272,8 @@ def analyze_data(data: RunData, settle_s: float | None = None, min_coherence: fl
         res["notes"].append("no reference topic (/gyro_sim/true_rate or /angular_rate_cmd): "
                             "scale factor, nonlinearity and dynamics not computed")
     _noise_part(res, plot, data, segs)
+    if data.timing is not None:
+        res["timing"] = analyze_timing(data.timing)
     res["_plot"] = plot
     return res
 
@@ -400,6 +406,8 @@ def render_markdown(res: dict, plots: dict) -> str:
     if res.get("sine_fits"):
         L += ["", "Sine fits: " + "; ".join(f"axis {s['axis']} at {s['f_hz']:.3g} Hz: gain {s['gain']:.4g}, "
                                             f"phase {s['phase_deg']:.3g} deg" for s in res["sine_fits"])]
+    if res.get("timing"):
+        L += render_timing_markdown(res["timing"])
     if plots:
         L += ["", "## Plots", ""] + [f"![{k}]({os.path.basename(v)})" for k, v in plots.items() if v]
     L.append("")

@@ -28,6 +28,9 @@ CASES = {
     "beyond pull-in": (["-p", "v_dc:=40.0"], "pull-in"),
     "unknown device preset": (["-p", "device_preset:=no_such_part"], "device_preset='no_such_part'"),
     "bad noise mode": (["-p", "noise:=quiet"], "noise='quiet': must be one of"),
+    "bad stamp source": (["-p", "stamp_source:=bogus"], "stamp_source='bogus': must be one of sample_time"),
+    "publish batch 0": (["-p", "publish_batch:=0"], "publish_batch out of range"),
+    "lifecycle not a bool": (["-p", "lifecycle:=maybe"], "'lifecycle'"),
 }
 
 

@@ -1,0 +1,172 @@
+"""The node's ``/diagnostics``: gyroscope, real time and input status (a mixin of the node).
+
+Status names are ``"<node>: gyroscope"``, ``"<node>: real time"``, ``"<node>: input"`` with
+``<node>`` the node's fully qualified name without the leading ``/`` (``gyro_sim`` in the root
+namespace, ``robot1/gyro_sim`` under ``__ns:=/robot1``); ``hardware_id`` is
+``gyro_sim/<fully qualified name>``. ``/diagnostics`` is global by ROS convention, so several
+nodes share it and these two fields tell them apart.
+"""
+from __future__ import annotations
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.serialization import serialize_message
+
+from ros_node import recorder as R
+
+_NS = 1_000_000_000
+_OK, _WARN, _ERROR = 0, 1, 2  # DiagnosticStatus levels (the msg constants are bytes)
+
+
+def stamp_ns(stamp) -> int:
+    """A ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return int(stamp.sec) * _NS + int(stamp.nanosec)
+
+
+def kv(key: str, value) -> KeyValue:
+    """A diagnostics key/value; floats to 6 significant digits."""
+    if isinstance(value, float):
+        value = f"{value:.6g}"
+    return KeyValue(key=key, value=str(value))
+
+
+class DiagnosticsMixin:
+    """Builds and publishes the node's /diagnostics (uses the node's state, counters and window)."""
+
+    def _status_prefix(self) -> str:
+        return self.get_fully_qualified_name().lstrip("/")
+
+    def build_diagnostics(self) -> DiagnosticArray:
+        """The /diagnostics message of the current window (reads state only; see :meth:`_end_window`)."""
+        now = self.get_clock().now()
+        arr = DiagnosticArray()
+        arr.header.stamp = now.to_msg()
+        hw = f"gyro_sim/{self.get_fully_qualified_name()}"
+        arr.status = [self._device_status(hw), self._realtime_status(hw, self.counters, self._window),
+                      self._input_status(now, hw, self.counters, self._window, kv)]
+        return arr
+
+    def _end_window(self) -> None:
+        """Start a new diagnostics window: the per-window counters return to zero."""
+        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0)
+
+    def _device_status(self, hw: str) -> DiagnosticStatus:
+        """The gyroscope part: drive loop, quadrature, saturation per axis, and the device figures."""
+        st = DiagnosticStatus(name=f"{self._status_prefix()}: gyroscope", hardware_id=hw)
+        out = self._last_out
+        level, msgs = _OK, []
+        if out is not None:
+            amp, freq = out.drive_amplitude_m[-1], out.drive_frequency_hz[-1]
+            locked, quad = out.locked[-1], out.quadrature_rad_s[-1]
+            sat = out.saturated.any(axis=0)
+            for i, a in enumerate("xyz" if self._n_axes == 3 else "x"):
+                st.values += [
+                    kv(f"{a}: drive amplitude [m]", float(amp[i])),
+                    kv(f"{a}: drive frequency [Hz]", float(freq[i])),
+                    kv(f"{a}: locked", bool(locked[i])),
+                    kv(f"{a}: quadrature [rad/s]", float(quad[i])),
+                    kv(f"{a}: saturated", bool(sat[i])),
+                ]
+            if not np.all(locked):
+                level, msgs = _ERROR, msgs + ["drive loop not locked"]
+            if np.any(sat):
+                level = max(level, _WARN)
+                msgs.append("output saturated")
+        else:
+            level, msgs = _WARN, ["no sample yet"]
+        figs = self._figures
+        st.values += [kv("pull-in margin [-]", float(np.min(figs["pull_in_margin"]))),
+                      kv("bandwidth_hz", float(np.min(figs["bandwidth_hz"]))),
+                      kv("v_dc [V]", float(self._config.v_dc_v)),
+                      kv("quality_factor [-]", float(self._config.quality_factor))]
+        st.level, st.message = bytes([level]), ", ".join(msgs) or "ok"
+        return st
+
+    def _realtime_status(self, hw: str, c: dict, w: dict) -> DiagnosticStatus:
+        """The real-time part: published samples, lag, late ticks, drops, errors, resets and timing."""
+        rt = DiagnosticStatus(name=f"{self._status_prefix()}: real time", hardware_id=hw)
+        v = self._values
+        rt.values = [
+            kv("rate [Hz]", self._rate_hz),
+            kv("node-time rate [Hz]", self._rate_hz * (1.0 + v["sample_clock_ppm"] * 1e-6)),
+            kv("sample clock offset [ppm]", float(v["sample_clock_ppm"])),
+            kv("stamp source", v["stamp_source"]),
+            kv("publish batch", v["publish_batch"]),
+            kv("published", c["published"] - (self._stage.queued if self._stage is not None else 0)),
+            kv("published in window", w["published"]),
+            kv("queued", 0 if self._stage is None else self._stage.queued),
+            kv("lag [s]", self._lag_ns / _NS),
+            kv("max lag in window [s]", w["max_lag_ns"] / _NS),
+            kv("late ticks", c["late_ticks"]),
+            kv("late ticks in window", w["late_ticks"]),
+            kv("max batch in window", w["max_batch"]),
+            kv("ticks", c["ticks"]),
+            kv("dropped samples", c["dropped_samples"]),
+            kv("skipped while inactive", c["skipped_inactive"]),
+            kv("clock resets", c["clock_resets"]),
+            kv("errors", c["errors"]),
+            kv("emulator resets", c["emulator_resets"]),
+            kv("emulator resets in window", w["resets"]),
+        ]
+        level, msg = _OK, "ok"
+        if w["resets"]:
+            level, msg = _ERROR, f"emulator reset ({c['emulator_resets']} so far): state was not finite"
+        elif c["errors"]:
+            level, msg = _ERROR, "tick errors"
+        elif w["max_lag_ns"] > v["max_catchup_s"] * _NS:
+            level, msg = _WARN, "falling behind"
+        rt.level, rt.message = bytes([level]), msg
+        return rt
+
+    def _input_status(self, now, hw: str, c: dict, w: dict, kv) -> DiagnosticStatus:
+        """The input part of /diagnostics: counts, age, policies, the validity domain."""
+        inp = DiagnosticStatus(name=f"{self._status_prefix()}: input", hardware_id=hw)
+        age = (None if self._last_input_rx_ns is None
+               else (now.nanoseconds - self._last_input_rx_ns) / _NS)
+        stale = age is None or age > self._values["input_timeout_s"]
+        rejected = c["rejected_non_finite"] + c["rejected_out_of_order"] + c["rejected_other"]
+        inp.values = [
+            kv("topic", self.resolve_topic_name(self._input_topic)),
+            kv("type", self._input_class.__name__),
+            kv("accepted", c["inputs_accepted"]),
+            kv("rejected", rejected),
+            kv("rejected non-finite", c["rejected_non_finite"]),
+            kv("rejected out-of-order", c["rejected_out_of_order"]),
+            kv("rejected other", c["rejected_other"]),
+            kv("out of domain", c["out_of_domain"]),
+            kv("out of domain in window", w["out_of_domain"]),
+            kv("input limit policy", self._values["input_limit_policy"]),
+            kv("rate limit [rad/s]", " ".join(f"{x:.6g}" for x in self._rate_limits()[:self._n_axes])),
+            kv("age [s]", "none" if age is None else f"{age:.6g}"),
+            kv("stale", stale),
+            kv("stale policy", self._values["stale_policy"]),
+            kv("commanded rate [rad/s]", " ".join(f"{x:.6g}" for x in self._omega_cmd)),
+            kv("parameter changes accepted", c["param_changes_accepted"]),
+            kv("parameter changes rejected", c["param_changes_rejected"]),
+        ]
+        if stale:
+            inp.level = bytes([_WARN])
+            inp.message = ("no input yet" if age is None else f"stale ({age:.3g} s old), "
+                           f"policy {self._values['stale_policy']}")
+        elif w["out_of_domain"]:
+            inp.level = bytes([_WARN])
+            inp.message = (f"{w['out_of_domain']} commands outside the validity domain in this window "
+                           f"({c['out_of_domain']} in all, policy {self._values['input_limit_policy']})")
+        elif rejected:
+            inp.level, inp.message = bytes([_OK]), f"{rejected} inputs rejected"
+        else:
+            inp.level, inp.message = bytes([_OK]), "ok"
+        return inp
+
+    def _publish_diagnostics(self) -> None:
+        try:
+            with self._lock:
+                arr = self.build_diagnostics()
+                self._end_window()
+            self._diag_pub.publish(arr)
+            if self._recorder is not None:
+                self._recorder.write(R.DIAGNOSTICS_TOPIC, serialize_message(arr), stamp_ns(arr.header.stamp))
+                self._recorder.flush()
+        except Exception as exc:
+            self.counters["errors"] += 1
+            self.get_logger().error(f"diagnostics failed: {exc!r}", throttle_duration_sec=5.0)
