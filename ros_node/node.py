@@ -515,20 +515,9 @@ class GyroSimNode(DiagnosticsMixin, Node):
         """Publish released samples back-to-back with their own stamps; record /imu and the internals."""
         if not samples:
             return
-        msg = self._imu_msg
-        st = msg.header.stamp
-        av = msg.angular_velocity
+        self._publish_imu([smp[0] for smp in samples], [smp[2] for smp in samples])
         rec = self._recorder
         three = self._n_axes == 3
-        for s, _g, r, _i, _q, _a, _w in samples:
-            st.sec, st.nanosec = divmod(s, _NS)
-            if three:
-                av.x, av.y, av.z = r
-            else:
-                av.x, av.y, av.z = r[0], 0.0, 0.0
-            self._imu_pub.publish(msg)
-            if rec is not None:
-                rec.write(R.IMU_TOPIC, serialize_message(msg), s)
         if rec is not None:
             v = Vector3Stamped()
             v.header.frame_id = self._values["frame_id"]
@@ -565,13 +554,21 @@ class GyroSimNode(DiagnosticsMixin, Node):
         return self._emu.run(np.clip(omega, -self._emu.rate_limit_rad_s, self._emu.rate_limit_rad_s))
 
     def _publish_batch(self, stamps, out, w) -> None:
+        """Publish (and record) the samples of a tick at their grid stamps, then the internals."""
+        self._publish_imu(stamps, out.rate_rad_s.tolist())
+        rec = self._recorder
+        if rec is not None:
+            self._record_internals(stamps, out, w)
+            rec.maybe_flush()
+
+    def _publish_imu(self, stamps, rates) -> None:
+        """One ``/imu`` message per ``(stamp_ns, rate)``, back to back; into the recording too."""
         msg = self._imu_msg
         st = msg.header.stamp
         av = msg.angular_velocity
-        rates = out.rate_rad_s.tolist()
         rec = self._recorder
         three = self._n_axes == 3
-        for s, r in zip(stamps, rates, strict=False):
+        for s, r in zip(stamps, rates, strict=True):
             st.sec, st.nanosec = divmod(s, _NS)
             if three:
                 av.x, av.y, av.z = r
@@ -580,9 +577,6 @@ class GyroSimNode(DiagnosticsMixin, Node):
             self._imu_pub.publish(msg)
             if rec is not None:
                 rec.write(R.IMU_TOPIC, serialize_message(msg), s)
-        if rec is not None:
-            self._record_internals(stamps, out, w)
-            rec.maybe_flush()
 
     def _record_internals(self, stamps, out, w) -> None:
         v = Vector3Stamped()

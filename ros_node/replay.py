@@ -56,12 +56,7 @@ def _check_file(path, topics) -> None:
     from gyro_sim.validation import UserError, check_memory
 
     check_input_file(path, "MCAP", "an MCAP recording")
-    try:
-        present = rec.list_topics(path)
-    except Exception as exc:  # noqa: BLE001 - any failure to parse is a one-line user error
-        detail = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
-        raise UserError(f"{path}: {detail}; expected an MCAP recording" if detail.startswith("not an MCAP file")
-                        else f"{path}: not a readable MCAP file ({detail})") from None
+    present = rec.topics_of(path)
     has = ", ".join(sorted(present)) or "no topics (the file is empty or ends before its first channel)"
     missing = [t for t in (topics or ()) if t not in present]
     if missing:

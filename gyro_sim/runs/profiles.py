@@ -603,12 +603,7 @@ def _mcap_rates(path: str, n_axes: int, topic: str | None) -> tuple[np.ndarray, 
     from gyro_sim import mcap as rec
 
     size = _input_size(Path(path), "input recording")
-    try:
-        topics = rec.list_topics(path)
-    except Exception as exc:  # noqa: BLE001 - any failure to parse is a one-line user error
-        detail = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
-        raise InputFileError(f"{path}: {detail}; expected an MCAP recording" if detail.startswith("not an MCAP file")
-                        else f"{path}: not a readable MCAP file ({detail})") from None
+    topics = rec.topics_of(path)
     has = ", ".join(sorted(topics)) or "no topics (the file is empty or ends before its first channel)"
     if topic is None:
         topic = _default_rate_topic(path, topics)
