@@ -56,7 +56,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from gyro_sim.physics.params import DeviceParams, _parse_text, _read_text
+from gyro_sim.physics.params import DeviceParams, parse_text, read_text
 from gyro_sim.validation import InputFileError, ParameterError
 
 __all__ = ["PRESETS_DIR", "preset_dirs", "list_presets", "resolve_preset", "load_device", "load_preset",
@@ -144,7 +144,7 @@ def load_preset(name_or_path) -> dict:
         raise InputFileError(f"device preset {path}: is a directory, expected a .yaml file")
     if path.suffix.lower() not in _SUFFIXES:
         raise ParameterError("path", str(path), "device presets are .yaml/.yml files")
-    data = _parse_text(_read_text(path), path.suffix.lower(), path)
+    data = parse_text(read_text(path), path.suffix.lower(), path)
     if not isinstance(data, dict):
         raise ParameterError(str(path), type(data).__name__, "a device preset must be a mapping with a 'device:' "
                              "section")

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from gyro_sim.validation import InputFileError, ParameterError
 
-__all__ = ["DeviceParams", "BOLTZMANN_J_K"]
+__all__ = ["DeviceParams", "BOLTZMANN_J_K", "read_text", "parse_text"]
 
 #: Boltzmann constant (J/K), exact in the 2019 SI
 BOLTZMANN_J_K = 1.380649e-23
@@ -251,8 +251,8 @@ class DeviceParams:
             raise InputFileError(f"device parameter file {path}: is a directory, expected a .yaml/.toml/.json file")
         if suffix not in (".yaml", ".yml", ".toml", ".json"):
             raise ParameterError("path", str(path), "device parameter files must be .yaml, .yml, .toml or .json")
-        text = _read_text(path)
-        data = _parse_text(text, suffix, path)
+        text = read_text(path)
+        data = parse_text(text, suffix, path)
         if isinstance(data, dict) and set(data) == {"device"}:
             data = data["device"]
         return cls.from_dict(data, source=str(path))
@@ -275,8 +275,11 @@ class DeviceParams:
         path.write_text(text)
 
 
-def _read_text(path: Path) -> str:
-    """The file's text; a missing, unreadable or binary file is an :class:`InputFileError`."""
+def read_text(path: Path) -> str:
+    """A parameter file's text; a missing, unreadable or binary file is an :class:`InputFileError`.
+
+    Shared by every reader of parameter files (devices, presets), so their errors read alike.
+    """
     try:
         return path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -291,7 +294,7 @@ def _read_text(path: Path) -> str:
         ) from None
 
 
-def _parse_text(text: str, suffix: str, path: Path):
+def parse_text(text: str, suffix: str, path: Path):
     """Parse YAML/TOML/JSON; a syntax error is one :class:`InputFileError` line with line and column (1-based)."""
     import re
 
