@@ -56,7 +56,7 @@ def _check_file(path, topics) -> None:
     from gyro_sim.validation import UserError, check_memory
 
     check_input_file(path, "MCAP", "an MCAP recording")
-    present = rec.topics_of(path)
+    present = rec.list_topics(path)  # InputFileError: one line naming the file
     has = ", ".join(sorted(present)) or "no topics (the file is empty or ends before its first channel)"
     missing = [t for t in (topics or ()) if t not in present]
     if missing:

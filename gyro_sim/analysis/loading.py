@@ -274,12 +274,7 @@ def load_run(path, imu_topic: str | None = None, reference_topic: str | None = N
         raise UserError(f"{path}: is a directory, expected an MCAP file")
     if not os.path.isfile(path):
         raise UserError(f"{path}: no such file")
-    try:
-        topics = rec.list_topics(path)
-    except Exception as exc:  # noqa: BLE001 - any failure to parse is a user-facing one-liner
-        detail = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
-        raise UserError(f"{path}: {detail}; expected an MCAP recording" if detail.startswith("not an MCAP file")
-                        else f"{path}: not a readable MCAP file ({detail})") from None
+    topics = rec.list_topics(path)  # InputFileError (a UserError): one line naming the file
     notes: list[str] = []
     topic, note = choose_imu_topic(topics, imu_topic, path)
     if note:

@@ -39,7 +39,6 @@ from gyro_sim.mcap.reader import (
                                     read_messages,
                                     read_metadata,
                                     read_serialized,
-                                    topics_of,
 )
 from gyro_sim.mcap.schemas import (
                                     DIAGNOSTIC_ARRAY_TYPE,
@@ -70,5 +69,5 @@ __all__ = [
     "run_metadata",
     "LIBRARY", "McapRecorder", "ImuSeries", "Vector3Series", "Diagnostics", "write_run",
     "ReadReport", "SerializedMessage", "read_serialized", "read_messages", "read_imu_arrays",
-    "read_vector3_arrays", "read_metadata", "list_topics", "topics_of",
+    "read_vector3_arrays", "read_metadata", "list_topics",
 ]

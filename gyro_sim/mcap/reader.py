@@ -777,33 +777,22 @@ def read_metadata(path: Any, name: str = METADATA_NAME) -> dict[str, Any]:
 
 
 def list_topics(path: Any) -> dict[str, str]:
-    """``{topic: msgtype}`` of every channel in the file.
+    """``{topic: msgtype}`` of every channel: from the summary of a complete file, else streamed (a
+    truncated file gives its recovered chunks' channels); unparseable: one ``InputFileError`` line."""
+    from gyro_sim.validation import InputFileError
 
-    Uses the summary of a complete file; otherwise streams the file (works on
-    truncated files: the channels of the recovered chunks).
-    """
-    rep = ReadReport()
-    scanner = _Scanner(path, rep, quiet=True)
-    if not scanner.probe_channels():
-        for _ in scanner.blocks():
-            pass
+    try:
+        rep = ReadReport()
+        scanner = _Scanner(path, rep, quiet=True)
+        if not scanner.probe_channels():
+            for _ in scanner.blocks():
+                pass
+    except Exception as exc:  # noqa: BLE001 - any failure to parse is a one-line user error
+        detail = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
+        raise InputFileError(f"{path}: {detail}; expected an MCAP recording" if detail.startswith("not an MCAP file")
+                             else f"{path}: not a readable MCAP file ({detail})") from None
     out = {}
     for ch in scanner.channels.values():
         schema = scanner.schemas.get(ch.schema_id)
         out[ch.topic] = schema.name if schema is not None else ""
     return out
-
-
-def topics_of(path: Any) -> dict[str, str]:
-    """:func:`list_topics` for a user's file: any failure to parse is one :class:`InputFileError` line.
-
-    The message names the file and says either that it is not MCAP or why it cannot be read.
-    """
-    from gyro_sim.validation import InputFileError
-
-    try:
-        return list_topics(path)
-    except Exception as exc:  # noqa: BLE001 - any failure to parse is a one-line user error
-        detail = str(exc).removeprefix(f"{path}: ") or type(exc).__name__
-        raise InputFileError(f"{path}: {detail}; expected an MCAP recording" if detail.startswith("not an MCAP file")
-                             else f"{path}: not a readable MCAP file ({detail})") from None

@@ -603,7 +603,7 @@ def _mcap_rates(path: str, n_axes: int, topic: str | None) -> tuple[np.ndarray, 
     from gyro_sim import mcap as rec
 
     size = _input_size(Path(path), "input recording")
-    topics = rec.topics_of(path)
+    topics = rec.list_topics(path)  # InputFileError: one line naming the file
     has = ", ".join(sorted(topics)) or "no topics (the file is empty or ends before its first channel)"
     if topic is None:
         topic = _default_rate_topic(path, topics)
