@@ -1,36 +1,56 @@
-"""Real-time benchmark of the gyro_sim node against a bare rclpy publisher (issue: ROS 2 node).
+"""Real-time benchmark of the gyro_sim node against a bare rclpy publisher (issues: ROS 2 node, 16).
 
-For each output rate (default 400 and 1000 Hz), **in the same run**, this script measures two
-publishers one after the other, each with the same *separate-process* subscriber (same code,
-same warmup, same ``--duration`` window):
+Each case measures, **in the same run**, two publishers one after the other, each with the same
+*separate-process* subscriber (same code, same warmup, same ``--duration`` window) and, in a
+streaming case, the same *separate-process* input stream:
 
-1. a **bare rclpy publisher** of a filled ``sensor_msgs/Imu`` on ``imu`` at the same rate, the
-   reference of the issue's CPU requirement. It is this script itself in the hidden mode
+1. a **bare rclpy publisher** of a filled ``sensor_msgs/Imu`` on ``imu`` at the case's rate, the
+   reference of the CPU target. It is this script itself in the hidden mode
    ``--bare-publisher RATE``. It paces like a careful bare publisher and like the gyro_sim node
    does (:mod:`ros_node.node`): a pacer thread sleeps to an integer-nanosecond grid
    ``t0 + k / rate`` of the node clock and publishes each due sample with its grid stamp, with
-   ``sys.setswitchinterval(0.0002)``, while the main thread spins an executor. Pacing,
-   middleware and interpreter costs are therefore the same in both runs, and the ratio
-   isolates what the emulation costs;
-2. the **gyro_sim node** through its installed executable (``axes`` as given, default
-   device otherwise).
+   ``sys.setswitchinterval(0.0002)``, while the main thread spins an executor. In a streaming
+   case it also subscribes to the stream (same type and QoS as the node's input: best effort,
+   keep-last 100) and publishes the latest value it received. It counts ticks, late ticks and
+   dropped samples like the node and reports them, with the inputs received, on a 1 Hz
+   ``/diagnostics``. Pacing, middleware, input and interpreter costs are therefore the same in
+   both runs, and the ratio isolates what the emulation costs;
+2. the **gyro_sim node** through its installed executable (``axes`` as given, default device,
+   the case's ``rate_hz`` and ``input_type``).
 
-It prints one table, with two rows per rate:
+Cases (``--rates`` gives the held ones, ``--streams`` the streaming ones; issue 16):
 
-* achieved publish rate (node only: its own count from /diagnostics) and delivered rate
-  (subscriber),
+* ``held<R>``: no input, the node holds its rate; output at R Hz;
+* ``cmd100``: a 100 Hz sine command stream on ``angular_rate_cmd`` (Vector3Stamped), node at 400 Hz;
+* ``imu400``: a truth ``sensor_msgs/Imu`` on ``imu_truth`` at 400 Hz, node at 400 Hz, ``input_type:=imu``;
+* ``imu1k``: truth Imu at 1 kHz into a 1 kHz node (``rate_hz:=1000.0``, ``input_type:=imu``).
+
+The stream comes from a third process, this script in the hidden mode ``--streamer KIND HZ``
+(:func:`_common.streamer`): a paced thread, each message stamped with the current time, the rate
+a sine per axis (1 rad/s; 2, 3, 5 Hz) that changes in every message.
+
+It prints one table, two rows per case:
+
+* input rate received (from each publisher's /diagnostics ``accepted`` counter),
+* achieved publish rate (own count from /diagnostics) and delivered rate (subscriber), and the
+  share of the expected samples (``rate x window``) the subscriber received,
 * p50 / p99 / max period jitter: |inter-arrival time - 1/rate| at the subscriber,
-* share of late ticks (ticks that had to publish more than one sample) and dropped samples,
-  node only (from /diagnostics; the bare publisher has none, shown as ``-``), and stamp gaps,
+* share of late ticks (ticks that had to publish more than one sample), dropped samples, stamp gaps,
 * CPU share of each publisher process (utime + stime from /proc/<pid>/stat over the window,
   % of one core) and, on the node row, the ratio node / bare publisher.
 
-A CPU summary follows (node, bare, ratio, against the issue's limit ratio <= 2).
+Then the targets per case with PASS / FAIL (issue 16): node CPU <= 2x the bare publisher's,
+>= 99.5 % of the samples received, late ticks and p99 jitter no worse than the bare publisher's;
+and the node's input figures from /diagnostics (``input rate [Hz]``, ``latency mean [s]``,
+``latency p99 [s]``, ``lock wait max [s]``, ``queue wait max [s]`` in "<node>: input"), where it
+reports them.
 
-    python benchmarks/bench_node.py [--duration 20] [--rates 400 1000] [--axes 3] [--json out.json]
+    python benchmarks/bench_node.py [--duration 20] [--rates 400 1000] [--streams cmd100 imu400 imu1k]
+                                    [--axes 3] [--json out.json]
 
-The issue's 1 kHz figures (late ticks <= 0.1 %, jitter p99 <= 0.5 ms) are over 60 s: use
-``--duration 60`` for them. Loopback only, own ROS_DOMAIN_ID.
+``--rates`` / ``--streams`` with no value skip that group. The 1 kHz late-tick and jitter figures
+of the ROS 2 node issue are over 60 s: use ``--duration 60`` for them. Loopback only, own
+ROS_DOMAIN_ID.
 """
 from __future__ import annotations
 
@@ -43,11 +63,31 @@ import sys
 import time
 from pathlib import Path
 
-from _common import ros_env  # benchmarks/ is the script directory
+from _common import (  # benchmarks/ is the script directory
+    STREAM_TOPICS,
+    input_qos,
+    ros_env,
+    start_streamer,
+    stop_streamer,
+    stream_message,
+    streamer,
+)
 
 _NS = 1_000_000_000
-#: the issue's limit on the CPU ratio node / bare publisher
+#: the limit on the CPU ratio node / bare publisher (issues: ROS 2 node, 16)
 RATIO_LIMIT = 2.0
+#: the least share of the expected samples the subscriber must receive (issue 16)
+RECEIVED_MIN = 0.995
+#: streaming cases: name -> (output rate [Hz], (stream kind, stream rate [Hz]), node parameters)
+STREAMS = {
+    "cmd100": (400.0, ("cmd", 100.0), {}),
+    "imu400": (400.0, ("imu", 400.0), {"input_type": "imu"}),
+    "imu1k": (1000.0, ("imu", 1000.0), {"input_type": "imu"}),
+}
+#: the node's input figures in "<node>: input" of /diagnostics (printed where present)
+INPUT_FIGURES = ("input rate [Hz]", "latency mean [s]", "latency p99 [s]", "lock wait max [s]",
+                 "queue wait max [s]")
+BARE_NAME = "bench_bare_publisher"
 
 
 def _cpu_s(pid: int) -> float:
@@ -55,15 +95,39 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def bare_publisher(rate: float) -> int:
-    """Hidden mode ``--bare-publisher RATE``: the reference a bare rclpy Imu publisher costs.
+def _bare_diagnostics(node, c: dict):
+    """A 1 Hz /diagnostics with the bare publisher's counters, named and keyed as the node's."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+
+    def publish():
+        arr = DiagnosticArray()
+        arr.header.stamp = node.get_clock().now().to_msg()
+        rt = DiagnosticStatus(name=f"{BARE_NAME}: real time", values=[
+            KeyValue(key=key, value=str(c[name])) for key, name in (
+                ("ticks", "ticks"), ("late ticks", "late_ticks"), ("published", "published"),
+                ("dropped samples", "dropped_samples"))])
+        inp = DiagnosticStatus(name=f"{BARE_NAME}: input",
+                               values=[KeyValue(key="accepted", value=str(c["accepted"]))])
+        arr.status = [rt, inp]
+        pub.publish(arr)
+
+    return node.create_timer(1.0, publish)
+
+
+def bare_publisher(rate: float, kind: str | None) -> int:
+    """Hidden mode ``--bare-publisher RATE [--bare-input KIND]``: what a bare rclpy Imu publisher costs.
 
     A minimal rclpy node (like demo_nodes_py's talker) publishing a filled ``sensor_msgs/Imu``
     on ``imu`` with ``qos_profile_sensor_data``. It is paced exactly like the gyro_sim node
     (so that the CPU comparison isolates the emulation cost, not a different pacing scheme):
     a pacer thread sleeps to the grid ``t0 + k / rate`` (integer nanoseconds, node clock) and
     publishes every due sample, each stamped with its grid time, the main thread spins a
-    single-threaded executor, and the GIL switch interval is 0.2 ms. SIGINT / SIGTERM stop it
+    single-threaded executor, and the GIL switch interval is 0.2 ms. With ``kind`` it subscribes
+    to that stream (the node's input type, topic and QoS) and publishes the latest value. Ticks,
+    late ticks (more than one sample due) and dropped samples (skip ahead beyond 0.5 s, the
+    node's default ``max_catchup_s``) go to a 1 Hz /diagnostics. SIGINT / SIGTERM stop it
     cleanly (exit 0).
     """
     import threading
@@ -77,14 +141,23 @@ def bare_publisher(rate: float) -> int:
     sys.setswitchinterval(0.0002)  # as the node: the pacer gets the GIL back quickly
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # not a context manager in Jazzy
     stop = threading.Event()
-
-    def on_signal(signum, frame):
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    node = rclpy.create_node("bench_bare_publisher")
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = rclpy.create_node(BARE_NAME)
     pub = node.create_publisher(Imu, "imu", qos_profile_sensor_data)
+    c = dict(ticks=0, late_ticks=0, published=0, dropped_samples=0, accepted=0)
+    latest = [(0.01, -0.02, 0.03)]  # the latest input, swapped whole (one reference)
+    if kind:
+        cls, _, _ = stream_message(kind)
+        field = "angular_velocity" if kind == "imu" else "vector"
+
+        def on_input(m):
+            v = getattr(m, field)
+            latest[0] = (v.x, v.y, v.z)
+            c["accepted"] += 1
+
+        node.create_subscription(cls, STREAM_TOPICS[kind][1], on_input, input_qos())
+    _bare_diagnostics(node, c)
     msg = Imu()
     msg.header.frame_id = "imu_link"
     msg.orientation_covariance[0] = -1.0
@@ -104,15 +177,20 @@ def bare_publisher(rate: float) -> int:
             if wait_ns > 0:
                 stop.wait(wait_ns / _NS)
                 continue
+            c["ticks"] += 1
             k_last = k + 1
             while t0 + (k_last + 1) * _NS * 1_000_000 // rate_uhz <= now:
                 k_last += 1
             if k_last - k > max_n:  # too far behind: skip ahead (as the node)
+                c["dropped_samples"] += k_last - k - 1
                 k = k_last - 1
+            if k_last - k > 1:
+                c["late_ticks"] += 1
             for j in range(k + 1, k_last + 1):
                 st.sec, st.nanosec = divmod(t0 + j * _NS * 1_000_000 // rate_uhz, _NS)
-                av.x, av.y, av.z = 0.01, -0.02, 0.03
+                av.x, av.y, av.z = latest[0]
                 pub.publish(msg)
+            c["published"] += k_last - k
             k = k_last
 
     pacer = threading.Thread(target=pace, name="bare_pacer", daemon=True)
@@ -134,8 +212,8 @@ def bare_publisher(rate: float) -> int:
 def subscriber(duration: float, warmup: float) -> dict:
     """Runs in its own process: /imu arrivals and /diagnostics counters over the window.
 
-    The same code serves both publishers. Without any /diagnostics (the bare publisher) the
-    ``diag_*`` fields are None and no extra wait for a last diagnostics is made.
+    The same code serves both publishers: from each /diagnostics it keeps the "real time" and
+    "input" statuses (the node's and the bare publisher's have the same keys where it matters).
     """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -153,10 +231,9 @@ def subscriber(duration: float, warmup: float) -> dict:
         stamps.append(m.header.stamp.sec * _NS + m.header.stamp.nanosec)
 
     def on_diag(m):
-        for st in m.status:
-            if st.name.endswith("real time"):
-                d = {kv.key: kv.value for kv in st.values}
-                diags.append((time.monotonic_ns(), d))
+        by = {st.name.rsplit(": ", 1)[-1]: {kv.key: kv.value for kv in st.values} for st in m.status}
+        if "real time" in by:
+            diags.append((time.monotonic_ns(), {"rt": by["real time"], "input": by.get("input", {})}))
 
     node.create_subscription(Imu, "imu", on_imu, qos)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
@@ -174,7 +251,7 @@ def subscriber(duration: float, warmup: float) -> dict:
     print("WINDOW_END", flush=True)
     i1 = len(arr)
     n_d = len(diags)
-    end = time.monotonic() + 2.5  # one more diagnostics (if the publisher has any)
+    end = time.monotonic() + 2.5  # one more diagnostics
     while n_d and len(diags) <= n_d and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.01)
     node.destroy_node()
@@ -184,124 +261,191 @@ def subscriber(duration: float, warmup: float) -> dict:
             "diag_span_s": ((diags[-1][0] - diags[d0 - 1][0]) / 1e9) if d0 else None}
 
 
-def _measure(cmd: list, rate: float, duration: float, env: dict, warmup: float) -> dict:
-    """Start ``cmd`` (a publisher) and the subscriber; the publisher's CPU over the window."""
+def _stop(proc, sig=signal.SIGINT, timeout=15.0) -> None:
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def _diag_figures(res: dict) -> dict:
+    """Rates and counts from the first and last /diagnostics around the window."""
+    out = {"published_hz": None, "late_tick_share": None, "dropped_samples": None, "input_hz": None,
+           "input_figures": {}}
+    a, b, span = res["diag_first"], res["diag_last"], res["diag_span_s"]
+    if not (a and b and span):
+        return out
+    ra, rb = a["rt"], b["rt"]
+    dticks = int(rb["ticks"]) - int(ra["ticks"])
+    out["published_hz"] = (int(rb["published"]) - int(ra["published"])) / span
+    out["late_tick_share"] = (int(rb["late ticks"]) - int(ra["late ticks"])) / max(dticks, 1)
+    out["dropped_samples"] = int(rb["dropped samples"]) - int(ra["dropped samples"])
+    if "accepted" in a["input"] and "accepted" in b["input"]:
+        out["input_hz"] = (int(b["input"]["accepted"]) - int(a["input"]["accepted"])) / span
+    out["input_figures"] = {k: b["input"][k] for k in INPUT_FIGURES if k in b["input"]}
+    return out
+
+
+def _measure(cmd: list, rate: float, duration: float, env: dict, warmup: float, stream=None) -> dict:
+    """Start the stream (if any), ``cmd`` (a publisher) and the subscriber; the publisher's CPU over the window."""
+    import tempfile
+
     import numpy as np
 
-    pub = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    feed = start_streamer(__file__, *stream, env) if stream else None
+    log = tempfile.TemporaryFile()
+    pub = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=log)
     sub = subprocess.Popen([sys.executable, __file__, "--subscriber", "--duration", str(duration),
                             "--warmup", str(warmup)], env=env, stdout=subprocess.PIPE, text=True)
     try:
         line = sub.stdout.readline()
         if "WINDOW_START" not in line:
-            raise RuntimeError(f"subscriber failed: {line!r} (publisher exit code {pub.poll()})")
+            log.seek(0)
+            raise RuntimeError(f"subscriber failed: {line!r} (publisher exit code {pub.poll()}): "
+                               f"{log.read()[-3000:].decode(errors='replace')}")
         c0, w0 = _cpu_s(pub.pid), time.monotonic()
         line = sub.stdout.readline()
         c1, w1 = _cpu_s(pub.pid), time.monotonic()
         res = json.loads(sub.stdout.read())
         sub.wait(30)
     finally:
-        if sub.poll() is None:
-            sub.kill()
-            sub.wait()
-        pub.send_signal(signal.SIGINT)
-        try:
-            pub.wait(15)
-        except subprocess.TimeoutExpired:
-            pub.kill()
-            pub.wait()
+        _stop(sub, signal.SIGKILL, 5.0)
+        _stop(pub)
+        fed = stop_streamer(feed) if feed else None
+        log.close()
     arr = np.asarray(res["arrivals_ns"], dtype=np.int64)
     st = np.asarray(res["stamps_ns"], dtype=np.int64)
     period = 1.0 / rate
     jit = np.abs(np.diff(arr) / 1e9 - period) if len(arr) > 2 else np.array([np.nan])
     out = {"rate_hz": rate, "window_s": res["window_s"],
            "delivered_hz": len(arr) / res["window_s"],
+           "received_share": len(arr) / (rate * res["window_s"]),
            "stamp_span_hz": (len(st) - 1) / ((st[-1] - st[0]) / 1e9) if len(st) > 1 else float("nan"),
            "stamp_gaps": int(np.sum(np.diff(st) > 1.5 * period * _NS)) if len(st) > 1 else 0,
            "jitter_p50_ms": float(np.percentile(jit, 50) * 1e3),
            "jitter_p99_ms": float(np.percentile(jit, 99) * 1e3),
            "jitter_max_ms": float(np.max(jit) * 1e3),
            "cpu_percent_of_one_core": 100.0 * (c1 - c0) / (w1 - w0),
-           "published_hz": None, "late_tick_share": None, "dropped_samples": None}
-    a, b = res["diag_first"], res["diag_last"]
-    if a and b and res["diag_span_s"]:
-        dticks = int(b["ticks"]) - int(a["ticks"])
-        out["published_hz"] = (int(b["published"]) - int(a["published"])) / res["diag_span_s"]
-        out["late_tick_share"] = (int(b["late ticks"]) - int(a["late ticks"])) / max(dticks, 1)
-        out["dropped_samples"] = int(b["dropped samples"]) - int(a["dropped samples"])
+           "stream": fed}
+    out.update(_diag_figures(res))
     return out
 
 
-def run_rate(rate: float, axes: int, duration: float, domain: int, warmup: float = 2.0) -> dict:
-    """The gyro_sim node (installed executable) at ``rate`` with ``axes`` axes."""
+def run_case(name: str, rate: float, stream, params: dict, axes: int, duration: float, domain: int,
+             warmup: float) -> tuple[dict, dict]:
+    """One case: the bare publisher, then the gyro_sim node (installed executable), same stream."""
     from ament_index_python.packages import get_package_prefix
 
     env = ros_env(domain)
     os.environ["AMENT_PREFIX_PATH"] = env["AMENT_PREFIX_PATH"]
+    bare_cmd = [sys.executable, __file__, "--bare-publisher", repr(float(rate))]
+    if stream:
+        bare_cmd += ["--bare-input", stream[0]]
+    bare = _measure(bare_cmd, rate, duration, env, warmup, stream)
+    bare.update(case=name, publisher="bare")
     exe = Path(get_package_prefix("gyro_sim")) / "lib" / "gyro_sim" / "node"
-    cmd = [str(exe), "--ros-args", "-p", f"rate_hz:={float(rate)!r}", "-p", f"axes:={axes}"]
-    out = _measure(cmd, rate, duration, env, warmup)
-    out.update(publisher="node", axes=axes)
-    return out
+    node_cmd = [str(exe), "--ros-args", "-p", f"rate_hz:={float(rate)!r}", "-p", f"axes:={axes}"]
+    for k, v in params.items():
+        node_cmd += ["-p", f"{k}:={v}"]
+    node = _measure(node_cmd, rate, duration, env, warmup, stream)
+    node.update(case=name, publisher="node", axes=axes)
+    cb = bare["cpu_percent_of_one_core"]
+    node["bare_cpu_percent_of_one_core"] = cb
+    node["cpu_ratio_node_over_bare"] = node["cpu_percent_of_one_core"] / cb if cb > 0 else None
+    node["targets"] = targets(bare, node)
+    return bare, node
 
 
-def run_bare(rate: float, duration: float, domain: int, warmup: float = 2.0) -> dict:
-    """The bare rclpy Imu publisher (this script, ``--bare-publisher``) at ``rate``."""
-    cmd = [sys.executable, __file__, "--bare-publisher", repr(float(rate))]
-    out = _measure(cmd, rate, duration, ros_env(domain), warmup)
-    out.update(publisher="bare")
-    return out
+def targets(bare: dict, node: dict) -> dict:
+    """Issue 16's targets for one case: name -> (node value, limit, met); None where not measured."""
+    def check(v, limit, ok):
+        return None if v is None or limit is None else (v, limit, bool(ok(v, limit)))
+
+    le = lambda v, lim: v <= lim
+    return {"cpu_ratio": check(node["cpu_ratio_node_over_bare"], RATIO_LIMIT, le),
+            "received_share": check(node["received_share"], RECEIVED_MIN, lambda v, lim: v >= lim),
+            "late_tick_share": check(node["late_tick_share"], bare["late_tick_share"], le),
+            "jitter_p99_ms": check(node["jitter_p99_ms"], bare["jitter_p99_ms"], le)}
 
 
 def _f(v, fmt: str, width: int, unit: str = "") -> str:
     return (format(v, fmt) + unit if v is not None else "-").rjust(width)
 
 
+def print_row(row: dict) -> None:
+    late, ratio = row["late_tick_share"], row.get("cpu_ratio_node_over_bare")
+    print(f"{row['case']:>8} {row['publisher']:>4} {_f(row['input_hz'], '.1f', 8, 'Hz')} "
+          f"{_f(row['published_hz'], '.1f', 10, 'Hz')} {row['delivered_hz']:8.1f}Hz "
+          f"{100 * row['received_share']:8.2f}% {row['jitter_p50_ms']:8.3f}ms {row['jitter_p99_ms']:6.3f}ms "
+          f"{row['jitter_max_ms']:6.2f}ms {_f(None if late is None else 100 * late, '.2f', 10, '%')} "
+          f"{_f(row['dropped_samples'], 'd', 8)} {row['stamp_gaps']:5d} "
+          f"{row['cpu_percent_of_one_core']:6.1f}% {_f(ratio, '.2f', 9)}", flush=True)
+
+
+def print_targets(nodes: list) -> None:
+    fmt = {"cpu_ratio": ("CPU node/bare", lambda v: f"{v:.2f}x", "<="),
+           "received_share": ("received", lambda v: f"{100 * v:.2f}%", ">="),
+           "late_tick_share": ("late ticks", lambda v: f"{100 * v:.3f}%", "<="),
+           "jitter_p99_ms": ("p99 jitter", lambda v: f"{v:.3f}ms", "<=")}
+    print(f"\ntargets (issue 16): node CPU <= {RATIO_LIMIT:g}x the bare publisher's, >= "
+          f"{100 * RECEIVED_MIN:g}% of the samples received, late ticks and p99 jitter <= the bare publisher's")
+    for node in nodes:
+        parts = []
+        for key, (label, show, op) in fmt.items():
+            t = node["targets"][key]
+            parts.append(f"{label} -" if t is None else
+                         f"{label} {show(t[0])} {op} {show(t[1])} {'PASS' if t[2] else 'FAIL'}")
+        print(f"{node['case']:>8}: " + " | ".join(parts))
+    shown = [n for n in nodes if n["input_figures"]]
+    if shown:
+        print("\nnode input figures (its last /diagnostics of the window, status '<node>: input')")
+        for n in shown:
+            print(f"{n['case']:>8}: " + ", ".join(f"{k} {v}" for k, v in n["input_figures"].items()))
+    else:
+        print("\nnode input figures: none in its /diagnostics (keys " + ", ".join(INPUT_FIGURES) + ")")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=20.0,
-                   help="measurement window per publisher and rate [s] (the issue's 1 kHz figures: 60)")
-    p.add_argument("--rates", type=float, nargs="+", default=[400.0, 1000.0])
+                   help="measurement window per publisher and case [s] (the 1 kHz figures: 60)")
+    p.add_argument("--rates", type=float, nargs="*", default=[400.0, 1000.0], help="held cases: output rates")
+    p.add_argument("--streams", nargs="*", default=list(STREAMS), choices=list(STREAMS),
+                   help="streaming cases")
     p.add_argument("--axes", type=int, default=3)
     p.add_argument("--warmup", type=float, default=2.0)
     p.add_argument("--json", help="also write the results (node and bare rows) here")
     p.add_argument("--subscriber", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--bare-publisher", type=float, metavar="RATE", help=argparse.SUPPRESS)
+    p.add_argument("--bare-input", choices=list(STREAM_TOPICS), help=argparse.SUPPRESS)
+    p.add_argument("--streamer", nargs=2, metavar=("KIND", "HZ"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.subscriber:
         print(json.dumps(subscriber(a.duration, a.warmup)))
         return 0
     if a.bare_publisher is not None:
-        return bare_publisher(a.bare_publisher)
+        return bare_publisher(a.bare_publisher, a.bare_input)
+    if a.streamer:
+        print(json.dumps(streamer(a.streamer[0], float(a.streamer[1]))), flush=True)
+        return 0
     domain = int(os.environ.get("ROS_DOMAIN_ID", os.getpid() % 90 + 5))
-    rows, summary = [], []
+    cases = [(f"held{r:g}", r, None, {}) for r in a.rates] + [(s, *STREAMS[s]) for s in a.streams]
     print(f"gyro_sim node vs bare rclpy Imu publisher: {a.axes} axes, {a.duration:g} s per publisher "
-          f"and rate, {os.cpu_count()} CPUs, separate-process subscriber")
-    hdr = (f"{'rate':>6} {'pub':>4} {'published':>10} {'delivered':>10} {'jitter p50':>10} {'p99':>8} "
-           f"{'max':>8} {'late ticks':>10} {'dropped':>8} {'gaps':>5} {'CPU':>7} {'node/bare':>9}")
-    print(hdr)
-    for r in a.rates:
-        bare = run_bare(r, a.duration, domain, a.warmup)
-        node = run_rate(r, a.axes, a.duration, domain, a.warmup)
-        ratio = (node["cpu_percent_of_one_core"] / bare["cpu_percent_of_one_core"]
-                 if bare["cpu_percent_of_one_core"] > 0 else None)
-        node["bare_cpu_percent_of_one_core"] = bare["cpu_percent_of_one_core"]
-        node["cpu_ratio_node_over_bare"] = ratio
+          f"and case, {os.cpu_count()} CPUs, separate-process subscriber and stream")
+    print(f"{'case':>8} {'pub':>4} {'input':>8} {'published':>10} {'delivered':>10} {'received':>9} "
+          f"{'jitter p50':>10} {'p99':>8} {'max':>8} {'late ticks':>10} {'dropped':>8} {'gaps':>5} "
+          f"{'CPU':>7} {'node/bare':>9}")
+    rows, nodes = [], []
+    for name, rate, stream, params in cases:
+        bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup)
         rows += [bare, node]
-        summary.append((r, node["cpu_percent_of_one_core"], bare["cpu_percent_of_one_core"], ratio))
-        for row in (bare, node):
-            late = row["late_tick_share"]
-            print(f"{r:6.0f} {row['publisher']:>4} {_f(row['published_hz'], '.1f', 10, 'Hz')} "
-                  f"{row['delivered_hz']:8.1f}Hz {row['jitter_p50_ms']:8.3f}ms {row['jitter_p99_ms']:6.3f}ms "
-                  f"{row['jitter_max_ms']:6.2f}ms {_f(None if late is None else 100 * late, '.2f', 10, '%')} "
-                  f"{_f(row['dropped_samples'], 'd', 8)} {row['stamp_gaps']:5d} "
-                  f"{row['cpu_percent_of_one_core']:6.1f}% "
-                  f"{_f(ratio if row is node else None, '.2f', 9)}", flush=True)
-    print(f"\nCPU, % of one core (issue: node <= {RATIO_LIMIT:g}x the bare publisher)")
-    print(f"{'rate':>6} {'node CPU':>9} {'bare CPU':>9} {'node/bare':>9} {'<= ' + format(RATIO_LIMIT, 'g') + 'x':>6}")
-    for r, cn, cb, ratio in summary:
-        ok = "-" if ratio is None else ("yes" if ratio <= RATIO_LIMIT else "no")
-        print(f"{r:6.0f} {cn:8.1f}% {cb:8.1f}% {_f(ratio, '.2f', 9)} {ok:>6}")
+        nodes.append(node)
+        print_row(bare)
+        print_row(node)
+    print_targets(nodes)
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=2))
     return 0
