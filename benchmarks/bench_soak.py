@@ -1,25 +1,33 @@
-"""Soak benchmark of the gyro_sim node's memory (issue 8 part 4).
+"""Soak benchmark of the gyro_sim node's memory (issue 8 part 4) under a streaming input (issue 16).
 
 For each case (default: with and without recording) starts the node through its installed
-executable (``rate_hz:=400``, three axes), and a separate-process client that sends
-``angular_rate_cmd`` (geometry_msgs/Vector3Stamped) at 100 Hz and subscribes ``/imu`` with
-``qos_profile_sensor_data`` (the node publishes best effort: a reliable subscriber gets
-nothing). Samples the node's ``/proc/<pid>/status`` every ``--sample-s`` seconds for
-``--minutes`` minutes and prints, per case, the RSS slope after warm-up (least-squares line
+executable (``rate_hz:=400``, three axes), a separate-process **streamer** (this script in the
+hidden mode ``--streamer cmd HZ``, :func:`_common.streamer`, the same as ``bench_node.py``'s):
+``angular_rate_cmd`` (geometry_msgs/Vector3Stamped) at ``--cmd-hz`` (100 Hz), stamped with the
+current time, a sine per axis (1 rad/s; 2, 3, 5 Hz) that changes in every message; and a
+separate-process client that subscribes ``/imu`` with ``qos_profile_sensor_data`` (the node
+publishes best effort: a reliable subscriber gets nothing). ``--held`` runs every case without
+the stream (the node holds its rate). Samples the node's ``/proc/<pid>/status`` every
+``--sample-s`` seconds for ``--minutes`` minutes and prints, per case, the RSS slope after
+warm-up (least-squares line
 through the second half of the samples, in bytes per hour, +- its standard error) of VmRSS and
 of its anonymous part (RssAnon: heap, what a leak grows; VmRSS adds mapped files and shared
 memory), next to the growth the MCAP summary needs: the recorder must keep the summary
 until the file is closed, and the only part of it that grows is one ChunkIndex record per
-chunk, so the need is (bytes of the file's ChunkIndex records) / (recorded duration).
+chunk, so the need is (bytes of the file's ChunkIndex records) / (recorded duration); without
+recording it is 0.
 
-    python benchmarks/bench_soak.py [--minutes 5] [--cases record norecord]
+Target (issue 16), per case with PASS / FAIL: the VmRSS slope no more than the summary's need
+plus 100 kB/h.
+
+    python benchmarks/bench_soak.py [--minutes 5] [--cases record norecord] [--held]
                                     [--rate 400] [--cmd-hz 100] [--sample-s 3]
 
-Cases: ``record`` / ``norecord`` (commands on), ``record-nocmd`` / ``norecord-nocmd`` (no
-commands: the client only subscribes). Cases run one after the other (``--parallel``: at the
+Cases: ``record`` / ``norecord`` (stream on, unless ``--held``), ``record-nocmd`` /
+``norecord-nocmd`` (no stream). Cases run one after the other (``--parallel``: at the
 same time, on domains ``--domain``, ``--domain`` + 1, ...; shares the CPUs). Loopback only
 (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), own ROS_DOMAIN_ID (``--domain``, default
-$ROS_DOMAIN_ID or 60).
+$ROS_DOMAIN_ID or one from the process id).
 """
 from __future__ import annotations
 
@@ -35,10 +43,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from _common import ros_env  # benchmarks/ is the script directory
+from _common import ros_env, start_streamer, stop_streamer, streamer  # benchmarks/ is the script directory
 
 _NS = 1_000_000_000
-CASES = {  # name: (record, send commands)
+#: the target's allowance over the MCAP summary's need (issue 16) [B/h]
+SLACK_B_PER_H = 100e3
+CASES = {  # name: (record, stream the commands)
     "record": (True, True),
     "norecord": (False, True),
     "record-nocmd": (True, False),
@@ -110,10 +120,9 @@ def summary_need(path: Path) -> dict:
 
 
 # --------------------------------------------------------------------------- client process
-def client(seconds: float, cmd_hz: float) -> dict:
-    """Runs in its own process: commands at cmd_hz (0: none), /imu counted."""
+def client(seconds: float) -> dict:
+    """Runs in its own process: /imu counted (best effort, as the node publishes)."""
     import rclpy
-    from geometry_msgs.msg import Vector3Stamped
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import Imu
 
@@ -122,21 +131,6 @@ def client(seconds: float, cmd_hz: float) -> dict:
     got = [0]
     node.create_subscription(Imu, "imu", lambda m: got.__setitem__(0, got[0] + 1),
                              qos_profile_sensor_data)
-    sent = [0]
-    if cmd_hz > 0:
-        pub = node.create_publisher(Vector3Stamped, "angular_rate_cmd", 10)
-        msg = Vector3Stamped()
-        msg.header.frame_id = "base_link"
-
-        def send():
-            now = node.get_clock().now()
-            msg.header.stamp = now.to_msg()
-            # slow sine, 0.2 rad/s, 20 s period on x: every held value of the emulator changes
-            msg.vector.x = 0.2 * math.sin(2 * math.pi * now.nanoseconds / _NS / 20.0)
-            pub.publish(msg)
-            sent[0] += 1
-
-        node.create_timer(1.0 / cmd_hz, send)
     stop = [False]
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))
     t_end = time.monotonic() + seconds
@@ -145,7 +139,7 @@ def client(seconds: float, cmd_hz: float) -> dict:
         rclpy.spin_once(node, timeout_sec=0.05)
     node.destroy_node()
     rclpy.try_shutdown()
-    return {"imu_received": got[0], "commands_sent": sent[0], "seconds": seconds}
+    return {"imu_received": got[0], "seconds": seconds}
 
 
 # --------------------------------------------------------------------------- one case
@@ -153,11 +147,12 @@ class Case:
     def __init__(self, name: str, domain: int, a, workdir: Path):
         self.name, self.domain, self.a = name, domain, a
         self.record, self.cmds = CASES[name]
+        self.cmds = self.cmds and not a.held
         self.env = ros_env(domain)
         self.dir = workdir / name
         self.dir.mkdir(parents=True, exist_ok=True)
         self.samples: list[tuple[float, dict]] = []
-        self.node = self.client = None
+        self.node = self.client = self.feed = None
 
     def start(self) -> None:
         exe = _node_executable(self.env)
@@ -169,9 +164,10 @@ class Case:
         self.t0 = time.monotonic()
         self.t_end = self.t0 + 60.0 * self.a.minutes
         self.client = subprocess.Popen(
-            [sys.executable, __file__, "--client", "--seconds", str(60.0 * self.a.minutes + 30),
-             "--cmd-hz", str(self.a.cmd_hz if self.cmds else 0.0)],
+            [sys.executable, __file__, "--client", "--seconds", str(60.0 * self.a.minutes + 30)],
             env=self.env, stdout=subprocess.PIPE, text=True)
+        if self.cmds:
+            self.feed = start_streamer(__file__, "cmd", self.a.cmd_hz, self.env)
         self.next_sample = self.t0
 
     def poll(self, now: float) -> bool:
@@ -193,7 +189,8 @@ class Case:
             res = json.loads(out.strip().splitlines()[-1])
         except (subprocess.TimeoutExpired, ValueError, IndexError):
             self.client.kill()
-            res = {"imu_received": -1, "commands_sent": -1}
+            res = {"imu_received": -1}
+        fed = stop_streamer(self.feed) if self.feed is not None else {"sent_hz": 0.0}
         self.node.send_signal(signal.SIGINT)
         try:
             self.node.wait(30)
@@ -208,7 +205,7 @@ class Case:
                "node_cpu_percent": 100.0 * (self.samples[-1][1]["cpu_s"] - self.samples[0][1]["cpu_s"])
                / elapsed,
                "imu_hz": res["imu_received"] / elapsed if res["imu_received"] >= 0 else float("nan"),
-               "cmd_hz": res["commands_sent"] / elapsed if res["commands_sent"] >= 0 else float("nan")}
+               "cmd_hz": fed["sent_hz"] if fed else float("nan")}
         for key in ("VmRSS", "RssAnon", "RssFile", "RssShmem"):
             row[f"{key}_slope_b_per_h"], row[f"{key}_se_b_per_h"] = _slope_b_per_h(
                 [t for t, _ in half], [s.get(key, 0) for _, s in half])
@@ -218,6 +215,8 @@ class Case:
             row["mcap"] = str(files[-1]) if files else None
         else:
             row["need_b_per_h"] = 0.0
+        row["target_b_per_h"] = row["need_b_per_h"] + SLACK_B_PER_H
+        row["target_met"] = bool(row["VmRSS_slope_b_per_h"] <= row["target_b_per_h"])
         row["samples_raw"] = [(t, s) for t, s in self.samples]
         return row
 
@@ -230,7 +229,7 @@ def print_table(rows) -> None:
     print()
     print(f"{'case':<15} {'min':>5} {'VmRSS MB half->end':>19} {'VmRSS slope B/h':>18} "
           f"{'RssAnon slope B/h':>18} {'summary need B/h':>17} {'excess B/h':>11} {'chunks/s':>9} "
-          f"{'/imu Hz':>8} {'cmd Hz':>7} {'node CPU':>8}")
+          f"{'/imu Hz':>8} {'cmd Hz':>7} {'node CPU':>8} {'target':>7}")
     for r in rows:
         excess = r["RssAnon_slope_b_per_h"] - r["need_b_per_h"]
         cps = r["chunks"] / r["duration_s"] if r.get("chunks") else 0.0
@@ -239,9 +238,15 @@ def print_table(rows) -> None:
               f"{_fmt_bh(r['VmRSS_slope_b_per_h']):>9} +-{_fmt_bh(r['VmRSS_se_b_per_h'])[1:]:>6} "
               f"{_fmt_bh(r['RssAnon_slope_b_per_h']):>9} +-{_fmt_bh(r['RssAnon_se_b_per_h'])[1:]:>6} "
               f"{_fmt_bh(r['need_b_per_h']):>17} {_fmt_bh(excess):>11} {cps:9.2f} "
-              f"{r['imu_hz']:8.1f} {r['cmd_hz']:7.1f} {r['node_cpu_percent']:7.0f}%")
+              f"{r['imu_hz']:8.1f} {r['cmd_hz']:7.1f} {r['node_cpu_percent']:7.0f}% "
+              f"{'PASS' if r['target_met'] else 'FAIL':>7}")
     print("slopes: least squares over the second half of the samples (+- standard error); "
           "summary need: ChunkIndex bytes / recorded duration; excess = RssAnon slope - need")
+    print(f"target (issue 16): VmRSS slope <= summary need + {SLACK_B_PER_H / 1e3:.0f} kB/h")
+    for r in rows:
+        print(f"  {r['case']}: VmRSS slope {_fmt_bh(r['VmRSS_slope_b_per_h'])}B/h "
+              f"(+-{_fmt_bh(r['VmRSS_se_b_per_h'])[1:]}) <= {_fmt_bh(r['target_b_per_h'])[1:]}B/h "
+              f"{'PASS' if r['target_met'] else 'FAIL'}")
     for r in rows:
         if r.get("chunks"):
             print(f"  {r['case']}: {r['chunks']} chunks, {r['chunk_index_bytes'] / r['chunks']:.0f} B "
@@ -254,21 +259,27 @@ def main(argv=None) -> int:
     p.add_argument("--minutes", type=float, default=5.0, help="soak duration per case [min]")
     p.add_argument("--cases", nargs="+", default=["record", "norecord"], choices=list(CASES))
     p.add_argument("--rate", type=float, default=400.0, help="node rate_hz")
-    p.add_argument("--cmd-hz", type=float, default=100.0, help="command rate [Hz]")
+    p.add_argument("--cmd-hz", type=float, default=100.0, help="streamed command rate [Hz]")
+    p.add_argument("--held", action="store_true", help="no input stream in any case (the node holds its rate)")
     p.add_argument("--sample-s", type=float, default=3.0, help="RSS sampling period [s]")
-    p.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", 60)))
+    p.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", os.getpid() % 90 + 5)))
     p.add_argument("--parallel", action="store_true", help="run the cases at the same time")
     p.add_argument("--workdir", help="node logs and recordings (default: a temporary directory)")
     p.add_argument("--json", help="also write the results (with the raw samples) here")
     p.add_argument("--client", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--seconds", type=float, default=0.0, help=argparse.SUPPRESS)
+    p.add_argument("--streamer", nargs=2, metavar=("KIND", "HZ"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.client:
-        print(json.dumps(client(a.seconds, a.cmd_hz)), flush=True)
+        print(json.dumps(client(a.seconds)), flush=True)
+        return 0
+    if a.streamer:
+        print(json.dumps(streamer(a.streamer[0], float(a.streamer[1]))), flush=True)
         return 0
     workdir = Path(a.workdir) if a.workdir else Path(tempfile.mkdtemp(prefix="gyro_sim_soak_"))
-    print(f"gyro_sim soak: node at {a.rate:g} Hz, {a.minutes:g} min per case, commands "
-          f"{a.cmd_hz:g} Hz, RSS every {a.sample_s:g} s, {os.cpu_count()} CPUs, "
+    print(f"gyro_sim soak: node at {a.rate:g} Hz, {a.minutes:g} min per case, input "
+          f"{'held' if a.held else f'streamed sine commands at {a.cmd_hz:g} Hz'}, RSS every {a.sample_s:g} s, "
+          f"{os.cpu_count()} CPUs, "
           f"{'parallel' if a.parallel else 'sequential'}, domain {a.domain}, files in {workdir}",
           flush=True)
     cases = [Case(name, a.domain + (i if a.parallel else 0), a, workdir)
@@ -292,7 +303,7 @@ def main(argv=None) -> int:
                 time.sleep(0.2)
         except BaseException:
             for c in group:
-                for proc in (c.client, c.node):
+                for proc in (c.client, c.node, c.feed):
                     if proc is not None and proc.poll() is None:
                         proc.kill()
             raise
