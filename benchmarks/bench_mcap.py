@@ -1,7 +1,7 @@
 """Hand-written MCAP parts of gyro_sim.mcap against the mcap / mcap_ros2 library paths doing the same job.
 
-Run: ``OPENBLAS_NUM_THREADS=1 python benchmarks/bench_mcap.py [--seconds 60] [--repeats 3]``
-(the variable is also set here before numpy is imported).
+Run: ``python benchmarks/bench_mcap.py [--seconds 60] [--repeats 3]`` (no environment override:
+the CLI sets none either).
 
 Workload: a ``gyro-sim simulate`` run at 400 Hz, 3 axes: per output sample one ``/imu``
 (``sensor_msgs/msg/Imu``) and five ``geometry_msgs/msg/Vector3Stamped`` (command, true rate,
@@ -22,17 +22,14 @@ Library paths
 """
 from __future__ import annotations
 
+import argparse
 import os
+import sys
+import tempfile
+import time
+from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-import argparse  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -336,7 +333,7 @@ def main(argv=None) -> int:
 
     print(f"gyro_sim.mcap vs mcap/mcap_ros2: {args.seconds:g} s at {RATE_HZ} Hz, {n_msgs} messages "
           f"({size / 1e6:.1f} MB zstd), best of {args.repeats}, OPENBLAS_NUM_THREADS="
-          f"{os.environ.get('OPENBLAS_NUM_THREADS')}")
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
     print(f"| {'part':<58} | {'matters for':<11} | {'hand (ms)':>9} | {'library (ms)':>12} | "
           f"{'hand Mmsg/s':>11} | {'lib/hand':>8} |")
     print(f"|{'-' * 60}|{'-' * 13}|{'-' * 11}|{'-' * 14}|{'-' * 13}|{'-' * 10}|")
