@@ -158,6 +158,11 @@ class GyroEmulator(CarrierPath):
         self.nonlinear = self._check_linearity()
         self._derive_rate_domain()
         self._out_int = self._build_output_integrator() if self.fidelity == "output" else None
+        #: largest ``|omega|`` (rad/s) at which a new rate costs about what a held one does: the
+        #: output-rate series serves rates up to here; beyond, each new rate needs exact period
+        #: maps (milliseconds). Infinite for the other fidelities (their cost does not jump).
+        self.fast_rate_limit_rad_s = (math.inf if self._out_int is None or self._closed
+                                      else float(min(mp.series.max_rate_rad_s for mp in self._out_int.maps)))
 
         # --- error model (IEEE 952 terms) on the demodulated rate
         from gyro_sim.emulator.errors import ImuErrorModel

@@ -35,30 +35,26 @@ Noise
 The noise phasors of a period (drive and sense force, pickoff; ``6 R`` unit
 normals ``xi``) enter linearly: ``w_k = G(Omega_k) xi_k`` with ``G`` the noise
 columns of the period map (real form: ``s`` (4), head and tail (re, im)).
-``w_k`` is Gaussian with covariance ``Sigma = G G^T``; it is sampled as
-``w_k = L eta_k`` with ``Sigma = L L^T`` from the eigen-decomposition of the
-correlation matrix. For the default device 16 of its 24 eigenvalues lie above
-``5e-6`` of the largest and the next is ``1e-10``: the directions below
-``1e-9`` are dropped, so every covariance entry is reproduced to ``1e-9``
-of ``sigma_i sigma_j`` (the rank is fixed per device, the most over the rates
-the series serves). Every period draws that many normals per axis in
-period-major order, so one seed gives the same samples
-however a run is split into calls (the node's one-period ticks and a batch
-``simulate`` agree). The circular noise phasors
-keep their distribution under the ``e^{i theta_k}`` rotation, so ``Sigma`` does
-not depend on the carrier phase: this is exact in distribution, and the
-published samples are the same Gaussian process as the carrier-resolved path's.
-``Sigma`` is taken at each period's own rate (one eigen-decomposition per distinct
-rate, cached) whenever a batch holds at most :attr:`OutputRateIntegrator.MAX_NOISE_RATES`
-distinct rates on an axis: held and stepped rates, and every one-period call (the
-node). A rate that changes every period in a long batch takes ``Sigma`` at the
-batch's mean rate instead. ``Sigma`` depends on ``Omega`` at first order only
-through correlations (``|d Sigma_ij| / (sigma_i sigma_j) = 1.3e-4`` per rad/s
-for the default device); a rate that varies within the batch by ``dOmega``
-therefore mis-states those correlations by ``1.3e-4 dOmega`` at most, and the
-rate variance (a diagonal term) only at second order. This is the only
-departure from exactness; in that case the realisation also depends on where
-a run is split into calls (its distribution does not).
+It is sampled as ``w_k = L(Omega_k) eta_k`` with ``r`` unit normals ``eta_k``
+per axis and period and ``L(Omega) = G(Omega) P`` on one fixed orthonormal
+basis ``P`` per device (:mod:`gyro_sim.emulator.axis_maps`: every covariance
+entry to ``1e-9`` of ``sigma_i sigma_j``, ``r = 36`` for the default device).
+``L`` is a Taylor series in the rate like the map itself, so *every* period's
+noise is taken at its own rate, held or changing, in a batch or one period at
+a time, with no per-rate decomposition. The normals are drawn in period-major
+order, so one seed gives the same samples however a run is split into calls
+(the node's one-period ticks and a batch ``simulate`` agree to rounding). The
+circular noise phasors keep their distribution under the ``e^{i theta_k}``
+rotation, so the covariance does not depend on the carrier phase: this is
+exact in distribution, and the published samples are the same Gaussian
+process as the carrier-resolved path's.
+
+One period at a time
+--------------------
+:meth:`OutputRateIntegrator.run` with one period (the node's call) goes through
+:mod:`gyro_sim.emulator.one_period`: the same equations with the map at a held
+rate cached as one matrix, and at a new rate summed from the series in two
+small products (a streamed rate costs about what a held one does).
 """
 from __future__ import annotations
 
@@ -66,7 +62,9 @@ import numpy as np
 from scipy import signal
 from scipy.linalg import lapack
 
-from gyro_sim.emulator.period_map import N_FIXED, RateSeries, period_maps
+from gyro_sim.emulator.axis_maps import AxisMaps, interleave
+from gyro_sim.emulator.one_period import OnePeriodSteps
+from gyro_sim.emulator.period_map import N_FIXED, period_maps
 
 __all__ = ["OutputRateIntegrator"]
 
@@ -92,13 +90,6 @@ def _unband(row: np.ndarray) -> np.ndarray:
     return -row[_BAND_AT]
 
 
-def _interleave(blk: np.ndarray) -> np.ndarray:
-    """Complex ``(m, rows, cols)`` as the real ``(m cols, 2 rows)`` right factor: row ``(n, c)``,
-    columns ``(re, im)`` of each output row side by side (a product's result is viewable as complex)."""
-    m, rows, cols = blk.shape
-    return np.ascontiguousarray(np.swapaxes(blk, 1, 2)).reshape(m * cols, rows).view(float)
-
-
 def _ltv_solve(band: np.ndarray, rhs: np.ndarray, s0: np.ndarray) -> np.ndarray:
     """Solve ``s_{k+1} = phi_k s_k + rhs_k`` (``k = 0 .. n-1``) from ``s_0 = s0``, in one band solve.
 
@@ -113,102 +104,6 @@ def _ltv_solve(band: np.ndarray, rhs: np.ndarray, s0: np.ndarray) -> np.ndarray:
     if info != 0:  # pragma: no cover - unit diagonal: never singular
         raise RuntimeError(f"dtbtrs failed (info={info})")
     return x.reshape(n, 4)
-
-
-class _AxisMaps:
-    """Period maps of one device (Taylor series + exact fallback) and its noise factors."""
-
-    def __init__(self, fn, rho_rad_s: float):
-        self.fn = fn
-        self.series = RateSeries(fn, rho_rad_s)
-        self._exact: dict[float, np.ndarray] = {}
-        self._noise: dict[float, np.ndarray] = {}
-        self._gemm: dict = {}
-        self.n_rows = self.series.coef.shape[1]
-
-    def exact(self, om: float) -> np.ndarray:
-        m = self._exact.get(om)
-        if m is None:
-            if len(self._exact) > 256:
-                self._exact.clear()
-            m = self._exact[om] = self.fn(np.array([om]))[0]
-        return m
-
-    def at(self, om: float) -> np.ndarray:
-        """Full map (rows, cols) at one rate."""
-        if abs(om) > self.series.max_rate_rad_s:
-            return self.exact(om)
-        nt = self.series.n_terms(abs(om))
-        return np.tensordot(om ** np.arange(nt), self.series.coef[:nt], axes=1)
-
-    def _noise_eig(self, om: float):
-        G = self.at(om)[:, N_FIXED:]
-        G = np.concatenate([G[:4].real, G[4:].real, G[4:].imag])  # (24, 6R)
-        S = G @ G.T
-        d = np.sqrt(np.maximum(np.diag(S), 0.0))
-        d_safe = np.where(d > 0, d, 1.0)
-        lam, V = np.linalg.eigh(S / np.outer(d_safe, d_safe))  # ascending
-        return d, lam, V
-
-    #: eigen-directions of the noise correlation matrix below this fraction of the largest are dropped
-    NOISE_REL_FLOOR = 1e-9
-
-    @property
-    def noise_rank(self) -> int:
-        """Directions above :attr:`NOISE_REL_FLOOR`, the most over the series' rates (fixed per device)."""
-        if getattr(self, "_noise_rank", None) is None:
-            r = 1
-            for om in (0.0, 0.5 * self.series.max_rate_rad_s, self.series.max_rate_rad_s):
-                _, lam, _ = self._noise_eig(om)
-                r = max(r, int(np.count_nonzero(lam > self.NOISE_REL_FLOOR * lam.max())))
-            self._noise_rank = r
-        return self._noise_rank
-
-    def noise_factor(self, om: float) -> np.ndarray:
-        """``L (24, noise_rank)`` with ``L L^T`` the covariance of the period's noise (real form).
-
-        The leading eigen-directions of the correlation matrix; the dropped ones carry less than
-        ``NOISE_REL_FLOOR`` of it, so every covariance entry is reproduced to that fraction of
-        ``sigma_i sigma_j`` (tested over the series' range).
-        """
-        L = self._noise.get(om)
-        if L is None:
-            if len(self._noise) > 64:
-                self._noise.clear()
-            d, lam, V = self._noise_eig(om)
-            r = self.noise_rank
-            L = self._noise[om] = d[:, None] * (V[:, -r:] * np.sqrt(np.maximum(lam[-r:], 0.0)))
-        return L
-
-    def powers(self, om: np.ndarray):
-        """Rate powers ``(N, nt)`` for the series (0 where the exact map is used) and the out-of-series mask."""
-        outside = np.abs(om) > self.series.max_rate_rad_s
-        inside = np.where(outside, 0.0, om)
-        nt = self.series.n_terms(float(np.abs(inside).max()) if len(om) else 0.0)
-        pw = np.empty((nt, len(om)))
-        pw[0] = 1.0
-        for i in range(1, nt):
-            np.multiply(pw[i - 1], inside, out=pw[i])
-        return pw.T, outside
-
-    def apply(self, om: np.ndarray, pw, outside, u: np.ndarray, cols: slice, rows: slice) -> np.ndarray:
-        """``M(Omega_k)[rows, cols] u_k`` for every period (complex ``(N, n_rows)``).
-
-        One GEMM: ``sum_n Omega_k^n M_n u_k = [Omega_k^n u_k]_{(n, c)} . [M_n]_{(n, c), r}``, the
-        result's (re, im) interleaved (a complex view, no copy).
-        """
-        n, nt = pw.shape
-        c0, c1, _ = cols.indices(self.series.coef.shape[2])
-        key = (c0, c1, rows.start, rows.stop, nt)
-        mats = self._gemm.get(key)
-        if mats is None:
-            mats = self._gemm[key] = _interleave(self.series.coef[:nt, rows, c0:c1])
-        x = np.empty((nt, u.shape[1], n))  # (n, c) rows, periods along the fast axis
-        np.multiply(pw.T[:, None, :], u.T[None], out=x)
-        y = (x.reshape(-1, n).T @ mats).view(complex)
-        for k in np.nonzero(outside)[0]:
-            y[k] = self.exact(float(om[k]))[rows, cols] @ u[k]
-        return y
 
 
 class PeriodState:
@@ -236,7 +131,7 @@ class PeriodState:
         return new
 
 
-class OutputRateIntegrator(PeriodState):
+class OutputRateIntegrator(OnePeriodSteps, PeriodState):
     """Exact output-rate stepping of ``n_axes`` open-loop devices (see module docstring).
 
     Parameters
@@ -288,13 +183,13 @@ class OutputRateIntegrator(PeriodState):
                 if key not in shared:
                     fn = _map_fn(m, float(self.w[i]), h_s, D, R, demod, float(phi_ref_rad[i]),
                                  self.force_sigma[i], float(self.pick_sigma[i]))
-                    shared[key] = _AxisMaps(fn, rho_rad_s)
+                    shared[key] = AxisMaps(fn, rho_rad_s)
                 _maps.append(shared[key])
         self.maps = _maps
         self.reset()
 
     def reset(self):
-        self._one_key = None
+        self._reset_one()
         self._mat_cache = {}
         self._bufs = {}
         self._out_x = self.demod._out_x.astype(complex)
@@ -352,10 +247,6 @@ class OutputRateIntegrator(PeriodState):
         bb = self._lowpass(v)
         self.theta = np.mod(theta[:, -1], 2 * np.pi)
         self.omega_prev = omega[-1].copy()
-        if self._one_key is not None and omega[-1].tobytes() == self._one_key:
-            self._one_kick = False  # the batch ended at the cached rate: its map holds, no step to it
-        else:
-            self._one_key = None  # the one-period cache must see the rate step from here
         return bb, np.swapaxes(s_next, 0, 1), theta[:, 1:].T
 
     def _buf(self, name: str, shape: tuple, dtype=float) -> np.ndarray:
@@ -449,86 +340,6 @@ class OutputRateIntegrator(PeriodState):
         rhs_k += mx[:4, 4:N_FIXED].real @ uk + dw * (ph[:, 2:4] @ (eul @ self._xs[i]))
         return mx, uk
 
-    def _step_one(self, om: np.ndarray):
-        """One period for all axes (what the node calls every tick): the same maps, few operations.
-
-        Identical equations to :meth:`run` with ``n = 1`` (tested equal to rounding). The map at the
-        held rate is cached as one real block-diagonal matrix acting on
-        ``v = (eta (a r), then per axis s (4), F0 cos theta, F0 sin theta, 1)``; its rows give the
-        new state ``s`` and the LPF head and tail inputs as interleaved (re, im) pairs, read as
-        complex without a copy. The LPF period step and its output are one ``(2 n + 1, n + 1)``
-        complex map of ``(x, v)``.
-        """
-        if om.tobytes() != self._one_key:
-            self._prepare_one(om)
-        a, nn = self.n_axes, self.n_iir
-        v = self._one_v
-        det = self._one_det  # (a, 7) view into v
-        if self._one_kick:
-            s = self.s.copy()
-            s[:, 2:4] += self._one_dW[:, None] * np.einsum("aij,aj->ai", self._euler, s[:, :2] + self._xs)
-            self._one_kick = False
-            det[:, :4] = s
-        else:
-            det[:, :4] = self.s
-        c, sn = np.cos(self.theta), np.sin(self.theta)
-        det[:, 4] = self.f0 * c
-        det[:, 5] = self.f0 * sn
-        if self.noisy:
-            self.rng.standard_normal(out=self._one_eta)  # the same draws, in the same order, as (a, r)
-        y = (self._one_B @ v).reshape(a, -1)
-        r = y[:, 4:].view(complex)  # head (n + 1) and tail (n + 1), before the carrier phase factor
-        r *= (c - 1j * sn)[:, None]
-        z = self._one_z  # (x, v) -> (x', out): one product for the LPF period step and its output
-        z[:, :nn] = self.x
-        np.add(r[:, :nn + 1], self.tail, out=z[:, nn:])
-        xo = z @ self._one_Q
-        self.x = xo[:, :nn]
-        self.tail = r[:, nn + 1:]
-        self.s = s_new = y[:, :4]
-        self.theta = np.fmod(self.theta + self._one_step, 2 * np.pi)
-        return xo[None, :, nn], s_new[None], self.theta[None, :]
-
-    def _prepare_one(self, om: np.ndarray) -> None:
-        """Cache the map of a new held rate as :meth:`_step_one` uses it (and the Euler kick of the step)."""
-        a, nn = self.n_axes, self.n_iir
-        nr = nn + 1
-        rows = 4 + 4 * nr  # s (4), then (re, im) of the head (nr) and tail (nr) inputs
-        r = self._r_noise if self.noisy else 0
-        B = np.zeros((a * rows, a * r + a * 7))
-        fc = (om**2)[:, None] * self._cfxs
-        for i in range(a):
-            M = self.maps[i].at(float(om[i]))[:, :N_FIXED]  # complex (4 + 2 nr, 8)
-            blk = np.empty((rows, 7))
-            det = np.concatenate([M[:, :6], (M[:, 6:8] @ fc[i])[:, None]], axis=1)  # (s, Re F, Im F, 1)
-            blk[:4] = det[:4].real
-            blk[4::2], blk[5::2] = det[4:].real, det[4:].imag
-            rs = slice(i * rows, (i + 1) * rows)
-            B[rs, a * r + 7 * i:a * r + 7 * (i + 1)] = blk
-            if r:
-                L = self._padded_factor(i, float(om[i]))  # (4 + 4 nr, r): s, re(head, tail), im(head, tail)
-                lb = np.empty((rows, r))
-                lb[:4] = L[:4]
-                lb[4::2], lb[5::2] = L[4:4 + 2 * nr], L[4 + 2 * nr:]
-                B[rs, r * i:r * (i + 1)] = lb
-        self._one_B = B
-        self._one_v = np.zeros(a * r + a * 7)
-        self._one_eta = self._one_v[:a * r]
-        self._one_det = self._one_v[a * r:].reshape(a, 7)
-        self._one_det[:, 6] = 1.0
-        Q = np.zeros((2 * nn + 1, nn + 1), dtype=complex)  # [x, v] -> [x A^R + v[:n], x c + v[n]]
-        Q[:nn, :nn] = self.demod._AR_T
-        Q[:nn, nn] = self.demod._out_x
-        Q[nn:2 * nn, :nn] = np.eye(nn)
-        Q[2 * nn, nn] = 1.0
-        self._one_Q = Q
-        self._one_z = np.empty((a, 2 * nn + 1), dtype=complex)
-        self._one_step = self.w * self.T_s
-        self._one_dW = om - self.omega_prev
-        self._one_kick = bool(np.any(self._one_dW))
-        self.omega_prev = om.copy()
-        self._one_key = om.tobytes()
-
     def _mats(self, i: int, kind: tuple, lkey):
         """Stacked coefficients of axis ``i`` for the rows of ``x`` (:meth:`_axis`), cached.
 
@@ -545,7 +356,7 @@ class OutputRateIntegrator(PeriodState):
                 L = self._padded_factor(i, lkey)
                 nr = self.maps[i].n_rows - 4
                 pre = pre + [L[:4].T]
-                post = post[:2] + [_interleave((L[4:4 + nr] + 1j * L[4 + nr:4 + 2 * nr])[None]), post[2]]
+                post = post[:2] + [interleave((L[4:4 + nr] + 1j * L[4 + nr:4 + 2 * nr])[None]), post[2]]
             if len(self._mat_cache) > 64:
                 self._mat_cache.clear()
             post = np.concatenate(post)
@@ -574,31 +385,23 @@ class OutputRateIntegrator(PeriodState):
             phe[:, :, 0:2] = ph[:, :, 2:4] @ eul
             e0 = ph[:, :, 2:4] @ (eul @ self._xs[i])  # Phi_n e_0
             pre = [e0, fc[:, :4].real, np.swapaxes(c[:, :4, 4:6].real, 1, 2).reshape(2 * m, 4)]
-            post = [np.ascontiguousarray(fc[:, 4:]).view(float), _interleave(c[:, 4:, 4:6]),
-                    _interleave(c[:, 4:, 0:4])]
+            post = [np.ascontiguousarray(fc[:, 4:]).view(float), interleave(c[:, 4:, 4:6]),
+                    interleave(c[:, 4:, 0:4])]
             if len(self._mat_cache) > 64:
                 self._mat_cache.clear()
             got = self._mat_cache[key] = (np.concatenate([_band(phe), _band(ph)]), pre, post)
         return got
 
     def _noise_plan(self, i: int, o, held: bool, eta):
-        """Sampled noise of axis ``i``: the rate of one factor for the whole batch (its ``eta`` rows go
-        into the products), or ``(None, nu (n, rows))`` with ``nu`` at each period's own rate."""
+        """Sampled noise of axis ``i``: for a held rate the rate of its factor (the ``eta`` rows go into
+        the products), else ``(None, nu (n, rows))`` with each period's noise at its own rate
+        (:meth:`~gyro_sim.emulator.axis_maps.AxisMaps.noise_rows`)."""
         if eta is None:
             return None, None
         if held:
             return float(o[0]), None
-        head = np.sort(o[:4 * self.MAX_NOISE_RATES])
-        if np.count_nonzero(head[1:] != head[:-1]) >= self.MAX_NOISE_RATES:  # quick: already too many rates
-            return float(np.mean(o)), None
-        uniq, inv = np.unique(o, return_inverse=True)
-        if len(uniq) > self.MAX_NOISE_RATES:  # a rate that changes every period: the covariance at the mean rate
-            return float(np.mean(o)), None
         nr = self.maps[i].n_rows - 4
-        w = np.empty((len(o), 4 + 2 * nr))
-        for j, om in enumerate(uniq):  # each period at its own rate: exact
-            sel = inv == j
-            w[sel] = eta[sel, i] @ self._padded_factor(i, float(om)).T
+        w = self.maps[i].noise_rows(o, eta[:, i])
         nu = np.empty((len(o), 4 + nr), dtype=complex)
         nu[:, :4] = w[:, :4]
         nu[:, 4:] = w[:, 4:4 + nr] + 1j * w[:, 4 + nr:4 + 2 * nr]
@@ -620,9 +423,6 @@ class OutputRateIntegrator(PeriodState):
         for i, mp in enumerate(self.maps):
             out.setdefault(id(mp), (mp, []))[1].append(i)
         return list(out.values())
-
-    #: a batch with at most this many distinct rates on an axis takes each period's noise at its own rate
-    MAX_NOISE_RATES = 16
 
     #: ``callable(n) -> (a, n, 6 R)`` unit normals of the noise phasors in the period frame, or None (sampled)
     _xi_source = None

@@ -135,17 +135,67 @@ def test_same_noise_realisation_gives_the_same_samples():
 
 
 def test_sampled_noise_covariance_is_the_map_covariance():
-    """``L L^T`` reproduces ``G G^T`` to 1e-9 of ``sigma_i sigma_j`` (directions below that are dropped)."""
+    """``L L^T`` reproduces ``G G^T`` to 1e-9 of ``sigma_i sigma_j`` at any rate, on and off the grid
+    that fixes the basis and beyond the series; the batch sampler is ``L(Omega_k) eta_k`` per period."""
     new = GyroEmulator(EmulatorConfig.make(n_axes=1), seed=0)
     mp = new._out_int.maps[0]
-    assert mp.noise_rank == 16
-    for om in (0.0, 7.0, -FS, mp.series.max_rate_rad_s):
+    n_xi = mp.series.coef.shape[2] - N_FIXED
+    assert 16 <= mp.noise_rank < n_xi  # at least the rank at one rate, fewer than the 6 R normals
+    top = mp.series.max_rate_rad_s
+    for om in (0.0, 0.37, 7.0, -FS, 0.987 * top, top, 1.5 * top):
         G = mp.at(om)[:, N_FIXED:]
         G = np.concatenate([G[:4].real, G[4:].real, G[4:].imag])
         S = G @ G.T
         L = mp.noise_factor(om)
         d = np.sqrt(np.diag(S))
-        assert np.max(np.abs(L @ L.T - S) / np.outer(d, d)) < 1e-9
+        assert np.max(np.abs(L @ L.T - S) / np.outer(d, d)) < 1e-9, om
+    rng = np.random.default_rng(5)
+    om = np.concatenate([rng.uniform(-top, top, 40), [1.2 * top, 0.0]])
+    eta = rng.standard_normal((len(om), mp.noise_rank))
+    want = np.stack([mp.noise_factor(float(o)) @ e for o, e in zip(om, eta, strict=True)])
+    got = mp.noise_rows(om, eta)
+    assert np.max(np.abs(got - want)) < 1e-12 * np.abs(want).max()
+
+
+def _streamed(n, seed=3):
+    """A rate that changes every period on every axis (a simulator's stream), within the series."""
+    t = np.arange(n) / 400.0
+    r = np.random.default_rng(seed).normal(0.0, 0.05, (n, 3))
+    return np.stack([2.0 * np.sin(2 * np.pi * 3 * t), -0.7 + 0.2 * np.cos(2 * np.pi * 11 * t), 15 * t], 1) + r
+
+
+@pytest.mark.parametrize("mismatch", [0.0, 0.01])
+def test_one_period_calls_at_a_streamed_rate_equal_the_reference(mismatch):
+    """The node's path at a rate that changes every period (the stacked series, no per-rate set-up),
+    noise-free, against the carrier path: 1e-9 of full scale; with fabrication mismatch the axes
+    have distinct maps (the batched product), and a few periods go beyond the series (exact maps)."""
+    n = 400
+    w = _streamed(n)
+    new, ref = _pair(**QUIET, axis_mismatch_fraction=mismatch)
+    if mismatch:
+        assert len({id(m) for m in new._out_int.maps}) == 3
+    top = new._out_int.maps[0].series.max_rate_rad_s
+    w[200:203, 1] = [1.3 * top, -1.6 * top, 0.4]  # beyond the series, then back
+    got = np.concatenate([new.run(w[k:k + 1]).rate_i_rad_s for k in range(n)])
+    want = ref.run(w).rate_i_rad_s
+    assert np.max(np.abs(got - want)) < 1e-9 * FS
+
+
+def test_one_period_calls_at_a_streamed_rate_equal_one_batch_with_noise():
+    """Noise included: one-period calls at a new rate every period, mixed with held periods and batches,
+    give the samples of one batch call (the same draws, each period's noise at its own rate), to rounding."""
+    n = 300
+    w = _streamed(n)
+    w[100:140] = w[100]  # held for a while (the cached matrix), then streamed again
+    whole = GyroEmulator(EmulatorConfig.make(), seed=21).run(w).rate_rad_s
+    emu = GyroEmulator(EmulatorConfig.make(), seed=21)
+    parts, k = [], 0
+    for n_k in [1] * 120 + [17, 1, 1, 5] + [1] * (n - 144):
+        parts.append(emu.run(w[k:k + n_k]).rate_rad_s)
+        k += n_k
+    got = np.concatenate(parts)
+    assert k == n and np.std(whole) > 0.1
+    assert np.max(np.abs(got - whole)) < 1e-9 * FS
 
 
 def _stats(out, fs=400.0, skip=400, block_s=10.0):
