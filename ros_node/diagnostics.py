@@ -8,6 +8,9 @@ nodes share it and these two fields tell them apart.
 """
 from __future__ import annotations
 
+import time
+from collections import deque
+
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.serialization import serialize_message
@@ -48,7 +51,9 @@ class DiagnosticsMixin:
 
     def _end_window(self) -> None:
         """Start a new diagnostics window: the per-window counters return to zero."""
-        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0)
+        self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0,
+                            inputs=0, cb_max_ns=0, qwait_max_ns=0, lock_wait_max_ns=0,
+                            latency=deque(maxlen=8192), delays=deque(maxlen=8192), t0_ns=time.monotonic_ns())
 
     def _device_status(self, hw: str) -> DiagnosticStatus:
         """The gyroscope part: drive loop, quadrature, saturation per axis, and the device figures."""
@@ -107,9 +112,18 @@ class DiagnosticsMixin:
             kv("errors", c["errors"]),
             kv("emulator resets", c["emulator_resets"]),
             kv("emulator resets in window", w["resets"]),
+            kv("lock wait max [s]", w["lock_wait_max_ns"] / _NS),
         ]
+        rec = self._recorder
+        if rec is not None:
+            rs = rec.status
+            rt.values += [kv("recording", rs["state"]), kv("recording path", rs["path"]),
+                          kv("recorded messages", rs["recorded"]), kv("not recorded", rs["not_recorded"]),
+                          kv("recording queue", rs["queued"]), kv("recording failure", rs["reason"] or "none")]
         level, msg = _OK, "ok"
-        if w["resets"]:
+        if rec is not None and rec.failure is not None:
+            level, msg = _ERROR, f"recording failed: {rec.failure} ({rec.not_recorded} messages not recorded)"
+        elif w["resets"]:
             level, msg = _ERROR, f"emulator reset ({c['emulator_resets']} so far): state was not finite"
         elif c["errors"]:
             level, msg = _ERROR, "tick errors"
@@ -141,6 +155,7 @@ class DiagnosticsMixin:
             kv("stale", stale),
             kv("stale policy", self._values["stale_policy"]),
             kv("commanded rate [rad/s]", " ".join(f"{x:.6g}" for x in self._omega_cmd)),
+            *self._stream_figures(w),
             kv("parameter changes accepted", c["param_changes_accepted"]),
             kv("parameter changes rejected", c["param_changes_rejected"]),
         ]
@@ -158,13 +173,28 @@ class DiagnosticsMixin:
             inp.level, inp.message = bytes([_OK]), "ok"
         return inp
 
+    def _stream_figures(self, w: dict) -> list:
+        """Input stream figures of the window: rate, input-to-publish latency, queue and callback times."""
+        span = max(time.monotonic_ns() - w["t0_ns"], 1) / _NS
+        lat = np.fromiter(w["latency"], dtype=float, count=len(w["latency"])) / _NS
+        dly = np.fromiter(w["delays"], dtype=float, count=len(w["delays"])) / _NS
+        return [
+            kv("input rate [Hz]", w["inputs"] / span),
+            kv("latency mean [s]", float(lat.mean()) if lat.size else "none"),
+            kv("latency p99 [s]", float(np.percentile(lat, 99)) if lat.size else "none"),
+            kv("queue wait max [s]", w["qwait_max_ns"] / _NS),
+            kv("callback time max [s]", w["cb_max_ns"] / _NS),
+            kv("receive delay p99 [s]", float(np.percentile(dly, 99)) if dly.size else "none"),
+            kv("queued inputs", self._input.pending),
+        ]
+
     def _publish_diagnostics(self) -> None:
         try:
             with self._lock:
                 arr = self.build_diagnostics()
                 self._end_window()
             self._diag_pub.publish(arr)
-            if self._recorder is not None:
+            if self._recorder is not None:  # queued: the writer thread writes it (never this thread)
                 self._recorder.write(R.DIAGNOSTICS_TOPIC, serialize_message(arr), stamp_ns(arr.header.stamp))
                 self._recorder.flush()
         except Exception as exc:

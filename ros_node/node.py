@@ -42,6 +42,27 @@ A non-ideal sensor (``sample_clock_ppm``, ``stamp_source:=receive_time``, ``publ
 scales the grid, stamps and holds samples and bursts them: see :mod:`ros_node.timing`. With
 ``lifecycle:=true`` the node is a managed node: see :mod:`ros_node.lifecycle`.
 
+Threading
+---------
+Three threads, none of which waits for another's work:
+
+* the **executor** (main thread) runs the input callback, parameter changes, /diagnostics and the
+  lifecycle services. The input callback validates a message and appends the accepted rate with
+  its receive time to a lock-free queue (:mod:`ros_node.input_stream`): it never waits for a tick.
+* the **pacer** emulates and publishes. Each tick takes the queued inputs and holds, over each
+  output period, the mean of the input over that period (the angle-conserving hold, see
+  :mod:`ros_node.input_stream`); so a stream faster than the output rate never backs up a queue.
+  It never waits for input.
+* the **recorder** (with ``record``) drains a bounded queue into the MCAP file
+  (:mod:`ros_node.record_queue`): a slow or failing disk never delays a tick; an overflow drops
+  recorded messages (counted), never ``/imu`` samples.
+
+``_lock`` is held by a tick while it runs and, briefly, by a parameter change (to swap in the
+emulator it built outside the lock), by the lifecycle transitions and by /diagnostics (to read
+the counters): these are its only users. /diagnostics reports the input rate, the
+input-to-publish latency (mean and p99), the queue wait (receive to tick) and the pacer's lock
+wait, so an overloaded node says so.
+
 Topics are relative (``imu``, ``angular_rate_cmd``): ``-r __ns:=/robot1`` moves them to
 ``/robot1/...``; ``/diagnostics`` stays global, its status names and hardware_id carry the
 node's name (:mod:`ros_node.diagnostics`). A recording keeps the node's fixed topic names
@@ -84,6 +105,8 @@ from ros_node import recorder as R
 from ros_node import timing as T
 from ros_node.diagnostics import DiagnosticsMixin
 from ros_node.diagnostics import stamp_ns as _stamp_ns
+from ros_node.input_stream import InputStream
+from ros_node.record_queue import RecordQueue
 
 #: input subscription: best effort like ``qos_profile_sensor_data`` (so both reliable and best-effort
 #: publishers are received) but keep-last 100 instead of 5, so that a burst of commands arriving
@@ -150,9 +173,9 @@ class GyroSimNode(DiagnosticsMixin, Node):
         # the node-time sample grid, exact in integers: grid(k) = t0 + k * num // den (ros_node.timing)
         self._grid_num, self._grid_den = T.grid_fraction(self._rate_hz, float(v["sample_clock_ppm"]))
         self._period_ns = self._grid_num / self._grid_den
-        self._omega_cmd = np.zeros(3)
-        self._cmd_version = 0
-        self._eff_key = None
+        self._omega_cmd = (0.0, 0.0, 0.0)  # the last accepted command (diagnostics)
+        self._input = InputStream()
+        self._clip_emu = self._emu  # the emulator whose domain the held rate was clamped to
         self._last_input_stamp_ns: int | None = None
         self._last_input_rx_ns: int | None = None
         self._t0_ns: int | None = None
@@ -236,6 +259,8 @@ class GyroSimNode(DiagnosticsMixin, Node):
         self._imu_msg.angular_velocity_covariance = angular_velocity_covariance(figs)
         self._imu_msg.header.frame_id = self._values["frame_id"]
         self._figures = figs
+        if getattr(self, "_recorder", None) is not None:  # the recorded /imu follows
+            self._recorder.imu_static(self._imu_msg.angular_velocity_covariance, self._values["frame_id"])
 
     @property
     def emulator(self) -> GyroEmulator:
@@ -301,69 +326,85 @@ class GyroSimNode(DiagnosticsMixin, Node):
 
     # ------------------------------------------------------------------ input
     def _on_input(self, msg) -> None:
-        with self._lock:
-            self._on_input_locked(msg)
-
-    def _on_input_locked(self, msg) -> None:
+        """Input callback (executor thread): validate, then hand the rate to the pacer. No lock."""
+        t0 = time.perf_counter_ns()
         try:
-            now = self.get_clock().now().nanoseconds
-            raw = None
-            if isinstance(msg, bytes):
-                raw = msg
-                msg = deserialize_message(raw, self._input_class)
-                self._recorder.write(self._rec_input_topic, raw, now if now > 0 else time.time_ns())
-            v = msg.angular_velocity if self._input_class is Imu else msg.vector
-            w = (v.x, v.y, v.z)
-            if not all(math.isfinite(c) for c in w):
-                self.counters["rejected_non_finite"] += 1
-                self.get_logger().warn(
-                    f"rejected non-finite angular rate {w} on '{self._input_topic}' "
-                    f"({self.counters['rejected_non_finite']} so far)", throttle_duration_sec=2.0)
-                return
-            stamp = _stamp_ns(msg.header.stamp)
-            if stamp != 0 and self._last_input_stamp_ns is not None and stamp < self._last_input_stamp_ns:
-                self.counters["rejected_out_of_order"] += 1
-                self.get_logger().warn(
-                    f"rejected out-of-order command: stamp {stamp / _NS:.9f} s < last "
-                    f"{self._last_input_stamp_ns / _NS:.9f} s "
-                    f"({self.counters['rejected_out_of_order']} so far)", throttle_duration_sec=2.0)
-                return
-            lim = self._rate_limits()
-            over = np.abs(w) > lim
-            if over.any():
-                self.counters["out_of_domain"] += 1
-                self._window["out_of_domain"] += 1
-                clamp = self._values["input_limit_policy"] == "clamp"
-                self.get_logger().warn(
-                    f"command {w} rad/s outside the validity domain |omega| <= "
-                    f"{np.array2string(lim[over], precision=6)} rad/s on axis "
-                    f"{''.join(a for a, o in zip('xyz', over, strict=False) if o)}: "
-                    + ("clamped to the domain edge" if clamp else "rejected, last valid rate held")
-                    + f" ({self.counters['out_of_domain']} so far)", throttle_duration_sec=2.0)
-                if not clamp:
-                    return
-                w = tuple(float(x) for x in np.clip(w, -lim, lim))
-            if stamp != 0:
-                self._last_input_stamp_ns = stamp
-            self._omega_cmd[:] = w
-            self._cmd_version += 1
-            self._last_input_rx_ns = now
-            self.counters["inputs_accepted"] += 1
+            self._accept_input(msg)
         except Exception as exc:  # malformed input never crashes the node
             self.counters["rejected_other"] += 1
             self.get_logger().error(f"input rejected: {exc!r}", throttle_duration_sec=2.0)
+        w = self._window
+        w["inputs"] += 1
+        w["cb_max_ns"] = max(w["cb_max_ns"], time.perf_counter_ns() - t0)
 
-    def _true_rate(self, now_ns: int) -> np.ndarray:
-        age = None if self._last_input_rx_ns is None else now_ns - self._last_input_rx_ns
-        self._stale = age is None or age > self._values["input_timeout_s"] * _NS
+    def _accept_input(self, msg) -> None:
+        now = self._now_ns()
+        if isinstance(msg, bytes):
+            raw = msg
+            msg = deserialize_message(raw, self._input_class)
+            self._recorder.write(self._rec_input_topic, raw, now if now > 0 else time.time_ns())
+        v = msg.angular_velocity if self._input_class is Imu else msg.vector
+        w = (v.x, v.y, v.z)
+        if not all(math.isfinite(c) for c in w):
+            self.counters["rejected_non_finite"] += 1
+            self.get_logger().warn(
+                f"rejected non-finite angular rate {w} on '{self._input_topic}' "
+                f"({self.counters['rejected_non_finite']} so far)", throttle_duration_sec=2.0)
+            return
+        stamp = _stamp_ns(msg.header.stamp)
+        if stamp != 0 and self._last_input_stamp_ns is not None and stamp < self._last_input_stamp_ns:
+            self.counters["rejected_out_of_order"] += 1
+            self.get_logger().warn(
+                f"rejected out-of-order command: stamp {stamp / _NS:.9f} s < last "
+                f"{self._last_input_stamp_ns / _NS:.9f} s "
+                f"({self.counters['rejected_out_of_order']} so far)", throttle_duration_sec=2.0)
+            return
+        lim = self._rate_limits()
+        if abs(w[0]) > lim[0] or abs(w[1]) > lim[1] or abs(w[2]) > lim[2]:
+            w = self._out_of_domain(w, lim)
+            if w is None:
+                return
+        if stamp != 0:
+            self._last_input_stamp_ns = stamp
+            if now > 0:
+                self._window["delays"].append(now - stamp)
+        self._input.push(now, w)
+        self._omega_cmd = w
+        self._last_input_rx_ns = now
+        self.counters["inputs_accepted"] += 1
+
+    def _out_of_domain(self, w, lim):
+        """A command beyond the validity domain: clamped (returned) or rejected (None); counted, warned."""
+        over = np.abs(w) > lim
+        self.counters["out_of_domain"] += 1
+        self._window["out_of_domain"] += 1
+        clamp = self._values["input_limit_policy"] == "clamp"
+        self.get_logger().warn(
+            f"command {w} rad/s outside the validity domain |omega| <= "
+            f"{np.array2string(lim[over], precision=6)} rad/s on axis "
+            f"{''.join(a for a, o in zip('xyz', over, strict=False) if o)}: "
+            + ("clamped to the domain edge" if clamp else "rejected, last valid rate held")
+            + f" ({self.counters['out_of_domain']} so far)", throttle_duration_sec=2.0)
+        return tuple(float(x) for x in np.clip(w, -lim, lim)) if clamp else None
+
+    def _period_rates(self, starts, ends, now_ns: int) -> np.ndarray:
+        """The true rate held over each output period ``(starts[j], ends[j]]`` (n, 3) rad/s: the mean of
+        the input over it (:mod:`ros_node.input_stream`), zero while stale with ``stale_policy=zero``."""
+        inp = self._input
+        rates = inp.period_rates(starts, ends, now_ns, self._emu.fast_rate_limit_rad_s)
+        rx = inp.last_rx_ns
+        self._stale = rx is None or now_ns - rx > self._values["input_timeout_s"] * _NS
         if self._stale and self._values["stale_policy"] == "zero":
-            return np.zeros(3)
-        key = (self._cmd_version, id(self._emu))  # a parameter change may have narrowed the domain
-        if self._eff_key != key:
+            return np.zeros((len(ends), 3))
+        if self._clip_emu is not self._emu:  # a parameter change may have narrowed the domain
             lim = self._rate_limits()
-            self._omega_eff = np.clip(self._omega_cmd, -lim, lim)
-            self._eff_key = key
-        return self._omega_eff
+            inp.set_held(np.clip(inp.held, -lim, lim))
+            rates = np.clip(rates, -lim, lim)
+            self._clip_emu = self._emu
+        elif inp.taken:  # a mean of values at the domain edge may round one ulp beyond it
+            lim = self._rate_limits()
+            np.clip(rates, -lim, lim, out=rates)
+        return rates
 
     # ------------------------------------------------------------------ real time
     def _grid(self, k: int) -> int:
@@ -371,7 +412,11 @@ class GyroSimNode(DiagnosticsMixin, Node):
 
     def _tick(self) -> None:
         try:
+            t0 = time.perf_counter_ns()
             with self._lock:
+                wait = time.perf_counter_ns() - t0
+                if wait > self._window["lock_wait_max_ns"]:
+                    self._window["lock_wait_max_ns"] = wait
                 self._tick_impl()
         except Exception as exc:  # keep publishing whatever happens
             self.counters["errors"] += 1
@@ -455,12 +500,14 @@ class GyroSimNode(DiagnosticsMixin, Node):
         if n > 1:
             self.counters["late_ticks"] += 1
             self._window["late_ticks"] += 1
-        w = self._true_rate(now)
-        cols = w if self._n_axes == 3 else w[:1]
-        out = self._run_emulator(cols[None, :] if n == 1 else np.tile(cols, (n, 1)))
-        stamps = [self._grid(k) for k in range(self._k + 1, k_last + 1)]
+        grid = [self._grid(k) for k in range(self._k, k_last + 1)]  # period starts, then ends
+        stamps = grid[1:]
+        w = self._period_rates(grid[:-1], stamps, now)  # (n, 3)
+        out = self._run_emulator(w if self._n_axes == 3 else w[:, :1])
         self._k = k_last
         self._emit(stamps, out, w)  # _publish_batch, or _stage_batch for a non-ideal output stage
+        if self._input.taken:
+            self._input_latency(self._input.taken)
         self._last_out = out
         self.counters["published"] += n
         self._window["published"] += n
@@ -468,6 +515,16 @@ class GyroSimNode(DiagnosticsMixin, Node):
         lag = self._now_ns() - stamps[-1]
         self._lag_ns = lag
         self._window["max_lag_ns"] = max(self._window["max_lag_ns"], lag)
+
+    def _input_latency(self, taken) -> None:
+        """Window figures of the inputs this tick took: queue wait (receive -> tick), latency (receive -> publish)."""
+        pub = self._now_ns()
+        w = self._window
+        lat = w["latency"]
+        for rx, tk in taken:
+            lat.append(pub - rx)
+            if tk - rx > w["qwait_max_ns"]:
+                w["qwait_max_ns"] = tk - rx
 
     # -- the non-ideal output stage (stamp_source receive_time, publish_batch > 1: ros_node.timing)
     def _tick_staged(self) -> None:
@@ -503,12 +560,10 @@ class GyroSimNode(DiagnosticsMixin, Node):
         n = len(grid)
         rates = out.rate_rad_s.tolist()
         if self._recorder is not None:
-            rows = zip(out.rate_i_rad_s.tolist(), out.quadrature_rad_s.tolist(), out.drive_amplitude_m.tolist(),
-                       strict=True)
+            rows = zip(*self._internals(out, w), strict=True)
         else:
-            rows = ((None, None, None),) * n
-        wt = tuple(float(x) for x in w)
-        samples = [(s, g, r, i, q, a, wt) for s, g, r, (i, q, a) in zip(stamps, grid, rates, rows, strict=True)]
+            rows = ((None, None, None, None),) * n
+        samples = [(s, g, r, i) for s, g, r, i in zip(stamps, grid, rates, rows, strict=True)]
         stage.add(self._k - n + 1, samples)
 
     def _release(self, samples) -> None:
@@ -517,18 +572,44 @@ class GyroSimNode(DiagnosticsMixin, Node):
             return
         self._publish_imu([smp[0] for smp in samples], [smp[2] for smp in samples])
         rec = self._recorder
-        three = self._n_axes == 3
+        if rec is not None:  # /imu at its stamps, the internals at their grid times
+            rec.samples([smp[0] for smp in samples], [self._row3(smp[2]) for smp in samples],
+                        [[smp[3][j] for smp in samples] for j in range(4)], [smp[1] for smp in samples])
+
+    def _publish_batch(self, stamps, out, w) -> None:
+        """Publish the samples of a tick at their grid stamps; hand them and the internals to the recorder."""
+        rates = out.rate_rad_s.tolist()
+        self._publish_imu(stamps, rates)
+        rec = self._recorder
         if rec is not None:
-            v = Vector3Stamped()
-            v.header.frame_id = self._values["frame_id"]
-            for col, topic in ((6, R.TRUE_RATE_TOPIC), (3, R.IN_PHASE_TOPIC), (4, R.QUADRATURE_TOPIC),
-                               (5, R.DRIVE_AMPLITUDE_TOPIC)):
-                for smp in samples:
-                    g, row = smp[1], smp[col]
-                    v.header.stamp.sec, v.header.stamp.nanosec = divmod(g, _NS)
-                    v.vector.x, v.vector.y, v.vector.z = row if (three or len(row) == 3) else (row[0], 0.0, 0.0)
-                    rec.write(topic, serialize_message(v), g)
-            rec.maybe_flush()
+            rec.samples(stamps, rates if self._n_axes == 3 else [self._row3(r) for r in rates],
+                        self._internals(out, w))
+
+    def _row3(self, r):
+        return r if len(r) == 3 else (r[0], 0.0, 0.0)
+
+    def _internals(self, out, w):
+        """Rows (n, 3) of the recorded internals: true rate, in-phase (before the error model, as
+        ``gyro-sim simulate``), quadrature, drive amplitude."""
+        rows = [w.tolist(), out.rate_i_rad_s.tolist(), out.quadrature_rad_s.tolist(), out.drive_amplitude_m.tolist()]
+        if self._n_axes != 3:
+            rows[1:] = [[self._row3(r) for r in series] for series in rows[1:]]
+        return rows
+
+    def _publish_imu(self, stamps, rates) -> None:
+        """One ``/imu`` message per ``(stamp_ns, rate)``, back to back."""
+        msg = self._imu_msg
+        st = msg.header.stamp
+        av = msg.angular_velocity
+        three = self._n_axes == 3
+        pub = self._imu_pub.publish
+        for s, r in zip(stamps, rates, strict=True):
+            st.sec, st.nanosec = divmod(s, _NS)
+            if three:
+                av.x, av.y, av.z = r
+            else:
+                av.x, av.y, av.z = r[0], 0.0, 0.0
+            pub(msg)
 
     def _run_emulator(self, omega: np.ndarray):
         """``emulator.run`` with defence in depth: a failure or a non-finite output rebuilds the emulator.
@@ -553,53 +634,9 @@ class GyroSimNode(DiagnosticsMixin, Node):
         self._emu = self._make_emulator(self._config, self._values["seed"])
         return self._emu.run(np.clip(omega, -self._emu.rate_limit_rad_s, self._emu.rate_limit_rad_s))
 
-    def _publish_batch(self, stamps, out, w) -> None:
-        """Publish (and record) the samples of a tick at their grid stamps, then the internals."""
-        self._publish_imu(stamps, out.rate_rad_s.tolist())
-        rec = self._recorder
-        if rec is not None:
-            self._record_internals(stamps, out, w)
-            rec.maybe_flush()
-
-    def _publish_imu(self, stamps, rates) -> None:
-        """One ``/imu`` message per ``(stamp_ns, rate)``, back to back; into the recording too."""
-        msg = self._imu_msg
-        st = msg.header.stamp
-        av = msg.angular_velocity
-        rec = self._recorder
-        three = self._n_axes == 3
-        for s, r in zip(stamps, rates, strict=True):
-            st.sec, st.nanosec = divmod(s, _NS)
-            if three:
-                av.x, av.y, av.z = r
-            else:
-                av.x, av.y, av.z = r[0], 0.0, 0.0
-            self._imu_pub.publish(msg)
-            if rec is not None:
-                rec.write(R.IMU_TOPIC, serialize_message(msg), s)
-
-    def _record_internals(self, stamps, out, w) -> None:
-        v = Vector3Stamped()
-        v.header.frame_id = self._values["frame_id"]
-        three = self._n_axes == 3
-        n = len(stamps)
-        series = (
-            (R.TRUE_RATE_TOPIC, np.tile(w, (n, 1)).tolist()),
-            (R.IN_PHASE_TOPIC, out.rate_i_rad_s.tolist()),  # before the error model, as gyro-sim simulate
-            (R.QUADRATURE_TOPIC, out.quadrature_rad_s.tolist()),
-            (R.DRIVE_AMPLITUDE_TOPIC, out.drive_amplitude_m.tolist()),
-        )
-        for topic, rows in series:
-            for s, r in zip(stamps, rows, strict=False):
-                v.header.stamp.sec, v.header.stamp.nanosec = divmod(s, _NS)
-                if three or len(r) == 3:
-                    v.vector.x, v.vector.y, v.vector.z = r
-                else:
-                    v.vector.x, v.vector.y, v.vector.z = r[0], 0.0, 0.0
-                self._recorder.write(topic, serialize_message(v), s)
-
     # ------------------------------------------------------------------ recording
-    def _open_recorder(self) -> R.RunRecorder:
+    def _open_recorder(self) -> RecordQueue:
+        """The recording: the file with its channels, drained by the writer thread (:mod:`ros_node.record_queue`)."""
         d = Path(self._values["record_dir"]).expanduser()
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
         path = d / f"gyro_sim_{stamp}_{os.getpid()}.mcap"
@@ -629,7 +666,9 @@ class GyroSimNode(DiagnosticsMixin, Node):
         for topic in (R.TRUE_RATE_TOPIC, R.IN_PHASE_TOPIC, R.QUADRATURE_TOPIC, R.DRIVE_AMPLITUDE_TOPIC):
             rec.add_channel(topic, Vector3Stamped, reliable=True)
         rec.add_channel(R.DIAGNOSTICS_TOPIC, DiagnosticArray, reliable=True)
-        return rec
+        queue = RecordQueue(rec, self._values["frame_id"], logger=self.get_logger())
+        queue.imu_static(self._imu_msg.angular_velocity_covariance, self._values["frame_id"])
+        return queue
 
     @property
     def recording_path(self):
@@ -646,14 +685,17 @@ class GyroSimNode(DiagnosticsMixin, Node):
     def close(self) -> None:
         """Stop pacing, finalise the recording (last diagnostics, summary, index). Idempotent."""
         self.stop_pacing()
-        if self._recorder is not None and not self._recorder.closed:
+        rec = self._recorder
+        if rec is not None and not rec.finished:
             try:
                 arr = self.build_diagnostics()
-                self._recorder.write(R.DIAGNOSTICS_TOPIC, serialize_message(arr),
-                                     _stamp_ns(arr.header.stamp))
+                rec.write(R.DIAGNOSTICS_TOPIC, serialize_message(arr), _stamp_ns(arr.header.stamp))
             finally:
-                self._recorder.close()
-            self.get_logger().info(f"recording finalised: {self._recorder.path}")
+                rec.close()
+            if rec.failure is None:
+                self.get_logger().info(f"recording finalised: {rec.path}")
+            else:
+                self.get_logger().warn(f"recording stopped early ({rec.failure}): {rec.path} holds what was written")
 
 
 def _base_config(device_preset: str) -> EmulatorConfig:

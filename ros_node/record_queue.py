@@ -1,0 +1,195 @@
+"""Recording off the pacer thread: a bounded queue and a writer thread that owns the MCAP file.
+
+The pacer (``/imu`` samples and the emulator's internals) and the executor (raw input,
+diagnostics) only append a compact item to a ``collections.deque`` (atomic, no lock); the
+writer thread builds and serializes the messages and writes them with
+:class:`ros_node.recorder.RunRecorder`. So a slow disk, a flush stall or a failing write never
+delays a tick or a callback, the way rosbag2 writes from its own thread.
+
+* **Bounded.** At most ``max_items`` items wait (default about 10 s of a 1 kHz node); beyond,
+  an item is dropped and its messages counted as *not recorded*, never an ``/imu`` sample.
+* **Failure.** A write error (ENOSPC, EIO, the directory removed, a read-only remount) stops the
+  recording: the writer closes what it can, records the reason, and counts every later message
+  as not recorded. Publishing goes on. :attr:`RecordQueue.status` tells /diagnostics.
+"""
+from __future__ import annotations
+
+import threading
+from collections import deque
+
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Imu
+
+from ros_node import recorder as R
+
+_NS = 1_000_000_000
+#: internals topics in the order of an ``internals`` item's rows
+_INTERNALS = (R.TRUE_RATE_TOPIC, R.IN_PHASE_TOPIC, R.QUADRATURE_TOPIC, R.DRIVE_AMPLITUDE_TOPIC)
+
+
+class RecordQueue:
+    """Queue of recording items and the writer thread that drains it into a :class:`~ros_node.recorder.RunRecorder`.
+
+    Parameters
+    ----------
+    recorder : RunRecorder
+        Open recording, owned by the writer thread from here on.
+    frame_id : str
+        Frame of the recorded messages.
+    max_items : int
+        Queue bound (items; an item is one tick's samples, one input, or one diagnostics array).
+    period_s : float
+        How often the writer drains the queue (s).
+    """
+
+    def __init__(self, recorder, frame_id: str, max_items: int = 20000, period_s: float = 0.02, logger=None):
+        self.recorder = recorder
+        self.path = recorder.path
+        self.max_items = int(max_items)
+        self._q: deque = deque()
+        self._imu = Imu()
+        self._imu.orientation_covariance[0] = -1.0
+        self._imu.linear_acceleration_covariance[0] = -1.0
+        self._imu.header.frame_id = frame_id
+        self._vec = Vector3Stamped()
+        self._vec.header.frame_id = frame_id
+        self._period_s = period_s
+        self._logger = logger
+        self._stop = threading.Event()
+        self.recorded = 0  # messages written
+        self.not_recorded = 0  # messages dropped (queue full, or after a failure)
+        self.failure: str | None = None
+        self.finished = False
+        self._thread = threading.Thread(target=self._run, name="gyro_sim_recorder", daemon=True)
+        self._thread.start()
+
+    # -- producers (pacer, executor)
+    def submit(self, item: tuple, n_messages: int = 1) -> None:
+        """Queue one item (never blocks); dropped and counted if the queue is full or recording stopped."""
+        if self.failure is not None or self.finished or len(self._q) >= self.max_items:
+            self.not_recorded += n_messages
+            return
+        self._q.append(item)
+
+    def imu_static(self, covariance, frame_id: str) -> None:
+        """The recorded /imu's covariance and frame (after a parameter change)."""
+        self.submit(("static", tuple(covariance), frame_id), 0)
+
+    def samples(self, stamps, rates, internals=None, internal_stamps=None) -> None:
+        """One tick's ``/imu`` samples (stamps ns, rates rows) and, if given, the internals rows
+        ``(true, in-phase, quadrature, drive amplitude)``, each ``n`` rows of 3, at
+        ``internal_stamps`` (the grid times; default the /imu stamps)."""
+        n = len(stamps)
+        self.submit(("samples", stamps, rates, internals, internal_stamps or stamps),
+                    n * (1 + (4 if internals is not None else 0)))
+
+    def write(self, topic: str, data: bytes, log_ns: int) -> None:
+        """Serialized bytes of a message on a declared topic (input, diagnostics, events)."""
+        self.submit(("raw", topic, data, log_ns))
+
+    @property
+    def closed(self) -> bool:
+        return self.finished or self.failure is not None
+
+    @property
+    def pending(self) -> int:
+        return len(self._q)
+
+    @property
+    def status(self) -> dict:
+        """For /diagnostics: state, reason, messages recorded, not recorded, queued, path."""
+        state = "failed" if self.failure is not None else ("finished" if self.finished else "recording")
+        return dict(state=state, reason=self.failure or "", recorded=self.recorded, not_recorded=self.not_recorded,
+                    queued=len(self._q), path=str(self.path))
+
+    # -- the writer thread
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._stop.wait(self._period_s)
+            self._drain()
+
+    def _drain(self) -> None:
+        q = self._q
+        rec = self.recorder
+        try:
+            while q:
+                self._write(q.popleft())
+            if self.failure is None and not self.finished:
+                rec.maybe_flush()
+        except Exception as exc:  # noqa: BLE001 - any write failure stops the recording, never the node
+            self._fail(exc)
+
+    def _write(self, item: tuple) -> None:
+        if self.failure is not None:
+            self.not_recorded += _messages(item)
+            return
+        kind = item[0]
+        rec = self.recorder
+        if kind == "raw":
+            rec.write(item[1], item[2], item[3])
+            self.recorded += 1
+        elif kind == "static":
+            self._imu.angular_velocity_covariance = list(item[1])
+            self._imu.header.frame_id = self._vec.header.frame_id = item[2]
+        elif kind == "flush":
+            rec.flush()
+        else:
+            self._write_samples(*item[1:])
+
+    def _write_samples(self, stamps, rates, internals, istamps) -> None:
+        rec, msg, v = self.recorder, self._imu, self._vec
+        st, av = msg.header.stamp, msg.angular_velocity
+        for s, r in zip(stamps, rates, strict=True):
+            st.sec, st.nanosec = divmod(s, _NS)
+            av.x, av.y, av.z = r
+            rec.write(R.IMU_TOPIC, serialize_message(msg), s)
+        self.recorded += len(stamps)
+        if internals is None:
+            return
+        vs, vec = v.header.stamp, v.vector
+        for topic, rows in zip(_INTERNALS, internals, strict=True):
+            for s, r in zip(istamps, rows, strict=True):
+                vs.sec, vs.nanosec = divmod(s, _NS)
+                vec.x, vec.y, vec.z = r
+                rec.write(topic, serialize_message(v), s)
+        self.recorded += 4 * len(stamps)
+
+    def _fail(self, exc: BaseException) -> None:
+        reason = f"{type(exc).__name__}: {getattr(exc, 'strerror', None) or exc}"
+        if isinstance(exc, OSError) and exc.errno is not None:
+            reason = f"{exc.strerror} (errno {exc.errno})"
+        self.failure = reason
+        while self._q:
+            self.not_recorded += _messages(self._q.popleft())
+        try:
+            self.recorder.close()
+        except Exception:  # noqa: BLE001 - closing a failed file may fail again; what was written stays
+            pass
+        if self._logger is not None:
+            self._logger.error(f"recording stopped: {reason}; /imu goes on ({self.path})")
+
+    def flush(self) -> None:
+        """Ask the writer to close the current chunk (e.g. after each diagnostics)."""
+        self.submit(("flush",), 0)
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Drain the queue, write the summary and close the file (idempotent; errors are recorded, not raised)."""
+        if self.finished:
+            return
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout=timeout_s)
+        self._drain()
+        if self.failure is None:
+            try:
+                self.recorder.close()
+            except Exception as exc:  # noqa: BLE001
+                self._fail(exc)
+        self.finished = True
+
+
+def _messages(item: tuple) -> int:
+    if item[0] == "samples":
+        return len(item[1]) * (1 + (4 if item[3] is not None else 0))
+    return 1 if item[0] == "raw" else 0
