@@ -26,7 +26,7 @@ f = 0.2, 0.3, 0.5 Hz. The test process collects ``/imu`` (best effort, as publis
   ~100 filter time constants long, so their means are independent.
 
   Tolerances: every block mean within ``5 sigma_b`` plus the lag misfit allowance
-  ``max |d truth / dt| x 5 ms`` (<= 16 mrad/s: the fitted tau's uncertainty is ~4 ms), over
+  ``max |d truth / dt| x 5 ms`` (<= 16 mrad/s; the fitted tau scatters by ~2-3 ms), over
   ~37 blocks x 3 axes a false alarm < 1e-4; and ``chi^2 = sum (mean / sigma_b)^2`` below its
   1 - 1e-4 quantile (a gain error of 10 % or more, or extra noise, fails it). The lag misfit
   adds < 0.02 per block to chi^2 (9 mrad/s against 63).
