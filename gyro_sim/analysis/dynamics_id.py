@@ -515,8 +515,8 @@ def _gate(value, snr, key):
 
 
 def step_ensemble(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=None, band: float = 0.02,
-                  min_rel_step: float = 0.05, max_window_s: float = 1.0, pre_s: float = 0.02):
-    """Ensemble average of all steps of ``axis`` (module doc); None without a step."""
+                  min_rel_step: float = 0.05, max_window_s: float = 1.0, pre_s: float = 0.02, fit: bool = True):
+    """Ensemble average of all steps of ``axis`` (module doc); None without a step (``fit=False``: no model fit)."""
     ev = step_events(t_s, y, segments, fs_hz, axis, per_sample, ref_t_s, min_rel_step, pre_s)
     if not ev:
         return None
@@ -547,8 +547,8 @@ def step_ensemble(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=
             "settling",
         ),
     }
-    fit = None
-    if snr >= SNR_MIN["bandwidth"] or not np.isfinite(snr):
+    do_fit, fit = fit, None
+    if do_fit and (snr >= SNR_MIN["bandwidth"] or not np.isfinite(snr)):
         ft = fit_second_order(grid, avg, acov / w.sum(), fs_hz)
         if ft is not None:
             (fn, zeta, tau), cov, rms, at_bound = ft
@@ -602,7 +602,7 @@ def step_ensemble(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=
             "resolved": False,
             "values": None,
             "sigma": None,
-            "reason": f"not resolved (step/noise SNR = {snr:.3g} < {SNR_MIN['bandwidth']:g}; about "
+            "reason": "not fitted" if not do_fit else f"not resolved (step/noise SNR = {snr:.3g} < {SNR_MIN['bandwidth']:g}; about "
             f"{int(np.ceil(len(ev) * (SNR_MIN['bandwidth'] / max(snr, 1e-9)) ** 2))} such steps needed)"
             if snr < SNR_MIN["bandwidth"]
             else "not resolved (fit failed)",

@@ -13,18 +13,24 @@ with ``out_dir``, writes ``report.json``, ``report.md`` and PNG plots:
 Which samples feed which figure
 -------------------------------
 * Scale factor etc.: settled piecewise-constant reference segments
-  (:mod:`gyro_sim.analysis.scale_factor`); the settling margin is
-  ``settle_s`` or, by default, 1.5x the longest resolved 2 % settling time of
-  the step ensembles (measured, else fitted; at least 20 ms, at most half
-  the median segment).
-* Noise: without a reference, the longest gap-free stretch; with one, the
-  longest settled constant-reference segment within a gap-free stretch
-  (a rest period), its mean removed.
+  (:mod:`gyro_sim.analysis.scale_factor`, generalised least squares with the segment-mean
+  variances of :mod:`gyro_sim.analysis.noise_model`); the settling margin is ``settle_s`` or, by
+  default, never shorter than the device's 2 % settling time from the recorded rate transfer, a
+  longer resolved step-ensemble settling time winning, and 0.5 s for a foreign recording
+  without either (:mod:`gyro_sim.analysis.settling`). Segments that never settle (streamed
+  sines, chirps) and settled parts shorter than the minimum averaging window are left out and
+  counted. Nonlinearity, asymmetry and cross-axis terms are given only above their noise floor.
+* Noise: the Allan deviation of the longest gap-free stretch without a reference; with one,
+  of the longest settled constant-reference segment within a gap-free stretch (a rest
+  period), its mean removed. The angle random walk with a 95 % interval from the block means
+  of all settled segments (the noise model of the scale-factor fit), or of the gap-free
+  stretch without a reference.
 * Dynamics: steps between consecutive settled segments, averaged per axis
   (:func:`gyro_sim.analysis.dynamics_id.step_ensemble`, SNR-gated metrics);
   single steps are listed only when their own SNR >= 5. The frequency
   response from the longest stretch where the reference keeps changing
-  (chirp, random), else the bandwidth and group delay (+- 1 sigma) of the
+  (chirp, random, streamed sine: no hold long enough to give a settled segment; a single tone
+  by a sine fit), else the bandwidth and group delay (+- 1 sigma) of the
   2nd-order + dead-time fit to the averaged step, or "not resolved" with
   the SNR.
 * Timing (:mod:`gyro_sim.analysis.timing`): stamp latency of the IMU against the true sample
@@ -41,13 +47,22 @@ from pathlib import Path
 import numpy as np
 
 from gyro_sim.analysis import dynamics_id as dyn
+from gyro_sim.analysis import settling
 from gyro_sim.analysis.allan import allan_analysis
 from gyro_sim.analysis.loading import RunData, load_run, longest_uniform_stretch
-from gyro_sim.analysis.scale_factor import detect_segments, fit_scale_factors
+from gyro_sim.analysis.noise_model import MIN_BLOCK_S, estimate_segment_noise
+from gyro_sim.analysis.scale_factor import (
+    EXCLUDED_SHORT,
+    EXCLUDED_TRANSIENT,
+    FLOOR_ALPHA,
+    Segment,
+    detect_segments,
+    fit_scale_factors,
+)
 from gyro_sim.analysis.timing import analyze_timing, render_timing_markdown
 from gyro_sim.jsonable import to_jsonable
 
-__all__ = ["analyze", "analyze_data", "write_report", "render_markdown"]
+__all__ = ["analyze", "analyze_data", "write_report", "render_markdown", "render_summary"]
 _AX = "xyz"
 RAD_S_TO_DEG_H = math.degrees(1.0) * 3600.0
 
@@ -82,50 +97,77 @@ def _run_summary(data: RunData) -> dict:
 
 
 def _ensemble_settling_times(data: RunData, segments) -> list:
-    """2 % settling time (s) of each axis's step ensemble: measured where resolved, else fitted."""
+    """2 % settling time (s) of each axis's step ensemble: measured where resolved, else fitted (the fit only
+    when the measurement is not resolved)."""
     times = []
     for i in data.axes:
-        e = dyn.step_ensemble(data.t_s, data.rate, segments, data.fs_hz, i, data.reference_per_sample,
-                              data.reference_t_s)
+        args = (data.t_s, data.rate, segments, data.fs_hz, i, data.reference_per_sample, data.reference_t_s)
+        e = dyn.step_ensemble(*args, fit=False)
         if e is None:
             continue
         if e.metrics["settling_time_s"]["resolved"]:
             times.append(e.metrics["settling_time_s"]["value"])
-        elif e.fit.get("resolved") and e.fit["values"].get("settling_time_s") is not None:
+            continue
+        e = dyn.step_ensemble(*args)
+        if e.fit.get("resolved") and e.fit["values"].get("settling_time_s") is not None:
             times.append(e.fit["values"]["settling_time_s"])
     return times
 
 
-def _settling_margin(data: RunData, settle_s: float | None) -> tuple[float, str, float]:
-    """``(settle_s, rule, median segment length s)``: the margin dropped at the start of each segment."""
+def _settling_margin(data: RunData, settle_s: float | None):
+    """``(Margin, median segment length s, settled_ok or None)``: the margin dropped at the start of each
+    segment and the per-sample transient condition (see :mod:`gyro_sim.analysis.settling`)."""
     fs = data.fs_hz
     seg0 = detect_segments(data.reference, fs, settle_s=0.0, min_settled_s=0.0)
     med = float(np.median([(s.stop - s.start) / fs for s in seg0])) if seg0 else 0.0
+    tr = settling.device_transfer(data.metadata)
+    device = settling.settling_time_s(tr) if tr is not None else None
     if settle_s is not None:
-        return float(settle_s), "given", med
-    pass1 = min(0.2, 0.3 * med) if med else 0.1
-    times = _ensemble_settling_times(data, detect_segments(data.reference, fs, settle_s=pass1, min_settled_s=0.02))
-    settle = pass1 if not times else float(np.clip(1.5 * max(times), 0.02, max(0.02, 0.5 * med)))
-    how = ("auto: 1.5 x longest 2 % settling time (step ensemble)" if times else
-           "auto: no settling time resolved")
-    return settle, how, med
+        return settling.settling_margin(settle_s, device, None), med, None
+    ok = None
+    sigma = settling.noise_sigma(data.metadata, data.reference.shape[1])
+    if tr is not None and sigma is not None:
+        bound = settling.transient_bound(data.reference, settling.residual_envelope(tr, fs))
+        ok = np.all(bound <= settling.TRANSIENT_KAPPA * sigma[None, :], axis=1)
+    pass1 = device if device is not None else settling.DEFAULT_SETTLE_S
+    times = _ensemble_settling_times(data, detect_segments(data.reference, fs, settle_s=pass1,
+                                                           min_settled_s=MIN_BLOCK_S, settled_ok=ok))
+    return settling.settling_margin(None, device, max(times) if times else None), med, ok
 
 
 def _scale_factor_part(res: dict, data: RunData, settle_s: float | None):
-    """Settled segments and the scale-factor fits into ``res``; returns ``(segments, fits)``."""
-    settle, how, med = _settling_margin(data, settle_s)
-    segs, fits = fit_scale_factors(data.reference, data.rate, data.fs_hz, data.axes, settle_s=settle,
-                                   min_settled_s=0.02)
-    res["segments"] = {"count": len(segs), "settle_s": settle, "settle_rule": how, "median_segment_s": med}
+    """Settled segments and the scale-factor fits into ``res``; returns the :class:`ScaleFactorResult`."""
+    margin, med, ok = _settling_margin(data, settle_s)
+    sfr = fit_scale_factors(data.reference, data.rate, data.fs_hz, data.axes, settle_s=margin.settle_s,
+                            settled_ok=ok)
+    n_settle = settling.margin_samples(margin.settle_s, data.fs_hz)
+    counts = sfr.excluded_counts()
+    used = [(s.settled_start - s.start) / data.fs_hz for s in sfr.segments]
+    res["segments"] = {"count": len(sfr.segments), "settle_s": n_settle / data.fs_hz, "settle_rule": margin.rule,
+                       "transient_bound": ok is not None, "transient_kappa": settling.TRANSIENT_KAPPA,
+                       "margin_used_s": [min(used), max(used)] if used else None,
+                       "device_settling_time_s": margin.device_s, "ensemble_settling_time_s": margin.ensemble_s,
+                       "median_segment_s": med, "min_averaging_s": sfr.window_n / data.fs_hz,
+                       "excluded": {k: {"count": v, "reason": EXCLUDED_TRANSIENT if k == "transient" else
+                                        f"{EXCLUDED_SHORT} ({1e3 * sfr.window_n / data.fs_hz:.0f} ms)",
+                                        "duration_s": sum(e.stop - e.start for e in sfr.excluded
+                                                          if e.reason == k) / data.fs_hz}
+                                    for k, v in counts.items()}}
+    res["noise_model"] = {_AX[i]: (m.as_dict() if m is not None else None) for i, m in sfr.noise.items()}
     sf = {}
     for i in data.axes:
-        f = fits.get(i)
+        f = sfr.fits.get(i)
         sf[_AX[i]] = f.as_dict() if f is not None else None
     res["scale_factor"] = sf
     if not any(v is not None for v in sf.values()):
         res["notes"].append("no scale-factor fit: the reference has fewer than two settled constant "
                             "segments with different rates on any axis")
-    return segs, fits
+    for ax, f in sf.items():
+        if f is not None and f["interval_scaled"]:
+            res["notes"].append(f"axis {ax}: the segment means scatter more than the noise allows (chi2/dof "
+                                f"{f['chi2'] / f['chi2_dof']:.3g}, p = {f['fit_p_value']:.2g}): nonlinearity or "
+                                "drift; the scale-factor and bias intervals are scaled by sqrt(chi2/dof)")
+    return sfr
 
 
 def _step_part(res: dict, plot: dict, data: RunData, segs) -> dict:
@@ -151,9 +193,27 @@ def _step_part(res: dict, plot: dict, data: RunData, segs) -> dict:
     return ens
 
 
-def _varying_reference_responses(data: RunData, fits: dict, sl: slice, min_coherence: float):
+def _tone_hz(t_s: np.ndarray, x: np.ndarray, fs: float) -> float | None:
+    """The frequency (Hz) of a tonal reference, or None: the sine at the peak of the 8x zero-padded
+    spectrum must carry >= 75 % of the reference's variance (a streamed sine whose holds the
+    recording jittered still does; a chirp or a random reference does not). For a linear device
+    the ratio of the output's and the reference's components at that frequency is ``T(f0)``,
+    whatever else the reference carries, up to the leakage of the rest over the window."""
+    xc = x - x.mean()
+    n_fft = 8 * 2 ** int(np.ceil(np.log2(len(xc))))
+    f = np.fft.rfftfreq(n_fft, 1 / fs)
+    f0 = float(f[1 + np.argmax(np.abs(np.fft.rfft(xc, n_fft))[1:])])
+    w = 2 * np.pi * f0
+    A = np.column_stack([np.cos(w * t_s), np.sin(w * t_s), np.ones_like(t_s)])
+    c, *_ = np.linalg.lstsq(A, xc, rcond=None)
+    return f0 if np.var(xc - A @ c) <= 0.25 * np.var(xc) else None
+
+
+def _varying_reference_responses(data: RunData, fits: dict, sl: slice, min_coherence: float, noise: dict):
     """Cross-spectral responses over the varying stretch ``sl`` (a sine fit for a tonal reference).
 
+    A sine fit's gain has the 1-sigma ``sqrt(2 S0 / n) / |X|`` (``S0`` the noise model's sum of
+    the autocovariance, flat near the tone; ``X`` the reference's complex amplitude, ``n`` samples).
     Returns ``([(FrequencyResponse, source)], [sine fit dict])``.
     """
     fs, ref, y = data.fs_hz, data.reference, data.rate
@@ -162,20 +222,30 @@ def _varying_reference_responses(data: RunData, fits: dict, sl: slice, min_coher
         x = ref[sl, i]
         if np.ptp(x) <= 0:
             continue
-        fr = dyn.frequency_response_csd(x, y[sl, i], fs, i, min_coherence=min_coherence)
-        # tonal reference (single sine): one gain/phase point by sine fit
-        _, pxx = dyn.signal.welch(x - x.mean(), fs=fs, nperseg=min(len(x), 1024))
-        if pxx.max() > 0.8 * pxx.sum():
-            f0 = float(np.fft.rfftfreq(len(x), 1 / fs)[np.argmax(np.abs(np.fft.rfft(x - x.mean())))])
+        f0 = _tone_hz(data.t_s[sl], x, fs)
+        if f0 is not None:
             g = dyn.sine_fit(data.t_s[sl], x, y[sl, i], f0)
-            sine_fits.append({"axis": _AX[i], "f_hz": f0, "gain": float(abs(g)),
+            m = noise.get(i)
+            amp = abs(_amplitude(data.t_s[sl], x, f0))
+            sig = None if m is None or amp == 0 else float(np.sqrt(2 * m.s0 / len(x)) / amp)
+            sine_fits.append({"axis": _AX[i], "f_hz": f0, "gain": float(abs(g)), "gain_sigma": sig,
                               "phase_deg": float(np.degrees(np.angle(g))),
-                              "delay_s": float(-np.angle(g) / (2 * np.pi * f0))})
+                              "delay_s": float(-np.angle(g) / (2 * np.pi * f0)),
+                              "source": f"{sl.start / fs:.1f}-{sl.stop / fs:.1f} s"})
             continue
+        fr = dyn.frequency_response_csd(x, y[sl, i], fs, i, min_coherence=min_coherence)
         dc = fits.get(i).scale_factor if fits.get(i) is not None else None
         dyn.bandwidth_and_delay(fr, dc)
         frs.append((fr, f"{sl.start / fs:.1f}-{sl.stop / fs:.1f} s"))
     return frs, sine_fits
+
+
+def _amplitude(t_s, x, f_hz) -> complex:
+    """Complex amplitude of ``x`` at ``f_hz`` (LS on cos, sin, 1)."""
+    w = 2 * np.pi * f_hz
+    A = np.column_stack([np.cos(w * t_s), np.sin(w * t_s), np.ones_like(t_s)])
+    c, *_ = np.linalg.lstsq(A, x, rcond=None)
+    return complex(c[0], -c[1])
 
 
 def _ensemble_responses(fs: float, ens: dict):
@@ -204,13 +274,18 @@ def _ensemble_responses(fs: float, ens: dict):
     return frs, unresolved
 
 
-def _frequency_part(res: dict, plot: dict, data: RunData, fits: dict, ens: dict, min_coherence: float) -> None:
-    """Frequency responses into ``res`` and ``plot``: from a varying reference, else from the step ensembles."""
+def _frequency_part(res: dict, plot: dict, data: RunData, sfr, ens: dict, min_coherence: float) -> None:
+    """Frequency responses into ``res`` and ``plot``: from a varying reference, else from the step ensembles.
+
+    The reference "keeps changing" where no hold is long enough to give a settled segment (the
+    settling margin plus the minimum averaging window): the stretches the fit left out.
+    """
     sine_fits, unresolved = [], []
-    stretches = dyn.varying_stretches(data.reference, data.fs_hz, min_s=1.0)
+    hold_n = settling.margin_samples(res["segments"]["settle_s"], data.fs_hz) + sfr.window_n - 1
+    stretches = dyn.varying_stretches(data.reference, data.fs_hz, min_s=1.0, hold_s=hold_n / data.fs_hz)
     if stretches:
         sl = max(stretches, key=lambda s: s.stop - s.start)
-        frs, sine_fits = _varying_reference_responses(data, fits, sl, min_coherence)
+        frs, sine_fits = _varying_reference_responses(data, sfr.fits, sl, min_coherence, sfr.noise)
     else:
         frs, unresolved = _ensemble_responses(data.fs_hz, ens)
     if sine_fits:
@@ -236,6 +311,10 @@ def _noise_part(res: dict, plot: dict, data: RunData, segs) -> None:
     res["allan_deviation"] = {_AX[i]: {"taus_s": a["taus_s"], "adev_rad_s": a["adev"], "ci_low": a["ci_low"],
                                        "ci_high": a["ci_high"]} for i, a in allan.items()}
     plot["allan"] = allan
+    if "noise_model" not in res:  # no reference: the block means of the gap-free stretch
+        seg = [Segment(sl.start, sl.stop, sl.start, (0.0, 0.0, 0.0))]
+        models = {i: estimate_segment_noise(data.rate, seg, i, fs) for i in axes}
+        res["noise_model"] = {_AX[i]: (m.as_dict() if m is not None else None) for i, m in models.items()}
     if y.shape[0] / fs < 30:
         res["notes"].append(f"noise record only {y.shape[0] / fs:.1f} s: bias instability and rate random walk "
                             "need minutes to hours")
@@ -264,10 +343,11 @@ def analyze_data(data: RunData, settle_s: float | None = None, min_coherence: fl
     plot: dict = {}
     segs = []
     if data.reference is not None:
-        segs, fits = _scale_factor_part(res, data, settle_s)
+        sfr = _scale_factor_part(res, data, settle_s)
+        segs = sfr.segments
         ens = _step_part(res, plot, data, segs)
-        _frequency_part(res, plot, data, fits, ens, min_coherence)
-        plot["fits"] = {i: (fits[i].as_dict() if fits.get(i) is not None else None) for i in data.axes}
+        _frequency_part(res, plot, data, sfr, ens, min_coherence)
+        plot["fits"] = {i: (sfr.fits[i].as_dict() if sfr.fits.get(i) is not None else None) for i in data.axes}
     else:
         res["notes"].append("no reference topic (/gyro_sim/true_rate or /angular_rate_cmd): "
                             "scale factor, nonlinearity and dynamics not computed")
@@ -346,6 +426,83 @@ def _step_section(res: dict) -> list:
     return L
 
 
+def _figure(value, floor, resolved, spec: str = ".3g") -> str:
+    """A nonlinearity/asymmetry/cross-axis cell: the value above its noise floor, else "not resolved"."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    if floor is None:
+        return f"{format(value, spec)} (no noise floor)"
+    if not resolved:
+        return f"not resolved (noise floor {format(floor, spec)})"
+    return f"{format(value, spec)} (noise floor {format(floor, spec)})"
+
+
+def _sf_section(res: dict) -> list:
+    """The scale-factor section: segments used and left out, then the table (deg/h, %)."""
+    seg = res["segments"]
+    L = ["", "## Scale factor and bias (least squares over settled segments)", "",
+         f"{seg['count']} settled segments, settling margin {seg['settle_s'] * 1e3:.3g} ms ({seg['settle_rule']}); "
+         f"minimum averaging window {seg['min_averaging_s'] * 1e3:.3g} ms."]
+    used = seg.get("margin_used_s")
+    if seg.get("transient_bound") and used and used[1] > seg["settle_s"] + 1e-9:
+        L.append(f"Where the transient bound of the reference history stayed above {seg['transient_kappa']:g} x the "
+                 f"noise sigma (large steps), the margin was longer: {used[0] * 1e3:.3g}-{used[1] * 1e3:.3g} ms.")
+    for ex in seg["excluded"].values():
+        if ex["count"]:
+            L.append(f"Left out: {ex['count']} segment(s), {ex['duration_s']:.3g} s: {ex['reason']}.")
+    L += ["", "Intervals 95 % (Student t on the noise model's degrees of freedom); nonlinearity, asymmetry and "
+          f"cross-axis terms only above the level the noise alone exceeds with probability {FLOOR_ALPHA:.2g} "
+          "(0.1 % for the whole table).", "",
+          "| axis | scale factor (95 %) | bias (deg/h, 95 %) | nonlinearity (% FS) | FS (deg/s) | asymmetry (%) | "
+          "cross-axis (%) |", "|---|---|---|---|---|---|---|"]
+    for ax, f in res["scale_factor"].items():
+        if f is None:
+            L.append(f"| {ax} | not exercised | | | | | |")
+            continue
+        cross = ", ".join(f"{k}: " + _figure(100 * v, None if f["cross_axis_floor"].get(k) is None else
+                                             100 * f["cross_axis_floor"][k], f["cross_axis_resolved"].get(k))
+                          for k, v in f["cross_axis"].items() if v is not None) or "-"
+        ci = f["scale_factor_ci95"]
+        sf = f"{f['scale_factor']:.5g}" + (f" +- {ci:.2g}" if ci is not None else "")
+        bci = f["bias_ci95_rad_s"]
+        bias = f"{f['bias_rad_s'] * RAD_S_TO_DEG_H:.4g}" + ("" if bci is None else f" +- {bci * RAD_S_TO_DEG_H:.2g}")
+        L.append(f"| {ax} | {sf} | {bias} | "
+                 f"{_figure(f['nonlinearity_pct_fs'], f['nonlinearity_floor_pct_fs'], f['nonlinearity_resolved'])} | "
+                 f"{math.degrees(f['full_scale_rad_s']):.4g} | "
+                 f"{_figure(f['asymmetry_pct'], f['asymmetry_floor_pct'], f['asymmetry_resolved'])} | {cross} |")
+    return L
+
+
+def _arw_lines(res: dict) -> list:
+    """The angle random walk of the noise model (block means), 95 %, in deg/sqrt(h)."""
+    nm = {k: v for k, v in (res.get("noise_model") or {}).items() if v}
+    if not nm:
+        return []
+    k = math.degrees(1) * 60
+    src = "the settled segments" if res.get("segments") else "the gap-free stretch"
+    L = ["", f"Angle random walk from the block means of {src} (95 %):", ""]
+    for ax, m in nm.items():
+        L.append(f"- {ax}: N = {m['arw_rad_s_rthz'] * k:.4g} [{m['ci_low'] * k:.4g}, {m['ci_high'] * k:.4g}] "
+                 f"deg/sqrt(h) = {m['arw_rad_s_rthz']:.4g} rad/s/sqrt(Hz) ({m['blocks']} blocks of "
+                 f"{m['block_s'] * 1e3:.3g} ms, {m['dof']} degrees of freedom)")
+    return L
+
+
+def render_summary(res: dict, plots: dict) -> str:
+    """The short report ``gyro-sim analyze --summary`` prints: the scale-factor table, the ARW, the plots."""
+    L = [f"gyro-sim analyze: {res['file']} ({res['samples']} samples, {res['duration_s']:.1f} s at "
+         f"{res['sample_rate_hz']:.4g} Hz)"]
+    if res.get("scale_factor"):
+        L += _sf_section(res)
+    L += _arw_lines(res)
+    pngs = [v for k, v in plots.items() if v and str(v).endswith(".png")]
+    if pngs:
+        L += ["", f"Plots in {os.path.dirname(pngs[0])}/: " + ", ".join(os.path.basename(v) for v in pngs)]
+    if plots.get("report_md"):
+        L.append(f"Full report: {plots['report_md']}")
+    return "\n".join(L) + "\n"
+
+
 def render_markdown(res: dict, plots: dict) -> str:
     """The Markdown report: rates in deg/s, deg/h and deg/sqrt(h), times in ms (``res`` stays SI).
 
@@ -365,21 +522,8 @@ def render_markdown(res: dict, plots: dict) -> str:
         L.append(f"- reader: {res['read_report'].get('description')}")
     if res["notes"]:
         L += ["", "## Notes", ""] + [f"- {n}" for n in res["notes"]]
-    sf = res.get("scale_factor")
-    if sf:
-        L += ["", "## Scale factor and bias (least squares over settled segments)", "",
-              f"{res['segments']['count']} segments, settling margin {res['segments']['settle_s'] * 1e3:.0f} ms "
-              f"({res['segments']['settle_rule']}).", "",
-              "| axis | scale factor | 95 % | bias (deg/h) | nonlinearity (% FS) | FS (deg/s) | asymmetry (%) | "
-              "cross-axis (%) |", "|---|---|---|---|---|---|---|---|"]
-        for ax, f in sf.items():
-            if f is None:
-                L.append(f"| {ax} | not exercised | | | | | | |")
-                continue
-            cross = ", ".join(f"{k}: {100 * v:.3g}" for k, v in f["cross_axis"].items() if v is not None) or "-"
-            L.append(f"| {ax} | {f['scale_factor']:.6g} | {_fmt(f['scale_factor_ci95'], '.2g')} | "
-                     f"{f['bias_rad_s'] * RAD_S_TO_DEG_H:.4g} | {f['nonlinearity_pct_fs']:.3g} | "
-                     f"{math.degrees(f['full_scale_rad_s']):.4g} | {_fmt(f['asymmetry_pct'], '.3g')} | {cross} |")
+    if res.get("scale_factor"):
+        L += _sf_section(res)
     nz = res.get("noise", {})
     if nz.get("axes"):
         L += ["", "## Noise (overlapping Allan deviation, 68 % confidence intervals)", "",
@@ -391,8 +535,20 @@ def render_markdown(res: dict, plots: dict) -> str:
                      f"{_term(a['bias_instability_rad_s'], RAD_S_TO_DEG_H, '')} | "
                      f"{_term(a['rrw_rad_s_rts'], RAD_S_TO_DEG_H * 60, '')} | "
                      f"{_term(a['arw_rad_s_rthz'], 1.0, '')} |")
+    L += _arw_lines(res)
     if res.get("step_response") or res.get("steps"):
         L += _step_section(res)
+    L += _frequency_section(res)
+    if res.get("timing"):
+        L += render_timing_markdown(res["timing"])
+    if plots:
+        L += ["", "## Plots", ""] + [f"![{k}]({os.path.basename(v)})" for k, v in plots.items() if v]
+    L.append("")
+    return "\n".join(L)
+
+
+def _frequency_section(res: dict) -> list:
+    L = []
     if res.get("frequency_response"):
         L += ["", "## Frequency response", "", "| axis | method | source | -3 dB bandwidth (Hz) | group delay (ms) |",
               "|---|---|---|---|---|"]
@@ -404,14 +560,11 @@ def render_markdown(res: dict, plots: dict) -> str:
                      f"{_pm(f['bandwidth_hz'], f.get('bandwidth_sigma_hz'), 1.0, '.4g')} | "
                      f"{_pm(f['group_delay_s'], f.get('group_delay_sigma_s'), 1e3, '.3g')} |")
     if res.get("sine_fits"):
-        L += ["", "Sine fits: " + "; ".join(f"axis {s['axis']} at {s['f_hz']:.3g} Hz: gain {s['gain']:.4g}, "
-                                            f"phase {s['phase_deg']:.3g} deg" for s in res["sine_fits"])]
-    if res.get("timing"):
-        L += render_timing_markdown(res["timing"])
-    if plots:
-        L += ["", "## Plots", ""] + [f"![{k}]({os.path.basename(v)})" for k, v in plots.items() if v]
-    L.append("")
-    return "\n".join(L)
+        L += ["", "Sine fits over the streamed reference (gain +- 1 sigma): " + "; ".join(
+            f"axis {s['axis']} at {s['f_hz']:.3g} Hz ({s['source']}): gain "
+            f"{_pm(s['gain'], s.get('gain_sigma'), 1.0, '.4g')}, phase {s['phase_deg']:.3g} deg"
+            for s in res["sine_fits"])]
+    return L
 
 
 def write_report(res: dict, out_dir, make_plots: bool = True) -> dict:
@@ -501,23 +654,28 @@ def analyze(path, imu_topic: str | None = None, reference_topic: str | None = No
 
     Examples
     --------
-    A 2 s synthetic run at 400 Hz (1 s rest, then +-0.5 rad/s on x for 0.5 s each) with a
-    scale factor of 1.01 and white noise of 1 mrad/s per sample, i.e. an angle random walk of
-    ``1e-3 / sqrt(400) = 5e-5`` rad/s/sqrt(Hz), written to MCAP and analysed:
+    A 22 s synthetic run at 400 Hz (20 s rest, then +-0.5 rad/s on x for 1 s each) with a scale
+    factor of 1.01 and white noise of 1 mrad/s per sample, i.e. an angle random walk of
+    ``1e-3 / sqrt(400) = 5e-5`` rad/s/sqrt(Hz), written to MCAP without a device description
+    and analysed. The synthetic output has no dynamics, and the step ensemble (SNR ~ 1000)
+    resolves its settling: one sample.
 
     >>> import tempfile
     >>> from gyro_sim.runs import profiles, synth
-    >>> w = profiles.step_table(400.0, [0.5], 0.5, rest_s=1.0, axes=[0])
+    >>> w = profiles.step_table(400.0, [0.5], 1.0, rest_s=20.0, axes=[0])
     >>> t_s = np.arange(len(w)) / 400.0
     >>> y = 1.01 * w + 1e-3 * np.random.default_rng(0).standard_normal(w.shape)
     >>> with tempfile.TemporaryDirectory() as tmp:
     ...     res = analyze(synth.write_run_mcap(f"{tmp}/run.mcap", t_s, y, w))
+    >>> res["segments"]["settle_rule"], round(res["segments"]["settle_s"], 6), res["segments"]["count"]
+    ('step-ensemble 2 % settling time (no device metadata)', 0.0025, 3)
     >>> round(res["scale_factor"]["x"]["scale_factor"], 3)
     1.01
     >>> res["scale_factor"]["y"] is None  # y and z are not exercised
     True
-    >>> round(res["noise"]["axes"]["x"]["arw_rad_s_rthz"]["value"] / 5e-5, 1)
-    1.0
+    >>> nm = res["noise_model"]["x"]  # block means of the settled segments, 95 % interval
+    >>> round(nm["arw_rad_s_rthz"] / 5e-5, 1), nm["ci_low"] < 5e-5 < nm["ci_high"]
+    (1.0, True)
     """
     data = load_run(path, imu_topic, reference_topic)
     res = analyze_data(data, settle_s=settle_s)

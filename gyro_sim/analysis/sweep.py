@@ -519,8 +519,10 @@ def _fig3_points(out, fig, emu, cfg, settings: SweepSettings, fs: float):
     return pts
 
 
-def _analyse_case(index: int, out, cfg) -> dict:
-    """:func:`gyro_sim.analysis.report.analyze_data` of the emulator output, in memory."""
+def _analyse_case(index: int, out, cfg, fig: dict) -> dict:
+    """:func:`gyro_sim.analysis.report.analyze_data` of the emulator output, in memory, with the run's
+    metadata (the device's settling time for the scale-factor segments)."""
+    from gyro_sim import mcap as rec
     from gyro_sim.analysis.loading import RunData
     from gyro_sim.analysis.report import analyze_data
 
@@ -528,7 +530,7 @@ def _analyse_case(index: int, out, cfg) -> dict:
     data = RunData(path=f"<case {index}>", imu_topic="/imu", t_s=out.t_s - out.t_s[0], t0_ns=0,
                    rate=pad(out.rate_rad_s), fs_hz=cfg.output_rate_hz, axes=list(range(cfg.n_axes)),
                    reference_topic="/gyro_sim/true_rate", reference=pad(out.true_rate_rad_s),
-                   reference_per_sample=True)
+                   reference_per_sample=True, metadata=rec.run_metadata(rec.SOURCE_SYNTH, config=cfg, figures=fig))
     return analyze_data(data)
 
 
@@ -600,7 +602,7 @@ def run_case(index: int, params: dict, settings: SweepSettings) -> CaseResult:
     except Exception as exc:  # noqa: BLE001 - a refused case is a result, not a crash
         return CaseResult(index, dict(params), error=f"{type(exc).__name__}: {exc}",
                           wall_s=time.perf_counter() - t0)
-    res = _analyse_case(index, out, cfg)
+    res = _analyse_case(index, out, cfg, fig)
     metrics = _case_metrics(res, fig, _fig3_points(out, fig, emu, cfg, settings, cfg.output_rate_hz), cfg)
     mcap = None
     if settings.mcap_dir:

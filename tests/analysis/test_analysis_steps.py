@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from gyro_sim import mcap as rec
 from gyro_sim.analysis import dynamics_id as dyn
 from gyro_sim.analysis.loading import RunData
 from gyro_sim.analysis.report import analyze_data, render_markdown
@@ -14,11 +15,13 @@ from gyro_sim.runs import profiles, synth
 FS = 400.0
 
 
-def _rundata(out):
+def _rundata(out, emu=None):
+    """The run in memory; with ``emu`` it carries the emulator's metadata (the device's settling time)."""
     pad = lambda a: np.concatenate([a, np.zeros((a.shape[0], 3 - a.shape[1]))], axis=1)  # noqa: E731
+    meta = {} if emu is None else rec.run_metadata(rec.SOURCE_SYNTH, config=emu.config, figures=emu.figures())
     return RunData(path="<mem>", imu_topic="/imu", t_s=out.t_s - out.t_s[0], t0_ns=0, rate=pad(out.rate_rad_s),
                    fs_hz=FS, axes=[0], reference=pad(out.true_rate_rad_s), reference_topic="/gyro_sim/true_rate",
-                   reference_per_sample=True)
+                   reference_per_sample=True, metadata=meta)
 
 
 def _profile(level_deg_s, n_pairs, dwell_s=0.4, rest_s=1.0):
@@ -67,7 +70,7 @@ def test_default_noise_ensemble_bandwidth_within_15_percent():
     out, fig, emu = synth.emulate(_profile(100.0, 12, dwell_s=0.4), seed=7)
     sigma = float(np.sqrt(fig["rate_variance_rad2_s2"][0]))
     assert sigma > 0.2  # the realistic noisy device
-    res = analyze_data(_rundata(out))
+    res = analyze_data(_rundata(out, emu))
     (e,) = res["step_response"]
     assert e["n_steps"] == 24
     assert e["noise_sigma_rad_s"] == pytest.approx(sigma, rel=0.15)

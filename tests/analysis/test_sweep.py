@@ -12,8 +12,8 @@ from gyro_sim.cli.app import main
 from gyro_sim.validation import UserError
 
 QUIET = {"thermomechanical_noise": False, "pickoff_noise_f_rthz": 0.0, "angle_random_walk_rad_s_rthz": 1e-4}
-SETTINGS = sw.SweepSettings(n_axes=1, rate_max_rad_s=math.radians(900.0), n_levels=3, dwell_s=0.15, rest_s=0.1,
-                            noise_s=2.0, base=QUIET)
+SETTINGS = sw.SweepSettings(n_axes=1, rate_max_rad_s=math.radians(900.0), n_levels=3, dwell_s=0.25, rest_s=0.1,
+                            noise_s=4.0, base=QUIET)
 
 
 @pytest.fixture(scope="module")
