@@ -111,13 +111,17 @@ class RecordQueue:
 
     def _drain(self) -> None:
         q = self._q
-        rec = self.recorder
+        item, before = None, 0
         try:
             while q:
-                self._write(q.popleft())
+                item, before = q.popleft(), self.recorded
+                self._write(item)
+            item = None
             if self.failure is None and not self.finished:
-                rec.maybe_flush()
+                self.recorder.maybe_flush()
         except Exception as exc:  # noqa: BLE001 - any write failure stops the recording, never the node
+            if item is not None:  # the part of the item that did not reach the file
+                self.not_recorded += _messages(item) - (self.recorded - before)
             self._fail(exc)
 
     def _write(self, item: tuple) -> None:
@@ -144,7 +148,7 @@ class RecordQueue:
             st.sec, st.nanosec = divmod(s, _NS)
             av.x, av.y, av.z = r
             rec.write(R.IMU_TOPIC, serialize_message(msg), s)
-        self.recorded += len(stamps)
+            self.recorded += 1
         if internals is None:
             return
         vs, vec = v.header.stamp, v.vector
@@ -153,7 +157,7 @@ class RecordQueue:
                 vs.sec, vs.nanosec = divmod(s, _NS)
                 vec.x, vec.y, vec.z = r
                 rec.write(topic, serialize_message(v), s)
-        self.recorded += 4 * len(stamps)
+                self.recorded += 1
 
     def _fail(self, exc: BaseException) -> None:
         reason = f"{type(exc).__name__}: {getattr(exc, 'strerror', None) or exc}"

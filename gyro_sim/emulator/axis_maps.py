@@ -16,8 +16,8 @@ be exact but wasteful; a per-rate eigen-decomposition of ``Sigma`` (the earlier 
 
 Instead one **fixed orthonormal basis** ``P`` (``6 R x r``) of the rows of ``G`` over the whole
 series range is taken once per device: the right singular vectors of the stacked row-normalised
-``G(Omega_g) / d(0)`` on a grid ``Omega_g`` of ``[-rho/2, rho/2]``, kept down to singular value
-``sqrt(NOISE_REL_FLOOR)``. With ``eta = P^T xi`` (``r`` independent unit normals, since ``P`` has
+``G(Omega_g) / d(0)`` on a grid ``Omega_g`` of ``[-rho/2, rho/2]`` (the eigenvectors of its
+``6 R x 6 R`` Gram matrix), kept down to singular value ``sqrt(NOISE_REL_FLOOR)``. With ``eta = P^T xi`` (``r`` independent unit normals, since ``P`` has
 orthonormal columns)
 
 .. math::
@@ -102,9 +102,9 @@ class AxisMaps:
             d0 = np.sqrt((real_form(coef[0]) ** 2).sum(axis=1))  # the rows' norms at Omega = 0
             d0 = np.where(d0 > 0, d0, 1.0)
             stack = (g / d0[:, None]).reshape(-1, g.shape[2])
-            _, sv, vt = np.linalg.svd(stack, full_matrices=False)
-            r = max(1, int(np.count_nonzero(sv > np.sqrt(self.NOISE_REL_FLOOR))))
-            P = vt[:r].T
+            lam, V = np.linalg.eigh(stack.T @ stack)  # right singular vectors: sv^2 = lam (ascending)
+            r = max(1, int(np.count_nonzero(lam > self.NOISE_REL_FLOOR)))
+            P = V[:, ::-1][:, :r]
             got = self._basis_cache = (P, real_form(coef) @ P)
         return got
 
