@@ -47,6 +47,8 @@ class DiagnosticsMixin:
         hw = f"gyro_sim/{self.get_fully_qualified_name()}"
         arr.status = [self._device_status(hw), self._realtime_status(hw, self.counters, self._window),
                       self._input_status(now, hw, self.counters, self._window, kv)]
+        if self._recorder is not None:
+            arr.status.append(self._recording_status(hw))
         return arr
 
     def _end_window(self) -> None:
@@ -114,16 +116,8 @@ class DiagnosticsMixin:
             kv("emulator resets in window", w["resets"]),
             kv("lock wait max [s]", w["lock_wait_max_ns"] / _NS),
         ]
-        rec = self._recorder
-        if rec is not None:
-            rs = rec.status
-            rt.values += [kv("recording", rs["state"]), kv("recording path", rs["path"]),
-                          kv("recorded messages", rs["recorded"]), kv("not recorded", rs["not_recorded"]),
-                          kv("recording queue", rs["queued"]), kv("recording failure", rs["reason"] or "none")]
         level, msg = _OK, "ok"
-        if rec is not None and rec.failure is not None:
-            level, msg = _ERROR, f"recording failed: {rec.failure} ({rec.not_recorded} messages not recorded)"
-        elif w["resets"]:
+        if w["resets"]:
             level, msg = _ERROR, f"emulator reset ({c['emulator_resets']} so far): state was not finite"
         elif c["errors"]:
             level, msg = _ERROR, "tick errors"
@@ -172,6 +166,24 @@ class DiagnosticsMixin:
         else:
             inp.level, inp.message = bytes([_OK]), "ok"
         return inp
+
+    def _recording_status(self, hw: str) -> DiagnosticStatus:
+        """The recording part: OK while recording, ERROR after a write failure, WARN after a low-disk stop."""
+        st = DiagnosticStatus(name=f"{self._status_prefix()}: recording", hardware_id=hw)
+        rs = self._recorder.status
+        st.values = [kv("state", rs["state"]), kv("path", rs["path"]), kv("bytes", rs["bytes"]),
+                     kv("messages recorded", rs["recorded"]), kv("messages not recorded", rs["not_recorded"]),
+                     kv("queued", rs["queued"]), kv("reason", rs["reason"] or "none")]
+        if rs["state"] == "failed":
+            level, msg = _ERROR, f"recording failed: {rs['reason']} ({rs['not_recorded']} messages not recorded)"
+        elif rs["state"] == "stopped":
+            level, msg = _WARN, rs["reason"]
+        elif rs["not_recorded"]:
+            level, msg = _WARN, f"{rs['not_recorded']} messages not recorded (queue full)"
+        else:
+            level, msg = _OK, "recording"
+        st.level, st.message = bytes([level]), msg
+        return st
 
     def _stream_figures(self, w: dict) -> list:
         """Input stream figures of the window: rate, input-to-publish latency, queue and callback times."""

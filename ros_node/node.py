@@ -666,7 +666,8 @@ class GyroSimNode(DiagnosticsMixin, Node):
         for topic in (R.TRUE_RATE_TOPIC, R.IN_PHASE_TOPIC, R.QUADRATURE_TOPIC, R.DRIVE_AMPLITUDE_TOPIC):
             rec.add_channel(topic, Vector3Stamped, reliable=True)
         rec.add_channel(R.DIAGNOSTICS_TOPIC, DiagnosticArray, reliable=True)
-        queue = RecordQueue(rec, self._values["frame_id"], logger=self.get_logger())
+        queue = RecordQueue(rec, self._values["frame_id"], logger=self.get_logger(),
+                            min_free_bytes=_min_free_bytes(d, self._values["record_min_free_mb"]))
         queue.imu_static(self._imu_msg.angular_velocity_covariance, self._values["frame_id"])
         return queue
 
@@ -690,12 +691,25 @@ class GyroSimNode(DiagnosticsMixin, Node):
             try:
                 arr = self.build_diagnostics()
                 rec.write(R.DIAGNOSTICS_TOPIC, serialize_message(arr), _stamp_ns(arr.header.stamp))
-            finally:
-                rec.close()
-            if rec.failure is None:
+            except Exception as exc:  # noqa: BLE001 - the file is still finalised below
+                self.get_logger().error(f"last diagnostics not recorded: {exc!r}")
+            rec.close()  # never raises: a failure is recorded in its status
+            reason = rec.failure or rec.stopped
+            if reason is None:
                 self.get_logger().info(f"recording finalised: {rec.path}")
             else:
-                self.get_logger().warn(f"recording stopped early ({rec.failure}): {rec.path} holds what was written")
+                self.get_logger().warn(f"recording ended early ({reason}): {rec.path} holds what was written")
+
+
+def _min_free_bytes(directory: Path, min_free_mb: float) -> int:
+    """``record_min_free_mb`` as bytes: the smaller of it and 5 % of the file system (0: no check)."""
+    if min_free_mb <= 0:
+        return 0
+    try:
+        st = os.statvfs(directory)
+    except OSError:
+        return int(min_free_mb * 1e6)
+    return int(min(min_free_mb * 1e6, 0.05 * st.f_blocks * st.f_frsize))
 
 
 def _base_config(device_preset: str) -> EmulatorConfig:

@@ -160,6 +160,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       read_only=True),
     P("record_dir", None, str, "recordings",
       "Directory of the MCAP recordings (created if missing) [path]", read_only=True),
+    P("record_min_free_mb", None, float, 100.0,
+      "Stop recording cleanly (file finalised with its summary) when the recording file system has less "
+      "free space than this or than 5 % of its size, whichever is smaller; 0 = never [MB]", (0.0, 1.0e7),
+      read_only=True),
     # --- node: sensor timing (see ros_node.timing) ------------------------------------
     P("sample_clock_ppm", None, float, 0.0,
       "Offset of the sensor's sample clock: in node time samples come every 1/(rate_hz (1 + ppm 1e-6)); "

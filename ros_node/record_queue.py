@@ -10,11 +10,18 @@ delays a tick or a callback, the way rosbag2 writes from its own thread.
   an item is dropped and its messages counted as *not recorded*, never an ``/imu`` sample.
 * **Failure.** A write error (ENOSPC, EIO, the directory removed, a read-only remount) stops the
   recording: the writer closes what it can, records the reason, and counts every later message
-  as not recorded. Publishing goes on. :attr:`RecordQueue.status` tells /diagnostics.
+  as not recorded. Publishing goes on. :attr:`RecordQueue.status` tells /diagnostics. What was
+  written stays readable: chunks are whole records, so a file cut by ENOSPC gives every complete
+  chunk to a streaming reader (``NonSeekingReader``, ``gyro-sim analyze``, which calls it incomplete).
+* **Low disk.** With ``min_free_bytes`` the writer checks the file system's free space (at most
+  every :attr:`RecordQueue.FREE_CHECK_S`) and, below it, stops cleanly before the disk is full:
+  the file is finalised with its summary and the status says why.
 """
 from __future__ import annotations
 
+import os
 import threading
+import time
 from collections import deque
 
 from geometry_msgs.msg import Vector3Stamped
@@ -43,7 +50,11 @@ class RecordQueue:
         How often the writer drains the queue (s).
     """
 
-    def __init__(self, recorder, frame_id: str, max_items: int = 20000, period_s: float = 0.02, logger=None):
+    #: seconds between free-space checks
+    FREE_CHECK_S = 0.5
+
+    def __init__(self, recorder, frame_id: str, max_items: int = 20000, period_s: float = 0.02, logger=None,
+                 min_free_bytes: int = 0):
         self.recorder = recorder
         self.path = recorder.path
         self.max_items = int(max_items)
@@ -60,14 +71,17 @@ class RecordQueue:
         self.recorded = 0  # messages written
         self.not_recorded = 0  # messages dropped (queue full, or after a failure)
         self.failure: str | None = None
+        self.stopped: str | None = None  # a clean stop (low disk): the file is finalised
         self.finished = False
+        self.min_free_bytes = int(min_free_bytes)
+        self._free_checked = 0.0
         self._thread = threading.Thread(target=self._run, name="gyro_sim_recorder", daemon=True)
         self._thread.start()
 
     # -- producers (pacer, executor)
     def submit(self, item: tuple, n_messages: int = 1) -> None:
         """Queue one item (never blocks); dropped and counted if the queue is full or recording stopped."""
-        if self.failure is not None or self.finished or len(self._q) >= self.max_items:
+        if self.failure is not None or self.stopped is not None or self.finished or len(self._q) >= self.max_items:
             self.not_recorded += n_messages
             return
         self._q.append(item)
@@ -99,9 +113,14 @@ class RecordQueue:
     @property
     def status(self) -> dict:
         """For /diagnostics: state, reason, messages recorded, not recorded, queued, path."""
-        state = "failed" if self.failure is not None else ("finished" if self.finished else "recording")
-        return dict(state=state, reason=self.failure or "", recorded=self.recorded, not_recorded=self.not_recorded,
-                    queued=len(self._q), path=str(self.path))
+        state = ("failed" if self.failure is not None else "stopped" if self.stopped is not None
+                 else "finished" if self.finished else "recording")
+        try:
+            size = os.path.getsize(self.path)
+        except OSError:
+            size = -1
+        return dict(state=state, reason=self.failure or self.stopped or "", recorded=self.recorded,
+                    not_recorded=self.not_recorded, queued=len(self._q), path=str(self.path), bytes=size)
 
     # -- the writer thread
     def _run(self) -> None:
@@ -112,12 +131,14 @@ class RecordQueue:
     def _drain(self) -> None:
         q = self._q
         item, before = None, 0
+        if self.min_free_bytes and self.failure is None and self.stopped is None and not self.finished:
+            self._check_free_space()
         try:
             while q:
                 item, before = q.popleft(), self.recorded
                 self._write(item)
             item = None
-            if self.failure is None and not self.finished:
+            if self.failure is None and self.stopped is None and not self.finished:
                 self.recorder.maybe_flush()
         except Exception as exc:  # noqa: BLE001 - any write failure stops the recording, never the node
             if item is not None:  # the part of the item that did not reach the file
@@ -125,7 +146,7 @@ class RecordQueue:
             self._fail(exc)
 
     def _write(self, item: tuple) -> None:
-        if self.failure is not None:
+        if self.failure is not None or self.stopped is not None:
             self.not_recorded += _messages(item)
             return
         kind = item[0]
@@ -159,6 +180,30 @@ class RecordQueue:
                 rec.write(topic, serialize_message(v), s)
                 self.recorded += 1
 
+    def _check_free_space(self) -> None:
+        now = time.monotonic()
+        if now - self._free_checked < self.FREE_CHECK_S:
+            return
+        self._free_checked = now
+        try:
+            st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
+        except OSError:
+            return  # the write itself will tell
+        free = st.f_bavail * st.f_frsize
+        if free >= self.min_free_bytes:
+            return
+        self.stopped = (f"free space {free / 1e6:.3g} MB below record_min_free_mb "
+                        f"({self.min_free_bytes / 1e6:.3g} MB): recording stopped, file finalised")
+        while self._q:
+            self.not_recorded += _messages(self._q.popleft())
+        try:
+            self.recorder.close()
+        except Exception as exc:  # noqa: BLE001 - the summary did not fit after all: a failure
+            self._fail(exc)
+            return
+        if self._logger is not None:
+            self._logger.warn(f"{self.stopped}; /imu goes on ({self.path})")
+
     def _fail(self, exc: BaseException) -> None:
         reason = f"{type(exc).__name__}: {getattr(exc, 'strerror', None) or exc}"
         if isinstance(exc, OSError) and exc.errno is not None:
@@ -185,7 +230,7 @@ class RecordQueue:
         if self._thread.is_alive() and self._thread is not threading.current_thread():
             self._thread.join(timeout=timeout_s)
         self._drain()
-        if self.failure is None:
+        if self.failure is None and self.stopped is None:
             try:
                 self.recorder.close()
             except Exception as exc:  # noqa: BLE001

@@ -8,9 +8,19 @@ every gyro_sim MCAP shares, source ``"gyro_sim node"``) and the one tolerant
 reader. The file is flushed (a chunk closed and written) at least every
 ``flush_period_s`` so a SIGKILL loses at most about that much, and
 :meth:`RunRecorder.close` writes the summary.
+
+Fault injection (tests)
+-----------------------
+``GYRO_SIM_RECORD_FAULTS="enospc_after_bytes=N,flush_stall_s=S"`` in the node's environment
+wraps the file in :class:`FaultyFile`: after ``N`` bytes a write fails with ENOSPC (the bytes
+that fit are written, as the kernel does), and every flush first sleeps ``S`` seconds (a slow
+SD card). Used by the recording-fault tests where no small file system can be mounted.
 """
 from __future__ import annotations
 
+import errno
+import os
+import time
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -60,7 +70,7 @@ class RunRecorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         meta = _rec.run_metadata(_rec.SOURCE_NODE, config=config, figures=figures, seed=seed, run=run)
-        self._rec = _rec.McapRecorder(self.path, meta, flush_period_s=flush_period_s)
+        self._rec = _rec.McapRecorder(self.path, meta, flush_period_s=flush_period_s, opener=_fault_opener())
         self._types: dict[str, tuple[str, dict]] = {}
 
     @property
@@ -99,6 +109,49 @@ class RunRecorder:
 
     def close(self) -> None:
         self._rec.close()
+
+
+class FaultyFile:
+    """A binary file that runs out of space after ``enospc_after_bytes`` and stalls on every flush."""
+
+    def __init__(self, path, enospc_after_bytes: int | None = None, flush_stall_s: float = 0.0):
+        self._f = open(path, "wb")
+        self._left = enospc_after_bytes
+        self._stall_s = flush_stall_s
+
+    def write(self, data) -> int:
+        if self._left is not None and len(data) > self._left:
+            self._f.write(bytes(data[:self._left]))
+            self._left = 0
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        if self._left is not None:
+            self._left -= len(data)
+        return self._f.write(data)
+
+    def flush(self) -> None:
+        if self._stall_s:
+            time.sleep(self._stall_s)
+        self._f.flush()
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+    def fileno(self) -> int:
+        return self._f.fileno()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def _fault_opener():
+    """The :class:`FaultyFile` opener from ``GYRO_SIM_RECORD_FAULTS``, or None (the plain file)."""
+    spec = os.environ.get("GYRO_SIM_RECORD_FAULTS", "").strip()
+    if not spec:
+        return None
+    kw = dict(part.split("=", 1) for part in spec.split(",") if part)
+    n = int(kw["enospc_after_bytes"]) if "enospc_after_bytes" in kw else None
+    stall = float(kw.get("flush_stall_s", 0.0))
+    return lambda path: FaultyFile(path, n, stall)
 
 
 # --- reading: the tolerant reader of gyro_sim.mcap ----------------------------------------------

@@ -17,8 +17,8 @@ be exact but wasteful; a per-rate eigen-decomposition of ``Sigma`` (the earlier 
 Instead one **fixed orthonormal basis** ``P`` (``6 R x r``) of the rows of ``G`` over the whole
 series range is taken once per device: the right singular vectors of the stacked row-normalised
 ``G(Omega_g) / d(0)`` on a grid ``Omega_g`` of ``[-rho/2, rho/2]`` (the eigenvectors of its
-``6 R x 6 R`` Gram matrix), kept down to singular value ``sqrt(NOISE_REL_FLOOR)``. With ``eta = P^T xi`` (``r`` independent unit normals, since ``P`` has
-orthonormal columns)
+``6 R x 6 R`` Gram matrix), kept down to singular value ``sqrt(NOISE_REL_FLOOR)``. With
+``eta = P^T xi`` (``r`` independent unit normals, since ``P`` has orthonormal columns)
 
 .. math::
 

@@ -112,6 +112,8 @@ class McapRecorder:
         Chunk compression.
     fsync : bool
         ``os.fsync`` after every chunk (survives power loss, costs latency).
+    opener : callable, optional
+        ``opener(path) -> binary file`` instead of ``open(path, "wb")`` (fault injection in tests).
 
     Notes
     -----
@@ -134,7 +136,7 @@ class McapRecorder:
 
     def __init__(self, path: str | os.PathLike, metadata: Mapping[str, Any] | None = None,
                  flush_period_s: float | None = 0.5, *, chunk_size: int = 1 << 20,
-                 compression: str = "zstd", fsync: bool = False):
+                 compression: str = "zstd", fsync: bool = False, opener=None):
         if flush_period_s is not None:
             flush_period_s = positive("flush_period_s", flush_period_s)
         chunk_size = integer("chunk_size", chunk_size, minimum=1)
@@ -153,7 +155,7 @@ class McapRecorder:
         self._fsync = bool(fsync)
         self._lock = threading.Lock()
         self._closed = False
-        self._file = open(self.path, "wb")
+        self._file = open(self.path, "wb") if opener is None else opener(self.path)
         try:
             self._writer = ChunkedWriter(self._file, compression, library=LIBRARY)
             self._writer.add_metadata(METADATA_NAME, flat)

@@ -46,6 +46,7 @@ gyro_sim:
     diagnostics_period_s: 1.0 # (ro) /diagnostics period [s]
     record: false             # (ro) record the run to MCAP
     record_dir: recordings    # (ro) where recordings go
+    record_min_free_mb: 100.0 # (ro) stop recording cleanly below min(this, 5 % of the disk) free [MB]
     sample_clock_ppm: 0.0     # (ro) sensor clock offset: node-time period 1/(rate_hz (1 + ppm 1e-6)) [ppm]
     stamp_source: sample_time # (ro) sample_time = grid time; receive_time = + latency_s + jitter, published then
     latency_s: 0.0            # (ro) receive_time: fixed latency [s]
