@@ -210,6 +210,8 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         n, a = omega.shape
         if n == 1 and self._xi_source is None:
             return self._step_one(omega[0])
+        if self._xi_source is None and n <= self.SMALL_BATCH and (n <= 4 or np.any(omega[1:] != omega[:-1])):
+            return self._small_batch(np.ascontiguousarray(omega, dtype=float))
         step = self.w * self.T_s
         # unreduced within the batch (|theta| <= 2 pi + n w T ~ 6e5 rad: rounding ~1e-10 rad, and
         # cos/sin reduce exactly); only the carried phase is reduced mod 2 pi
@@ -248,6 +250,15 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         self.theta = np.mod(theta[:, -1], 2 * np.pi)
         self.omega_prev = omega[-1].copy()
         return bb, np.swapaxes(s_next, 0, 1), theta[:, 1:].T
+
+    #: a changing rate over at most this many periods (a node's catch-up tick) is stepped period by
+    #: period: the band solve and the stacked products only pay off over longer batches
+    SMALL_BATCH = 16
+
+    def _small_batch(self, omega: np.ndarray):
+        """``n`` one-period steps (the same equations and draws as one batch, tested equal to rounding)."""
+        parts = [self._step_one(omega[k]) for k in range(omega.shape[0])]
+        return tuple(np.concatenate([p[j] for p in parts]) for j in range(3))
 
     def _buf(self, name: str, shape: tuple, dtype=float) -> np.ndarray:
         """A work array reused between calls (never handed out)."""

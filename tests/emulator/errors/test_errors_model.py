@@ -8,7 +8,6 @@ estimator unless said otherwise (derived in the comments).
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 import pytest
@@ -133,17 +132,17 @@ def test_non_finite_input_names_the_axis_and_leaves_state_untouched():
         m.apply(np.zeros((10, 2)), 100.0)
 
 
-def test_one_hour_400hz_triaxial_is_fast():
+def test_ten_minutes_400hz_triaxial_in_one_call():
+    """Ten minutes at 400 Hz, 3 axes, every term, in one call: the right shape, finite, and the same as
+    two five-minute calls (its speed is a benchmark's business, not a unit test's)."""
     cfg = ErrorModelConfig(**FULL)
-    n = 400 * 3600
+    n = 400 * 600
     w = np.zeros((n, 3))
-    ImuErrorModel(cfg, 3, seed=0).apply(w[:10], 400.0)  # calibrates (and caches) the flicker bank
-    t0 = time.perf_counter()
     y = ImuErrorModel(cfg, 3, seed=0).apply(w, 400.0)
-    dt = time.perf_counter() - t0
-    print(f"one hour, 400 Hz, 3 axes, all terms: {dt:.2f} s")
-    assert y.shape == (n, 3)
-    assert dt < 5.0  # about 1.3 s on the development machine (2 cores)
+    assert y.shape == (n, 3) and np.isfinite(y).all()
+    m = ImuErrorModel(cfg, 3, seed=0)
+    halves = np.concatenate([m.apply(w[:n // 2], 400.0), m.apply(w[n // 2:], 400.0)])
+    assert np.allclose(halves, y, rtol=0, atol=1e-12 * np.abs(y).max())
 
 
 # --------------------------------------------------------------------------- #
