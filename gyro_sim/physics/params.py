@@ -29,10 +29,15 @@ from pathlib import Path
 
 from gyro_sim.validation import InputFileError, ParameterError
 
-__all__ = ["DeviceParams", "BOLTZMANN_J_K", "read_text", "parse_text"]
+__all__ = ["DeviceParams", "BOLTZMANN_J_K", "read_text", "parse_text", "LENGTH_FIELDS", "SIGNED_FIELDS"]
 
 #: Boltzmann constant (J/K), exact in the 2019 SI
 BOLTZMANN_J_K = 1.380649e-23
+#: the lengths of the device, scaled by ``1 + alpha dT`` in :meth:`DeviceParams.at_temperature`
+LENGTH_FIELDS = ("beam_length_m", "beam_width_m", "beam_thickness_m", "body_length_m", "body_width_m",
+                 "body_thickness_m", "eccentricity_m", "electrode_height_m", "gap_m")
+#: fields that may be zero or negative (every other field must be > 0)
+SIGNED_FIELDS = ("youngs_modulus_tc_per_k", "thermal_expansion_per_k")
 
 
 def _yaml_load(text: str):
@@ -88,6 +93,25 @@ class DeviceParams:
         ``rho`` (kg/m^3). Table 1: 2330.
     permittivity_f_m : float
         ``eps`` (F/m). Table 1: 8.854e-12.
+    youngs_modulus_tc_per_k : float
+        Temperature coefficient of ``E``, ``TCE`` (1/K): ``E(T) = E0 (1 + TCE dT)``. Default
+        -60e-6 (silicon); may be negative.
+    thermal_expansion_per_k : float
+        Linear thermal expansion ``alpha`` (1/K): every length scales by ``1 + alpha dT``.
+        Default 2.6e-6 (silicon); may be negative.
+    reference_temperature_k : float
+        Temperature at which the other fields hold (K). Default 300.
+    thermal_conductivity_w_m_k : float
+        ``kappa`` (W/(m K)) for thermoelastic damping. Default 148 (silicon, 300 K).
+    specific_heat_j_kg_k : float
+        ``c_p`` (J/(kg K)) for thermoelastic damping. Default 712 (silicon, 300 K).
+
+    Temperature
+    -----------
+    :meth:`at_temperature` gives the device at another temperature: ``E`` by the linear law,
+    every length (beam, body, eccentricity, electrode, gap) times ``1 + alpha dT``, the mass
+    conserved (``rho`` times ``(1 + alpha dT)^-3``); permittivity, ``kappa`` and ``c_p`` are
+    held. Every purely mechanical frequency then scales as ``sqrt((1 + TCE dT)(1 + alpha dT))``.
     """
 
     beam_length_m: float = 300e-6
@@ -102,6 +126,11 @@ class DeviceParams:
     youngs_modulus_pa: float = 160e9
     density_kg_m3: float = 2330.0
     permittivity_f_m: float = 8.854e-12
+    youngs_modulus_tc_per_k: float = -60e-6
+    thermal_expansion_per_k: float = 2.6e-6
+    reference_temperature_k: float = 300.0
+    thermal_conductivity_w_m_k: float = 148.0
+    specific_heat_j_kg_k: float = 712.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -110,7 +139,7 @@ class DeviceParams:
                 raise ParameterError(f.name, value, "must be a real number")
             if not math.isfinite(value):
                 raise ParameterError(f.name, value, "must be finite")
-            if value <= 0:
+            if value <= 0 and f.name not in SIGNED_FIELDS:
                 raise ParameterError(f.name, value, "must be > 0")
             object.__setattr__(self, f.name, float(value))
         if self.eccentricity_m > self.body_length_m:
@@ -190,6 +219,50 @@ class DeviceParams:
         return math.sqrt(
             8 * self.stiffness_at_com_n_m * self.gap_m**3 / (27 * self.permittivity_f_m * self.electrode_area_m2)
         )
+
+    def at_temperature(self, temperature_k: float) -> "DeviceParams":
+        """The device at ``temperature_k`` (K): linear laws from :attr:`reference_temperature_k`.
+
+        ``E = E0 (1 + TCE dT)``, every length of :data:`LENGTH_FIELDS` times ``1 + alpha dT``,
+        ``rho`` times ``(1 + alpha dT)^-3`` (mass conserved). The result holds at ``temperature_k``:
+        its reference temperature is ``temperature_k`` and its coefficients are the tangent ones
+        there, ``TCE / (1 + TCE dT)`` and ``alpha / (1 + alpha dT)``, so that
+        ``d.at_temperature(T1).at_temperature(T2)`` equals ``d.at_temperature(T2)`` (to rounding).
+        At the reference temperature it returns ``self`` (exactly today's device).
+
+        Raises
+        ------
+        ParameterError
+            ``temperature_k`` not > 0, or so far from the reference that ``1 + TCE dT`` or
+            ``1 + alpha dT`` is not positive.
+
+        Examples
+        --------
+        >>> d = DeviceParams()
+        >>> d.at_temperature(300.0) is d
+        True
+        >>> hot = d.at_temperature(340.0)
+        >>> round(hot.youngs_modulus_pa / d.youngs_modulus_pa, 6), round(hot.gap_m / d.gap_m, 7)
+        (0.9976, 1.000104)
+        """
+        if isinstance(temperature_k, bool) or not isinstance(temperature_k, (int, float)) \
+                or not math.isfinite(temperature_k) or temperature_k <= 0:
+            raise ParameterError("temperature_k", temperature_k, "must be a finite temperature > 0 K")
+        T = float(temperature_k)
+        if T == self.reference_temperature_k:
+            return self
+        dt = T - self.reference_temperature_k
+        fe = 1.0 + self.youngs_modulus_tc_per_k * dt
+        fl = 1.0 + self.thermal_expansion_per_k * dt
+        if not (fe > 0 and fl > 0):
+            raise ParameterError("temperature_k", temperature_k,
+                                 f"{dt:+g} K from the reference {self.reference_temperature_k:g} K: the linear "
+                                 f"laws give 1 + TCE dT = {fe:g}, 1 + alpha dT = {fl:g} (must be > 0)")
+        changes = {name: getattr(self, name) * fl for name in LENGTH_FIELDS}
+        changes.update(youngs_modulus_pa=self.youngs_modulus_pa * fe, density_kg_m3=self.density_kg_m3 / fl**3,
+                       youngs_modulus_tc_per_k=self.youngs_modulus_tc_per_k / fe,
+                       thermal_expansion_per_k=self.thermal_expansion_per_k / fl, reference_temperature_k=T)
+        return dataclasses.replace(self, **changes)
 
     def derived(self) -> dict:
         """All derived quantities, SI, units in the key names."""

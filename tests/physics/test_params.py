@@ -32,6 +32,9 @@ def test_table1_defaults():
         body_length_m=L_M, body_width_m=a_M, body_thickness_m=b_M,
         eccentricity_m=e, electrode_height_m=h, gap_m=g,
         youngs_modulus_pa=E, density_kg_m3=rho, permittivity_f_m=eps,
+        # temperature laws and thermoelastic constants of silicon (issue 17)
+        youngs_modulus_tc_per_k=-60e-6, thermal_expansion_per_k=2.6e-6, reference_temperature_k=300.0,
+        thermal_conductivity_w_m_k=148.0, specific_heat_j_kg_k=712.0,
     )
     assert p.to_dict() == expected  # exact: these are the literal defaults
 
