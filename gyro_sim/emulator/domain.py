@@ -54,10 +54,21 @@ __all__ = ["stability_limit_rad_s", "rate_domain_rad_s", "displacement_ratio"]
 
 
 def stability_limit_rad_s(model) -> float:
-    """``Omega_c = min_i sqrt(K0_ii / S_ii)`` (rad/s): the rate at which ``K(Omega)`` loses definiteness."""
+    """``Omega_c = min_i sqrt(K0_ii / S_ii)`` (rad/s): the rate at which ``K(Omega)`` loses definiteness.
+
+    With the planes' elastic cross-stiffness ``k_vw`` (a skewed section) ``K(Omega)`` is a full 2x2
+    and loses definiteness at the smaller root ``Omega^2`` of ``det(K_0 - Omega^2 S) = 0``, slightly
+    below the diagonal bound (by ``~ k_vw^2 / (k (k_d - k_s) ...)``, negligible for a small skew).
+    """
     k0 = model.stiffness_bending_n_m + model.stiffness_electrostatic_n_m
     s = np.asarray(model.centrifugal_kg, dtype=float)
     lim = [np.sqrt(k / si) if si > 0 else np.inf for k, si in zip(k0, s, strict=False)]
+    kvw = getattr(model, "stiffness_coupling_n_m", 0.0)
+    if kvw and np.all(s > 0):
+        # (k_d - x S_d)(k_s - x S_s) - k_vw^2 = 0, x = Omega^2: the smaller positive root
+        qa, qb, qc = s[0] * s[1], -(k0[0] * s[1] + k0[1] * s[0]), k0[0] * k0[1] - kvw**2
+        x = (-qb - np.sqrt(qb * qb - 4 * qa * qc)) / (2 * qa)
+        return float(np.sqrt(x)) if x > 0 else 0.0
     return float(np.min(lim))
 
 
@@ -78,10 +89,21 @@ def displacement_ratio(model, omega_rad_s, w_drive_rad_s: float, f0_n: float, ga
     w = w_drive_rad_s
     z11 = kk[:, 0] - w**2 * m[0] + 1j * w * c[0]
     z22 = kk[:, 1] - w**2 * m[1] + 1j * w * c[1]
-    z12 = 1j * w * g
-    det = z11 * z22 + z12 * z12  # Z21 = -Z12
-    h_dd = z22 / det
-    h_sd = z12 / det  # -Z21 / det
+    kvw = getattr(model, "stiffness_coupling_n_m", 0.0)
+    if kvw:  # a skewed section: the elastic cross-stiffness on both off-diagonals
+        z12, z21 = kvw + 1j * w * g, kvw - 1j * w * g
+        det = z11 * z22 - z12 * z21
+        h_dd = z22 / det
+        h_sd = -z21 / det
+        kfull = np.zeros((len(om), 2, 2))
+        kfull[:, 0, 0], kfull[:, 1, 1], kfull[:, 0, 1], kfull[:, 1, 0] = kk[:, 0], kk[:, 1], kvw, kvw
+        fc = om[:, None] ** 2 * s[None, :] * model.static_offset_m[None, :]
+        dx = np.abs(np.linalg.solve(kfull, fc[..., None])[..., 0])
+    else:
+        z12 = 1j * w * g
+        det = z11 * z22 + z12 * z12  # Z21 = -Z12
+        h_dd = z22 / det
+        h_sd = z12 / det  # -Z21 / det
     if drive_target_m is None:
         a_d = np.abs(h_dd) * f0_n
         a_s = np.abs(h_sd) * f0_n

@@ -31,7 +31,10 @@ with
 
 * modal mass ``M_i = int m phi^2 + J_b int phi'^2 + M phi_c^2 + J phi'(L)^2``
   (``J = J33`` sense, ``J22`` drive),
-* bending stiffness ``K_b = EI int phi''^2``, electrostatic softening
+* bending stiffness ``K_b = EI int phi''^2``, and between the planes the elastic cross-stiffness
+  ``k_vw = E I_vw int phi'' psi''`` of a skewed cross-section (product of area ``I_vw``;
+  :mod:`gyro_sim.physics.cross_section`: the off-diagonal of a full 2x2 ``K``, the source of
+  quadrature; 0 for the perfect section), electrostatic softening
   ``K_e = -V^2 t' (df/dx) t``, ``t = (phi(L), phi'(L))``, at the static
   equilibrium (:mod:`gyro_sim.physics.statics`),
 * centrifugal ``S_i = int m phi^2 - J_b int phi'^2 + M phi_c^2 + j_cf phi'(L)^2``
@@ -41,6 +44,9 @@ with
 * Euler (angular acceleration) coupling ``N = [[0, n_dq], [n_sq, 0]]``,
   ``n_dq = int m phi psi + M + (J22 - J11/2) phi' psi'`` (drive row) and
   ``n_sq = -(int m phi psi + M + (J33 - J11/2) phi' psi')`` (sense row),
+* inertial load of a linear (specific-force) acceleration ``A`` along a plane: the distributed
+  ``-m A`` on the beam and ``-M A`` on the body give the generalised force ``-b_i A`` with
+  ``b_i = int m phi + M phi_c`` (:attr:`GyroModel.inertial_coupling_kg`),
 * damping ``C_i = omega_i M_i / Q_i`` (paper: ``Q = omega_n m / c``) with
   ``omega_i`` the biased natural frequency at the operating spin,
 * drive forcing: ``V = V_DC + V_AC cos(w t)`` gives
@@ -68,6 +74,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from gyro_sim.physics.cross_section import cross_stiffness_n_m
 from gyro_sim.physics.electrostatics import MODELS, force_jacobian_per_v2, generalized_force_per_v2
 from gyro_sim.physics.modes import ModeShape, mode_shape, quadrature
 from gyro_sim.physics.params import DeviceParams
@@ -158,6 +165,11 @@ class GyroModel:
         (drive, sense) equilibria.
     shapes : tuple of ModeShape
         (drive psi, sense phi).
+    stiffness_coupling_n_m : float
+        Elastic cross-stiffness ``k_vw`` of the planes (N/m): ``K[0, 1] = K[1, 0]`` (0: a perfect section).
+    inertial_coupling_kg : ndarray (2,)
+        ``b_i = int m phi_i + M phi_c,i`` (kg): a specific force ``A`` along plane ``i`` loads its mode
+        with ``-b_i A`` (N).
     """
 
     params: DeviceParams
@@ -173,6 +185,8 @@ class GyroModel:
     statics: tuple
     shapes: tuple
     static_offset_m: np.ndarray = field(repr=False)
+    stiffness_coupling_n_m: float = 0.0
+    inertial_coupling_kg: np.ndarray | None = field(default=None, repr=False)
 
     # ------------------------------------------------------------ matrices
     @property
@@ -180,9 +194,12 @@ class GyroModel:
         return np.diag(self.mass_kg)
 
     def K(self, omega_rad_s: float = 0.0, omega_dot_rad_s2: float = 0.0) -> np.ndarray:
-        """Stiffness (N/m) including electrostatic softening, centrifugal term and Euler coupling."""
+        """Stiffness (N/m) including electrostatic softening, centrifugal term, the planes' elastic
+        cross-stiffness and Euler coupling."""
         k = np.diag(self.stiffness_bending_n_m + self.stiffness_electrostatic_n_m
                     - omega_rad_s**2 * self.centrifugal_kg)
+        if self.stiffness_coupling_n_m:
+            k[0, 1] = k[1, 0] = self.stiffness_coupling_n_m
         return k + omega_dot_rad_s2 * self.euler_kg
 
     @property
@@ -313,13 +330,14 @@ def build_model(params: DeviceParams | None = None, op: OperatingPoint | None = 
     planes = ("drive", "sense")
     bias_v2 = (op.drive_bias_v2, op.v_dc_sense_v**2)
 
-    mass, kb, ke, cf, statics = [], [], [], [], []
+    mass, kb, ke, cf, statics, inertial = [], [], [], [], [], []
     for i in range(2):
         d, (tl, dtl) = D[i], tips[i]
         phic = tl + e * dtl  # == 1 by normalisation
         int_m = m * np.sum(wq * d[0] ** 2)
         int_j = Jb * np.sum(wq * d[1] ** 2)
         mass.append(int_m + int_j + Mb * phic**2 + j_rot[i] * dtl**2)
+        inertial.append(m * np.sum(wq * d[0]) + Mb * phic)
         kb.append(EI * np.sum(wq * d[2] ** 2))
         cf.append(int_m - int_j + Mb * phic**2 + centrifugal_body_inertia(params, planes[i]) * dtl**2)
         st = equilibrium(params, math.sqrt(bias_v2[i]), op.model, planes[i], W, op.beam_rotary_inertia)
@@ -327,7 +345,8 @@ def build_model(params: DeviceParams | None = None, op: OperatingPoint | None = 
         Jf = force_jacobian_per_v2(params, st.beam_end_m, st.theta_rad, op.model)
         t = np.array([tl, dtl])
         ke.append(-bias_v2[i] * float(t @ Jf @ t))
-    mass, kb, ke, cf = map(np.array, (mass, kb, ke, cf))
+    mass, kb, ke, cf, inertial = map(np.array, (mass, kb, ke, cf, inertial))
+    k_vw = cross_stiffness_n_m(params.youngs_modulus_pa, params.cross_section_product_m4, wq, D[0][2], D[1][2])
 
     (psi_l, dpsi_l), (phi_l, dphi_l) = tips
     psic, phic = psi_l + e * dpsi_l, phi_l + e * dphi_l
@@ -347,7 +366,7 @@ def build_model(params: DeviceParams | None = None, op: OperatingPoint | None = 
     f_hat = generalized_force_per_v2(params, st_d.beam_end_m, st_d.theta_rad, op.model)
     drive_per_vac = 2.0 * op.v_dc_drive_v * float(np.array([psi_l, dpsi_l]) @ f_hat)
     static_offset = np.array([statics[DRIVE].com_m, statics[SENSE].com_m])
-    for arr in (mass, kb, ke, cf, damping, euler, static_offset):
+    for arr in (mass, kb, ke, cf, damping, euler, static_offset, inertial):
         arr.setflags(write=False)
     return GyroModel(
         params=params,
@@ -363,4 +382,6 @@ def build_model(params: DeviceParams | None = None, op: OperatingPoint | None = 
         statics=tuple(statics),
         shapes=shapes,
         static_offset_m=static_offset,
+        stiffness_coupling_n_m=k_vw,
+        inertial_coupling_kg=inertial,
     )

@@ -37,7 +37,10 @@ BOLTZMANN_J_K = 1.380649e-23
 LENGTH_FIELDS = ("beam_length_m", "beam_width_m", "beam_thickness_m", "body_length_m", "body_width_m",
                  "body_thickness_m", "eccentricity_m", "electrode_height_m", "gap_m")
 #: fields that may be zero or negative (every other field must be > 0)
-SIGNED_FIELDS = ("youngs_modulus_tc_per_k", "thermal_expansion_per_k")
+SIGNED_FIELDS = ("youngs_modulus_tc_per_k", "thermal_expansion_per_k", "cross_section_skew_rad")
+#: largest ``|cross_section_skew_rad|`` (rad): the O(tan^2) change of the sense-plane second moment is
+#: neglected, at most 1e-4 of its stiffness here (:mod:`gyro_sim.physics.cross_section`)
+MAX_CROSS_SECTION_SKEW_RAD = 0.01
 
 
 def _yaml_load(text: str):
@@ -105,6 +108,12 @@ class DeviceParams:
         ``kappa`` (W/(m K)) for thermoelastic damping. Default 148 (silicon, 300 K).
     specific_heat_j_kg_k : float
         ``c_p`` (J/(kg K)) for thermoelastic damping. Default 712 (silicon, 300 K).
+    cross_section_skew_rad : float
+        Shear angle ``delta`` of the beam's parallelogram cross-section (rad): the faces normal to z
+        stay flat and the side faces lean by ``delta`` from z towards y, ``s = b tan(delta)``. It gives
+        the product of area ``I_vw = a b^2 s / 12`` and the elastic cross-stiffness of the two
+        bending planes, the source of quadrature (:mod:`gyro_sim.physics.cross_section`). Default 0
+        (a perfect section); signed, ``|delta| <= 0.01``.
 
     Temperature
     -----------
@@ -131,6 +140,7 @@ class DeviceParams:
     reference_temperature_k: float = 300.0
     thermal_conductivity_w_m_k: float = 148.0
     specific_heat_j_kg_k: float = 712.0
+    cross_section_skew_rad: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -142,6 +152,9 @@ class DeviceParams:
             if value <= 0 and f.name not in SIGNED_FIELDS:
                 raise ParameterError(f.name, value, "must be > 0")
             object.__setattr__(self, f.name, float(value))
+        if abs(self.cross_section_skew_rad) > MAX_CROSS_SECTION_SKEW_RAD:
+            raise ParameterError("cross_section_skew_rad", self.cross_section_skew_rad,
+                                 f"|shear angle| must be <= {MAX_CROSS_SECTION_SKEW_RAD:g} rad (small-skew model)")
         if self.eccentricity_m > self.body_length_m:
             raise ParameterError(
                 "eccentricity_m",
@@ -158,6 +171,15 @@ class DeviceParams:
     def second_moment_m4(self) -> float:
         """Beam second moment of area ``I = a b^3 / 12`` (m^4), used in both planes."""
         return self.beam_width_m * self.beam_thickness_m**3 / 12.0
+
+    @property
+    def cross_section_product_m4(self) -> float:
+        """Centroidal product of area ``I_vw = int y z dA = a b^2 s / 12``, ``s = b tan(delta)`` (m^4).
+
+        Zero for the perfect section; ``I_vw / I = tan(delta)`` for a square one
+        (:mod:`gyro_sim.physics.cross_section`).
+        """
+        return self.beam_width_m * self.beam_thickness_m**3 * math.tan(self.cross_section_skew_rad) / 12.0
 
     @property
     def bending_stiffness_n_m2(self) -> float:

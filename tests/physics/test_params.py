@@ -35,6 +35,7 @@ def test_table1_defaults():
         # temperature laws and thermoelastic constants of silicon (issue 17)
         youngs_modulus_tc_per_k=-60e-6, thermal_expansion_per_k=2.6e-6, reference_temperature_k=300.0,
         thermal_conductivity_w_m_k=148.0, specific_heat_j_kg_k=712.0,
+        cross_section_skew_rad=0.0,  # a perfect section (issue 17, quadrature)
     )
     assert p.to_dict() == expected  # exact: these are the literal defaults
 
