@@ -1,8 +1,10 @@
 """``gyro-sim modes | static | sensitivity``: the physics core at the command line.
 
 Units at this edge: volts, Hz (natural frequencies, spin with ``--omega-hz``),
-deg/s (``--omega-deg-s``, rates of the sensitivity map). Everything is
-converted to SI before it reaches the core.
+deg/s (``--omega-deg-s``, rates of the sensitivity map), kelvin (``--temperature-k``:
+the device at that temperature, :meth:`~gyro_sim.physics.params.DeviceParams.at_temperature`),
+pascal (``--pressure-pa``, the package pressure of ``modes --damping physical`` and of
+``damping``). Everything is converted to SI before it reaches the core.
 
 Limits (checked before any computation): ``static --points`` at most
 :data:`MAX_BRANCH_POINTS`; ``sensitivity --n-rate x --n-freq`` at most
@@ -13,6 +15,7 @@ these are checked first too.
 """
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import math
@@ -21,6 +24,7 @@ import sys
 import numpy as np
 
 from gyro_sim.cli.app import check_output_file
+from gyro_sim.jsonable import to_jsonable
 from gyro_sim.physics.params import DeviceParams
 from gyro_sim.validation import PullInError, ResourceLimitError, UserError, check_memory
 
@@ -35,6 +39,8 @@ MAX_MAP_CELLS = 10_000_000
 _BRANCH_POINT_BYTES = 3 * 600
 #: memory per map cell (float64 temporaries of the broadcast, then a Python float in the JSON list)
 _MAP_CELL_BYTES = 120
+#: most pressures of ``damping --points`` (one emulator build each, ~30 ms)
+MAX_PRESSURE_POINTS = 2000
 
 
 def _common(p):
@@ -56,9 +62,26 @@ def _common(p):
     g = p.add_mutually_exclusive_group()
     g.add_argument("--omega-hz", type=float, help="spin rate in revolutions per second (Hz)")
     g.add_argument("--omega-deg-s", type=float, help="spin rate in deg/s")
+    p.add_argument("--temperature-k", type=float, metavar="T",
+                   help="device temperature (K): E and every length by the linear laws (TCE, alpha); "
+                        "default the device's reference temperature (300 K)")
     p.add_argument("--json", action="store_true", help="machine-readable JSON on stdout (units in key names)")
     p.add_argument("--png", metavar="FILE", help="write the plot (PNG)")
     p.add_argument("--csv", metavar="FILE", help="write the data (CSV)")
+
+
+def _damping_options(p, pressure_help: str):
+    from gyro_sim.physics.damping import DEFAULT_ANCHOR_Q
+
+    p.add_argument("--pressure-pa", type=float, default=101325.0, help=pressure_help)
+    p.add_argument("--anchor-q", type=float, default=DEFAULT_ANCHOR_Q,
+                   help=f"anchor-loss floor of the physical damping, default {DEFAULT_ANCHOR_Q:g}")
+
+
+def _check_damping(args) -> None:
+    for opt, v, lo in (("--pressure-pa", args.pressure_pa, 0.0), ("--anchor-q", args.anchor_q, 0.5)):
+        if not (math.isfinite(v) and v > lo):
+            raise UserError(f"{opt} {v!r}: must be a finite number > {lo:g}")
 
 
 def _omega_rad_s(args, default=0.0) -> float:
@@ -84,7 +107,16 @@ def _check_outputs(args) -> None:
 def _device(args) -> DeviceParams:
     """The device of ``--params`` (Table 1 without it); also checks the output paths first."""
     _check_outputs(args)
-    return DeviceParams.from_file(args.params) if args.params else DeviceParams()
+    params = DeviceParams.from_file(args.params) if args.params else DeviceParams()
+    t = getattr(args, "temperature_k", None)
+    if t is None:
+        return params
+    if not (math.isfinite(t) and t > 0):
+        raise UserError(f"--temperature-k {t!r}: must be a finite temperature > 0 K")
+    try:
+        return params.at_temperature(t)
+    except ValueError as exc:
+        raise UserError(f"--temperature-k {t!r}: {getattr(exc, 'reason', exc)}") from None
 
 
 def _op(args, omega=0.0):
@@ -139,6 +171,9 @@ def cmd_modes(args) -> int:
     omega = _omega_rad_s(args)
     op = _op(args, omega)
     model = _build(params, op)
+    planes = _plane_q(args, model)
+    model = _build(params, op.replace(q_drive=planes["drive"]["q_total"], q_sense=planes["sense"]["q_total"]))
+    op = model.op
     other = build_model(
         params, op.replace(bias_convention="dc_only" if op.bias_convention == "mean_square" else "mean_square")
     )
@@ -170,6 +205,10 @@ def cmd_modes(args) -> int:
         "coriolis_gamma": model.gamma,
         "drive_pull_in_margin": model.summary()["drive_pull_in_margin"],
         "sense_pull_in_margin": model.summary()["sense_pull_in_margin"],
+        "temperature_k": params.reference_temperature_k,  # at_temperature moved the device to --temperature-k
+        "damping_model": args.damping,
+        "package_pressure_pa": args.pressure_pa if args.damping == "physical" else None,
+        **planes,
     }
     table = (
         f"gyro-sim modes  (basis={args.basis}, model={args.model}, V_DC={args.vdc:g} V, V_AC={args.vac:g} V, "
@@ -187,6 +226,7 @@ def cmd_modes(args) -> int:
         f"  drive frequency with the other static-point convention ({other.op.bias_convention}): "
         f"{other.natural_frequencies_hz(omega)[DRIVE]:.3f} Hz\n"
         f"  Coriolis coupling gamma = {model.gamma:.6f}\n"
+        + _q_table(args, planes, params.reference_temperature_k)
     )
     _emit(args, payload, table)
     if args.csv:
@@ -208,6 +248,31 @@ def cmd_modes(args) -> int:
         fig.tight_layout()
         fig.savefig(args.png)
     return 0
+
+
+def _plane_q(args, model) -> dict:
+    """``{"drive": {...}, "sense": {...}}``: each plane's Q per mechanism and in total (``--damping``)."""
+    from gyro_sim.physics.damping import MECHANISM_KEYS, PLANE_NAMES, plane_damping
+
+    _check_choice("--damping", args.damping, ("constant_q", "physical"))
+    if args.damping == "constant_q":
+        return {pl: {**{k: None for k in MECHANISM_KEYS}, "q_total": float(args.q)} for pl in PLANE_NAMES}
+    _check_damping(args)
+    t_k = model.params.reference_temperature_k
+    return {pd.plane: pd.figures() for pd in plane_damping(model, t_k, args.pressure_pa, args.anchor_q)}
+
+
+def _q_table(args, planes: dict, t_k: float) -> str:
+    """The damping rows of the ``modes`` table."""
+    d, s = planes["drive"], planes["sense"]
+    if args.damping == "constant_q":
+        return f"  quality factor (constant, --q): {d['q_total']:g} both planes\n"
+    rows = [("Q squeeze film", "q_squeeze_film", ".5g"), ("Q thermoelastic (Zener)", "q_thermoelastic", ".5g"),
+            ("Q anchor (floor)", "q_anchor", ".5g"), ("Q total", "q_total", ".5g"),
+            ("squeeze number", "squeeze_number", ".3e"), ("Knudsen number", "knudsen_number", ".4g"),
+            ("film spring (N/m)", "squeeze_film_stiffness_n_m", ".3e")]
+    head = f"  damping (physical: air at {args.pressure_pa:g} Pa, {t_k:g} K)\n"
+    return head + "".join(f"  {lab:34s}{format(d[k], fmt):>16s}{format(s[k], fmt):>16s}\n" for lab, k, fmt in rows)
 
 
 # ----------------------------------------------------------------- static
@@ -245,6 +310,7 @@ def cmd_static(args) -> int:
     payload = {
         "model": args.model,
         "plane": args.plane,
+        "temperature_k": params.reference_temperature_k,
         "parallel_plate_pull_in_v": params.parallel_plate_pull_in_v(),
         f"pull_in_{other_model}_v": other[0],
         "cases": [
@@ -363,10 +429,64 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- damping
+def cmd_damping(args) -> int:
+    """``gyro-sim damping``: Q per mechanism and the physical ARW against package pressure (Pa); exit 0."""
+    params = _device(args)
+    _check_damping(args)
+    lo, hi = args.pressure_min_pa, args.pressure_max_pa
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise UserError(f"--pressure-min-pa {lo!r} / --pressure-max-pa {hi!r}: need finite 0 < min < max (Pa)")
+    if not 2 <= args.points <= MAX_PRESSURE_POINTS:
+        raise UserError(f"--points {args.points}: must be within 2 .. {MAX_PRESSURE_POINTS}")
+    if not (math.isfinite(args.vdc) and args.vdc > 0):
+        raise UserError(f"--vdc {args.vdc!r}: must be a finite bias > 0 V")
+    from gyro_sim.emulator.config import EmulatorConfig
+    from gyro_sim.emulator.pressure_sweep import DEG_RT_H_PER_RAD_S_RTHZ as K
+    from gyro_sim.emulator.pressure_sweep import pressure_sweep
+
+    t_k = params.reference_temperature_k
+    cfg = EmulatorConfig.make(device=params, v_dc_v=args.vdc, temperature_k=t_k, anchor_q=args.anchor_q)
+    try:
+        sw = pressure_sweep(cfg, np.logspace(math.log10(lo), math.log10(hi), args.points))
+    except PullInError as exc:
+        raise UserError(f"--vdc {args.vdc:g} V: {exc.reason}") from None
+    payload = to_jsonable({"temperature_k": t_k, "v_dc_v": args.vdc, "anchor_q": args.anchor_q, **sw})
+    cols = ("pressure (Pa)", "Q squeeze", "Q thermoel.", "Q anchor", "Q sense", "Q drive", "ARW", "thermo.",
+            "pickoff")
+    lines = [f"gyro-sim damping  (air, {t_k:g} K, V_DC = {args.vdc:g} V; ARW in deg/sqrt(h); constant "
+             f"Q = {sw['constant_q']:g} gives ARW {sw['arw_constant_q_rad_s_rthz'] * K:.4g})\n",
+             "  " + " ".join(f"{c:>13s}" for c in cols) + "\n"]
+    rows = []
+    for j, p in enumerate(sw["pressure_pa"]):
+        se = sw["sense"]
+        row = (p, se["q_squeeze_film"][j], se["q_thermoelastic"][j], se["q_anchor"][j], se["q_total"][j],
+               sw["drive"]["q_total"][j], sw["arw_physical_rad_s_rthz"][j] * K,
+               sw["arw_thermomechanical_rad_s_rthz"][j] * K, sw["arw_pickoff_rad_s_rthz"][j] * K)
+        rows.append(row)
+        lines.append("  " + " ".join(f"{v:13.5g}" for v in row) + "\n")
+    _emit(args, payload, "".join(lines))
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(["pressure_pa", "q_squeeze_film_sense", "q_thermoelastic_sense", "q_anchor", "q_total_sense",
+                         "q_total_drive", "arw_physical_deg_rt_h", "arw_thermomechanical_deg_rt_h",
+                         "arw_pickoff_deg_rt_h"])
+            wr.writerows(rows)
+    if args.png:
+        from gyro_sim.physics.plots import plot_damping_vs_pressure
+
+        plot_damping_vs_pressure(sw, args.png)
+    return 0
+
+
 def register(sub) -> None:
-    """Add the ``modes``, ``static`` and ``sensitivity`` sub-commands to the ``argparse`` sub-parsers ``sub``."""
+    """Add the ``modes``, ``static``, ``sensitivity`` and ``damping`` sub-commands to the sub-parsers ``sub``."""
     p = sub.add_parser("modes", help="natural frequencies of drive and sense (Hz), biased and spinning")
     _common(p)
+    p.add_argument("--damping", default="constant_q",
+                   help="constant_q (--q, default) | physical (squeeze film + thermoelastic + anchor, per plane)")
+    _damping_options(p, "package (air) pressure for --damping physical (Pa), default 101325")
     p.set_defaults(func=cmd_modes)
 
     p = sub.add_parser("static", help="static deflection and pull-in, stable and unstable branches (Fig. 2)")
@@ -385,3 +505,19 @@ def register(sub) -> None:
         "--freq-max", type=float, default=1.02, help="highest normalised excitation frequency (default 1.02)"
     )
     p.set_defaults(func=cmd_sensitivity)
+
+    p = sub.add_parser("damping", help="Q per mechanism (squeeze film, thermoelastic, anchor) and ARW vs package "
+                                       "pressure")
+    p.add_argument("--params", metavar="FILE",
+                   help="device parameter file (.yaml/.toml/.json, SI units); default Table 1")
+    p.add_argument("--vdc", type=float, default=10.0, help="DC bias on drive and sense (V), default 10")
+    p.add_argument("--temperature-k", type=float, metavar="T",
+                   help="device and gas temperature (K), default the device's reference temperature (300 K)")
+    _damping_options(p, argparse.SUPPRESS)
+    p.add_argument("--pressure-min-pa", type=float, default=1e-2, help="lowest pressure (Pa), default 1e-2")
+    p.add_argument("--pressure-max-pa", type=float, default=1e5, help="highest pressure (Pa), default 1e5")
+    p.add_argument("--points", type=int, default=36, help="pressures, log-spaced (default 36)")
+    p.add_argument("--json", action="store_true", help="machine-readable JSON on stdout (units in key names)")
+    p.add_argument("--png", metavar="FILE", help="write the plot (PNG)")
+    p.add_argument("--csv", metavar="FILE", help="write the data (CSV)")
+    p.set_defaults(func=cmd_damping)

@@ -14,12 +14,17 @@ import math
 from dataclasses import dataclass, field
 
 from gyro_sim.emulator.errors import ErrorModelConfig
+from gyro_sim.physics.damping import DEFAULT_ANCHOR_Q
 from gyro_sim.physics.params import DeviceParams
 from gyro_sim.validation import ParameterError, choice, integer, nonnegative, positive, real
 
-__all__ = ["EmulatorConfig", "ReadoutConfig", "DRIVE_MODES", "FIDELITIES", "NOISE_MODES", "SEEDED_ERROR_FIELDS"]
+__all__ = ["EmulatorConfig", "ReadoutConfig", "DRIVE_MODES", "FIDELITIES", "NOISE_MODES", "SEEDED_ERROR_FIELDS",
+           "DAMPING_MODELS"]
 
 DRIVE_MODES = ("open_loop", "closed_loop")
+#: ``constant_q``: both modes have ``quality_factor`` (default); ``physical``: each plane's Q from
+#: squeeze film, thermoelastic and anchor loss (:mod:`gyro_sim.physics.damping`)
+DAMPING_MODELS = ("constant_q", "physical")
 #: ``physical``: every source on (default); ``off``: every random source off, the output is
 #: deterministic and seed-independent; ``ieee_only``: the physics noise off, the IEEE-952 terms on
 NOISE_MODES = ("physical", "off", "ieee_only")
@@ -104,7 +109,18 @@ class EmulatorConfig:
     drive_amplitude_fraction : float
         Drive amplitude target as a fraction of the gap (default 0.05 -> 100 nm).
     quality_factor : float
-        Q of both modes (> 0.5, underdamped). Default 200.
+        Q of both modes (> 0.5, underdamped) with ``damping_model='constant_q'``. Default 200.
+    damping_model : {'constant_q', 'physical'}
+        ``'constant_q'`` (default): ``quality_factor`` for both modes, as before. ``'physical'``:
+        each plane's Q from the squeeze film in its electrode gap (gas at ``package_pressure_pa``
+        and ``temperature_k``), thermoelastic damping of the beam and the ``anchor_q`` floor,
+        ``1/Q = sum 1/Q_i`` (:mod:`gyro_sim.physics.damping`), at the DC static point.
+    package_pressure_pa : float
+        Gas (air) pressure in the package at the device temperature (Pa), ``'physical'`` only.
+        Default 101325 (1 atm).
+    anchor_q : float
+        Anchor (support) loss floor, ``'physical'`` only (> 0.5). Default 1e5
+        (:data:`gyro_sim.physics.damping.DEFAULT_ANCHOR_Q`).
     temperature_k : float
         Temperature for the thermomechanical noise (K). Default 300.
     thermomechanical_noise : bool
@@ -184,6 +200,9 @@ class EmulatorConfig:
     v_ac_v: float | None = None
     drive_amplitude_fraction: float = 0.05
     quality_factor: float = 200.0
+    damping_model: str = "constant_q"
+    package_pressure_pa: float = 101325.0
+    anchor_q: float = DEFAULT_ANCHOR_Q
     temperature_k: float = 300.0
     thermomechanical_noise: bool = True
     noise: str = "physical"
@@ -216,6 +235,14 @@ class EmulatorConfig:
         positive("quality_factor", self.quality_factor)
         if self.quality_factor <= 0.5:
             raise ParameterError("quality_factor", self.quality_factor, "must be > 0.5 (underdamped modes)")
+        choice("damping_model", self.damping_model, DAMPING_MODELS)
+        positive("package_pressure_pa", self.package_pressure_pa)
+        positive("anchor_q", self.anchor_q)
+        if self.anchor_q <= 0.5:
+            raise ParameterError("anchor_q", self.anchor_q, "must be > 0.5 (underdamped modes)")
+        if self.damping_model == "physical" and not self.temperature_k > 0:
+            raise ParameterError("temperature_k", self.temperature_k, "must be > 0 with damping_model='physical' "
+                                 "(the gas viscosity and the thermoelastic loss depend on it)")
         nonnegative("temperature_k", self.temperature_k)
         choice("noise", self.noise, NOISE_MODES)
         if self.drive_mode not in DRIVE_MODES:

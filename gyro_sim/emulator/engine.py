@@ -50,6 +50,7 @@ from gyro_sim.emulator.figures import compute_figures, sense_sidebands
 from gyro_sim.emulator.output import EmulatorOutput, _OnePeriodOutput
 from gyro_sim.emulator.output_rate import OutputRateIntegrator
 from gyro_sim.emulator.readout import Demodulator
+from gyro_sim.physics.damping import physical_operating_point
 from gyro_sim.physics.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_model
 from gyro_sim.physics.params import BOLTZMANN_J_K
 from gyro_sim.validation import ParameterError
@@ -93,8 +94,12 @@ class GyroEmulator(CarrierPath):
         q = cfg.quality_factor
         self._op0 = OperatingPoint(v_dc_drive_v=cfg.v_dc_v, v_dc_sense_v=cfg.v_dc_v, v_ac_v=0.0, q_drive=q, q_sense=q,
                                    model=cfg.model)
+        #: per axis (OperatingPoint with each plane's Q, (drive, sense) PlaneDamping) with damping_model='physical'
+        self.damping = None if cfg.damping_model == "constant_q" else [physical_operating_point(
+            d, self._op0, cfg.temperature_k, cfg.package_pressure_pa, cfg.anchor_q) for d in self.devices]
+        ops0 = [self._op0] * a if self.damping is None else [o for o, _ in self.damping]
         # first pass without V_AC to find the drive force per volt, then the consistent V_AC
-        models0 = [build_model(d, self._op0) for d in self.devices]
+        models0 = [build_model(d, o) for d, o in zip(self.devices, ops0, strict=True)]
         gap = cfg.device.gap_m
         self.drive_target_m = cfg.drive_amplitude_fraction * gap
         wd0 = np.array([m.natural_frequencies_rad_s()[DRIVE] for m in models0])
@@ -106,13 +111,16 @@ class GyroEmulator(CarrierPath):
         else:
             v_ac = float(cfg.v_ac_v)
         self.v_ac_v = v_ac
-        op = self._op0.replace(v_ac_v=v_ac)
-        self.models: list[GyroModel] = [build_model(d, op) for d in self.devices]
+        self.models: list[GyroModel] = [build_model(d, o.replace(v_ac_v=v_ac))
+                                        for d, o in zip(self.devices, ops0, strict=True)]
+        self.q_drive = np.array([m.op.q_drive for m in self.models])  # per axis (quality_factor, or physical)
+        self.q_sense = np.array([m.op.q_sense for m in self.models])
         self.w_drive_resonance = np.array([m.natural_frequencies_rad_s()[DRIVE] for m in self.models])
         if cfg.drive_frequency_hz is not None:
             self.w_drive_nominal = np.full(a, 2 * np.pi * cfg.drive_frequency_hz)
         else:
             self.w_drive_nominal = self.w_drive_resonance.copy()
+        self._slow = int(np.argmax(self.q_drive / self.w_drive_nominal))  # axis of the longest drive time constant
 
         # --- sampling: fs = f_out * R * D with at least samples_per_cycle per drive cycle
         ro = cfg.readout
@@ -146,7 +154,7 @@ class GyroEmulator(CarrierPath):
         # --- drive electronics
         self._closed = cfg.drive_mode == "closed_loop"
         #: drive start-up time (s): 12 drive time constants 2Q/w (+0.1 s for the PLL/AGC to lock)
-        self.startup_s = 12 * 2 * cfg.quality_factor / float(self.w_drive_nominal.min()) + (
+        self.startup_s = 12 * 2 * float(self.q_drive[self._slow]) / float(self.w_drive_nominal[self._slow]) + (
             0.1 if self._closed else 0.0
         )
         self._envelope = cfg.fidelity == "envelope"
@@ -198,7 +206,7 @@ class GyroEmulator(CarrierPath):
         self._disc = self._disc0
         self._jR1 = np.arange(self.R + 1, dtype=float)
         self._w_start = self._w.copy()
-        self._k_pll = self.config.pll_lock_rate_1_s / (2 * self.config.quality_factor / self.w_drive_nominal)
+        self._k_pll = self.config.pll_lock_rate_1_s / (2 * self.q_drive / self.w_drive_nominal)
         if hasattr(self, "demod"):
             self.demod.reset()
         if getattr(self, "_out_int", None) is not None:
@@ -338,7 +346,7 @@ class GyroEmulator(CarrierPath):
         have settled: ``max(0.2 s, 12 * 2Q/w + 20 / (2 pi f_lpf))`` by default.
         """
         if settle_s is None:
-            tau_d = 2 * self.config.quality_factor / float(self.w_drive_nominal.min())
+            tau_d = 2 * float(self.q_drive[self._slow]) / float(self.w_drive_nominal[self._slow])
             settle_s = max(0.2, 12 * tau_d + 20 / (2 * np.pi * self.config.readout.lpf_cutoff_hz))
         clone = GyroEmulator.__new__(GyroEmulator)
         clone.__dict__.update({k: v for k, v in self.__dict__.items() if k not in ("demod", "error_model")})

@@ -13,9 +13,10 @@ from scipy import signal
 
 from gyro_sim import __version__
 from gyro_sim.emulator.readout import lpf_enbw_hz
+from gyro_sim.physics.damping import MECHANISM_KEYS, PLANE_NAMES
 from gyro_sim.physics.dynamics import DRIVE, SENSE
 
-__all__ = ["compute_figures", "sense_sidebands", "angular_velocity_covariance", "NUMERICAL_FLOOR_FS",
+__all__ = ["compute_figures", "damping_figures", "sense_sidebands", "angular_velocity_covariance", "NUMERICAL_FLOOR_FS",
            "UNMEASURED_VARIANCE_RAD2_S2"]
 
 #: accuracy of the integrators, as a fraction of full scale (noise-free agreement of the output-rate
@@ -101,6 +102,9 @@ def compute_figures(emu) -> dict:
         "published_variance_rad2_s2": np.maximum(var_phys + var_err, (NUMERICAL_FLOOR_FS * full_scale) ** 2),
         "noise": emu.config.noise,
         "temperature_k": emu.config.temperature_k,
+        "damping_model": emu.config.damping_model,
+        "package_pressure_pa": emu.config.package_pressure_pa if emu.damping is not None else None,
+        **damping_figures(emu),
         "drive_mode": emu.config.drive_mode,
         "fidelity": emu.fidelity,
         "seed_entropy": str(emu.seed_sequence.entropy),
@@ -114,6 +118,26 @@ def compute_figures(emu) -> dict:
 
     fig.update({f"config.errors.{k}": v for k, v in _dc.asdict(emu.config.errors).items()})
     return fig
+
+
+def damping_figures(emu) -> dict:
+    """``{"drive": {...}, "sense": {...}}``: each plane's Q per mechanism and in total, per axis.
+
+    With ``damping_model='physical'`` the keys of
+    :meth:`~gyro_sim.physics.damping.PlaneDamping.figures` (``q_squeeze_film``, ``q_thermoelastic``,
+    ``q_anchor``, ``q_total``, the film's damping, spring, squeeze and Knudsen numbers) as arrays
+    over the axes; with ``'constant_q'`` only ``q_total`` (the configured ``quality_factor``) is a
+    number and the mechanisms are ``None`` (not modelled).
+    """
+    out = {}
+    for i, plane in enumerate(PLANE_NAMES):
+        if emu.damping is None:
+            q = emu.q_drive if i == DRIVE else emu.q_sense
+            out[plane] = {**{k: None for k in MECHANISM_KEYS}, "q_total": q.copy()}
+        else:
+            per_axis = [planes[i].figures() for _, planes in emu.damping]
+            out[plane] = {k: np.array([f[k] for f in per_axis]) for k in per_axis[0]}
+    return out
 
 
 def sense_sidebands(emu, f_hz):

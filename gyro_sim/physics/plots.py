@@ -3,7 +3,9 @@
 * :func:`plot_static_branches`: Fig. 2, static deflection vs DC bias;
 * :func:`plot_sensitivity_map`: Fig. 3 from the frequency-domain map (surface and map);
 * :func:`plot_fig3_points`: Fig. 3 reconstructed from emulated constant-rate runs
-  (``gyro-sim sweep``), the map with the emulated points and ratio vs rate.
+  (``gyro-sim sweep``), the map with the emulated points and ratio vs rate;
+* :func:`plot_damping_vs_pressure`: Q per mechanism and the ARW against the package pressure
+  (``gyro-sim damping``).
 
 Only the edges use degrees, Hz and micrometres; inputs are SI (the points of
 :func:`plot_fig3_points` carry their units in their keys).
@@ -16,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_static_branches", "plot_sensitivity_map", "plot_fig3_points"]
+__all__ = ["plot_static_branches", "plot_sensitivity_map", "plot_fig3_points", "plot_damping_vs_pressure"]
 
 _FREQ_LABEL = "normalised excitation frequency  w / w_sense"
 _RATE_LABEL = "angular rate (deg/s)"
@@ -155,6 +157,56 @@ def plot_fig3_points(points: list, path, smap=None, tol_pct=None) -> str:
                  + (f", tol {tol_pct:g} %)" if tol_pct is not None else ")"), fontsize=9)
     a2.legend(loc="upper left", fontsize=7.5)
     fig.suptitle("Fig. 3 reconstructed from emulated constant-rate runs")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return str(path)
+
+
+def plot_damping_vs_pressure(sweep: dict, path, title=None) -> str:
+    """Sense-plane Q per mechanism (top) and the physical ARW (bottom) against package pressure.
+
+    Parameters
+    ----------
+    sweep : dict
+        :func:`gyro_sim.emulator.pressure_sweep.pressure_sweep` (SI: Pa, rad/s/sqrt(Hz)).
+    path : str or path-like
+        PNG to write.
+
+    Returns
+    -------
+    str
+        ``path``.
+    """
+    k = 180.0 / np.pi * 60.0  # rad/s/sqrt(Hz) -> deg/sqrt(h)
+    p = sweep["pressure_pa"]
+    s = sweep["sense"]
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(7, 7.5), dpi=120, sharex=True)
+    ax.loglog(p, s["q_squeeze_film"], label="squeeze film (Veijola, Sutherland)")
+    ax.loglog(p, s["q_thermoelastic"], label="thermoelastic (Zener)")
+    ax.loglog(p, s["q_anchor"], ":", label="anchor floor")
+    ax.loglog(p, s["q_total"], "k", lw=2, label="total (sense); drive overlaps")
+    ax.loglog(p, sweep["drive"]["q_total"], "w--", lw=0.8)
+    ax.axhline(sweep["constant_q"], color="grey", ls="--", lw=0.8, label=f"constant Q = {sweep['constant_q']:g}")
+    beyond = p[sweep["knudsen_number"] > 880.0]
+    if len(beyond):  # below ~4 Pa (2 um gap) the rarefaction fit is continued beyond its range
+        ax.axvspan(p.min(), beyond.max(), color="0.93", zorder=0, label="Kn > 880: Veijola's fit extrapolated")
+        bx.axvspan(p.min(), beyond.max(), color="0.93", zorder=0)
+    qs = np.concatenate([s["q_total"], [sweep["constant_q"]]])
+    ax.set_ylim(0.3 * qs.min(), 30 * qs.max())
+    ax.set_ylabel("quality factor Q")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(True, which="both", alpha=0.3)
+    bx.loglog(p, sweep["arw_physical_rad_s_rthz"] * k, "k", lw=2, label="physical ARW")
+    bx.loglog(p, sweep["arw_thermomechanical_rad_s_rthz"] * k, label="thermomechanical")
+    bx.loglog(p, sweep["arw_pickoff_rad_s_rthz"] * k, label="pickoff")
+    bx.axhline(sweep["arw_constant_q_rad_s_rthz"] * k, color="grey", ls="--", lw=0.8,
+               label=f"constant Q = {sweep['constant_q']:g}")
+    bx.set_xlabel("package pressure (Pa)")
+    bx.set_ylabel("ARW (deg/sqrt(h))")
+    bx.legend(fontsize=8, loc="upper left")
+    bx.grid(True, which="both", alpha=0.3)
+    fig.suptitle(title or "Table-1 device: Q and angle random walk against package pressure (air)")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

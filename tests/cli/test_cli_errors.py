@@ -23,7 +23,7 @@ from conftest import _unique_domain_id, ros_base_env
 
 GYRO_SIM = str(Path(sys.executable).with_name("gyro-sim"))
 #: every sub-command (gyro_sim.cli.COMMAND_MODULES): the cases below must cover each
-COMMANDS = ("modes", "static", "sensitivity", "simulate", "analyze", "sweep", "design", "demo", "replay")
+COMMANDS = ("modes", "static", "sensitivity", "damping", "simulate", "analyze", "sweep", "design", "demo", "replay")
 
 # malformed device files: (file name, text, "line L, column C" the message must give)
 BAD_YAML = ("bad.yaml", "device:\n  gap_m: 2.0e-6\n  beam_length_m: 300e-6: 1\n", "line 3, column 24")
@@ -47,6 +47,11 @@ CASES = [
     ("sensitivity-huge-map", "sensitivity", ["--n-rate", "100000", "--n-freq", "100000"], ["--n-rate 100000"]),
     ("sensitivity-params-missing", "sensitivity", ["--params", "{tmp}/missing.json"], ["missing.json"]),
     ("sensitivity-png-unwritable", "sensitivity", ["--png", "/proc/x.png"], ["--png /proc/x.png"]),
+    # --- damping (Q and ARW against package pressure)
+    ("damping-params-missing", "damping", ["--params", "{tmp}/missing.yaml"], ["missing.yaml", "not found"]),
+    ("damping-png-unwritable", "damping", ["--png", "/proc/x.png"], ["--png /proc/x.png"]),
+    ("damping-bad-range", "damping", ["--pressure-min-pa", "-1"], ["--pressure-min-pa -1.0"]),
+    ("modes-bad-pressure", "modes", ["--damping", "physical", "--pressure-pa", "0"], ["--pressure-pa 0.0"]),
     # --- simulate
     ("simulate-out-unwritable", "simulate", ["--duration", "1", "--out", "/proc/x.mcap"], ["--out /proc/x.mcap"]),
     ("simulate-out-dir", "simulate", ["--duration", "1", "--out", "{tmp}/adir"], ["is a directory"]),

@@ -98,8 +98,14 @@ DIMENSIONLESS = {
     "normalized_excitation_frequency",
     "sense_over_drive_ratio",
     "stable",
+    "q_squeeze_film",
+    "q_thermoelastic",
+    "q_anchor",
+    "q_total",
+    "squeeze_number",
+    "knudsen_number",
 }
-UNIT_SUFFIXES = ("_hz", "_v", "_m", "_rad_s", "_deg_s", "_rad", "_kg", "_n", "_n_m", "_s")
+UNIT_SUFFIXES = ("_hz", "_v", "_m", "_rad_s", "_deg_s", "_rad", "_kg", "_n", "_n_m", "_s", "_k", "_pa")
 
 
 def _check_units(obj, path=""):
