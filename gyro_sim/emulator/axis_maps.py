@@ -64,6 +64,9 @@ class AxisMaps:
     NOISE_REL_FLOOR = 1e-9
     #: rates of the grid that fixes the noise basis (over ``[-rho/2, rho/2]``)
     NOISE_GRID = 41
+    #: deterministic input columns before the noise (``N_FIXED``; more for the maps of
+    #: :mod:`gyro_sim.emulator.period_map_fast` with a vibration tone)
+    n_det = N_FIXED
 
     def __init__(self, fn, rho_rad_s: float):
         self.fn = fn
@@ -94,7 +97,7 @@ class AxisMaps:
         """``P (6 R, r)`` and the noise coefficients ``L_n = real_form(G_n) P (n_points, rows_r, r)``."""
         got = getattr(self, "_basis_cache", None)
         if got is None:
-            coef = self.series.coef[:, :, N_FIXED:]
+            coef = self.series.coef[:, :, self.n_det:]
             rmax = self.series.max_rate_rad_s
             grid = np.linspace(-rmax, rmax, self.NOISE_GRID)
             nt = self.series.n_terms(rmax)
@@ -136,8 +139,23 @@ class AxisMaps:
             self._noise[om] = L
         return L
 
+    #: truncation of the noise factor's series in a batch, relative to its leading term: an
+    #: amplitude error ``e`` moves a covariance entry by ``<= 2 e`` of ``sigma_i sigma_j``, so 1e-10
+    #: keeps it within the ``NOISE_REL_FLOOR`` = 1e-9 of the basis itself
+    NOISE_SERIES_TOL = 1e-10
+
+    def noise_n_terms(self, max_abs_rate_rad_s: float) -> int:
+        """Terms of the noise factor's series for ``|Omega| <= max_abs_rate`` (to :attr:`NOISE_SERIES_TOL`)."""
+        size = self.__dict__.get("_noise_size")
+        if size is None:
+            c = np.abs(self.noise_coef).reshape(self.noise_coef.shape[0], -1).max(axis=1)
+            size = self._noise_size = c * self.series.max_rate_rad_s ** np.arange(len(c)) / c[0]
+        q = max(float(max_abs_rate_rad_s), 1e-300) / self.series.max_rate_rad_s
+        big = np.nonzero(size * q ** np.arange(len(size)) > self.NOISE_SERIES_TOL)[0]
+        return int(min(len(size) // 2, (big[-1] + 2) if len(big) else 1))
+
     def _eigen_factor(self, om: float) -> np.ndarray:
-        G = real_form(self.exact(om)[:, N_FIXED:])
+        G = real_form(self.exact(om)[:, self.n_det:])
         S = G @ G.T
         d = np.sqrt(np.maximum(np.diag(S), 0.0))
         d_safe = np.where(d > 0, d, 1.0)
@@ -157,7 +175,7 @@ class AxisMaps:
         n = len(om)
         outside = np.abs(om) > self.series.max_rate_rad_s
         inside = np.where(outside, 0.0, om)
-        nt = self.series.n_terms(float(np.abs(inside).max()) if n else 0.0)
+        nt = self.noise_n_terms(float(np.abs(inside).max()) if n else 0.0)
         c = self.noise_coef[:nt]  # (nt, rows, r)
         y = (eta @ np.ascontiguousarray(np.moveaxis(c, 2, 0)).reshape(c.shape[2], -1)).reshape(n, nt, -1)
         pw = np.empty((n, nt))

@@ -41,6 +41,7 @@ import math
 
 import numpy as np
 
+from gyro_sim.emulator.blas_threads import single_blas_thread
 from gyro_sim.emulator.carrier import CarrierPath
 from gyro_sim.emulator.closed_loop import ClosedLoopIntegrator
 from gyro_sim.emulator.config import EmulatorConfig
@@ -413,6 +414,11 @@ class GyroEmulator(CarrierPath):
             ``|omega| <= rate_limit_rad_s`` of its axis (:mod:`gyro_sim.emulator.domain`);
             the state is left untouched.
         """
+        with single_blas_thread():
+            return self._run(omega_rad_s)
+
+    def _run(self, omega_rad_s) -> EmulatorOutput:
+        """:meth:`run` itself (inside :func:`~gyro_sim.emulator.blas_threads.single_blas_thread`)."""
         w = np.asarray(omega_rad_s, dtype=float)
         if (
             self._out_int is not None

@@ -153,8 +153,8 @@ def test_sampled_noise_covariance_is_the_map_covariance():
     om = np.concatenate([rng.uniform(-top, top, 40), [1.2 * top, 0.0]])
     eta = rng.standard_normal((len(om), mp.noise_rank))
     want = np.stack([mp.noise_factor(float(o)) @ e for o, e in zip(om, eta, strict=True)])
-    got = mp.noise_rows(om, eta)
-    assert np.max(np.abs(got - want)) < 1e-12 * np.abs(want).max()
+    got = mp.noise_rows(om, eta)  # its series truncated at NOISE_SERIES_TOL of the leading term
+    assert np.max(np.abs(got - want)) < 10 * mp.NOISE_SERIES_TOL * np.abs(want).max()
 
 
 def _streamed(n, seed=3):
