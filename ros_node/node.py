@@ -106,6 +106,7 @@ from ros_node import timing as T
 from ros_node.diagnostics import DiagnosticsMixin
 from ros_node.diagnostics import stamp_ns as _stamp_ns
 from ros_node.input_stream import InputStream
+from ros_node.lockstep import InputAck
 from ros_node.record_queue import RecordQueue
 
 #: input subscription: best effort like ``qos_profile_sensor_data`` (so both reliable and best-effort
@@ -134,7 +135,7 @@ class GyroSimNode(DiagnosticsMixin, Node):
         self._declare_parameters()
         self._lock = threading.RLock()  # pacer thread vs executor callbacks
         self._emu = self._recorder = self._pacer = self._timer = self._diag_timer = None
-        self._imu_pub = self._diag_pub = self._sub = self._stage = None
+        self._imu_pub = self._diag_pub = self._sub = self._stage = self._ack = None
         self._stop = threading.Event()
         self._builds = 0
         self.counters = dict(
@@ -204,6 +205,7 @@ class GyroSimNode(DiagnosticsMixin, Node):
             self._recorder = self._open_recorder()
         self._sub = self.create_subscription(self._input_class, topic, self._on_input, _INPUT_QOS,
                                              raw=self._recorder is not None)
+        self._ack = InputAck.create(self)  # use_sim_time only: lock-step harnesses (ros_node.lockstep)
         # Pacing: with the system clock a dedicated thread sleeps to each grid point (no
         # executor overhead per sample); with use_sim_time an rclpy timer on the ROS clock
         # (it fires as /clock advances). A non-ideal output stage also wakes for its releases.
@@ -230,7 +232,7 @@ class GyroSimNode(DiagnosticsMixin, Node):
         self.close()
         for name, destroy in (("_timer", self.destroy_timer), ("_diag_timer", self.destroy_timer),
                               ("_sub", self.destroy_subscription), ("_imu_pub", self.destroy_publisher),
-                              ("_diag_pub", self.destroy_publisher)):
+                              ("_diag_pub", self.destroy_publisher), ("_ack", InputAck.destroy)):
             entity = getattr(self, name)
             if entity is not None:
                 destroy(entity)
@@ -336,6 +338,8 @@ class GyroSimNode(DiagnosticsMixin, Node):
         w = self._window
         w["inputs"] += 1
         w["cb_max_ns"] = max(w["cb_max_ns"], time.perf_counter_ns() - t0)
+        if self._ack is not None:  # after the push: the next tick sees this input (ros_node.lockstep)
+            self._ack.handled(msg)
 
     def _accept_input(self, msg) -> None:
         now = self._now_ns()
@@ -637,12 +641,13 @@ class GyroSimNode(DiagnosticsMixin, Node):
     # ------------------------------------------------------------------ recording
     def _open_recorder(self) -> RecordQueue:
         """The recording: the file with its channels, drained by the writer thread (:mod:`ros_node.record_queue`)."""
-        d = Path(self._values["record_dir"]).expanduser()
+        v = self._values
+        d = Path(v["record_dir"]).expanduser()
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-        path = d / f"gyro_sim_{stamp}_{os.getpid()}.mcap"
-        n = 1
-        while path.exists():  # a managed node configured again within the same second
-            path, n = d / f"gyro_sim_{stamp}_{os.getpid()}_{n}.mcap", n + 1
+        split = v["record_max_duration_s"] > 0 or v["record_max_size_mb"] > 0
+        base, n = f"gyro_sim_{stamp}_{os.getpid()}", 1
+        while (d / f"{base}.mcap").exists() or (d / f"{base}_0.mcap").exists():  # configured again this second
+            base, n = f"gyro_sim_{stamp}_{os.getpid()}_{n}", n + 1
         run = {  # the rest of the description is gyro_sim.mcap.run_metadata's (config, figures, seed)
             "node": self.get_fully_qualified_name(),
             "parameters": self._values,
@@ -654,20 +659,30 @@ class GyroSimNode(DiagnosticsMixin, Node):
             "started_utc": stamp,
             "use_sim_time": bool(self.get_parameter("use_sim_time").value),
         }
-        try:
-            rec = R.RunRecorder(path, config=self._config, figures=self._figures, seed=self._values["seed"],
-                                run=run)
-        except OSError as exc:
-            raise ValueError(f"record_dir={str(d)!r}: cannot write {path.name} there "
-                             f"({exc.strerror or exc}); choose a writable directory") from None
         self._rec_input_topic = self.resolve_topic_name(self._input_topic)
-        rec.add_channel(self._rec_input_topic, self._input_class, reliable=False)
-        rec.add_channel(R.IMU_TOPIC, Imu, reliable=False)
-        for topic in (R.TRUE_RATE_TOPIC, R.IN_PHASE_TOPIC, R.QUADRATURE_TOPIC, R.DRIVE_AMPLITUDE_TOPIC):
-            rec.add_channel(topic, Vector3Stamped, reliable=True)
-        rec.add_channel(R.DIAGNOSTICS_TOPIC, DiagnosticArray, reliable=True)
-        queue = RecordQueue(rec, self._values["frame_id"], logger=self.get_logger(),
-                            min_free_bytes=_min_free_bytes(d, self._values["record_min_free_mb"]))
+
+        def piece(k: int) -> R.RunRecorder:
+            """Piece ``k`` of the run (the whole run when not splitting): its file, metadata and channels."""
+            path = d / (f"{base}_{k}.mcap" if split else f"{base}.mcap")
+            desc = dict(run, piece={"index": k, "base": base, "split": split})
+            rec = R.RunRecorder(path, config=self._config, figures=self._figures, seed=v["seed"], run=desc)
+            rec.add_channel(self._rec_input_topic, self._input_class, reliable=False)
+            rec.add_channel(R.IMU_TOPIC, Imu, reliable=False)
+            for topic in (R.TRUE_RATE_TOPIC, R.IN_PHASE_TOPIC, R.QUADRATURE_TOPIC, R.DRIVE_AMPLITUDE_TOPIC):
+                rec.add_channel(topic, Vector3Stamped, reliable=True)
+            rec.add_channel(R.DIAGNOSTICS_TOPIC, DiagnosticArray, reliable=True)
+            return rec
+
+        try:
+            rec = piece(0)
+        except OSError as exc:
+            raise ValueError(f"record_dir={str(d)!r}: cannot write {base}.mcap there "
+                             f"({exc.strerror or exc}); choose a writable directory") from None
+        queue = RecordQueue(rec, v["frame_id"], logger=self.get_logger(),
+                            min_free_bytes=_min_free_bytes(d, v["record_min_free_mb"]),
+                            next_piece=piece if split else None,
+                            max_duration_ns=int(v["record_max_duration_s"] * _NS),
+                            max_bytes=int(v["record_max_size_mb"] * 1e6))
         queue.imu_static(self._imu_msg.angular_velocity_covariance, self._values["frame_id"])
         return queue
 

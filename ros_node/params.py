@@ -164,6 +164,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       "Stop recording cleanly (file finalised with its summary) when the recording file system has less "
       "free space than this or than 5 % of its size, whichever is smaller; 0 = never [MB]", (0.0, 1.0e7),
       read_only=True),
+    P("record_max_duration_s", None, float, 0.0,
+      "Split the recording into pieces <base>_<k>.mcap of at most this long (each complete, with its summary; "
+      "no message lost or repeated at a boundary); 0 = one file [s]", (0.0, 1.0e7), read_only=True),
+    P("record_max_size_mb", None, float, 0.0,
+      "Split the recording into pieces of at most about this size (checked as it is written); 0 = no size "
+      "limit [MB]", (0.0, 1.0e7), read_only=True),
     # --- node: sensor timing (see ros_node.timing) ------------------------------------
     P("sample_clock_ppm", None, float, 0.0,
       "Offset of the sensor's sample clock: in node time samples come every 1/(rate_hz (1 + ppm 1e-6)); "

@@ -13,6 +13,12 @@ delays a tick or a callback, the way rosbag2 writes from its own thread.
   as not recorded. Publishing goes on. :attr:`RecordQueue.status` tells /diagnostics. What was
   written stays readable: chunks are whole records, so a file cut by ENOSPC gives every complete
   chunk to a streaming reader (``NonSeekingReader``, ``gyro-sim analyze``, which calls it incomplete).
+* **Pieces.** With ``next_piece`` (a factory of piece ``k``) the writer closes the current
+  file (summary written) and opens the next before the first item whose log time is
+  ``max_duration_ns`` past the piece's first, or once the file holds ``max_bytes``: an item
+  (one tick's samples, one input, one diagnostics array) lies in exactly one piece, so no
+  message is lost or repeated at a boundary, and memory stays flat (a closed piece's summary
+  is freed).
 * **Low disk.** With ``min_free_bytes`` the writer checks the file system's free space (at most
   every :attr:`RecordQueue.FREE_CHECK_S`) and, below it, stops cleanly before the disk is full:
   the file is finalised with its summary and the status says why.
@@ -54,7 +60,7 @@ class RecordQueue:
     FREE_CHECK_S = 0.5
 
     def __init__(self, recorder, frame_id: str, max_items: int = 20000, period_s: float = 0.02, logger=None,
-                 min_free_bytes: int = 0):
+                 min_free_bytes: int = 0, next_piece=None, max_duration_ns: int = 0, max_bytes: int = 0):
         self.recorder = recorder
         self.path = recorder.path
         self.max_items = int(max_items)
@@ -75,6 +81,12 @@ class RecordQueue:
         self.finished = False
         self.min_free_bytes = int(min_free_bytes)
         self._free_checked = 0.0
+        self._next_piece = next_piece
+        self._max_duration_ns = int(max_duration_ns) if next_piece is not None else 0
+        self._max_bytes = int(max_bytes) if next_piece is not None else 0
+        self.piece = 0
+        self.pieces = [self.path]
+        self._piece_t0: int | None = None
         self._thread = threading.Thread(target=self._run, name="gyro_sim_recorder", daemon=True)
         self._thread.start()
 
@@ -136,6 +148,8 @@ class RecordQueue:
         try:
             while q:
                 item, before = q.popleft(), self.recorded
+                if self._next_piece is not None:
+                    self._maybe_next_piece(item)
                 self._write(item)
             item = None
             if self.failure is None and self.stopped is None and not self.finished:
@@ -179,6 +193,25 @@ class RecordQueue:
                 vec.x, vec.y, vec.z = r
                 rec.write(topic, serialize_message(v), s)
                 self.recorded += 1
+
+    def _maybe_next_piece(self, item: tuple) -> None:
+        """Close the piece and open the next before ``item`` if the piece is long or big enough."""
+        t = _log_time(item)
+        if t is None:
+            return
+        if self._piece_t0 is None:
+            self._piece_t0 = t
+            return
+        long_enough = self._max_duration_ns and t - self._piece_t0 >= self._max_duration_ns
+        big_enough = self._max_bytes and self.recorder.bytes_written >= self._max_bytes
+        if not (long_enough or big_enough) or self.failure is not None or self.stopped is not None:
+            return
+        self.recorder.close()  # the summary of this piece; an error here is a write failure
+        self.piece += 1
+        self.recorder = self._next_piece(self.piece)
+        self.path = self.recorder.path
+        self.pieces.append(self.path)
+        self._piece_t0 = t  # the /imu template (covariance, frame) carries over
 
     def _check_free_space(self) -> None:
         now = time.monotonic()
@@ -236,6 +269,15 @@ class RecordQueue:
             except Exception as exc:  # noqa: BLE001
                 self._fail(exc)
         self.finished = True
+
+
+def _log_time(item: tuple) -> int | None:
+    """The log time (ns) an item starts at, or None (no message)."""
+    if item[0] == "samples":
+        return item[1][0] if len(item[1]) else None
+    if item[0] == "raw":
+        return item[3]
+    return None
 
 
 def _messages(item: tuple) -> int:

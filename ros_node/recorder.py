@@ -77,6 +77,14 @@ class RunRecorder:
     def closed(self) -> bool:
         return self._rec.closed
 
+    @property
+    def bytes_written(self) -> int:
+        """Bytes in the file so far (closed chunks; the open chunk is buffered in memory)."""
+        try:
+            return self._rec._file.tell()
+        except (OSError, ValueError):
+            return 0
+
     def add_channel(self, topic: str, msg_class, reliable: bool = False, depth: int = 10) -> None:
         """Declare `topic` of rclpy message class `msg_class` (one of the embedded definitions).
 

@@ -47,6 +47,8 @@ gyro_sim:
     record: false             # (ro) record the run to MCAP
     record_dir: recordings    # (ro) where recordings go
     record_min_free_mb: 100.0 # (ro) stop recording cleanly below min(this, 5 % of the disk) free [MB]
+    record_max_duration_s: 0.0 # (ro) split into <base>_<k>.mcap pieces of this length; 0 = one file [s]
+    record_max_size_mb: 0.0   # (ro) split into pieces of about this size; 0 = no size limit [MB]
     sample_clock_ppm: 0.0     # (ro) sensor clock offset: node-time period 1/(rate_hz (1 + ppm 1e-6)) [ppm]
     stamp_source: sample_time # (ro) sample_time = grid time; receive_time = + latency_s + jitter, published then
     latency_s: 0.0            # (ro) receive_time: fixed latency [s]
