@@ -25,7 +25,10 @@ value would not, and at a stream faster than the output rate the last value alia
 slower than the output rate most periods hold one value (``bar Omega = Omega_in``); with a 2 kHz
 stream into a 400 Hz node each period averages its ~5 values, and the queue never grows beyond
 one period's messages. An input received before ``t_{k-1}`` but not yet taken (a race with the
-tick) counts from ``t_{k-1}``.
+tick) counts from ``t_{k-1}``. A period that holds one value throughout (every input it took came
+at or before its start) holds that value exactly: the mean is not recomputed as ``w T / T``, which
+could round one ulp away, so a lock-step run feeds the emulator the very rates ``gyro-sim simulate``
+does (:mod:`ros_node.lockstep`).
 
 Beyond the emulator's fast range (``GyroEmulator.fast_rate_limit_rad_s``, where its rate series
 ends: twice the measurement range for the default device) every new rate costs exact period maps
@@ -107,6 +110,9 @@ class InputStream:
                     acc[2] += held[2] * dt
                     t = t1
                 held = w
+            if t == a:  # one value over the whole period: that value, exactly (no rounding of w T / T)
+                out[j] = held
+                continue
             dt = b - t
             span = float(b - a)
             m = ((acc[0] + held[0] * dt) / span, (acc[1] + held[1] * dt) / span, (acc[2] + held[2] * dt) / span)

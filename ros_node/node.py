@@ -78,12 +78,9 @@ from __future__ import annotations
 import math
 import os
 import signal
-import socket
 import sys
 import threading
 import time
-from datetime import datetime, timezone
-from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -107,7 +104,7 @@ from ros_node.diagnostics import DiagnosticsMixin
 from ros_node.diagnostics import stamp_ns as _stamp_ns
 from ros_node.input_stream import InputStream
 from ros_node.lockstep import InputAck
-from ros_node.record_queue import RecordQueue
+from ros_node.recording import RecordingMixin
 
 #: input subscription: best effort like ``qos_profile_sensor_data`` (so both reliable and best-effort
 #: publishers are received) but keep-last 100 instead of 5, so that a burst of commands arriving
@@ -119,7 +116,7 @@ NODE_NAME = "gyro_sim"
 _NS = 1_000_000_000
 
 
-class GyroSimNode(DiagnosticsMixin, Node):
+class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
     """The emulated gyroscope. All physics lives in :class:`gyro_sim.emulator.GyroEmulator`.
 
     Construction declares and checks the parameters (type, range, choices) and, unless the class
@@ -638,58 +635,6 @@ class GyroSimNode(DiagnosticsMixin, Node):
         self._emu = self._make_emulator(self._config, self._values["seed"])
         return self._emu.run(np.clip(omega, -self._emu.rate_limit_rad_s, self._emu.rate_limit_rad_s))
 
-    # ------------------------------------------------------------------ recording
-    def _open_recorder(self) -> RecordQueue:
-        """The recording: the file with its channels, drained by the writer thread (:mod:`ros_node.record_queue`)."""
-        v = self._values
-        d = Path(v["record_dir"]).expanduser()
-        stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-        split = v["record_max_duration_s"] > 0 or v["record_max_size_mb"] > 0
-        base, n = f"gyro_sim_{stamp}_{os.getpid()}", 1
-        while (d / f"{base}.mcap").exists() or (d / f"{base}_0.mcap").exists():  # configured again this second
-            base, n = f"gyro_sim_{stamp}_{os.getpid()}_{n}", n + 1
-        run = {  # the rest of the description is gyro_sim.mcap.run_metadata's (config, figures, seed)
-            "node": self.get_fully_qualified_name(),
-            "parameters": self._values,
-            "input_topic": self.resolve_topic_name(self._input_topic),
-            "input_type": self._values["input_type"],
-            "rmw_implementation": os.environ.get("RMW_IMPLEMENTATION", ""),
-            "ros_domain_id": os.environ.get("ROS_DOMAIN_ID", ""),
-            "host": socket.gethostname(),
-            "started_utc": stamp,
-            "use_sim_time": bool(self.get_parameter("use_sim_time").value),
-        }
-        self._rec_input_topic = self.resolve_topic_name(self._input_topic)
-
-        def piece(k: int) -> R.RunRecorder:
-            """Piece ``k`` of the run (the whole run when not splitting): its file, metadata and channels."""
-            path = d / (f"{base}_{k}.mcap" if split else f"{base}.mcap")
-            desc = dict(run, piece={"index": k, "base": base, "split": split})
-            rec = R.RunRecorder(path, config=self._config, figures=self._figures, seed=v["seed"], run=desc)
-            rec.add_channel(self._rec_input_topic, self._input_class, reliable=False)
-            rec.add_channel(R.IMU_TOPIC, Imu, reliable=False)
-            for topic in (R.TRUE_RATE_TOPIC, R.IN_PHASE_TOPIC, R.QUADRATURE_TOPIC, R.DRIVE_AMPLITUDE_TOPIC):
-                rec.add_channel(topic, Vector3Stamped, reliable=True)
-            rec.add_channel(R.DIAGNOSTICS_TOPIC, DiagnosticArray, reliable=True)
-            return rec
-
-        try:
-            rec = piece(0)
-        except OSError as exc:
-            raise ValueError(f"record_dir={str(d)!r}: cannot write {base}.mcap there "
-                             f"({exc.strerror or exc}); choose a writable directory") from None
-        queue = RecordQueue(rec, v["frame_id"], logger=self.get_logger(),
-                            min_free_bytes=_min_free_bytes(d, v["record_min_free_mb"]),
-                            next_piece=piece if split else None,
-                            max_duration_ns=int(v["record_max_duration_s"] * _NS),
-                            max_bytes=int(v["record_max_size_mb"] * 1e6))
-        queue.imu_static(self._imu_msg.angular_velocity_covariance, self._values["frame_id"])
-        return queue
-
-    @property
-    def recording_path(self):
-        return None if self._recorder is None else self._recorder.path
-
     def _record_event(self, what: str, text: str) -> None:
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -714,17 +659,6 @@ class GyroSimNode(DiagnosticsMixin, Node):
                 self.get_logger().info(f"recording finalised: {rec.path}")
             else:
                 self.get_logger().warn(f"recording ended early ({reason}): {rec.path} holds what was written")
-
-
-def _min_free_bytes(directory: Path, min_free_mb: float) -> int:
-    """``record_min_free_mb`` as bytes: the smaller of it and 5 % of the file system (0: no check)."""
-    if min_free_mb <= 0:
-        return 0
-    try:
-        st = os.statvfs(directory)
-    except OSError:
-        return int(min_free_mb * 1e6)
-    return int(min(min_free_mb * 1e6, 0.05 * st.f_blocks * st.f_frsize))
 
 
 def _base_config(device_preset: str) -> EmulatorConfig:
