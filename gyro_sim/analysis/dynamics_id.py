@@ -602,9 +602,9 @@ def step_ensemble(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=
             "resolved": False,
             "values": None,
             "sigma": None,
-            "reason": "not fitted" if not do_fit else f"not resolved (step/noise SNR = {snr:.3g} < {SNR_MIN['bandwidth']:g}; about "
-            f"{int(np.ceil(len(ev) * (SNR_MIN['bandwidth'] / max(snr, 1e-9)) ** 2))} such steps needed)"
-            if snr < SNR_MIN["bandwidth"]
-            else "not resolved (fit failed)",
+            "reason": "not fitted" if not do_fit else (
+                f"not resolved (step/noise SNR = {snr:.3g} < {SNR_MIN['bandwidth']:g}; about "
+                f"{int(np.ceil(len(ev) * (SNR_MIN['bandwidth'] / max(snr, 1e-9)) ** 2))} such steps needed)"
+                if snr < SNR_MIN["bandwidth"] else "not resolved (fit failed)"),
         }
     return StepEnsemble(axis, len(ev), A.tolist(), sigma, snr, grid, avg, metrics, fit, band)
