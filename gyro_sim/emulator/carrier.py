@@ -27,6 +27,16 @@ A batch of ``S`` periods runs as stages (:meth:`CarrierPath._run_batch`):
 The class is a mixin: its state (modal state ``_z``, carrier phase ``_theta``, NCO
 frequency ``_w``, force amplitude ``_f0``, the cached discretisation tables) is set up by
 ``GyroEmulator.reset_state``.
+
+Real-device inputs (issue 17; :mod:`gyro_sim.emulator.real_device`): the planes' cross-stiffness is
+in the discretisation's full 2x2 ``K``; the drive voltage's **feedthrough** adds ``kappa F_0`` to
+the steady sense phasor (it reaches the pickoff, not the mechanics); per period, ``_env_cur`` may
+carry **extra constant forces** (the inertial load of a quasi-static acceleration, the static point's
+thermal drift: added to ``f_c``) and the phasor ``V`` of a **vibration tone** ``Re(V e^{i w_v t})``
+(m/s^2) whose force ``b_v Re(...)`` (``_tone = (w_v, b_v)``) has the modal particular solution
+``1/2 b V e^{i w_v t} / (i w_v - lambda) + c.c. part`` at every interval boundary and the steady
+sense response ``Re(Y e^{i w_v t})``, ``Y = [H(w_v) b_v]_p V``, in the readout (two more rows
+``cos, sin (w_v k h)`` summed through the FIR in closed form).
 """
 from __future__ import annotations
 
@@ -42,6 +52,13 @@ __all__ = ["CarrierPath"]
 
 class CarrierPath:
     """The reference integrator's methods (see module docstring); mixed into ``GyroEmulator``."""
+
+    #: real-device inputs (set by :mod:`gyro_sim.emulator.real_device`): the feedthrough ``kappa`` per axis
+    #: (m/N) or None, the tone ``(w_v, b_v (a, 2))`` or None, and this batch's ``{"fc": (S, a, 2),
+    #: "tone": (S, a) complex}`` or None
+    _ft_kappa = None
+    _tone = None
+    _env_cur = None
 
     #: per-rate discretisation tables gathered for each period of a batch
     _KEYS = ("omega", "lam", "Vp", "Wp", "b", "mu_d", "powers", "toeplitz", "mu_pow", "kinv_s", "K", "CG", "gpow")
@@ -82,6 +99,10 @@ class CarrierPath:
         pc = (st["kinv_s"] * fc).sum(-1)  # (S, a)
         L = np.concatenate([Y.real[:, :, None, :], -Y.imag[:, :, None, :], 2.0 * Vc.real, -2.0 * Vc.imag,
                             np.broadcast_to(pc[:, :, None, None], (S, a, 1, R))], axis=2)  # (S, a, 7, R)
+        if self._tone is not None:  # the tone's steady sense response Re(Y e^{i w_v k h}): two more rows
+            Yv = self._tone_sense(st)  # (S, a, R)
+            L = np.concatenate([L, Yv.real[:, :, None, :], -Yv.imag[:, :, None, :]], axis=2)
+            G = np.concatenate([G, np.broadcast_to(self._tone_rows(wdrv)[None], (S, a, K, 2))], axis=-1)
         U = np.swapaxes(L, 2, 3) @ np.swapaxes(G, 2, 3)  # (S, a, R, K)
         U *= np.conj(eb[..., :R])[..., None]  # e^{-i theta_j}
         Uf = np.concatenate([dm._sum_hist, np.swapaxes(U, 0, 1).reshape(a, S * R, K)], axis=1)  # (a, K-1+n, K)
@@ -95,6 +116,14 @@ class CarrierPath:
         out[0] = (self.scale_factor[:, None] * bb.real).T
         out[1] = (-self.scale_factor[:, None] * bb.imag).T
 
+    def _tone_rows(self, wdrv):
+        """FIR weights of the tone's rows ``2 sum_k h_b[k] (cos, sin)(w_v k h) e^{-i w k h}``: ``(a, K, 2)``."""
+        kh = self.h_s * np.arange(self.D)
+        w_v = self._tone[0]
+        e = np.exp(-1j * wdrv[:, None] * kh)  # (a, D)
+        rows = np.stack([np.cos(w_v * kh), np.sin(w_v * kh)])  # (2, D)
+        return 2.0 * np.einsum("bk,rk,ak->abr", self.demod._h_blocks, rows, e)
+
     def _envelope_readout(self, Xp, c, eb, st, wdrv, out):
         """Envelope fidelity: per-interval mean of the analytic baseband of ``2 p e^{-i theta}``.
 
@@ -107,6 +136,12 @@ class CarrierPath:
         q = np.exp((st["lam"] - 1j * wdrv[None, :, None]) * self.h_s)  # (S, a, 2)
         G = (1 - q**D) / (D * (1 - q))
         trans = 2.0 * np.conj(eb[..., :R]) * np.einsum("sam,samj->saj", st["Vp"][:, :, SENSE, :] * G, c)
+        if self._tone is not None:  # its near-carrier part Y e^{i (w_v - w) k h} e^{-i theta_j}, interval mean
+            qv = np.exp(1j * (self._tone[0] - wdrv) * self.h_s)  # (a,)
+            dq = 1 - qv
+            far = np.abs(dq) > 1e-12
+            gv = np.where(far, (1 - qv**D) / (D * np.where(far, dq, 1.0)), 1.0)
+            trans = trans + self._tone_sense(st) * np.conj(eb[..., :R]) * gv[None, :, None]
         ybar = np.swapaxes(Xp + trans, 0, 1).reshape(a, S * R)  # (a, S R)
         y = self.demod.fir_intervals(ybar) * np.conj(self._ref_rot)[:, None]
         bb = self.demod.lowpass(y)
@@ -226,6 +261,8 @@ class CarrierPath:
             A[:, :, DRIVE, :] += self._force_sigma[None, :, DRIVE, None] * (nd_[:, 0] + 1j * nd_[:, 1])
             A[:, :, SENSE, :] += self._force_sigma[None, :, SENSE, None] * (ns_[:, 0] + 1j * ns_[:, 1])
         fc = (wb**2)[..., None] * self._cf_xs[None]  # (S, a, 2) centrifugal force on the static deflection
+        if self._env_cur is not None:  # a quasi-static acceleration's inertial load, the static point's drift
+            fc = fc + self._env_cur["fc"]
         # rate within the cache tolerance of the discretisation's: the Coriolis difference as forcing,
         # F_s += 2 gamma_c dW q', F_d -= 2 gamma_c dW p', with the forced (steady) velocity phasors at w
         d_om = wb - st["omega"]  # (S, a)
@@ -265,10 +302,40 @@ class CarrierPath:
         d = np.zeros_like(zp_start)
         d[..., :-1] = zp_end[..., :-1] - zp_start[..., 1:]
         Td = (st["toeplitz"] @ d[..., None])[..., 0]  # (S, a, 2, R)
+        if self._tone is not None:  # the vibration tone's particular solution at every interval boundary
+            tp = self._tone_particular(st)
+            zp_start = zp_start + tp[..., :R]
+            zp_end = zp_end + tp[..., 1:]
+            d[..., :-1] = zp_end[..., :-1] - zp_start[..., 1:]
+            Td = (st["toeplitz"] @ d[..., None])[..., 0]
         start0 = zp_start[..., 0] + zc  # (S, a, 2)
         mR = st["mu_d"] * st["mu_pow"][..., -1]
         g_end = zp_end[..., -1] + zc + st["mu_d"] * Td[..., -1]
         return start0, g_end, mR, Td
+
+    def _tone_phasors(self, S: int):
+        """``V e^{i w_v tau_j}`` at the interval boundaries ``j = 0 .. R`` of each period ``(S, a, R + 1)``."""
+        w_v = self._tone[0]
+        tau = self.h_s * self.D * self._jR1
+        return self._env_cur["tone"][..., None] * np.exp(1j * w_v * tau)[None, None, :]
+
+    def _tone_particular(self, st):
+        """Modal particular solution of the tone force ``b_v Re(V e^{i w_v t})`` at the boundaries
+        ``(S, a, 2, R + 1)``."""
+        w_v, b_v = self._tone
+        ev = self._tone_phasors(st["lam"].shape[0])
+        bb = (st["b"] @ b_v[None, :, :, None])[..., 0]  # (S, a, 2 modes)
+        lam = st["lam"][..., None]
+        return 0.5 * (bb[..., None] * ev[:, :, None, :] / (1j * w_v - lam)
+                      + bb[..., None] * np.conj(ev)[:, :, None, :] / (-1j * w_v - lam))
+
+    def _tone_sense(self, st):
+        """Steady sense displacement phasor of the tone at each interval start ``(S, a, R)``:
+        ``[H(w_v) b_v]_p V e^{i w_v tau_j}``."""
+        w_v, b_v = self._tone
+        Z = st["K"] - w_v**2 * self._M[None] + 1j * w_v * st["CG"]
+        y = np.linalg.solve(Z, np.broadcast_to(b_v[None, :, :, None], Z.shape[:2] + (2, 1)).astype(complex))[..., 0]
+        return y[..., SENSE][..., None] * self._tone_phasors(Z.shape[0])[..., :self.R]
 
     def _euler_kicks(self, st, dW):
         """The Euler impulse of each rate step as a linear map on the modal state (kicked periods only).
@@ -344,6 +411,8 @@ class CarrierPath:
         """Sense pickoff (forced + transient response, pickoff noise), mixing, FIR decimation and
         low-pass: fills ``out[0]`` (in-phase rate) and ``out[1]`` (quadrature)."""
         Xp = h_sd[..., None] * A[:, :, DRIVE, :] + h_ss[..., None] * A[:, :, SENSE, :]  # (S, a, R)
+        if self._ft_kappa is not None:  # the drive voltage read by the pickoff: kappa F_0, in phase with F_0
+            Xp = Xp + (self._ft_kappa * self._f0)[None, :, None]
         if self._noisy_pickoff:
             S, a = theta0.shape
             npk = self._rng_pickoff.standard_normal((S, 2, a, self.R))
@@ -376,6 +445,10 @@ class CarrierPath:
         Rm = np.concatenate([Pt.real, Pt.imag], axis=2)  # (a, S, 4, D)
         p += 2.0 * (np.swapaxes(Lm, 2, 3) @ Rm)  # transient (free) modal response 2 Re(V c e^{lambda t})
         p += np.swapaxes((st["kinv_s"] * fc).sum(-1), 0, 1)[..., None, None]
+        if self._tone is not None:  # the tone's steady sense response at every sample
+            Yv = np.swapaxes(self._tone_sense(st), 0, 1)  # (a, S, R)
+            ph = self._tone[0] * self.h_s * np.arange(self.D)
+            p += Yv.real[..., None] * np.cos(ph) - Yv.imag[..., None] * np.sin(ph)
         self.last_samples = {"p_m": np.swapaxes(p, 0, 1).copy(), "t0_s": self.time_s}
         # mixing: 2 p e^{-i (theta + phi_I)} = 2 e^{-i (theta0 + phi_I)} [p E_t^*]
         buf, new = self.demod.mix_buffer(S * R)

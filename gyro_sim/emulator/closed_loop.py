@@ -47,10 +47,16 @@ class ClosedLoopIntegrator(PeriodState):
     rho_w_rad_s : float
         NCO-offset contour radius (rad/s).
     rng : numpy.random.Generator or None
+    fn_factory : callable or None
+        ``fn_factory(i, model) -> (fn2, series)`` for a real device's maps (exact map function
+        ``fn2(om, w)`` and its bivariate series, shared between like axes by the factory); None: today's.
+    n_det : int
+        Deterministic input columns of those maps (``N_FIXED``, + 2 with a vibration tone).
     """
 
     def __init__(self, models, w_nominal_rad_s, h_s, D, R, demod, phi_ref_rad, force_sigma_n, pick_sigma_m,
-                 loop: dict, rho_rad_s: float, rho_w_rad_s: float, rng=None):
+                 loop: dict, rho_rad_s: float, rho_w_rad_s: float, rng=None, fn_factory=None, n_det: int = N_FIXED):
+        self.n_det = int(n_det)
         self.models = list(models)
         self.n_axes = len(self.models)
         self.T_s = h_s * D * R
@@ -65,7 +71,11 @@ class ClosedLoopIntegrator(PeriodState):
         self._xs = np.array([m.static_offset_m for m in self.models])
         self._cfxs = np.array([m.centrifugal_kg * m.static_offset_m for m in self.models])
         self._fns, self.series, shared = [], [], {}
-        for i, m in enumerate(self.models):
+        for i, m in enumerate(self.models if fn_factory is not None else ()):
+            fn2, ser = fn_factory(i, m)
+            self._fns.append(fn2)
+            self.series.append(ser)
+        for i, m in enumerate(self.models if fn_factory is None else ()):
             def fn2(om, w, m=m, i=i):
                 return period_maps(m, om, w, h_s, D, R, demod._h_blocks, demod._Gam_T, demod._out_u,
                                    float(phi_ref_rad[i]), sig_f[i], float(sig_p[i]))
@@ -92,13 +102,21 @@ class ClosedLoopIntegrator(PeriodState):
         """The period map at ``(om, w)``: all columns with noise, the 8 deterministic ones without."""
         ser = self.series[i]
         noise = self.noisy or self._xi_source is not None
+        if ser is None:  # an operating point moved by the environment: the exact map of the period
+            return self._fns[i](np.array([om]), w)[0]
         if abs(om) <= ser.max_rate_rad_s and abs(w - ser.w0) <= ser.max_dw_rad_s:
-            return ser.at(om, w, slice(None) if noise else slice(0, N_FIXED))
+            return ser.at(om, w, slice(None) if noise else slice(0, self.n_det))
         return self._fns[i](np.array([om]), w)[0]
 
-    def run(self, omega: np.ndarray):
+    #: deterministic input columns of the maps (``N_FIXED``, more with a vibration tone)
+    n_det = N_FIXED
+
+    def run(self, omega: np.ndarray, extra=None):
         """Advance ``n`` periods; returns ``bb (n, a)``, ``s_end (n, a, 4)``, ``theta_end (n, a)``,
-        ``w (n, a)`` (the NCO frequency of each period), ``locked (n, a)``."""
+        ``w (n, a)`` (the NCO frequency of each period), ``locked (n, a)``.
+
+        ``extra (n, a, n_det - 6)``: the real device's inputs per period (added constant forces on
+        drive and sense, then the vibration tone's phasor), or None (today's device)."""
         n, a = omega.shape
         bb = np.empty((n, a), dtype=complex)
         s_end = np.empty((n, a, 4))
@@ -115,16 +133,19 @@ class ClosedLoopIntegrator(PeriodState):
                 s[:, 2:4] += dW[:, None] * np.einsum("aij,aj->ai", self._euler, s[:, :2] + self._xs)
             rot = np.exp(1j * self.theta)
             F = self.f0 * rot
-            u = np.empty((a, N_FIXED))
+            u = np.empty((a, self.n_det))
             u[:, :4] = s
             u[:, 4], u[:, 5] = F.real, F.imag
             u[:, 6:8] = (om**2)[:, None] * self._cfxs
+            if extra is not None:  # the real device's inputs: constant forces, then the vibration tone
+                u[:, 6:8] += extra[k][:, :2]
+                u[:, 8:] = extra[k][:, 2:]
             M = [self._map(i, float(om[i]), float(self.w[i])) for i in range(a)]
-            y = np.stack([M[i][:, :N_FIXED] @ u[i] for i in range(a)])
+            y = np.stack([M[i][:, :self.n_det] @ u[i] for i in range(a)])
             if self._xi_source is not None or self.noisy:
                 xi = (self._xi_source(1)[:, 0] if self._xi_source is not None
-                      else self.rng.standard_normal((a, M[0].shape[1] - N_FIXED)))
-                y += np.stack([M[i][:, N_FIXED:] @ xi[i] for i in range(a)])
+                      else self.rng.standard_normal((a, M[0].shape[1] - self.n_det)))
+                y += np.stack([M[i][:, self.n_det:] @ xi[i] for i in range(a)])
             r = y[:, 4:] * np.conj(rot)[:, None]
             v = r[:, :nn + 1] + self.tail
             bb[k] = self.x @ self._out_x + v[:, nn]

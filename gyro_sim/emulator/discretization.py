@@ -187,10 +187,14 @@ def discretize_many(model, omegas, h_s: float, D: int, R: int, powers: bool = Tr
     cf = np.array([m.centrifugal_kg for m in models])[idx_m]
     damp = np.array([m.damping_n_s_m for m in models])[idx_m]
     cor = np.array([m.coriolis_kg for m in models])[idx_m]
+    kvw = np.array([getattr(m, "stiffness_coupling_n_m", 0.0) for m in models])[idx_m]  # a skewed section
     Minv = 1.0 / mass
     K = np.zeros((N, 2, 2))
     K[:, 0, 0] = kd[:, 0] - W**2 * cf[:, 0]
     K[:, 1, 1] = kd[:, 1] - W**2 * cf[:, 1]
+    coupled = bool(np.any(kvw))
+    if coupled:
+        K[:, 0, 1] = K[:, 1, 0] = kvw
     g = 2.0 * cor * W
     CG = np.zeros((N, 2, 2))
     CG[:, 0, 0] = damp[:, 0]
@@ -203,6 +207,8 @@ def discretize_many(model, omegas, h_s: float, D: int, R: int, powers: bool = Tr
     A[:, 2:4, 2:4] = -Minv[:, :, None] * CG
     lam, Vp, Wp = _gyro_eig(mass, K, CG)
     bad = ~np.isfinite(lam).all(axis=1)
+    if coupled:  # the quartic of _gyro_eig assumes a diagonal K: the general eigensolver for every rate
+        bad[:] = True
     if bad.any():  # Newton did not converge (e.g. very low Q): general eigensolver for those
         lam_all, V = np.linalg.eig(A[bad])
         idx = np.argsort(-lam_all.imag, axis=1)[:, :2]
@@ -223,7 +229,11 @@ def discretize_many(model, omegas, h_s: float, D: int, R: int, powers: bool = Tr
     expo = j[:, None] - 1 - j[None, :]
     mask = expo >= 0
     toeplitz = np.where(mask, mu_pow[..., np.where(mask, expo, 0)], 0.0)
-    kinv_s = np.zeros((N, 2))
-    kinv_s[:, 1] = 1.0 / K[:, 1, 1]
+    kinv_s = np.zeros((N, 2))  # the sense row of K^-1: static sense displacement per constant force
+    if coupled:
+        det = K[:, 0, 0] * K[:, 1, 1] - kvw * kvw
+        kinv_s[:, 0], kinv_s[:, 1] = -kvw / det, K[:, 0, 0] / det
+    else:
+        kinv_s[:, 1] = 1.0 / K[:, 1, 1]
     return {"omega": W, "lam": lam, "Vp": Vp, "Wp": Wp, "b": b, "mu_d": mu_d, "powers": powers,
             "toeplitz": toeplitz, "mu_pow": mu_pow, "kinv_s": kinv_s, "K": K, "CG": CG}

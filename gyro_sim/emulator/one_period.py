@@ -36,8 +36,6 @@ import math
 
 import numpy as np
 
-from gyro_sim.emulator.period_map import N_FIXED
-
 __all__ = ["OnePeriodSteps"]
 
 #: deterministic columns of the one-period matrix: s (4), F cos, F sin, Omega^2, delta q, delta p, delta
@@ -66,12 +64,15 @@ class OnePeriodSteps:
         self._one_Q = Q  # the LPF period step and its output in one product
         self._one_z = np.empty((self.n_axes, 2 * nn + 1), dtype=complex)
         self._one_step = self.w * self.T_s
-        self._one_v = np.zeros((self.n_axes, N_DET + self._one_r, 1))
+        self._one_v = np.zeros((self.n_axes, N_DET + self.n_x + self._one_r, 1))
         if not hasattr(self, "_nt_tab"):
             self._term_table()
 
-    def _step_one(self, om: np.ndarray):
-        """One period for all axes at held rates ``om (a,)`` (rad/s); returns ``(bb, s_end, theta_end)``."""
+    def _step_one(self, om: np.ndarray, xk=None):
+        """One period for all axes at held rates ``om (a,)`` (rad/s); returns ``(bb, s_end, theta_end)``.
+
+        ``xk (a, n_x)``: the real device's deterministic inputs of the period (the columns after the
+        Euler kick's), or None."""
         key = om.tobytes()
         if key != self._one_key:
             self._one_M = self._matrix_at(om)
@@ -83,6 +84,8 @@ class OnePeriodSteps:
         np.multiply(self.f0, c, out=v[:, 4, 0])
         np.multiply(self.f0, sn, out=v[:, 5, 0])
         v[:, 6, 0] = om * om
+        if xk is not None:
+            v[:, N_DET:N_DET + self.n_x, 0] = xk
         kicked = key != self.omega_prev.tobytes()  # a rate step at the period start
         if kicked:
             dw = om - self.omega_prev
@@ -90,7 +93,7 @@ class OnePeriodSteps:
             v[:, 9, 0] = dw
             self.omega_prev = om.copy()
         if self._one_r:
-            v[:, N_DET:, 0] = self.rng.standard_normal((self.n_axes, self._one_r))  # period-major (a, r) draws
+            v[:, N_DET + self.n_x:, 0] = self.rng.standard_normal((self.n_axes, self._one_r))  # period-major draws
         y = np.matmul(self._one_M, v)[:, :, 0]
         if kicked:
             v[:, 7:10, 0] = 0.0
@@ -116,12 +119,16 @@ class OnePeriodSteps:
         """``M (a, rows, N_DET + r)`` at the rates ``om`` (rad/s): from the series, or the exact maps."""
         a = self.n_axes
         big = max(map(abs, om.tolist()))
+        if self._ser_max < 0:  # maps of a new operating point: their series from the third distinct rate on
+            self._lazy_rates = getattr(self, "_lazy_rates", 0) + 1
+            if self._lazy_rates > 2:
+                self._term_table()
         if big <= self._ser_max:
             nt = self._n_terms_fast(big)
             pw = om[:, None] ** self._ar[:nt]  # (a, nt)
             C = self._series_stack(nt)
             M = pw @ C if C.ndim == 2 else np.matmul(pw[:, None, :], C)  # one GEMM when the axes share a device
-            return M.reshape(a, -1, N_DET + self._one_r)
+            return M.reshape(a, -1, N_DET + self.n_x + self._one_r)
         return np.stack([self._columns(i, self.maps[i].at(float(om[i]))[None],
                                        self._padded_factor(i, float(om[i]))[None] if self._one_r else None)[0]
                          for i in range(a)])
@@ -133,20 +140,23 @@ class OnePeriodSteps:
         rows = 4 + 4 * nr
         r = self._one_r
         m = M.shape[0]
-        det = np.empty((m, M.shape[1], N_DET), dtype=complex)
+        nd = N_DET + self.n_x
+        det = np.empty((m, M.shape[1], nd), dtype=complex)
         det[:, :, 0:6] = M[:, :, 0:6]
         det[:, :, 6] = M[:, :, 6:8] @ self._cfxs[i]
         sk = M[:, :, 2:4]  # the columns of q', p': the Euler impulse enters there
         det[:, :, 7:9] = sk @ self._euler[i]
         det[:, :, 9] = sk @ (self._euler[i] @ self._xs[i])
-        out = np.empty((m, rows, N_DET + r))
-        out[:, :4, :N_DET] = det[:, :4].real
-        out[:, 4::2, :N_DET] = det[:, 4:].real
-        out[:, 5::2, :N_DET] = det[:, 4:].imag
+        if self.n_x:  # the real device's inputs: the map's columns 6 .. 6 + n_x (constant forces, tone)
+            det[:, :, N_DET:] = M[:, :, 6:6 + self.n_x]
+        out = np.empty((m, rows, nd + r))
+        out[:, :4, :nd] = det[:, :4].real
+        out[:, 4::2, :nd] = det[:, 4:].real
+        out[:, 5::2, :nd] = det[:, 4:].imag
         if r:
-            out[:, :4, N_DET:] = L[:, :4]
-            out[:, 4::2, N_DET:] = L[:, 4:4 + 2 * nr]
-            out[:, 5::2, N_DET:] = L[:, 4 + 2 * nr:]
+            out[:, :4, nd:] = L[:, :4]
+            out[:, 4::2, nd:] = L[:, 4:4 + 2 * nr]
+            out[:, 5::2, nd:] = L[:, 4 + 2 * nr:]
         return out
 
     def _series_stack(self, nt: int) -> np.ndarray:
@@ -162,7 +172,7 @@ class OnePeriodSteps:
                     L = mp.noise_coef[:nt]
                     if L.shape[2] < r:  # pad like _padded_factor (zeros first)
                         L = np.concatenate([np.zeros(L.shape[:2] + (r - L.shape[2],)), L], axis=2)
-                per.append(self._columns(i, mp.series.coef[:nt, :, :N_FIXED], L))
+                per.append(self._columns(i, mp.series.coef[:nt, :, :mp.n_det], L))
             C = np.stack(per).reshape(self.n_axes, nt, -1)
             if len({id(mp) for mp in self.maps}) == 1:  # one device for every axis: (nt, rows cols)
                 C = C[0]

@@ -64,7 +64,7 @@ from scipy.linalg import lapack
 
 from gyro_sim.emulator.axis_maps import AxisMaps, interleave
 from gyro_sim.emulator.one_period import OnePeriodSteps
-from gyro_sim.emulator.period_map import N_FIXED, period_maps
+from gyro_sim.emulator.period_map import period_maps
 
 __all__ = ["OutputRateIntegrator"]
 
@@ -156,10 +156,20 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         Taylor contour radius (rad/s); the series serves ``|Omega| <= rho / 2``.
     rng : numpy.random.Generator or None
         Noise stream; ``None`` or zero sigmas: noise-free.
+    maps_factory : callable or None
+        ``maps_factory(i, model) -> AxisMaps`` for a real device's maps
+        (:mod:`gyro_sim.emulator.period_map_fast`: feedthrough, vibration tone); None: today's maps.
+    n_x : int
+        Extra deterministic inputs per period and axis (``run(..., extra)``): the added constant
+        forces on drive and sense, then the vibration tone's phasor, the map columns ``6 .. 6 + n_x``.
     """
 
+    #: extra deterministic inputs per period (0: today's device)
+    n_x = 0
+
     def __init__(self, models, w_drive_rad_s, f0_n, h_s, D, R, demod, phi_ref_rad, force_sigma_n, pick_sigma_m,
-                 rho_rad_s: float, rng=None, _maps=None):
+                 rho_rad_s: float, rng=None, _maps=None, maps_factory=None, n_x: int = 0):
+        self.n_x = int(n_x)
         self.models = list(models)
         self.n_axes = len(self.models)
         self.w = np.asarray(w_drive_rad_s, dtype=float).copy()
@@ -174,6 +184,8 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         self._euler = np.array([-(1.0 / m.mass_kg)[:, None] * m.euler_kg for m in self.models])  # (a, 2, 2)
         self._xs = np.array([m.static_offset_m for m in self.models])
         self._cfxs = np.array([m.centrifugal_kg * m.static_offset_m for m in self.models])
+        if _maps is None and maps_factory is not None:  # the factory shares maps between like axes itself
+            _maps = [maps_factory(i, m) for i, m in enumerate(self.models)]
         if _maps is None:
             _maps, shared = [], {}
             for i, m in enumerate(self.models):
@@ -195,8 +207,11 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         self._out_x = self.demod._out_x.astype(complex)
         self.reset_period_state()
 
-    def run(self, omega: np.ndarray):
+    def run(self, omega: np.ndarray, extra=None):
         """Advance ``n`` periods at held rates ``omega (n, a)``.
+
+        ``extra (n, a, n_x)``: the real device's deterministic inputs of each period (:attr:`n_x`), or
+        None (today's device: no such inputs).
 
         Returns
         -------
@@ -208,10 +223,12 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
             Carrier phase at each period end (rad; not reduced mod 2 pi within the batch).
         """
         n, a = omega.shape
+        if extra is None and self.n_x:  # no environment this call (the start-up calibration): inputs 0
+            extra = np.zeros((n, a, self.n_x))
         if n == 1 and self._xi_source is None:
-            return self._step_one(omega[0])
+            return self._step_one(omega[0]) if extra is None else self._step_one(omega[0], extra[0])
         if self._xi_source is None and n <= self.SMALL_BATCH and (n <= 4 or np.any(omega[1:] != omega[:-1])):
-            return self._small_batch(np.ascontiguousarray(omega, dtype=float))
+            return self._small_batch(np.ascontiguousarray(omega, dtype=float), extra)
         step = self.w * self.T_s
         # unreduced within the batch (|theta| <= 2 pi + n w T ~ 6e5 rad: rounding ~1e-10 rad, and
         # cos/sin reduce exactly); only the carried phase is reduced mod 2 pi
@@ -229,14 +246,16 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         eta = None
         if self.noisy and self._xi_source is None:  # period-major: independent of the split
             eta = self.rng.standard_normal((n, a, self._r_noise))
-        extra = self._noise_from_phasors(om, n) if self._xi_source is not None else None
+        noise_given = self._noise_from_phasors(om, n) if self._xi_source is not None else None
         nr = self.maps[0].n_rows - 4
         out = self._buf("out", (a, 2 * nr, n))  # readout (head, tail) before the phase factor: real, imaginary parts
         s_next = np.empty((a, n, 4))
         held = np.all(om == om[:, :1], axis=1)
+        xin = None if extra is None else np.ascontiguousarray(np.transpose(extra, (1, 2, 0)))  # (a, n_x, n)
         for i in range(a):
-            nu = None if extra is None else extra[i]
-            s_next[i] = self._axis(i, om[i], bool(held[i]), dW[i], f[i], eta, nu, out[i])
+            nu = None if noise_given is None else noise_given[i]
+            s_next[i] = self._axis(i, om[i], bool(held[i]), dW[i], f[i], eta, nu, out[i],
+                                   None if xin is None else xin[i])
         r = self._buf("r", (a, nr, n), complex)  # with the phase factor
         r.real, r.imag = out[:, :nr], out[:, nr:]
         r *= rot.conj()[:, None, :]
@@ -255,9 +274,10 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
     #: period: the band solve and the stacked products only pay off over longer batches
     SMALL_BATCH = 16
 
-    def _small_batch(self, omega: np.ndarray):
+    def _small_batch(self, omega: np.ndarray, extra=None):
         """``n`` one-period steps (the same equations and draws as one batch, tested equal to rounding)."""
-        parts = [self._step_one(omega[k]) for k in range(omega.shape[0])]
+        parts = [self._step_one(omega[k]) if extra is None else self._step_one(omega[k], extra[k])
+                 for k in range(omega.shape[0])]
         return tuple(np.concatenate([p[j] for p in parts]) for j in range(3))
 
     def _buf(self, name: str, shape: tuple, dtype=float) -> np.ndarray:
@@ -270,7 +290,7 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
             b = self._bufs[key] = np.empty(shape, dtype=dtype)
         return b
 
-    def _axis(self, i: int, o, held: bool, dw, f, eta, nu, out) -> np.ndarray:
+    def _axis(self, i: int, o, held: bool, dw, f, eta, nu, out, xin=None) -> np.ndarray:
         """Axis ``i`` over the batch: mechanics (one band solve) and readout ``out (2 nr, n)``.
 
         ``x`` stacks, periods along the fast axis, the rows ``dOmega Omega^j`` (``j < m``),
@@ -279,6 +299,7 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         are summed once): ``Phi_k (I + dOmega_k E)`` (band rows), the mechanical right-hand side and
         the readout are each one product of a slice of ``x`` with stacked coefficients
         (:meth:`_mats`). ``nu (n, rows)``: noise given as phasors (tests) or at several rates.
+        ``xin (n_x, n)``: the real device's inputs; their rows ``Omega^j x`` follow those of ``F~``.
         Returns ``s_{k+1} (n, 4)``.
         """
         n, mp = len(o), self.maps[i]
@@ -297,8 +318,9 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
             kind = ("series", mp.series.n_terms(big))
         b_band, b_pre, b_post = self._mats(i, kind, lkey)
         m, p = (1, 1) if held else (kind[1], kind[1] + 2)
-        r = b_pre.shape[0] - 3 * m - p
-        x = self._buf("x", (7 * m + p + r, n))
+        nx = self.n_x
+        r = b_pre.shape[0] - (3 + nx) * m - p
+        x = self._buf("x", ((7 + nx) * m + p + r, n))
         pw = x[m:m + p]
         pw[0] = 1.0
         if not held:
@@ -306,8 +328,10 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
             for j in range(1, p):
                 np.multiply(pw[j - 1], inside, out=pw[j])
         np.multiply(pw[:m], dw, out=x[:m])
-        q = 3 * m + p  # rows of x before eta
-        np.multiply(pw[:m, None, :], f[None], out=x[m + p:q].reshape(m, 2, n))
+        q = (3 + nx) * m + p  # rows of x before eta
+        np.multiply(pw[:m, None, :], f[None], out=x[m + p:3 * m + p].reshape(m, 2, n))
+        if nx:
+            np.multiply(pw[:m, None, :], xin[None], out=x[3 * m + p:q].reshape(m, nx, n))
         if r:
             x[q:q + r] = eta[:, i].T
         band = self._buf("band", (n + 1, 32))
@@ -315,7 +339,8 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         np.matmul(x[:2 * m].T, b_band, out=band[:n])
         rhs = np.matmul(x[:q + r].T, b_pre, out=self._buf("rhs", (n, 4)))
         eul, xs = self._euler[i], self._xs[i]
-        exact = {k: self._fix_exact(i, float(o[k]), dw[k], f[:, k], band[k], rhs[k]) for k in idx}
+        exact = {k: self._fix_exact(i, float(o[k]), dw[k], f[:, k], band[k], rhs[k],
+                                    None if xin is None else xin[:, k]) for k in idx}
         if nu is not None:
             rhs += nu[:, :4].real
         s = _ltv_solve(band, rhs, self.s[i])
@@ -330,7 +355,7 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         np.matmul(b_post, x[m:], out=out)
         nr = out.shape[0] // 2
         for k, (mx, uk) in exact.items():
-            y = mx[4:, :N_FIXED] @ np.concatenate([sp[:, k], uk])
+            y = mx[4:, :len(uk) + 4] @ np.concatenate([sp[:, k], uk])
             out[:nr, k] += y.real
             out[nr:, k] += y.imag
         if nu is not None:
@@ -338,7 +363,7 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
             out[nr:] += nu[:, 4:].imag.T
         return s
 
-    def _fix_exact(self, i: int, om: float, dw: float, fk, band_k, rhs_k):
+    def _fix_exact(self, i: int, om: float, dw: float, fk, band_k, rhs_k, xk=None):
         """A period beyond the series: its band row and right-hand side from the exact map (the
         series rows of ``x`` are 0 there). Returns the map and the period's inputs ``u`` for the readout."""
         mx = self.maps[i].exact(om)
@@ -348,7 +373,9 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         pht[:, 0:2] += dw * (ph[:, 2:4] @ eul)
         band_k[:] = _band(pht[None])[0]
         uk = np.concatenate([fk, om**2 * self._cfxs[i]])
-        rhs_k += mx[:4, 4:N_FIXED].real @ uk + dw * (ph[:, 2:4] @ (eul @ self._xs[i]))
+        if xk is not None:  # the real device's inputs: constant forces add to f_c, then the tone
+            uk = np.concatenate([fk, om**2 * self._cfxs[i] + xk[:2], xk[2:]])
+        rhs_k += mx[:4, 4:4 + len(uk)].real @ uk + dw * (ph[:, 2:4] @ (eul @ self._xs[i]))
         return mx, uk
 
     def _mats(self, i: int, kind: tuple, lkey):
@@ -367,7 +394,7 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
                 L = self._padded_factor(i, lkey)
                 nr = self.maps[i].n_rows - 4
                 pre = pre + [L[:4].T]
-                post = post[:2] + [interleave((L[4:4 + nr] + 1j * L[4 + nr:4 + 2 * nr])[None]), post[2]]
+                post = post[:-1] + [interleave((L[4:4 + nr] + 1j * L[4 + nr:4 + 2 * nr])[None]), post[-1]]
             if len(self._mat_cache) > 64:
                 self._mat_cache.clear()
             post = np.concatenate(post)
@@ -383,11 +410,11 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         if got is None:
             mp = self.maps[i]
             if kind[0] == "series":
-                c = mp.series.coef[:kind[1], :, :N_FIXED]
+                c = mp.series.coef[:kind[1], :, :mp.n_det]
                 fc = np.zeros((kind[1] + 2, mp.n_rows), dtype=complex)  # f_c = Omega^2 cfxs: powers 2 ..
                 fc[2:] = c[:, :, 6:8] @ self._cfxs[i]
             else:
-                c = mp.at(kind[1])[None, :, :N_FIXED]
+                c = mp.at(kind[1])[None, :, :mp.n_det]
                 fc = c[:, :, 6:8] @ (kind[1] ** 2 * self._cfxs[i])
             m = c.shape[0]
             ph = c[:, :4, :4].real
@@ -398,6 +425,10 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
             pre = [e0, fc[:, :4].real, np.swapaxes(c[:, :4, 4:6].real, 1, 2).reshape(2 * m, 4)]
             post = [np.ascontiguousarray(fc[:, 4:]).view(float), interleave(c[:, 4:, 4:6]),
                     interleave(c[:, 4:, 0:4])]
+            nx = self.n_x
+            if nx:  # the real device's inputs: map columns 6 .. 6 + n_x, rows Omega^j x after Omega^j F~
+                pre.append(np.swapaxes(c[:, :4, 6:6 + nx].real, 1, 2).reshape(nx * m, 4))
+                post.insert(2, interleave(c[:, 4:, 6:6 + nx]))
             if len(self._mat_cache) > 64:
                 self._mat_cache.clear()
             got = self._mat_cache[key] = (np.concatenate([_band(phe), _band(ph)]), pre, post)
@@ -446,7 +477,7 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
             o = om[axes].reshape(-1)
             pw, outside = mp.powers(o)
             u = np.concatenate([xi[i] for i in axes])
-            y[axes] = mp.apply(o, pw, outside, u, slice(N_FIXED, None), slice(None)).reshape(len(axes), n, -1)
+            y[axes] = mp.apply(o, pw, outside, u, slice(mp.n_det, None), slice(None)).reshape(len(axes), n, -1)
         return y
 
     def _lpf_sections(self):

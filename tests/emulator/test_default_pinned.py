@@ -1,10 +1,12 @@
 """The default device is bit for bit what it was before the real-device errors (issue 17, part B).
 
 ``data/default_pins.json`` holds values computed on the tree before any real-device error existed
-(commit 0a38a3d): seven samples per output (float hex, compared with ``==``) and each output's
-sum, for noise-free and noisy runs, open and closed loop, batch and one-period calls, and the
-carrier reference path, plus a few figures. Every new effect defaults to zero and must leave
-these exact: a change of any bit here means a default code path changed.
+(commit 0a38a3d; ``open_noisy_batch`` re-pinned at 7dc363b, whose noise-series truncation changed
+the noise of a varying rate, with the real-device code checked to give the same bits): seven samples
+per output (float hex, compared with ``==``) and each output's sum, for noise-free and noisy runs,
+open and closed loop, batch and one-period calls, and the carrier reference path, plus a few
+figures. Every new effect defaults to zero and must leave these exact: a change of any bit here
+means a default code path changed.
 """
 from __future__ import annotations
 

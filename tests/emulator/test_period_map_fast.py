@@ -1,0 +1,50 @@
+"""The vectorised period map (:mod:`gyro_sim.emulator.period_map_fast`) against today's map built
+interval by interval and sample by sample (:func:`gyro_sim.emulator.period_map.period_maps`): every
+entry to rounding on the default device, at real and complex rates and NCO frequencies (the Cauchy
+contours of both series), with and without noise columns."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+from gyro_sim.emulator.period_map import N_FIXED, period_maps
+from gyro_sim.emulator.period_map_fast import fast_period_maps, n_det_columns
+
+
+def _args(emu, omegas, w=None):
+    dm = emu.demod
+    return (emu.models[0], omegas, float(emu.w_drive_nominal[0]) if w is None else w, emu.h_s, emu.D, emu.R,
+            dm._h_blocks, dm._Gam_T, dm._out_u, float(emu.phi_ref[0]), emu._force_sigma[0], float(emu._pick_sigma[0]))
+
+
+@pytest.fixture(scope="module")
+def emu():
+    return GyroEmulator(EmulatorConfig.make(n_axes=1), seed=0, _calibrate=False)
+
+
+def _rel(new, old):
+    """Largest error relative to the map's largest entry in the same row and in the same column
+    (the rows and columns carry different units: m, m/s, N, unit normals)."""
+    r = np.abs(old).max(axis=(0, 2))
+    c = np.abs(old).max(axis=(0, 1))
+    scale = np.sqrt(np.maximum(r, 1e-300)[None, :, None] * np.maximum(c, 1e-300)[None, None, :])
+    return float((np.abs(new - old) / scale).max())
+
+
+@pytest.mark.parametrize("case", ["real", "rate_contour", "frequency_contour"])
+def test_fast_map_equals_todays_map(emu, case):
+    w0 = float(emu.w_drive_nominal[0])
+    if case == "real":
+        om, w = np.array([0.0, 0.37, -35.0, 70.0]), w0
+    elif case == "rate_contour":
+        om, w = 140.0 * np.exp(2j * np.pi * np.arange(8) / 8), w0
+    else:
+        om, w = np.array([3.0 + 1.0j, -40.0]), w0 + 2 * np.pi * 50.0 * np.exp(0.7j)
+    old = period_maps(*_args(emu, om, w))
+    new = fast_period_maps(*_args(emu, om, w))
+    assert new.shape == old.shape
+    assert _rel(new, old) < 1e-12
+    det = fast_period_maps(*_args(emu, om, w), noise=False)
+    assert det.shape[2] == N_FIXED == n_det_columns(False)
+    assert np.array_equal(det, new[:, :, :N_FIXED])
