@@ -99,7 +99,7 @@ class CarrierPath:
         pc = (st["kinv_s"] * fc).sum(-1)  # (S, a)
         L = np.concatenate([Y.real[:, :, None, :], -Y.imag[:, :, None, :], 2.0 * Vc.real, -2.0 * Vc.imag,
                             np.broadcast_to(pc[:, :, None, None], (S, a, 1, R))], axis=2)  # (S, a, 7, R)
-        if self._tone is not None:  # the tone's steady sense response Re(Y e^{i w_v k h}): two more rows
+        if self._tone is not None and self._env_cur is not None:  # the tone's steady response: two more rows
             Yv = self._tone_sense(st)  # (S, a, R)
             L = np.concatenate([L, Yv.real[:, :, None, :], -Yv.imag[:, :, None, :]], axis=2)
             G = np.concatenate([G, np.broadcast_to(self._tone_rows(wdrv)[None], (S, a, K, 2))], axis=-1)
@@ -136,7 +136,7 @@ class CarrierPath:
         q = np.exp((st["lam"] - 1j * wdrv[None, :, None]) * self.h_s)  # (S, a, 2)
         G = (1 - q**D) / (D * (1 - q))
         trans = 2.0 * np.conj(eb[..., :R]) * np.einsum("sam,samj->saj", st["Vp"][:, :, SENSE, :] * G, c)
-        if self._tone is not None:  # its near-carrier part Y e^{i (w_v - w) k h} e^{-i theta_j}, interval mean
+        if self._tone is not None and self._env_cur is not None:  # its near-carrier part, interval mean
             qv = np.exp(1j * (self._tone[0] - wdrv) * self.h_s)  # (a,)
             dq = 1 - qv
             far = np.abs(dq) > 1e-12
@@ -255,6 +255,7 @@ class CarrierPath:
         h_ss = Z[..., 0, 0] / det  # sense response to sense force
         A = np.zeros((S, a, 2, R), dtype=complex)
         A[:, :, DRIVE, :] = self._f0[None, :, None]
+        self._f0_batch = self._f0.copy()  # the drive force of this batch (the loops update _f0 before the readout)
         if self._noisy_force:
             nd_ = self._rng_drive_noise.standard_normal((S, 2, a, R))
             ns_ = self._rng_sense_noise.standard_normal((S, 2, a, R))
@@ -302,7 +303,7 @@ class CarrierPath:
         d = np.zeros_like(zp_start)
         d[..., :-1] = zp_end[..., :-1] - zp_start[..., 1:]
         Td = (st["toeplitz"] @ d[..., None])[..., 0]  # (S, a, 2, R)
-        if self._tone is not None:  # the vibration tone's particular solution at every interval boundary
+        if self._tone is not None and self._env_cur is not None:  # the tone's particular solution
             tp = self._tone_particular(st)
             zp_start = zp_start + tp[..., :R]
             zp_end = zp_end + tp[..., 1:]
@@ -412,7 +413,7 @@ class CarrierPath:
         low-pass: fills ``out[0]`` (in-phase rate) and ``out[1]`` (quadrature)."""
         Xp = h_sd[..., None] * A[:, :, DRIVE, :] + h_ss[..., None] * A[:, :, SENSE, :]  # (S, a, R)
         if self._ft_kappa is not None:  # the drive voltage read by the pickoff: kappa F_0, in phase with F_0
-            Xp = Xp + (self._ft_kappa * self._f0)[None, :, None]
+            Xp = Xp + (self._ft_kappa * self._f0_batch)[None, :, None]
         if self._noisy_pickoff:
             S, a = theta0.shape
             npk = self._rng_pickoff.standard_normal((S, 2, a, self.R))
@@ -445,7 +446,7 @@ class CarrierPath:
         Rm = np.concatenate([Pt.real, Pt.imag], axis=2)  # (a, S, 4, D)
         p += 2.0 * (np.swapaxes(Lm, 2, 3) @ Rm)  # transient (free) modal response 2 Re(V c e^{lambda t})
         p += np.swapaxes((st["kinv_s"] * fc).sum(-1), 0, 1)[..., None, None]
-        if self._tone is not None:  # the tone's steady sense response at every sample
+        if self._tone is not None and self._env_cur is not None:  # the tone at every sample
             Yv = np.swapaxes(self._tone_sense(st), 0, 1)  # (a, S, R)
             ph = self._tone[0] * self.h_s * np.arange(self.D)
             p += Yv.real[..., None] * np.cos(ph) - Yv.imag[..., None] * np.sin(ph)

@@ -61,6 +61,13 @@ class ReadoutConfig:
     pickoff_noise_f_rthz : float
         Input-referred capacitance noise of the sense (and drive) pickoff
         electronics (F/sqrt(Hz), one-sided). Default 2e-21 (2 zF/sqrt(Hz)).
+    demod_phase_error_rad : float
+        Phase error of the demodulator's I/Q reference (rad): the rate channel picks up
+        ``Omega_q sin(phi)`` of the quadrature and its scale factor becomes ``cos(phi)``
+        (:mod:`gyro_sim.emulator.real_device`). Default 0; ``|phi| < pi / 2``.
+    feedthrough_capacitance_f : float
+        Parasitic capacitance from the drive electrode to the sense pickoff (F): the drive voltage's
+        charge reads as the sense displacement ``C_ft V_AC / (V_s dC/dp)``. Default 0.
     """
 
     lpf_cutoff_hz: float = 50.0
@@ -69,6 +76,8 @@ class ReadoutConfig:
     mid_rate_factor: int = 16
     fir_taps_per_interval: int = 4
     pickoff_noise_f_rthz: float = 2e-21
+    demod_phase_error_rad: float = 0.0
+    feedthrough_capacitance_f: float = 0.0
 
     def __post_init__(self):
         positive("lpf_cutoff_hz", self.lpf_cutoff_hz)
@@ -80,6 +89,8 @@ class ReadoutConfig:
             raise ParameterError("fir_taps_per_interval", self.fir_taps_per_interval,
                                  f"must be <= mid_rate_factor + 1 = {self.mid_rate_factor + 1}")
         nonnegative("pickoff_noise_f_rthz", self.pickoff_noise_f_rthz)
+        real("demod_phase_error_rad", self.demod_phase_error_rad, lo=-math.pi / 2, hi=math.pi / 2)
+        nonnegative("feedthrough_capacitance_f", self.feedthrough_capacitance_f)
 
     def replace(self, **changes) -> "ReadoutConfig":
         return dataclasses.replace(self, **changes)
@@ -122,7 +133,30 @@ class EmulatorConfig:
         Anchor (support) loss floor, ``'physical'`` only (> 0.5). Default 1e5
         (:data:`gyro_sim.physics.damping.DEFAULT_ANCHOR_Q`).
     temperature_k : float
-        Temperature for the thermomechanical noise (K). Default 300.
+        Device temperature (K): the device's geometry and modulus by the linear laws of
+        :meth:`DeviceParams.at_temperature <gyro_sim.physics.params.DeviceParams.at_temperature>` (its
+        own ``reference_temperature_k`` leaves it unchanged), the thermomechanical noise and the
+        physical damping. With an ambient temperature given to ``run`` it is the initial device and
+        ambient temperature. Default 300.
+    thermal_time_constant_s : float
+        First-order lag of the device temperature behind the ambient given to ``run`` (s); 0 (default):
+        the device is at each period's ambient (:mod:`gyro_sim.emulator.environment`).
+    temperature_tol_k : float
+        The operating point and the period maps are rebuilt when the device temperature moves by more
+        than this from the one they were built at (K). Default 0.025: with the ~-30 ppm/K of the
+        frequencies, every period's frequencies within 7.5e-7 of those at its own temperature.
+    acceleration_tol_m_s2 : float
+        The same for the quasi-static specific force along any bending plane (m/s^2). Default 0.5
+        (frequencies within ~4e-7; the inertial load itself follows every period exactly).
+    vibration_m_s2 : float
+        Amplitude of a vibration tone ``A cos(2 pi f t + phase)`` along ``vibration_axis`` (m/s^2,
+        specific force). Default 0 (none).
+    vibration_frequency_hz : float or None
+        Its frequency (Hz); None (default): the drive frequency, where it rectifies into rate.
+    vibration_axis : {'x', 'y', 'z'}
+        Body axis of the tone. Default 'y' (the x device's sense plane).
+    vibration_phase_rad : float
+        Its phase at ``t = 0`` (rad). Default 0.
     thermomechanical_noise : bool
         Brownian force noise ``S_F = 4 k_B T c`` on both modes (default True).
     noise : {'physical', 'off', 'ieee_only'}
@@ -204,6 +238,13 @@ class EmulatorConfig:
     package_pressure_pa: float = 101325.0
     anchor_q: float = DEFAULT_ANCHOR_Q
     temperature_k: float = 300.0
+    thermal_time_constant_s: float = 0.0
+    temperature_tol_k: float = 0.025
+    acceleration_tol_m_s2: float = 0.5
+    vibration_m_s2: float = 0.0
+    vibration_frequency_hz: float | None = None
+    vibration_axis: str = "y"
+    vibration_phase_rad: float = 0.0
     thermomechanical_noise: bool = True
     noise: str = "physical"
     drive_mode: str = "open_loop"
@@ -244,6 +285,14 @@ class EmulatorConfig:
             raise ParameterError("temperature_k", self.temperature_k, "must be > 0 with damping_model='physical' "
                                  "(the gas viscosity and the thermoelastic loss depend on it)")
         nonnegative("temperature_k", self.temperature_k)
+        nonnegative("thermal_time_constant_s", self.thermal_time_constant_s)
+        positive("temperature_tol_k", self.temperature_tol_k, hi=1.0)
+        positive("acceleration_tol_m_s2", self.acceleration_tol_m_s2, hi=10.0)
+        nonnegative("vibration_m_s2", self.vibration_m_s2)
+        if self.vibration_frequency_hz is not None:
+            positive("vibration_frequency_hz", self.vibration_frequency_hz)
+        choice("vibration_axis", self.vibration_axis, ("x", "y", "z"))
+        real("vibration_phase_rad", self.vibration_phase_rad)
         choice("noise", self.noise, NOISE_MODES)
         if self.drive_mode not in DRIVE_MODES:
             raise ParameterError("drive_mode", self.drive_mode, f"must be one of {DRIVE_MODES}")

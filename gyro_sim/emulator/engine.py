@@ -51,6 +51,7 @@ from gyro_sim.emulator.figures import compute_figures, sense_sidebands
 from gyro_sim.emulator.output import EmulatorOutput, _OnePeriodOutput
 from gyro_sim.emulator.output_rate import OutputRateIntegrator
 from gyro_sim.emulator.readout import Demodulator
+from gyro_sim.emulator.real_device import RealDevice
 from gyro_sim.physics.damping import physical_operating_point
 from gyro_sim.physics.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_model
 from gyro_sim.physics.params import BOLTZMANN_J_K
@@ -87,7 +88,7 @@ class GyroEmulator(CarrierPath):
         rng_mis = np.random.default_rng(ss_mis)
         self.devices = []
         for _ in range(a):
-            d = cfg.device
+            d = cfg.device.at_temperature(cfg.temperature_k) if cfg.temperature_k > 0 else cfg.device  # at T
             if cfg.axis_mismatch_fraction > 0 and cfg.noise != "off":  # a seeded draw: off means off
                 ew, et = rng_mis.normal(0.0, cfg.axis_mismatch_fraction, 2)
                 d = d.replace(beam_width_m=d.beam_width_m * (1 + ew), beam_thickness_m=d.beam_thickness_m * (1 + et))
@@ -143,9 +144,8 @@ class GyroEmulator(CarrierPath):
         on = cfg.thermomechanical_noise and cfg.physics_noise
         self.force_psd_n2_hz = 4.0 * kT * damp if on else np.zeros_like(damp)
         self._force_sigma = np.sqrt(self.force_psd_n2_hz * self.f_mid_hz)  # per quadrature, per interval
-        eps = cfg.device.permittivity_f_m
-        area = cfg.device.electrode_area_m2
-        dcdp = np.array([eps * area / (gap - m.statics[SENSE].com_m) ** 2 for m in self.models])  # F/m
+        dcdp = np.array([d.permittivity_f_m * d.electrode_area_m2 / (d.gap_m - m.statics[SENSE].com_m) ** 2
+                         for d, m in zip(self.devices, self.models, strict=True)])  # F/m
         self.pickoff_dc_dp_f_m = dcdp
         self.pickoff_noise_m_rthz = (ro.pickoff_noise_f_rthz if cfg.physics_noise else 0.0) / dcdp
         self._pick_sigma = self.pickoff_noise_m_rthz * np.sqrt(self.f_mid_hz)
@@ -164,6 +164,8 @@ class GyroEmulator(CarrierPath):
         self._out_int = None
         self.reset_state()
         self._derive_readout_constants()
+        #: the real device's errors: phase error, feedthrough, tone, the environment (issue 17)
+        self._real = RealDevice(self)
         self.nonlinear = self._check_linearity()
         self._derive_rate_domain()
         self._out_int = self._build_output_integrator() if self.fidelity == "output" else None
@@ -306,6 +308,7 @@ class GyroEmulator(CarrierPath):
                 rho_rad_s=rho,
                 rho_w_rad_s=2.5 * max(off, 2 * np.pi * 5.0),
                 rng=rng,
+                **self._real.integrator_kwargs(True, rho, 2.5 * max(off, 2 * np.pi * 5.0)),
             )
         return OutputRateIntegrator(
             self.models,
@@ -320,6 +323,7 @@ class GyroEmulator(CarrierPath):
             self._pick_sigma,
             rho_rad_s=rho,
             rng=rng,
+            **self._real.integrator_kwargs(False, rho),
         )
 
     def _derive_rate_domain(self):
@@ -380,13 +384,22 @@ class GyroEmulator(CarrierPath):
         }
 
     # -------------------------------------------------------------- stepping
-    def run(self, omega_rad_s) -> EmulatorOutput:
+    def run(self, omega_rad_s, temperature_k=None, acceleration_m_s2=None) -> EmulatorOutput:
         """Advance by ``len(omega_rad_s)`` output periods with the given held true rates.
 
         Parameters
         ----------
         omega_rad_s : array_like (n_steps, n_axes) or (n_axes,)
             True body rate about each sensing axis (rad/s), held over each period.
+        temperature_k : float or array_like (n_steps,), optional
+            Ambient temperature of each period (K); the device follows it through
+            ``thermal_time_constant_s`` and the operating point is rebuilt within ``temperature_tol_k``
+            (:mod:`gyro_sim.emulator.environment`). None: the last one given (initially ``temperature_k``
+            of the configuration).
+        acceleration_m_s2 : array_like (n_steps, 3) or (3,), optional
+            Body-frame specific force of each period (m/s^2, what an accelerometer reads). None: the
+            last one given (initially 0). Either argument given once makes every later call go
+            through the environment.
 
         Returns
         -------
@@ -415,6 +428,8 @@ class GyroEmulator(CarrierPath):
             the state is left untouched.
         """
         with single_blas_thread():
+            if self._real.wants(temperature_k, acceleration_m_s2):  # a vibration tone, or an environment
+                return self._real.run(omega_rad_s, temperature_k, acceleration_m_s2)
             return self._run(omega_rad_s)
 
     def _run(self, omega_rad_s) -> EmulatorOutput:
@@ -428,6 +443,12 @@ class GyroEmulator(CarrierPath):
             and (np.abs(w[0]) <= self.rate_limit_rad_s).all()
         ):
             return self._run_one(w)  # the node's per-period call: same equations, fewer steps
+        w = self._validated(w)
+        return self._assemble(w, self._run_physics(w))
+
+    def _validated(self, omega_rad_s) -> np.ndarray:
+        """The rates as ``(n_steps, n_axes)``; ``ValueError`` (state untouched) as :meth:`run` says."""
+        w = np.asarray(omega_rad_s, dtype=float)
         if w.ndim == 1:
             w = w.reshape(1, -1) if w.size == self.n_axes else w.reshape(-1, 1)
         if w.ndim != 2 or w.shape[1] != self.n_axes:
@@ -446,7 +467,11 @@ class GyroEmulator(CarrierPath):
                 f"|omega| <= {self.rate_limit_rad_s[ax]:.6g} rad/s (set by {self.rate_limit_set_by[ax]}); "
                 "rejected, state unchanged"
             )
-        rate_i, quad, amp, phase, freq, locked = self._run_physics(w)
+        return w
+
+    def _assemble(self, w: np.ndarray, physics) -> EmulatorOutput:
+        """The output of the periods ``w`` from the integrator's channels (error model applied, time advanced)."""
+        rate_i, quad, amp, phase, freq, locked = physics
         n = w.shape[0]
         t = self.time_s + self.dt_s * np.arange(1, n + 1)
         published, saturated = self.error_model.apply_with_flags(rate_i, self.config.output_rate_hz)
@@ -468,15 +493,20 @@ class GyroEmulator(CarrierPath):
     #: output periods advanced together (bounds the carrier-rate arrays to ~10 MB)
     BATCH_STEPS = 64
 
-    def _run_physics(self, w: np.ndarray):
+    def _run_physics(self, w: np.ndarray, extra=None):
+        """The integrator's channels over ``w``; ``extra (n, a, n_x)``: the real device's per-period inputs."""
         n, a = w.shape
         if self._out_int is not None:
-            return self._run_output_rate(w)
+            return self._run_output_rate(w, extra)
         out = np.empty((6, n, a))
         smax = 1 if self._closed else self.BATCH_STEPS  # the drive loops feed back every period
         for s0 in range(0, n, smax):
             s1 = min(n, s0 + smax)
+            if extra is not None:  # constant forces, then the tone's phasor (Re, Im)
+                self._env_cur = {"fc": extra[s0:s1, :, :2],
+                                 "tone": extra[s0:s1, :, 2] + 1j * extra[s0:s1, :, 3] if extra.shape[2] > 2 else None}
             self._run_batch(w[s0:s1], out[:, s0:s1])
+        self._env_cur = None
         rate_i, quad, amp, phase, freq, locked = out
         return rate_i, quad, amp, phase, freq, locked.astype(bool)
 
@@ -501,7 +531,7 @@ class GyroEmulator(CarrierPath):
     #: output periods per call of the output-rate integrator: its work arrays (~0.7 MB for 3 axes) stay in cache
     OUTPUT_BATCH_STEPS = 1024
 
-    def _run_output_rate(self, w: np.ndarray):
+    def _run_output_rate(self, w: np.ndarray, extra=None):
         """Output-rate fidelity: exact period maps (:mod:`gyro_sim.emulator.output_rate`)."""
         n, a = w.shape
         rate_i = np.empty((n, a))
@@ -509,7 +539,7 @@ class GyroEmulator(CarrierPath):
         amp = np.empty((n, a))
         phase = np.empty((n, a))
         if self._closed:
-            bb, s_end, th_end, w_used, locked = self._out_int.run(w)
+            bb, s_end, th_end, w_used, locked = self._out_int.run(w, extra)
             env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / w_used) * np.exp(-1j * th_end)
             self._steps += n
             self._w, self._f0 = self._out_int.w.copy(), self._out_int.f0.copy()
@@ -523,7 +553,7 @@ class GyroEmulator(CarrierPath):
             )
         for s0 in range(0, n, self.OUTPUT_BATCH_STEPS):
             s1 = min(n, s0 + self.OUTPUT_BATCH_STEPS)
-            bb, s_end, th_end = self._out_int.run(w[s0:s1])
+            bb, s_end, th_end = self._out_int.run(w[s0:s1], None if extra is None else extra[s0:s1])
             rate_i[s0:s1] = self.scale_factor[None, :] * bb.real
             quad[s0:s1] = -self.scale_factor[None, :] * bb.imag
             env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / self._w[None, :]) * np.exp(-1j * th_end)

@@ -117,6 +117,7 @@ def compute_figures(emu) -> dict:
     fig["error_model.axis_matrix"] = emu.error_model.axis_matrix
 
     fig.update({f"config.errors.{k}": v for k, v in _dc.asdict(emu.config.errors).items()})
+    fig.update(emu._real.figures())  # the real-device errors (gyro_sim.emulator.error_sources)
     return fig
 
 

@@ -25,12 +25,17 @@ class EmulatorOutput:
     saturated: np.ndarray
     true_rate_rad_s: np.ndarray
     nonlinear: bool = False
+    #: device temperature of each period (K) when the run went through an environment, else None
+    device_temperature_k: np.ndarray | None = None
 
     @classmethod
     def concatenate(cls, outs):
         outs = list(outs)
-        kw = {k: np.concatenate([getattr(o, k) for o in outs]) for k in cls.__dataclass_fields__ if k != "nonlinear"}
-        return cls(**kw, nonlinear=any(o.nonlinear for o in outs))
+        skip = ("nonlinear", "device_temperature_k")
+        kw = {k: np.concatenate([getattr(o, k) for o in outs]) for k in cls.__dataclass_fields__ if k not in skip}
+        temps = [o.device_temperature_k for o in outs]
+        t = None if any(x is None for x in temps) else np.concatenate(temps)
+        return cls(**kw, nonlinear=any(o.nonlinear for o in outs), device_temperature_k=t)
 
 
 class _OnePeriodOutput(EmulatorOutput):

@@ -38,7 +38,6 @@ in a few, so that the emulator can rebuild maps when the device's operating poin
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm
 
 from gyro_sim.emulator.period_map import N_FIXED
 
@@ -130,7 +129,32 @@ def _expm_balanced(Aug: np.ndarray, model, times) -> list:
     if na > 10:
         sc[10:12] = 2.0 ** np.round(np.log2(k0 / model.mass_kg[0]))  # accelerations in units of w_0^2 x
     Ab = Aug * (1.0 / sc)[None, :, None] * sc[None, None, :]
-    return [expm(Ab * t) * sc[None, :, None] * (1.0 / sc)[None, None, :] for t in times]
+    return [_expm(Ab * t) * sc[None, :, None] * (1.0 / sc)[None, None, :] for t in times]
+
+
+#: Taylor order of :func:`_expm` on matrices scaled to ``||X||_inf <= 1/2``: the remainder is
+#: ``< 2 (1/2)^17 / 17! ~ 4e-20`` relative
+_TAYLOR_ORDER = 16
+
+
+def _expm(A: np.ndarray) -> np.ndarray:
+    """Batched matrix exponential ``(N, d, d)`` by scaling and squaring of the Taylor series.
+
+    One scaling for the whole batch (the largest infinity norm brought to 1/2), Horner's scheme to
+    :data:`_TAYLOR_ORDER`, then the squarings: a handful of batched products, against
+    :func:`scipy.linalg.expm`'s per-matrix Pade selection (which dominated the cost here). Tested
+    against :func:`scipy.linalg.expm` to 1e-14.
+    """
+    norm = float(np.abs(A).sum(axis=-1).max()) if A.size else 0.0
+    sq = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
+    X = A / 2.0**sq
+    eye = np.eye(A.shape[-1])
+    E = eye + X / _TAYLOR_ORDER
+    for k in range(_TAYLOR_ORDER - 1, 0, -1):
+        E = eye + (X @ E) / k
+    for _ in range(sq):
+        E = E @ E
+    return E
 
 
 def _rot(phi) -> np.ndarray:

@@ -1,0 +1,428 @@
+r"""The real device's errors in the emulator: wiring them into both integrators, and running with an environment.
+
+Each error comes from the physics (derivations in the modules named):
+
+* **quadrature**: a skewed cross-section's elastic cross-stiffness ``k_vw`` in the model's 2x2 ``K``
+  (:mod:`gyro_sim.physics.cross_section`); both integrators take the full ``K``;
+* **demodulation phase error** ``phi`` (``readout.demod_phase_error_rad``): the electronics' I/Q
+  reference sits at ``phi_I + phi`` while the scale factor and reference were designed for ``phi_I``.
+  The baseband ``2 gamma_c w a_d |H_ss| (Omega + i Omega_q)`` read through ``e^{-i phi}`` gives the
+  rate channel ``Omega cos(phi) + Omega_q sin(phi)``: a bias ``Omega_q sin(phi)`` and a scale factor
+  ``cos(phi)`` (:mod:`gyro_sim.emulator.error_sources`);
+* **electrical feedthrough** ``C_ft`` (``readout.feedthrough_capacitance_f``): the drive voltage
+  ``V_AC cos(theta)`` puts the charge ``C_ft V_AC cos(theta)`` on the sense node, which the charge
+  amplifier reads as ``V_s (dC/dp) p``: the equivalent sense displacement ``x_ft = C_ft V_AC / (V_s
+  dC/dp)``, in phase with the drive voltage (the DC part of the drive voltage moves no charge through
+  an AC-coupled amplifier). With ``V_AC = F_0 / (dF/dV_AC)`` it is ``kappa F~``,
+  ``kappa = C_ft / (V_s (dC/dp) dF/dV_AC)`` (m/N): linear in the drive force, so the AGC's force in
+  closed loop carries it (:mod:`gyro_sim.emulator.period_map_fast`, :mod:`gyro_sim.emulator.carrier`);
+* **temperature** and **linear acceleration**, the environment: the operating point at the device
+  temperature and the quasi-static specific force (:mod:`gyro_sim.emulator.operating_point`), rebuilt
+  within stated tolerances with the state continuous, and per period the inertial load and the
+  static point's drift (:mod:`gyro_sim.emulator.environment`); a **vibration tone** as two more
+  exact inputs of every period.
+
+Every error defaults to zero; with none configured and no environment given to ``run`` the emulator
+takes exactly today's code paths (tested bit for bit). With a static error (skew, phase error,
+feedthrough, tone) the output-rate integrator's maps come from :func:`fast_period_maps
+<gyro_sim.emulator.period_map_fast.fast_period_maps>`. Once the environment is active, each
+``run`` is cut at the periods where the operating point is rebuilt; both integrators are handed the
+same per-period inputs (constant forces, the tone's phasor) and swap to the same operating point at
+the same period, so noise-free they agree to 1e-9 of full scale with every error on (tested).
+The readout electronics (reference phase, scale factor) stay as calibrated at construction: a
+temperature or g-load that moves the device moves its bias and scale factor.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gyro_sim.emulator.axis_maps import AxisMaps
+from gyro_sim.emulator.environment import ThermalLag, ToneClock, plane_accelerations, rebuild_points, tone_planes
+from gyro_sim.emulator.operating_point import OperatingPointTable, accelerated_model
+from gyro_sim.emulator.period_map import RateFrequencySeries, RateSeries
+from gyro_sim.emulator.period_map_fast import fast_period_maps, n_det_columns
+from gyro_sim.physics.damping import physical_operating_point
+from gyro_sim.physics.dynamics import SENSE, build_model
+from gyro_sim.physics.params import BOLTZMANN_J_K
+
+__all__ = ["RealDevice", "LazyAxisMaps"]
+
+
+class LazyAxisMaps(AxisMaps):
+    """:class:`~gyro_sim.emulator.axis_maps.AxisMaps` of an operating point the environment moved to:
+    the exact map of a held rate at once (one fast map), the Taylor series and its noise basis only
+    when a changing rate needs them. The noise rank is the construction device's (the draws per
+    period stay fixed): the basis keeps its ``noise_rank`` leading directions."""
+
+    def __init__(self, fn, rho_rad_s: float, n_det: int, noise_rank: int, n_rows: int):
+        self.fn = fn
+        self._rho = float(rho_rad_s)
+        self.n_det = int(n_det)
+        self._rank = int(noise_rank)
+        self.n_rows = int(n_rows)
+        self._exact, self._noise, self._gemm = {}, {}, {}
+        self._series = None
+
+    @property
+    def series(self):
+        if self._series is None:
+            self._series = RateSeries(self.fn, self._rho)
+        return self._series
+
+    @property
+    def noise_rank(self) -> int:
+        return self._rank
+
+    def _basis(self):
+        got = getattr(self, "_basis_cache", None)
+        if got is None:
+            P, coef = AxisMaps._basis(self)
+            if P.shape[1] > self._rank:
+                P = P[:, :self._rank]
+                coef = coef[..., :self._rank]
+            elif P.shape[1] < self._rank:  # pad like _padded_factor (zeros first)
+                P = np.concatenate([np.zeros((P.shape[0], self._rank - P.shape[1])), P], axis=1)
+                coef = np.concatenate([np.zeros(coef.shape[:2] + (self._rank - coef.shape[2],)), coef], axis=2)
+            got = self._basis_cache = (P, coef)
+        return got
+
+    def at(self, om: float) -> np.ndarray:
+        return self.exact(om) if self._series is None else AxisMaps.at(self, om)
+
+    def noise_factor(self, om: float) -> np.ndarray:
+        if self._series is not None:
+            return AxisMaps.noise_factor(self, om)
+        L = self._noise.get(om)
+        if L is None:
+            if len(self._noise) > 64:
+                self._noise.clear()
+            L = self._noise[om] = self._eigen_factor(om)
+        return L
+
+
+class RealDevice:
+    """The real-device errors of one :class:`~gyro_sim.emulator.engine.GyroEmulator` (module docstring).
+
+    Built by the emulator after its readout constants: it offsets the I/Q reference by the phase error
+    and hands the carrier path its feedthrough and tone; :meth:`integrator_kwargs` gives the
+    output-rate integrators their maps; :meth:`run` steps the emulator through an environment.
+    """
+
+    def __init__(self, emu):
+        self.emu = emu
+        cfg = emu.config
+        ro = cfg.readout
+        a = emu.n_axes
+        self.phase_error_rad = float(ro.demod_phase_error_rad)
+        self.c_ft_f = float(ro.feedthrough_capacitance_f)
+        self.base_models = list(emu.models)
+        self.tone = None
+        if cfg.vibration_m_s2 > 0:
+            f_v = cfg.vibration_frequency_hz if cfg.vibration_frequency_hz is not None else \
+                float(emu.w_drive_nominal[0]) / (2 * np.pi)
+            unit = tone_planes(cfg.vibration_axis, a)  # (a, 2): the tone axis' share in each plane
+            b_v = -np.array([m.inertial_coupling_kg for m in emu.models]) * unit  # force per m/s^2 (inertial)
+            self.tone = (2 * np.pi * f_v, b_v)
+            self.tone_clock = ToneClock(cfg.vibration_m_s2, f_v, cfg.vibration_phase_rad, cfg.dt_s)
+        skew = any(m.stiffness_coupling_n_m for m in emu.models)
+        #: the maps come from the fast builder (an error that today's maps do not carry)
+        self.static = bool(skew or self.phase_error_rad or self.c_ft_f or self.tone is not None)
+        self.n_x = 4 if self.tone is not None else 0
+        self.env_on = self.tone is not None
+        self.thermal = ThermalLag(cfg.temperature_k, cfg.thermal_time_constant_s, cfg.dt_s)
+        self.accel = np.zeros(3)
+        self.t_built = float(cfg.temperature_k)
+        self.a_built = np.zeros((a, 2))
+        self._tables = {}
+        self._drift = None  # (a, 2) static point's drift force per kelvin at the operating point
+        self.rebuilds = 0
+        self.kappa = np.array([self.kappa_m_per_n(m) for m in emu.models])
+        if self.phase_error_rad:
+            emu.phi_ref = emu.phi_ref + self.phase_error_rad
+            emu._ref_rot = np.exp(1j * emu.phi_ref)
+        emu._ft_kappa = self.kappa.copy() if self.c_ft_f else None
+        emu._tone = None if self.tone is None else (self.tone[0], self.tone[1].copy())
+
+    # ---------------------------------------------------------------- device terms
+    def kappa_m_per_n(self, model) -> float:
+        """Feedthrough ``kappa = C_ft / (V_s (dC/dp) dF/dV_AC)`` (m/N) of a model (module docstring)."""
+        if not self.c_ft_f:
+            return 0.0
+        p = model.params
+        dcdp = p.permittivity_f_m * p.electrode_area_m2 / (p.gap_m - model.statics[SENSE].com_m) ** 2
+        return self.c_ft_f / (model.op.v_dc_sense_v * dcdp * model.drive_force_per_vac_n_v)
+
+    def sigmas(self, model, temperature_k: float) -> tuple:
+        """Force-noise (drive, sense) and pickoff-noise phasor sigmas of a model at ``temperature_k``."""
+        emu, cfg = self.emu, self.emu.config
+        on = cfg.thermomechanical_noise and cfg.physics_noise
+        psd = 4.0 * BOLTZMANN_J_K * temperature_k * model.damping_n_s_m if on else np.zeros(2)
+        p = model.params
+        dcdp = p.permittivity_f_m * p.electrode_area_m2 / (p.gap_m - model.static_offset_m[SENSE]) ** 2
+        pick = (cfg.readout.pickoff_noise_f_rthz if cfg.physics_noise else 0.0) / dcdp
+        return np.sqrt(psd * emu.f_mid_hz), pick * math.sqrt(emu.f_mid_hz)
+
+    def _map_fn(self, i: int, model, force_sigma, pick_sigma, noise: bool = True):
+        emu = self.emu
+        dm = emu.demod
+        tone = None if self.tone is None else (self.tone[0], self.tone[1][i])
+        kappa = self.kappa_m_per_n(model)
+
+        def fn(omegas, w=float(emu.w_drive_nominal[i])):
+            return fast_period_maps(model, omegas, w, emu.h_s, emu.D, emu.R, dm._h_blocks, dm._Gam_T, dm._out_u,
+                                    float(emu.phi_ref[i]), force_sigma, float(pick_sigma),
+                                    feedthrough_m_per_n=kappa, tone=tone, noise=noise)
+        return fn
+
+    def _tone_key(self, i: int):
+        return None if self.tone is None else tuple(self.tone[1][i])
+
+    def integrator_kwargs(self, closed: bool, rho_rad_s: float, rho_w_rad_s: float | None = None) -> dict:
+        """Keyword arguments of the output-rate integrators for the static errors (empty without any)."""
+        if not self.static:
+            return {}
+        emu = self.emu
+        n_det = n_det_columns(self.tone is not None)
+        shared = {}
+
+        def key(i, m):  # like axes (same device, same share of the tone) share their maps
+            return repr(emu.devices[i]), self._tone_key(i), float(emu.w_drive_nominal[i])
+
+        if closed:
+            def fn_factory(i, m):
+                k = key(i, m)
+                if k not in shared:
+                    fn = self._map_fn(i, m, emu._force_sigma[i], emu._pick_sigma[i])
+                    fn2 = (lambda om, w, fn=fn: fn(om, w))
+                    shared[k] = (fn2, RateFrequencySeries(fn2, float(emu.w_drive_nominal[i]), rho_rad_s, rho_w_rad_s))
+                return shared[k]
+            return {"fn_factory": fn_factory, "n_det": n_det}
+
+        def maps_factory(i, m):
+            k = key(i, m)
+            if k not in shared:
+                mp = AxisMaps(self._map_fn(i, m, emu._force_sigma[i], emu._pick_sigma[i]), rho_rad_s)
+                mp.n_det = n_det
+                shared[k] = mp
+            return shared[k]
+        return {"maps_factory": maps_factory, "n_x": self.n_x}
+
+    # ---------------------------------------------------------------- environment
+    def wants(self, temperature_k, acceleration_m_s2) -> bool:
+        """Whether a ``run`` goes through the environment (a tone, or an environment given now or before)."""
+        return self.env_on or temperature_k is not None or acceleration_m_s2 is not None
+
+    def _enable_env(self) -> None:
+        """First environment: the integrator takes the per-period constant forces from now on."""
+        self.env_on = True
+        if self.n_x == 0:
+            self.n_x = 2
+            integ = self.emu._out_int
+            if integ is not None and hasattr(integ, "_reset_one"):  # open loop: the extra inputs' layout
+                integ.n_x = 2
+                integ._mat_cache = {}
+                integ._ser_cache = {}
+                integ._one_key = None
+                integ._one_v = np.zeros((integ.n_axes, integ._one_v.shape[1] + 2, 1))
+
+    @staticmethod
+    def _per_period(value, n: int, hold, name: str, width: int | None = None) -> np.ndarray:
+        """``value`` as one row per period (``None``: ``hold``), checked finite."""
+        if value is None:
+            v = np.asarray(hold, dtype=float)
+            return np.broadcast_to(v, (n,) + v.shape).copy()
+        v = np.asarray(value, dtype=float)
+        if width is None:
+            v = np.broadcast_to(v.reshape(-1) if v.size == n else v, (n,)).astype(float)
+        else:
+            v = np.broadcast_to(v, (n, width)).astype(float) if v.ndim < 2 or v.shape[0] == n else None
+            if v is None:
+                raise ValueError(f"{name}: expected shape (n_steps, {width}) or ({width},), got {np.shape(value)}")
+        if not np.isfinite(v).all():
+            k = int(np.argwhere(~np.isfinite(v))[0][0])
+            raise ValueError(f"{name}[{k}] is not finite; rejected, state unchanged")
+        return v
+
+    def run(self, omega_rad_s, temperature_k=None, acceleration_m_s2=None):
+        """``GyroEmulator.run`` through the environment: the ambient temperature (K) and the body-frame
+        specific force (m/s^2) of each period (held, like the rate; ``None`` holds the last), the tone."""
+        emu = self.emu
+        w = emu._validated(omega_rad_s)
+        n, a = w.shape
+        amb = self._per_period(temperature_k, n, self.thermal.ambient_k, "temperature_k")
+        if np.any(amb <= 0):
+            raise ValueError(f"temperature_k: {float(amb.min())!r} K is not > 0; rejected, state unchanged")
+        acc = self._per_period(acceleration_m_s2, n, self.accel, "acceleration_m_s2", 3)
+        self._enable_env()
+        temps = self.thermal.advance(amb)
+        planes = plane_accelerations(acc, a)
+        self.accel = acc[-1].copy()
+        tone = self.tone_clock.advance(n) if self.tone is not None else None
+        cfg = emu.config
+        points = rebuild_points(temps, planes, self.t_built, self.a_built, cfg.temperature_tol_k,
+                                cfg.acceleration_tol_m_s2)
+        bounds = [0] + points + [n]
+        parts = []
+        for j, (k0, k1) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+            if j > 0:
+                self._rebuild(float(temps[k0]), planes[k0])
+            if k1 > k0:
+                extra = self._extras(temps[k0:k1], planes[k0:k1], None if tone is None else tone[k0:k1])
+                parts.append(emu._run_physics(w[k0:k1], extra))
+        phys = tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
+        out = emu._assemble(w, phys)
+        out.device_temperature_k = temps
+        return out
+
+    def _extras(self, temps, planes, tone) -> np.ndarray:
+        """The per-period inputs ``(m, a, n_x)``: the constant forces (the inertial load of the acceleration
+        change, the static point's thermal drift), then the tone's phasor."""
+        m, a = len(temps), self.emu.n_axes
+        x = np.zeros((m, a, self.n_x))
+        x[:, :, 0:2] = -self._inertial()[None] * (planes - self.a_built[None])
+        dT = temps - self.t_built
+        if np.any(dT):
+            x[:, :, 0:2] += dT[:, None, None] * self._drift_force()[None]
+        if tone is not None:
+            x[:, :, 2] = tone.real[:, None]
+            x[:, :, 3] = tone.imag[:, None]
+        return x
+
+    def _inertial(self) -> np.ndarray:
+        return np.array([m.inertial_coupling_kg for m in self.emu.models])
+
+    def _table(self, i: int) -> OperatingPointTable:
+        key = repr(self.emu.devices[i])
+        tab = self._tables.get(key)
+        if tab is None:
+            tab = self._tables[key] = OperatingPointTable(lambda T, i=i: self.exact_model(i, T),
+                                                          float(self.emu.devices[i].reference_temperature_k))
+        return tab
+
+    def _drift_force(self) -> np.ndarray:
+        """``K_0 dx_s/dT`` per axis (N/K) at the operating point: the constant force that moves the linear
+        model's equilibrium with the true static point (its derivative by +-0.5 K on the table)."""
+        if self._drift is None:
+            out = np.empty((self.emu.n_axes, 2))
+            for i, m in enumerate(self.emu.models):
+                tab = self._table(i)
+                lo, _ = tab.scalars(self.t_built - 0.5)
+                hi, _ = tab.scalars(self.t_built + 0.5)
+                dxs = hi[14:16] - lo[14:16]
+                k = m.stiffness_bending_n_m + m.stiffness_electrostatic_n_m
+                K0 = np.array([[k[0], m.stiffness_coupling_n_m], [m.stiffness_coupling_n_m, k[1]]])
+                out[i] = K0 @ dxs
+            self._drift = out
+        return self._drift
+
+    def _models_at(self, T: float, planes: np.ndarray) -> list:
+        emu = self.emu
+        out = []
+        for i in range(emu.n_axes):
+            if T == float(emu.config.temperature_k):
+                out.append(accelerated_model(self.base_models[i], planes[i]))
+            else:
+                out.append(self._table(i).model(T, planes[i]))
+        return out
+
+    def exact_model(self, i: int, temperature_k: float):
+        """The exact model of axis ``i``'s device at ``temperature_k`` (K), at the emulator's electrical
+        operating point and damping model (as the emulator builds its models at construction)."""
+        emu, cfg = self.emu, self.emu.config
+        base = emu.devices[i]
+        d = base.at_temperature(temperature_k)
+        op0 = emu._op0
+        if getattr(cfg, "damping_model", "constant_q") == "physical":
+            op0, _ = physical_operating_point(d, op0, temperature_k, cfg.package_pressure_pa, cfg.anchor_q)
+        return build_model(d, op0.replace(v_ac_v=emu.v_ac_v))
+
+    # ---------------------------------------------------------------- rebuilds
+    def _rebuild(self, T: float, planes: np.ndarray) -> None:
+        """Move both integrators to the operating point at ``(T, planes)``, the state continuous."""
+        emu = self.emu
+        old = list(emu.models)
+        new = self._models_at(T, planes)
+        dxs = np.array([o.static_offset_m - m.static_offset_m for o, m in zip(old, new, strict=True)])
+        fpv = np.array([m.drive_force_per_vac_n_v / o.drive_force_per_vac_n_v for o, m in zip(old, new, strict=True)])
+        sig = [self.sigmas(m, T) for m in new]
+        force_sigma = np.array([x[0] for x in sig])
+        pick_sigma = np.array([x[1] for x in sig])
+        emu.models = new
+        emu._f0 = emu._f0 * fpv  # the drive voltage is continuous, its force per volt moves
+        emu._force_sigma, emu._pick_sigma = force_sigma, pick_sigma
+        if self.c_ft_f:
+            emu._ft_kappa = np.array([self.kappa_m_per_n(m) for m in new])
+        integ = emu._out_int
+        if integ is None:
+            self._swap_carrier(dxs)
+        elif hasattr(integ, "maps"):
+            self._swap_open(integ, planes, T, dxs, fpv, force_sigma, pick_sigma)
+        else:
+            self._swap_closed(integ, dxs, fpv, force_sigma, pick_sigma)
+        self.t_built, self.a_built = float(T), np.array(planes, dtype=float)
+        self._drift = None
+        self.rebuilds += 1
+
+    def _device_terms(self, integ) -> None:
+        ms = self.emu.models
+        integ.models = list(ms)
+        integ._euler = np.array([-(1.0 / m.mass_kg)[:, None] * m.euler_kg for m in ms])
+        integ._xs = np.array([m.static_offset_m for m in ms])
+        integ._cfxs = np.array([m.centrifugal_kg * m.static_offset_m for m in ms])
+
+    def _swap_open(self, integ, planes, T, dxs, fpv, force_sigma, pick_sigma) -> None:
+        emu = self.emu
+        rank, n_rows = integ._r_noise, integ.maps[0].n_rows
+        rho = integ.maps[0]._rho if isinstance(integ.maps[0], LazyAxisMaps) else integ.maps[0].series.rho_rad_s
+        n_det = n_det_columns(self.tone is not None)
+        shared = {}
+        maps = []
+        for i, m in enumerate(emu.models):
+            key = (repr(emu.devices[i]), self._tone_key(i), tuple(planes[i]))
+            if key not in shared:
+                fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
+                shared[key] = LazyAxisMaps(fn, rho, n_det, rank, n_rows)
+            maps.append(shared[key])
+        integ.maps = maps
+        self._device_terms(integ)
+        integ.force_sigma, integ.pick_sigma = force_sigma, pick_sigma
+        integ.f0 = integ.f0 * fpv
+        integ.s[:, :2] += dxs
+        integ._mat_cache = {}
+        integ._one_key = None
+        integ._ser_cache = {}
+        integ._ser_max = -1.0  # held rates from the exact map; the series from the third distinct rate on
+        integ._lazy_rates = 0
+
+    def _swap_closed(self, integ, dxs, fpv, force_sigma, pick_sigma) -> None:
+        for i, m in enumerate(self.emu.models):
+            fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
+            integ._fns[i] = (lambda om, w, fn=fn: fn(om, w))
+            integ.series[i] = None  # each period's exact map at its own rate and NCO frequency
+        self._device_terms(integ)
+        integ.f0 = integ.f0 * fpv
+        integ.s[:, :2] += dxs
+
+    def _swap_carrier(self, dxs) -> None:
+        emu = self.emu
+        s = 2.0 * np.einsum("aij,aj->ai", emu._vp_last, emu._z).real
+        s[:, :2] += dxs
+        ms = emu.models
+        emu._M = np.array([m.M for m in ms])
+        emu._cf_xs = np.array([m.centrifugal_kg * m.static_offset_m for m in ms])
+        emu._xs = np.array([m.static_offset_m for m in ms])
+        emu._coriolis = np.array([m.coriolis_kg for m in ms])
+        emu._euler = np.array([-(1.0 / m.mass_kg)[:, None] * m.euler_kg for m in ms])
+        emu._cur_stack = emu._discretize_axes(emu._cur_stack["omega"].copy(), np.arange(emu.n_axes))
+        emu._bcast = {}
+        emu._vp_last = emu._cur_stack["Vp"].copy()
+        emu._z = np.einsum("aij,aj->ai", emu._cur_stack["Wp"], s)
+
+    # ---------------------------------------------------------------- figures
+    def figures(self) -> dict:
+        """The real device's figures (:mod:`gyro_sim.emulator.error_sources`)."""
+        from gyro_sim.emulator.error_sources import error_figures
+
+        return error_figures(self)
