@@ -163,7 +163,10 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
     def _setup(self) -> None:
         """Build the emulator and every entity; ValueError (the core's reason) on a bad configuration."""
         self._config = P.build_config(self._values, self._base, self._specs)  # ValueError: bad params
-        self._emu = self._make_emulator(self._config, self._values["seed"])
+        try:
+            self._emu = self._make_emulator(self._config, self._values["seed"])
+        except ValueError as exc:  # e.g. pull-in: named as the user set it
+            raise ValueError(P.user_error_text(exc, self._values, self._specs)) from None
         v = self._values
         # state
         self._n_axes = self._config.n_axes
@@ -304,8 +307,8 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
                 config = P.build_config(new, self._base, self._specs)
                 emu = self._make_emulator(config, new["seed"])
                 figures = emu.figures()
-            except ValueError as exc:
-                return self._reject(str(exc))
+            except ValueError as exc:  # named as the user set it: v_dc=40.0 V, not v_dc_v
+                return self._reject(P.user_error_text(exc, new, self._specs))
         # accepted: apply without restart; the sample grid (time base) is kept
         with self._lock:
             self._values, self._config, self._emu = new, config, emu

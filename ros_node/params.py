@@ -15,6 +15,7 @@ This module never imports rclpy at import time; :func:`descriptor` imports
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -242,7 +243,9 @@ def check_value(spec: ParamSpec, value) -> None:
         if value != value or value in (float("inf"), float("-inf")):
             raise ValueError(f"{spec.name}={value!r}: must be finite")
         if spec.range is not None and not (spec.range[0] <= value <= spec.range[1]):
-            raise ValueError(f"{spec.name}={value!r}: must lie in [{spec.range[0]}, {spec.range[1]}]")
+            unit = unit_of(spec)
+            raise ValueError(f"{spec.name}={value!r}{' ' + unit if unit else ''}: must lie in "
+                             f"[{spec.range[0]}, {spec.range[1]}]{' ' + unit if unit else ''}")
     if spec.choices is not None and value not in spec.choices:
         raise ValueError(f"{spec.name}={value!r}: must be one of {', '.join(spec.choices)}")
 
@@ -299,9 +302,46 @@ def build_config(values: Mapping[str, Any], base=None, specs: Sequence[ParamSpec
     try:
         return _apply_changes(base, changes)
     except ValueError as exc:
-        field = getattr(exc, "field", None)
-        ros = _ros_name_of(str(exc), field, specs)
-        raise ValueError(f"{ros}: {exc}" if ros else str(exc)) from exc
+        raise ValueError(user_error_text(exc, values, specs)) from exc
+
+
+def unit_of(spec: ParamSpec) -> str:
+    """The unit in a row's description, in brackets (``[V]`` -> ``V``; ``-`` and ``path`` -> empty):
+    the one it ends with, else its first."""
+    d = spec.description.rstrip()
+    found = re.findall(r"\[([^\[\]]+)\]", d)
+    if not found:
+        return ""
+    u = (found[-1] if d.endswith("]") else found[0]).strip()
+    return "" if u in ("-", "path") else u
+
+
+def user_error_text(exc: ValueError, values: Mapping[str, Any], specs: Sequence[ParamSpec] = PARAMETERS) -> str:
+    """:func:`_user_message` of a core error raised for the ROS ``values`` (build or emulator construction)."""
+    if any(str(exc).startswith(f"{s.name}=") for s in specs):  # already in the user's terms
+        return str(exc)
+    ros = _ros_name_of(str(exc), getattr(exc, "field", None), specs)
+    return _user_message(exc, ros, values, {s.name: s for s in specs})
+
+
+def _user_message(exc: ValueError, ros: str | None, values: Mapping[str, Any], by_name) -> str:
+    """A core error in the user's terms: the ROS parameter as set, with its unit, and the core's reason.
+
+    ``v_dc_v=40.0: at or beyond pull-in`` becomes ``v_dc=40.0 V: at or beyond pull-in``. An error
+    on a field no parameter sets directly (e.g. the V_AC derived from the drive amplitude) names
+    the parameter that led to it, then the core's own message.
+    """
+    reason = getattr(exc, "reason", None)
+    if ros is None:
+        return str(exc)
+    spec = by_name[ros]
+    unit = unit_of(spec)
+    shown = f"{ros}={values.get(ros)!r}" + (f" {unit}" if unit else "")
+    field = getattr(exc, "field", None)
+    direct = field is not None and spec.field is not None and field in (spec.field, spec.field.rsplit(".", 1)[-1])
+    if reason is not None and direct:
+        return f"{shown}: {reason}"
+    return f"{shown}: {exc}"
 
 
 def _ros_name_of(message: str, field, specs) -> str | None:
