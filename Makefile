@@ -52,6 +52,7 @@ figures: $(STAMP)
 	$(VENV)/bin/gyro-sim static --png docs/fig2_static.png
 	$(VENV)/bin/gyro-sim sensitivity --q 20 --png docs/fig3a_sensitivity_q20.png
 	$(VENV)/bin/gyro-sim sensitivity --q 200 --png docs/fig3b_sensitivity_q200.png
+	$(VENV)/bin/gyro-sim damping --png docs/q_arw_vs_pressure.png
 
 clean:
 	rm -rf $(VENV) build *.egg-info

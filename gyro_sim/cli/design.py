@@ -1,9 +1,11 @@
 """``gyro-sim design``: a device of the paper's topology from an ARW / bandwidth / range spec.
 
 Units at this edge: ``--arw-deg-rt-h`` in deg/sqrt(h), ``--bandwidth-hz`` and
-``--output-rate-hz`` in Hz, ``--range-deg-s`` in deg/s; everything is SI
-inside (:mod:`gyro_sim.design`). The search, the fabrication limits and the
-preset format are documented in :mod:`gyro_sim.design.search`,
+``--output-rate-hz`` in Hz, ``--range-deg-s`` in deg/s, ``--pressure-pa`` in Pa;
+everything is SI inside (:mod:`gyro_sim.design`). The damping is physical
+(:mod:`gyro_sim.physics.damping`) at the package pressure: 1 atm by default,
+``--vacuum`` for 1 Pa, ``--pressure-pa`` for any; ``--q`` fixes a constant Q instead.
+The search, the fabrication limits and the preset format are documented in :mod:`gyro_sim.design.search`,
 :mod:`gyro_sim.design.limits` and :mod:`gyro_sim.design.presets`.
 
 Exit codes: 0 a design was written; 1 the spec is infeasible within the
@@ -33,6 +35,14 @@ def _check(args) -> None:
             raise UserError(f"{opt} {value!r}: must be a finite number > 0")
     if args.q is not None and not (math.isfinite(args.q) and args.q > 0.5):
         raise UserError(f"--q {args.q!r}: quality factor must be a finite number > 0.5 (underdamped modes)")
+    if args.pressure_pa is not None:
+        if not (math.isfinite(args.pressure_pa) and args.pressure_pa > 0):
+            raise UserError(f"--pressure-pa {args.pressure_pa!r}: must be a finite pressure > 0 Pa")
+        if args.vacuum:
+            raise UserError(f"--pressure-pa {args.pressure_pa:g} with --vacuum: --vacuum is --pressure-pa 1; give one")
+        if args.q is not None:
+            raise UserError(f"--pressure-pa {args.pressure_pa:g} with --q {args.q:g}: a fixed Q ignores the pressure; "
+                            "give one")
     if args.output_rate_hz > 20000:
         raise UserError(f"--output-rate-hz {args.output_rate_hz!r}: at most 20000 Hz")
     if not 50 <= args.max_evals <= MAX_EVALS_LIMIT:
@@ -47,6 +57,8 @@ def command_line(args) -> str:
         parts += ["--q", f"{args.q:g}"]
     if args.vacuum:
         parts.append("--vacuum")
+    if args.pressure_pa is not None:
+        parts += ["--pressure-pa", f"{args.pressure_pa:g}"]
     if args.output_rate_hz != 400.0:
         parts += ["--output-rate-hz", f"{args.output_rate_hz:g}"]
     if args.max_evals != DEFAULT_MAX_EVALS:
@@ -81,11 +93,22 @@ def _table(res, out, fig: dict) -> str:
         f"{c.layer_thickness_m * um:.4g} um, L = {c.beam_length_m * um:.5g} um), body {c.body_length_m * um:.4g} x "
         f"{c.body_width_m * um:.4g} x {c.layer_thickness_m * um:.4g} um, gap {c.gap_m * um:.4g} um, footprint "
         f"{c.footprint_m2 * 1e6:.4g} mm^2\n",
-        f"  operating point: Q = {c.quality_factor:.4g} ({'vacuum' if spec.vacuum else 'air'}), V_DC = "
+        _q_line(spec, fig),
+        f"  operating point: V_DC = "
         f"{fig['v_dc_v']:.4g} V (pull-in {fig['pull_in_v']:.4g} V), V_AC = {fig['v_ac_v']:.4g} V, drive "
         f"{fig['drive_amplitude_m'] * 1e9:.4g} nm at {fig['drive_frequency_hz']:.6g} Hz, mode split "
         f"{fig['mode_split_hz']:+.4g} Hz, LPF {fig['lpf_cutoff_hz']:.4g} Hz\n"]
     return "".join(lines)
+
+
+def _q_line(spec, fig: dict) -> str:
+    """The damping line of the report: each plane's Q and, when physical, its mechanisms."""
+    d, s = fig["drive"], fig["sense"]
+    if not spec.physical_damping:
+        return f"  damping: Q = {spec.quality_factor:.4g} fixed (--q), both planes\n"
+    return (f"  damping (physical, air at {spec.package_pressure_pa:g} Pa): Q drive {d['q_total']:.4g}, sense "
+            f"{s['q_total']:.4g} = squeeze film {s['q_squeeze_film']:.4g} (+) thermoelastic "
+            f"{s['q_thermoelastic']:.4g} (+) anchor {s['q_anchor']:.4g}\n")
 
 
 def cmd_design(args) -> int:
@@ -111,7 +134,7 @@ def cmd_design(args) -> int:
 
     spec = DesignSpec(arw_rad_s_rthz=args.arw_deg_rt_h * RAD_S_RTHZ_PER_DEG_RT_H, bandwidth_hz=args.bandwidth_hz,
                       range_rad_s=math.radians(args.range_deg_s), quality_factor=args.q, vacuum=args.vacuum,
-                      output_rate_hz=args.output_rate_hz)
+                      output_rate_hz=args.output_rate_hz, pressure_pa=args.pressure_pa)
     try:
         res = design(spec, max_evals=args.max_evals)
     except Infeasible as exc:
@@ -120,10 +143,11 @@ def cmd_design(args) -> int:
     fig = res.figures
     overrides = res.candidate.emulator_overrides(spec, res.limits)
     cmd = command_line(args)
-    section = design_section(fig, res.candidate.quality_factor, spec, res.candidate, res.limits,
+    section = design_section(fig, spec, res.candidate, res.limits,
                              search={"emulator_evaluations": res.n_evaluations, "command": cmd})
+    pkg = f"package at {spec.package_pressure_pa:g} Pa" if spec.physical_damping else f"fixed Q = {args.q:g}"
     header = (f"gyro_sim device preset designed by `gyro-sim design` for {args.arw_deg_rt_h:g} deg/sqrt(h), "
-              f"{args.bandwidth_hz:g} Hz, +-{args.range_deg_s:g} deg/s ({'vacuum' if args.vacuum else 'air'}).\n"
+              f"{args.bandwidth_hz:g} Hz, +-{args.range_deg_s:g} deg/s ({pkg}).\n"
               "Read it with gyro_sim.design.presets.load_device / emulator_config.\n"
               f"generated by: {cmd}")
     write_preset(out, res.candidate.device(), overrides, section, header=header)
@@ -150,8 +174,12 @@ def register(sub) -> None:
                    help="largest angle random walk (deg/sqrt(h)): thermomechanical + pickoff noise")
     p.add_argument("--bandwidth-hz", type=float, required=True, help="smallest -3 dB rate bandwidth (Hz)")
     p.add_argument("--range-deg-s", type=float, required=True, help="measurement range +-R (deg/s)")
-    p.add_argument("--q", type=float, help="fix the quality factor (default: chosen, up to the package cap)")
-    p.add_argument("--vacuum", action="store_true", help="vacuum package: Q up to 1e4 (air: up to 200)")
+    p.add_argument("--pressure-pa", type=float,
+                   help="package (air) pressure for the physical damping (Pa), default 101325 (1 atm)")
+    p.add_argument("--vacuum", action="store_true",
+                   help="vacuum package: --pressure-pa 1 (with --q: the fixed Q may go up to 1e4 instead of 200)")
+    p.add_argument("--q", type=float,
+                   help="fix a constant quality factor instead of the physical damping (old model)")
     p.add_argument("--output-rate-hz", type=float, default=400.0, help="output rate of the part (Hz), default 400")
     p.add_argument("--max-evals", type=int, default=DEFAULT_MAX_EVALS,
                    help=f"emulator evaluations at most (~25 ms each), default {DEFAULT_MAX_EVALS}")

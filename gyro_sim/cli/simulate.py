@@ -56,6 +56,8 @@ def _config(args):
                          (args.drive_fraction, "drive_amplitude_fraction"), (args.lpf_hz, "lpf_cutoff_hz")):
         if value is not None:
             changes[field] = value
+    if args.q is not None:  # a typed-in Q is the constant-Q model, also over a physically damped preset
+        changes["damping_model"] = "constant_q"
     if args.arw is not None:
         changes["angle_random_walk_rad_s_rthz"] = math.radians(args.arw) / 60.0  # deg/sqrt(h) -> rad/s/sqrt(Hz)
     if args.bias_instability_deg_h is not None:
@@ -112,7 +114,8 @@ def register(sub) -> None:
     p.add_argument("--vdc", type=float, help="DC bias (V); default 10, or the preset's")
     p.add_argument("--vac", type=float, help="AC drive (V); default derived from --drive-fraction")
     p.add_argument("--drive-fraction", type=float, help="drive amplitude / gap (default 0.05, or the preset's)")
-    p.add_argument("--q", type=float, help="quality factor (default 200, or the preset's)")
+    p.add_argument("--q", type=float, help="constant quality factor of both modes (default 200, or the preset's "
+                                           "damping: a physical preset's Q comes from its package pressure)")
     p.add_argument("--drive", help="open_loop (default) | closed_loop (PLL + AGC)")
     p.add_argument("--model", help="lumped (default) | distributed electrostatics")
     p.add_argument("--temperature-k", type=float, help="temperature (K), default 300")

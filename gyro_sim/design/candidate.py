@@ -17,6 +17,8 @@ emulator computes them,
   measurement range),
 * the pull-in margin ``min(1 - V_drive / V_pi,drive, 1 - V_sense / V_pi,sense)``
   of the model's statics (``figures()['pull_in_margin']``),
+* the drive and sense Q, from the physical damping at the spec's package pressure
+  (:mod:`gyro_sim.physics.damping`) unless the spec fixes a constant Q,
 
 and turns each requirement into a violation (dimensionless, ``<= 0`` when met,
 mostly a log ratio so the search sees comparable numbers).
@@ -29,7 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gyro_sim.design.limits import LIMITS, FabricationLimits
+from gyro_sim.design.limits import AIR_PACKAGE_PA, LIMITS, VACUUM_PACKAGE_PA, FabricationLimits
+from gyro_sim.physics.damping import DEFAULT_ANCHOR_Q
 from gyro_sim.physics.params import DeviceParams
 from gyro_sim.validation import ParameterError, positive
 
@@ -84,9 +87,16 @@ class DesignSpec:
     range_rad_s : float
         Measurement range ``+-R`` (rad/s); also the emulator's ``measurement_range_rad_s``.
     quality_factor : float or None
-        Fixed Q of both modes; ``None``: the search chooses it up to the package cap.
+        ``None`` (default): each candidate's drive and sense Q from the physical damping
+        (squeeze film at :attr:`package_pressure_pa`, thermoelastic, ``anchor_q``). A number: a
+        constant Q of both modes instead (``damping_model='constant_q'``, capped by the package).
     vacuum : bool
-        Vacuum package (Q up to ``q_max_vacuum``) instead of air (``q_max_air``).
+        Vacuum package: ``VACUUM_PACKAGE_PA`` (1 Pa) unless ``pressure_pa`` is given; with a
+        fixed Q, its cap is ``q_max_vacuum`` instead of ``q_max_air``.
+    pressure_pa : float or None
+        Package (air) pressure (Pa); ``None``: 1 atm, or ``VACUUM_PACKAGE_PA`` with ``vacuum``.
+    anchor_q : float
+        Anchor-loss floor of the physical damping (default 1e5).
     output_rate_hz : float
         Output rate of the emulated part (Hz); the LPF must stay below half of it.
     temperature_k : float
@@ -103,8 +113,13 @@ class DesignSpec:
     output_rate_hz: float = 400.0
     temperature_k: float = 300.0
     pickoff_noise_f_rthz: float = 2e-21
+    pressure_pa: float | None = None
+    anchor_q: float = DEFAULT_ANCHOR_Q
 
     def __post_init__(self):
+        if self.pressure_pa is not None:
+            positive("pressure_pa", self.pressure_pa)
+        positive("anchor_q", self.anchor_q)
         positive("arw_rad_s_rthz", self.arw_rad_s_rthz)
         positive("bandwidth_hz", self.bandwidth_hz)
         positive("range_rad_s", self.range_rad_s)
@@ -115,6 +130,18 @@ class DesignSpec:
             positive("quality_factor", self.quality_factor)
             if self.quality_factor <= 0.5:
                 raise ParameterError("quality_factor", self.quality_factor, "must be > 0.5 (underdamped modes)")
+
+    @property
+    def physical_damping(self) -> bool:
+        """Whether the candidates' Q come from physics (no fixed ``quality_factor``)."""
+        return self.quality_factor is None
+
+    @property
+    def package_pressure_pa(self) -> float:
+        """The package pressure (Pa): ``pressure_pa``, else 1 Pa with ``vacuum``, else 1 atm."""
+        if self.pressure_pa is not None:
+            return float(self.pressure_pa)
+        return VACUUM_PACKAGE_PA if self.vacuum else AIR_PACKAGE_PA
 
     @property
     def arw_deg_rt_h(self) -> float:
@@ -147,8 +174,8 @@ class Candidate:
         Electrode gap ``g`` (m), both planes.
     drive_amplitude_fraction : float
         Drive amplitude / gap.
-    quality_factor : float
-        Q of both modes.
+    quality_factor : float or None
+        Constant Q of both modes, or ``None``: the physical damping of the spec's package.
     lpf_cutoff_hz : float
         Rate low-pass cutoff (Hz).
     v_dc_v : float
@@ -161,7 +188,7 @@ class Candidate:
     body_width_m: float
     gap_m: float
     drive_amplitude_fraction: float
-    quality_factor: float
+    quality_factor: float | None
     lpf_cutoff_hz: float
     v_dc_v: float
 
@@ -174,7 +201,10 @@ class Candidate:
 
     def emulator_overrides(self, spec: DesignSpec, limits: FabricationLimits = LIMITS) -> dict:
         """The :class:`EmulatorConfig` fields this design sets (flat names, SI): the preset's ``emulator:``."""
-        return {"v_dc_v": self.v_dc_v, "quality_factor": self.quality_factor,
+        damping = ({"damping_model": "physical", "package_pressure_pa": spec.package_pressure_pa,
+                    "anchor_q": spec.anchor_q} if self.quality_factor is None
+                   else {"quality_factor": self.quality_factor})
+        return {"v_dc_v": self.v_dc_v, **damping,
                 "drive_amplitude_fraction": self.drive_amplitude_fraction,
                 "linearity_limit_fraction": limits.linearity_limit_fraction,
                 "output_rate_hz": spec.output_rate_hz, "lpf_cutoff_hz": self.lpf_cutoff_hz,
@@ -330,6 +360,8 @@ def evaluate(c: Candidate, spec: DesignSpec, limits: FabricationLimits = LIMITS,
         "sense_frequency_hz": float(fn[SENSE]),
         "mode_split_hz": float(fn[SENSE] - fn[DRIVE]),
         "drive_amplitude_m": float(emu.drive_amplitude_m[0]),
+        "q_drive": float(emu.q_drive[0]),
+        "q_sense": float(emu.q_sense[0]),
         "body_mass_kg": device.body_mass_kg,
         "footprint_m2": c.footprint_m2,
     }

@@ -35,18 +35,24 @@ Table (``FabricationLimits()`` defaults)::
     pull-in margin 1 - V/V_pi    >= 0.3           bias at most 70 % of the model's pull-in voltage
     drive AC / DC, V_AC / V_DC   <= 0.25          the neglected 2w force term is V_AC / (4 V_DC) <= 6 % of the drive
     drive frequency              5 .. 100 kHz     above the vibration/acoustic environment; ASIC bandwidth
-    Q (air)                      10 .. 200        paper's Table-1 value (in air); squeeze film caps it
-    Q (vacuum, --vacuum)         10 .. 10 000     wafer-level vacuum package (~0.1-1 Pa) with getter
+    package pressure             101 325 Pa       air at 1 atm (default; --pressure-pa sets any)
+    package pressure (--vacuum)  1 Pa             wafer-level vacuum package with getter (~0.1-1 Pa)
+    Q (only with --q, fixed Q)   10 .. 200 / 1e4  air / --vacuum caps of a typed-in Q (the old model)
     rate response peaking        <= sqrt(2)       no more than +3 dB above the DC gain at any frequency
+
+The quality factor is not a design variable: each candidate's drive and sense Q come from its
+own geometry at the package pressure (:mod:`gyro_sim.physics.damping`: squeeze film in the
+``2 e x t`` electrode gap, thermoelastic loss of the beam, the anchor floor). ``--q`` still fixes
+a constant Q instead (capped as in the table), to compare with the typed-in model.
 
 On top of the table the search keeps a reserve for rounding the drawn
 dimensions (10 nm grid): 0.5 % on the ARW and the bandwidth, 2 % on the
 linearity limit (:mod:`gyro_sim.design.candidate`).
 
 Not modelled (the physics core has no term for them): release holes in wide
-bodies (they lower the mass by ~20-30 %), squeeze-film Q as a function of the
-gap (the air cap is a single number), gravity sag (``9.81 / w^2``, below 3 nm
-at 5 kHz and more) and the electrode fringing field.
+bodies (they lower the mass by ~20-30 % and vent the squeeze film), slide-film damping in
+the other plane's gap, gravity sag (``9.81 / w^2``, below 3 nm at 5 kHz and more) and the
+electrode fringing field.
 """
 from __future__ import annotations
 
@@ -55,7 +61,12 @@ from dataclasses import dataclass
 
 from gyro_sim.validation import ParameterError, positive
 
-__all__ = ["FabricationLimits", "LIMITS", "LIMIT_REASONS"]
+__all__ = ["FabricationLimits", "LIMITS", "LIMIT_REASONS", "AIR_PACKAGE_PA", "VACUUM_PACKAGE_PA"]
+
+#: package pressure of an air package (Pa): 1 atm
+AIR_PACKAGE_PA = 101325.0
+#: package pressure of ``--vacuum`` (Pa): the upper end of a getter-pumped wafer-level vacuum package
+VACUUM_PACKAGE_PA = 1.0
 
 
 @dataclass(frozen=True)
@@ -142,8 +153,8 @@ LIMIT_REASONS = {
     "v_ac_over_v_dc_max": "the neglected 2w drive force is V_AC / (4 V_DC) of the drive: <= 6 %",
     "drive_frequency_min_hz": "stay above the mechanical vibration and acoustic environment",
     "drive_frequency_max_hz": "drive/sense ASIC bandwidth",
-    "q_min": "lowest Q the search considers (strong damping wastes the drive)",
-    "q_max_air": "air damping: the paper's Table-1 device in air, Q = 200",
-    "q_max_vacuum": "wafer-level vacuum package (~0.1-1 Pa, getter): Q ~ 1e4",
+    "q_min": "lowest fixed Q (--q) accepted (strong damping wastes the drive)",
+    "q_max_air": "cap of a fixed Q (--q) in air: the paper's Table-1 value, Q = 200",
+    "q_max_vacuum": "cap of a fixed Q (--q) with --vacuum: Q ~ 1e4",
     "peaking_max": "rate response at most +3 dB above its DC gain at any frequency",
 }

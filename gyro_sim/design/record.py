@@ -3,7 +3,8 @@
 The ``design:`` section of a preset (:mod:`gyro_sim.design.presets`) is
 informational: it is never read back into the configuration, but the tests
 compare the emulated device against it. Units are named in the keys; the
-achieved ARW is given in both rad/s/sqrt(Hz) and deg/sqrt(h).
+achieved ARW is given in both rad/s/sqrt(Hz) and deg/sqrt(h), and the damping
+(``damping:``) as each plane's Q per mechanism with the package pressure it assumes.
 """
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import math
 import numpy as np
 
 from gyro_sim.design.candidate import RAD_S_RTHZ_PER_DEG_RT_H, Candidate, DesignSpec
-from gyro_sim.design.limits import LIMITS, FabricationLimits
+from gyro_sim.design.limits import AIR_PACKAGE_PA, LIMITS, VACUUM_PACKAGE_PA, FabricationLimits
+from gyro_sim.physics.damping import MECHANISM_KEYS, PLANE_NAMES
 
 __all__ = ["scalar_figures", "figures_of_config", "design_section", "write_table1_preset", "TABLE1_COMMAND"]
 
@@ -22,7 +24,7 @@ _KEYS = ("arw_physical_rad_s_rthz", "arw_thermomechanical_rad_s_rthz", "arw_pick
 
 #: how the two Table-1 presets are made (the header of their files)
 TABLE1_COMMAND = ("python -c \"from gyro_sim.design.record import write_table1_preset as w; "
-                  "w('share/gyro_sim/devices/{name}.yaml', {q!r})\"")
+                  "w('share/gyro_sim/devices/{name}.yaml', package_pressure_pa={p!r})\"")
 
 
 def scalar_figures(fig: dict) -> dict:
@@ -31,6 +33,11 @@ def scalar_figures(fig: dict) -> dict:
     out["rate_limit_set_by"] = fig["rate_limit_set_by"][0]
     out["measurement_range_rad_s"] = float(fig["config.errors.measurement_range_rad_s"])
     out["nonlinear_flag"] = bool(fig["nonlinear_flag"])
+    out["damping_model"] = fig["damping_model"]
+    out["package_pressure_pa"] = fig["package_pressure_pa"]
+    for plane in PLANE_NAMES:
+        out[plane] = {k: None if fig[plane][k] is None else float(np.atleast_1d(fig[plane][k])[0])
+                      for k in MECHANISM_KEYS}
     return out
 
 
@@ -41,7 +48,13 @@ def figures_of_config(cfg) -> dict:
     return scalar_figures(GyroEmulator(cfg, seed=0).figures())
 
 
-def _achieved(f: dict, quality_factor: float) -> dict:
+def _damping(f: dict) -> dict:
+    """The ``damping:`` record: model, package pressure and each plane's Q per mechanism."""
+    return {"model": f["damping_model"], "package_pressure_pa": f["package_pressure_pa"],
+            **{plane: dict(f[plane]) for plane in PLANE_NAMES}}
+
+
+def _achieved(f: dict) -> dict:
     arw = f["arw_physical_rad_s_rthz"]
     return {
         "arw_deg_rt_h": arw / RAD_S_RTHZ_PER_DEG_RT_H,
@@ -55,7 +68,8 @@ def _achieved(f: dict, quality_factor: float) -> dict:
         "pull_in_margin": f["pull_in_margin"],
         "pull_in_v": f["pull_in_v"],
         "amplitude_gap_ratio": f["amplitude_gap_ratio"],
-        "quality_factor": quality_factor,
+        "q_drive": f["drive"]["q_total"],
+        "q_sense": f["sense"]["q_total"],
         "v_dc_v": f["v_dc_v"],
         "v_ac_v": f["v_ac_v"],
         "drive_frequency_hz": f["drive_frequency_hz"],
@@ -65,7 +79,7 @@ def _achieved(f: dict, quality_factor: float) -> dict:
     }
 
 
-def design_section(figures: dict, quality_factor: float, spec: DesignSpec | None = None,
+def design_section(figures: dict, spec: DesignSpec | None = None,
                    candidate: Candidate | None = None, limits: FabricationLimits = LIMITS,
                    search: dict | None = None) -> dict:
     """The ``design:`` mapping: ``achieved`` always; ``spec``, ``margins``, ``footprint_mm2`` and ``search``
@@ -76,10 +90,11 @@ def design_section(figures: dict, quality_factor: float, spec: DesignSpec | None
     ``1 - (amplitude/gap)/limit``.
     """
     out = {"temperature_k": 300.0 if spec is None else spec.temperature_k,
-           "achieved": _achieved(figures, quality_factor)}
+           "damping": _damping(figures), "achieved": _achieved(figures)}
     if spec is not None:
         out["spec"] = {"arw_deg_rt_h": spec.arw_deg_rt_h, "bandwidth_hz": spec.bandwidth_hz,
                        "range_deg_s": math.degrees(spec.range_rad_s), "quality_factor": spec.quality_factor,
+                       "package_pressure_pa": spec.package_pressure_pa if spec.physical_damping else None,
                        "vacuum": spec.vacuum, "pull_in_margin_min": limits.pull_in_margin_min,
                        "output_rate_hz": spec.output_rate_hz}
         out["margins"] = {
@@ -98,28 +113,31 @@ def design_section(figures: dict, quality_factor: float, spec: DesignSpec | None
     return out
 
 
-def write_table1_preset(path, quality_factor: float, name: str | None = None):
-    """Write the paper's Table-1 device at the emulator defaults, with ``quality_factor``, as a preset.
+def write_table1_preset(path, package_pressure_pa: float = AIR_PACKAGE_PA, name: str | None = None):
+    """Write the paper's Table-1 device at the emulator defaults, physical damping at ``package_pressure_pa``.
 
     The emulator section lists the defaults explicitly (bias 10 V, drive 5 % of the gap, LPF
-    50 Hz, range 2000 deg/s, ...) so the preset keeps its figures if a default changes.
+    50 Hz, range 2000 deg/s, anchor Q, ...) so the preset keeps its figures if a default changes.
     """
     from gyro_sim.design.presets import write_preset
     from gyro_sim.emulator.config import EmulatorConfig
     from gyro_sim.physics.params import DeviceParams
 
     base = EmulatorConfig()
-    overrides = {"v_dc_v": base.v_dc_v, "quality_factor": float(quality_factor),
-                 "drive_amplitude_fraction": base.drive_amplitude_fraction,
+    p = float(package_pressure_pa)
+    overrides = {"v_dc_v": base.v_dc_v, "damping_model": "physical", "package_pressure_pa": p,
+                 "anchor_q": base.anchor_q, "drive_amplitude_fraction": base.drive_amplitude_fraction,
                  "linearity_limit_fraction": base.linearity_limit_fraction, "output_rate_hz": base.output_rate_hz,
                  "lpf_cutoff_hz": base.readout.lpf_cutoff_hz, "pickoff_noise_f_rthz": base.readout.pickoff_noise_f_rthz,
                  "measurement_range_rad_s": base.errors.measurement_range_rad_s}
     device = DeviceParams()
     fig = figures_of_config(EmulatorConfig.make(device=device, **overrides))
     stem = name or str(path).rsplit("/", 1)[-1].rsplit(".", 1)[0]
-    pkg = "in air (Q = 200, the paper's value)" if quality_factor <= LIMITS.q_max_air else \
-        f"vacuum-packaged (Q = {quality_factor:g}: the --vacuum cap, a wafer-level vacuum package with getter)"
-    header = (f"gyro_sim device preset '{stem}': the paper's Table-1 device\n{pkg},\n"
+    q = f"Q drive {fig['drive']['q_total']:.4g}, sense {fig['sense']['q_total']:.4g}"
+    pkg = (f"in air at 1 atm ({p:g} Pa): {q}, squeeze film in the 2 um gaps" if p == AIR_PACKAGE_PA else
+           f"in a vacuum package at {p:g} Pa{' (the --vacuum pressure)' if p == VACUUM_PACKAGE_PA else ''}: "
+           f"{q}, thermoelastic and anchor floor")
+    header = (f"gyro_sim device preset '{stem}': the paper's Table-1 device\n{pkg} (physical damping),\n"
               "emulator defaults otherwise. Achieved figures under design: (informational).\n"
-              f"generated by: {TABLE1_COMMAND.format(name=stem, q=float(quality_factor))}")
-    return write_preset(path, device, overrides, design_section(fig, float(quality_factor)), header=header)
+              f"generated by: {TABLE1_COMMAND.format(name=stem, p=p)}")
+    return write_preset(path, device, overrides, design_section(fig), header=header)

@@ -46,19 +46,26 @@ Scaling every length by ``s`` at fixed shape, Q, drive fraction and bias
 fraction of pull-in: ``M ~ s^3``, ``w ~ 1/s``, ``a_d ~ s``, ``g ~ s``,
 ``A ~ s^2`` (``dC/dp`` and ``n_x`` unchanged), so **N ~ s^-2 exactly**, while every
 frequency — ``w``, ``Df``, ``f / 2Q``, hence the mechanical bandwidth and the
-range limit — goes as ``1/s``. The mode split is set by the body width alone in
+range limit — goes as ``1/s``. Q is not fixed, though: it is each candidate's physical
+damping (:mod:`gyro_sim.physics.damping`) at the spec's package pressure. In air the squeeze
+film ``c ~ mu L W^3 / g^3 ~ s`` (continuum) gives ``Q = w M / c ~ s``, so the thermomechanical
+term falls faster, ``~ s^-2.5``, and the gap, which enters ``c`` as ``g^-3``, becomes the knob
+that trades the pickoff term (``~ g^2``) against the gas damping; in vacuum Q sits at the
+thermoelastic/anchor floor and the law is ``s^-2`` again. The mode split is set by the body width alone in
 this process (``J33 - J22 = M (a_M^2 - t^2) / 12``, :mod:`gyro_sim.design.limits`).
 
 Method
 ------
 1. **Scaled seeds.** A grid of shapes (slenderness ``L/t``, body length ``L_M/L``,
-   body width ``a_M/t``, gap ``g/t``) times a few Q values is evaluated with the
-   real emulator at the Table-1 scale, then rescaled with ``s = sqrt(N_0 /
-   N_target)`` onto the ARW target and evaluated again (2 emulator builds per seed).
+   body width ``a_M/t``, gap ``g/t``, with the spec's damping: physical, or the fixed Q)
+   is evaluated with the real emulator at the Table-1 scale, then
+   rescaled with ``s = sqrt(N_0 / N_target)`` onto the ARW target (the ``s^-2`` law; with
+   the air film's ``s^-2.5`` this errs on the large, feasible side) and evaluated again
+   (2 emulator builds per seed).
 2. **Refinement.** From the best seeds (feasible: smallest footprint; else least
    violation), COBYLA (:func:`scipy.optimize.minimize`) minimises the footprint
    ``(L + L_M)(a_M + 2 g)`` over ``log`` of (``t, L, L_M, a_M, g``, drive
-   fraction, Q, LPF cutoff) within the box of
+   fraction, LPF cutoff) within the box of
    :class:`~gyro_sim.design.limits.FabricationLimits`, every requirement of
    :data:`~gyro_sim.design.candidate.CONSTRAINTS` a constraint evaluated by
    the real emulator (:func:`~gyro_sim.design.candidate.evaluate`, ~25 ms); a last,
@@ -69,7 +76,10 @@ Method
    none, the requirement violated most at the least-violating candidate is
    the binding one; a last COBYLA run pushes that requirement as far as the
    others allow and reports how far it stays from the spec, with the limits
-   that are active there (:class:`Infeasible`).
+   that are active there (:class:`Infeasible`). If that run ends next to the
+   feasible set (every requirement within 0.1 %: tight specs where several
+   requirements bind at once, e.g. in vacuum), a last constrained run from there
+   (``REPAIR_EVALS``) looks for a feasible candidate before giving up.
 """
 from __future__ import annotations
 
@@ -139,8 +149,9 @@ class DesignResult:
 class SearchSpace:
     """Map between the unit cube ``u`` and candidates: log-uniform in each variable within the limits.
 
-    Variables: layer ``t``, beam ``L``, body ``L_M`` and ``a_M``, gap ``g``, drive fraction,
-    Q (unless the spec fixes it) and the LPF cutoff; the bias follows :func:`bias_rule_v`.
+    Variables: layer ``t``, beam ``L``, body ``L_M`` and ``a_M``, gap ``g``, drive fraction and
+    the LPF cutoff; the bias follows :func:`bias_rule_v`. Q is no variable: it is the physical
+    damping of the candidate at the spec's package pressure, or the spec's fixed Q.
     """
 
     def __init__(self, spec: DesignSpec, limits: FabricationLimits = LIMITS):
@@ -153,10 +164,7 @@ class SearchSpace:
              ("body_width_m", lim.layer_min_m, lim.body_width_max_m),
              ("gap_m", lim.gap_min_m, lim.gap_max_m),
              ("drive_amplitude_fraction", lim.drive_fraction_min, lim.linearity_limit_fraction),
-             ("quality_factor", lim.q_min, lim.q_max(spec.vacuum)),
              ("lpf_cutoff_hz", min(0.5 * spec.bandwidth_hz, lpf_max), lpf_max)]
-        if spec.quality_factor is not None:
-            b = [x for x in b if x[0] != "quality_factor"]
         self.names = [x[0] for x in b]
         self.lo = np.log([x[1] for x in b])
         self.hi = np.log([x[2] for x in b])
@@ -165,8 +173,8 @@ class SearchSpace:
         """The candidate at ``u`` (clipped to the cube)."""
         x = np.exp(self.lo + np.clip(np.asarray(u, dtype=float), 0.0, 1.0) * (self.hi - self.lo))
         kw = dict(zip(self.names, (float(v) for v in x), strict=True))
-        if self.spec.quality_factor is not None:
-            kw["quality_factor"] = float(self.spec.quality_factor)
+        q = self.spec.quality_factor
+        kw["quality_factor"] = None if q is None else float(q)
         kw["v_dc_v"] = 0.0
         c = Candidate(**kw)
         try:
@@ -227,17 +235,16 @@ def _merit(ev: Evaluation) -> float:
 
 
 def _seed_candidates(space: SearchSpace) -> list[Candidate]:
-    """The shape grid x Q values at the Table-1 scale (before rescaling onto the ARW target)."""
-    spec, lim = space.spec, space.limits
-    qs = [spec.quality_factor] if spec.quality_factor is not None else sorted(
-        {lim.q_max(spec.vacuum), max(lim.q_min, lim.q_max(spec.vacuum) / 10), max(lim.q_min, 20.0)}, reverse=True)
+    """The shape grid at the Table-1 scale (before rescaling onto the ARW target), the spec's damping."""
+    spec = space.spec
+    q = None if spec.quality_factor is None else float(spec.quality_factor)
     lpf = min(max(1.2 * spec.bandwidth_hz, 0.5 * spec.bandwidth_hz), spec.lpf_max_hz())
     t = SEED_LAYER_M
     out = []
-    for sl, bl, bw, gp, q in itertools.product(SEED_SLENDERNESS, SEED_BODY_LENGTH, SEED_BODY_WIDTH, SEED_GAP, qs):
+    for sl, bl, bw, gp in itertools.product(SEED_SLENDERNESS, SEED_BODY_LENGTH, SEED_BODY_WIDTH, SEED_GAP):
         out.append(Candidate(layer_thickness_m=t, beam_length_m=sl * t, body_length_m=bl * sl * t,
                              body_width_m=bw * t, gap_m=gp * t, drive_amplitude_fraction=SEED_DRIVE_FRACTION,
-                             quality_factor=float(q), lpf_cutoff_hz=lpf, v_dc_v=0.0))
+                             quality_factor=q, lpf_cutoff_hz=lpf, v_dc_v=0.0))
     return out
 
 
@@ -328,8 +335,7 @@ def _diagnose(book: _Book) -> Infeasible:
     active = space.at_bounds(space.u_of(best.candidate))
     active += [k for k in ("slenderness", "rigid_body", "trench_aspect", "pull_in", "v_ac", "linearity", "peaking",
                            "bandwidth", "range") if k != name and -0.02 <= best.violations.get(k, -1) <= 1e-9]
-    pkg = "vacuum" if spec.vacuum else "air"
-    q = f"Q <= {lim.q_max(spec.vacuum):g} ({pkg})" if spec.quality_factor is None else \
+    q = f"the physical damping at {spec.package_pressure_pa:g} Pa" if spec.quality_factor is None else \
         f"Q = {spec.quality_factor:g} fixed"
     f = best.figures
     noise = ""
@@ -337,6 +343,11 @@ def _diagnose(book: _Book) -> Infeasible:
         noise = (f"; ARW there {f['arw_rad_s_rthz'] / RAD_S_RTHZ_PER_DEG_RT_H:.3g} deg/sqrt(h) = thermomechanical "
                  f"{f['arw_thermomechanical_rad_s_rthz'] / RAD_S_RTHZ_PER_DEG_RT_H:.3g} (+) pickoff "
                  f"{f['arw_pickoff_rad_s_rthz'] / RAD_S_RTHZ_PER_DEG_RT_H:.3g}")
+    if best.violations[name] <= 0 < best.total_violation:  # met where the others only nearly are
+        other = max(others, key=lambda k: best.violations[k])
+        text = (f"{name} can be met ({text.split(' at best')[0]}) but then {other} misses by "
+                f"{math.exp(best.violations[other]) - 1:.2g} (relative)")
+        name = other
     msg = (f"infeasible: {name} is binding — {text}, with {q} and the other requirements met (to 0.1 %) within "
            f"the fabrication limits" + (f"; active: {', '.join(active)}" if active else "") + noise)
     return Infeasible(msg, name, best, req, ach)
@@ -385,6 +396,31 @@ def design(spec: DesignSpec, limits: FabricationLimits = LIMITS, *, max_evals: i
         _cobyla(book, u0, footprint, list(CONSTRAINTS), maxiter=refine_iter)
     start = book.best_feasible() or book.least_violating()
     _cobyla(book, space.u_of(start.candidate), footprint, list(CONSTRAINTS), maxiter=refine_iter, rhobeg=0.04)
+    res = _verified_result(book, t0)
+    if res is not None:
+        return res
+    diag = _diagnose(book)
+    if diag.best is not None and diag.best.total_violation <= REPAIR_MAX_VIOLATION:
+        # the diagnosis ended next to the feasible set (every requirement within 0.1 %): one more
+        # constrained run from there usually crosses into it
+        book.max_evals += REPAIR_EVALS
+        _cobyla(book, space.u_of(diag.best.candidate), footprint, list(CONSTRAINTS), maxiter=REPAIR_EVALS,
+                rhobeg=0.02)
+        res = _verified_result(book, t0)
+        if res is not None:
+            return res
+    raise diag
+
+
+#: evaluations of the repair run from a nearly feasible diagnosis point
+REPAIR_EVALS = 300
+#: total violation (sum of log ratios) below which the diagnosis point counts as nearly feasible
+REPAIR_MAX_VIOLATION = 0.01
+
+
+def _verified_result(book: _Book, t0: float) -> DesignResult | None:
+    """The smallest feasible candidate so far that also passes the exact preset configuration."""
+    spec, limits = book.space.spec, book.space.limits
     ok = sorted((e for e in book.history if e.feasible), key=lambda e: e.candidate.footprint_m2)
     for ev in ok[:VERIFY_TRIES]:
         c = rounded(ev.candidate, limits)
@@ -392,7 +428,7 @@ def design(spec: DesignSpec, limits: FabricationLimits = LIMITS, *, max_evals: i
         if fig is not None:
             return DesignResult(c, evaluate(c, spec, limits), spec, limits, len(book.history),
                                 time.perf_counter() - t0, fig, book.history)
-    raise _diagnose(book)
+    return None
 
 
 def _round_sig(x: float, digits: int) -> float:
@@ -400,14 +436,15 @@ def _round_sig(x: float, digits: int) -> float:
 
 
 def rounded(c: Candidate, limits: FabricationLimits = LIMITS) -> Candidate:
-    """``c`` as it would be drawn and set: lengths on a 10 nm mask grid, Q to 3 digits, LPF to 0.01 Hz,
+    """``c`` as it would be drawn and set: lengths on a 10 nm mask grid, a fixed Q to 3 digits, LPF to 0.01 Hz,
     drive fraction to 1e-4, and the bias rule again (to 0.01 V)."""
     def grid(x):
         return float(f"{round(x / 1e-8) * 1e-8:.10g}")
 
     r = c.replace(layer_thickness_m=grid(c.layer_thickness_m), beam_length_m=grid(c.beam_length_m),
                   body_length_m=grid(c.body_length_m), body_width_m=grid(c.body_width_m), gap_m=grid(c.gap_m),
-                  quality_factor=_round_sig(c.quality_factor, 3), lpf_cutoff_hz=round(c.lpf_cutoff_hz, 2),
+                  quality_factor=None if c.quality_factor is None else _round_sig(c.quality_factor, 3),
+                  lpf_cutoff_hz=round(c.lpf_cutoff_hz, 2),
                   drive_amplitude_fraction=round(c.drive_amplitude_fraction, 4))
     return r.replace(v_dc_v=round(bias_rule_v(r.device(), limits), 2))
 

@@ -86,7 +86,9 @@ def test_simulate_noise_and_device_options(tmp_path):
     out2 = tmp_path / "consumer_q.mcap"
     assert app.main(["simulate", "--profile", "zero", "--duration", "1", "--device", "consumer_1deg_rt_h",
                      "--q", "150", "--out", str(out2), "--quiet"]) == 0
-    assert rec.read_metadata(str(out2))["config"]["quality_factor"] == 150.0
+    meta2 = rec.read_metadata(str(out2))
+    assert meta2["config"]["quality_factor"] == 150.0 and meta2["config"]["damping_model"] == "constant_q"
+    assert meta["config"]["damping_model"] == want.damping_model == "physical"  # the preset's own damping
 
 
 def _recording(path, topics):
