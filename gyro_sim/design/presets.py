@@ -11,7 +11,8 @@ A YAML mapping with up to three sections (SI units throughout, except in
       ...
     emulator:          # EmulatorConfig overrides: top-level, readout and errors field names, flat
       v_dc_v: 40.0
-      quality_factor: 200.0
+      damping_model: physical
+      package_pressure_pa: 101325.0
       drive_amplitude_fraction: 0.098
       lpf_cutoff_hz: 70.0
       measurement_range_rad_s: 34.9
@@ -203,8 +204,8 @@ def load_device(name_or_path) -> tuple[DeviceParams, dict]:
     Examples
     --------
     >>> device, overrides = load_device("paper_air")
-    >>> device == DeviceParams(), overrides["quality_factor"]
-    (True, 200.0)
+    >>> device == DeviceParams(), overrides["damping_model"], overrides["package_pressure_pa"]
+    (True, 'physical', 101325.0)
     """
     p = load_preset(name_or_path)
     return p["device"], p["emulator"]
