@@ -226,6 +226,20 @@ def _check_name(name: str) -> None:
                         f"device.<field>, excitation_ratio or an alias ({', '.join(sorted(ALIASES))})")
 
 
+#: how a case's random stream derives from the sweep seed (recorded in ``sweep_meta.json``)
+SEEDING = "SeedSequence(seed, spawn_key=(case,))"
+
+
+def case_seed(seed: int, index: int) -> np.random.SeedSequence:
+    """The random stream of case ``index`` of a sweep seeded ``seed``.
+
+    numpy's guidance for parallel streams: the pair ``(seed, case)`` as entropy and spawn key, so
+    two sweeps' cases never share a stream (``SeedSequence(seed + case)`` made case 1 of seed 1
+    the same as case 0 of seed 2), and one case's stream is the same on any worker, in any order.
+    """
+    return np.random.SeedSequence(int(seed), spawn_key=(int(index),))
+
+
 def sample_cases(specs: list, method: str = "grid", n: int | None = None, seed: int = 0) -> list[dict]:
     """Parameter dicts of the cases.
 
@@ -288,7 +302,7 @@ class SweepSettings:
     noise_s : float
         Rest after the table (s): the Allan-deviation record.
     seed : int
-        Case ``i`` runs the emulator with seed ``seed + i`` (its ``numpy.random.SeedSequence``), whatever
+        Case ``i`` runs the emulator with :func:`case_seed` ``(seed, i)``, whatever
         process, worker or batch runs it, so results do not depend on ``--jobs`` or the cluster.
     base : dict
         Fixed changes applied to every case (parameter name -> value).
@@ -572,7 +586,7 @@ def run_case(index: int, params: dict, settings: SweepSettings) -> CaseResult:
     Parameters
     ----------
     index : int
-        Case index (the emulator seed is ``settings.seed + index``).
+        Case index (the emulator seed is :func:`case_seed` ``(settings.seed, index)``).
     params : dict
         The case's parameters (see the module doc).
     settings : SweepSettings
@@ -593,7 +607,7 @@ def run_case(index: int, params: dict, settings: SweepSettings) -> CaseResult:
     t0 = time.perf_counter()
     try:
         cfg = config_for(params, settings)
-        emu = GyroEmulator(cfg, seed=settings.seed + index)
+        emu = GyroEmulator(cfg, seed=case_seed(settings.seed, index))
         fig = emu.figures()
         prof = settings.profile()
         out = emu.run(prof)
@@ -610,7 +624,7 @@ def run_case(index: int, params: dict, settings: SweepSettings) -> CaseResult:
 
         Path(settings.mcap_dir).mkdir(parents=True, exist_ok=True)
         path = os.path.join(settings.mcap_dir, f"case_{index:04d}.mcap")
-        emulator_mcap(path, out, fig, cfg, settings.seed + index)
+        emulator_mcap(path, out, fig, cfg, case_seed(settings.seed, index))
         mcap = path
     return CaseResult(index, dict(params), ok=True, wall_s=time.perf_counter() - t0, mcap=mcap, **metrics)
 
@@ -676,7 +690,7 @@ def run_sweep(cases: list, settings: SweepSettings, jobs: int = 1, progress="std
     cases : list of dict
         Parameters of each case (:func:`sample_cases`).
     settings : SweepSettings
-        Shared profile and settings; case ``i`` is seeded ``settings.seed + i`` wherever it runs.
+        Shared profile and settings; case ``i`` is seeded :func:`case_seed` ``(settings.seed, i)`` wherever it runs.
     jobs : int
         Worker processes without ``executor`` (1: in this process).
     progress : "stderr", "bar", stream or None

@@ -25,8 +25,8 @@ appended and fsync-ed) as it completes, in completion order.
 
 Seeds
 -----
-Case ``i`` runs with the emulator seed ``settings.seed + i``
-(``numpy.random.SeedSequence(settings.seed + i)`` inside the emulator),
+Case ``i`` runs with the emulator seed
+:func:`~gyro_sim.analysis.sweep.case_seed` ``(settings.seed, i)`` (``SeedSequence(seed, spawn_key=(i,))``),
 whatever worker, batch or order it runs in: a sweep's metrics are identical
 bit for bit with ``--jobs 1``, ``--jobs N`` and any cluster.
 
@@ -262,7 +262,7 @@ def run_cases(cases: list, settings: SweepSettings, *, jobs: int = 1, executor=N
     cases : list of dict
         Parameters of every case (:func:`gyro_sim.analysis.sweep.sample_cases`).
     settings : SweepSettings
-        Shared profile and settings (case ``i`` is seeded ``settings.seed + i``).
+        Shared profile and settings (case ``i`` is seeded ``case_seed(settings.seed, i)``).
     jobs : int
         Without ``executor``: worker processes of a local pool (1: in this process, no batching).
     executor : concurrent.futures.Executor-like, optional

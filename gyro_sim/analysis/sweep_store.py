@@ -177,8 +177,11 @@ def _case_digest(cases: list, params: list) -> str:
 def _meta(cases: list, params: list, settings: SweepSettings) -> dict:
     from gyro_sim.jsonable import to_jsonable
 
+    from gyro_sim.analysis.sweep import SEEDING
+
     meta = {"format": STORE_FORMAT, "parameters": list(params), "n_cases": len(cases),
-            "cases_sha256": _case_digest(cases, params), "settings": to_jsonable(dataclasses.asdict(settings))}
+            "cases_sha256": _case_digest(cases, params), "settings": to_jsonable(dataclasses.asdict(settings)),
+            "seeding": SEEDING}
     return json.loads(json.dumps(meta))  # as it reads back from the file
 
 
@@ -228,6 +231,11 @@ class SweepStore:
         if resume and old is None and csv_path.exists():
             raise UserError(f"--resume: {csv_path} has no {META_NAME} beside it, so it is not a resumable sweep; "
                             "choose another --out")
+        if resume and old is not None and old.get("seeding") != meta["seeding"]:
+            raise UserError(f"--resume: {meta_path} was written with the old seeding scheme "
+                            f"({old.get('seeding') or 'SeedSequence(seed + case)'}), whose cases share noise "
+                            f"streams with other sweeps' cases; now {meta['seeding']}: start it afresh "
+                            "in another --out")
         if resume and old is not None and old != meta:
             raise UserError(f"--resume: {meta_path} describes another sweep ({cls._diff(old, meta)}); "
                             "rerun with the same options, or choose another --out")
