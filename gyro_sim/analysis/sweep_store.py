@@ -175,9 +175,8 @@ def _case_digest(cases: list, params: list) -> str:
 
 
 def _meta(cases: list, params: list, settings: SweepSettings) -> dict:
-    from gyro_sim.jsonable import to_jsonable
-
     from gyro_sim.analysis.sweep import SEEDING
+    from gyro_sim.jsonable import to_jsonable
 
     meta = {"format": STORE_FORMAT, "parameters": list(params), "n_cases": len(cases),
             "cases_sha256": _case_digest(cases, params), "settings": to_jsonable(dataclasses.asdict(settings)),
