@@ -53,6 +53,7 @@ class NodeHandle:
         self.log_path: Path | None = None
         self.returncode: int | None = None
         self._stopped = False
+        self._reported = False  # its death already failed a call: teardown does not report it again
         self._k = 0  # lock-step: periods emulated
         self._sent: tuple | None = None  # lock-step: the last command confirmed, and its sim time
         self._sent_at = 0
@@ -60,6 +61,7 @@ class NodeHandle:
 
     # ------------------------------------------------------------------ process
     def start(self, ready: bool = True) -> None:
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         args = ["--ros-args", "-r", f"__ns:={self.namespace or '/'}"] + ros_args(self.params)
         if self.lockstep:
             args += ["-p", "use_sim_time:=true"]
@@ -73,6 +75,7 @@ class NodeHandle:
 
     def wait_ready(self) -> "NodeHandle":
         """Wait until the node is ready (``gyro_sim_node(wait=False)`` starts several nodes at once)."""
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         if not self._ready:
             self._start_lockstep() if self.lockstep else self._wait_first_imu()
             self._ready = True
@@ -155,17 +158,19 @@ class NodeHandle:
         return f"\n--- last {len(text)} lines of its log{where}:\n" + "\n".join(text)
 
     def check_alive(self, what: str) -> None:
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         if self._stopped or self._proc is None:
             return
         rc = self._proc.poll()
         if rc is not None:
-            self._stopped, self.returncode = True, rc
+            self._stopped, self.returncode, self._reported = True, rc, True
             self._log_file.close()
             raise GyroSimNodeError(f"{self.describe()} exited ({signal_name(rc)}) while the test was waiting for "
                                    f"{what}" + self.log_tail())
 
     def stop(self, check: bool = True, timeout_s: float = 20.0) -> str | None:
         """SIGINT, wait; the problem (a non-zero exit, a traceback in the log) or None; raised if ``check``."""
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         problem = None
         if self._proc is None:
             return None
@@ -184,7 +189,7 @@ class NodeHandle:
         rc = self.returncode
         text = self.log()
         if problem is None and rc != 0:
-            problem = f"exited with {signal_name(rc)}, not 0"
+            problem = f"exited ({signal_name(rc)}), not with status 0"
         if problem is None and "Traceback (most recent call last)" in text:
             problem = "logged a traceback"
         if problem is not None:
@@ -195,10 +200,11 @@ class NodeHandle:
             self._h.kept_logs.append(self.log_path)
         if problem and check:
             raise GyroSimNodeError(problem)
-        return problem
+        return None if self._reported else problem
 
     # ------------------------------------------------------------------ real time
     def _wait_first_imu(self) -> None:
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         self._h.spin_until(lambda: len(self._stamps) > 0, "its first /imu", self)
 
     def _samples(self, i0: int, i1: int) -> ImuSamples:
@@ -227,6 +233,7 @@ class NodeHandle:
         Real time: published now. Lock-step: taken from the current sim time (the start of the next
         period), confirmed by the node before the clock moves on.
         """
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         w = finite3(x, y, z)
         if self.lockstep:
             self._confirm(w)
@@ -239,6 +246,7 @@ class NodeHandle:
         Real time: the samples of the periods that end after the call. Lock-step: the next ``n``
         periods, emulated one at a time (the rate is the last command's).
         """
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         n = self._count(seconds, n)
         if self.lockstep:
             i0 = len(self._stamps)
@@ -272,6 +280,7 @@ class NodeHandle:
         ``profile(t) -> (x, y, z)`` of the time since the stream's start (s), sampled at ``i / rate_hz``
         for ``seconds``. Each command is held until the next (the node's input semantics).
         """
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         from ros_node.profile_stream import period_holds, sample_profile
 
         rate_hz = self.rate_hz if rate_hz is None else rate_hz
@@ -285,6 +294,7 @@ class NodeHandle:
         return self._stream_real_time(values, rate_hz)
 
     def _stream_real_time(self, values, rate_hz: float) -> ImuSamples:
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         h = self._h
         h.spin_some()
         rows = [tuple(map(float, r)) for r in values]
@@ -309,6 +319,7 @@ class NodeHandle:
         Waits for the first one (real time: within ``diagnostics_period_s``; lock-step: the node
         publishes one when its sim time starts and each ``diagnostics_period_s`` of sim time).
         """
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         self._h.spin_some()
         self._h.spin_until(lambda: self._diag is not None, "its first /diagnostics", self)
         return dict(self._diag)
@@ -321,6 +332,7 @@ class NodeHandle:
         a child stream of ``seed`` (the node's rule), so a lock-step run no longer matches
         ``gyro-sim simulate`` after it.
         """
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
@@ -370,6 +382,7 @@ class NodeHandle:
 
     def _start_lockstep(self) -> None:
         """Discovery, then /clock at T0 until the node confirms its grid started there; no sample yet."""
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         h = self._h
         def discovered():
             return (self._clock_pub.get_subscription_count() > 0 and self._cmd_pub.get_subscription_count() > 0
@@ -398,6 +411,7 @@ class NodeHandle:
 
     def _confirm(self, w) -> None:
         """Lock-step: publish command ``w`` stamped now (sim time) and wait until the node has queued it."""
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         now = self.grid_ns(self._k)
         self._seq += 1
         fid = f"lockstep/{self._seq}"
@@ -415,6 +429,7 @@ class NodeHandle:
 
     def _step(self, w=None) -> None:
         """Lock-step: emulate one output period (after confirming ``w``, when given and new), wait for its /imu."""
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         start = self.grid_ns(self._k)
         if w is not None and (w != self._sent or start - self._sent_at >= self._resend_ns()):
             self._confirm(w)

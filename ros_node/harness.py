@@ -247,6 +247,7 @@ class Harness:
 
     def start(self, params: dict, lockstep: bool = False, namespace: str | None = None, ready: bool = True):
         """Start one node process; returns its :class:`ros_node.handle.NodeHandle` once it is ready."""
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         from ros_node.handle import NodeHandle
 
         values = check_params({**self.defaults, **params})
@@ -284,6 +285,7 @@ class Harness:
 
         ``every()`` (e.g. a resend) runs each ``every_s`` seconds while waiting.
         """
+        __tracebackhide__ = True  # pytest: the failure points at the test's line
         if done():
             return
         timeout_s = self.timeout_s if timeout_s is None else timeout_s

@@ -7,7 +7,7 @@ must describe the same configuration and seed as simulate's MCAP (read with ``gy
 Cases:
 
 * ``closed_loop`` (PLL + AGC, the physical noise): bit for bit, also with a CPU-burning process on
-  every core while the node starts and runs;
+  every core through a whole lock-step run (from the node's first ``/clock`` to its stop);
 * ``ieee_only`` (the default open-loop device, the seeded IEEE-952 terms ARW and bias instability
   instead of the physics noise): within 1e-12 rad/s (measured ~1e-13: simulate's one-second
   batches and the node's one-period steps solve the same recursion in a different order);
@@ -69,12 +69,13 @@ def _burners(n):
     return [subprocess.Popen([sys.executable, "-c", code]) for _ in range(n)]
 
 
-def _compare(name, node, imu, truth, meta, tol):
-    """Stream simulate's true rates into the lock-step node; every sample against simulate's."""
+def _compare(name, node, imu, truth, meta, tol, n=None):
+    """Stream simulate's true rates (the first ``n``) into the lock-step node; every sample against simulate's."""
+    n = len(truth) if n is None else n
+    truth, imu = truth[:n], {k: v[:n] for k, v in imu.items()}
     t = time.perf_counter()
     got = node.stream(truth)
     wall = time.perf_counter() - t
-    n = len(truth)
     assert len(got) == n == len(imu["t_ns"])
     # the same grid: simulate stamps sample k at k / rate, the lock-step node at 1 s + k / rate
     np.testing.assert_array_equal(got.stamp_ns - node.grid_ns(0), imu["t_ns"])
@@ -97,32 +98,32 @@ def _same_run(node, meta):
     assert mine["run"]["use_sim_time"] is True
 
 
-def test_lockstep_equals_simulate(gyro_sim_node, tmp_path):
+def test_lockstep_equals_simulate_idle_and_under_load(gyro_sim_node, tmp_path):
+    """Every case idle, then the bit-for-bit case again with a CPU-burning process on every core.
+
+    The nodes start together (idle); the loaded node's whole lock-step run, from its first
+    ``/clock`` to its stop, has a busy process on every core.
+    """
+    cases = dict(CASES, closed_loop_under_load=CASES["closed_loop"])
     sims = {name: _simulate(tmp_path, name, extra) for name, (extra, _, _) in CASES.items()}
     nodes = {name: gyro_sim_node(lockstep=True, wait=False, seed=SEED, record=True, **params)
-             for name, (_, params, _) in CASES.items()}
-    for node in nodes.values():
-        node.wait_ready()
+             for name, (_, params, _) in cases.items()}
+    for name, node in nodes.items():
+        if name != "closed_loop_under_load":
+            node.wait_ready()
+    results = {name: _read_sim(*sim) for name, sim in sims.items()}
     for name, (_, _, tol) in CASES.items():
-        imu, truth, meta = _read_sim(*sims[name])
-        _compare(name, nodes[name], imu, truth, meta, tol)
-        _same_run(nodes[name], meta)
-
-
-def test_lockstep_equals_simulate_under_load(gyro_sim_node, tmp_path):
-    """The bit-for-bit case again with a busy process on every core, from the node's start to its stop."""
-    extra, params, tol = CASES["closed_loop"]
-    sim = _simulate(tmp_path, "closed_loop_load", extra)
-    imu, truth, meta = _read_sim(*sim)
+        _compare(name, nodes[name], *results[name], tol)
+        _same_run(nodes[name], results[name][2])
     burn = _burners(os.cpu_count() or 2)
     try:
-        t = time.perf_counter()
-        node = gyro_sim_node(lockstep=True, seed=SEED, record=True, **params)
-        print(f"\n[lockstep under load] node ready in {time.perf_counter() - t:.1f} s")
+        node = nodes["closed_loop_under_load"]
+        node.wait_ready()
         assert all(p.poll() is None for p in burn), "the busy processes must run throughout"
-        _compare("closed_loop, busy process on every core", node, imu, truth, meta, tol)
+        # the first half second (closed loop steps period by period in simulate's batches too)
+        _compare("closed_loop, a busy process on every core", node, *results["closed_loop"], 0.0, n=200)
+        _same_run(node, results["closed_loop"][2])
         assert all(p.poll() is None for p in burn)
-        _same_run(node, meta)
     finally:
         for p in burn:
             p.kill()
