@@ -61,6 +61,11 @@ def register(subparsers) -> None:
     r.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
                    help="before playing, wait until every topic has N subscribers (default 0)")
     r.add_argument("--delay", type=float, default=0.0, help="sleep this long before playing [s]")
+    ns = r.add_mutually_exclusive_group()
+    ns.add_argument("--strip-namespace", action="store_true",
+                    help="publish /robot1/imu as /imu (the recording's namespace removed; default: as recorded)")
+    ns.add_argument("--namespace", default=None, metavar="NS",
+                    help="publish under NS instead of the recorded namespace (/robot1/imu -> NS/imu)")
     r.set_defaults(func=_replay)
 
 

@@ -60,7 +60,8 @@ class RecordQueue:
     FREE_CHECK_S = 0.5
 
     def __init__(self, recorder, frame_id: str, max_items: int = 20000, period_s: float = 0.02, logger=None,
-                 min_free_bytes: int = 0, next_piece=None, max_duration_ns: int = 0, max_bytes: int = 0):
+                 min_free_bytes: int = 0, next_piece=None, max_duration_ns: int = 0, max_bytes: int = 0,
+                 topics: dict | None = None):
         self.recorder = recorder
         self.path = recorder.path
         self.max_items = int(max_items)
@@ -81,6 +82,8 @@ class RecordQueue:
         self.finished = False
         self.min_free_bytes = int(min_free_bytes)
         self._free_checked = 0.0
+        self._imu_topic = R.IMU_TOPIC if topics is None else topics["imu"]
+        self._internal_topics = _INTERNALS if topics is None else tuple(topics["internals"])
         self._next_piece = next_piece
         self._max_duration_ns = int(max_duration_ns) if next_piece is not None else 0
         self._max_bytes = int(max_bytes) if next_piece is not None else 0
@@ -182,12 +185,12 @@ class RecordQueue:
         for s, r in zip(stamps, rates, strict=True):
             st.sec, st.nanosec = divmod(s, _NS)
             av.x, av.y, av.z = r
-            rec.write(R.IMU_TOPIC, serialize_message(msg), s)
+            rec.write(self._imu_topic, serialize_message(msg), s)
             self.recorded += 1
         if internals is None:
             return
         vs, vec = v.header.stamp, v.vector
-        for topic, rows in zip(_INTERNALS, internals, strict=True):
+        for topic, rows in zip(self._internal_topics, internals, strict=True):
             for s, r in zip(istamps, rows, strict=True):
                 vs.sec, vs.nanosec = divmod(s, _NS)
                 vec.x, vec.y, vec.z = r

@@ -2,10 +2,12 @@
 
 :meth:`RecordingMixin._open_recorder` names the file ``gyro_sim_<UTC>_<pid>.mcap`` in
 ``record_dir`` (``<base>_<k>.mcap`` pieces with ``record_max_duration_s`` /
-``record_max_size_mb``), stores the run description (node, parameters, middleware, host, the
-piece's index and base) with :func:`gyro_sim.mcap.run_metadata`'s layout, declares the
-channels, and hands the file to :class:`ros_node.record_queue.RecordQueue`, whose writer thread
-owns it from then on (bounded queue, write failures, low disk: see there).
+``record_max_size_mb``), records the topics by their fully resolved names
+(:func:`recorded_topics`: ``/robot1/imu``, ``/robot1/gyro_sim/true_rate`` under a namespace),
+stores the run description (node, parameters, middleware, host, the piece's index and base)
+with :func:`gyro_sim.mcap.run_metadata`'s layout, declares the channels, and hands the file to
+:class:`ros_node.record_queue.RecordQueue`, whose writer thread owns it from then on (bounded
+queue, write failures, low disk: see there).
 """
 from __future__ import annotations
 
@@ -22,6 +24,16 @@ from ros_node import recorder as R
 from ros_node.record_queue import RecordQueue
 
 _NS = 1_000_000_000
+
+
+def recorded_topics(namespace: str, imu_topic: str) -> dict:
+    """The recorded names, fully resolved as rosbag2 records them: ``/imu`` as the node publishes it
+    (``/robot1/imu`` under ``__ns:=/robot1``) and the internals under the same namespace
+    (``/robot1/gyro_sim/true_rate``); ``/diagnostics`` is global."""
+    ns = namespace.rstrip("/")
+    return {"imu": imu_topic, "internals": [ns + t for t in (R.TRUE_RATE_TOPIC, R.IN_PHASE_TOPIC,
+                                                             R.QUADRATURE_TOPIC, R.DRIVE_AMPLITUDE_TOPIC)],
+            "namespace": namespace}
 
 
 class RecordingMixin:
@@ -48,6 +60,8 @@ class RecordingMixin:
             "use_sim_time": bool(self.get_parameter("use_sim_time").value),
         }
         self._rec_input_topic = self.resolve_topic_name(self._input_topic)
+        topics = recorded_topics(self.get_namespace(), self.resolve_topic_name("imu"))
+        run["topics"] = topics
 
         def piece(k: int) -> R.RunRecorder:
             """Piece ``k`` of the run (the whole run when not splitting): its file, metadata and channels."""
@@ -55,8 +69,8 @@ class RecordingMixin:
             desc = dict(run, piece={"index": k, "base": base, "split": split})
             rec = R.RunRecorder(path, config=self._config, figures=self._figures, seed=v["seed"], run=desc)
             rec.add_channel(self._rec_input_topic, self._input_class, reliable=False)
-            rec.add_channel(R.IMU_TOPIC, Imu, reliable=False)
-            for topic in (R.TRUE_RATE_TOPIC, R.IN_PHASE_TOPIC, R.QUADRATURE_TOPIC, R.DRIVE_AMPLITUDE_TOPIC):
+            rec.add_channel(topics["imu"], Imu, reliable=False)
+            for topic in topics["internals"]:
                 rec.add_channel(topic, Vector3Stamped, reliable=True)
             rec.add_channel(R.DIAGNOSTICS_TOPIC, DiagnosticArray, reliable=True)
             return rec
@@ -66,7 +80,7 @@ class RecordingMixin:
         except OSError as exc:
             raise ValueError(f"record_dir={str(d)!r}: cannot write {base}.mcap there "
                              f"({exc.strerror or exc}); choose a writable directory") from None
-        queue = RecordQueue(rec, v["frame_id"], logger=self.get_logger(),
+        queue = RecordQueue(rec, v["frame_id"], logger=self.get_logger(), topics=topics,
                             min_free_bytes=_min_free_bytes(d, v["record_min_free_mb"]),
                             next_piece=piece if split else None,
                             max_duration_ns=int(v["record_max_duration_s"] * _NS),

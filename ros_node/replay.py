@@ -7,6 +7,11 @@ it). Timing follows the recorded log times, scaled by ``rate``. With ``clock=Tru
 recording's time is also published on ``/clock`` (100 Hz), so a node with
 ``use_sim_time:=true`` runs on the recorded time base.
 
+Topics are published by their recorded names (a namespaced node's ``/robot1/imu``), or with
+the recording's namespace stripped (``--strip-namespace``) or replaced (``--namespace NS``); the
+namespace is the one the node recorded in its metadata (``run.topics.namespace``). Global topics
+(``/diagnostics``, ``/clock``) keep their names.
+
 Before ROS is set up, ``gyro-sim replay`` checks the file (exists, is MCAP),
 the ``--topics`` (each must be in the file; the message lists the ones it
 has), the options, and that the messages fit in memory (they are held for
@@ -104,6 +109,38 @@ def _sleep_until(deadline: float) -> None:
         time.sleep(dt if dt < 0.002 else dt - 0.001)
 
 
+def recorded_namespace(path) -> str:
+    """The namespace the node recorded under (``run.topics.namespace``; ``/`` for other files)."""
+    from gyro_sim import mcap as rec
+
+    try:
+        return (rec.read_metadata(path).get("run") or {}).get("topics", {}).get("namespace") or "/"
+    except Exception:  # noqa: BLE001 - a foreign file: no namespace of its own
+        return "/"
+
+
+def remap_namespace(prepared, old_ns: str, new_ns: str):
+    """``(msgs, channels)`` with every topic under ``old_ns`` moved to ``new_ns`` ('' = the root)."""
+    from gyro_sim.validation import UserError
+
+    new = (new_ns or "").rstrip("/")
+    if new and not re.fullmatch(r"(/[A-Za-z][A-Za-z0-9_]*)+", new):
+        raise UserError(f"--namespace {new_ns!r}: not a ROS namespace (e.g. /robot2)")
+    old = old_ns.rstrip("/")
+
+    def move(topic: str) -> str:
+        if old and (topic == old or topic.startswith(old + "/")):
+            return new + topic[len(old):]
+        return topic if old or topic in GLOBAL_TOPICS else new + topic
+
+    msgs, channels = prepared
+    return [(t, move(topic), data) for t, topic, data in msgs], {move(k): v for k, v in channels.items()}
+
+
+#: topics that stay where they are under any namespace
+GLOBAL_TOPICS = {"/diagnostics", "/clock", "/rosout", "/tf", "/tf_static"}
+
+
 def check_options(rate: float, delay_s: float = 0.0, wait_for_subscribers: int = 0) -> None:
     """Playback options: one-line ``ValueError`` naming the option."""
     if not (math.isfinite(rate) and rate > 0):
@@ -186,6 +223,9 @@ def main(args) -> int:
 
     check_options(args.rate, args.delay, args.wait_for_subscribers)
     prepared = prepare(args.mcap, rate=args.rate, topics=args.topics)  # file errors before any ROS set-up
+    if getattr(args, "strip_namespace", False) or getattr(args, "namespace", None) is not None:
+        prepared = remap_namespace(prepared, recorded_namespace(args.mcap), "" if args.strip_namespace
+                                   else args.namespace)
     ensure_ros_env()  # before rclpy is imported
     import rclpy
     from rclpy.signals import SignalHandlerOptions

@@ -176,6 +176,10 @@ def choose_reference_topic(topics: dict, requested: str | None, path: str) -> st
     for t in REFERENCE_TOPICS:
         if t in v3:
             return t
+    for t in REFERENCE_TOPICS:  # a namespaced node's recording: /robot1/gyro_sim/true_rate, if only one
+        under = sorted(x for x in v3 if x.endswith(t))
+        if len(under) == 1:
+            return under[0]
     return None
 
 

@@ -67,9 +67,11 @@ def test_three_namespaced_imus(ros, tmp_path):
         meta = rec.read_metadata(files[0])
         assert meta["seed"] == n and meta["run"]["node"] == f"/robot{n}/gyro_sim"
         assert meta["run"]["input_topic"] == f"/robot{n}/angular_rate_cmd"
-        topics = rec.list_topics(files[0])
-        assert rec.TOPIC_IMU in topics and f"/robot{n}/angular_rate_cmd" in topics, topics
-        rates[n] = np.asarray(rec.read_imu_arrays(files[0])["angular_velocity"])
+        topics = rec.list_topics(files[0])  # fully resolved names, as rosbag2 records them
+        assert f"/robot{n}/imu" in topics and f"/robot{n}/angular_rate_cmd" in topics, topics
+        assert f"/robot{n}/gyro_sim/true_rate" in topics and rec.TOPIC_IMU not in topics, topics
+        assert meta["run"]["topics"]["namespace"] == f"/robot{n}"
+        rates[n] = np.asarray(rec.read_imu_arrays(files[0], f"/robot{n}/imu")["angular_velocity"])
     assert len({str(f) for n in ROBOTS for f in (tmp_path / f"rec{n}").glob("*.mcap")}) == 3
     # uncorrelated noise: the first >= 10 s of each recording matched by sample index
     m = int(10 * RATE_HZ)
