@@ -7,6 +7,7 @@ to the period's end, wait for that period's ``/imu``.
 """
 from __future__ import annotations
 
+import bisect
 import time
 from pathlib import Path
 
@@ -210,13 +211,9 @@ class NodeHandle:
     def _samples(self, i0: int, i1: int) -> ImuSamples:
         return ImuSamples.from_lists(self._stamps[i0:i1], self._rates[i0:i1], self._covs[i0:i1])
 
-    def _first_after(self, t_ns: int, i0: int = 0) -> int:
-        """Index of the first received sample stamped after ``t_ns`` (or the end)."""
-        st = self._stamps
-        i = len(st)
-        while i > i0 and st[i - 1] > t_ns:
-            i -= 1
-        return i
+    def _first_after(self, t_ns: int) -> int:
+        """Index of the first received sample stamped after ``t_ns`` (or the end; stamps only increase)."""
+        return bisect.bisect_right(self._stamps, t_ns)
 
     def _publish_command(self, w, stamp_ns: int, frame_id: str = "base_link") -> None:
         msg = self._cmd_class()
@@ -253,9 +250,9 @@ class NodeHandle:
             for _ in range(n):
                 self._step()
             return self._samples(i0, i0 + n)
-        self._h.spin_some()
-        i0 = self._first_after(time.time_ns())
-        self._h.spin_until(lambda: len(self._stamps) - i0 >= n, f"{n} /imu samples", self)
+        t_call = time.time_ns()  # the node clock (system time): samples of periods ending after the call
+        self._h.spin_until(lambda: len(self._stamps) - self._first_after(t_call) >= n, f"{n} /imu samples", self)
+        i0 = self._first_after(t_call)
         return self._samples(i0, i0 + n)
 
     def _count(self, seconds, n) -> int:
@@ -310,8 +307,7 @@ class NodeHandle:
         self.check_alive("the stream")
         end = stamp0 + int(round(len(rows) / rate_hz * _NS))
         h.spin_until(lambda: bool(self._stamps) and self._stamps[-1] >= end, "the stream's last /imu", self)
-        i0 = self._first_after(stamp0)
-        return self._samples(i0, self._first_after(end, i0))
+        return self._samples(self._first_after(stamp0), self._first_after(end))
 
     def diagnostics(self) -> dict:
         """The node's latest ``/diagnostics``: ``{status name: {key: value, "_level", "_message"}}``.

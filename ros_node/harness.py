@@ -227,6 +227,7 @@ class Harness:
         self.defaults = dict(defaults or {})
         self.timeout_s = float(timeout_s)
         self.keep_logs = keep_logs
+        self.workdir.mkdir(parents=True, exist_ok=True)
         self._lease = DomainLease()
         self.domain_id = self._lease.domain_id
         self.env = ros_env(self.domain_id)
@@ -235,7 +236,11 @@ class Harness:
         for k in self._saved_env:  # the rmw of this process reads them at init
             os.environ[k] = self.env[k]
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=self.domain_id)
+        try:
+            rclpy.init(context=self.context, domain_id=self.domain_id)
+        except Exception:
+            self._restore()
+            raise
         self.node = rclpy.create_node(f"gyro_sim_pytest_{os.getpid()}", context=self.context,
                                       enable_rosout=False, start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -263,8 +268,8 @@ class Harness:
     def spawn(self, args: list[str], label: str):
         log = self.workdir / f"{label}.log"
         f = open(log, "wb")
-        proc = subprocess.Popen(node_command() + args, env=self.env, stdout=f, stderr=subprocess.STDOUT,
-                                cwd=self.workdir)
+        # the test's working directory: relative paths in parameters mean what they mean to the test
+        proc = subprocess.Popen(node_command() + args, env=self.env, stdout=f, stderr=subprocess.STDOUT)
         return proc, f, log
 
     def diagnostics_listener(self, callback) -> None:
@@ -327,13 +332,17 @@ class Harness:
             self.node.destroy_node()
         finally:
             rclpy.try_shutdown(context=self.context)
-            for k, v in self._saved_env.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-            self._lease.release()
+            self._restore()
         return problems
+
+    def _restore(self) -> None:
+        """The test process's environment as it was; the domain released."""
+        for k, v in self._saved_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        self._lease.release()
 
 
 def _namespace(ns: str) -> str:

@@ -53,8 +53,9 @@ periods one at a time: confirm the period's command (below), advance ``/clock`` 
 period, wait for that period's ``/imu``. Nothing depends on the machine's load, only on the seed,
 the inputs and the parameters: the samples are those of ``gyro-sim simulate`` with the same
 ``--seed``, profile and parameters (tested bit for bit; see "Equivalence" below). The price is
-speed: a period costs one or two round trips through DDS (~1-3 ms here, more under load), instead
-of 2.5 ms of wall time per 400 Hz sample in real time.
+speed: a period costs one or two round trips through DDS instead of 2.5 ms of wall time per 400 Hz
+sample in real time (measured on a 2-core VM at a load average of ~10: 3-5 ms per period, 23 ms
+with a CPU-burning process on each core as well).
 
 * *Start.* After discovery the fixture publishes ``/clock`` = 1 s and waits until the node confirms
   (through its input acknowledgement, below) that its sample grid started there. No sample is
@@ -191,7 +192,6 @@ if _ROS:
         harness = Harness(tmp_path / "gyro_sim", defaults=state["params"],
                           timeout_s=cfg.getoption("--gyro-sim-timeout"),
                           keep_logs=cfg.getoption("--gyro-sim-keep-logs"))
-        harness.workdir.mkdir(parents=True, exist_ok=True)
         try:
             yield _Factory(harness)
         finally:

@@ -148,6 +148,7 @@ def test_real_time_handle_two_nodes(gyro_sim_node):
     b.stop()
     from gyro_sim import mcap as rec
 
-    recorded = rec.read_imu_arrays(path)
+    imu_topic = next(t for t, ty in rec.list_topics(path).items() if ty == rec.IMU_TYPE)  # /imu or <ns>/imu
+    recorded = rec.read_imu_arrays(path, imu_topic)
     assert len(recorded["t_ns"]) >= len(got)
     assert rec.read_metadata(path)["seed"] == 2
