@@ -52,10 +52,10 @@ the node's ``/clock``, remapped into its namespace when it has one). Each call t
 periods one at a time: confirm the period's command (below), advance ``/clock`` by exactly one
 period, wait for that period's ``/imu``. Nothing depends on the machine's load, only on the seed,
 the inputs and the parameters: the samples are those of ``gyro-sim simulate`` with the same
-``--seed``, profile and parameters (tested bit for bit; see "Equivalence" below). The price is
+``--seed``, profile and parameters (see "Equivalence" below for how exactly). The price is
 speed: a period costs one or two round trips through DDS instead of 2.5 ms of wall time per 400 Hz
-sample in real time (measured on a 2-core VM at a load average of ~10: 3-5 ms per period, 23 ms
-with a CPU-burning process on each core as well).
+sample in real time (measured on a 2-core VM at a load average of ~10: 3-9 ms per period, 12-23
+ms with a CPU-burning process on each core as well).
 
 * *Start.* After discovery the fixture publishes ``/clock`` = 1 s and waits until the node confirms
   (through its input acknowledgement, below) that its sample grid started there. No sample is
@@ -83,18 +83,26 @@ with a CPU-burning process on each core as well).
   parameter change that rebuilds the emulator re-seeds it with a child stream of the seed (the
   node's rule): from then on a run has no ``simulate`` counterpart.
 * *Losses.* A lost ``/clock`` or command (best-effort readers) is re-sent each second while waiting;
-  a re-sent value is the same, so it changes nothing. Lock-step needs the ideal sensor timing
+  a re-sent value is the same, so it changes nothing. A lost ``/imu`` sample cannot be asked for
+  again: the test fails after ``--gyro-sim-timeout`` naming the period (one message in flight at a
+  time never overflows a queue; not seen in any run). Lock-step needs the ideal sensor timing
   (``sample_clock_ppm=0``, ``stamp_source=sample_time``, ``publish_batch=1``).
 * *Equivalence.* ``tests/ros/test_pytest_plugin_lockstep.py`` runs ``gyro-sim simulate`` and the
-  lock-step node on the same seed, profile and parameters and compares every ``/imu`` sample, also
-  under a CPU-burning process on every core.
+  lock-step node on the same seed, profile and parameters and compares every ``/imu`` sample: the
+  closed-loop device with its physical noise bit for bit, also under a CPU-burning process on every
+  core; the open-loop device with the IEEE-952 terms within 1e-13 rad/s (simulate's one-second
+  batches and the node's one-period steps order the same sums differently). With the open-loop
+  device's physical noise the two differ by ~1e-11 rad/s after 1 s (the core's batch path carries
+  the carrier phase unreduced within a batch, its one-period path reduces it every period: 1e-10
+  rad of rounding that the noise phasors turn with); the lock-step run itself gives the same bits
+  on every run, whatever the load.
 
 Real time or lock-step?
 -----------------------
 Real time tests what a robot sees (latency, jitter, dropped samples, ``/diagnostics`` under load),
 but its samples move with the machine's load: assert statistics with margins. Lock-step gives the
-same samples on every machine: assert exact numbers, bounds from the device's figures, or equality
-with a ``gyro-sim simulate`` run.
+same samples on every run, whatever the load: assert exact numbers, bounds from the device's
+figures, or equality with a ``gyro-sim simulate`` run.
 
 Options
 -------
