@@ -31,10 +31,12 @@ import time
 
 
 def test_nodes_killed(gyro_sim_node):
-    after = gyro_sim_node(wait=False, rate_hz=200.0)     # killed after the test's last call on it
-    waited = gyro_sim_node(wait=False, rate_hz=200.0)    # killed while the test waits on it
+    after = gyro_sim_node(wait=False)     # killed after the test's last call on it
+    waited = gyro_sim_node(wait=False)    # killed while the test waits on it
     after.wait_ready(), waited.wait_ready()
-    assert len(after.imu(n=5)) == 5
+    assert after.rate_hz == waited.rate_hz == 200.0  # --gyro-sim-param rate_hz=200.0
+    s = after.imu(n=5)
+    assert (s.stamp_ns[1:] - s.stamp_ns[:-1] == 5_000_000).all()
     os.kill(after.pid, signal.SIGKILL)
     os.kill(waited.pid, signal.SIGKILL)
     time.sleep(0.2)
@@ -53,10 +55,14 @@ def readme_example() -> str:
 
 def test_pytester_readme_example_passes_killed_nodes_fail(pytester):
     pytester.makepyfile(test_readme_example=readme_example(), test_killed=KILLED)
-    res = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-q", "-rA", timeout=600)
+    res = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-q", "test_readme_example.py", timeout=600)
+    res.assert_outcomes(passed=1)
+    res = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-q", "-rA", "test_killed.py",
+                                        "--gyro-sim-param", "rate_hz=200.0", "--gyro-sim-keep-logs", timeout=600)
     out = res.stdout.str()
-    res.assert_outcomes(passed=1, failed=1, errors=1)
-    assert "test_heading_after_a_90_deg_turn PASSED" in out or "PASSED test_readme_example.py" in out, out
+    res.assert_outcomes(failed=1, errors=1)
+    kept = out.split("gyro_sim node logs kept", 1)[1].split("=====", 1)[0].split()
+    assert sorted(Path(k).name for k in kept if k.endswith(".log")) == ["node_0.log", "node_1.log"], out
     # the call that waited on the dead node fails, naming the node, how it died and what was awaited
     assert re.search(r"GyroSimNodeError: gyro_sim node /gyro_sim_1/gyro_sim \(pid \d+\) exited \(killed by "
                      r"SIGKILL\) while the test was waiting for 10 /imu samples", out), out
