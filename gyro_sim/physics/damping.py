@@ -137,11 +137,11 @@ regime beyond Veijola's range (see above).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import zeta
 
 from gyro_sim.validation import ParameterError, nonnegative, positive
 
@@ -224,8 +224,16 @@ def veijola_effective_viscosity_pa_s(viscosity_pa_s, knudsen):
 
 # ---------------------------------------------------------------------- the series' inner sums
 _K_TAYLOR = np.arange(10)
-_ODD_ZETA = (1.0 - 2.0 ** -(4.0 + 2 * _K_TAYLOR)) * zeta(4.0 + 2 * _K_TAYLOR)  # sum over odd k of k^-(4+2j)
-_ALL_ZETA = zeta(4.0 + 2 * _K_TAYLOR)
+
+
+@functools.lru_cache(maxsize=1)
+def _zetas() -> tuple[np.ndarray, np.ndarray]:
+    """``(sum over odd k, sum over all k)`` of ``k^-(4 + 2 j)``: scipy.special imported only here
+    (it costs ~0.4 s to import, and the CLI's ``--help`` and the node's start-up need none of it)."""
+    from scipy.special import zeta
+
+    all_ = zeta(4.0 + 2 * _K_TAYLOR)
+    return (1.0 - 2.0 ** -(4.0 + 2 * _K_TAYLOR)) * all_, all_
 #: below this |z^2| the closed forms give way to their Taylor series (error < 0.04^10)
 _TAYLOR_S = 0.04
 
@@ -243,7 +251,7 @@ def _sum_odd(s):
     small = np.abs(s) < _TAYLOR_S
     z = np.sqrt(np.where(small, 1.0, s))
     closed = (np.pi**2 / 8 - np.pi * np.tanh(np.pi * z / 2) / (4 * z)) / np.where(small, 1.0, s)
-    return np.where(small, _taylor(s, _ODD_ZETA), closed)
+    return np.where(small, _taylor(s, _zetas()[0]), closed)
 
 
 def _sum_all(s):
@@ -253,7 +261,7 @@ def _sum_all(s):
     ss = np.where(small, 1.0, s)
     z = np.sqrt(ss)
     closed = (np.pi**2 / 6 - (np.pi * z / np.tanh(np.pi * z) - 1) / (2 * ss)) / ss
-    return np.where(small, _taylor(s, _ALL_ZETA), closed)
+    return np.where(small, _taylor(s, _zetas()[1]), closed)
 
 
 def _sum_even(s):
