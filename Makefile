@@ -40,6 +40,7 @@ $(STAMP): pyproject.toml setup.py setup.cfg package.xml ros_node/bin/node ros_no
 
 run: $(STAMP)
 	$(VENV)/bin/gyro-sim demo --out-dir recordings
+	@echo; rec=$$(ls -t recordings/*.mcap | head -n 1); $(VENV)/bin/gyro-sim analyze "$$rec" --summary
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -89,6 +89,13 @@ def plot_allan(allan: dict, path, title: str = "Overlapping Allan deviation"):
     return _save(fig, path)
 
 
+def _resolved(value, floor, resolved, unit: str) -> str:
+    """``value unit``, or "not resolved (floor X unit)" below the noise floor."""
+    if floor is not None and not resolved:
+        return f"not resolved (floor {floor:.3g} {unit})"
+    return f"{value:.3g} {unit}"
+
+
 def plot_scale_factor(fits: dict, path, title: str = "Measured vs commanded rate"):
     """Top: segment means and the LS line; bottom: residuals in % of full scale."""
     axes = [i for i in sorted(fits) if fits[i] is not None]
@@ -104,16 +111,24 @@ def plot_scale_factor(fits: dict, path, title: str = "Measured vs commanded rate
         xx = np.linspace(x.min(), x.max(), 2)
         ax.plot(xx, xx * f["scale_factor"] + math.degrees(f["bias_rad_s"]), "-", color="0.3", lw=1.2,
                 label=f"fit: S = {f['scale_factor']:.6g}, b = {math.degrees(f['bias_rad_s']) * 3600:.3g} deg/h")
-        ax.plot(x, y, "o", color=c, ms=5, label="settled segment means")
+        se = np.degrees(np.asarray(f["points_se"])) if f.get("points_se") else None
+        ax.errorbar(x, y, yerr=se, fmt="o", color=c, ms=5, capsize=2, label="settled segment means (+- 1 sigma)")
         ax.set_ylabel("measured (deg/s)")
-        ax.set_title(f"axis {AXIS_NAMES[i]}   nonlinearity {f['nonlinearity_pct_fs']:.3g} % FS"
-                     + (f", asymmetry {f['asymmetry_pct']:.2g} %" if f.get("asymmetry_pct") is not None else ""))
+        ax.set_title(f"axis {AXIS_NAMES[i]}   nonlinearity " + _resolved(f["nonlinearity_pct_fs"],
+                                                                     f.get("nonlinearity_floor_pct_fs"),
+                                                                     f.get("nonlinearity_resolved"), "% FS"))
         ax.legend(loc="upper left")
         ax2 = axs[1][col]
         fs_out = abs(f["scale_factor"]) * f["full_scale_rad_s"]
         rp = 100.0 * r / fs_out if fs_out > 0 else r
         ax2.axhline(0, color="0.5", lw=0.8)
-        ax2.plot(x, rp, "o-", color=c, ms=4, lw=0.8)
+        if se is not None and fs_out > 0:
+            ax2.errorbar(x, rp, yerr=100.0 * np.asarray(f["points_se"]) / fs_out, fmt="o", color=c, ms=4, capsize=2)
+        else:
+            ax2.plot(x, rp, "o", color=c, ms=4)
+        if f.get("nonlinearity_floor_pct_fs") is not None:
+            for sgn in (-1, 1):
+                ax2.axhline(sgn * f["nonlinearity_floor_pct_fs"], color="0.6", lw=0.8, ls="--")
         k = int(np.argmax(np.abs(rp)))
         ax2.annotate(f"max {rp[k]:+.3g} %", (x[k], rp[k]), xytext=(4, 4), textcoords="offset points", fontsize=8)
         ax2.set_xlabel("commanded (deg/s)")

@@ -20,8 +20,10 @@ in-phase demodulation and the rate filter give the rate-to-output transfer (the 
 
 ``B_n`` the analog Butterworth low-pass of order ``n`` and cut-off ``f_c``; ``T(0) = 1``. All of
 ``f_d``, ``f_s`` (per axis, ``figures``), ``Q`` and the filter (``config``) are in the run's
-gyro_sim metadata; the decimation FIR (flat to < 1e-4 in band) is left out. This form agrees with
-the emulator's own transfer to 3e-4 (tested).
+gyro_sim metadata. The decimation FIR is left out: times its magnitude this form is the
+emulator's own transfer to 1e-11 (tested); the FIR droops by 0.15 % at 100 Hz and 0.6 % at
+200 Hz for the default readout, which moves ``t_2`` by less than the 0.08 ms grid, and its
+pure delay (0.31 ms) is covered by the sample convention below.
 
 The unit step response is ``s(t) = int_0^t g``, ``g`` the impulse response, synthesised as
 ``irfft(T)`` on a grid fine (``f_max = 256 f_c``) and long enough (window at least 40 envelope
@@ -38,14 +40,15 @@ The margin rule
 * a foreign recording without metadata uses the resolved ensemble time, else the stated
   conservative default :data:`DEFAULT_SETTLE_S` = 0.5 s: the 2 % settling time of an 8th-order
   Butterworth response (the slowest of orders 1-8, ``t_2 = 2.56 / f_c``; 1st order
-  ``0.62 / f_c``, 4th ``1.57 / f_c``) with a 5.1 Hz cut-off. Never a fraction of the segment
+  ``0.62 / f_c``, 4th ``1.57 / f_c``) with a 5.13 Hz cut-off. Never a fraction of the segment
   length: a profile of short holds does not make the device settle faster.
 
 Settled below the noise
 -----------------------
-A 2 % residual of a large step is far above the noise of a quiet device (a 15 rad/s step leaves
-0.3 rad/s against a per-sample sigma of 2 mrad/s): such a segment mean would be biased by many
-standard errors, and its noise estimate spoiled. With the device's transfer and the per-sample
+The 2 % residual of a large step can be far above the noise of a quiet device (up to 0.3 rad/s
+after a 15 rad/s step, against a per-sample sigma of 2 mrad/s; at the default device's 33 ms a
+20 rad/s step still leaves about one sigma): the segment mean is then biased by many standard
+errors, and the noise estimate spoiled. With the device's transfer and the per-sample
 noise ``sigma_i`` (``figures.published_variance_rad2_s2``) in the metadata, a sample also has to
 be settled in this sense. For a linear device the transient left at sample ``k`` by the
 reference's history is bounded by
@@ -226,7 +229,7 @@ def settling_margin(given_s: float | None, device_s: float | None, ensemble_s: f
     if ensemble_s is not None:
         return Margin(ensemble_s, "step-ensemble 2 % settling time (no device metadata)", None, ensemble_s)
     return Margin(DEFAULT_SETTLE_S, f"default {DEFAULT_SETTLE_S:g} s (no device metadata, no resolved "
-                                    "settling time: an 8th-order Butterworth response at 5.1 Hz; set --settle-s "
+                                    "settling time: an 8th-order Butterworth response at 5.13 Hz; set --settle-s "
                                     "for a slower sensor or rate table)", None, None)
 
 

@@ -40,7 +40,11 @@ def cmd_analyze(args) -> int:
                   settle_s=args.settle_s, make_plots=not args.no_plots)
     if not res["complete"]:
         print(f"gyro-sim analyze: warning: {res['read_report'].get('description')}", file=sys.stderr)
-    if not args.quiet:
+    if args.summary:
+        from gyro_sim.analysis.report import render_summary
+
+        print(render_summary({k: v for k, v in res.items() if not k.startswith("_")}, res["outputs"]))
+    elif not args.quiet:
         print(open(res["outputs"]["report_md"]).read())
     print(f"report: {res['outputs']['report_md']}  {res['outputs']['report_json']}", file=sys.stderr)
     return 0
@@ -59,6 +63,8 @@ def register(sub) -> None:
                    help="settling margin dropped at the start of each constant segment (s; default auto)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="do not print the report")
+    p.add_argument("--summary", action="store_true",
+                   help="print only the scale-factor table, the angle random walk and where the plots are")
     p.set_defaults(func=cmd_analyze)
 
 
