@@ -62,7 +62,69 @@ def _config(args):
         changes["angle_random_walk_rad_s_rthz"] = math.radians(args.arw) / 60.0  # deg/sqrt(h) -> rad/s/sqrt(Hz)
     if args.bias_instability_deg_h is not None:
         changes["bias_instability_rad_s"] = math.radians(args.bias_instability_deg_h) / 3600.0
-    return base.replace(**changes)
+    return apply_settings(base.replace(**changes), args.set)
+
+
+def _setting_value(name: str, value):
+    """A ``--set`` value for the field ``name``: ``true``/``false`` and ``none`` as such, 0/1 for bools."""
+    from gyro_sim.emulator import EmulatorConfig, ReadoutConfig
+    from gyro_sim.emulator.errors import ErrorModelConfig
+
+    if isinstance(value, str):
+        low = value.strip().lower()
+        if low in ("true", "false"):
+            return low == "true"
+        if low == "none":
+            return None
+        return value.strip()
+    for cls in (EmulatorConfig, ReadoutConfig, ErrorModelConfig):
+        f = cls.__dataclass_fields__.get(name)
+        if f is not None and f.type in ("bool", bool) and value in (0.0, 1.0):
+            return bool(value)
+    return value
+
+
+def apply_settings(cfg, items):
+    """``cfg`` with every ``--set NAME=VALUE`` applied, by the names and aliases of ``gyro-sim sweep --set``
+    (:func:`gyro_sim.analysis.sweep.parse_fixed`): EmulatorConfig, readout and error-model fields and
+    ``device.<field>``; integer fields rounded as the sweep does. Later items win."""
+    if not items:
+        return cfg
+    from gyro_sim.analysis.sweep import parse_fixed
+
+    changes, dev = {}, {}
+    for text in items:
+        try:
+            name, value = parse_fixed(text)
+        except UserError as exc:  # the sweep's message names its own option
+            raise UserError(str(exc).replace("--param ", "--set ", 1)) from None
+        if name == "excitation_ratio":
+            raise UserError(f"--set {text!r}: excitation_ratio is a sweep axis; set drive_frequency_hz (Hz)")
+        if name == "n_axes":
+            raise UserError(f"--set {text!r}: use --axes")
+        if name.startswith("device."):
+            dev[name[7:]] = value
+        else:
+            changes[name] = _setting_value(name, value)
+    for k in ("lpf_order", "bias_instability_poles_per_decade", "mid_rate_factor", "fir_taps_per_interval"):
+        if isinstance(changes.get(k), float):
+            changes[k] = int(round(changes[k]))
+    if dev:
+        cfg = cfg.replace(device=cfg.device.replace(**dev))
+    return cfg.replace(**changes)
+
+
+def _environment(args, n_steps: int):
+    """The run's environment: the CSV profile's named columns and ``--temperature-ramp`` (None: none)."""
+    from gyro_sim.runs.environment_profile import csv_environment, parse_ramp, temperature_ramp
+
+    env = csv_environment(args.profile, n_steps, args.rate_hz) if args.profile.lower().endswith(".csv") else None
+    if args.temperature_ramp:
+        if env is not None and env.has_temperature:
+            raise UserError(f"--temperature-ramp and the temperature column of {args.profile}: choose one")
+        ramp = temperature_ramp(*parse_ramp(args.temperature_ramp), n_steps, args.rate_hz)
+        env = ramp.merged(env)
+    return env
 
 
 def cmd_simulate(args) -> int:
@@ -80,9 +142,12 @@ def cmd_simulate(args) -> int:
     cfg = _config(args)
     amp = math.radians(args.amplitude_deg_s)
     omega = _profile(args, amp)
+    env = _environment(args, omega.n_steps)
     check_run_limits(omega.n_steps, args.rate_hz, out)
+    meta = {"profile": prof, "profile_amplitude_rad_s": amp, "set": list(args.set),
+            "temperature_ramp_k": args.temperature_ramp}
     summary = run_to_mcap(cfg, omega, out, seed=args.seed, frame_id=args.frame_id, progress=not args.quiet,
-                          extra_metadata={"profile": prof, "profile_amplitude_rad_s": amp})
+                          extra_metadata=meta, environment=env)
     print(f"wrote {summary.path}: {summary.n_steps} samples x {args.axes} axes, {summary.sim_s:.1f} s simulated "
           f"in {summary.wall_s:.1f} s ({summary.speed:.1f}x real time)")
     return 0
@@ -92,7 +157,8 @@ def register(sub) -> None:
     """Add the ``simulate`` sub-command to the ``argparse`` sub-parsers ``sub``."""
     p = sub.add_parser("simulate", help="headless emulator run to MCAP (faster than real time)")
     p.add_argument("--profile", default="step",
-                   help="step | ramp | sine | chirp | zero | demo | TABLE.csv (t_s, wx, wy, wz in rad/s) | RUN.mcap")
+                   help="step | ramp | sine | chirp | zero | demo | TABLE.csv (t_s, wx, wy, wz in rad/s; optional "
+                        "named columns temperature_k in K and ax, ay, az in m/s^2) | RUN.mcap")
     p.add_argument("--topic", help="topic to read rates from when --profile is an MCAP (Imu or Vector3Stamped)")
     p.add_argument("--duration", type=float, help="simulated duration (s); default the input's length")
     p.add_argument("--rate-hz", type=float, default=400.0, help="output rate (Hz), default 400")
@@ -127,6 +193,14 @@ def register(sub) -> None:
     p.add_argument("--fidelity", default="output", choices=("output", "carrier", "reference", "envelope"),
                    help="output: exact, one step per output period (default); carrier (= reference): every "
                         "internal sample; envelope: per-interval baseband")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="any device (device.<field>), emulator, readout or error-model field, by the names and "
+                        "aliases of `gyro-sim sweep --set` (repeatable; SI values), e.g. "
+                        "device.cross_section_skew_rad=1.745e-4, demod_phase_error_rad=1e-3, "
+                        "feedthrough_capacitance_f=1e-15, vibration_m_s2=0.5, thermal_time_constant_s=30")
+    p.add_argument("--temperature-ramp", metavar="K0:K1",
+                   help="ambient temperature ramp over the run (K), e.g. 233.15:358.15 (-40..85 degC); a CSV "
+                        "profile may instead carry a temperature_k column (and ax, ay, az in m/s^2)")
     p.add_argument("--frame-id", default="imu_link")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_simulate)

@@ -141,7 +141,16 @@ class OperatingPointTable:
         m = dataclasses.replace(near, params=params, op=near.op.replace(q_drive=float(q[0]), q_sense=float(q[1])),
                                 coriolis_kg=float(v[L["coriolis"]][0]), drive_force_per_vac_n_v=float(v[L["fpv"]][0]),
                                 stiffness_coupling_n_m=float(v[L["kvw"]][0]), **arrs)
+        self._last = (T, v)
         return accelerated_model(m, accel_planes_m_s2, v[L["tips"]].reshape(2, 2), v[L["shape_tips"]].reshape(2, 2))
+
+    def accelerate(self, model, temperature_k: float, accel_planes_m_s2):
+        """``model`` (this table's at ``temperature_k``, from :meth:`model`) under the specific force
+        ``(A_drive, A_sense)``: :func:`accelerated_model` with the interpolated static tips."""
+        T = float(temperature_k)
+        v = self._last[1] if getattr(self, "_last", (None,))[0] == T else self.scalars(T)[0]
+        L = _LAYOUT
+        return accelerated_model(model, accel_planes_m_s2, v[L["tips"]].reshape(2, 2), v[L["shape_tips"]].reshape(2, 2))
 
 
 def accelerated_model(model, accel_planes_m_s2, tips=None, shape_tips=None):

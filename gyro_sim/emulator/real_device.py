@@ -43,6 +43,7 @@ from gyro_sim.emulator.environment import ThermalLag, ToneClock, plane_accelerat
 from gyro_sim.emulator.operating_point import OperatingPointTable, accelerated_model
 from gyro_sim.emulator.period_map import RateFrequencySeries, RateSeries
 from gyro_sim.emulator.period_map_fast import fast_period_maps, n_det_columns
+from gyro_sim.emulator.thermal_maps import ThermalAxisMaps, ThermalMapTable
 from gyro_sim.physics.damping import physical_operating_point
 from gyro_sim.physics.dynamics import SENSE, build_model
 from gyro_sim.physics.params import BOLTZMANN_J_K
@@ -136,6 +137,8 @@ class RealDevice:
         self.t_built = float(cfg.temperature_k)
         self.a_built = np.zeros((a, 2))
         self._tables = {}
+        self._map_tables = {}
+        self._dev_keys = [repr(d) for d in emu.devices]  # like devices share tables and maps
         self._drift = None  # (a, 2) static point's drift force per kelvin at the operating point
         self.rebuilds = 0
         self.kappa = np.array([self.kappa_m_per_n(m) for m in emu.models])
@@ -151,7 +154,7 @@ class RealDevice:
         if not self.c_ft_f:
             return 0.0
         p = model.params
-        dcdp = p.permittivity_f_m * p.electrode_area_m2 / (p.gap_m - model.statics[SENSE].com_m) ** 2
+        dcdp = p.permittivity_f_m * p.electrode_area_m2 / (p.gap_m - model.static_offset_m[SENSE]) ** 2
         return self.c_ft_f / (model.op.v_dc_sense_v * dcdp * model.drive_force_per_vac_n_v)
 
     def sigmas(self, model, temperature_k: float) -> tuple:
@@ -188,7 +191,7 @@ class RealDevice:
         shared = {}
 
         def key(i, m):  # like axes (same device, same share of the tone) share their maps
-            return repr(emu.devices[i]), self._tone_key(i), float(emu.w_drive_nominal[i])
+            return self._dev_keys[i], self._tone_key(i), float(emu.w_drive_nominal[i])
 
         if closed:
             def fn_factory(i, m):
@@ -294,7 +297,7 @@ class RealDevice:
         return np.array([m.inertial_coupling_kg for m in self.emu.models])
 
     def _table(self, i: int) -> OperatingPointTable:
-        key = repr(self.emu.devices[i])
+        key = self._dev_keys[i]
         tab = self._tables.get(key)
         if tab is None:
             tab = self._tables[key] = OperatingPointTable(lambda T, i=i: self.exact_model(i, T),
@@ -306,11 +309,13 @@ class RealDevice:
         model's equilibrium with the true static point (its derivative by +-0.5 K on the table)."""
         if self._drift is None:
             out = np.empty((self.emu.n_axes, 2))
+            dx_dev = {}
             for i, m in enumerate(self.emu.models):
-                tab = self._table(i)
-                lo, _ = tab.scalars(self.t_built - 0.5)
-                hi, _ = tab.scalars(self.t_built + 0.5)
-                dxs = hi[14:16] - lo[14:16]
+                key = self._dev_keys[i]
+                if key not in dx_dev:
+                    tab = self._table(i)
+                    dx_dev[key] = tab.scalars(self.t_built + 0.5)[0][14:16] - tab.scalars(self.t_built - 0.5)[0][14:16]
+                dxs = dx_dev[key]
                 k = m.stiffness_bending_n_m + m.stiffness_electrostatic_n_m
                 K0 = np.array([[k[0], m.stiffness_coupling_n_m], [m.stiffness_coupling_n_m, k[1]]])
                 out[i] = K0 @ dxs
@@ -319,12 +324,15 @@ class RealDevice:
 
     def _models_at(self, T: float, planes: np.ndarray) -> list:
         emu = self.emu
-        out = []
+        out, at_t = [], {}
         for i in range(emu.n_axes):
             if T == float(emu.config.temperature_k):
                 out.append(accelerated_model(self.base_models[i], planes[i]))
-            else:
-                out.append(self._table(i).model(T, planes[i]))
+                continue
+            key = self._dev_keys[i]
+            if key not in at_t:  # like devices: one interpolation at T, then each axis' own g-shift
+                at_t[key] = self._table(i).model(T)
+            out.append(self._table(i).accelerate(at_t[key], T, planes[i]))
         return out
 
     def exact_model(self, i: int, temperature_k: float):
@@ -375,13 +383,20 @@ class RealDevice:
     def _swap_open(self, integ, planes, T, dxs, fpv, force_sigma, pick_sigma) -> None:
         emu = self.emu
         rank, n_rows = integ._r_noise, integ.maps[0].n_rows
-        rho = integ.maps[0]._rho if isinstance(integ.maps[0], LazyAxisMaps) else integ.maps[0].series.rho_rad_s
+        rho = getattr(integ.maps[0], "_rho", None) or integ.maps[0].series.rho_rad_s  # not building a series
         n_det = n_det_columns(self.tone is not None)
         shared = {}
         maps = []
         for i, m in enumerate(emu.models):
-            key = (repr(emu.devices[i]), self._tone_key(i), tuple(planes[i]))
-            if key not in shared:
+            key = (self._dev_keys[i], self._tone_key(i), tuple(planes[i]))
+            if key not in shared and T != float(emu.config.temperature_k):  # a temperature window's maps
+                tab = self._map_tables.get(key)
+                if tab is None:
+                    a_i, noisy = tuple(planes[i]), integ.noisy
+                    tab = self._map_tables[key] = ThermalMapTable(
+                        lambda t, i=i, a=a_i, nz=noisy: self._axis_map_fn(i, t, np.array(a), nz), rho, rank, noisy)
+                shared[key] = ThermalAxisMaps(tab, T, n_det, rank, n_rows)
+            elif key not in shared:
                 fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
                 shared[key] = LazyAxisMaps(fn, rho, n_det, rank, n_rows)
             maps.append(shared[key])
@@ -390,11 +405,19 @@ class RealDevice:
         integ.force_sigma, integ.pick_sigma = force_sigma, pick_sigma
         integ.f0 = integ.f0 * fpv
         integ.s[:, :2] += dxs
-        integ._mat_cache = {}
+        integ._mat_cache = {k: v for k, v in integ._mat_cache.items()  # the LPF's own terms stay
+                            if k == "lpf" or (isinstance(k, tuple) and k[0] == "lpf_pow")}
         integ._one_key = None
         integ._ser_cache = {}
         integ._ser_max = -1.0  # held rates from the exact map; the series from the third distinct rate on
         integ._lazy_rates = 0
+
+    def _axis_map_fn(self, i: int, T: float, planes, noisy: bool):
+        """The period-map function of axis ``i``'s device at ``(T, planes)`` (a temperature window's node)."""
+        m = self._table(i).model(T, planes) if T != float(self.emu.config.temperature_k) else \
+            accelerated_model(self.base_models[i], planes)
+        fs, ps = self.sigmas(m, T)
+        return self._map_fn(i, m, fs, ps, noise=noisy)
 
     def _swap_closed(self, integ, dxs, fpv, force_sigma, pick_sigma) -> None:
         for i, m in enumerate(self.emu.models):
@@ -419,6 +442,16 @@ class RealDevice:
         emu._bcast = {}
         emu._vp_last = emu._cur_stack["Vp"].copy()
         emu._z = np.einsum("aij,aj->ai", emu._cur_stack["Wp"], s)
+
+    def status_values(self) -> dict:
+        """The device's state for ``/diagnostics``: temperature, both natural frequencies and Q (first axis)."""
+        m = self.emu.models[0]
+        f = m.natural_frequencies_hz()
+        return {"device_temperature_k": f"{self.thermal.device_k:.3f}",
+                "ambient_temperature_k": f"{self.thermal.ambient_k:.3f}",
+                "drive_natural_frequency_hz": f"{f[0]:.4f}", "sense_natural_frequency_hz": f"{f[1]:.4f}",
+                "q_drive": f"{m.op.q_drive:.4g}", "q_sense": f"{m.op.q_sense:.4g}",
+                "operating_point_rebuilds": str(self.rebuilds)}
 
     # ---------------------------------------------------------------- figures
     def figures(self) -> dict:

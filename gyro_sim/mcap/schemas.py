@@ -37,6 +37,7 @@ from typing import Mapping
 __all__ = [
     "TOPIC_ANGULAR_RATE_CMD", "TOPIC_IMU", "TOPIC_TRUE_RATE", "TOPIC_RATE_I",
     "TOPIC_QUADRATURE", "TOPIC_DRIVE_AMPLITUDE", "TOPIC_DIAGNOSTICS", "TOPIC_TYPES",
+    "TOPIC_TEMPERATURE", "TOPIC_LINEAR_ACCELERATION",
     "IMU_TYPE", "VECTOR3_STAMPED_TYPE", "DIAGNOSTIC_ARRAY_TYPE", "MSG_TEXTS",
     "MESSAGE_DEFINITIONS", "full_message_definition", "normalize_msgtype", "load_msg_texts",
 ]
@@ -55,6 +56,11 @@ TOPIC_QUADRATURE = "/gyro_sim/quadrature"
 TOPIC_DRIVE_AMPLITUDE = "/gyro_sim/drive_amplitude"
 #: emulator status
 TOPIC_DIAGNOSTICS = "/diagnostics"
+#: environment of a run, recorded when it has one (not in :data:`TOPIC_TYPES`, the standard set):
+#: the device and ambient temperature (K) as ``x`` and ``y`` of a ``Vector3Stamped`` (``z`` = 0)
+TOPIC_TEMPERATURE = "/gyro_sim/temperature"
+#: the body-frame specific force the device felt (m/s^2), ``Vector3Stamped``
+TOPIC_LINEAR_ACCELERATION = "/gyro_sim/linear_acceleration"
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 VECTOR3_STAMPED_TYPE = "geometry_msgs/msg/Vector3Stamped"

@@ -105,7 +105,7 @@ def check_run_limits(n_steps: int, rate_hz: float, path, start_time_s: float = 0
 
 def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str = "imu_link",
                 start_time_s: float = 0.0, block_steps: int | None = None, progress: bool = False,
-                extra_metadata: dict | None = None) -> RunSummary:
+                extra_metadata: dict | None = None, environment=None) -> RunSummary:
     """Run the emulator over a rate profile and record everything to ``path`` (streamed, see module doc).
 
     Parameters
@@ -118,6 +118,9 @@ def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str
         Output MCAP.
     block_steps : int, optional
         Output periods per block (default one second of output); one ``/diagnostics`` per block.
+    environment : EnvironmentProfile, optional
+        Ambient temperature and specific force per period (:mod:`gyro_sim.runs.environment_profile`);
+        recorded on ``/gyro_sim/temperature`` (device, ambient K) and ``/gyro_sim/linear_acceleration``.
     """
     prof = omega_rad_s if isinstance(omega_rad_s, RateProfile) else \
         RateProfile.from_array(omega_rad_s, config.output_rate_hz)
@@ -135,7 +138,9 @@ def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str
         for k0 in range(0, n, block):
             k1 = min(n, k0 + block)
             w_blk = prof.block(k0, k1)
-            out = emu.run(w_blk)
+            env_t, env_a = (None, None) if environment is None else environment.block(k0, k1)
+            out = emu.run(w_blk) if environment is None else emu.run(w_blk, temperature_k=env_t,
+                                                                     acceleration_m_s2=env_a)
             # stamp = time the sample represents (end of its period); command stamped at the start of its period
             stamps = base_ns + np.round(np.arange(k0 + 1, k1 + 1) * dt_ns).astype(np.int64)
             cmd_stamps = base_ns + np.round(np.arange(k0, k1) * dt_ns).astype(np.int64)
@@ -145,7 +150,8 @@ def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str
                    rec.Vector3Series(rec.TOPIC_RATE_I, stamps, out.rate_i_rad_s),
                    rec.Vector3Series(rec.TOPIC_QUADRATURE, stamps, out.quadrature_rad_s),
                    rec.Vector3Series(rec.TOPIC_DRIVE_AMPLITUDE, stamps, out.drive_amplitude_m),
-                   rec.Diagnostics(int(stamps[-1]), [_diag_status(emu, out)]))
+                   rec.Diagnostics(int(stamps[-1]), [_diag_status(emu, out)]),
+                   *_environment_series(emu, out, stamps, env_t, env_a, environment))
             if progress:
                 now = time.perf_counter()
                 if now - last_print > 0.5 or k1 == n:
@@ -173,6 +179,19 @@ def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str
     return RunSummary(str(path), n, n / config.output_rate_hz, time.perf_counter() - t_wall, counts)
 
 
+def _environment_series(emu: GyroEmulator, out, stamps, env_t, env_a, environment) -> tuple:
+    """The block's environment topics (none without an environment)."""
+    if environment is None:
+        return ()
+    items = []
+    if out.device_temperature_k is not None:
+        amb = env_t if env_t is not None else np.full(len(stamps), emu._real.thermal.ambient_k)
+        items.append(rec.Vector3Series(rec.TOPIC_TEMPERATURE, stamps, np.stack([out.device_temperature_k, amb], 1)))
+    if env_a is not None:
+        items.append(rec.Vector3Series(rec.TOPIC_LINEAR_ACCELERATION, stamps, env_a))
+    return tuple(items)
+
+
 def _diag_status(emu: GyroEmulator, out) -> dict:
     level = "WARN" if out.nonlinear or out.saturated.any() else "OK"
     msg = "nonlinear operating point forced" if out.nonlinear else ("saturated" if out.saturated.any() else "ok")
@@ -183,5 +202,6 @@ def _diag_status(emu: GyroEmulator, out) -> dict:
         "quadrature_rad_s": f"{np.abs(out.quadrature_rad_s[-1]).max():.6e}",
         "pull_in_margin": f"{float(np.min(emu.figures()['pull_in_margin'])):.4f}",
         "saturated_samples": str(int(out.saturated.sum())),
+        **emu._real.status_values(),
     }
     return {"name": "gyro_sim: emulator", "level": level, "message": msg, "hardware_id": "gyro_sim", "values": values}

@@ -1,0 +1,196 @@
+r"""Period maps of one axis at any temperature of a window, by interpolation in the temperature.
+
+A temperature ramp moves the operating point, and the emulator rebuilds its period maps every
+``temperature_tol_k`` (:mod:`gyro_sim.emulator.environment`): over -40..85 degC, 5000 times. An exact
+map costs a millisecond or more (:mod:`gyro_sim.emulator.period_map_fast`); this module makes a
+rebuild cost tens of microseconds.
+
+The map ``M(Omega; T)`` of a held rate is an entire function of the model's stiffness, damping and
+forcing, and those are analytic in ``T`` (:mod:`gyro_sim.emulator.operating_point`). On a window of
+``2 W`` (``W`` = :attr:`ThermalMapTable.HALF_WIDTH_K` = 5 K) the exact maps at ``n`` = 10 Chebyshev
+temperatures are interpolated (barycentric formula). The map depends on ``T`` through the modes'
+frequency shift (~1 Hz/K) over one period ``T_s``: ``M ~ e^{i dw(T) t}``, ``t <= T_s``, whose Chebyshev
+coefficients on the window fall like ``(dw(W) T_s / 2)^k / k!`` with ``dw(W) T_s = 2 pi 5 Hz 2.5 ms
+= 0.08``: ten nodes leave ``~1e-20``, far below rounding (tested against exact maps: 1e-13).
+
+Noise: the noise columns ``G(T)`` interpolate like the rest, so every ``G(T)`` of the window lies in the
+span of the nodes' rows, and one orthonormal basis ``P_w`` of that span (the nodes' stacked
+``G_j``, as :class:`~gyro_sim.emulator.axis_maps.AxisMaps` takes one over rates, capped at the
+device's noise rank) turns the noise factor ``L(T) = G(T) P_w`` into the same interpolation of the
+nodes' ``L_j``. For a changing rate the nodes are whole Taylor series in the rate (32 maps each), their
+coefficients interpolated likewise.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gyro_sim.emulator.axis_maps import AxisMaps, real_form
+from gyro_sim.emulator.period_map import RateSeries
+
+__all__ = ["ThermalMapTable", "ThermalAxisMaps", "barycentric_weights"]
+
+
+def barycentric_weights(nodes: np.ndarray, x: float) -> np.ndarray:
+    """Weights ``c`` with ``f(x) = sum_j c_j f(x_j)`` for the Chebyshev points of the first kind ``nodes``."""
+    n = len(nodes)
+    w = (-1.0) ** np.arange(n) * np.sin((2 * np.arange(n) + 1) * np.pi / (2 * n))
+    d = x - nodes
+    hit = np.nonzero(d == 0.0)[0]
+    if len(hit):
+        c = np.zeros(n)
+        c[hit[0]] = 1.0
+        return c
+    c = w / d
+    return c / c.sum()
+
+
+class _SeriesAt:
+    """A :class:`~gyro_sim.emulator.period_map.RateSeries` with given coefficients (an interpolated one)."""
+
+    def __init__(self, like: RateSeries, coef: np.ndarray, size: np.ndarray):
+        self.rho_rad_s, self.max_rate_rad_s, self.n_points = like.rho_rad_s, like.max_rate_rad_s, like.n_points
+        self.coef = coef
+        self._size = size
+
+    n_terms = RateSeries.n_terms
+
+
+class ThermalMapTable:
+    """Exact period maps of one axis over temperature windows (module docstring).
+
+    Parameters
+    ----------
+    make_fn : callable
+        ``make_fn(temperature_k) -> fn``: the period-map function ``fn(omegas)`` of the axis' device at
+        that temperature (its model, noise sigmas, feedthrough and tone there).
+    rho_rad_s : float
+        Rate contour radius of the series.
+    noise_rank : int
+        Columns of the noise factor (the device's, fixed).
+    noisy : bool
+        Whether the maps carry the noise columns.
+    """
+
+    HALF_WIDTH_K = 5.0
+    NODES = 10
+
+    def __init__(self, make_fn, rho_rad_s: float, noise_rank: int, noisy: bool):
+        self.make_fn = make_fn
+        self.rho = float(rho_rad_s)
+        self.rank = int(noise_rank)
+        self.noisy = bool(noisy)
+        self._win: dict[int, dict] = {}
+
+    def _window(self, T: float) -> dict:
+        k = int(math.floor(T / (2 * self.HALF_WIDTH_K) + 0.5))
+        got = self._win.get(k)
+        if got is None:
+            n = self.NODES
+            nodes = 2 * self.HALF_WIDTH_K * k + self.HALF_WIDTH_K * np.cos((2 * np.arange(n) + 1) * np.pi / (2 * n))
+            if len(self._win) > 16:
+                self._win.clear()
+            got = self._win[k] = {"nodes": nodes, "fns": [self.make_fn(float(t)) for t in nodes], "held": {},
+                                  "series": None}
+        return got
+
+    def held(self, T: float, om: float, n_det: int):
+        """``(M, L)`` at rate ``om`` and temperature ``T``: the map (rows, cols) and the noise factor
+        ``(rows_r, rank)`` (None noise-free)."""
+        win = self._window(T)
+        got = win["held"].get(om)
+        if got is None:
+            if len(win["held"]) > 64:
+                win["held"].clear()
+            maps = np.stack([fn(np.array([om]))[0] for fn in win["fns"]])  # (n, rows, cols)
+            Ls = None
+            if self.noisy:
+                G = real_form(maps[:, :, n_det:])  # (n, rows_r, 6 R)
+                Ls = G @ self._basis(G)
+            got = win["held"][om] = (maps, Ls)
+        maps, Ls = got
+        c = barycentric_weights(win["nodes"], float(T))
+        M = (c @ maps.reshape(len(c), -1)).reshape(maps.shape[1:])
+        return M, (None if Ls is None else (c @ Ls.reshape(len(c), -1)).reshape(Ls.shape[1:]))
+
+    def _basis(self, G: np.ndarray) -> np.ndarray:
+        """``P_w (6 R, rank)``: the leading right singular vectors of the stacked, row-normalised
+        ``G (m, rows_r, 6 R)``."""
+        d0 = np.sqrt((G[0] ** 2).sum(axis=1))
+        d0 = np.where(d0 > 0, d0, 1.0)
+        stack = (G / d0[None, :, None]).reshape(-1, G.shape[2])
+        lam, V = np.linalg.eigh(stack.T @ stack)
+        return V[:, ::-1][:, :self.rank]
+
+    #: rates of the grid that fixes a window's noise basis for changing rates (over ``[-rho/2, rho/2]``)
+    NOISE_GRID = 11
+
+    def series(self, T: float, n_det: int):
+        """``(series, noise_coef)`` at ``T``: the interpolated Taylor series in the rate and its noise factor's."""
+        win = self._window(T)
+        if win["series"] is None:
+            sers = [RateSeries(fn, self.rho) for fn in win["fns"]]
+            coef = np.stack([s.coef for s in sers])  # (n, n_points, rows, cols)
+            size = np.max([s._size for s in sers], axis=0)
+            Lc = None
+            if self.noisy:
+                like = sers[0]
+                rmax = like.max_rate_rad_s
+                nt = like.n_terms(rmax)
+                grid = np.linspace(-rmax, rmax, self.NOISE_GRID)
+                G = real_form(np.einsum("gk,nkrc->ngrc", grid[:, None] ** np.arange(nt), coef[:, :nt, :, n_det:]))
+                P = self._basis(G.reshape(-1, *G.shape[2:]))
+                Lc = real_form(coef[:, :, :, n_det:]) @ P  # (n, n_points, rows_r, rank)
+            win["series"] = (sers[0], coef, size, Lc)
+        like, coef, size, Lc = win["series"]
+        c = barycentric_weights(win["nodes"], float(T))
+        ser = _SeriesAt(like, (c @ coef.reshape(len(c), -1)).reshape(coef.shape[1:]), size)
+        return ser, (None if Lc is None else (c @ Lc.reshape(len(c), -1)).reshape(Lc.shape[1:]))
+
+
+class ThermalAxisMaps(AxisMaps):
+    """The maps of one axis at one temperature, served by a :class:`ThermalMapTable`: a held rate's map
+    and noise factor interpolated at once, the Taylor series (and its noise factor) when a changing
+    rate asks for them; the interface of :class:`~gyro_sim.emulator.axis_maps.AxisMaps`."""
+
+    def __init__(self, table: ThermalMapTable, temperature_k: float, n_det: int, noise_rank: int, n_rows: int):
+        self.table, self.T, self._rho = table, float(temperature_k), table.rho
+        self.n_det, self._rank, self.n_rows = int(n_det), int(noise_rank), int(n_rows)
+        self._exact, self._noise, self._gemm = {}, {}, {}
+        self._series = self._ncoef = None
+        self.fn = None
+
+    @property
+    def series(self):
+        if self._series is None:
+            self._series, self._ncoef = self.table.series(self.T, self.n_det)
+        return self._series
+
+    @property
+    def noise_rank(self) -> int:
+        return self._rank
+
+    def _basis(self):
+        _ = self.series
+        return None, self._ncoef
+
+    def exact(self, om: float) -> np.ndarray:
+        m = self._exact.get(om)
+        if m is None:
+            if len(self._exact) > 256:
+                self._exact.clear()
+                self._noise.clear()
+            m, self._noise[om] = self.table.held(self.T, om, self.n_det)
+            self._exact[om] = m
+        return m
+
+    def at(self, om: float) -> np.ndarray:
+        return self.exact(om) if self._series is None else AxisMaps.at(self, om)
+
+    def noise_factor(self, om: float) -> np.ndarray:
+        if om not in self._noise:
+            self.exact(om)
+        return self._noise[om]
+
+    _eigen_factor = noise_factor
