@@ -110,11 +110,13 @@ def step_metrics(
     band: float = 0.02,
     min_rel_step: float = 0.05,
     max_steps: int = 6,
+    ref=None,
 ):
     """Per-step responses between consecutive settled segments (see module doc), from :func:`step_events`."""
     out = []
     for i in axes:
-        for ev in step_events(t_s, y, segments, fs_hz, i, per_sample, ref_t_s, min_rel_step, pre_s=0.02)[:max_steps]:
+        for ev in step_events(t_s, y, segments, fs_hz, i, per_sample, ref_t_s, min_rel_step, pre_s=0.02,
+                              ref=ref)[:max_steps]:
             tr, yn = ev.t_rel_s, ev.normalized
             post = tr >= 0
             tp, yp = np.concatenate([[0.0], tr[post]]), np.concatenate([[0.0], yn[post]])
@@ -293,15 +295,24 @@ class StepEvent:
 
 
 def step_events(
-    t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=None, min_rel_step: float = 0.05, pre_s: float = 0.02
+    t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=None, min_rel_step: float = 0.05, pre_s: float = 0.02,
+    ref=None, max_transition: int = 2,
 ):
-    """Every step of ``axis`` between consecutive settled segments, normalised (0 before, 1 after)."""
+    """Every step of ``axis`` between consecutive settled segments, normalised (0 before, 1 after).
+
+    Consecutive means adjacent, or separated by at most ``max_transition`` samples of a per-sample
+    reference in between (a recorder that holds the per-period mean of the input gives the period
+    of the step an intermediate value ``x = x_a + phi (x_b - x_a)``): the step instant is then the
+    end of the transition, less ``sum phi dt`` (the time at the new rate it already held; ``ref``,
+    the per-sample reference, gives ``phi``).
+    """
     dt = 1.0 / fs_hz
     vals = np.array([s.value[axis] for s in segments]) if segments else np.zeros(0)
     span = float(np.max(np.abs(vals))) if vals.size else 0.0
     out = []
     for a, b in zip(segments[:-1], segments[1:], strict=False):
-        if a.stop != b.start:
+        gap = b.start - a.stop
+        if gap < 0 or gap > (max_transition if (per_sample and ref is not None) else 0):
             continue
         dx = b.value[axis] - a.value[axis]
         if span == 0 or abs(dx) < min_rel_step * span:
@@ -312,7 +323,8 @@ def step_events(
             continue
         k0 = b.start
         if per_sample or ref_t_s is None:
-            ts = t_s[k0] - dt
+            phi = np.clip((np.asarray(ref[a.stop:b.start, axis]) - a.value[axis]) / dx, 0.0, 1.0) if gap else 0.0
+            ts = t_s[k0] - dt - float(np.sum(phi)) * dt
         else:
             j = np.searchsorted(ref_t_s, t_s[k0], side="right") - 1
             ts = float(ref_t_s[j]) if j >= 0 else t_s[k0] - dt
@@ -515,9 +527,10 @@ def _gate(value, snr, key):
 
 
 def step_ensemble(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=None, band: float = 0.02,
-                  min_rel_step: float = 0.05, max_window_s: float = 1.0, pre_s: float = 0.02, fit: bool = True):
+                  min_rel_step: float = 0.05, max_window_s: float = 1.0, pre_s: float = 0.02, fit: bool = True,
+                  ref=None):
     """Ensemble average of all steps of ``axis`` (module doc); None without a step (``fit=False``: no model fit)."""
-    ev = step_events(t_s, y, segments, fs_hz, axis, per_sample, ref_t_s, min_rel_step, pre_s)
+    ev = step_events(t_s, y, segments, fs_hz, axis, per_sample, ref_t_s, min_rel_step, pre_s, ref=ref)
     if not ev:
         return None
     dt = 1.0 / fs_hz

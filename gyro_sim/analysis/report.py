@@ -102,13 +102,13 @@ def _ensemble_settling_times(data: RunData, segments) -> list:
     times = []
     for i in data.axes:
         args = (data.t_s, data.rate, segments, data.fs_hz, i, data.reference_per_sample, data.reference_t_s)
-        e = dyn.step_ensemble(*args, fit=False)
+        e = dyn.step_ensemble(*args, fit=False, ref=data.reference)
         if e is None:
             continue
         if e.metrics["settling_time_s"]["resolved"]:
             times.append(e.metrics["settling_time_s"]["value"])
             continue
-        e = dyn.step_ensemble(*args)
+        e = dyn.step_ensemble(*args, ref=data.reference)
         if e.fit.get("resolved") and e.fit["values"].get("settling_time_s") is not None:
             times.append(e.fit["values"]["settling_time_s"])
     return times
@@ -173,10 +173,12 @@ def _scale_factor_part(res: dict, data: RunData, settle_s: float | None):
 def _step_part(res: dict, plot: dict, data: RunData, segs) -> dict:
     """Step ensembles and single steps into ``res`` and ``plot``; returns the ensembles by axis."""
     fs, y = data.fs_hz, data.rate
-    steps = dyn.step_metrics(data.t_s, y, segs, fs, data.axes, data.reference_per_sample, data.reference_t_s)
+    steps = dyn.step_metrics(data.t_s, y, segs, fs, data.axes, data.reference_per_sample, data.reference_t_s,
+                             ref=data.reference)
     ens = {}
     for i in data.axes:
-        e = dyn.step_ensemble(data.t_s, y, segs, fs, i, data.reference_per_sample, data.reference_t_s)
+        e = dyn.step_ensemble(data.t_s, y, segs, fs, i, data.reference_per_sample, data.reference_t_s,
+                              ref=data.reference)
         if e is not None:
             ens[i] = e
     res["step_response"] = [e.as_dict() for e in ens.values()]

@@ -107,3 +107,22 @@ def test_pure_noise_with_tiny_steps_is_not_resolved():
     sec = md[md.index("## Step response"):]
     assert "not resolved (step/noise SNR = " in sec and "%" in sec
     assert "6 single step(s) with SNR < 5 left out" in sec
+
+
+def test_steps_with_a_per_period_mean_transition_sample():
+    """A recorder holding the per-period mean of the input gives the period of each step an intermediate value
+    (here the edge at mid-period: 0.5 of the step). The steps are still found, and the instant read from that
+    value (end of the transition less 0.5 period) gives the delay of the edge-aligned steps within 0.1 ms."""
+    base = _profile(100.0, 3, dwell_s=0.3, rest_s=0.5)
+    mid = base.copy()
+    edges = np.flatnonzero(np.diff(base[:, 0]) != 0) + 1
+    mid[edges, 0] = 0.5 * (base[edges - 1, 0] + base[edges, 0])
+    delays = []
+    for prof in (base, mid):
+        out, fig, emu = synth.emulate(prof, seed=2, thermomechanical_noise=False, pickoff_noise_f_rthz=0.0)
+        res = analyze_data(_rundata(out, emu), settle_s=0.1)
+        (e,) = res["step_response"]
+        assert e["n_steps"] == 6
+        delays.append(e["metrics"]["delay_s"]["value"])
+    # the edge of the mid-period case is half a period later than the start of its transition period
+    assert delays[1] == pytest.approx(delays[0], abs=0.1e-3)
