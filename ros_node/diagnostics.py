@@ -85,6 +85,9 @@ class DiagnosticsMixin:
         st.values += [kv("pull-in margin [-]", float(np.min(figs["pull_in_margin"]))),
                       kv("bandwidth_hz", float(np.min(figs["bandwidth_hz"]))),
                       kv("v_dc [V]", float(self._config.v_dc_v)),
+                      kv("v_dc drive [V]", float(self._config.drive_bias_v)),
+                      kv("v_dc sense [V]", float(self._config.sense_bias_v)),
+                      kv("mode split [Hz]", float(np.mean(figs["mode_split_hz"]))),
                       kv("quality_factor [-]", float(self._config.quality_factor))]
         st.level, st.message = bytes([level]), ", ".join(msgs) or "ok"
         return st

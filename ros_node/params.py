@@ -88,7 +88,15 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       "Device parameter file (YAML/JSON, SI units) read by DeviceParams.from_file; "
       "empty = built-in Table 1 device [path]", convert=_device_from_file),
     P("v_dc", "v_dc_v", float, None,
-      "DC bias voltage on the electrodes [V]; must stay below static pull-in", (0.0, 1000.0)),
+      "DC bias voltage on both electrodes (unless v_dc_drive / v_dc_sense set one) [V]; must stay below "
+      "static pull-in", (0.0, 1000.0)),
+    P("v_dc_drive", "v_dc_drive_v", float, 0.0,
+      "DC bias of the drive electrode alone [V]; 0 = v_dc; with V_AC^2/2 it must stay below the drive "
+      "plane's pull-in", (0.0, 1000.0), convert=lambda v: None if v == 0 else float(v)),
+    P("v_dc_sense", "v_dc_sense_v", float, 0.0,
+      "DC bias of the sense electrode alone [V]; 0 = v_dc; must stay below the sense plane's pull-in "
+      "(a higher sense than drive bias tunes the sense mode down onto the drive: `gyro-sim modes --match`)",
+      (0.0, 1000.0), convert=lambda v: None if v == 0 else float(v)),
     P("v_ac", "v_ac_v", float, None,
       "AC drive voltage amplitude [V]; 0 = derived from drive_amplitude_fraction at resonance",
       (0.0, 1000.0), convert=lambda v: None if v == 0 else float(v)),

@@ -79,7 +79,8 @@ __all__ = ["ALIASES", "ParamSpec", "parse_param", "parse_fixed", "sample_cases",
            "check_size", "METRICS", "FIG3_TOLERANCE", "MAX_CASES", "config_for", "drive_frequency_hook"]
 
 ALIASES = {
-    "q": "quality_factor", "Q": "quality_factor", "vdc": "v_dc_v", "v_dc": "v_dc_v", "vac": "v_ac_v", "v_ac": "v_ac_v",
+    "q": "quality_factor", "Q": "quality_factor", "vdc": "v_dc_v", "v_dc": "v_dc_v",
+    "vdc_drive": "v_dc_drive_v", "vdc_sense": "v_dc_sense_v", "vac": "v_ac_v", "v_ac": "v_ac_v",
     "drive_fraction": "drive_amplitude_fraction", "mismatch": "axis_mismatch_fraction",
     "temperature": "temperature_k", "T": "temperature_k", "arw": "angle_random_walk_rad_s_rthz",
     "bi": "bias_instability_rad_s", "rrw": "rate_random_walk_rad_s_rts", "lpf": "lpf_cutoff_hz",
@@ -472,8 +473,8 @@ def config_for(params: dict, settings: SweepSettings):
                             "drives at its drive resonance")
         from gyro_sim.physics.dynamics import SENSE, OperatingPoint, build_model
 
-        op = OperatingPoint(v_dc_drive_v=cfg.v_dc_v, v_dc_sense_v=cfg.v_dc_v, v_ac_v=0.0, q_drive=cfg.quality_factor,
-                            q_sense=cfg.quality_factor, model=cfg.model)
+        op = OperatingPoint(v_dc_drive_v=cfg.drive_bias_v, v_dc_sense_v=cfg.sense_bias_v, v_ac_v=0.0,
+                            q_drive=cfg.quality_factor, q_sense=cfg.quality_factor, model=cfg.model)
         fs_hz = build_model(cfg.device, op).natural_frequencies_hz(0.0)[SENSE]
         cfg = cfg.replace(**{hook: float(ratio) * float(fs_hz)})
     return cfg
@@ -502,8 +503,8 @@ def _fig3_points(out, fig, emu, cfg, settings: SweepSettings, fs: float):
     pts = []
     models = []
     for i in range(cfg.n_axes):
-        op = OperatingPoint(v_dc_drive_v=cfg.v_dc_v, v_dc_sense_v=cfg.v_dc_v, v_ac_v=v_ac, q_drive=cfg.quality_factor,
-                            q_sense=cfg.quality_factor, model=cfg.model)
+        op = OperatingPoint(v_dc_drive_v=cfg.drive_bias_v, v_dc_sense_v=cfg.sense_bias_v, v_ac_v=v_ac,
+                            q_drive=cfg.quality_factor, q_sense=cfg.quality_factor, model=cfg.model)
         models.append(build_model(devices[i], op))
     arw = _arw_expected(fig, cfg)
     for start, stop, lv, sgn in profiles.level_table_segments(fs, settings.levels_rad_s, settings.dwell_s,

@@ -115,7 +115,8 @@ def _fig3_map(rows, pts):
     rate = np.radians(np.linspace(0, max(p["rate_deg_s"] for p in pts) * 1.1, 120))
     from gyro_sim.physics.params import DeviceParams
 
-    op = OperatingPoint(v_dc_drive_v=r0.value("v_dc_v", 10.0), v_dc_sense_v=r0.value("v_dc_v", 10.0),
+    vdc = r0.value("v_dc_v", 10.0)
+    op = OperatingPoint(v_dc_drive_v=r0.value("v_dc_drive_v", vdc), v_dc_sense_v=r0.value("v_dc_sense_v", vdc),
                         v_ac_v=r0.value("v_ac_v", 0.0), q_drive=q, q_sense=q)
     return sensitivity_map(build_model(DeviceParams(), op), rate, np.linspace(lo, hi, 160))
 

@@ -128,9 +128,15 @@ def _op(args, omega=0.0):
     _check_choice("--bias-convention", args.bias_convention, ("mean_square", "dc_only"))
     if not args.q > 0:
         raise UserError(f"--q {args.q!r}: quality factor must be > 0")
+    biases = {}
+    for opt, name in (("--vdc-drive", "vdc_drive"), ("--vdc-sense", "vdc_sense")):
+        v = getattr(args, name, None)
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise UserError(f"{opt} {v!r}: must be a finite bias >= 0 V")
+        biases[name] = args.vdc if v is None else v
     return OperatingPoint(
-        v_dc_drive_v=args.vdc,
-        v_dc_sense_v=args.vdc,
+        v_dc_drive_v=biases["vdc_drive"],
+        v_dc_sense_v=biases["vdc_sense"],
         v_ac_v=args.vac,
         q_drive=args.q,
         q_sense=args.q,
@@ -148,9 +154,15 @@ def _build(params, op):
     try:
         return build_model(params, op)
     except PullInError as exc:
+        sense = "sense plane" in exc.reason
+        opt = "--vdc-sense" if sense else "--vdc-drive"
+        if op.v_dc_drive_v == op.v_dc_sense_v:
+            opt = "--vdc"
         eff = math.sqrt(op.drive_bias_v2)
-        extra = f" (drive bias with V_AC^2/2: {eff:.4g} V)" if op.bias_convention == "mean_square" and op.v_ac_v else ""
-        raise UserError(f"--vdc {op.v_dc_drive_v:g} V{extra}: {exc.reason}") from None
+        extra = "" if sense or not (op.bias_convention == "mean_square" and op.v_ac_v) else \
+            f" (drive bias with V_AC^2/2: {eff:.4g} V)"
+        v = op.v_dc_sense_v if sense else op.v_dc_drive_v
+        raise UserError(f"{opt} {v:g} V{extra}: {exc.reason}") from None
 
 
 def _emit(args, payload: dict, table: str):
@@ -170,6 +182,17 @@ def cmd_modes(args) -> int:
 
     omega = _omega_rad_s(args)
     op = _op(args, omega)
+    match = None
+    if args.match:
+        from gyro_sim.physics.tuning import MatchError, match_biases
+
+        _build(params, op)  # the starting point is below pull-in
+        try:
+            match = match_biases(params, op, args.match_margin)
+        except MatchError as exc:
+            raise UserError(f"--match from --vdc-drive {op.v_dc_drive_v:g} V --vdc-sense {op.v_dc_sense_v:g} V: "
+                            f"{exc.reason}") from None
+        op = match.op
     model = _build(params, op)
     planes = _plane_q(args, model)
     model = _build(params, op.replace(q_drive=planes["drive"]["q_total"], q_sense=planes["sense"]["q_total"]))
@@ -188,6 +211,9 @@ def cmd_modes(args) -> int:
         "basis": args.basis,
         "model": args.model,
         "v_dc_v": args.vdc,
+        "v_dc_drive_v": op.v_dc_drive_v,
+        "v_dc_sense_v": op.v_dc_sense_v,
+        "match": None if match is None else match.as_dict(),
         "v_ac_v": args.vac,
         "omega_rad_s": omega,
         "bias_convention": op.bias_convention,
@@ -211,7 +237,8 @@ def cmd_modes(args) -> int:
         **planes,
     }
     table = (
-        f"gyro-sim modes  (basis={args.basis}, model={args.model}, V_DC={args.vdc:g} V, V_AC={args.vac:g} V, "
+        f"gyro-sim modes  (basis={args.basis}, model={args.model}, V_DC drive {op.v_dc_drive_v:.9g} V, "
+        f"sense {op.v_dc_sense_v:.9g} V, V_AC={args.vac:g} V, "
         f"Omega={omega:g} rad/s, static point: {op.bias_convention})\n"
         f"  {'':34s}{'drive (w, J22)':>16s}{'sense (v, J33)':>16s}\n"
         f"  {'beta1 L':34s}{beta['drive']:16.7f}{beta['sense']:16.7f}\n"
@@ -226,6 +253,7 @@ def cmd_modes(args) -> int:
         f"  drive frequency with the other static-point convention ({other.op.bias_convention}): "
         f"{other.natural_frequencies_hz(omega)[DRIVE]:.3f} Hz\n"
         f"  Coriolis coupling gamma = {model.gamma:.6f}\n"
+        + _match_line(match)
         + _q_table(args, planes, params.reference_temperature_k)
     )
     _emit(args, payload, table)
@@ -248,6 +276,17 @@ def cmd_modes(args) -> int:
         fig.tight_layout()
         fig.savefig(args.png)
     return 0
+
+
+def _match_line(match) -> str:
+    """The ``--match`` row of the ``modes`` table."""
+    if match is None:
+        return ""
+    if match.tuned_plane == "none":
+        return f"  --match: already matched ({match.start_split_hz:+.3g} Hz), no bias changed\n"
+    return (f"  --match: {match.tuned_plane} bias raised to {getattr(match.op, f'v_dc_{match.tuned_plane}_v'):.9g} V "
+            f"(split {match.start_split_hz:+.6g} Hz -> {match.split_hz:+.3g} Hz; pull-in margin "
+            f"{match.pull_in_margin:.4f})\n")
 
 
 def _plane_q(args, model) -> dict:
@@ -484,6 +523,13 @@ def register(sub) -> None:
     """Add the ``modes``, ``static``, ``sensitivity`` and ``damping`` sub-commands to the sub-parsers ``sub``."""
     p = sub.add_parser("modes", help="natural frequencies of drive and sense (Hz), biased and spinning")
     _common(p)
+    p.add_argument("--vdc-drive", type=float, metavar="V", help="DC bias on the drive electrode (V), default --vdc")
+    p.add_argument("--vdc-sense", type=float, metavar="V", help="DC bias on the sense electrode (V), default --vdc")
+    p.add_argument("--match", action="store_true",
+                   help="solve for the biases that match the modes from the given ones: the stiffer plane's bias "
+                        "is raised (electrostatic tuning only softens), or say why it cannot")
+    p.add_argument("--match-margin", type=float, default=0.0, metavar="F",
+                   help="--match: smallest pull-in margin 1 - V/V_pi of the tuned plane, default 0 (any stable bias)")
     p.add_argument("--damping", default="constant_q",
                    help="constant_q (--q, default) | physical (squeeze film + thermoelastic + anchor, per plane)")
     _damping_options(p, "package (air) pressure for --damping physical (Pa), default 101325")

@@ -113,7 +113,11 @@ class EmulatorConfig:
     output_rate_hz : float
         Output (publish) rate (Hz). Default 400.
     v_dc_v : float
-        DC bias on both drive and sense electrodes (V). Default 10.
+        DC bias on both drive and sense electrodes (V), unless a plane's own bias is given. Default 10.
+    v_dc_drive_v, v_dc_sense_v : float or None
+        DC bias of the drive and of the sense electrode (V); None (default): ``v_dc_v``. Unequal
+        biases tune the split electrostatically (:mod:`gyro_sim.physics.tuning`); each plane is checked
+        against its own pull-in (on the drive plane with ``V_AC^2 / 2``).
     v_ac_v : float or None
         AC drive amplitude (V). ``None`` (default): derived from
         ``drive_amplitude_fraction`` at the drive resonance.
@@ -231,6 +235,8 @@ class EmulatorConfig:
     n_axes: int = 3
     output_rate_hz: float = 400.0
     v_dc_v: float = 10.0
+    v_dc_drive_v: float | None = None
+    v_dc_sense_v: float | None = None
     v_ac_v: float | None = None
     drive_amplitude_fraction: float = 0.05
     quality_factor: float = 200.0
@@ -270,6 +276,9 @@ class EmulatorConfig:
             raise ParameterError("n_axes", self.n_axes, "must be 1 or 3")
         positive("output_rate_hz", self.output_rate_hz, hi=20000.0)
         positive("v_dc_v", self.v_dc_v)
+        for name in ("v_dc_drive_v", "v_dc_sense_v"):
+            if getattr(self, name) is not None:
+                positive(name, getattr(self, name))
         if self.v_ac_v is not None:
             positive("v_ac_v", self.v_ac_v)
         positive("drive_amplitude_fraction", self.drive_amplitude_fraction, hi=1.0)
@@ -339,6 +348,21 @@ class EmulatorConfig:
         if er:
             changes["errors"] = dataclasses.replace(self.errors, **er)
         return dataclasses.replace(self, **changes)
+
+    @property
+    def drive_bias_v(self) -> float:
+        """DC bias of the drive electrode (V): ``v_dc_drive_v``, else ``v_dc_v``."""
+        return self.v_dc_v if self.v_dc_drive_v is None else self.v_dc_drive_v
+
+    @property
+    def sense_bias_v(self) -> float:
+        """DC bias of the sense electrode (V): ``v_dc_sense_v``, else ``v_dc_v``."""
+        return self.v_dc_v if self.v_dc_sense_v is None else self.v_dc_sense_v
+
+    def bias_field(self, plane: str) -> str:
+        """The field that sets ``plane``'s bias: ``v_dc_<plane>_v`` when given, else ``v_dc_v``."""
+        own = f"v_dc_{plane}_v"
+        return own if getattr(self, own) is not None else "v_dc_v"
 
     @property
     def physics_noise(self) -> bool:

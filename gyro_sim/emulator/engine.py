@@ -55,7 +55,7 @@ from gyro_sim.emulator.real_device import RealDevice
 from gyro_sim.physics.damping import physical_operating_point
 from gyro_sim.physics.dynamics import DRIVE, SENSE, GyroModel, OperatingPoint, build_model
 from gyro_sim.physics.params import BOLTZMANN_J_K
-from gyro_sim.validation import ParameterError
+from gyro_sim.validation import ParameterError, PullInError
 
 __all__ = ["GyroEmulator", "EmulatorOutput"]
 
@@ -94,27 +94,13 @@ class GyroEmulator(CarrierPath):
                 d = d.replace(beam_width_m=d.beam_width_m * (1 + ew), beam_thickness_m=d.beam_thickness_m * (1 + et))
             self.devices.append(d)
         q = cfg.quality_factor
-        self._op0 = OperatingPoint(v_dc_drive_v=cfg.v_dc_v, v_dc_sense_v=cfg.v_dc_v, v_ac_v=0.0, q_drive=q, q_sense=q,
-                                   model=cfg.model)
-        #: per axis (OperatingPoint with each plane's Q, (drive, sense) PlaneDamping) with damping_model='physical'
-        self.damping = None if cfg.damping_model == "constant_q" else [physical_operating_point(
-            d, self._op0, cfg.temperature_k, cfg.package_pressure_pa, cfg.anchor_q) for d in self.devices]
-        ops0 = [self._op0] * a if self.damping is None else [o for o, _ in self.damping]
-        # first pass without V_AC to find the drive force per volt, then the consistent V_AC
-        models0 = [build_model(d, o) for d, o in zip(self.devices, ops0, strict=True)]
-        gap = cfg.device.gap_m
-        self.drive_target_m = cfg.drive_amplitude_fraction * gap
-        wd0 = np.array([m.natural_frequencies_rad_s()[DRIVE] for m in models0])
-        if cfg.v_ac_v is None:
-            h_dd = np.array([abs(discretize(m, 0.0, 1e-6, 1, 1).receptance(w)[DRIVE, DRIVE])
-                             for m, w in zip(models0, wd0, strict=True)])
-            f0_needed = self.drive_target_m / h_dd
-            v_ac = float(np.mean(f0_needed / np.array([m.drive_force_per_vac_n_v for m in models0])))
-        else:
-            v_ac = float(cfg.v_ac_v)
-        self.v_ac_v = v_ac
-        self.models: list[GyroModel] = [build_model(d, o.replace(v_ac_v=v_ac))
-                                        for d, o in zip(self.devices, ops0, strict=True)]
+        self._op0 = OperatingPoint(v_dc_drive_v=cfg.drive_bias_v, v_dc_sense_v=cfg.sense_bias_v, v_ac_v=0.0,
+                                   q_drive=q, q_sense=q, model=cfg.model)
+        try:
+            self._build_models(cfg)
+        except PullInError as exc:  # named by the field that set that plane's bias (v_dc_v or its own)
+            field = cfg.bias_field(getattr(exc, "plane", "drive"))
+            raise PullInError(field, getattr(cfg, field), exc.reason) from None
         self.q_drive = np.array([m.op.q_drive for m in self.models])  # per axis (quality_factor, or physical)
         self.q_sense = np.array([m.op.q_sense for m in self.models])
         self.w_drive_resonance = np.array([m.natural_frequencies_rad_s()[DRIVE] for m in self.models])
@@ -184,6 +170,29 @@ class GyroEmulator(CarrierPath):
         self._f_drive_hz = self._w / (2 * np.pi)
         self._inv_w = 1.0 / self._w
         self.calibration = self._startup_calibration() if _calibrate else None
+
+    def _build_models(self, cfg: EmulatorConfig) -> None:
+        """Per-axis damping, V_AC and models at the operating point ``self._op0`` (each plane at its own bias)."""
+        a = self.n_axes
+        #: per axis (OperatingPoint with each plane's Q, (drive, sense) PlaneDamping) with damping_model='physical'
+        self.damping = None if cfg.damping_model == "constant_q" else [physical_operating_point(
+            d, self._op0, cfg.temperature_k, cfg.package_pressure_pa, cfg.anchor_q) for d in self.devices]
+        ops0 = [self._op0] * a if self.damping is None else [o for o, _ in self.damping]
+        # first pass without V_AC to find the drive force per volt, then the consistent V_AC
+        models0 = [build_model(d, o) for d, o in zip(self.devices, ops0, strict=True)]
+        gap = cfg.device.gap_m
+        self.drive_target_m = cfg.drive_amplitude_fraction * gap
+        wd0 = np.array([m.natural_frequencies_rad_s()[DRIVE] for m in models0])
+        if cfg.v_ac_v is None:
+            h_dd = np.array([abs(discretize(m, 0.0, 1e-6, 1, 1).receptance(w)[DRIVE, DRIVE])
+                             for m, w in zip(models0, wd0, strict=True)])
+            f0_needed = self.drive_target_m / h_dd
+            v_ac = float(np.mean(f0_needed / np.array([m.drive_force_per_vac_n_v for m in models0])))
+        else:
+            v_ac = float(cfg.v_ac_v)
+        self.v_ac_v = v_ac
+        self.models: list[GyroModel] = [build_model(d, o.replace(v_ac_v=v_ac))
+                                        for d, o in zip(self.devices, ops0, strict=True)]
 
     # ------------------------------------------------------------------ setup
     def reset_state(self):

@@ -71,6 +71,8 @@ def compute_figures(emu) -> dict:
         "mode_split_hz": np.array([m.natural_frequencies_hz()[SENSE] - m.natural_frequencies_hz()[DRIVE]
                                    for m in emu.models]),
         "v_dc_v": emu.config.v_dc_v,
+        "v_dc_drive_v": emu.config.drive_bias_v,
+        "v_dc_sense_v": emu.config.sense_bias_v,
         "v_ac_v": emu.v_ac_v,
         "drive_amplitude_m": emu.drive_amplitude_m,
         "drive_amplitude_over_gap": emu.drive_amplitude_m / emu.config.device.gap_m,

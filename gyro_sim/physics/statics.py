@@ -364,7 +364,9 @@ def tangent_stiffness(params: DeviceParams, state: StaticState, beam_rotary_iner
 def _equilibrium_cached(params, v_dc, model, plane, omega, bri):
     v_pi, d_pi, _ = pull_in(params, model, plane, omega, bri)
     if v_dc >= v_pi:
-        raise PullInError("v_dc_v", v_dc, f"at or beyond pull-in ({v_pi:.4f} V, {model} model, {plane} plane)")
+        err = PullInError("v_dc_v", v_dc, f"at or beyond pull-in ({v_pi:.4f} V, {model} model, {plane} plane)")
+        err.plane = plane  # which electrode's bias (callers with per-plane biases name theirs)
+        raise err
     e = params.eccentricity_m
     if v_dc == 0.0:
         d = 0.0

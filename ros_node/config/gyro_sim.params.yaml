@@ -18,6 +18,8 @@ gyro_sim:
     device_preset: ""         # (ro) paper_air | paper_vacuum | consumer_1deg_rt_h | tactical_0p1deg_rt_h | FILE; "" = Table 1 in air
     device_params_file: ""    # DeviceParams.from_file YAML/JSON (SI); "" = built-in Table 1 device
     v_dc: 10.0                # DC bias voltage [V], below pull-in (27.9 V for the Table 1 device)
+    v_dc_drive: 0.0           # DC bias of the drive electrode alone [V]; 0.0 = v_dc
+    v_dc_sense: 0.0           # DC bias of the sense electrode alone [V]; 0.0 = v_dc (gyro-sim modes --match)
     v_ac: 0.0                 # AC drive amplitude [V]; 0.0 = derived from drive_amplitude_fraction
     drive_amplitude_fraction: 0.05  # drive amplitude target, fraction of the gap [-]
     quality_factor: 200.0     # mechanical Q of drive and sense modes [-], > 0.5
