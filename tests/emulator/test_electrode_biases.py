@@ -66,3 +66,11 @@ def test_plane_bias_must_be_positive():
     with pytest.raises(ParameterError) as e:
         EmulatorConfig(v_dc_sense_v=0.0)
     assert e.value.field == "v_dc_sense_v"
+
+
+def test_sweep_can_sweep_the_plane_biases():
+    from gyro_sim.analysis.sweep import SweepSettings, config_for, parse_param
+
+    assert parse_param("vdc_sense=9.5,10.2").name == "v_dc_sense_v"
+    cfg = config_for({"v_dc_sense_v": 10.2, "v_dc_drive_v": 9.8}, SweepSettings())
+    assert (cfg.sense_bias_v, cfg.drive_bias_v, cfg.v_dc_v) == (10.2, 9.8, 10.0)
