@@ -29,3 +29,19 @@ def test_pull_in_refusal_names_the_plane_parameter(values, name):
     msg = P.user_error_text(e.value, values)
     assert msg.startswith(f"{name}={values[name]!r} V: at or beyond pull-in"), msg
     assert "_v=" not in msg and ("sense plane" in msg) == (name == "v_dc_sense")
+
+
+def test_node_diagnostics_show_the_plane_biases_and_the_split(ros):
+    from conftest import diag_values
+
+    from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+
+    ros.start_node({"rate_hz": 200.0, "axes": 1, "v_dc_sense": 9.5})
+    diags = ros.subscribe_diagnostics()
+    ros.spin_until(lambda: len(diags) >= 1, 10.0, "diagnostics")
+    v = diag_values(diags[-1])["gyro_sim: gyroscope"]
+    split = GyroEmulator(EmulatorConfig(n_axes=1, output_rate_hz=200.0, v_dc_sense_v=9.5),
+                         _calibrate=False).figures()["mode_split_hz"][0]
+    assert (float(v["v_dc drive [V]"]), float(v["v_dc sense [V]"])) == (10.0, 9.5)
+    assert float(v["mode split [Hz]"]) == pytest.approx(split, rel=1e-5)  # /diagnostics prints 6 digits
+    assert split > 100  # the less biased sense plane is the stiffer one now
