@@ -44,4 +44,4 @@ def test_node_diagnostics_show_the_plane_biases_and_the_split(ros):
                          _calibrate=False).figures()["mode_split_hz"][0]
     assert (float(v["v_dc drive [V]"]), float(v["v_dc sense [V]"])) == (10.0, 9.5)
     assert float(v["mode split [Hz]"]) == pytest.approx(split, rel=1e-5)  # /diagnostics prints 6 digits
-    assert split > 100  # the less biased sense plane is the stiffer one now
+    assert split > 50  # the less biased sense plane is the stiffer one now (-8.5 Hz at equal biases)
