@@ -42,8 +42,8 @@ from gyro_sim import mcap as rec
 from gyro_sim.analysis.timing import load_timing_input
 from gyro_sim.validation import UserError, check_memory
 
-__all__ = ["RunData", "MissingTopicError", "load_run", "choose_imu_topic", "choose_reference_topic",
-           "REFERENCE_TOPICS", "longest_uniform_stretch", "ANALYSIS_BYTES_PER_SAMPLE"]
+__all__ = ["RunData", "MissingTopicError", "load_run", "emulator_run_data", "choose_imu_topic",
+           "choose_reference_topic", "REFERENCE_TOPICS", "longest_uniform_stretch", "ANALYSIS_BYTES_PER_SAMPLE"]
 
 #: peak memory of ``gyro-sim analyze`` per IMU sample (bytes), 1.5x the measured ~400 B (peak RSS over
 #: 1.44 M samples, 3 axes, with a per-sample reference, plots off)
@@ -350,3 +350,16 @@ def load_run(path, imu_topic: str | None = None, reference_topic: str | None = N
     if ref_topic is not None:
         _attach_reference(data, path, ref_topic, t_ns, w, t0, notes)
     return data
+
+
+def emulator_run_data(out, config, figures: dict, path: str = "<emulator>") -> RunData:
+    """An :class:`~gyro_sim.emulator.output.EmulatorOutput` as a :class:`RunData` in memory: ``/imu`` and its
+    per-sample ``/gyro_sim/true_rate``, padded to three axes, with the run's metadata (``config``,
+    ``figures``: the device's settling time and noise for the scale-factor segments)."""
+    def pad(a):
+        return np.concatenate([a, np.zeros((a.shape[0], 3 - a.shape[1]))], axis=1) if a.shape[1] < 3 else a
+
+    return RunData(path=path, imu_topic=rec.TOPIC_IMU, t_s=out.t_s - out.t_s[0], t0_ns=0, rate=pad(out.rate_rad_s),
+                   fs_hz=config.output_rate_hz, axes=list(range(config.n_axes)), reference_topic=rec.TOPIC_TRUE_RATE,
+                   reference=pad(out.true_rate_rad_s), reference_per_sample=True,
+                   metadata=rec.run_metadata(rec.SOURCE_SYNTH, config=config, figures=figures))

@@ -535,18 +535,11 @@ def _fig3_points(out, fig, emu, cfg, settings: SweepSettings, fs: float):
 
 
 def _analyse_case(index: int, out, cfg, fig: dict) -> dict:
-    """:func:`gyro_sim.analysis.report.analyze_data` of the emulator output, in memory, with the run's
-    metadata (the device's settling time for the scale-factor segments)."""
-    from gyro_sim import mcap as rec
-    from gyro_sim.analysis.loading import RunData
+    """:func:`gyro_sim.analysis.report.analyze_data` of the emulator output, in memory, with its metadata."""
+    from gyro_sim.analysis.loading import emulator_run_data
     from gyro_sim.analysis.report import analyze_data
 
-    pad = lambda a: np.concatenate([a, np.zeros((a.shape[0], 3 - a.shape[1]))], axis=1) if a.shape[1] < 3 else a  # noqa
-    data = RunData(path=f"<case {index}>", imu_topic="/imu", t_s=out.t_s - out.t_s[0], t0_ns=0,
-                   rate=pad(out.rate_rad_s), fs_hz=cfg.output_rate_hz, axes=list(range(cfg.n_axes)),
-                   reference_topic="/gyro_sim/true_rate", reference=pad(out.true_rate_rad_s),
-                   reference_per_sample=True, metadata=rec.run_metadata(rec.SOURCE_SYNTH, config=cfg, figures=fig))
-    return analyze_data(data)
+    return analyze_data(emulator_run_data(out, cfg, fig, path=f"<case {index}>"))
 
 
 def _case_metrics(res: dict, fig: dict, pts: list, cfg) -> dict:
