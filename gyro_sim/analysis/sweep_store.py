@@ -230,7 +230,9 @@ class SweepStore:
         if resume and old is None and csv_path.exists():
             raise UserError(f"--resume: {csv_path} has no {META_NAME} beside it, so it is not a resumable sweep; "
                             "choose another --out")
-        if resume and old is not None and old.get("seeding") != meta["seeding"]:
+        same_but_seeding = old is not None and {k: v for k, v in old.items() if k != "seeding"} == \
+            {k: v for k, v in meta.items() if k != "seeding"}
+        if resume and same_but_seeding and old.get("seeding") != meta["seeding"]:
             raise UserError(f"--resume: {meta_path} was written with the old seeding scheme "
                             f"({old.get('seeding') or 'SeedSequence(seed + case)'}), whose cases share noise "
                             f"streams with other sweeps' cases; now {meta['seeding']}: start it afresh "
@@ -263,7 +265,8 @@ class SweepStore:
     @staticmethod
     def _diff(old: dict, new: dict) -> str:
         what = {"format": "file format", "parameters": "swept parameters", "n_cases": "number of cases",
-                "cases_sha256": "case parameters (sample, --seed or values)", "settings": "settings"}
+                "cases_sha256": "case parameters (sample, --seed or values)", "settings": "settings",
+                "seeding": "seeding scheme"}
         return "different " + ", ".join(v for k, v in what.items() if old.get(k) != new.get(k))
 
     @staticmethod
