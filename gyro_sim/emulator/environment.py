@@ -142,13 +142,19 @@ def rebuild_points(temps_k: np.ndarray, accel_planes: np.ndarray, t_built: float
     n = len(temps_k)
     k = 0
     tb, ab = float(t_built), np.asarray(a_built, dtype=float)
+    look = 64  # scan ahead in growing windows: a ramp's next rebuild is near, a hold's far
     while k < n:
-        dT = np.abs(temps_k[k:] - tb) > tol_k
-        dA = np.any(np.abs(accel_planes[k:] - ab[None]) > tol_m_s2, axis=(1, 2))
+        k1 = min(n, k + look)
+        dT = np.abs(temps_k[k:k1] - tb) > tol_k
+        dA = np.any(np.abs(accel_planes[k:k1] - ab[None]) > tol_m_s2, axis=(1, 2))
         hit = np.nonzero(dT | dA)[0]
         if not len(hit):
-            break
+            if k1 == n:
+                break
+            look *= 4
+            continue
         k += int(hit[0])
         out.append(k)
         tb, ab = float(temps_k[k]), accel_planes[k]
+        look = max(64, 2 * int(hit[0]) + 1)
     return out

@@ -40,6 +40,7 @@ import numpy as np
 
 from gyro_sim.emulator.axis_maps import AxisMaps
 from gyro_sim.emulator.environment import ThermalLag, ToneClock, plane_accelerations, rebuild_points, tone_planes
+from gyro_sim.emulator.epochs import Epoch, held_epochs
 from gyro_sim.emulator.operating_point import OperatingPointTable, accelerated_model
 from gyro_sim.emulator.period_map import RateFrequencySeries, RateSeries
 from gyro_sim.emulator.period_map_fast import fast_period_maps, n_det_columns
@@ -266,6 +267,11 @@ class RealDevice:
         cfg = emu.config
         points = rebuild_points(temps, planes, self.t_built, self.a_built, cfg.temperature_tol_k,
                                 cfg.acceleration_tol_m_s2)
+        if points and self._epochs_ok(w):  # a held rate through rebuilds: one band solve per batch
+            phys = self._run_held_epochs(w, temps, planes, tone, points)
+            out = emu._assemble(w, phys)
+            out.device_temperature_k = temps
+            return out
         bounds = [0] + points + [n]
         parts = []
         for j, (k0, k1) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
@@ -322,6 +328,14 @@ class RealDevice:
             self._drift = out
         return self._drift
 
+    def _drift_of(self, i: int, m, T: float) -> np.ndarray:
+        """``K_0 dx_s/dT`` (N/K) of axis ``i``'s model ``m`` at ``T`` (as :meth:`_drift_force`)."""
+        tab = self._table(i)
+        dxs = tab.scalars(T + 0.5)[0][14:16] - tab.scalars(T - 0.5)[0][14:16]
+        k = m.stiffness_bending_n_m + m.stiffness_electrostatic_n_m
+        kvw = m.stiffness_coupling_n_m
+        return np.array([[k[0], kvw], [kvw, k[1]]]) @ dxs
+
     def _models_at(self, T: float, planes: np.ndarray) -> list:
         emu = self.emu
         out, at_t = [], {}
@@ -347,16 +361,19 @@ class RealDevice:
         return build_model(d, op0.replace(v_ac_v=emu.v_ac_v))
 
     # ---------------------------------------------------------------- rebuilds
-    def _rebuild(self, T: float, planes: np.ndarray) -> None:
-        """Move both integrators to the operating point at ``(T, planes)``, the state continuous."""
-        emu = self.emu
-        old = list(emu.models)
+    def _op_data(self, old: list, T: float, planes: np.ndarray) -> tuple:
+        """The models at ``(T, planes)``, the state's re-reference ``dxs (a, 2)`` from ``old``, the ratio of
+        the drive force per volt ``fpv (a,)`` and the noise sigmas there."""
         new = self._models_at(T, planes)
         dxs = np.array([o.static_offset_m - m.static_offset_m for o, m in zip(old, new, strict=True)])
         fpv = np.array([m.drive_force_per_vac_n_v / o.drive_force_per_vac_n_v for o, m in zip(old, new, strict=True)])
         sig = [self.sigmas(m, T) for m in new]
-        force_sigma = np.array([x[0] for x in sig])
-        pick_sigma = np.array([x[1] for x in sig])
+        return new, dxs, fpv, np.array([x[0] for x in sig]), np.array([x[1] for x in sig])
+
+    def _rebuild(self, T: float, planes: np.ndarray) -> None:
+        """Move both integrators to the operating point at ``(T, planes)``, the state continuous."""
+        emu = self.emu
+        new, dxs, fpv, force_sigma, pick_sigma = self._op_data(list(emu.models), T, planes)
         emu.models = new
         emu._f0 = emu._f0 * fpv  # the drive voltage is continuous, its force per volt moves
         emu._force_sigma, emu._pick_sigma = force_sigma, pick_sigma
@@ -381,6 +398,12 @@ class RealDevice:
         integ._cfxs = np.array([m.centrifugal_kg * m.static_offset_m for m in ms])
 
     def _swap_open(self, integ, planes, T, dxs, fpv, force_sigma, pick_sigma) -> None:
+        self._install_open(integ, self._open_maps(integ, planes, T, force_sigma, pick_sigma), fpv, force_sigma,
+                           pick_sigma)
+        integ.s[:, :2] += dxs
+
+    def _open_maps(self, integ, planes, T, force_sigma, pick_sigma) -> list:
+        """The open-loop integrator's maps per axis at ``(T, planes)`` (a temperature window's, or exact)."""
         emu = self.emu
         rank, n_rows = integ._r_noise, integ.maps[0].n_rows
         rho = getattr(integ.maps[0], "_rho", None) or integ.maps[0].series.rho_rad_s  # not building a series
@@ -390,21 +413,31 @@ class RealDevice:
         for i, m in enumerate(emu.models):
             key = (self._dev_keys[i], self._tone_key(i), tuple(planes[i]))
             if key not in shared and T != float(emu.config.temperature_k):  # a temperature window's maps
-                tab = self._map_tables.get(key)
-                if tab is None:
-                    a_i, noisy = tuple(planes[i]), integ.noisy
-                    tab = self._map_tables[key] = ThermalMapTable(
-                        lambda t, i=i, a=a_i, nz=noisy: self._axis_map_fn(i, t, np.array(a), nz), rho, rank, noisy)
-                shared[key] = ThermalAxisMaps(tab, T, n_det, rank, n_rows)
+                shared[key] = ThermalAxisMaps(self._map_table(integ, i, planes[i]), T, n_det, rank, n_rows)
             elif key not in shared:
                 fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
                 shared[key] = LazyAxisMaps(fn, rho, n_det, rank, n_rows)
             maps.append(shared[key])
+        return maps
+
+    def _map_table(self, integ, i: int, planes_i) -> ThermalMapTable:
+        """Axis ``i``'s temperature windows at the plane accelerations ``planes_i`` (shared by like axes)."""
+        key = (self._dev_keys[i], self._tone_key(i), tuple(np.asarray(planes_i, dtype=float)))
+        tab = self._map_tables.get(key)
+        if tab is None:
+            rank = integ._r_noise
+            rho = getattr(integ.maps[0], "_rho", None) or integ.maps[0].series.rho_rad_s
+            a_i, noisy = key[2], integ.noisy
+            tab = self._map_tables[key] = ThermalMapTable(
+                lambda t, i=i, a=a_i, nz=noisy: self._axis_map_fn(i, t, np.array(a), nz), rho, rank, noisy)
+        return tab
+
+    def _install_open(self, integ, maps, fpv, force_sigma, pick_sigma) -> None:
+        """Hand the open-loop integrator the operating point's maps and terms (the models are the emulator's)."""
         integ.maps = maps
         self._device_terms(integ)
         integ.force_sigma, integ.pick_sigma = force_sigma, pick_sigma
         integ.f0 = integ.f0 * fpv
-        integ.s[:, :2] += dxs
         integ._mat_cache = {k: v for k, v in integ._mat_cache.items()  # the LPF's own terms stay
                             if k == "lpf" or (isinstance(k, tuple) and k[0] == "lpf_pow")}
         integ._one_key = None
@@ -413,11 +446,14 @@ class RealDevice:
         integ._lazy_rates = 0
 
     def _axis_map_fn(self, i: int, T: float, planes, noisy: bool):
-        """The period-map function of axis ``i``'s device at ``(T, planes)`` (a temperature window's node)."""
-        m = self._table(i).model(T, planes) if T != float(self.emu.config.temperature_k) else \
-            accelerated_model(self.base_models[i], planes)
+        """The period-map function of axis ``i``'s device at ``(T, planes)`` (a temperature window's node)
+        and its operating point's terms: static point (2), drive force per volt, centrifugal ``S x_s`` (2),
+        the drift force per kelvin ``K_0 dx_s/dT`` (2)."""
+        m = self._models_at(T, np.broadcast_to(planes, (self.emu.n_axes, 2)))[i]
         fs, ps = self.sigmas(m, T)
-        return self._map_fn(i, m, fs, ps, noise=noisy)
+        terms = np.concatenate([m.static_offset_m, [m.drive_force_per_vac_n_v], m.centrifugal_kg * m.static_offset_m,
+                                self._drift_of(i, m, T)])
+        return self._map_fn(i, m, fs, ps, noise=noisy), terms
 
     def _swap_closed(self, integ, dxs, fpv, force_sigma, pick_sigma) -> None:
         for i, m in enumerate(self.emu.models):
@@ -459,3 +495,148 @@ class RealDevice:
         from gyro_sim.emulator.error_sources import error_figures
 
         return error_figures(self)
+
+    # ---------------------------------------------------------------- held rate through rebuilds
+    def _epochs_ok(self, w: np.ndarray) -> bool:
+        integ = self.emu._out_int
+        return (integ is not None and hasattr(integ, "maps") and integ._xi_source is None and w.shape[0] > 1
+                and bool(np.all(w == w[0])))
+
+    #: periods per batch of the held-rate epochs path (as the engine's output-rate batches)
+    EPOCH_BATCH = 1024
+
+    def _run_held_epochs(self, w, temps, planes, tone, points):
+        """The call's periods at their held rate through every rebuild, in batches of one band solve each
+        (:mod:`gyro_sim.emulator.epochs`); the integrator ends at the last operating point."""
+        emu, integ = self.emu, self.emu._out_int
+        n, a = w.shape
+        om = w[0].copy()
+        bounds = np.array([0] + points + [n])
+        T_e = np.concatenate([[self.t_built], temps[points]])  # each epoch's operating point
+        A_e = np.concatenate([self.a_built[None], planes[points]])
+        epochs = self._epoch_terms(integ, om, T_e, A_e)
+        if epochs is None:  # an operating point at the construction temperature: one epoch at a time
+            return self._epochs_one_by_one(integ, om, w, temps, planes, tone, bounds)
+        M, L, xs, fpv, cfxs, drift = epochs
+        f0 = integ.f0[None] * fpv / fpv[0]  # the drive voltage is fixed, its force per volt moves
+        eidx = np.repeat(np.arange(len(T_e)), np.diff(bounds))
+        extra = np.zeros((n, a, self.n_x))
+        extra[:, :, 0:2] = -self._inertial()[None] * (planes - A_e[eidx]) + (temps - T_e[eidx])[:, None, None] \
+            * drift[eidx]
+        if tone is not None:
+            extra[:, :, 2], extra[:, :, 3] = tone.real[:, None], tone.imag[:, None]
+        delta = np.concatenate([np.zeros((1, a, 2)), xs[:-1] - xs[1:]])
+        eps = [Epoch(int(bounds[e]), int(bounds[e + 1]), M[e], None if L is None else L[e], delta[e], f0[e],
+                     cfxs[e], xs[e]) for e in range(len(T_e)) if bounds[e + 1] > bounds[e] or e == 0]
+        phys = self._held_batches(integ, om, extra, eps)
+        new, _, _, fs, ps = self._op_data(list(emu.models), float(T_e[-1]), A_e[-1])
+        emu.models = new
+        self.t_built, self.a_built, self._drift = float(T_e[-1]), np.array(A_e[-1], dtype=float), None
+        self.rebuilds += len(points)
+        self._install_open(integ, self._open_maps(integ, A_e[-1], float(T_e[-1]), fs, ps), f0[-1] / integ.f0, fs, ps)
+        self._finish_emu(f0[-1], fs, ps)
+        return phys
+
+    def _epoch_terms(self, integ, om, T_e, A_e):
+        """Per epoch ``(M, L, xs, fpv, cfxs, drift)`` (leading axis the epoch): the current operating point's
+        from the integrator, every rebuilt one's interpolated on its temperature window (None if one is at
+        the construction temperature, whose maps are exact ones)."""
+        emu = self.emu
+        if np.any(T_e[1:] == float(emu.config.temperature_k)):
+            return None
+        a, E = emu.n_axes, len(T_e)
+        M0, L0 = self._epoch_maps(integ, integ.maps, om)
+        M = np.empty((E,) + M0.shape, dtype=complex)
+        L = None if L0 is None else np.empty((E,) + L0.shape)
+        M[0] = M0
+        if L is not None:
+            L[0] = L0
+        xs, fpv, cfxs, drift = (np.empty((E, a, 2)), np.empty((E, a)), np.empty((E, a, 2)), np.empty((E, a, 2)))
+        ms = emu.models
+        xs[0] = [m.static_offset_m for m in ms]
+        fpv[0] = [m.drive_force_per_vac_n_v for m in ms]
+        cfxs[0] = [m.centrifugal_kg * m.static_offset_m for m in ms]
+        drift[0] = self._drift_force()
+        n_det = integ.maps[0].n_det
+        for key in {tuple(x.ravel()) for x in A_e[1:]}:
+            sel = 1 + np.nonzero([tuple(x.ravel()) == key for x in A_e[1:]])[0]
+            for i in range(a):
+                tab = self._map_table(integ, i, A_e[sel[0]][i])
+                Mi, Li = tab.held_many(T_e[sel], float(om[i]), n_det)
+                M[sel, i] = Mi[:, :, :n_det]
+                if L is not None:
+                    L[sel, i] = Li
+                t = tab.terms_many(T_e[sel])
+                xs[sel, i], fpv[sel, i], cfxs[sel, i], drift[sel, i] = t[:, 0:2], t[:, 2], t[:, 3:5], t[:, 5:7]
+        return M, L, xs, fpv, cfxs, drift
+
+    def _held_batches(self, integ, om, extra, epochs):
+        """:func:`~gyro_sim.emulator.epochs.held_epochs` over batches of :attr:`EPOCH_BATCH` periods, and the
+        channels as the engine's output-rate path returns them."""
+        emu = self.emu
+        n, a = extra.shape[:2]
+        parts = []
+        for c0 in range(0, n, self.EPOCH_BATCH):
+            c1 = min(n, c0 + self.EPOCH_BATCH)
+            part = [Epoch(max(e.k0, c0) - c0, min(e.k1, c1) - c0, e.M, e.L,
+                          e.delta if e.k0 >= c0 else np.zeros_like(e.delta), e.f0, e.cfxs, e.xs)
+                    for e in epochs if e.k1 > c0 and e.k0 < c1]
+            parts.append(held_epochs(integ, om, extra[c0:c1], part))
+        bb, s_end, th_end = (np.concatenate([p[j] for p in parts]) for j in range(3))
+        emu._steps += n
+        env = (s_end[..., 0] - 1j * s_end[..., 2] / emu._w[None, :]) * np.exp(-1j * th_end)
+        amp = np.abs(env)
+        locked = np.abs(amp / emu.drive_amplitude_m[None, :] - 1) < emu.config.lock_amplitude_tol_fraction
+        return (emu.scale_factor[None, :] * bb.real, -emu.scale_factor[None, :] * bb.imag, amp, np.angle(env),
+                np.broadcast_to(emu._w / (2 * np.pi), (n, a)).copy(), locked)
+
+    def _finish_emu(self, f0, fs, ps) -> None:
+        emu = self.emu
+        emu._f0 = np.array(f0, dtype=float)
+        emu._force_sigma, emu._pick_sigma = fs, ps
+        if self.c_ft_f:
+            emu._ft_kappa = np.array([self.kappa_m_per_n(m) for m in emu.models])
+
+    def _epochs_one_by_one(self, integ, om, w, temps, planes, tone, bounds):
+        """As :meth:`_run_held_epochs`, with each epoch's operating point built on its own."""
+        emu = self.emu
+        n, a = w.shape
+        models, maps = list(emu.models), list(integ.maps)
+        f0 = integ.f0.copy()
+        sig = (integ.force_sigma, integ.pick_sigma)
+        epochs, extra = [], np.empty((n, a, self.n_x))
+        for j, (k0, k1) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+            delta = np.zeros((a, 2))
+            if j > 0:
+                T = float(temps[k0])
+                models, delta, fpv, fs, ps = self._op_data(models, T, planes[k0])
+                f0 = f0 * fpv
+                sig = (fs, ps)
+                emu.models = models  # the maps, the extras' drift and inertial terms are the epoch's
+                maps = self._open_maps(integ, planes[k0], T, fs, ps)
+                self.t_built, self.a_built, self._drift = T, np.array(planes[k0], dtype=float), None
+                self.rebuilds += 1
+            M, L = self._epoch_maps(integ, maps, om)
+            xs = np.array([m.static_offset_m for m in models])
+            extra[k0:k1] = self._extras(temps[k0:k1], planes[k0:k1], None if tone is None else tone[k0:k1])
+            epochs.append(Epoch(int(k0), int(k1), M, L, delta, f0.copy(),
+                                np.array([m.centrifugal_kg for m in models]) * xs, xs))
+        phys = self._held_batches(integ, om, extra, epochs)
+        self._install_open(integ, maps, f0 / integ.f0, *sig)
+        self._finish_emu(f0, *sig)
+        return phys
+
+    def _epoch_maps(self, integ, maps, om) -> tuple:
+        """Each axis's map (deterministic columns) and noise factor at the held rates ``om`` from ``maps``."""
+        n_det = maps[0].n_det
+        M = np.stack([mp.at(float(om[i]))[:, :n_det] for i, mp in enumerate(maps)])
+        L = None
+        if integ.noisy:
+            r = integ._r_noise
+            Ls = []
+            for i, mp in enumerate(maps):
+                Li = mp.noise_factor(float(om[i]))
+                Ls.append(Li if Li.shape[1] == r else np.concatenate([np.zeros((Li.shape[0], r - Li.shape[1])), Li],
+                                                                     axis=1))
+            L = np.stack(Ls)
+        return M, L

@@ -46,6 +46,19 @@ def barycentric_weights(nodes: np.ndarray, x: float) -> np.ndarray:
     return c / c.sum()
 
 
+def _weights_many(nodes: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """:func:`barycentric_weights` of every ``xs (m,)``: ``(m, n)``."""
+    n = len(nodes)
+    w = (-1.0) ** np.arange(n) * np.sin((2 * np.arange(n) + 1) * np.pi / (2 * n))
+    d = np.asarray(xs, dtype=float)[:, None] - nodes[None, :]
+    hit = d == 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = w[None, :] / d
+    rows = hit.any(axis=1)
+    c[rows] = hit[rows].astype(float)
+    return c / c.sum(axis=1, keepdims=True)
+
+
 class _SeriesAt:
     """A :class:`~gyro_sim.emulator.period_map.RateSeries` with given coefficients (an interpolated one)."""
 
@@ -63,8 +76,9 @@ class ThermalMapTable:
     Parameters
     ----------
     make_fn : callable
-        ``make_fn(temperature_k) -> fn``: the period-map function ``fn(omegas)`` of the axis' device at
-        that temperature (its model, noise sigmas, feedthrough and tone there).
+        ``make_fn(temperature_k) -> (fn, terms)``: the period-map function ``fn(omegas)`` of the axis'
+        device at that temperature (its model, noise sigmas, feedthrough and tone there) and a vector of
+        its operating point's smooth terms, interpolated alike (:meth:`terms_many`).
     rho_rad_s : float
         Rate contour radius of the series.
     noise_rank : int
@@ -91,8 +105,9 @@ class ThermalMapTable:
             nodes = 2 * self.HALF_WIDTH_K * k + self.HALF_WIDTH_K * np.cos((2 * np.arange(n) + 1) * np.pi / (2 * n))
             if len(self._win) > 16:
                 self._win.clear()
-            got = self._win[k] = {"nodes": nodes, "fns": [self.make_fn(float(t)) for t in nodes], "held": {},
-                                  "series": None}
+            made = [self.make_fn(float(t)) for t in nodes]
+            got = self._win[k] = {"nodes": nodes, "fns": [f for f, _ in made], "terms": np.array([v for _, v in made]),
+                                  "held": {}, "series": None}
         return got
 
     def held(self, T: float, om: float, n_det: int):
@@ -113,6 +128,45 @@ class ThermalMapTable:
         c = barycentric_weights(win["nodes"], float(T))
         M = (c @ maps.reshape(len(c), -1)).reshape(maps.shape[1:])
         return M, (None if Ls is None else (c @ Ls.reshape(len(c), -1)).reshape(Ls.shape[1:]))
+
+    def _groups(self, Ts: np.ndarray) -> dict:
+        """``{window: (indices into Ts, barycentric weights (m, n))}`` of the temperatures ``Ts``."""
+        out = {}
+        for j, T in enumerate(np.asarray(Ts, dtype=float)):
+            k = int(math.floor(T / (2 * self.HALF_WIDTH_K) + 0.5))
+            out.setdefault(k, []).append(j)
+        res = {}
+        for k, idx in out.items():
+            win = self._window(float(Ts[idx[0]]))
+            res[k] = (np.array(idx), _weights_many(win["nodes"], Ts[idx]), win)
+        return res
+
+    def held_many(self, Ts, om: float, n_det: int):
+        """:meth:`held` at every temperature of ``Ts (m,)``: ``M (m, rows, cols)``, ``L (m, rows_r, rank)`` or None."""
+        Ts = np.asarray(Ts, dtype=float)
+        M = L = None
+        for idx, c, win in self._groups(Ts).values():
+            self.held(float(Ts[idx[0]]), om, n_det)  # the window's nodes at this rate
+            maps, Ls = win["held"][om]
+            Mi = (c @ maps.reshape(len(win["nodes"]), -1)).reshape((len(idx),) + maps.shape[1:])
+            if M is None:
+                M = np.empty((len(Ts),) + maps.shape[1:], dtype=complex)
+                L = None if Ls is None else np.empty((len(Ts),) + Ls.shape[1:])
+            M[idx] = Mi
+            if Ls is not None:
+                L[idx] = (c @ Ls.reshape(len(win["nodes"]), -1)).reshape((len(idx),) + Ls.shape[1:])
+        return M, L
+
+    def terms_many(self, Ts) -> np.ndarray:
+        """The operating point's terms (``make_fn``'s vector) at every temperature of ``Ts``: ``(m, k)``."""
+        Ts = np.asarray(Ts, dtype=float)
+        out = None
+        for idx, c, win in self._groups(Ts).values():
+            v = c @ win["terms"]
+            if out is None:
+                out = np.empty((len(Ts), v.shape[1]))
+            out[idx] = v
+        return out
 
     def _basis(self, G: np.ndarray) -> np.ndarray:
         """``P_w (6 R, rank)``: the leading right singular vectors of the stacked, row-normalised

@@ -182,6 +182,23 @@ def test_every_error_at_once_output_rate_equals_carrier(n_axes, drive_mode, n):
     assert np.max(np.abs(a.drive_amplitude_m - b.drive_amplitude_m)) < 1e-9 * new.drive_target_m
 
 
+def test_held_rate_through_rebuilds_in_one_band_solve_equals_carrier():
+    """A held rate through a ramp and a g step (the epochs path: one band solve per batch across the
+    rebuilds) against the carrier path: 1e-9 of full scale, every error on."""
+    kw = _all_effects(3, "open_loop")
+    new = _emu(**kw)
+    ref = _emu(**kw, fidelity="carrier", omega_cache_tol_rad_s=0.0)
+    _, T, acc = _env_profile(500, 3)
+    w = np.tile([0.4, -1.0, 2.0], (500, 1))
+    a, b = new.run(w, temperature_k=T, acceleration_m_s2=acc), ref.run(w, temperature_k=T, acceleration_m_s2=acc)
+    assert new._real.rebuilds == ref._real.rebuilds > 20
+    assert np.max(np.abs(a.rate_i_rad_s - b.rate_i_rad_s)) < 1e-9 * FS
+    assert np.max(np.abs(a.quadrature_rad_s - b.quadrature_rad_s)) < 1e-9 * FS
+    c = new.run(w[:200], temperature_k=T[-1] + 0.5 * np.arange(200) / 400, acceleration_m_s2=acc[-1])  # on, held
+    d = ref.run(w[:200], temperature_k=T[-1] + 0.5 * np.arange(200) / 400, acceleration_m_s2=acc[-1])
+    assert np.max(np.abs(c.rate_i_rad_s - d.rate_i_rad_s)) < 1e-9 * FS
+
+
 def test_one_period_calls_through_the_environment_equal_one_batch():
     """The node's calls (one period, its temperature and acceleration each) against one batch call:
     equal to rounding, noise-free (every error on) and with noise at held rates (the same draws)."""

@@ -61,7 +61,7 @@ def test_thermal_map_table_interpolates_exact_maps():
     real = emu._real
     tab = ThermalMapTable(lambda T: real._axis_map_fn(0, T, np.zeros(2), True), 140.0, 36, True)
     for T in (300.2, 303.7, 296.1):
-        want = real._axis_map_fn(0, T, np.zeros(2), True)(np.array([0.4]))[0]
+        want = real._axis_map_fn(0, T, np.zeros(2), True)[0](np.array([0.4]))[0]
         got, L = tab.held(T, 0.4, N_FIXED)
         assert _rel(got[None], want[None]) < 1e-12
         G = real_form(want[:, N_FIXED:])
