@@ -89,6 +89,7 @@ class DiagnosticsMixin:
                       kv("v_dc sense [V]", float(self._config.sense_bias_v)),
                       kv("mode split [Hz]", float(np.mean(figs["mode_split_hz"]))),
                       kv("quality_factor [-]", float(self._config.quality_factor))]
+        st.values += [kv(k, v) for k, v in self._env.status_values(self._emu)]  # temperature, f, Q (environment)
         st.level, st.message = bytes([level]), ", ".join(msgs) or "ok"
         return st
 

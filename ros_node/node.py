@@ -102,6 +102,7 @@ from ros_node import recorder as R
 from ros_node import timing as T
 from ros_node.diagnostics import DiagnosticsMixin
 from ros_node.diagnostics import stamp_ns as _stamp_ns
+from ros_node.environment import NodeEnvironment
 from ros_node.input_stream import InputStream
 from ros_node.lockstep import InputAck
 from ros_node.recording import RecordingMixin
@@ -206,6 +207,7 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
         self._sub = self.create_subscription(self._input_class, topic, self._on_input, _INPUT_QOS,
                                              raw=self._recorder is not None)
         self._ack = InputAck.create(self)  # use_sim_time only: lock-step harnesses (ros_node.lockstep)
+        self._env = NodeEnvironment(self, v)  # temperature and acceleration inputs (ros_node.environment)
         # Pacing: with the system clock a dedicated thread sleeps to each grid point (no
         # executor overhead per sample); with use_sim_time an rclpy timer on the ROS clock
         # (it fires as /clock advances). A non-ideal output stage also wakes for its releases.
@@ -230,6 +232,9 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
     def _teardown(self) -> None:
         """Stop pacing, finalise the recording, destroy the entities, drop the emulator. Idempotent."""
         self.close()
+        if getattr(self, "_env", None) is not None:
+            self._env.destroy()
+            self._env = None
         for name, destroy in (("_timer", self.destroy_timer), ("_diag_timer", self.destroy_timer),
                               ("_sub", self.destroy_subscription), ("_imu_pub", self.destroy_publisher),
                               ("_diag_pub", self.destroy_publisher), ("_ack", InputAck.destroy)):
@@ -301,6 +306,11 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
                 self._values = new
                 self.counters["param_changes_accepted"] += 1
             return SetParametersResult(successful=True)
+        if self._env is not None and self._env.takes_parameter(changed, new):  # the ambient, no rebuild
+            with self._lock:
+                self._values = new
+                self.counters["param_changes_accepted"] += 1
+            return SetParametersResult(successful=True)
         emu, config, figures = self._emu, self._config, self._figures
         if any(s.field is not None or s.name == "seed" for s in changed):
             try:
@@ -348,6 +358,8 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
             msg = deserialize_message(raw, self._input_class)
             self._recorder.write(self._rec_input_topic, raw, now if now > 0 else time.time_ns())
         v = msg.angular_velocity if self._input_class is Imu else msg.vector
+        if self._input_class is Imu and self._env is not None:
+            self._env.from_imu(msg)  # with acceleration_input:=imu (ros_node.environment)
         w = (v.x, v.y, v.z)
         if not all(math.isfinite(c) for c in w):
             self.counters["rejected_non_finite"] += 1
@@ -623,7 +635,7 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
         counted and reported as ERROR in /diagnostics.
         """
         try:
-            out = self._emu.run(omega)
+            out = self._emu.run(omega, **self._env.run_kwargs())  # {} until an environment input moves
             # a non-finite state shows in the next period's output at the latest: checking the
             # published rate is enough for nothing non-finite ever to reach /imu
             if np.isfinite(out.rate_rad_s).all():
@@ -636,7 +648,8 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
         self.get_logger().error(f"{why}; emulator rebuilt on the same time base "
                                 f"({self.counters['emulator_resets']} resets so far)", throttle_duration_sec=2.0)
         self._emu = self._make_emulator(self._config, self._values["seed"])
-        return self._emu.run(np.clip(omega, -self._emu.rate_limit_rad_s, self._emu.rate_limit_rad_s))
+        return self._emu.run(np.clip(omega, -self._emu.rate_limit_rad_s, self._emu.rate_limit_rad_s),
+                             **self._env.run_kwargs())
 
     def _record_event(self, what: str, text: str) -> None:
         arr = DiagnosticArray()

@@ -24,7 +24,16 @@ gyro_sim:
     drive_amplitude_fraction: 0.05  # drive amplitude target, fraction of the gap [-]
     quality_factor: 200.0     # mechanical Q of drive and sense modes [-], > 0.5
     drive_mode: open_loop     # open_loop | closed_loop (PLL + AGC)
-    temperature_k: 300.0      # thermomechanical noise temperature [K]
+    temperature_k: 300.0      # device temperature at start; with temperature_input param the ambient [K]
+    thermal_time_constant_s: 0.0  # lag of the device temperature behind the ambient [s]; 0 = none
+    temperature_input: param  # (ro) param = temperature_k; topic = sensor_msgs/Temperature on temperature (degC)
+    acceleration_input: none  # (ro) none | imu (imu_truth's linear_acceleration) | accel_cmd (Vector3Stamped, m/s^2)
+    cross_section_skew_rad: 0.0     # beam cross-section shear angle: quadrature [rad]
+    demod_phase_error_rad: 0.0      # demodulator reference phase error [rad]
+    feedthrough_capacitance_f: 0.0  # drive-to-pickoff feedthrough [F]
+    vibration_m_s2: 0.0       # vibration tone amplitude [m/s^2]
+    vibration_frequency_hz: 0.0  # its frequency [Hz]; 0.0 = the drive frequency
+    vibration_axis: "y"       # its body axis (quoted: YAML 1.1 reads a bare y as true)
     thermomechanical_noise: true
     noise: physical           # physical | off (no random source, deterministic) | ieee_only (errors.* only)
     lpf_cutoff_hz: 50.0       # demodulator low-pass cut-off [Hz], below rate_hz / 2
