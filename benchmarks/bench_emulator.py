@@ -23,6 +23,13 @@ this run with the held and the changing loops interleaved (best of ``--repeat`` 
 Target: changing / held <= 1.5 for both. No environment override (``OPENBLAS_NUM_THREADS``
 and the like): the CLI sets none and the node sets its own.
 
+Then the **real device** (issue 17, part B): 3 axes, held 0.5 rad/s, default noise, 10 s batches
+over ``--ramp-s`` of simulated time (default 3600 s), the ideal device against **all effects** at
+once, measured in this run (the two runs alternate, best of ``--ramp-repeat``): skew 0.01 deg,
+phase error 1 mrad, feedthrough 1 fF, physical damping at 1 Pa, a -40 to 85 degC ambient ramp over
+the run (thermal time constant 60 s; the operating point is rebuilt every 0.025 K, ~5000 times),
+1 g along z and a 0.5 m/s^2 tone at the drive frequency along y. Target: all effects / ideal <= 1.5.
+
 Usage: ``python benchmarks/bench_emulator.py [--seconds 10] [--repeat 5] [--calls 2000]``
 """
 from __future__ import annotations
@@ -119,15 +126,78 @@ def streaming_rows(args) -> list:
     return rows
 
 
+#: the real device's errors of the "all effects" row
+ALL_EFFECTS = dict(demod_phase_error_rad=1e-3, feedthrough_capacitance_f=1e-15, damping_model="physical",
+                   package_pressure_pa=1.0, vibration_m_s2=0.5, thermal_time_constant_s=60.0)
+
+
+def all_effects_rows(args) -> tuple:
+    """The ideal device and every real-device error over a -40..85 degC ramp, 10 s batches, same run."""
+    import math
+
+    from gyro_sim.physics.params import DeviceParams
+
+    n = int(round(args.ramp_s * args.rate_hz))
+    blk = int(round(args.seconds * args.rate_hz))
+    w = np.full((blk, 3), 0.5)
+    acc = np.array([0.0, 0.0, 9.81])
+    t_lo, t_hi = 233.15, 358.15
+    dev = DeviceParams(cross_section_skew_rad=math.radians(0.01))
+
+    def make(effects):
+        kw = dict(device=dev, temperature_k=t_lo, **ALL_EFFECTS) if effects else {}
+        emu = GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz, **kw), seed=1)
+        if effects:
+            emu.run(w[:400], temperature_k=t_lo, acceleration_m_s2=acc)  # warm: tables at the start
+        else:
+            emu.run(w[:400])
+        return emu
+
+    def run(emu, effects):
+        t0 = time.perf_counter()
+        for k0 in range(0, n, blk):
+            if effects:
+                emu.run(w, temperature_k=t_lo + (t_hi - t_lo) * (k0 + np.arange(blk)) / n, acceleration_m_s2=acc)
+            else:
+                emu.run(w)
+        return time.perf_counter() - t0
+
+    best = {False: math.inf, True: math.inf}
+    rebuilds = 0
+    for _ in range(args.ramp_repeat):
+        for effects in (False, True):
+            emu = make(effects)
+            best[effects] = min(best[effects], run(emu, effects))
+            if effects:
+                rebuilds = emu._real.rebuilds
+    ti, ta = best[False], best[True]
+    print(f"\nreal device (issue 17): 3 axes, held 0.5 rad/s, default noise, {args.seconds:g} s batches over "
+          f"{args.ramp_s:g} s, best of {args.ramp_repeat}")
+    print(f"{'device':44s} {'wall (s)':>9s} {'x real time':>12s}")
+    print(f"{'ideal':44s} {ti:9.2f} {args.ramp_s / ti:12.0f}")
+    label = f"all effects, -40..85 degC ramp ({rebuilds} rebuilds)"
+    print(f"{label:44s} {ta:9.2f} {args.ramp_s / ta:12.0f}")
+    verdict = "PASS" if ta / ti <= RATIO_LIMIT else "FAIL"
+    print(f"all effects / ideal: {ta / ti:.2f} (target <= {RATIO_LIMIT:g}: {verdict})")
+    return ti, ta
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per batch")
     ap.add_argument("--rate-hz", type=float, default=400.0)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--calls", type=int, default=2000, help="periods per timed loop of the node's calls")
+    ap.add_argument("--ramp-s", type=float, default=3600.0, help="simulated seconds of the all-effects rows")
+    ap.add_argument("--ramp-repeat", type=int, default=2, help="best of this many all-effects runs")
+    ap.add_argument("--only-real-device", action="store_true", help="only the ideal / all-effects rows")
     args = ap.parse_args(argv)
+    if args.only_real_device:
+        all_effects_rows(args)
+        return
     throughput_rows(args)
     streaming_rows(args)
+    all_effects_rows(args)
     t0 = time.perf_counter()
     GyroEmulator(EmulatorConfig(n_axes=3), seed=1)
     print(f"\nconstruction (3 axes, output fidelity: series from 32 exact period maps + calibration): "
