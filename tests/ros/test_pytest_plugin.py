@@ -1,6 +1,6 @@
 """The ``gyro_sim`` pytest plugin as a user's CI sees it: installed by the ``pytest11`` entry point.
 
-* ``pytester`` runs a generated test file in its own pytest process: the README's example
+* ``pytester`` runs a generated test file in its own pytest process: the guide's example (docs/NODE.md)
   (lock-step) passes; a test whose node is killed fails with a clear message; a node killed after
   the test's last call fails the test at teardown;
 * without rclpy the plugin registers nothing and pytest works;
@@ -22,7 +22,7 @@ import pytest
 pytest_plugins = ["pytester"]
 pytestmark = pytest.mark.ros
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+README = Path(__file__).resolve().parents[2] / "docs" / "NODE.md"  # the user guide of the node
 
 KILLED = '''
 import os
@@ -45,11 +45,11 @@ def test_nodes_killed(gyro_sim_node):
 
 
 def readme_example() -> str:
-    """The python block of the README's "Test your stack in CI" section."""
+    """The python block of the "Test your stack in CI" section of the node's guide (docs/NODE.md)."""
     text = README.read_text()
     section = text.split("## Test your stack in CI", 1)[1].split("\n## ", 1)[0]
     m = re.search(r"```python\n(.*?)```", section, re.S)
-    assert m, "no python example in the README's CI section"
+    assert m, "no python example in the CI section of docs/NODE.md"
     return m.group(1)
 
 
