@@ -17,11 +17,9 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
+from gyro_sim.testing import ImuSamples  # noqa: F401 - re-exported: the handle returns these
 from ros_node import params as P
 
 __all__ = ["GyroSimNodeError", "ImuSamples", "Harness", "DomainLease", "ros_env", "check_params", "ros_args"]
@@ -41,41 +39,6 @@ class GyroSimNodeError(AssertionError):
 
     An ``AssertionError``, so pytest reports it as a test failure, not an internal error.
     """
-
-
-@dataclass(frozen=True)
-class ImuSamples:
-    """``/imu`` samples as arrays, oldest first.
-
-    Attributes
-    ----------
-    stamp_ns : ndarray (n,) int64
-        ``header.stamp`` (ns): the end of each output period on the node clock.
-    stamp_s : ndarray (n,)
-        The same in seconds (float).
-    rate_rad_s : ndarray (n, 3)
-        ``angular_velocity`` x, y, z (rad/s).
-    covariance : ndarray (n, 3, 3)
-        ``angular_velocity_covariance`` (rad^2/s^2): the variance of the published samples.
-    """
-
-    stamp_ns: np.ndarray
-    rate_rad_s: np.ndarray
-    covariance: np.ndarray
-
-    @property
-    def stamp_s(self) -> np.ndarray:
-        return self.stamp_ns / _NS
-
-    def __len__(self) -> int:
-        return len(self.stamp_ns)
-
-    @classmethod
-    def from_lists(cls, stamps, rates, covs) -> "ImuSamples":
-        n = len(stamps)
-        return cls(np.array(stamps, dtype=np.int64).reshape(n),
-                   np.array(rates, dtype=float).reshape(n, 3),
-                   np.array(covs, dtype=float).reshape(n, 3, 3))
 
 
 # ------------------------------------------------------------------ environment

@@ -17,6 +17,10 @@ Cases:
   every period; the thermomechanical noise rotated by that phase makes the two differ by
   ~1e-11 rad/s per simulated second. Checked against the integrators' stated agreement (1e-9 of
   full scale) and the figure printed: a property of the core, not of the lock-step.
+
+``gyro_sim.testing.emulate`` (the ROS-free twin for pure-Python CI) steps one period per call as
+the node does: for ``closed_loop`` and ``default`` its samples equal the lock-step node's bit for
+bit (rates, covariance, stamps from the grid start).
 """
 from __future__ import annotations
 
@@ -44,6 +48,11 @@ CASES = {  # name: (simulate options, node parameters, tolerance in rad/s)
                    "errors.bias_instability": math.radians(30.0) / 3600.0}, 1e-12),
     "default": ([], {}, 1e-9 * FULL_SCALE),
 }
+
+
+#: the cases whose node parameters are core fields too: their lock-step /imu equals
+#: ``gyro_sim.testing.emulate`` with these fields, bit for bit (both step one period per call)
+EMULATE_FIELDS = {"closed_loop": {"drive_mode": "closed_loop"}, "default": {}}
 
 
 def _simulate(tmp_path, name, extra):
@@ -85,6 +94,13 @@ def _compare(name, node, imu, truth, meta, tol, n=None):
     print(f"\n[lockstep {name}] {n} samples in {wall:.2f} s ({1e3 * wall / n:.2f} ms/period), "
           f"max |node - simulate| = {diff:.3g} rad/s, bit for bit: {exact}, load {os.getloadavg()[0]:.1f}")
     assert diff <= tol, f"{name}: lock-step differs from simulate by {diff:.3g} rad/s (> {tol:.3g})"
+    if name in EMULATE_FIELDS:  # the ROS-free twin: gyro_sim.testing.emulate, bit for bit
+        from gyro_sim.testing import emulate
+
+        mine = emulate(truth, seed=SEED, **EMULATE_FIELDS[name])
+        np.testing.assert_array_equal(got.rate_rad_s, mine.rate_rad_s)
+        np.testing.assert_array_equal(got.covariance, mine.covariance)
+        np.testing.assert_array_equal(got.stamp_ns - node.grid_ns(0), mine.stamp_ns)
     return meta
 
 
