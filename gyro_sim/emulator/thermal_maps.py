@@ -180,6 +180,12 @@ class ThermalMapTable:
     #: rates of the grid that fixes a window's noise basis for changing rates (over ``[-rho/2, rho/2]``)
     NOISE_GRID = 11
 
+    def has_series(self, T: float) -> bool:
+        """Whether the window of ``T`` has its Taylor series already (then a new rate costs a sum)."""
+        k = int(math.floor(T / (2 * self.HALF_WIDTH_K) + 0.5))
+        win = self._win.get(k)
+        return win is not None and win["series"] is not None
+
     def series(self, T: float, n_det: int):
         """``(series, noise_coef)`` at ``T``: the interpolated Taylor series in the rate and its noise factor's."""
         win = self._window(T)
@@ -212,6 +218,7 @@ class ThermalAxisMaps(AxisMaps):
         self.table, self.T, self._rho = table, float(temperature_k), table.rho
         self.n_det, self._rank, self.n_rows = int(n_det), int(noise_rank), int(n_rows)
         self._exact, self._noise, self._gemm = {}, {}, {}
+        self._held_noise = {}  # the held rates' interpolated noise factors (the series' are in _noise)
         self._series = self._ncoef = None
         self.fn = None
 
@@ -234,17 +241,24 @@ class ThermalAxisMaps(AxisMaps):
         if m is None:
             if len(self._exact) > 256:
                 self._exact.clear()
-                self._noise.clear()
-            m, self._noise[om] = self.table.held(self.T, om, self.n_det)
+                self._held_noise.clear()
+            m, self._held_noise[om] = self.table.held(self.T, om, self.n_det)
             self._exact[om] = m
         return m
 
+    def _serial(self) -> bool:
+        """Serve from the Taylor series: asked for already, or its window has it (a new rate then costs
+        a sum, not ten exact maps)."""
+        return self._series is not None or self.table.has_series(self.T)
+
     def at(self, om: float) -> np.ndarray:
-        return self.exact(om) if self._series is None else AxisMaps.at(self, om)
+        return AxisMaps.at(self, om) if self._serial() else self.exact(om)
 
     def noise_factor(self, om: float) -> np.ndarray:
-        if om not in self._noise:
+        if self._serial() and abs(om) <= self.series.max_rate_rad_s:
+            return AxisMaps.noise_factor(self, om)
+        if om not in self._held_noise:
             self.exact(om)
-        return self._noise[om]
+        return self._held_noise[om]
 
     _eigen_factor = noise_factor
