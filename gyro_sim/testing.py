@@ -5,7 +5,7 @@ Which to use
 * :func:`emulate` (this module): a unit test of an estimator, a filter or a calibration routine
   that only needs the gyroscope's samples. No ROS, no processes, no ``/clock``: about 30 µs per
   3-axis output period, and nothing to install beyond the core.
-* the ``gyro_sim_node`` pytest fixture (:mod:`ros_node.pytest_plugin`, ``[ros]`` extra): an
+* the ``gyro_sim_node`` pytest fixture of the ROS layer (installed with the ``[ros]`` extra): an
   integration test of a ROS stack, through the real node, its topics, QoS, parameters and
   recording; with ``lockstep=True`` its ``/imu`` is exactly what :func:`emulate` returns for the
   same seed, profile and configuration (tested), whatever the machine's load.

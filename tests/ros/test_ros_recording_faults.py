@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import diag_values
+from conftest import diag_values
 
 pytestmark = pytest.mark.ros
 
