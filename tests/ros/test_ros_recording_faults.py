@@ -27,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import diag_values
 
 pytestmark = pytest.mark.ros
