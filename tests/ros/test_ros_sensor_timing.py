@@ -67,7 +67,11 @@ def test_sample_clock_ppm_shows_in_the_count_over_20_s(ros, tmp_path):
     a0 = arrival[start]
     n_arrived = int(np.searchsorted(arrival, a0 + 20 * _NS)) - start
     lost = int((steps[start:end] - 1).sum())
-    assert abs(n_arrived + lost - expected) <= 3, (n_arrived, lost, expected)
+    # a sample delivered late (a late tick publishes a burst) can fall on either side of the window's
+    # ends: allow the samples that the arrival jitter spans at both ends, measured on this run
+    jitter_s = float(np.percentile(np.abs(lag - np.median(lag)), 99.9))
+    tol = 3 + 2 * int(np.ceil(jitter_s * rate_hz))
+    assert abs(n_arrived + lost - expected) <= tol, (n_arrived, lost, expected, tol)
 
     res = analyze(_recording(tmp_path / "rec"))
     clock = res["timing"]["clock"]
