@@ -53,12 +53,27 @@ def readme_example() -> str:
     return m.group(1)
 
 
+def _inner(pytester, *args):
+    """An inner pytest run; once more if it ended without its summary line (a crashed interpreter:
+    seen once on a loaded CI machine, with only its first progress character printed). A second
+    such run fails the test with both outputs."""
+    runs = []
+    for _ in range(2):
+        res = pytester.runpytest_subprocess(*args, timeout=600)
+        try:
+            res.parseoutcomes()
+            return res
+        except ValueError:
+            runs.append(f"ret {res.ret}\n{res.stdout.str()}\n{res.stderr.str()}")
+    raise AssertionError("inner pytest ended without a summary twice:\n" + "\n----\n".join(runs))
+
+
 def test_pytester_readme_example_passes_killed_nodes_fail(pytester):
     pytester.makepyfile(test_readme_example=readme_example(), test_killed=KILLED)
-    res = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-q", "test_readme_example.py", timeout=600)
+    res = _inner(pytester, "-p", "no:cacheprovider", "-q", "test_readme_example.py")
     res.assert_outcomes(passed=1)
-    res = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-q", "-rA", "test_killed.py",
-                                        "--gyro-sim-param", "rate_hz=200.0", "--gyro-sim-keep-logs", timeout=600)
+    res = _inner(pytester, "-p", "no:cacheprovider", "-q", "-rA", "test_killed.py",
+                 "--gyro-sim-param", "rate_hz=200.0", "--gyro-sim-keep-logs")
     out = res.stdout.str()
     res.assert_outcomes(failed=1, errors=1)
     kept = out.split("gyro_sim node logs kept", 1)[1].split("=====", 1)[0].split()
