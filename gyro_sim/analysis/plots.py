@@ -14,7 +14,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 __all__ = ["plot_allan", "plot_scale_factor", "plot_frequency_response", "plot_steps", "plot_timeseries",
-           "plot_sweep_metrics", "plot_ranking", "plot_fig3", "plot_q_scaling", "RAD_S_TO_DEG_H", "ARW_TO_DEG_RTH",
+           "plot_sweep_metrics", "plot_ranking", "plot_temperature", "plot_fig3", "plot_q_scaling", "RAD_S_TO_DEG_H",
+           "ARW_TO_DEG_RTH",
            "RRW_TO_DEG_H_RTH"]
 
 RAD_S_TO_DEG_H = math.degrees(1.0) * 3600.0
@@ -328,4 +329,22 @@ def plot_q_scaling(qs, ratio_meas, ratio_pred, ratio_matched, path):
     ax.legend()
     ax.set_title("Sensitivity vs Q")
     fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_temperature(bins: dict, path, title: str = "Bias and scale factor against temperature"):
+    """Per axis, the bias (deg/h) and the scale factor of each temperature bin, with 95 % bars."""
+    fig, (ax_b, ax_s) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for name, rows in bins.items():
+        if not rows:
+            continue
+        r = np.array([[np.nan if v is None else v for v in row] for row in rows], dtype=float)
+        ax_b.errorbar(r[:, 0], r[:, 1] * RAD_S_TO_DEG_H, yerr=r[:, 2] * RAD_S_TO_DEG_H, marker="o", label=name)
+        if np.isfinite(r[:, 3]).any():
+            ax_s.errorbar(r[:, 0], r[:, 3], yerr=r[:, 4], marker="o", label=name)
+    ax_b.set_ylabel("bias (deg/h)")
+    ax_s.set_ylabel("scale factor")
+    ax_s.set_xlabel("device temperature (K)")
+    ax_b.legend()
+    ax_b.set_title(title)
     return _save(fig, path)

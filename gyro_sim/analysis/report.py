@@ -49,6 +49,7 @@ import numpy as np
 from gyro_sim.analysis import dynamics_id as dyn
 from gyro_sim.analysis import settling
 from gyro_sim.analysis.allan import allan_analysis
+from gyro_sim.analysis.environment_fit import environment_fit
 from gyro_sim.analysis.loading import RunData, load_run, longest_uniform_stretch
 from gyro_sim.analysis.noise_model import MIN_BLOCK_S, estimate_segment_noise
 from gyro_sim.analysis.scale_factor import (
@@ -354,6 +355,10 @@ def analyze_data(data: RunData, settle_s: float | None = None, min_coherence: fl
         res["notes"].append("no reference topic (/gyro_sim/true_rate or /angular_rate_cmd): "
                             "scale factor, nonlinearity and dynamics not computed")
     _noise_part(res, plot, data, segs)
+    env = environment_fit(data, res.get("segments", {}).get("settle_s", 0.5))
+    if env is not None:  # the run carries temperature or acceleration
+        plot["environment"] = env.pop("_plot")
+        res["environment"] = env
     if data.timing is not None:
         res["timing"] = analyze_timing(data.timing)
     res["_plot"] = plot
@@ -541,12 +546,38 @@ def render_markdown(res: dict, plots: dict) -> str:
     if res.get("step_response") or res.get("steps"):
         L += _step_section(res)
     L += _frequency_section(res)
+    if res.get("environment"):
+        L += _environment_section(res["environment"])
     if res.get("timing"):
         L += render_timing_markdown(res["timing"])
     if plots:
         L += ["", "## Plots", ""] + [f"![{k}]({os.path.basename(v)})" for k, v in plots.items() if v]
     L.append("")
     return "\n".join(L)
+
+
+def _environment_section(env: dict) -> list:
+    """Bias and scale factor against temperature, and the g-sensitivity (95 % intervals)."""
+    tr = env.get("temperature_range_k")
+    L = ["", "## Temperature and acceleration (95 % intervals, block-clustered, "
+         f"{env['block_s'] * 1e3:.0f} ms blocks)", ""]
+    if tr:
+        L.append(f"Device temperature {tr[0]:.2f} .. {tr[1]:.2f} K.")
+    L += ["", "| axis | bias TC (deg/h/K) | scale-factor TC (ppm/K) | g-sensitivity (deg/h per m/s^2: x, y, z) |",
+          "|---|---|---|---|"]
+
+    def pm(v, scale, spec=".4g"):
+        return v if isinstance(v, str) else f"{v[0] * scale:{spec}} +- {v[1] * scale:.2g}"
+
+    for ax, a in env["axes"].items():
+        if "note" in a:
+            L.append(f"| {ax} | {a['note']} | | |")
+            continue
+        g = a["g_sensitivity_rad_s_per_m_s2"]
+        gs = g if isinstance(g, str) else ", ".join(pm(g[c], RAD_S_TO_DEG_H) for c in "xyz")
+        L.append(f"| {ax} | {pm(a['bias_tc_rad_s_per_k'], RAD_S_TO_DEG_H)} | "
+                 f"{pm(a['scale_factor_tc_per_k'], 1e6)} | {gs} |")
+    return L
 
 
 def _frequency_section(res: dict) -> list:
@@ -609,6 +640,8 @@ def write_report(res: dict, out_dir, make_plots: bool = True) -> dict:
                 bw = None
             paths["frequency_response"] = P.plot_frequency_response(plot["frequency_response"],
                                                                     out / "frequency_response.png", model_bw_hz=bw)
+        if plot.get("environment"):
+            paths["temperature"] = P.plot_temperature(plot["environment"], out / "temperature.png")
         ts = plot.get("_timeseries")
         if ts is not None:
             paths["timeseries"] = P.plot_timeseries(ts[0], ts[1], ts[2], out / "timeseries.png", ref=ts[3])
