@@ -53,3 +53,28 @@ def test_no_environment_section_without_temperature_or_acceleration(tmp_path):
     subprocess.run([str(GYRO_SIM), "simulate", "--profile", "step", "--duration", "3", "--axes", "1",
                     "--noise", "off", "--out", str(run), "--quiet"], check=True)
     assert "environment" not in analyze(run, out_dir=None, make_plots=False)
+
+
+def test_g_sensitivity_matches_the_device_figure(tmp_path):
+    """Quasi-static g steps on a device with skew and feedthrough (the terms that make the bias feel g):
+    the fitted g-sensitivity equals ``figures()['bias_g_sensitivity_rad_s_per_m_s2']`` (its closed form)
+    within the fit's interval plus 2 %."""
+    t = np.arange(0, 24, 0.5)
+    rows = "".join(f"{a},0,0,0,0,{9.81 * ((k % 3) - 1)},{5.0 * (((k // 3) % 3) - 1)}\n" for k, a in enumerate(t))
+    csv = tmp_path / "g.csv"
+    csv.write_text("t_s,wx,wy,wz,ax,ay,az\n" + rows)
+    run = tmp_path / "g.mcap"
+    skew = float(np.radians(0.01))
+    subprocess.run([str(GYRO_SIM), "simulate", "--profile", str(csv), "--duration", "24", "--axes", "1",
+                    "--noise", "off", "--set", f"device.cross_section_skew_rad={skew}",
+                    "--set", "feedthrough_capacitance_f=1e-15", "--out", str(run), "--quiet"], check=True)
+    res = analyze(run, out_dir=None, make_plots=False)
+    g = res["environment"]["axes"]["x"]["g_sensitivity_rad_s_per_m_s2"]
+    cfg = EmulatorConfig.make(n_axes=1, noise="off", feedthrough_capacitance_f=1e-15)
+    cfg = cfg.replace(device=cfg.device.replace(cross_section_skew_rad=skew))
+    want = GyroEmulator(cfg, seed=0).figures()["bias_g_sensitivity_rad_s_per_m_s2"][0]
+    for j, c in ((1, "y"), (2, "z")):
+        got, ci = g[c]
+        assert abs(want[j]) > 1e-3
+        assert abs(got - want[j]) <= ci + 0.02 * abs(want[j]), (c, got, ci, want[j])
+    assert g["x"] == "not resolved (no variation)"
