@@ -182,16 +182,8 @@ def cmd_modes(args) -> int:
 
     omega = _omega_rad_s(args)
     op = _op(args, omega)
-    match = None
-    if args.match:
-        from gyro_sim.physics.tuning import MatchError, match_biases
-
-        _build(params, op)  # the starting point is below pull-in
-        try:
-            match = match_biases(params, op, args.match_margin)
-        except MatchError as exc:
-            raise UserError(f"--match from --vdc-drive {op.v_dc_drive_v:g} V --vdc-sense {op.v_dc_sense_v:g} V: "
-                            f"{exc.reason}") from None
+    match = _match(args, params, op) if args.match else None
+    if match is not None:
         op = match.op
     model = _build(params, op)
     planes = _plane_q(args, model)
@@ -257,12 +249,30 @@ def cmd_modes(args) -> int:
         + _q_table(args, planes, params.reference_temperature_k)
     )
     _emit(args, payload, table)
+    _modes_files(args, params, model, rest, (float(fn[DRIVE]), float(fn[SENSE])))
+    return 0
+
+
+def _match(args, params, op):
+    """``--match``: the biases that match the modes from ``op`` (one-line UserError when they cannot)."""
+    from gyro_sim.physics.tuning import MatchError, match_biases
+
+    _build(params, op)  # the starting point is below pull-in
+    try:
+        return match_biases(params, op, args.match_margin)
+    except MatchError as exc:
+        raise UserError(f"--match from --vdc-drive {op.v_dc_drive_v:g} V --vdc-sense {op.v_dc_sense_v:g} V: "
+                        f"{exc.reason}") from None
+
+
+def _modes_files(args, params, model, rest: dict, biased: tuple) -> None:
+    """``--csv`` (unbiased and biased frequencies) and ``--png`` (the mode shapes) of ``gyro-sim modes``."""
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["quantity", "drive", "sense"])
             w.writerow(["unbiased_frequency_hz", rest["drive"], rest["sense"]])
-            w.writerow(["biased_frequency_hz", fn[DRIVE], fn[SENSE]])
+            w.writerow(["biased_frequency_hz", *biased])
     if args.png:
         from gyro_sim.physics.plots import plt
 
@@ -275,7 +285,6 @@ def cmd_modes(args) -> int:
         ax.legend()
         fig.tight_layout()
         fig.savefig(args.png)
-    return 0
 
 
 def _match_line(match) -> str:

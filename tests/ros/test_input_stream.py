@@ -115,7 +115,6 @@ class _FailingRecorder:
 
 
 def test_a_failing_disk_stops_the_recording_and_counts_what_was_not_recorded(tmp_path):
-    pytest.importorskip("rclpy")  # the queue serializes ROS messages (always installed with [ros])
     from ros_node.record_queue import RecordQueue
 
     fake = _FailingRecorder(tmp_path / "x.mcap", n_ok=30)

@@ -141,7 +141,6 @@ def test_a_slow_disk_stalls_the_writer_not_imu(ros, tmp_path):
 
 def test_low_free_space_stops_the_recording_cleanly(tmp_path):
     """In process, the writer alone: below the free-space floor the file is finalised (complete)."""
-    pytest.importorskip("rclpy")
     import os
 
     from gyro_sim import mcap as rec

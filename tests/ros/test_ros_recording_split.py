@@ -69,7 +69,6 @@ class _SizedRecorder:
 
 
 def test_size_split_closes_each_piece_at_the_limit(tmp_path):
-    pytest.importorskip("rclpy")
     from ros_node.record_queue import RecordQueue
 
     made = []
