@@ -107,9 +107,12 @@ def test_nan_inf_out_of_order_and_flood(ros):
     assert int(rt["errors"]) == 0
     assert int(rt["dropped samples"]) == 0, rt
     assert int(inp["accepted"]) >= 1000, inp  # the flood did get in
-    n1 = len(imu)
-    ros.spin_for(1.0)
-    assert len(imu) - n1 >= 0.9 * rate_hz
+    # still publishing at its rate: the samples stamped in one second, counted after a margin for delivery
+    # (counting arrivals during a 1 s spin also counted this process's own receive hiccups)
+    t_mark = ros.node.get_clock().now().nanoseconds
+    ros.spin_for(1.5)
+    st = np.array([m.header.stamp.sec * _NS + m.header.stamp.nanosec for _, m in imu])
+    assert np.count_nonzero((st > t_mark) & (st <= t_mark + _NS)) >= 0.9 * rate_hz
     log = node.log()
     assert "rejected non-finite" in log and "out-of-order" in log
     # throttled: far fewer warnings than rejections
