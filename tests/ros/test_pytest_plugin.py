@@ -85,7 +85,12 @@ def test_pytester_readme_example_passes_killed_nodes_fail(pytester):
     assert re.search(r"ERROR at teardown of test_nodes_killed", out), out
     assert re.search(r"gyro_sim_node teardown: gyro_sim node /gyro_sim \(pid \d+\) exited \(killed by SIGKILL\), "
                      r"not with status 0", out), out
-    assert out.count("not with status 0") == 1, out
+    # only the node that died after the last call is a teardown error; the one whose death the call
+    # already raised is not reported again (counted in the ERRORS section: the -rA summary line repeats
+    # the message or not depending on the terminal width)
+    errors = out.split("= ERRORS =", 1)[1].split("= FAILURES =", 1)[0]
+    assert errors.count("not with status 0") == 1, out
+    assert "/gyro_sim_1/gyro_sim (pid" not in errors, out
     assert "Traceback" not in out.split("short test summary")[-1]
 
 
