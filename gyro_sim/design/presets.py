@@ -17,10 +17,13 @@ A YAML mapping with up to three sections (SI units throughout, except in
       lpf_cutoff_hz: 70.0
       measurement_range_rad_s: 34.9
       ...
+    accelerometer:     # the IMU's accelerometer triad (IEEE 1293 terms, AccelErrorModelConfig fields, SI)
+      grade: consumer  # the figures of ACCEL_GRADES[grade]; any field below overrides one
+      ...
     design:            # spec, achieved figures, margins, limits (not read back into the config)
       ...
 
-``device:`` is required; ``emulator:`` and ``design:`` are optional. Unknown
+``device:`` is required; ``emulator:``, ``accelerometer:`` and ``design:`` are optional. Unknown
 sections, unknown device fields and unknown or invalid emulator fields are a
 :class:`~gyro_sim.validation.ParameterError` naming the file and the field;
 a missing, unreadable or malformed file is an
@@ -43,6 +46,37 @@ editable install), the prefix this copy of the package is installed under
 (pip, colcon's ``install/gyro_sim``: ``<prefix>/lib/pythonX.Y/site-packages/gyro_sim``),
 then ``sys.prefix/share/gyro_sim/devices`` (the venv).
 
+Accelerometer grades
+--------------------
+The node's accelerometer channel (``accel_model:=noisy``) reads the preset's
+``accelerometer:`` section (:func:`accel_config`). :data:`ACCEL_GRADES` holds
+datasheet-class figures, rounded, of the class each preset's gyro belongs to
+(not any one part's guaranteed limits; one-sigma values are half the
+datasheet's typical +- tolerance). Conversions: ``1 ug = 9.80665e-6 m/s^2``,
+a VRW of ``v`` m/s/sqrt(h) is ``v / 60`` m/s^2/sqrt(Hz).
+
+=============  ==============================  ======================================================
+grade          class (datasheet)               figures
+=============  ==============================  ======================================================
+``consumer``   consumer 6-axis MEMS IMU        70 ug/sqrt(Hz) (6.86e-4 m/s^2/sqrt(Hz)); bias instability
+               (TDK ICM-42688-P DS-000347,     40 ug; zero-g offset +-20 mg (sigma 10 mg); sensitivity
+               Bosch BMI270 class)             +-0.5 % (sigma 2500 ppm); cross-axis +-1 % (sigma 0.5 %);
+                                               +-16 g; 16 bit (2048 LSB/g, q = 4.79e-3 m/s^2)
+``industrial`` low-noise industrial MEMS       22.5 ug/sqrt(Hz) (2.21e-4); bias instability 10 ug;
+               accelerometer (ADI ADXL355)     zero-g offset +-25 mg (sigma 12.5 mg); sensitivity
+                                               +-0.4 % (sigma 2000 ppm); cross-axis +-1 % (sigma 0.5 %);
+                                               +-8 g; 20 bit (15.6 ug LSB, q = 1.53e-4 m/s^2)
+``tactical``   tactical MEMS IMU               VRW 0.008 m/s/sqrt(h) (1.33e-4 m/s^2/sqrt(Hz)); in-run
+               (ADI ADIS16495 class)           bias stability 3.2 ug; bias repeatability sigma 0.5 mg;
+                                               sensitivity sigma 500 ppm; axis-to-axis misalignment
+                                               +-0.035 deg (sigma 3e-4 rad); +-8 g; 32-bit output
+                                               (q = 0.25 mg / 2^16 = 3.74e-8 m/s^2)
+=============  ==============================  ======================================================
+
+``consumer_1deg_rt_h`` carries the consumer grade, ``tactical_0p1deg_rt_h``
+the tactical, the two Table-1 presets (a research device without a stated
+accelerometer) the industrial one.
+
 API for the node and ``simulate``
 ---------------------------------
 ``load_device(name_or_path) -> (DeviceParams, overrides)`` and
@@ -50,6 +84,8 @@ API for the node and ``simulate``
 preset of :data:`PRESETS_DIR` (``"paper_air"``, with or without ``.yaml``), a
 *path* any preset file. ``more`` (flat EmulatorConfig / readout / errors
 field names, e.g. ``n_axes=1``) override the preset's emulator section.
+``accel_config(name_or_path) -> AccelErrorModelConfig``: the accelerometer's
+terms (all off when the preset has no ``accelerometer:`` section).
 """
 from __future__ import annotations
 
@@ -61,10 +97,29 @@ from gyro_sim.physics.params import DeviceParams, parse_text, read_text
 from gyro_sim.validation import InputFileError, ParameterError
 
 __all__ = ["PRESETS_DIR", "preset_dirs", "list_presets", "resolve_preset", "load_device", "load_preset",
-           "emulator_config", "emulator_fields", "write_preset", "SECTIONS"]
+           "emulator_config", "emulator_fields", "write_preset", "SECTIONS", "ACCEL_GRADES", "accel_config"]
 
 #: the sections of a preset file
-SECTIONS = ("device", "emulator", "design")
+SECTIONS = ("device", "emulator", "accelerometer", "design")
+
+_UG_M_S2 = 9.80665e-6  # 1 micro-g (m/s^2)
+_MG_M_S2 = 9.80665e-3  # 1 milli-g (m/s^2)
+_G_M_S2 = 9.80665  # standard gravity (m/s^2)
+#: datasheet-class accelerometer figures per grade (module docstring), AccelErrorModelConfig fields (SI)
+ACCEL_GRADES = {
+    "consumer": dict(velocity_random_walk_m_s2_rthz=70.0 * _UG_M_S2, bias_instability_m_s2=40.0 * _UG_M_S2,
+                     turn_on_bias_sigma_m_s2=10.0 * _MG_M_S2, scale_factor_sigma_ppm=2500.0,
+                     cross_axis_sigma=0.005, measurement_range_m_s2=16.0 * _G_M_S2,
+                     quantum_m_s2=_G_M_S2 / 2048.0),
+    "industrial": dict(velocity_random_walk_m_s2_rthz=22.5 * _UG_M_S2, bias_instability_m_s2=10.0 * _UG_M_S2,
+                       turn_on_bias_sigma_m_s2=12.5 * _MG_M_S2, scale_factor_sigma_ppm=2000.0,
+                       cross_axis_sigma=0.005, measurement_range_m_s2=8.0 * _G_M_S2,
+                       quantum_m_s2=15.6 * _UG_M_S2),
+    "tactical": dict(velocity_random_walk_m_s2_rthz=0.008 / 60.0, bias_instability_m_s2=3.2 * _UG_M_S2,
+                     turn_on_bias_sigma_m_s2=0.5 * _MG_M_S2, scale_factor_sigma_ppm=500.0,
+                     misalignment_sigma_rad=3.0e-4, measurement_range_m_s2=8.0 * _G_M_S2,
+                     quantum_m_s2=0.25 * _MG_M_S2 / 65536.0),
+}
 _SUFFIXES = (".yaml", ".yml")
 _SUBDIR = Path("share") / "gyro_sim" / "devices"
 
@@ -166,7 +221,40 @@ def load_preset(name_or_path) -> dict:
         raise ParameterError(f"{path}: device.{exc.field}", exc.value, exc.reason) from None
     overrides = dict(data.get("emulator") or {})
     _check_overrides(overrides, device, path)
-    return {"path": path, "device": device, "emulator": overrides, "design": dict(data.get("design") or {})}
+    accel = _accelerometer_section(dict(data.get("accelerometer") or {}), path)
+    return {"path": path, "device": device, "emulator": overrides, "accelerometer": accel,
+            "design": dict(data.get("design") or {})}
+
+
+def _accelerometer_section(section: dict, path: Path) -> dict:
+    """The ``accelerometer:`` section as AccelErrorModelConfig fields: its grade's figures, then its own
+    fields; checked by building the config (errors name the file and the field)."""
+    from gyro_sim.emulator.errors.accel import AccelErrorModelConfig
+
+    grade = section.pop("grade", None)
+    out = {}
+    if grade is not None:
+        if grade not in ACCEL_GRADES:
+            raise ParameterError(f"{path}: accelerometer.grade", grade, f"must be one of {', '.join(ACCEL_GRADES)}")
+        out.update(ACCEL_GRADES[grade])
+    unknown = sorted(set(section) - set(AccelErrorModelConfig.fields()))
+    if unknown:
+        raise ParameterError(f"{path}: accelerometer.{unknown[0]}", section[unknown[0]],
+                             "unknown accelerometer field (AccelErrorModelConfig field names, or grade)")
+    out.update(section)
+    try:
+        AccelErrorModelConfig(**out)
+    except ParameterError as exc:
+        raise ParameterError(f"{path}: accelerometer.{exc.field}", exc.value, exc.reason) from None
+    return out
+
+
+def accel_config(name_or_path, **more):
+    """The :class:`~gyro_sim.emulator.errors.accel.AccelErrorModelConfig` of a preset (its ``accelerometer:``
+    section; all terms off without one), ``more`` (its field names) overriding it."""
+    from gyro_sim.emulator.errors.accel import AccelErrorModelConfig
+
+    return AccelErrorModelConfig(**{**load_preset(name_or_path)["accelerometer"], **more})
 
 
 def _check_overrides(overrides: dict, device: DeviceParams, path: Path) -> None:
@@ -239,7 +327,7 @@ def _plain(value):
 
 
 def write_preset(path, device: DeviceParams, overrides: dict, design: dict | None = None,
-                 header: str = "") -> Path:
+                 header: str = "", accelerometer: dict | None = None) -> Path:
     """Write a preset file (see the module docstring); ``header`` lines become ``#`` comments.
 
     The file is checked by reading it back (:func:`load_preset`).
@@ -248,6 +336,8 @@ def write_preset(path, device: DeviceParams, overrides: dict, design: dict | Non
 
     path = Path(path)
     body = {"device": device.to_dict(), "emulator": _plain(dict(overrides))}
+    if accelerometer:  # e.g. {"grade": "consumer"}
+        body["accelerometer"] = _plain(dict(accelerometer))
     if design:
         body["design"] = _plain(design)
     lines = "".join(f"# {ln}".rstrip() + "\n" for ln in header.splitlines()) if header else ""

@@ -2,9 +2,13 @@
 
 Random draws here happen once per run, at construction, each from its own
 stream; after that every term is a deterministic function of the true rate
-and of time. The parameters are read from an
-:class:`~gyro_sim.emulator.errors.model.ErrorModelConfig`, where they are
-declared.
+and of time. The terms read a sensor-neutral
+:class:`~gyro_sim.emulator.errors.spec.TermSpec` (or any sensor configuration,
+through its ``term_spec()``), so the same code serves the gyro (unit rad/s,
+below) and the accelerometer (unit m/s^2, "rate" read as "specific force",
+"angle" as "velocity"); the fields are declared in
+:class:`~gyro_sim.emulator.errors.model.ErrorModelConfig` and
+:class:`~gyro_sim.emulator.errors.accel.AccelErrorModelConfig`.
 
 Scale factor, nonlinearity and axis errors
     The sensed (noise-free) rate of axis ``i`` is::
@@ -25,11 +29,13 @@ Rate ramp ``R`` [rad/s^2]
 Saturation [rad/s]
     Clip to ``[-range, +range]``; the clipped samples are flagged.
 Quantisation ``q`` [rad/s]
-    ``"rate"`` mode rounds each sample to a multiple of ``q``. When the signal
+    ``"rate"`` mode (generic ``"sample"``; the accelerometer's ``"acceleration"``)
+    rounds each sample to a multiple of ``q``. When the signal
     moves by many quanta between samples the rounding error is close to white
     and uniform, variance ``q^2 / 12``: it adds to the white noise (Allan slope
     -1/2, ``N_q = q / sqrt(12 fs)``), not to a slope -1 term.
-    ``"angle"`` mode accumulates angle and publishes whole angle quanta
+    ``"angle"`` mode (generic ``"integral"``; the accelerometer's ``"velocity"``: IEEE 1293
+    velocity quantisation) accumulates angle and publishes whole angle quanta
     ``q dt`` per period, carrying the remainder (an incremental-angle output).
     The published angle never differs from the true one by more than
     ``q dt / 2``; the rate error is the first difference of an angle error
@@ -40,17 +46,14 @@ Quantisation ``q`` [rad/s]
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
+from gyro_sim.emulator.errors.spec import TermSpec, as_term_spec
 from gyro_sim.validation import ParameterError, integer, positive
-
-if TYPE_CHECKING:  # pragma: no cover
-    from gyro_sim.emulator.errors.model import ErrorModelConfig
 
 __all__ = [
     "axis_errors_are_identity",
+    "quantization_variance",
     "quantization_variance_rad2_s2",
     "quantize_rate",
     "saturate",
@@ -64,13 +67,15 @@ __all__ = [
 # --------------------------------------------------------------------------- #
 # scale factor, nonlinearity, misalignment / cross-axis sensitivity
 # --------------------------------------------------------------------------- #
-def axis_errors_are_identity(config: ErrorModelConfig) -> bool:
-    """True when ``config`` has no scale-factor, nonlinearity or axis term (sensed rate = true rate)."""
+def axis_errors_are_identity(config: TermSpec) -> bool:
+    """True when ``config`` (a TermSpec or a sensor configuration) has no scale-factor, nonlinearity or axis
+    term (sensed = true)."""
+    spec = as_term_spec(config)
     return (
-        config.scale_factor_sigma_ppm == 0 and not config.scale_factor_error_ppm
-        and config.nonlinearity_quadratic_fs == 0 and config.nonlinearity_cubic_fs == 0
-        and config.misalignment_sigma_rad == 0 and config.cross_axis_sigma == 0
-        and config.axis_matrix is None
+        spec.scale_factor_sigma_ppm == 0 and not spec.scale_factor_error_ppm
+        and spec.nonlinearity_quadratic_fs == 0 and spec.nonlinearity_cubic_fs == 0
+        and spec.misalignment_sigma_rad == 0 and spec.cross_axis_sigma == 0
+        and spec.axis_matrix is None
     )
 
 
@@ -79,10 +84,10 @@ class AxisErrors:
 
     Parameters
     ----------
-    config : ErrorModelConfig
+    config : TermSpec or a sensor configuration
         Reads ``scale_factor_*``, ``nonlinearity_*_fs``, ``misalignment_sigma_rad``,
-        ``cross_axis_sigma``, ``axis_matrix`` and ``measurement_range_rad_s``
-        (the full scale).
+        ``cross_axis_sigma``, ``axis_matrix`` and ``measurement_range``
+        (the full scale, in the sensor's unit).
     n_axes : int
         1 or 3 (axis errors need 3).
     rng_scale_factor, rng_misalignment, rng_cross_axis : numpy.random.Generator
@@ -96,39 +101,40 @@ class AxisErrors:
         Axis matrix ``A`` (row ``i``: sensitive direction of axis ``i``).
     """
 
-    def __init__(self, config: ErrorModelConfig, n_axes: int, rng_scale_factor, rng_misalignment, rng_cross_axis):
+    def __init__(self, config: TermSpec, n_axes: int, rng_scale_factor, rng_misalignment, rng_cross_axis):
         self.config = config
+        self.spec = spec = as_term_spec(config)
         self.n_axes = n = integer("n_axes", n_axes, 1)
         if n not in (1, 3):
             raise ParameterError("n_axes", n_axes, "must be 1 or 3")
-        if n == 1 and (config.misalignment_sigma_rad or config.cross_axis_sigma or config.axis_matrix is not None):
+        if n == 1 and (spec.misalignment_sigma_rad or spec.cross_axis_sigma or spec.axis_matrix is not None):
             raise ParameterError("n_axes", n_axes, "axis_matrix/misalignment/cross-axis terms need n_axes=3")
-        self.is_identity = axis_errors_are_identity(config)
+        self.is_identity = axis_errors_are_identity(spec)
         s = np.zeros(n)
-        if config.scale_factor_sigma_ppm > 0:
-            s = s + 1e-6 * config.scale_factor_sigma_ppm * rng_scale_factor.standard_normal(n)
-        if config.scale_factor_error_ppm is not None:
-            sf = np.array(config.scale_factor_error_ppm)
+        if spec.scale_factor_sigma_ppm > 0:
+            s = s + 1e-6 * spec.scale_factor_sigma_ppm * rng_scale_factor.standard_normal(n)
+        if spec.scale_factor_error_ppm is not None:
+            sf = np.array(spec.scale_factor_error_ppm)
             if sf.size not in (1, n):
                 raise ParameterError(
-                    "scale_factor_error_ppm", config.scale_factor_error_ppm, f"must have 1 or {n} entries"
+                    "scale_factor_error_ppm", spec.scale_factor_error_ppm, f"must have 1 or {n} entries"
                 )
             s = s + 1e-6 * sf
         self.scale_factor_error = s
         A = np.eye(n)
-        if config.axis_matrix is not None:
-            A = np.array(config.axis_matrix, dtype=float)
+        if spec.axis_matrix is not None:
+            A = np.array(spec.axis_matrix, dtype=float)
         elif n == 3:
             off = ~np.eye(3, dtype=bool)
-            if config.misalignment_sigma_rad > 0:
-                A[off] += config.misalignment_sigma_rad * rng_misalignment.standard_normal(6)
-            if config.cross_axis_sigma > 0:
-                A[off] += config.cross_axis_sigma * rng_cross_axis.standard_normal(6)
+            if spec.misalignment_sigma_rad > 0:
+                A[off] += spec.misalignment_sigma_rad * rng_misalignment.standard_normal(6)
+            if spec.cross_axis_sigma > 0:
+                A[off] += spec.cross_axis_sigma * rng_cross_axis.standard_normal(6)
         self.axis_matrix = A
 
     def apply(self, w: np.ndarray) -> np.ndarray:
-        """Sensed rate for true rates ``w`` of shape ``(n, n_axes)`` (rad/s)."""
-        cfg = self.config
+        """Sensed values for true values ``w`` of shape ``(n, n_axes)`` (the sensor's unit: rad/s, m/s^2)."""
+        cfg = self.spec
         if self.is_identity:
             return np.array(w, dtype=float, copy=True)
         A = self.axis_matrix
@@ -141,7 +147,7 @@ class AxisErrors:
             aw = A[0, 0] * w
         y = (1.0 + self.scale_factor_error) * aw
         if cfg.nonlinearity_quadratic_fs or cfg.nonlinearity_cubic_fs:
-            fs = cfg.measurement_range_rad_s
+            fs = cfg.measurement_range
             u = aw / fs
             y = y + fs * (cfg.nonlinearity_quadratic_fs * u * u + cfg.nonlinearity_cubic_fs * u * u * u)
         return y
@@ -155,8 +161,9 @@ class TurnOnBias:
 
     Parameters
     ----------
-    config : ErrorModelConfig
-        Reads ``turn_on_bias_sigma_rad_s`` (rad/s).
+    config : TermSpec or a sensor configuration
+        Reads ``turn_on_sigma`` (the gyro's ``turn_on_bias_sigma_rad_s``, rad/s; the
+        accelerometer's ``turn_on_bias_sigma_m_s2``, m/s^2).
     n_axes : int
         Number of axes, >= 1.
     rng : numpy.random.Generator
@@ -168,10 +175,10 @@ class TurnOnBias:
         This run's bias (rad/s).
     """
 
-    def __init__(self, config: ErrorModelConfig, n_axes: int, rng: np.random.Generator):
+    def __init__(self, config: TermSpec, n_axes: int, rng: np.random.Generator):
         self.config = config
         self.n_axes = integer("n_axes", n_axes, 1)
-        s = config.turn_on_bias_sigma_rad_s
+        s = as_term_spec(config).turn_on_sigma
         self.bias_rad_s = s * rng.standard_normal(self.n_axes) if s > 0 else np.zeros(self.n_axes)
 
     def generate(self, n: int) -> np.ndarray:
@@ -184,16 +191,17 @@ class RateRamp:
 
     Parameters
     ----------
-    config : ErrorModelConfig
-        Reads ``rate_ramp_rad_s2`` (``R``, rad/s^2).
+    config : TermSpec or a sensor configuration
+        Reads ``ramp`` (``R``: the gyro's ``rate_ramp_rad_s2``, rad/s^2).
     fs_hz : float
         Output rate (Hz).
     n_axes : int
         Number of axes, >= 1.
     """
 
-    def __init__(self, config: ErrorModelConfig, fs_hz: float, n_axes: int):
+    def __init__(self, config: TermSpec, fs_hz: float, n_axes: int):
         self.config = config
+        self.spec = as_term_spec(config)
         self.fs_hz = positive("fs_hz", fs_hz)
         self.n_axes = integer("n_axes", n_axes, 1)
         self._k = 0
@@ -203,7 +211,7 @@ class RateRamp:
         n = integer("n", n, 0)
         k = np.arange(self._k, self._k + n, dtype=float)
         self._k += n
-        r = self.config.rate_ramp_rad_s2 * (k + 0.5) / self.fs_hz
+        r = self.spec.ramp * (k + 0.5) / self.fs_hz
         return np.repeat(r[:, None], self.n_axes, axis=1)
 
 
@@ -254,44 +262,51 @@ def quantize_rate(x, quantum_rad_s: float) -> np.ndarray:
     return quantum_rad_s * np.rint(x / quantum_rad_s)
 
 
-def quantization_variance_rad2_s2(config: ErrorModelConfig) -> float:
+def quantization_variance(config: TermSpec) -> float:
     """Variance added per sample by the quantizer, uniform-error model ((rad/s)^2).
 
-    ``q^2 / 12`` in ``"rate"`` mode, ``q^2 / 6`` in ``"angle"`` mode.
+    ``q^2 / 12`` in ``"sample"`` mode (the gyro's ``"rate"``), ``q^2 / 6`` in ``"integral"`` mode
+    (the gyro's ``"angle"``), in the sensor's unit squared.
 
     Parameters
     ----------
-    config : ErrorModelConfig
-        Reads ``quantum_rad_s`` and ``quantization_mode``.
+    config : TermSpec or a sensor configuration
+        Reads ``quantum`` (the sensor's unit) and ``quantization_mode``.
     """
-    q2 = config.quantum_rad_s**2
-    return q2 / 12.0 if config.quantization_mode == "rate" else q2 / 6.0
+    spec = as_term_spec(config)
+    q2 = spec.quantum**2
+    return q2 / 12.0 if spec.quantization_mode == "sample" else q2 / 6.0
+
+
+#: the gyro's name of :func:`quantization_variance` ((rad/s)^2 for a gyro configuration)
+quantization_variance_rad2_s2 = quantization_variance
 
 
 class Quantizer:
-    """Stateful quantizer (the state matters only in ``"angle"`` mode).
+    """Stateful quantizer (the state matters only in ``"integral"`` mode, the gyro's ``"angle"``).
 
     Parameters
     ----------
-    config : ErrorModelConfig
-        Reads ``quantum_rad_s`` (rad/s) and ``quantization_mode``.
+    config : TermSpec or a sensor configuration
+        Reads ``quantum`` (the sensor's unit) and ``quantization_mode``.
     n_axes : int
         Number of axes, >= 1.
     """
 
-    def __init__(self, config: ErrorModelConfig, n_axes: int):
+    def __init__(self, config: TermSpec, n_axes: int):
         self.config = config
+        self.spec = as_term_spec(config)
         self.n_axes = integer("n_axes", n_axes, 1)
         self._acc = np.zeros(self.n_axes)  # accumulated angle in quanta of q*dt
         self._count = np.zeros(self.n_axes)  # quanta published so far
 
     def apply(self, x) -> np.ndarray:
         """Quantize the next block ``x`` of shape ``(n, n_axes)`` (rad/s)."""
-        q = self.config.quantum_rad_s
+        q = self.spec.quantum
         x = np.asarray(x, dtype=float)
         if q == 0:
             return x.copy()
-        if self.config.quantization_mode == "rate":
+        if self.spec.quantization_mode == "sample":
             return quantize_rate(x, q)
         if x.shape[0] == 0:
             return x.copy()

@@ -1,10 +1,15 @@
 """The IEEE Std 952 gyro error model: its configuration and the streaming model composing the terms.
 
 :class:`ErrorModelConfig` declares every error parameter (name, default, unit,
-meaning and valid range); :class:`ImuErrorModel` composes the terms of
-:mod:`~gyro_sim.emulator.errors.stochastic` and
+meaning and valid range) and maps it onto the sensor-neutral
+:class:`~gyro_sim.emulator.errors.spec.TermSpec` (:attr:`ErrorModelConfig.TERM_FIELDS`);
+:class:`ImuErrorModel` is the gyro (rad/s) face of
+:class:`~gyro_sim.emulator.errors.streaming.SensorErrorModel`, which composes
+the terms of :mod:`~gyro_sim.emulator.errors.stochastic` and
 :mod:`~gyro_sim.emulator.errors.deterministic`, each drawing from its own
-stream (:mod:`~gyro_sim.emulator.errors.seeding`, :data:`TERM_STREAMS`).
+stream (:mod:`~gyro_sim.emulator.errors.seeding`, :data:`TERM_STREAMS`). The
+accelerometer (IEEE Std 1293) uses the same terms and the same code in m/s^2:
+:mod:`~gyro_sim.emulator.errors.accel`.
 
 Conventions
 -----------
@@ -50,84 +55,21 @@ References
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
-from numbers import Real
-from typing import Mapping, NamedTuple
+from typing import Mapping
 
 import numpy as np
 
-from gyro_sim.emulator.errors.deterministic import (
-    AxisErrors,
-    Quantizer,
-    RateRamp,
-    TurnOnBias,
-    axis_errors_are_identity,
-    quantization_variance_rad2_s2,
-    saturate,
-)
-from gyro_sim.emulator.errors.flicker_bank import gauss_markov_allan_variance
-from gyro_sim.emulator.errors.seeding import spawn_generators
-from gyro_sim.emulator.errors.stochastic import (
-    BiasInstability,
-    RateRandomWalk,
-    WhiteRateNoise,
-    bias_instability_bank,
-    bias_instability_variance_rad2_s2,
-    white_sample_sigma_rad_s,
-)
-from gyro_sim.validation import ParameterError, choice, integer, nonnegative, positive, real
+from gyro_sim.emulator.errors.spec import TermSpec, check_terms
+from gyro_sim.emulator.errors.streaming import TERM_STREAMS, ErrorModelOutput, SensorErrorModel
+from gyro_sim.validation import ParameterError, integer
 
 __all__ = ["TERM_STREAMS", "ErrorModelConfig", "ErrorModelOutput", "ImuErrorModel"]
-
-#: Names of the random streams the combined model draws from.
-TERM_STREAMS = (
-    "white",
-    "bias_instability",
-    "rate_random_walk",
-    "turn_on_bias",
-    "scale_factor",
-    "misalignment",
-    "cross_axis",
-)
-
-#: Samples processed per internal chunk (bounds memory; output is unaffected).
-_CHUNK = 1 << 15
 
 
 # --------------------------------------------------------------------------- #
 # configuration
 # --------------------------------------------------------------------------- #
-def _axis_tuple(field: str, value):
-    """``None``, or a number or 1/3 numbers as a tuple of finite floats."""
-    if value is None:
-        return None
-    if isinstance(value, Real) and not isinstance(value, bool):
-        return (real(field, value),)
-    try:
-        vals = tuple(value)
-    except TypeError:
-        raise ParameterError(field, value, "must be a number or a sequence of numbers") from None
-    if len(vals) not in (1, 3):
-        raise ParameterError(field, value, "must have 1 or 3 entries")
-    return tuple(real(field, v) for v in vals)
-
-
-def _matrix(field: str, value):
-    """``None``, or a finite 3x3 matrix as a tuple of row tuples of floats."""
-    if value is None:
-        return None
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(field, value, "must be a 3x3 matrix of numbers") from None
-    if arr.shape != (3, 3):
-        raise ParameterError(field, value, "must be a 3x3 matrix")
-    if not np.all(np.isfinite(arr)):
-        raise ParameterError(field, value, "must be finite")
-    return tuple(tuple(float(v) for v in row) for row in arr)
-
-
 @dataclass(frozen=True)
 class ErrorModelConfig:
     """All gyro error terms: the one declaration of every error parameter.
@@ -215,82 +157,59 @@ class ErrorModelConfig:
     cross_axis_sigma: float = 0.0
     axis_matrix: tuple | None = None
 
+    #: the field of each generic term (:class:`~gyro_sim.emulator.errors.spec.TermSpec`)
+    TERM_FIELDS = {
+        "white_density": "angle_random_walk_rad_s_rthz",
+        "bias_instability": "bias_instability_rad_s",
+        "bias_instability_tau_min_s": "bias_instability_tau_min_s",
+        "bias_instability_tau_max_s": "bias_instability_tau_max_s",
+        "bias_instability_poles_per_decade": "bias_instability_poles_per_decade",
+        "random_walk": "rate_random_walk_rad_s_rts",
+        "ramp": "rate_ramp_rad_s2",
+        "turn_on_sigma": "turn_on_bias_sigma_rad_s",
+        "quantum": "quantum_rad_s",
+        "quantization_mode": "quantization_mode",
+        "measurement_range": "measurement_range_rad_s",
+        "scale_factor_sigma_ppm": "scale_factor_sigma_ppm",
+        "scale_factor_error_ppm": "scale_factor_error_ppm",
+        "nonlinearity_quadratic_fs": "nonlinearity_quadratic_fs",
+        "nonlinearity_cubic_fs": "nonlinearity_cubic_fs",
+        "misalignment_sigma_rad": "misalignment_sigma_rad",
+        "cross_axis_sigma": "cross_axis_sigma",
+        "axis_matrix": "axis_matrix",
+    }
+    #: quantisation modes: the gyro's name -> the generic one
+    QUANTIZATION_MODES = {"rate": "sample", "angle": "integral"}
+
     def __post_init__(self):
-        if self.measurement_range_rad_s is not None:
-            positive("measurement_range_rad_s", self.measurement_range_rad_s)
-        if (self.nonlinearity_quadratic_fs or self.nonlinearity_cubic_fs) and self.measurement_range_rad_s is None:
-            field = "nonlinearity_quadratic_fs" if self.nonlinearity_quadratic_fs else "nonlinearity_cubic_fs"
-            raise ParameterError(field, getattr(self, field), "needs measurement_range_rad_s (the full scale)")
-        # stochastic terms
-        nonnegative("angle_random_walk_rad_s_rthz", self.angle_random_walk_rad_s_rthz)
-        nonnegative("bias_instability_rad_s", self.bias_instability_rad_s)
-        lo = positive("bias_instability_tau_min_s", self.bias_instability_tau_min_s)
-        hi = positive("bias_instability_tau_max_s", self.bias_instability_tau_max_s)
-        if not hi > lo:
-            raise ParameterError("bias_instability_tau_max_s", self.bias_instability_tau_max_s,
-                                 f"must be > bias_instability_tau_min_s={self.bias_instability_tau_min_s!r}")
-        if integer("bias_instability_poles_per_decade", self.bias_instability_poles_per_decade, 1) > 10:
-            raise ParameterError("bias_instability_poles_per_decade", self.bias_instability_poles_per_decade,
-                                 "must be an integer in [1, 10]")
-        nonnegative("rate_random_walk_rad_s_rts", self.rate_random_walk_rad_s_rts)
-        # run-constant and deterministic terms
-        nonnegative("rate_ramp_rad_s2", self.rate_ramp_rad_s2)
-        nonnegative("turn_on_bias_sigma_rad_s", self.turn_on_bias_sigma_rad_s)
-        nonnegative("quantum_rad_s", self.quantum_rad_s)
-        choice("quantization_mode", self.quantization_mode, ("rate", "angle"))
-        nonnegative("scale_factor_sigma_ppm", self.scale_factor_sigma_ppm)
-        sf = _axis_tuple("scale_factor_error_ppm", self.scale_factor_error_ppm)
-        if sf is not None and min(sf) <= -1e6:
-            raise ParameterError("scale_factor_error_ppm", self.scale_factor_error_ppm, "must be > -1e6 ppm")
-        for name in ("nonlinearity_quadratic_fs", "nonlinearity_cubic_fs"):
-            v = real(name, getattr(self, name))
-            if abs(v) >= 1:
-                raise ParameterError(name, v, "must satisfy |value| < 1 (fraction of full scale)")
-        nonnegative("misalignment_sigma_rad", self.misalignment_sigma_rad)
-        nonnegative("cross_axis_sigma", self.cross_axis_sigma)
-        mat = _matrix("axis_matrix", self.axis_matrix)
-        if mat is not None and (self.misalignment_sigma_rad or self.cross_axis_sigma):
-            raise ParameterError("axis_matrix", mat,
-                                 "give either axis_matrix or misalignment_sigma_rad/cross_axis_sigma")
-        object.__setattr__(self, "scale_factor_error_ppm", sf)
-        object.__setattr__(self, "axis_matrix", mat)
+        terms = check_terms({g: getattr(self, f) for g, f in self.TERM_FIELDS.items()}, self.TERM_FIELDS,
+                            self.QUANTIZATION_MODES)
+        object.__setattr__(self, "scale_factor_error_ppm", terms["scale_factor_error_ppm"])
+        object.__setattr__(self, "axis_matrix", terms["axis_matrix"])
+        object.__setattr__(self, "_terms", TermSpec(**terms))
+
+    def term_spec(self) -> TermSpec:
+        """The terms in the sensor-neutral form the term modules read (unit rad/s)."""
+        return self._terms
 
     def replace(self, **changes) -> ErrorModelConfig:
         """Copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
 
+
 # --------------------------------------------------------------------------- #
 # the streaming model
 # --------------------------------------------------------------------------- #
-class ErrorModelOutput(NamedTuple):
-    """Result of :meth:`ImuErrorModel.apply_detailed`.
-
-    Attributes
-    ----------
-    measured_rad_s : numpy.ndarray
-        Published rates ``(n, n_axes)`` (rad/s).
-    saturated : numpy.ndarray of bool
-        Samples clipped by the measurement range.
-    components : dict of str to numpy.ndarray
-        Additive parts ``(n, n_axes)`` (rad/s): ``"sensed"`` (true rate through
-        scale factor/axes), ``"turn_on_bias"``, ``"rate_ramp"``, ``"white"``,
-        ``"bias_instability"``, ``"rate_random_walk"``; their sum, saturated
-        and quantized, is ``measured_rad_s``.
-    """
-
-    measured_rad_s: np.ndarray
-    saturated: np.ndarray
-    components: dict
-
-
-class ImuErrorModel:
+class ImuErrorModel(SensorErrorModel):
     """Streaming gyro error model: true rates in, published rates out.
 
     Processing of each sample (all terms independent, each from its own stream):
     ``sensed = AxisErrors(true)``; ``+ turn-on bias + ramp + white + bias
     instability + rate random walk``; saturate to the measurement range;
-    quantize.
+    quantize (:class:`~gyro_sim.emulator.errors.streaming.SensorErrorModel`,
+    whose methods :meth:`apply`, :meth:`apply_with_flags`, :meth:`apply_detailed`
+    and :meth:`clip` take and return rad/s here).
 
     Parameters
     ----------
@@ -327,179 +246,14 @@ class ImuErrorModel:
             raise TypeError("config must be an ErrorModelConfig")
         if integer("n_axes", n_axes) not in (1, 3):
             raise ParameterError("n_axes", n_axes, "must be 1 or 3")
-        self.n_axes = int(n_axes)
-        gens = spawn_generators(seed, TERM_STREAMS)
-        if generators is not None:
-            unknown = set(generators) - set(TERM_STREAMS)
-            if unknown:
-                raise ValueError(f"generators: unknown stream names {sorted(unknown)}; known: {TERM_STREAMS}")
-            gens.update(generators)
-        self._gens = gens
-        cfg = self.config
-        self._turn_on = TurnOnBias(cfg, self.n_axes, gens["turn_on_bias"])
-        self._axes = AxisErrors(cfg, self.n_axes, gens["scale_factor"], gens["misalignment"], gens["cross_axis"])
-        self._quantizer = Quantizer(cfg, self.n_axes)
-        self._fs: float | None = None
-        self._white = self._bias = self._rrw = self._ramp = None
-        self._passive = self.passive
-        if fs_hz is not None:
-            self._bind(fs_hz)
-
-    # ----------------------------------------------------------------- state
-    def _bind(self, fs_hz) -> None:
-        fs = positive("fs_hz", fs_hz)
-        if self._fs is None:
-            cfg, g, n = self.config, self._gens, self.n_axes
-            self._white = WhiteRateNoise(cfg, fs, n, g["white"])
-            self._bias = BiasInstability(cfg, fs, n, g["bias_instability"])
-            self._rrw = RateRandomWalk(cfg, fs, n, g["rate_random_walk"])
-            self._ramp = RateRamp(cfg, fs, n)
-            self._fs = fs
-        elif fs != self._fs:
-            raise ParameterError("fs_hz", fs_hz, f"the model is bound to fs_hz={self._fs!r}")
-
-    @property
-    def fs_hz(self) -> float | None:
-        """Bound output rate (Hz), ``None`` before the first :meth:`apply`."""
-        return self._fs
+        super().__init__(self.config.term_spec(), n_axes, seed, fs_hz=fs_hz, generators=generators,
+                         input_name="true_rate_rad_s")
 
     @property
     def turn_on_bias_rad_s(self) -> np.ndarray:
         """This run's turn-on bias per axis (rad/s)."""
-        return self._turn_on.bias_rad_s.copy()
+        return self.turn_on_bias
 
-    @property
-    def scale_factor_error(self) -> np.ndarray:
-        """This run's scale-factor error per axis (fraction)."""
-        return self._axes.scale_factor_error.copy()
-
-    @property
-    def axis_matrix(self) -> np.ndarray:
-        """This run's axis matrix ``A`` (sensed = diag(1+s) A true)."""
-        return self._axes.axis_matrix.copy()
-
-    @property
-    def bias_instability_flat_band_s(self) -> tuple:
-        """Flat (2 %) band (s) of the bias-instability Allan floor (needs ``fs_hz``)."""
-        if self._bias is None:
-            raise RuntimeError("fs_hz not bound yet")
-        return self._bias.flat_band_s
-
-    @property
-    def passive(self) -> bool:
-        """True when only saturation and quantisation act (no noise, bias or axis terms)."""
-        c = self.config
-        return (
-            c.angle_random_walk_rad_s_rthz == 0
-            and c.bias_instability_rad_s == 0
-            and c.rate_random_walk_rad_s_rts == 0
-            and c.rate_ramp_rad_s2 == 0
-            and c.turn_on_bias_sigma_rad_s == 0
-            and axis_errors_are_identity(c)
-        )
-
-    @property
-    def clip_only(self) -> bool:
-        """Only the range saturation acts (no noise, bias, axis terms or quantum): :meth:`clip` suffices."""
-        return self._passive and self.config.quantum_rad_s == 0
-
-    # ------------------------------------------------------------ generation
-    def _validate(self, true_rate_rad_s):
-        x = np.asarray(true_rate_rad_s, dtype=float)
-        one_d = x.ndim == 1 and self.n_axes == 1
-        if one_d:
-            x = x[:, None]
-        if x.ndim != 2 or x.shape[1] != self.n_axes:
-            raise ValueError(f"true_rate_rad_s: expected shape (n, {self.n_axes}), got {np.shape(true_rate_rad_s)}")
-        bad = ~np.isfinite(x)
-        if bad.any():
-            k, ax = (int(v) for v in np.argwhere(bad)[0])
-            raise ValueError(f"true_rate_rad_s[axis {ax}] is not finite (sample {k}: {x[k, ax]!r})")
-        return x, one_d
-
-    def _run(self, x: np.ndarray, detailed: bool):
-        n = x.shape[0]
-        if not detailed and self._passive:  # fast path (the per-period node call): nothing to generate
-            y, sat = saturate(x, self.config.measurement_range_rad_s)
-            return self._quantizer.apply(y), sat, None
-        out = np.empty_like(x)
-        sat = np.zeros(x.shape, dtype=bool)
-        parts = ("sensed", "turn_on_bias", "rate_ramp", "white", "bias_instability", "rate_random_walk")
-        comps = {k: np.empty_like(x) for k in parts} if detailed else None
-        range_rad_s = self.config.measurement_range_rad_s
-        for s in range(0, n, _CHUNK):
-            e = min(n, s + _CHUNK)
-            blk = x[s:e]
-            terms = (
-                self._axes.apply(blk),
-                self._turn_on.generate(e - s),
-                self._ramp.generate(e - s),
-                self._white.generate(e - s),
-                self._bias.generate(e - s),
-                self._rrw.generate(e - s),
-            )
-            y = terms[0] + terms[1]
-            for t in terms[2:]:
-                y = y + t
-            y, flags = saturate(y, range_rad_s)
-            out[s:e] = self._quantizer.apply(y)
-            sat[s:e] = flags
-            if detailed:
-                for k, t in zip(parts, terms, strict=False):
-                    comps[k][s:e] = t
-        return out, sat, comps
-
-    def apply(self, true_rate_rad_s, fs_hz: float) -> np.ndarray:
-        """Published rates for the next block of true rates.
-
-        Parameters
-        ----------
-        true_rate_rad_s : array_like, shape (n, n_axes) (or (n,) when n_axes == 1)
-            True body rates (rad/s), one per output period.
-        fs_hz : float
-            Output rate (Hz); must equal the bound rate after the first call.
-
-        Returns
-        -------
-        numpy.ndarray
-            Measured rates (rad/s), same shape as the input.
-
-        Raises
-        ------
-        ValueError
-            Non-finite input (names the axis) or a changed ``fs_hz``; the
-            state is left untouched.
-        """
-        x, one_d = self._validate(true_rate_rad_s)
-        self._bind(fs_hz)
-        out, _, _ = self._run(x, False)
-        return out[:, 0] if one_d else out
-
-    def clip(self, x: np.ndarray):
-        """The whole model when :attr:`clip_only`: ``(clipped, saturated)`` (the node's per-period call).
-
-        ``x`` is the model's input, an already validated ``(n, n_axes)`` float
-        array (rad/s); the result is that of :meth:`apply_with_flags`.
-        """
-        return saturate(x, self.config.measurement_range_rad_s)
-
-    def apply_with_flags(self, true_rate_rad_s, fs_hz: float):
-        """Like :meth:`apply`, also returning the saturation flags: ``(measured, saturated)``."""
-        x, one_d = self._validate(true_rate_rad_s)
-        self._bind(fs_hz)
-        out, sat, _ = self._run(x, False)
-        return (out[:, 0], sat[:, 0]) if one_d else (out, sat)
-
-    def apply_detailed(self, true_rate_rad_s, fs_hz: float) -> ErrorModelOutput:
-        """Like :meth:`apply`, also returning saturation flags and the components."""
-        x, one_d = self._validate(true_rate_rad_s)
-        self._bind(fs_hz)
-        out, sat, comps = self._run(x, True)
-        if one_d:
-            return ErrorModelOutput(out[:, 0], sat[:, 0], {k: v[:, 0] for k, v in comps.items()})
-        return ErrorModelOutput(out, sat, comps)
-
-    # ------------------------------------------------------------- statistics
     def variance_breakdown(self, fs_hz: float) -> dict:
         """Per-term variance figures of the published samples at ``fs_hz`` (Hz).
 
@@ -517,11 +271,8 @@ class ImuErrorModel:
             run), ``"rate_ramp_rad_s2"`` (deterministic). Saturation, scale
             factor and axis errors act on the signal, not on the noise.
         """
-        fs = positive("fs_hz", fs_hz)
+        white, bias, quant = self.variance_terms(fs_hz)
         cfg = self.config
-        white = white_sample_sigma_rad_s(cfg, fs) ** 2
-        bias = bias_instability_variance_rad2_s2(cfg, fs)
-        quant = quantization_variance_rad2_s2(cfg)
         return {
             "white_rad2_s2": white,
             "bias_instability_rad2_s2": bias,
@@ -533,7 +284,7 @@ class ImuErrorModel:
         }
 
     def sample_variance_rad2_s2(self, fs_hz: float) -> np.ndarray:
-        """Variance of the published samples from the stationary terms, per axis.
+        """Variance of the published samples from the stationary terms, per axis ((rad/s)^2).
 
         White noise (``N^2 fs``) + bias-instability process variance +
         quantization (uniform model). Excludes the rate random walk
@@ -551,32 +302,4 @@ class ImuErrorModel:
         numpy.ndarray, shape (n_axes,)
             (rad/s)^2.
         """
-        v = self.variance_breakdown(fs_hz)["stationary_total_rad2_s2"]
-        return np.full(self.n_axes, v)
-
-    def theoretical_adev(self, taus_s, fs_hz: float) -> np.ndarray:
-        """Allan deviation (rad/s) of the error terms at the averaging times ``taus_s`` (s).
-
-        Sum of the Allan variances of white noise, the sampled flicker bank at
-        ``fs_hz`` (Hz), rate random walk, ramp and, in ``"angle"`` mode, angle
-        quantization (``3 Q^2 / tau^2``); rate-mode quantization is counted as
-        white (``q^2 / (12 fs tau)``).
-        """
-        fs = positive("fs_hz", fs_hz)
-        cfg = self.config
-        tau = np.asarray(taus_s, dtype=float)
-        av = cfg.angle_random_walk_rad_s_rthz**2 / tau
-        av = av + cfg.rate_random_walk_rad_s_rts**2 * tau / 3.0 + 0.5 * (cfg.rate_ramp_rad_s2 * tau) ** 2
-        if cfg.bias_instability_rad_s > 0:
-            bank = bias_instability_bank(cfg, fs)
-            B2 = cfg.bias_instability_rad_s**2
-            for T, w in zip(bank.corr_times_s, bank.unit_variances, strict=False):
-                av = av + gauss_markov_allan_variance(tau, T, B2 * w, fs)
-        q = cfg.quantum_rad_s
-        if q > 0:
-            if cfg.quantization_mode == "rate":
-                av = av + q * q / 12.0 / (fs * tau)
-            else:
-                Q = q / fs / math.sqrt(12.0)
-                av = av + 3.0 * Q * Q / tau**2
-        return np.sqrt(av)
+        return self.sample_variance(fs_hz)

@@ -4,9 +4,12 @@ Each generator produces the error of the published samples at the output rate
 ``fs_hz`` (sample ``k`` is the average of the continuous rate over
 ``[k dt, (k+1) dt)``, ``dt = 1 / fs_hz``), block by block, from its own
 :class:`numpy.random.Generator`; generating a run in blocks of any size is
-bit-identical to one block. The parameters are read from an
-:class:`~gyro_sim.emulator.errors.model.ErrorModelConfig`, where they are
-declared.
+bit-identical to one block. The terms read a sensor-neutral
+:class:`~gyro_sim.emulator.errors.spec.TermSpec` (or a sensor configuration
+through its ``term_spec()``): the equations below are written for the gyro
+(unit rad/s) and hold unchanged for the accelerometer (unit m/s^2, IEEE 1293:
+velocity random walk ``N`` [m/s^2/sqrt(Hz)] = [m/s/sqrt(s)], bias instability
+``B`` [m/s^2], acceleration random walk ``K`` [m/s^2/sqrt(s)]).
 
 White rate noise / angle random walk ``N`` [rad/s/sqrt(Hz)] = [rad/sqrt(s)]
     Defined by the Allan deviation ``sigma_A(tau) = N / sqrt(tau)`` (IEEE 952
@@ -40,20 +43,19 @@ Rate random walk ``K`` [rad/s/sqrt(s)]
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.signal import lfilter
 
 from gyro_sim.emulator.errors.flicker_bank import FlickerBank, flicker_bank
+from gyro_sim.emulator.errors.spec import TermSpec, as_term_spec
 from gyro_sim.validation import integer, positive
 
-if TYPE_CHECKING:  # pragma: no cover
-    from gyro_sim.emulator.errors.model import ErrorModelConfig
-
 __all__ = [
+    "white_sample_sigma",
     "white_sample_sigma_rad_s",
     "bias_instability_bank",
+    "bias_instability_variance",
     "bias_instability_variance_rad2_s2",
     "WhiteRateNoise",
     "BiasInstability",
@@ -64,17 +66,22 @@ __all__ = [
 # --------------------------------------------------------------------------- #
 # white rate noise
 # --------------------------------------------------------------------------- #
-def white_sample_sigma_rad_s(config: ErrorModelConfig, fs_hz: float) -> float:
-    """Standard deviation of one published sample of white rate noise, ``N sqrt(fs)`` (rad/s).
+def white_sample_sigma(config: TermSpec, fs_hz: float) -> float:
+    """Standard deviation of one published sample of white noise, ``N sqrt(fs)`` (the sensor's unit).
 
     Parameters
     ----------
-    config : ErrorModelConfig
-        Reads ``angle_random_walk_rad_s_rthz`` (``N``, rad/s/sqrt(Hz)).
+    config : TermSpec or a sensor configuration
+        Reads ``white_density`` (``N``: the gyro's ``angle_random_walk_rad_s_rthz``, rad/s/sqrt(Hz);
+        the accelerometer's ``velocity_random_walk_m_s2_rthz``, m/s^2/sqrt(Hz)).
     fs_hz : float
         Output rate (Hz), > 0.
     """
-    return config.angle_random_walk_rad_s_rthz * math.sqrt(positive("fs_hz", fs_hz))
+    return as_term_spec(config).white_density * math.sqrt(positive("fs_hz", fs_hz))
+
+
+#: the gyro's name of :func:`white_sample_sigma` (rad/s for a gyro configuration)
+white_sample_sigma_rad_s = white_sample_sigma
 
 
 class WhiteRateNoise:
@@ -82,8 +89,8 @@ class WhiteRateNoise:
 
     Parameters
     ----------
-    config : ErrorModelConfig
-        Reads ``angle_random_walk_rad_s_rthz``.
+    config : TermSpec or a sensor configuration
+        Reads ``white_density``.
     fs_hz : float
         Output rate (Hz).
     n_axes : int
@@ -92,12 +99,12 @@ class WhiteRateNoise:
         Private stream of this term.
     """
 
-    def __init__(self, config: ErrorModelConfig, fs_hz: float, n_axes: int, rng: np.random.Generator):
+    def __init__(self, config: TermSpec, fs_hz: float, n_axes: int, rng: np.random.Generator):
         self.config = config
         self.fs_hz = positive("fs_hz", fs_hz)
         self.n_axes = integer("n_axes", n_axes, 1)
         self._rng = rng
-        self.sigma_rad_s = white_sample_sigma_rad_s(config, self.fs_hz)
+        self.sigma_rad_s = white_sample_sigma(config, self.fs_hz)  # the sensor's unit (rad/s for the gyro)
 
     @property
     def sample_variance_rad2_s2(self) -> float:
@@ -115,36 +122,43 @@ class WhiteRateNoise:
 # --------------------------------------------------------------------------- #
 # bias instability (flicker) as a Gauss-Markov bank
 # --------------------------------------------------------------------------- #
-def bias_instability_bank(config: ErrorModelConfig, fs_hz: float) -> FlickerBank:
-    """The calibrated flicker bank (for ``B = 1`` rad/s) of ``config`` at output rate ``fs_hz``.
+def bias_instability_bank(config: TermSpec, fs_hz: float) -> FlickerBank:
+    """The calibrated flicker bank (for ``B = 1`` unit) of ``config`` at output rate ``fs_hz``.
 
     Parameters
     ----------
-    config : ErrorModelConfig
+    config : TermSpec or a sensor configuration
         Reads ``bias_instability_tau_min_s``, ``bias_instability_tau_max_s`` (s)
         and ``bias_instability_poles_per_decade``.
     fs_hz : float
         Output rate (Hz), > 0.
     """
+    spec = as_term_spec(config)
     return flicker_bank(
-        float(config.bias_instability_tau_min_s), float(config.bias_instability_tau_max_s),
-        int(config.bias_instability_poles_per_decade), positive("fs_hz", fs_hz),
+        float(spec.bias_instability_tau_min_s), float(spec.bias_instability_tau_max_s),
+        int(spec.bias_instability_poles_per_decade), positive("fs_hz", fs_hz),
     )
 
 
-def bias_instability_variance_rad2_s2(config: ErrorModelConfig, fs_hz: float) -> float:
-    """Stationary variance of the bias-instability process, ``B^2 sum w_i`` ((rad/s)^2).
+def bias_instability_variance(config: TermSpec, fs_hz: float) -> float:
+    """Stationary variance of the bias-instability process, ``B^2 sum w_i`` (the sensor's unit squared).
 
     Parameters
     ----------
-    config : ErrorModelConfig
-        Reads ``bias_instability_rad_s`` (``B``, rad/s) and the bank parameters.
+    config : TermSpec or a sensor configuration
+        Reads ``bias_instability`` (``B``: rad/s for the gyro, m/s^2 for the accelerometer) and the bank
+        parameters.
     fs_hz : float
         Output rate (Hz), > 0.
     """
-    if config.bias_instability_rad_s == 0.0:
+    spec = as_term_spec(config)
+    if spec.bias_instability == 0.0:
         return 0.0
-    return config.bias_instability_rad_s**2 * math.fsum(bias_instability_bank(config, fs_hz).unit_variances)
+    return spec.bias_instability**2 * math.fsum(bias_instability_bank(spec, fs_hz).unit_variances)
+
+
+#: the gyro's name of :func:`bias_instability_variance` ((rad/s)^2 for a gyro configuration)
+bias_instability_variance_rad2_s2 = bias_instability_variance
 
 
 class BiasInstability:
@@ -155,8 +169,8 @@ class BiasInstability:
 
     Parameters
     ----------
-    config : ErrorModelConfig
-        Reads ``bias_instability_rad_s`` and the bank parameters.
+    config : TermSpec or a sensor configuration
+        Reads ``bias_instability`` and the bank parameters.
     fs_hz : float
         Output rate (Hz).
     n_axes : int
@@ -175,18 +189,19 @@ class BiasInstability:
         (NaN when ``B = 0``).
     """
 
-    def __init__(self, config: ErrorModelConfig, fs_hz: float, n_axes: int, rng: np.random.Generator):
+    def __init__(self, config: TermSpec, fs_hz: float, n_axes: int, rng: np.random.Generator):
         self.config = config
         self.fs_hz = positive("fs_hz", fs_hz)
         self.n_axes = integer("n_axes", n_axes, 1)
         self._rng = rng
-        B = config.bias_instability_rad_s
+        spec = as_term_spec(config)
+        B = spec.bias_instability
         if B == 0.0:
             self.corr_times_s = np.zeros(0)
             self.process_variances_rad2_s2 = np.zeros(0)
             self.flat_band_s = (float("nan"), float("nan"))
         else:
-            bank = bias_instability_bank(config, self.fs_hz)
+            bank = bias_instability_bank(spec, self.fs_hz)
             self.corr_times_s = np.array(bank.corr_times_s)
             self.process_variances_rad2_s2 = B * B * np.array(bank.unit_variances)
             self.flat_band_s = bank.flat_band_s
@@ -228,8 +243,9 @@ class RateRandomWalk:
 
     Parameters
     ----------
-    config : ErrorModelConfig
-        Reads ``rate_random_walk_rad_s_rts`` (``K``, rad/s/sqrt(s)).
+    config : TermSpec or a sensor configuration
+        Reads ``random_walk`` (``K``: the gyro's ``rate_random_walk_rad_s_rts``, rad/s/sqrt(s); the
+        accelerometer's ``acceleration_random_walk_m_s2_rts``, m/s^2/sqrt(s)).
     fs_hz : float
         Output rate (Hz).
     n_axes : int
@@ -238,12 +254,12 @@ class RateRandomWalk:
         Private stream of this term.
     """
 
-    def __init__(self, config: ErrorModelConfig, fs_hz: float, n_axes: int, rng: np.random.Generator):
+    def __init__(self, config: TermSpec, fs_hz: float, n_axes: int, rng: np.random.Generator):
         self.config = config
         self.fs_hz = positive("fs_hz", fs_hz)
         self.n_axes = integer("n_axes", n_axes, 1)
         self._rng = rng
-        self._scale = config.rate_random_walk_rad_s_rts / math.sqrt(self.fs_hz)
+        self._scale = as_term_spec(config).random_walk / math.sqrt(self.fs_hz)
         self._w = np.zeros(self.n_axes)
 
     def generate(self, n: int) -> np.ndarray:

@@ -31,6 +31,8 @@ emulator:
   lpf_cutoff_hz: 172.25
   pickoff_noise_f_rthz: 2.0e-21
   measurement_range_rad_s: 34.90658503988659
+accelerometer:
+  grade: consumer  # datasheet-class figures: gyro_sim.design.presets.ACCEL_GRADES
 design:
   temperature_k: 300.0
   damping:

@@ -32,6 +32,8 @@ emulator:
   lpf_cutoff_hz: 50.0
   pickoff_noise_f_rthz: 2.0e-21
   measurement_range_rad_s: 34.90658503988659
+accelerometer:
+  grade: industrial  # datasheet-class figures: gyro_sim.design.presets.ACCEL_GRADES
 design:
   temperature_k: 300.0
   damping:

@@ -31,6 +31,8 @@ emulator:
   lpf_cutoff_hz: 8.46
   pickoff_noise_f_rthz: 2.0e-21
   measurement_range_rad_s: 8.726646259971648
+accelerometer:
+  grade: tactical  # datasheet-class figures: gyro_sim.design.presets.ACCEL_GRADES
 design:
   temperature_k: 300.0
   damping:

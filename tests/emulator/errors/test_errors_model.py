@@ -219,7 +219,8 @@ def test_signed_coefficients_are_normalised():
 
 def test_package_reexports_the_model_api():
     assert errors.ErrorModelConfig is ErrorModelConfig and errors.ImuErrorModel is ImuErrorModel
-    assert sorted(errors.__all__) == ["ErrorModelConfig", "ErrorModelOutput", "ImuErrorModel"]
+    assert sorted(errors.__all__) == ["AccelErrorModel", "AccelErrorModelConfig", "ErrorModelConfig",
+                                      "ErrorModelOutput", "ImuErrorModel"]
     # every error parameter is a field of the one config, with its default
     names = [f.name for f in dataclasses.fields(ErrorModelConfig)]
     assert len(names) == len(set(names)) == 18
