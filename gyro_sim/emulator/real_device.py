@@ -279,7 +279,9 @@ class RealDevice:
                 self._rebuild(float(temps[k0]), planes[k0])
             if k1 > k0:
                 extra = self._extras(temps[k0:k1], planes[k0:k1], None if tone is None else tone[k0:k1])
-                parts.append(emu._run_physics(w[k0:k1], extra))
+                loops = getattr(emu, "_loops", None)
+                physics = emu._run_physics if loops is None else loops.run_physics
+                parts.append(physics(w[k0:k1], extra))
         phys = tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
         out = emu._assemble(w, phys)
         out.device_temperature_k = temps
@@ -347,6 +349,8 @@ class RealDevice:
             if key not in at_t:  # like devices: one interpolation at T, then each axis' own g-shift
                 at_t[key] = self._table(i).model(T)
             out.append(self._table(i).accelerate(at_t[key], T, planes[i]))
+        if getattr(emu, "_loops", None) is not None:  # the loops' actuators on the environment's operating point
+            out = [emu._loops.actuate(i, m) for i, m in enumerate(out)]
         return out
 
     def exact_model(self, i: int, temperature_k: float):
@@ -412,7 +416,7 @@ class RealDevice:
         maps = []
         for i, m in enumerate(emu.models):
             key = (self._dev_keys[i], self._tone_key(i), tuple(planes[i]))
-            if key not in shared and T != float(emu.config.temperature_k):  # a temperature window's maps
+            if key not in shared and T != float(emu.config.temperature_k) and getattr(emu, "_loops", None) is None:
                 shared[key] = ThermalAxisMaps(self._map_table(integ, i, planes[i]), T, n_det, rank, n_rows)
             elif key not in shared:
                 fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
@@ -500,6 +504,7 @@ class RealDevice:
     def _epochs_ok(self, w: np.ndarray) -> bool:
         integ = self.emu._out_int
         return (integ is not None and hasattr(integ, "maps") and integ._xi_source is None and w.shape[0] > 1
+                and getattr(self.emu, "_loops", None) is None
                 and bool(np.all(w == w[0])))
 
     #: periods per batch of the held-rate epochs path (as the engine's output-rate batches)

@@ -1,0 +1,159 @@
+r"""The run-time control loops of :class:`~gyro_sim.emulator.engine.GyroEmulator`: automatic mode matching
+(:mod:`gyro_sim.emulator.mode_matching`) and quadrature nulling (:mod:`gyro_sim.emulator.quadrature_nulling`).
+
+Both loops act on the operating point -- the sense bias and the electrodes' cross-stiffness are
+coefficients of the mechanics, not inputs -- so they run as the temperature path does
+(:mod:`gyro_sim.emulator.environment`): every ``loop_update_periods`` output periods (``N``, the update
+window, counted from the emulator start, so one-period calls and batches see the same windows) the
+loops read the window means of the demodulated rate and quadrature channels (before the IEEE-952
+error model, as a chip's loops see them), update their commands, and the operating point is rebuilt
+-- both integrators, state continuous (:meth:`RealDevice._rebuild
+<gyro_sim.emulator.real_device.RealDevice._rebuild>`) -- when a command has moved by more than its
+quantum from the built one (``mode_match_tol_hz``, ``quadrature_tol_rad_s``). Between rebuilds the
+period maps are exact as ever; the output-rate and carrier paths run the same windows, read the same
+channels and swap to the same models at the same period, so noise-free they agree to 1e-9 of full
+scale (tested). Each axis has its own loops (its own device). The models of an operating point
+are the environment's (temperature, acceleration) with the loops' actuators applied on top
+(:meth:`ControlLoops.actuate`).
+
+With mode matching on, its pilot (:mod:`gyro_sim.emulator.mode_matching`) alternates the quadrature
+electrodes' cross-stiffness window by window (a rebuild at every window's end) and both loops update
+at the end of each pilot pair (``2 N`` periods) from the two windows' means, each over the window's
+second half (the first carries the switching transient through the sense mode and the rate filter).
+
+Lock times (``lock_time_s``) are the end of the first window in which each loop's lock condition
+holds (``|split estimate| < mode_match_lock_hz``; ``|quadrature| < quadrature_lock_tol_rad_s``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from gyro_sim.emulator.mode_matching import ModeMatchingLoop, retuned
+from gyro_sim.emulator.quadrature_nulling import QuadratureNullingLoop
+from gyro_sim.physics.dynamics import DRIVE, SENSE
+from gyro_sim.physics.quadrature_electrodes import QuadratureElectrodes, with_cross_correction
+
+__all__ = ["ControlLoops"]
+
+
+class ControlLoops:
+    """The loops of one emulator (module docstring); built after its readout constants, before its integrator."""
+
+    def __init__(self, emu):
+        cfg = emu.config
+        self.emu = emu
+        self.n = int(cfg.loop_update_periods)
+        window = self.n * cfg.dt_s
+        a = emu.n_axes
+        self.mm = [None] * a
+        self.qn = [None] * a
+        for i, m in enumerate(emu.models):
+            w = float(emu.w_drive_nominal[i])
+            if cfg.mode_matching == "auto":
+                self.mm[i] = ModeMatchingLoop(m, w, cfg, window)
+                self.mm[i].design_readout(emu, i)
+            if cfg.quadrature_nulling == "on":
+                el = QuadratureElectrodes.for_device(emu.devices[i], cfg.quadrature_electrode_area_m2,
+                                                     cfg.quadrature_voltage_limit_v)
+                self.qn[i] = QuadratureNullingLoop(m, w, el, cfg, 2 * window if self.mm[i] is not None else window)
+        self.pilot = any(x is not None for x in self.mm)
+        #: with the pilot, the first half of each window (its switching transient) is not averaged
+        self.n_skip = self.n // 2 if self.pilot else 0
+        #: the window means of the pilot's + window (I, Q), per axis
+        self._plus = None
+        self._moved = False
+        self.count = 0
+        self.sum_i = np.zeros(a)
+        self.sum_q = np.zeros(a)
+        self.rebuilds = 0
+        self.lock_time_s = {"mode_matching": [None] * a, "quadrature_nulling": [None] * a}
+
+    def actuate(self, i: int, model):
+        """``model`` (axis ``i``'s at the environment's operating point) with the built sense bias and
+        cross-stiffness correction."""
+        k_q = 0.0
+        if self.mm[i] is not None:
+            model = retuned(model, self.mm[i].plane, self.mm[i].v_built)
+            k_q = self.mm[i].k_pilot * self.pilot_sign()
+        if self.qn[i] is not None:
+            k_q += self.qn[i].k_built
+        return with_cross_correction(model, k_q)
+
+    def pilot_sign(self) -> float:
+        """The pilot's sign in the current window: + in even windows, - in odd ones."""
+        return 1.0 if (self.count // self.n) % 2 == 0 else -1.0
+
+    def run_physics(self, w: np.ndarray, extra=None):
+        """``GyroEmulator._run_physics`` over ``w`` in update windows, the loops updated at each window's end."""
+        emu = self.emu
+        n = w.shape[0]
+        parts = []
+        k = 0
+        while k < n:
+            m = min(self.n - self.count % self.n, n - k)
+            part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
+            parts.append(part)
+            j0 = self.count % self.n  # the window's index of the part's first period
+            skip = max(0, self.n_skip - j0)  # the window's first periods carry the last change's transient
+            self.sum_i += part[0][skip:].sum(axis=0)
+            self.sum_q += part[1][skip:].sum(axis=0)
+            self.count += m
+            k += m
+            if self.count % self.n == 0:
+                n_avg = self.n - self.n_skip
+                if self._update(self.sum_i / n_avg, self.sum_q / n_avg) or self.pilot:  # the pilot toggles
+                    real = emu._real
+                    real._rebuild(real.t_built, real.a_built)
+                    self.rebuilds += 1
+                self.sum_i[:] = 0.0
+                self.sum_q[:] = 0.0
+        return tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
+
+    def _update(self, i_mean: np.ndarray, q_mean: np.ndarray) -> bool:
+        """The loops at a window's end (with the pilot: a pair's end, from both windows' means)."""
+        if self.pilot:
+            if (self.count // self.n) % 2 == 1:  # the + window ended
+                self._plus = (i_mean.copy(), q_mean.copy())
+                return False
+            (ip, qp), self._plus = self._plus, None
+            di, dq, q_mean = ip - i_mean, qp - q_mean, 0.5 * (qp + q_mean)
+        t = self.count * self.emu.config.dt_s
+        #: a pair that follows a change of a command (or the drive start-up) carries its transient: skipped
+        settled = not self._moved and t > self.emu.startup_s + 2 * self.n * self.emu.config.dt_s
+        rebuild = False
+        for i in range(self.emu.n_axes):
+            mm, qn = self.mm[i], self.qn[i]
+            if mm is not None and settled:
+                rebuild |= mm.update(float(di[i]), float(dq[i]))
+                if mm.locked and self.lock_time_s["mode_matching"][i] is None:
+                    self.lock_time_s["mode_matching"][i] = t
+            if qn is not None:
+                rebuild |= qn.update(float(q_mean[i]))
+                if qn.locked and self.lock_time_s["quadrature_nulling"][i] is None:
+                    self.lock_time_s["quadrature_nulling"][i] = t
+        self._moved = rebuild
+        return rebuild
+
+    def split_hz(self) -> np.ndarray:
+        """The built models' split ``f_sense - f_drive`` (Hz) per axis."""
+        return np.array([np.diff(m.natural_frequencies_hz())[0] for m in self.emu.models])
+
+    def status_values(self) -> dict:
+        """The loops' state for ``/diagnostics`` (first axis): split, tuning voltage, correction, lock states."""
+        m = self.emu.models[0]
+        f = m.natural_frequencies_hz()
+        out = {"mode_split_hz": f"{f[SENSE] - f[DRIVE]:+.4f}", "loop_rebuilds": str(self.rebuilds)}
+        mm, qn = self.mm[0], self.qn[0]
+        lt = self.lock_time_s
+        if mm is not None:
+            out.update({"tuning_voltage_v": f"{mm.v_built:.6f}", "mode_split_estimate_hz": f"{mm.split_est_hz:+.4f}",
+                        "mode_match_locked": str(bool(mm.locked)),
+                        "mode_match_lock_time_s": "-" if lt["mode_matching"][0] is None else
+                        f"{lt['mode_matching'][0]:.4f}"})
+        if qn is not None:
+            out.update({"quadrature_correction_n_m": f"{qn.k_built:.6g}", "quadrature_voltage_v": f"{qn.voltage_v:.6f}",
+                        "quadrature_residual_rad_s": f"{qn.q_mean:.6g}", "quadrature_locked": str(bool(qn.locked)),
+                        "quadrature_saturated": str(bool(qn.saturated)),
+                        "quadrature_lock_time_s": "-" if lt["quadrature_nulling"][0] is None else
+                        f"{lt['quadrature_nulling'][0]:.4f}"})
+        return out

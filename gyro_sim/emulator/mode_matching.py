@@ -1,0 +1,198 @@
+r"""Automatic mode matching (``EmulatorConfig.mode_matching = 'auto'``): the sense bias tuned at run time.
+
+Actuator
+--------
+The sense electrode's DC bias ``V_s`` softens the sense plane by ``K_e,s = -V_s^2 t^T (df/dx)(x_s) t`` at
+its own static equilibrium ``x_s(V_s)`` (:mod:`gyro_sim.physics.tuning`). :func:`retuned` moves a
+model to a new bias exactly as :func:`~gyro_sim.physics.dynamics.build_model` builds it: the plane's
+equilibrium solved again, its electrostatic stiffness there, the static offset, the damping
+``c = omega M / Q`` at the new frequency and on the drive plane its force per volt (tested equal to a
+full build to rounding). Tuning only softens, so the loop raises the bias of the stiffer plane: the
+sense plane's when ``f_s > f_d``, else the drive plane's (the emulator's default device: the drive is
+8.5 Hz stiffer at ``V_AC = 0.06 V``), which needs the PLL drive (``drive_mode='closed_loop'``) so
+that the drive frequency follows. The bias is limited to the pull-in margin ``mode_match_pull_in_margin``.
+
+Detector: the phase of the response to a quadrature pilot
+---------------------------------------------------------
+The chip's readout is designed for matched operation: its I/Q reference and scale factor are those of
+the matched device (sense phase ``-pi/2`` at the drive frequency, ``|H_ss| = 1 / (w C_s)``;
+:meth:`ModeMatchingLoop.design_readout`). A force in phase with the drive displacement (quadrature)
+reaches the sense pickoff through ``H_ss(w) = 1 / Z_s``, ``Z_s = K_s - w^2 M_s + i w C_s``. Against the
+matched reference it reads, in the rate (I) and quadrature (Q) channels,
+
+.. math::
+
+    I + i Q \propto -(\sin\delta + i\cos\delta), \qquad
+    \tan\delta = \frac{K_s - w^2 M_s}{w C_s} = \frac{I}{Q}.
+
+The static quadrature cannot serve as the probe: a rate adds to ``I`` and the loop would detune until
+it cancels it (``Delta f = (Omega / Omega_q) f / 2 Q``: 4 Hz for 1 rad/s against 20 rad/s of quadrature),
+and quadrature nulling removes it. The loop therefore injects its own **pilot**: the quadrature
+electrodes (:mod:`gyro_sim.physics.quadrature_electrodes`) add ``+k_p`` and ``-k_p`` of cross-stiffness in
+alternate update windows (``k_p = 2 gamma_c w mode_match_pilot_rad_s``: a square wave at
+``1 / (2 N T)``, 25 Hz by default), and the detector is the ratio of the differences of the window means,
+
+.. math::  e_k = \frac{I_+ - I_-}{Q_+ - Q_-}\, w C_s ,
+
+in which a rate slower than the pilot, the static quadrature and any offset cancel. Its zero is exact
+at the match: there the sense's baseband response to the modulated pilot is real (a pure decay, no
+rotation), whatever the filter and sense transients, so ``I_+ - I_- = 0`` exactly; off the match the
+ratio is ``tan(delta)`` for a pilot slow against the sense time constant ``2 Q / w`` (its gain, not its
+zero, changes otherwise). A demodulation phase error ``phi`` moves the zero to ``delta = -phi``
+(``Delta f = phi f / 2 Q``: 0.09 Hz for 1 mrad at Q = 200). The detector is a ratio (nonlinear), so the
+loop updates once per pilot pair (two windows), as the PLL and AGC update per period
+(:mod:`gyro_sim.emulator.closed_loop`).
+
+Loop, steady state and lock time
+--------------------------------
+Each update takes the fraction ``g = mode_match_lock_rate_1_s * 2 N T`` of the Newton step on the bias:
+``V_{j+1} = V_j - g e_k / (de_k/dV)`` with the slope of the design point. With the detector's static gain
+the error obeys ``e_{j+1} = (1 - g) e_j``: the split decays as ``(1 - g)^j ~ exp(-lambda t)`` and the
+integral action leaves no steady-state split. From the start split ``Delta f_0`` to the lock threshold
+``mode_match_lock_hz`` the lock time is ``~ln(|Delta f_0| / f_lock) / lambda``. The model is rebuilt when
+the commanded bias has moved by more than ``delta V = mode_match_tol_hz / |d Delta f / dV|`` from the
+built one: the residual split is within ``mode_match_tol_hz`` (quantisation).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+from gyro_sim.physics.dynamics import DRIVE, SENSE
+from gyro_sim.physics.electrostatics import force_jacobian_per_v2, generalized_force_per_v2
+from gyro_sim.physics.statics import equilibrium
+from gyro_sim.physics.tuning import max_bias_v
+from gyro_sim.validation import ParameterError
+
+__all__ = ["retuned", "sense_error_n_m", "ModeMatchingLoop"]
+
+
+def retuned(model, plane: str, v_dc_v: float):
+    """``model`` with ``plane``'s electrode at the DC bias ``v_dc_v`` (V), as ``build_model`` would build it:
+    that plane's static equilibrium (on the drive plane at the effective ``V_d^2 + V_AC^2 / 2`` with
+    ``mean_square``), its electrostatic stiffness there, the static offset, the damping ``omega M / Q``
+    and, on the drive plane, the drive force per volt ``2 V_d t^T f(x_s)``."""
+    op = model.op
+    field = f"v_dc_{plane}_v"
+    if float(v_dc_v) == getattr(op, field):
+        return model
+    i = DRIVE if plane == "drive" else SENSE
+    new_op = op.replace(**{field: float(v_dc_v)})
+    v_eff = math.sqrt(new_op.drive_bias_v2) if plane == "drive" else float(v_dc_v)
+    p = model.params
+    st = equilibrium(p, v_eff, op.model, plane, op.omega_op_rad_s, op.beam_rotary_inertia)
+    t = np.asarray(model.shapes[i].tip, dtype=float)
+    ke = np.array(model.stiffness_electrostatic_n_m, dtype=float)
+    ke[i] = -v_eff**2 * float(t @ force_jacobian_per_v2(p, st.beam_end_m, st.theta_rad, op.model) @ t)
+    xs = np.array(model.static_offset_m, dtype=float)
+    xs[i] = st.com_m
+    c = np.array(model.damping_n_s_m, dtype=float)
+    k_i = model.stiffness_bending_n_m[i] + ke[i] - op.omega_op_rad_s**2 * model.centrifugal_kg[i]
+    c[i] = math.sqrt(k_i / model.mass_kg[i]) * model.mass_kg[i] / (op.q_drive, op.q_sense)[i]
+    for arr in (ke, xs, c):
+        arr.setflags(write=False)
+    statics = list(model.statics)
+    statics[i] = st
+    extra = {}
+    if plane == "drive":
+        f_hat = generalized_force_per_v2(p, st.beam_end_m, st.theta_rad, op.model)
+        extra["drive_force_per_vac_n_v"] = 2.0 * float(v_dc_v) * float(t @ f_hat)
+    return dataclasses.replace(model, op=new_op, stiffness_electrostatic_n_m=ke, static_offset_m=xs, damping_n_s_m=c,
+                               statics=tuple(statics), **extra)
+
+
+def sense_error_n_m(model, plane: str, w_rad_s: float) -> float:
+    """The detector's quantity ``K_s - w^2 M_s`` (N/m): against the fixed drive frequency ``w`` (rad/s) when
+    the sense plane is tuned, against the drive's own natural frequency (the PLL follows it) when the
+    drive plane is."""
+    k = np.diag(model.K())
+    if plane == "drive":
+        w_rad_s = math.sqrt(k[DRIVE] / model.mass_kg[DRIVE])
+    return float(k[SENSE] - w_rad_s**2 * model.mass_kg[SENSE])
+
+
+class ModeMatchingLoop:
+    """The tuning loop's state and update (module docstring).
+
+    Parameters
+    ----------
+    model : GyroModel
+        The first axis's model at construction (the design point).
+    w_drive_rad_s : float
+        Drive frequency the sense is matched to (rad/s).
+    cfg : EmulatorConfig
+    window_s : float
+        Update window ``N T`` (s).
+    """
+
+    def __init__(self, model, w_drive_rad_s: float, cfg, window_s: float):
+        self.w = float(w_drive_rad_s)
+        op = model.op
+        e0 = sense_error_n_m(model, "sense", self.w)
+        #: the stiffer plane is tuned: the sense (e0 > 0) or, with the PLL following it, the drive
+        self.plane = plane = "sense" if e0 > 0 else "drive"
+        if plane == "drive" and cfg.drive_mode != "closed_loop":
+            raise ParameterError("mode_matching", cfg.mode_matching,
+                                 f"the drive plane is {-e0 * 1e3:.4g} mN/m stiffer than the sense: tuning it needs "
+                                 "drive_mode='closed_loop' (an open-loop drive frequency would not follow); or start "
+                                 "with the sense stiffer (a lower v_dc_sense_v)")
+        self.v_max = max_bias_v(model.params, op, plane, cfg.mode_match_pull_in_margin)
+        self.v0 = self.v = self.v_built = float(getattr(op, f"v_dc_{plane}_v"))
+        if self.v0 >= self.v_max:
+            raise ParameterError("mode_match_pull_in_margin", cfg.mode_match_pull_in_margin,
+                                 f"the {plane} bias {self.v0:g} V is already beyond {self.v_max:.6g} V")
+
+        def err(v):
+            return sense_error_n_m(retuned(model, plane, v), plane, self.w)
+
+        if (err(self.v_max) > 0) == (e0 > 0):
+            raise ParameterError("mode_matching", cfg.mode_matching, f"raising the {plane} bias to {self.v_max:.6g} V "
+                                 "(mode_match_pull_in_margin) cannot take out the split")
+        #: the design (matched) bias: the root of the detector's quantity
+        self.v_design = brentq(err, self.v0, self.v_max, xtol=1e-12)
+        self.design_model = retuned(model, plane, self.v_design)
+        dv = 1e-4
+        self.de_dv = (err(self.v_design + dv) - err(self.v_design - dv)) / (2 * dv)  # N/m per V
+        self.c_s = float(self.design_model.damping_n_s_m[SENSE])
+        m_s = float(model.mass_kg[SENSE])
+        self.hz_per_n_m = 1.0 / (4 * np.pi**2 * (self.w / (2 * np.pi)) * m_s)  # d(f_s)/dK_s (Hz per N/m)
+        self.tol_v = cfg.mode_match_tol_hz / abs(self.de_dv * self.hz_per_n_m)
+        self.gain = min(1.0, cfg.mode_match_lock_rate_1_s * 2 * window_s)  # one update per pilot pair
+        self.lock_hz = cfg.mode_match_lock_hz
+        #: the pilot's cross-stiffness amplitude (N/m): +-k_p on the quadrature electrodes, window by window
+        self.k_pilot = 2.0 * model.coriolis_kg * self.w * cfg.mode_match_pilot_rad_s
+        self.split_est_hz = float("nan")
+        self.locked = False
+        self.active = True
+
+    def design_readout(self, emu, i: int) -> None:
+        """Set axis ``i``'s I/Q reference and scale factor to the matched device's (module docstring)."""
+        from gyro_sim.emulator.discretization import discretize
+
+        w = emu.w_drive_nominal[i]
+        h_mis = emu._disc[i].receptance(w)[SENSE, SENSE]
+        dm = self.design_model
+        w_m = w if self.plane == "sense" else float(dm.natural_frequencies_rad_s()[DRIVE])  # the PLL's frequency
+        h_mat = discretize(dm, 0.0, emu.h_s, emu.D, emu.R).receptance(w_m)[SENSE, SENSE]
+        emu.phi_ref[i] += float(np.angle(h_mat) - np.angle(h_mis))
+        emu.scale_factor[i] *= abs(h_mis) * w / (abs(h_mat) * w_m)
+        emu.scale_factor_model[i] = emu.scale_factor[i]
+        emu.h_ss_abs[i] = abs(h_mat)
+        emu._ref_rot = np.exp(1j * emu.phi_ref)
+
+    def update(self, di: float, dq: float) -> bool:
+        """One pilot pair's update from the differences of the channel means (rad/s) between the ``+`` and
+        ``-`` windows; True when the model must be rebuilt."""
+        if not self.active or not abs(dq) > 0:
+            return False
+        e_k = (di / dq) * self.w * self.c_s  # K_s - w^2 M_s (N/m), static detector gain
+        self.split_est_hz = e_k * self.hz_per_n_m
+        self.locked = abs(self.split_est_hz) < self.lock_hz
+        self.v = float(np.clip(self.v - self.gain * e_k / self.de_dv, 0.0, self.v_max))
+        if abs(self.v - self.v_built) > self.tol_v:
+            self.v_built = self.v
+            return True
+        return False

@@ -1,0 +1,94 @@
+r"""Quadrature nulling (``EmulatorConfig.quadrature_nulling = 'on'``): a DC voltage on diagonal electrodes
+cancels the elastic cross-coupling at run time.
+
+Actuator
+--------
+The electrode pairs of :mod:`gyro_sim.physics.quadrature_electrodes` add the symmetric cross-stiffness
+``k_q`` (and soften both planes by ``|k_q|``; :func:`~gyro_sim.physics.quadrature_electrodes.with_cross_correction`),
+``|k_q| <= eps A_q V_max^2 / g_q^3`` (a limiter). The sense row's displacement-phase force becomes
+``-(k_vw + k_q) q``.
+
+Detector and loop
+-----------------
+The quadrature channel reads ``Q = -(k_vw + k_q) / (2 gamma_c w)`` in steady state
+(:mod:`gyro_sim.physics.cross_section`; ``cos(phi)`` of it with a demodulation phase error ``phi``).
+Each update window of ``N = loop_update_periods`` output periods the loop integrates the window mean
+``Q_j``:
+
+.. math::  k_{q,j+1} = \mathrm{clip}\left(k_{q,j} + g\, 2\gamma_c w\, Q_j,\ \pm k_{max}\right),
+           \qquad g = \lambda_q N T,
+
+``lambda_q = quadrature_lock_rate_1_s``. With the plant settled within a window the error
+``e = k_vw + k_q`` obeys ``e_{j+1} = (1 - g) e_j``: no steady-state quadrature (integral action), and the
+quadrature decays as ``(1 - g)^j ~ exp(-lambda_q t)``; from ``Q_0`` to ``quadrature_lock_tol_rad_s``
+it locks after ``ln(|Q_0| / Q_lock) / lambda_q`` (+ one window). The loop acts on the operating point
+(the cross-stiffness is a coefficient of the state, ``k_q q``: a product of the loop's state and the
+mechanics', not a linear input), so each change is a rebuild of the model and its period maps; the
+model is rebuilt only when the command moves by more than ``delta k = 2 gamma_c w
+quadrature_tol_rad_s`` from the built one, so the residual quadrature is at most
+``quadrature_tol_rad_s`` (1e-3 rad/s by default, 5e-5 of the 19.7 rad/s a 0.01 deg skew gives).
+
+Phase-error bias
+----------------
+A reference phase error ``phi`` turns the quadrature into the bias ``Omega_q sin(phi)``
+(:mod:`gyro_sim.emulator.real_device`). Nulled, ``Omega_q`` is the residual: the bias falls by the
+same factor as the quadrature channel. (With a rate ``Omega`` held, the nulled *measured* quadrature
+``Omega_q cos(phi) - Omega sin(phi)`` leaves the true ``Omega_q = Omega tan(phi)``: the loop changes the
+scale factor from ``cos(phi)`` to ``1 / cos(phi)``, second order in ``phi``.)
+
+With mode matching on, nulling engages once the match has locked (the matching detector reads the
+quadrature it would remove; :mod:`gyro_sim.emulator.mode_matching`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["QuadratureNullingLoop"]
+
+
+class QuadratureNullingLoop:
+    """The nulling loop's state and update (module docstring).
+
+    Parameters
+    ----------
+    model : GyroModel
+        The first axis's model at construction.
+    w_drive_rad_s : float
+        Drive frequency (rad/s).
+    electrodes : gyro_sim.physics.quadrature_electrodes.QuadratureElectrodes
+    cfg : EmulatorConfig
+    window_s : float
+        Update window ``N T`` (s).
+    """
+
+    def __init__(self, model, w_drive_rad_s: float, electrodes, cfg, window_s: float):
+        self.electrodes = electrodes
+        self.k_per_q = 2.0 * model.coriolis_kg * float(w_drive_rad_s)  # N/m per rad/s of quadrature
+        self.k_max = electrodes.max_correction_n_m
+        self.tol_n_m = self.k_per_q * cfg.quadrature_tol_rad_s
+        self.gain = min(1.0, cfg.quadrature_lock_rate_1_s * window_s)
+        self.lock_tol = cfg.quadrature_lock_tol_rad_s
+        self.k = self.k_built = 0.0
+        self.q_mean = float("nan")
+        self.locked = False
+        self.active = True
+        self.saturated = False
+
+    @property
+    def voltage_v(self) -> float:
+        """The signed electrode voltage of the built correction (V)."""
+        return self.electrodes.voltage_v(self.k_built)
+
+    def update(self, q_mean: float) -> bool:
+        """One window's update from the quadrature channel's mean (rad/s); True when the model must be rebuilt."""
+        self.q_mean = float(q_mean)
+        if not self.active:
+            return False
+        self.locked = abs(q_mean) < self.lock_tol
+        k = self.k + self.gain * self.k_per_q * q_mean
+        self.saturated = abs(k) > self.k_max
+        self.k = float(np.clip(k, -self.k_max, self.k_max))
+        if abs(self.k - self.k_built) > self.tol_n_m:
+            self.k_built = self.k
+            return True
+        return False
