@@ -36,6 +36,8 @@ SEEDED_ERROR_FIELDS = ("angle_random_walk_rad_s_rthz", "bias_instability_rad_s",
 #: default measurement range: 2000 deg/s
 DEFAULT_RANGE_RAD_S = math.radians(2000.0)
 FIDELITIES = ("output", "carrier", "reference", "envelope")
+#: sense readout: open loop, or force-to-rebalance (:mod:`gyro_sim.emulator.force_rebalance`)
+SENSE_MODES = ("open_loop", "force_rebalance")
 
 
 @dataclass(frozen=True)
@@ -193,6 +195,19 @@ class EmulatorConfig:
     lock_amplitude_tol_fraction : float
         The drive counts as locked while its amplitude is within this fraction of the
         set-point (open and closed loop; dimensionless). Default 0.01.
+    sense_mode : {'open_loop', 'force_rebalance'}
+        ``'open_loop'`` (default): the sense pickoff, demodulated, is the rate. ``'force_rebalance'``:
+        a digital PI loop at the mid rate holds the sense mode at rest with a remodulated force on the
+        sense electrode; the force, demodulated, is the rate (scale factor ``2 gamma_c omega_d a_d`` N
+        per rad/s, independent of Q and the split; :mod:`gyro_sim.emulator.force_rebalance`). Open-loop
+        drive only, no environment (temperature, acceleration, tone) and not ``fidelity='envelope'``.
+    ftr_bandwidth_hz : float
+        FTR loop: closed-loop -3 dB bandwidth (Hz); the PI gains follow from it (pole cancellation and
+        the loop delay). Default 20. At most ``0.5 / (2 pi T_d)`` (~200 Hz at the default 6.4 kHz mid
+        rate); keep it below ``lpf_cutoff_hz`` for the device bandwidth to be the loop's.
+    ftr_integral_ratio : float
+        FTR loop: the integral gain over the one that cancels the sense envelope pole,
+        ``K_i = ratio K_p a`` (dimensionless). Default 1 (exact cancellation: a first-order loop).
     model : {'lumped', 'distributed'}
         Electrostatic model for the statics and linearisation.
     linearity_limit_fraction : float
@@ -260,6 +275,9 @@ class EmulatorConfig:
     agc_gain: float = 0.25
     lock_phase_tol_rad: float = 0.02
     lock_amplitude_tol_fraction: float = 0.01
+    sense_mode: str = "open_loop"
+    ftr_bandwidth_hz: float = 20.0
+    ftr_integral_ratio: float = 1.0
     model: str = "lumped"
     linearity_limit_fraction: float = 0.1
     allow_nonlinear: bool = False
@@ -331,6 +349,15 @@ class EmulatorConfig:
                 "lpf_cutoff_hz", self.readout.lpf_cutoff_hz,
                 f"must be below half the output rate ({self.output_rate_hz / 2:g} Hz): it is the anti-aliasing filter",
             )
+        choice("sense_mode", self.sense_mode, SENSE_MODES)
+        positive("ftr_bandwidth_hz", self.ftr_bandwidth_hz)
+        positive("ftr_integral_ratio", self.ftr_integral_ratio, hi=10.0)
+        if self.sense_mode == "force_rebalance":
+            if self.drive_mode != "open_loop":
+                raise ParameterError("sense_mode", self.sense_mode, "force_rebalance needs drive_mode='open_loop'")
+            if self.fidelity == "envelope":
+                raise ParameterError("fidelity", self.fidelity, "not with sense_mode='force_rebalance' "
+                                     "(use 'output' or 'carrier')")
 
     @classmethod
     def make(cls, **fields) -> "EmulatorConfig":

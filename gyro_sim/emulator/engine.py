@@ -154,6 +154,12 @@ class GyroEmulator(CarrierPath):
         self._real = RealDevice(self)
         self.nonlinear = self._check_linearity()
         self._derive_rate_domain()
+        #: force-to-rebalance sense (:mod:`gyro_sim.emulator.ftr_sense`), or None (open-loop sense)
+        self._ftr = None
+        if cfg.sense_mode == "force_rebalance":
+            from gyro_sim.emulator.ftr_sense import ForceRebalance
+
+            self._ftr = ForceRebalance(self)
         self._out_int = self._build_output_integrator() if self.fidelity == "output" else None
         #: largest ``|omega|`` (rad/s) at which a new rate costs about what a held one does: the
         #: output-rate series serves rates up to here; beyond, each new rate needs exact period
@@ -214,6 +220,7 @@ class GyroEmulator(CarrierPath):
         self._cur_stack = self._discretize_axes(np.zeros(a), np.arange(a))  # (a, ...) current per axis
         self._bcast = {}
         self._vp_last = self._cur_stack["Vp"].copy()
+        self._ftr_state = None  # the FTR carrier reference's state (lazily, :mod:`gyro_sim.emulator.ftr_carrier`)
         self._disc0 = [discretize(m, 0.0, self.h_s, self.D, self.R) for m in self.models]
         self._disc = self._disc0
         self._jR1 = np.arange(self.R + 1, dtype=float)
@@ -226,6 +233,8 @@ class GyroEmulator(CarrierPath):
 
     #: keep the carrier-rate sense signal of the last batch in ``last_samples`` (tests, debugging)
     keep_samples = False
+    #: the force-to-rebalance sense (:mod:`gyro_sim.emulator.ftr_sense`), or None
+    _ftr = None
 
     def state(self) -> np.ndarray:
         """Real dynamic state ``(q, p, q', p')`` per axis (m, m/s), measured from the static equilibrium."""
@@ -292,6 +301,8 @@ class GyroEmulator(CarrierPath):
         cfg = self.config
         rho = max(4.0 * (cfg.errors.measurement_range_rad_s or 35.0), 100.0)  # the series serve |Omega| <= rho/2
         rng = self._rng_sense_noise if (self._noisy_force or self._noisy_pickoff) else None
+        if self._ftr is not None:
+            return self._ftr.output_integrator(self, rho, rng)
         if self._closed:
             off = abs(2 * np.pi * cfg.pll_start_offset_hz)
             loop = {
@@ -437,6 +448,8 @@ class GyroEmulator(CarrierPath):
             the state is left untouched.
         """
         with single_blas_thread():
+            if self._ftr is not None:
+                self._ftr.check_run(temperature_k, acceleration_m_s2)
             if self._real.wants(temperature_k, acceleration_m_s2):  # a vibration tone, or an environment
                 return self._real.run(omega_rad_s, temperature_k, acceleration_m_s2)
             return self._run(omega_rad_s)
@@ -507,6 +520,8 @@ class GyroEmulator(CarrierPath):
         n, a = w.shape
         if self._out_int is not None:
             return self._run_output_rate(w, extra)
+        if self._ftr is not None:
+            return self._ftr.carrier.run(self, w)
         out = np.empty((6, n, a))
         smax = 1 if self._closed else self.BATCH_STEPS  # the drive loops feed back every period
         for s0 in range(0, n, smax):
@@ -589,6 +604,8 @@ class GyroEmulator(CarrierPath):
         in-phase demodulation this gives ``(h+ + conj(h-)) / 2``, times the
         Butterworth LPF. The FIR is flat (< 1e-4) over this band.
         """
+        if self._ftr is not None:  # the force-to-rebalance loop (:mod:`gyro_sim.emulator.ftr_sense`)
+            return self._ftr.rate_transfer(self, f_hz)
         hp, hm, hl = sense_sidebands(self, f_hz)
         return 0.5 * (hp + np.conj(hm)) * hl[:, None]
 
@@ -599,7 +616,10 @@ class GyroEmulator(CarrierPath):
         return dict(self._figures)
 
     def _compute_figures(self) -> dict:
-        return compute_figures(self)
+        fig = compute_figures(self)
+        if self._ftr is not None:
+            fig.update(self._ftr.figures(self, fig))
+        return fig
 
     def bandwidth_hz(self) -> np.ndarray:
         """-3 dB bandwidth (Hz) of the rate-to-output transfer, per axis."""

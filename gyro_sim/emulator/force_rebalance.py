@@ -1,0 +1,317 @@
+r"""Force-to-rebalance (FTR) sense: a digital PI loop that holds the sense mode at rest, folded exactly
+into the output-rate period maps.
+
+``sense_mode='force_rebalance'`` (:class:`~gyro_sim.emulator.config.EmulatorConfig`) closes a loop
+around the sense mode. The demodulated sense pickoff ``c_m`` (the decimating FIR's output at mid-rate
+point ``m``, :mod:`gyro_sim.emulator.readout`) drives a complex PI controller at the mid rate
+``f_mid = R f_out`` (step ``T_m = D h``), whose output is remodulated onto the carrier and applied to
+the sense electrode as the rebalance force. The same force, demodulated, is the rate output.
+
+The loop
+--------
+All signals are baseband phasors in the frame of the NCO phase ``theta(t)`` (a real signal
+``x(t) = Re(X e^{i theta(t)})``). Per mid-rate point ``m`` (at the end of interval ``m``):
+
+.. math::
+
+    z_{m+1} = z_m + T_m c_m,\qquad G_m = -(K_p c_m + K_i z_{m+1}),\qquad
+    f_s(t) = \mathrm{Re}\big(G_m e^{i\theta(t)}\big),\ t \in \text{interval } m + 1,
+
+``c_m = FIR[2 p(t) e^{-i(theta(t) + phi_I)}]`` the I - iQ demodulator output (m), ``z`` the
+integrator (m s), ``G`` the force phasor (N), held over the next interval while the carrier runs on:
+exactly what a digital loop with an NCO-driven remodulator does. The rate channel is the force,
+read in the electronics' Coriolis phase ``phi_F = phi_q + pi/2 (+ phase error)`` (``phi_q`` the drive
+displacement's phase to its force):
+
+.. math::
+
+    r_m = -G_m e^{-i\phi_F},\qquad \Omega_{out} = \mathrm{Re}\,\mathrm{LPF}(r) / (2\gamma_c\omega_d a_d),
+    \quad \text{quadrature} = -\mathrm{Im}\,\mathrm{LPF}(r) / (2\gamma_c\omega_d a_d).
+
+Steady state: at a held rate every force is a pure tone at ``omega_d``; the integrator drives
+``c -> 0``, so the sense tone vanishes and ``G = -(F_cor + F_quad + ...)`` exactly: the Coriolis force
+``F_cor = 2 gamma_c Omega (i omega_d) Q_d`` (``|Q_d| = a_d``, phase ``phi_q``) gives
+``r = 2 gamma_c omega_d a_d Omega e^{-i phi_err}``. The **scale factor** is ``2 gamma_c omega_d a_d``
+newton per rad/s, independent of Q and of the mode split (PHYSICS-NOTES, "Force-to-rebalance"); a
+phase error ``phi`` still reads the quadrature force as the bias ``Omega_q sin(phi)`` and scales the rate
+by ``cos(phi)``.
+
+Gain design (bandwidth independent of Q)
+----------------------------------------
+For a force phasor varying as ``e^{s t}`` (``s`` at baseband) the sense displacement phasor is
+``X = H_ss(omega_d - i s) G``; to first order in ``s / omega_d``
+``1 / H_ss(omega_d - i s) = Z_ss + (2 i m_s omega_d + c_s) s``, so the demodulated plant is
+
+.. math::
+
+    c = e^{-i\phi_I} P(s) G,\qquad P(s) = \frac{g}{s + a},\quad g = \frac{1}{2 i m_s\omega_d + c_s},
+    \quad a = \frac{g}{H_{ss}(\omega_d)}
+
+(``H_ss`` the exact 2x2 receptance's sense entry at the operating point, so ``P(0) = H_ss``;
+``Re a = omega_s / 2Q``, ``Im a ~ -(omega_s - omega_d)``: the envelope pole of the mismatched sense
+mode). The PI ``C(s) = K_p + K_i / s`` with
+
+.. math::
+
+    K_p = \frac{\omega_c}{g} e^{i\phi_{I,0}},\qquad K_i = \rho\, K_p\, a
+
+(``phi_I0`` the designed reference phase, ``rho = ftr_integral_ratio``, default 1) cancels the plant
+pole: the loop gain is ``L(s) = omega_c e^{-i phi_err} / s`` whatever Q and the split are, and the
+closed loop ``L / (1 + L)`` is first order with bandwidth ``omega_c``. The digital loop adds the
+delay ``T_d`` from the FIR's centre to the centre of the interval the force is held over,
+
+.. math::
+
+    T_d = h\left(\frac{D (K + 1)}{2} + \frac12\right)
+
+(FIR group delay ``(K D - 1) h / 2`` from the interval's last sample, one sample to the interval end,
+half an interval of hold). With ``L = omega_c e^{-s T_d} / s`` the -3 dB point ``omega_b`` solves
+``omega_b^2 - 2 omega_b omega_c sin(omega_b T_d) = omega_c^2``, so ``ftr_bandwidth_hz`` is met with
+
+.. math::
+
+    \omega_c = \omega_b\left(\sqrt{1 + \sin^2 x} - \sin x\right),\quad x = \omega_b T_d
+
+(:func:`crossover_rad_s`). Validated from a chirp through ``gyro-sim analyze`` at Q = 200 and 10 000.
+The loop settles to 1 % in ``ln(100) / omega_c`` (``ftr_lock_time_s``).
+
+Exact folding into the period maps
+----------------------------------
+Inside an output period the rate and the NCO frequency are held, and every block of the loop is
+linear; the only time dependence is the carrier ``e^{+-i w tau}`` of the mixer and remodulator.
+In the period frame (every phasor times ``e^{i theta_k}``, as in
+:mod:`gyro_sim.emulator.period_map`), the remodulated force of interval ``j`` is
+``Re(G~_{j-1} e^{i w tau})``: the phasor state ``u_s`` of the augmented generator, reset at each
+interval start to ``rot(w tau_j) (Re, Im) G~_{j-1}`` exactly like the drive phasor. The FIR output
+``c~_m`` is, as in the open-loop map, ``rot_ref e^{-i w tau_j} W_b X(tau_j^+)`` summed over the
+blocks; the controller is linear in ``(c~, z~)``. So the map is built by one exact sequential pass
+over the ``R`` intervals, each an exact matrix exponential of the augmented LTI generator
+(:func:`ftr_period_maps`): no approximation, the loop runs at the mid rate inside the period.
+
+The period's carried state grows from ``s`` (4) to ``xi = (s, z~, G~_{R-1}, c~_{R..R+K-2})``: the
+integrator, the force held into the next period's first interval, and the FIR's partial sums of the
+next period's first ``K - 1`` outputs (complex). Carried across the boundary they are rotated into
+the next period's frame by ``e^{i w T}`` inside the map, so the map stays time invariant. Complex
+quantities are carried as (re, im) pairs of entire functions of the rate (real on the real axis), so
+the Taylor series in the rate (:class:`~gyro_sim.emulator.period_map.RateSeries`) and the noise factor
+of :class:`~gyro_sim.emulator.axis_maps.AxisMaps` apply unchanged. The output-rate stepping is
+:mod:`gyro_sim.emulator.ftr_integrator`; the carrier reference, every internal sample and every
+controller step explicitly, is :mod:`gyro_sim.emulator.ftr_carrier` (noise-free agreement to 1e-9 of
+full scale, tested, with the real-device errors on).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gyro_sim.emulator.period_map_fast import _expm_balanced, _generator, _row_powers
+from gyro_sim.physics.dynamics import DRIVE, SENSE
+from gyro_sim.validation import ParameterError
+
+__all__ = ["FtrGains", "design_gains", "loop_delay_s", "crossover_rad_s", "ftr_period_maps",
+           "ftr_layout", "check_bandwidth"]
+
+
+@dataclass(frozen=True)
+class FtrGains:
+    """The FTR controller of one axis (module docstring).
+
+    ``kp`` (N/m) and ``ki`` (N/(m s)) complex PI gains on the demodulated displacement; ``t_mid_s`` the
+    controller step (s); ``readout_rot = e^{-i phi_F}``; ``omega_c_rad_s`` the loop crossover (rad/s);
+    ``delay_s`` the loop delay ``T_d`` (s); ``scale_n_per_rad_s = 2 gamma_c omega_d a_d``.
+    """
+
+    kp: complex
+    ki: complex
+    t_mid_s: float
+    readout_rot: complex
+    omega_c_rad_s: float
+    delay_s: float
+    scale_n_per_rad_s: float
+    pole_rad_s: complex
+
+
+def loop_delay_s(h_s: float, D: int, K: int) -> float:
+    """``T_d = h (D (K + 1) / 2 + 1/2)`` (s): FIR centre to the centre of the held force's interval."""
+    return h_s * (D * (K + 1) / 2.0 + 0.5)
+
+
+def crossover_rad_s(bandwidth_rad_s: float, delay_s: float) -> float:
+    """Crossover ``omega_c`` of ``L = omega_c e^{-s T_d} / s`` whose closed loop has its -3 dB point at
+    ``bandwidth_rad_s``: ``omega_b (sqrt(1 + sin^2 x) - sin x)``, ``x = omega_b T_d`` (rad/s)."""
+    x = math.sin(bandwidth_rad_s * delay_s)
+    return bandwidth_rad_s * (math.sqrt(1.0 + x * x) - x)
+
+
+def design_gains(model, w_rad_s: float, phi_ref0_rad: float, phi_force_rad: float, amp_m: float,
+                 bandwidth_hz: float, integral_ratio: float, h_s: float, D: int, K: int) -> FtrGains:
+    """The PI gains of one axis for ``bandwidth_hz`` (module docstring: pole cancellation + delay).
+
+    Parameters
+    ----------
+    model : GyroModel
+    w_rad_s : float
+        Drive (carrier) frequency (rad/s).
+    phi_ref0_rad : float
+        Designed demodulation reference phase ``phi_I0`` (rad, without a phase error).
+    phi_force_rad : float
+        The electronics' Coriolis force phase ``phi_F`` (rad, with the phase error).
+    amp_m : float
+        Drive amplitude ``a_d`` (m).
+    bandwidth_hz, integral_ratio : float
+        ``ftr_bandwidth_hz`` (Hz), ``ftr_integral_ratio``.
+    h_s, D, K
+        Internal step (s), samples per interval, FIR length in intervals.
+    """
+    Z = model.K(0.0) - w_rad_s**2 * model.M + 1j * w_rad_s * (model.C + model.G(0.0))
+    h_ss = Z[DRIVE, DRIVE] / (Z[0, 0] * Z[1, 1] - Z[0, 1] * Z[1, 0])
+    g = 1.0 / (2j * model.mass_kg[SENSE] * w_rad_s + model.damping_n_s_m[SENSE])
+    a = g / h_ss
+    t_d = loop_delay_s(h_s, D, K)
+    wc = crossover_rad_s(2 * math.pi * bandwidth_hz, t_d)
+    kp = wc / g * np.exp(1j * phi_ref0_rad)
+    return FtrGains(kp=complex(kp), ki=complex(integral_ratio * kp * a), t_mid_s=h_s * D,
+                    readout_rot=complex(np.exp(-1j * phi_force_rad)), omega_c_rad_s=wc, delay_s=t_d,
+                    scale_n_per_rad_s=float(2 * model.coriolis_kg * w_rad_s * amp_m), pole_rad_s=complex(a))
+
+
+def check_bandwidth(bandwidth_hz: float, f_mid_hz: float, delay_s: float) -> None:
+    """``ftr_bandwidth_hz`` must leave the digital loop a phase margin: ``omega_b T_d <= 0.5`` rad."""
+    lim = 0.5 / (2 * math.pi * delay_s)
+    if bandwidth_hz > lim:
+        raise ParameterError("ftr_bandwidth_hz", bandwidth_hz,
+                             f"must be <= {lim:.4g} Hz at this mid rate ({f_mid_hz:g} Hz): the loop delay "
+                             f"{delay_s * 1e6:.1f} us would leave too little phase margin; raise mid_rate_factor "
+                             "or output_rate_hz")
+
+
+def ftr_layout(K: int, n_iir: int, tone: bool) -> dict:
+    """Row and column layout of :func:`ftr_period_maps`.
+
+    Columns (real inputs): ``s`` (4), ``Re F~, Im F~``, ``f_c`` (2), the tone ``(Re V, Im V)`` if any,
+    then the complex carried states ``(z~, G~, c~_0 .. c~_{K-2})`` as all real parts then all imaginary
+    parts (``2 nc``), then ``6 R`` noise normals. Rows (complex): ``s`` (4), the carried states (``nc``),
+    the LPF head (``n_iir + 1``). In real form (``s``, real parts, imaginary parts) the state rows
+    line up with the state columns.
+    """
+    nc = 2 + (K - 1)
+    c0 = 8 + (2 if tone else 0)
+    n_det = c0 + 2 * nc
+    nq = nc + n_iir + 1
+    state_cols = np.r_[0:4, c0:c0 + 2 * nc]
+    state_rows_real = np.r_[0:4, 4:4 + nc, 4 + nq:4 + nq + nc]
+    return {"nc": nc, "c0": c0, "n_det": n_det, "nq": nq, "n_state": 4 + 2 * nc, "state_cols": state_cols,
+            "state_rows_real": state_rows_real, "head_re": np.r_[4 + nc:4 + nq],
+            "head_im": np.r_[4 + nq + nc:4 + 2 * nq]}
+
+
+def _cmul(alpha: complex, pair):
+    """``alpha * (re + i im)`` as a (re, im) pair (``alpha`` a constant)."""
+    re, im = pair
+    return alpha.real * re - alpha.imag * im, alpha.real * im + alpha.imag * re
+
+
+def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, fir_blocks: np.ndarray,
+                    gam: np.ndarray, g_out: np.ndarray, phi_ref_rad: float, sigma_force_n, sigma_pick_m: float,
+                    gains: FtrGains, *, feedthrough_m_per_n: float = 0.0, tone=None) -> np.ndarray:
+    """Exact FTR period maps at each rate of ``omegas`` (N,), complex allowed (module docstring).
+
+    Parameters as :func:`gyro_sim.emulator.period_map_fast.fast_period_maps`, plus ``gains``.
+
+    Returns
+    -------
+    ndarray (N, 4 + nc + n_iir + 1, n_det + 6 R), complex
+        Layout of :func:`ftr_layout`; the head rows lack the factor ``e^{-i theta_k}``.
+    """
+    om = np.atleast_1d(np.asarray(omegas))
+    N = len(om)
+    K = fir_blocks.shape[0]
+    n_iir = gam.shape[1]
+    lay = ftr_layout(K, n_iir, tone is not None)
+    nc, c0, n_det = lay["nc"], lay["c0"], lay["n_det"]
+    n_in = n_det + 6 * R
+    w, h = float(w_rad_s), float(h_s)
+    Aug = _generator(model, om, w, tone)
+    na = Aug.shape[1]
+    E_h, E_D = _expm_balanced(Aug, model, (h, h * D))
+    e_p = np.zeros((N, na), dtype=complex)
+    e_p[:, 1] = 1.0
+    P = _row_powers(e_p, E_h, D)  # (N, D, na): rows [e^{A i h}]_{p,:}, real on the real axis
+    kap = fir_blocks * np.exp(-1j * w * h * np.arange(D))[None, :]  # (K, D) constant FIR x mixer weights
+    W_re = np.einsum("bi,nij->nbj", kap.real, P)
+    W_im = np.einsum("bi,nij->nbj", kap.imag, P)
+    S0 = fir_blocks.sum(axis=1)
+    S2 = fir_blocks @ np.exp(-2j * w * h * np.arange(D))
+    rot_ref = 2.0 * np.exp(-1j * phi_ref_rad)
+    sig_d, sig_s = (float(x) for x in np.asarray(sigma_force_n, dtype=float))
+    tau_step = w * h * D
+
+    def unit(col, val=1.0):
+        v = np.zeros((N, n_in), dtype=complex)
+        v[:, col] = val
+        return v
+
+    def cstate(q):  # the complex carried input q as a (re, im) pair of rows
+        return unit(c0 + q), unit(c0 + nc + q)
+
+    X = np.zeros((N, na, n_in), dtype=complex)
+    X[:, np.arange(4), np.arange(4)] = 1.0
+    X[:, 8, 6] = X[:, 9, 7] = 1.0  # f_c
+    if tone is not None:
+        X[:, 10, 8] = X[:, 11, 9] = 1.0  # the tone's phasor at the period start
+    z = cstate(0)
+    G = cstate(1)
+    c_re = np.zeros((N, R + K - 1, n_in), dtype=complex)
+    c_im = np.zeros_like(c_re)
+    for m in range(K - 1):
+        c_re[:, m], c_im[:, m] = cstate(2 + m)
+    # constant (rate-free) mixer inputs of every interval: feedthrough kappa F~ and the pickoff noise
+    ft = np.zeros(n_in, dtype=complex)
+    ft[4], ft[5] = feedthrough_m_per_n, 1j * feedthrough_m_per_n
+    head_re = np.zeros((N, n_iir + 1, n_in), dtype=complex)
+    head_im = np.zeros_like(head_re)
+    for j in range(R):
+        rj = np.array([[math.cos(tau_step * j), -math.sin(tau_step * j)],
+                       [math.sin(tau_step * j), math.cos(tau_step * j)]])
+        ad = np.zeros((N, 2, n_in), dtype=complex)
+        ad[:, 0, 4] = ad[:, 1, 5] = 1.0
+        ad[:, 0, n_det + 2 * j] = ad[:, 1, n_det + 2 * j + 1] = sig_d
+        as_ = np.stack([G[0], G[1]], axis=1)
+        as_[:, 0, n_det + 2 * R + 2 * j] += sig_s
+        as_[:, 1, n_det + 2 * R + 2 * j + 1] += sig_s
+        X[:, 4:6] = np.einsum("uv,nvc->nuc", rj, ad)
+        X[:, 6:8] = np.einsum("uv,nvc->nuc", rj, as_)
+        rho = rot_ref * np.exp(-1j * tau_step * j)
+        npk = np.zeros(n_in, dtype=complex)
+        npk[n_det + 4 * R + 2 * j] = sigma_pick_m
+        npk[n_det + 4 * R + 2 * j + 1] = 1j * sigma_pick_m
+        e2 = np.exp(-2j * tau_step * j)
+        for b in range(K):
+            m_out = j + K - 1 - b
+            wr = np.einsum("nk,nkc->nc", W_re[:, b], X)
+            wi = np.einsum("nk,nkc->nc", W_im[:, b], X)
+            dr, di = _cmul(rho, (wr, wi))
+            const = 0.5 * rot_ref * (S0[b] * (npk + ft) + S2[b] * e2 * np.conj(npk + ft))
+            c_re[:, m_out] += dr + const.real
+            c_im[:, m_out] += di + const.imag
+        # mid-rate point j: c_j is complete -> integrator, force for interval j + 1, rate channel input
+        cj = (c_re[:, j], c_im[:, j])
+        z = (z[0] + gains.t_mid_s * cj[0], z[1] + gains.t_mid_s * cj[1])
+        p1, p2 = _cmul(gains.kp, cj), _cmul(gains.ki, z)
+        G = (-(p1[0] + p2[0]), -(p1[1] + p2[1]))
+        r = _cmul(-gains.readout_rot, G)
+        head_re[:, :n_iir] += gam[j][None, :, None] * r[0][:, None, :]
+        head_im[:, :n_iir] += gam[j][None, :, None] * r[1][:, None, :]
+        head_re[:, n_iir] += g_out[j] * r[0]
+        head_im[:, n_iir] += g_out[j] * r[1]
+        X = np.einsum("nij,njc->nic", E_D, X)
+    out = np.empty((N, 4 + lay["nq"], n_in), dtype=complex)
+    out[:, 0:4] = X[:, 0:4]
+    nxt = np.exp(1j * tau_step * R)  # into the next period's frame
+    for q, pair in enumerate([z, G] + [(c_re[:, R + m], c_im[:, R + m]) for m in range(K - 1)]):
+        re, im = _cmul(nxt, pair)
+        out[:, 4 + q] = re + 1j * im
+    out[:, 4 + nc:] = head_re + 1j * head_im
+    return out
