@@ -53,7 +53,8 @@ def register(subparsers) -> None:
         description="Publishes the recorded CDR messages with their recorded types, QoS and "
         "timing. A node pointed at a replayed ground-truth topic re-emulates it.",
     )
-    r.add_argument("mcap", help="recording (.mcap)")
+    r.add_argument("mcap", help="recording (.mcap), or the directory or a glob of a split recording's pieces "
+                   "<base>_<k>.mcap (played as one run, in piece order)")
     r.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
     r.add_argument("--topics", nargs="+", default=None, help="only these topics (default: all)")
     r.add_argument("--loop", action="store_true", help="play again and again until interrupted")

@@ -100,6 +100,7 @@ from gyro_sim.emulator.figures import angular_velocity_covariance
 from ros_node import params as P
 from ros_node import recorder as R
 from ros_node import timing as T
+from ros_node.accel import NodeAccelerometer, accel_base, publish_with_accel
 from ros_node.diagnostics import DiagnosticsMixin
 from ros_node.diagnostics import stamp_ns as _stamp_ns
 from ros_node.environment import NodeEnvironment
@@ -153,9 +154,10 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
         preset = self._spec_by_name["device_preset"]
         self.declare_parameter(preset.name, preset.default, P.descriptor(preset))
         self._base = base = _base_config(self.get_parameter(preset.name).value)  # the other defaults
+        self._accel_base = accel_base(self.get_parameter(preset.name).value)  # accel.* defaults (ros_node.accel)
         for spec in self._specs:
             if spec is not preset:
-                self.declare_parameter(spec.name, P.default_value(spec, base), P.descriptor(spec))
+                self.declare_parameter(spec.name, P.default_value(spec, base, self._accel_base), P.descriptor(spec))
         self._values = {s.name: P.normalize(s, self.get_parameter(s.name).value) for s in self._specs}
         for spec in self._specs:  # choices are not checked by rclpy
             P.check_value(spec, self._values[spec.name])
@@ -195,7 +197,8 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._imu_msg = Imu()
         self._imu_msg.orientation_covariance[0] = -1.0
-        self._imu_msg.linear_acceleration_covariance[0] = -1.0
+        self._accel = NodeAccelerometer(self, v, self._accel_base, self._specs)  # accel_model (ros_node.accel)
+        self._imu_msg.linear_acceleration_covariance = self._accel.covariance()
         self._update_static_fields()
         # input
         input_type = v["input_type"]
@@ -579,27 +582,31 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
             rows = zip(*self._internals(out, w), strict=True)
         else:
             rows = ((None, None, None, None),) * n
-        samples = [(s, g, r, i) for s, g, r, i in zip(stamps, grid, rates, rows, strict=True)]
+        acc = self._accel.measure(n)  # (measured, truth) rows, or None (ros_node.accel)
+        accs = zip(*acc, strict=True) if acc is not None else (None,) * n
+        samples = [(s, g, r, i, a) for s, g, r, i, a in zip(stamps, grid, rates, rows, accs, strict=True)]
         stage.add(self._k - n + 1, samples)
 
     def _release(self, samples) -> None:
         """Publish released samples back-to-back with their own stamps; record /imu and the internals."""
         if not samples:
             return
-        self._publish_imu([smp[0] for smp in samples], [smp[2] for smp in samples])
+        acc = None if samples[0][4] is None else ([smp[4][0] for smp in samples], [smp[4][1] for smp in samples])
+        self._publish_imu([smp[0] for smp in samples], [smp[2] for smp in samples], acc)
         rec = self._recorder
         if rec is not None:  # /imu at its stamps, the internals at their grid times
             rec.samples([smp[0] for smp in samples], [self._row3(smp[2]) for smp in samples],
-                        [[smp[3][j] for smp in samples] for j in range(4)], [smp[1] for smp in samples])
+                        [[smp[3][j] for smp in samples] for j in range(4)], [smp[1] for smp in samples], acc)
 
     def _publish_batch(self, stamps, out, w) -> None:
         """Publish the samples of a tick at their grid stamps; hand them and the internals to the recorder."""
         rates = out.rate_rad_s.tolist()
-        self._publish_imu(stamps, rates)
+        acc = self._accel.measure(len(stamps))  # (measured, truth) rows, or None (ros_node.accel)
+        self._publish_imu(stamps, rates, acc)
         rec = self._recorder
         if rec is not None:
             rec.samples(stamps, rates if self._n_axes == 3 else [self._row3(r) for r in rates],
-                        self._internals(out, w))
+                        self._internals(out, w), None, acc)
 
     def _row3(self, r):
         return r if len(r) == 3 else (r[0], 0.0, 0.0)
@@ -612,13 +619,15 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
             rows[1:] = [[self._row3(r) for r in series] for series in rows[1:]]
         return rows
 
-    def _publish_imu(self, stamps, rates) -> None:
-        """One ``/imu`` message per ``(stamp_ns, rate)``, back to back."""
+    def _publish_imu(self, stamps, rates, acc=None) -> None:
+        """One ``/imu`` message per ``(stamp_ns, rate)``, back to back (``acc``: see ros_node.accel)."""
         msg = self._imu_msg
         st = msg.header.stamp
         av = msg.angular_velocity
         three = self._n_axes == 3
         pub = self._imu_pub.publish
+        if acc is not None:
+            return publish_with_accel(msg, pub, stamps, rates if three else [self._row3(r) for r in rates], acc)
         for s, r in zip(stamps, rates, strict=True):
             st.sec, st.nanosec = divmod(s, _NS)
             if three:

@@ -166,6 +166,36 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       yaml_bools={False: "off"}),
     P("thermomechanical_noise", "thermomechanical_noise", bool, None,
       "Brownian force noise of both modes (4 k_B T c) on or off [-]"),
+    # --- accelerometer channel (IEEE-1293 terms; ros_node.accel) ----------------------
+    P("accel_model", None, str, "none",
+      "linear_acceleration of /imu: none = unknown (covariance[0] = -1, REP-145); passthrough = the truth "
+      "specific force of acceleration_input, unchanged; noisy = the truth through the accelerometer error "
+      "model (accel.*), with its covariance [-]", read_only=True, choices=("none", "passthrough", "noisy")),
+    P("accel.vrw", None, float, 0.0,
+      "Accelerometer velocity random walk (white noise density); default the device_preset's grade "
+      "[m/s^2/sqrt(Hz)]", (0.0, 1.0), read_only=True),
+    P("accel.bias_instability", None, float, 0.0,
+      "Accelerometer bias instability (flicker floor of the Allan deviation / 0.664) [m/s^2]", (0.0, 1.0),
+      read_only=True),
+    P("accel.random_walk", None, float, 0.0, "Accelerometer acceleration random walk [m/s^2/sqrt(s)]",
+      (0.0, 1.0), read_only=True),
+    P("accel.turn_on_bias", None, float, 0.0,
+      "Accelerometer turn-on bias standard deviation (drawn per axis at start from the seed) [m/s^2]",
+      (0.0, 10.0), read_only=True),
+    P("accel.scale_factor_sigma_ppm", None, float, 0.0,
+      "Accelerometer scale-factor error standard deviation (drawn per axis from the seed) [ppm]",
+      (0.0, 1.0e6), read_only=True),
+    P("accel.misalignment", None, float, 0.0,
+      "Accelerometer misalignment: sigma of each off-diagonal axis-matrix element (drawn from the seed) [rad]",
+      (0.0, 0.1), read_only=True),
+    P("accel.cross_axis", None, float, 0.0,
+      "Accelerometer cross-axis sensitivity: sigma of each off-diagonal element (drawn from the seed) [-]",
+      (0.0, 0.1), read_only=True),
+    P("accel.range", None, float, 0.0,
+      "Accelerometer input range, beyond it the output saturates; 0 = no limit [m/s^2]", (0.0, 1.0e4),
+      read_only=True),
+    P("accel.quantization", None, float, 0.0, "Accelerometer output quantum (LSB; 0 = none) [m/s^2]",
+      (0.0, 10.0), read_only=True),
     # --- node: input ------------------------------------------------------------------
     P("frame_id", None, str, "imu_link", "header.frame_id of /imu [-]"),
     P("input_type", None, str, "cmd",
@@ -229,6 +259,20 @@ PARAMETERS: tuple[ParamSpec, ...] = (
 )
 del P
 
+#: the accelerometer rows (node-level, ros_node.accel): ROS name -> AccelErrorModelConfig field; their
+#: defaults are the device_preset's accelerometer grade (gyro_sim.design.presets.accel_config)
+ACCEL_FIELDS: dict[str, str] = {
+    "accel.vrw": "velocity_random_walk_m_s2_rthz",
+    "accel.bias_instability": "bias_instability_m_s2",
+    "accel.random_walk": "acceleration_random_walk_m_s2_rts",
+    "accel.turn_on_bias": "turn_on_bias_sigma_m_s2",
+    "accel.scale_factor_sigma_ppm": "scale_factor_sigma_ppm",
+    "accel.misalignment": "misalignment_sigma_rad",
+    "accel.cross_axis": "cross_axis_sigma",
+    "accel.range": "measurement_range_m_s2",
+    "accel.quantization": "quantum_m_s2",
+}
+
 
 # --- config field paths ---------------------------------------------------------------------
 def _get_path(obj, path: str, default=_MISSING):
@@ -252,8 +296,12 @@ def _to_ros(spec: ParamSpec, value):
     return "" if value is None else str(value)
 
 
-def default_value(spec: ParamSpec, config):
-    """ROS default: the table's, else the core config's current field value."""
+def default_value(spec: ParamSpec, config, accel=None):
+    """ROS default: the table's, else the core config's current field value; an accelerometer row
+    (:data:`ACCEL_FIELDS`) takes ``accel``'s (an AccelErrorModelConfig: the preset's grade) when given."""
+    if accel is not None and spec.name in ACCEL_FIELDS:
+        value = getattr(accel, ACCEL_FIELDS[spec.name])
+        return 0.0 if value is None else float(value)  # range None = no limit = 0
     if spec.default is not None or spec.field is None:
         return spec.default
     if spec.convert is not None:  # e.g. device: no ROS-typed core default

@@ -84,6 +84,7 @@ class RecordQueue:
         self._free_checked = 0.0
         self._imu_topic = R.IMU_TOPIC if topics is None else topics["imu"]
         self._internal_topics = _INTERNALS if topics is None else tuple(topics["internals"])
+        self._accel_topic = None if topics is None else topics.get("linear_acceleration")
         self._next_piece = next_piece
         self._max_duration_ns = int(max_duration_ns) if next_piece is not None else 0
         self._max_bytes = int(max_bytes) if next_piece is not None else 0
@@ -101,17 +102,19 @@ class RecordQueue:
             return
         self._q.append(item)
 
-    def imu_static(self, covariance, frame_id: str) -> None:
-        """The recorded /imu's covariance and frame (after a parameter change)."""
-        self.submit(("static", tuple(covariance), frame_id), 0)
+    def imu_static(self, covariance, frame_id: str, accel_covariance=None) -> None:
+        """The recorded /imu's covariance, frame and (when given) linear-acceleration covariance."""
+        self.submit(("static", tuple(covariance), frame_id,
+                     None if accel_covariance is None else tuple(accel_covariance)), 0)
 
-    def samples(self, stamps, rates, internals=None, internal_stamps=None) -> None:
+    def samples(self, stamps, rates, internals=None, internal_stamps=None, accel=None) -> None:
         """One tick's ``/imu`` samples (stamps ns, rates rows) and, if given, the internals rows
         ``(true, in-phase, quadrature, drive amplitude)``, each ``n`` rows of 3, at
-        ``internal_stamps`` (the grid times; default the /imu stamps)."""
-        n = len(stamps)
-        self.submit(("samples", stamps, rates, internals, internal_stamps or stamps),
-                    n * (1 + (4 if internals is not None else 0)))
+        ``internal_stamps`` (the grid times; default the /imu stamps); ``accel``: ``(measured, truth)``
+        linear-acceleration rows (m/s^2, :mod:`ros_node.accel`): the measured in the /imu messages,
+        the truth on the linear-acceleration topic at the internals' stamps."""
+        self.submit(("samples", stamps, rates, internals, internal_stamps or stamps, accel),
+                    _messages(("samples", stamps, rates, internals, None, accel)))
 
     def write(self, topic: str, data: bytes, log_ns: int) -> None:
         """Serialized bytes of a message on a declared topic (input, diagnostics, events)."""
@@ -174,23 +177,29 @@ class RecordQueue:
         elif kind == "static":
             self._imu.angular_velocity_covariance = list(item[1])
             self._imu.header.frame_id = self._vec.header.frame_id = item[2]
+            if item[3] is not None:
+                self._imu.linear_acceleration_covariance = list(item[3])
         elif kind == "flush":
             rec.flush()
         else:
             self._write_samples(*item[1:])
 
-    def _write_samples(self, stamps, rates, internals, istamps) -> None:
+    def _write_samples(self, stamps, rates, internals, istamps, accel=None) -> None:
         rec, msg, v = self.recorder, self._imu, self._vec
-        st, av = msg.header.stamp, msg.angular_velocity
-        for s, r in zip(stamps, rates, strict=True):
+        st, av, la = msg.header.stamp, msg.angular_velocity, msg.linear_acceleration
+        meas = accel[0] if accel is not None else (None,) * len(stamps)
+        for s, r, a in zip(stamps, rates, meas, strict=True):
             st.sec, st.nanosec = divmod(s, _NS)
             av.x, av.y, av.z = r
+            if a is not None:
+                la.x, la.y, la.z = a
             rec.write(self._imu_topic, serialize_message(msg), s)
             self.recorded += 1
-        if internals is None:
-            return
+        series = list(zip(self._internal_topics, internals, strict=True)) if internals is not None else []
+        if accel is not None and self._accel_topic is not None:
+            series.append((self._accel_topic, accel[1]))
         vs, vec = v.header.stamp, v.vector
-        for topic, rows in zip(self._internal_topics, internals, strict=True):
+        for topic, rows in series:
             for s, r in zip(istamps, rows, strict=True):
                 vs.sec, vs.nanosec = divmod(s, _NS)
                 vec.x, vec.y, vec.z = r
@@ -285,5 +294,5 @@ def _log_time(item: tuple) -> int | None:
 
 def _messages(item: tuple) -> int:
     if item[0] == "samples":
-        return len(item[1]) * (1 + (4 if item[3] is not None else 0))
+        return len(item[1]) * (1 + (4 if item[3] is not None else 0) + (1 if item[5] is not None else 0))
     return 1 if item[0] == "raw" else 0

@@ -61,6 +61,8 @@ class RecordingMixin:
         }
         self._rec_input_topic = self.resolve_topic_name(self._input_topic)
         topics = recorded_topics(self.get_namespace(), self.resolve_topic_name("imu"))
+        if self._accel.enabled:  # the accelerometer's truth per sample (ros_node.accel)
+            topics["linear_acceleration"] = self.get_namespace().rstrip("/") + R.LINEAR_ACCELERATION_TOPIC
         run["topics"] = topics
 
         def piece(k: int) -> R.RunRecorder:
@@ -72,6 +74,8 @@ class RecordingMixin:
             rec.add_channel(topics["imu"], Imu, reliable=False)
             for topic in topics["internals"]:
                 rec.add_channel(topic, Vector3Stamped, reliable=True)
+            if "linear_acceleration" in topics:
+                rec.add_channel(topics["linear_acceleration"], Vector3Stamped, reliable=True)
             rec.add_channel(R.DIAGNOSTICS_TOPIC, DiagnosticArray, reliable=True)
             return rec
 
@@ -85,7 +89,8 @@ class RecordingMixin:
                             next_piece=piece if split else None,
                             max_duration_ns=int(v["record_max_duration_s"] * _NS),
                             max_bytes=int(v["record_max_size_mb"] * 1e6))
-        queue.imu_static(self._imu_msg.angular_velocity_covariance, self._values["frame_id"])
+        queue.imu_static(self._imu_msg.angular_velocity_covariance, self._values["frame_id"],
+                         self._imu_msg.linear_acceleration_covariance)
         return queue
 
     @property

@@ -12,6 +12,9 @@ the recording's namespace stripped (``--strip-namespace``) or replaced (``--name
 namespace is the one the node recorded in its metadata (``run.topics.namespace``). Global topics
 (``/diagnostics``, ``/clock``) keep their names.
 
+A split recording's pieces (``<base>_<k>.mcap``) given as their directory or a glob play as one
+run: ordered by piece index and checked contiguous (:func:`run_files`).
+
 Before ROS is set up, ``gyro-sim replay`` checks the file (exists, is MCAP),
 the ``--topics`` (each must be in the file; the message lists the ones it
 has), the options, and that the messages fit in memory (they are held for
@@ -54,19 +57,36 @@ def _qos_of(topic: str, metadata: dict):
     )
 
 
+def run_files(path) -> list[str]:
+    """The files of ``path``: the file itself, or the pieces of a split recording given as a directory or a
+    glob, in piece order and checked contiguous (:func:`gyro_sim.mcap.pieces.run_pieces`; one-line
+    ``UserError`` otherwise)."""
+    text = os.fspath(path)
+    if os.path.isdir(text) or (set("*?[") & set(text) and not os.path.isfile(text)):
+        from gyro_sim.mcap.pieces import run_pieces
+
+        return [str(p) for p in run_pieces(text)]
+    return [text]
+
+
 def _check_file(path, topics) -> None:
-    """The file is MCAP, has the requested topics and fits in memory (one-line ``UserError`` otherwise)."""
+    """The file (or each piece) is MCAP, the run has the requested topics and fits in memory (one-line
+    ``UserError`` otherwise)."""
     from gyro_sim import mcap as rec
     from gyro_sim.cli.app import check_input_file
     from gyro_sim.validation import UserError, check_memory
 
-    check_input_file(path, "MCAP", "an MCAP recording")
-    present = rec.list_topics(path)  # InputFileError: one line naming the file
+    files = run_files(path)
+    present = {}
+    for f in files:
+        check_input_file(f, "MCAP", "an MCAP recording")
+        present.update(rec.list_topics(f))  # InputFileError: one line naming the file
     has = ", ".join(sorted(present)) or "no topics (the file is empty or ends before its first channel)"
     missing = [t for t in (topics or ()) if t not in present]
     if missing:
         raise UserError(f"--topics {' '.join(missing)}: not in {path}; it has {has}")
-    check_memory(_held_bytes(path), f"replaying {path}", "replay fewer --topics or a shorter recording")
+    check_memory(sum(_held_bytes(f) for f in files), f"replaying {path}",
+                 "replay fewer --topics or a shorter recording")
 
 
 def _held_bytes(path) -> float:
@@ -84,15 +104,17 @@ def _held_bytes(path) -> float:
 
 
 def load(path, topics=None):
-    """Messages sorted by log time (stable) and {topic: (schema name, channel metadata)}."""
+    """Messages sorted by log time (stable) and {topic: (schema name, channel metadata)}; the pieces of a
+    split recording (a directory or a glob) one after the other, in piece order."""
     from gyro_sim import mcap as rec
 
     _check_file(path, topics)
     msgs, channels = [], {}
-    for m in rec.read_serialized(path, topics, warn=False):  # tolerant: a truncated file up to its cut
-        msgs.append((m.log_time_ns, m.topic, m.data))
-        if m.topic not in channels:
-            channels[m.topic] = (m.msgtype, dict(m.channel.metadata))
+    for f in run_files(path):
+        for m in rec.read_serialized(f, topics, warn=False):  # tolerant: a truncated file up to its cut
+            msgs.append((m.log_time_ns, m.topic, m.data))
+            if m.topic not in channels:
+                channels[m.topic] = (m.msgtype, dict(m.channel.metadata))
     if topics:
         missing = [t for t in topics if t not in channels]
         if missing:
@@ -114,7 +136,8 @@ def recorded_namespace(path) -> str:
     from gyro_sim import mcap as rec
 
     try:
-        return (rec.read_metadata(path).get("run") or {}).get("topics", {}).get("namespace") or "/"
+        first = run_files(path)[0]
+        return (rec.read_metadata(first).get("run") or {}).get("topics", {}).get("namespace") or "/"
     except Exception:  # noqa: BLE001 - a foreign file: no namespace of its own
         return "/"
 

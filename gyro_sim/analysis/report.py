@@ -663,7 +663,9 @@ def analyze(path, imu_topic: str | None = None, reference_topic: str | None = No
     Parameters
     ----------
     path : path-like
-        MCAP file: gyro_sim or any rosbag2 recording with a ``sensor_msgs/Imu`` topic (rad/s).
+        MCAP file: gyro_sim or any rosbag2 recording with a ``sensor_msgs/Imu`` topic (rad/s); or a
+        directory or a glob of the pieces ``<base>_<k>.mcap`` of one split recording, analysed as one run
+        (ordered by piece index, checked contiguous: :func:`gyro_sim.mcap.pieces.run_pieces`).
     imu_topic : str, optional
         Imu topic (default ``/imu``, else the only Imu topic).
     reference_topic : str, optional
@@ -712,8 +714,33 @@ def analyze(path, imu_topic: str | None = None, reference_topic: str | None = No
     >>> round(nm["arw_rad_s_rthz"] / 5e-5, 1), nm["ci_low"] < 5e-5 < nm["ci_high"]
     (1.0, True)
     """
+    kw = dict(imu_topic=imu_topic, reference_topic=reference_topic, out_dir=out_dir, settle_s=settle_s,
+              make_plots=make_plots)
+    text = os.fspath(path)
+    if os.path.isdir(text) or (set("*?[") & set(text) and not os.path.isfile(text)):  # a split run's pieces
+        import tempfile
+
+        from gyro_sim.mcap.pieces import merge_pieces, run_pieces
+
+        pieces = run_pieces(text)
+        if len(pieces) > 1:
+            with tempfile.TemporaryDirectory(prefix="gyro_sim_pieces_") as tmp:
+                base = pieces[0].name.rsplit("_", 1)[0]  # <base>_0.mcap
+                merged = merge_pieces(pieces, Path(tmp) / f"{base}.mcap")
+                return _analyze_file(merged, pieces=pieces, **kw)
+        text = str(pieces[0])
+    return _analyze_file(text, **kw)
+
+
+def _analyze_file(path, imu_topic, reference_topic, out_dir, settle_s, make_plots, pieces=None) -> dict:
+    """:func:`analyze` of one file (``pieces``: the split recording's files it was merged from, in order)."""
     data = load_run(path, imu_topic, reference_topic)
+    if pieces:
+        data.notes.insert(0, f"one run of {len(pieces)} pieces ({pieces[0].name} .. {pieces[-1].name}), "
+                             "read in index order")
     res = analyze_data(data, settle_s=settle_s)
+    if pieces:
+        res["pieces"] = [str(p) for p in pieces]
     res["_plot"]["_timeseries"] = (data.t_s, data.rate, data.axes, data.reference)
     if out_dir is not None:
         res["outputs"] = write_report(res, out_dir, make_plots=make_plots)

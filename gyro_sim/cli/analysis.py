@@ -1,5 +1,7 @@
 """``gyro-sim analyze``: the analysis of one MCAP run (see :mod:`gyro_sim.analysis.report`).
 
+RUN is a file, or the directory or a glob of the pieces of one split recording
+(:func:`gyro_sim.mcap.pieces.run_pieces`: ordered by piece index, checked contiguous).
 Units at this edge: rates in the report tables in deg/s, deg/h, deg/sqrt(h);
 report.json in SI (keys carry units). Exit codes: 0 done (also for a
 truncated/corrupted file analysed as far as readable: the report and stderr
@@ -10,6 +12,7 @@ MCAP, a run too large to analyse in memory).
 from __future__ import annotations
 
 import math
+import os
 import sys
 
 from gyro_sim.validation import UserError
@@ -30,8 +33,18 @@ def cmd_analyze(args) -> int:
     """
     from gyro_sim.cli.app import check_input_file, check_output_dir
 
-    check_input_file(args.run, "RUN", "an MCAP file")
-    out_dir = args.out or (str(args.run).rsplit(".", 1)[0] + "_analysis")
+    run = str(args.run)
+    if os.path.isdir(run) or (set("*?[") & set(run) and not os.path.isfile(run)):  # pieces of a split run
+        from gyro_sim.mcap.pieces import run_pieces
+
+        pieces = run_pieces(run)  # UserError: not the contiguous pieces of one run (one line)
+        default_out = str(pieces[0].parent / (pieces[0].name.rsplit("_", 1)[0] + "_analysis"))
+        if len(pieces) == 1:
+            default_out = str(pieces[0]).rsplit(".", 1)[0] + "_analysis"
+    else:
+        check_input_file(run, "RUN", "an MCAP file")
+        default_out = run.rsplit(".", 1)[0] + "_analysis"
+    out_dir = args.out or default_out
     if args.settle_s is not None and not (math.isfinite(args.settle_s) and args.settle_s >= 0):
         raise UserError(f"--settle-s {args.settle_s!r}: must be a finite number of seconds >= 0")
     check_output_dir(out_dir, "--out")
@@ -53,7 +66,8 @@ def cmd_analyze(args) -> int:
 def register(sub) -> None:
     """Add the ``analyze`` sub-command to the ``argparse`` sub-parsers ``sub``."""
     p = sub.add_parser("analyze", help="analyse an MCAP run: scale factor, nonlinearity, Allan noise, bandwidth")
-    p.add_argument("run", help="MCAP file (gyro_sim or any rosbag2 MCAP with a sensor_msgs/Imu topic)")
+    p.add_argument("run", help="MCAP file (gyro_sim or any rosbag2 MCAP with a sensor_msgs/Imu topic), or a "
+                   "directory or glob of a split recording's pieces <base>_<k>.mcap (one run, in index order)")
     p.add_argument("--imu-topic", default=None, help="Imu topic (default /imu, else the only Imu topic)")
     p.add_argument("--cmd-topic", default=None,
                    help="reference rate topic, geometry_msgs/Vector3Stamped (default /gyro_sim/true_rate, else "

@@ -71,7 +71,7 @@ class _ArrayBuilder:
 
     def __init__(self, msgtype: str, path: str):
         self.imu = msgtype == IMU_TYPE
-        self.width = 12 if self.imu else 3
+        self.width = 24 if self.imu else 3  # Imu: angular velocity, its covariance, linear acceleration, its covariance
         self.body = 296 if self.imu else 24  # bytes from the first double to the end
         self.path = path
         self.n = 0
@@ -169,7 +169,9 @@ class _ArrayBuilder:
             frames[j] = msg.header.frame_id
             if self.imu:
                 w = msg.angular_velocity
-                vals[j] = [w.x, w.y, w.z, *msg.angular_velocity_covariance]
+                a = msg.linear_acceleration
+                vals[j] = [w.x, w.y, w.z, *msg.angular_velocity_covariance, a.x, a.y, a.z,
+                           *msg.linear_acceleration_covariance]
             else:
                 v = msg.vector
                 vals[j] = [v.x, v.y, v.z]
@@ -180,7 +182,9 @@ class _ArrayBuilder:
                "frame_id": frames}
         if self.imu:
             out["angular_velocity"] = np.ascontiguousarray(vals[:, :3])
-            out["covariance"] = np.ascontiguousarray(vals[:, 3:])
+            out["covariance"] = np.ascontiguousarray(vals[:, 3:12])
+            out["linear_acceleration"] = np.ascontiguousarray(vals[:, 12:15])
+            out["linear_acceleration_covariance"] = np.ascontiguousarray(vals[:, 15:])
         else:
             out["xyz"] = vals
         return out
@@ -260,7 +264,9 @@ def read_imu_arrays(path: Any, topic: str = TOPIC_IMU, *, report: ReadReport | N
         ``t_ns`` (n,) int64 header stamps (ns); ``log_time_ns``,
         ``publish_time_ns`` (n,) int64 (ns); ``angular_velocity`` (n, 3)
         float64 (rad/s); ``covariance`` (n, 9) float64 row-major
-        ((rad/s)^2); ``frame_id`` (n,) object array of str. File order.
+        ((rad/s)^2); ``linear_acceleration`` (n, 3) (m/s^2) and
+        ``linear_acceleration_covariance`` (n, 9) ((m/s^2)^2; ``[0] = -1``: unknown,
+        REP-145); ``frame_id`` (n,) object array of str. File order.
 
     Raises
     ------
