@@ -19,7 +19,7 @@ from gyro_sim.physics.params import DeviceParams
 from gyro_sim.validation import ParameterError, choice, integer, nonnegative, positive, real
 
 __all__ = ["EmulatorConfig", "ReadoutConfig", "DRIVE_MODES", "FIDELITIES", "NOISE_MODES", "SEEDED_ERROR_FIELDS",
-           "DAMPING_MODELS"]
+           "DAMPING_MODELS", "MODE_MATCHING", "QUADRATURE_NULLING"]
 
 DRIVE_MODES = ("open_loop", "closed_loop")
 #: ``constant_q``: both modes have ``quality_factor`` (default); ``physical``: each plane's Q from
@@ -38,6 +38,9 @@ DEFAULT_RANGE_RAD_S = math.radians(2000.0)
 FIDELITIES = ("output", "carrier", "reference", "envelope")
 #: sense readout: open loop, or force-to-rebalance (:mod:`gyro_sim.emulator.force_rebalance`)
 SENSE_MODES = ("open_loop", "force_rebalance")
+#: run-time loops (issue 18): :mod:`gyro_sim.emulator.mode_matching`, :mod:`~gyro_sim.emulator.quadrature_nulling`
+MODE_MATCHING = ("off", "auto")
+QUADRATURE_NULLING = ("off", "on")
 
 
 @dataclass(frozen=True)
@@ -195,6 +198,40 @@ class EmulatorConfig:
     lock_amplitude_tol_fraction : float
         The drive counts as locked while its amplitude is within this fraction of the
         set-point (open and closed loop; dimensionless). Default 0.01.
+    mode_matching : {'off', 'auto'}
+        ``'auto'``: a loop tunes the stiffer plane's bias at run time until the modes match, from the
+        phase of the response to a quadrature pilot; the readout is designed for the matched device
+        (:mod:`gyro_sim.emulator.mode_matching`). Default ``'off'``.
+    quadrature_nulling : {'off', 'on'}
+        ``'on'``: a loop sets a DC voltage on diagonal electrodes whose cross-stiffness cancels the
+        elastic coupling (:mod:`gyro_sim.emulator.quadrature_nulling`,
+        :mod:`gyro_sim.physics.quadrature_electrodes`). Default ``'off'``.
+    loop_update_periods : int
+        Output periods per update window of those loops (2-4096). Default 16 (40 ms at 400 Hz).
+    mode_match_lock_rate_1_s : float
+        Tuning loop: the fraction ``rate * window`` of the Newton step per update; the split decays at
+        this rate (1/s). Default 5.
+    mode_match_tol_hz : float
+        Tuning loop: the model is rebuilt when the commanded bias moves the split by more than this
+        (Hz): the quantum of the residual split. Default 0.005.
+    mode_match_lock_hz : float
+        Tuning loop: locked while the estimated ``|split|`` is below this (Hz). Default 0.05.
+    mode_match_pilot_rad_s : float
+        Tuning loop: amplitude of its pilot, a square wave of cross-stiffness on the quadrature electrodes
+        alternating window by window, as the quadrature rate it reads (rad/s). Default 0.5.
+    mode_match_pull_in_margin : float
+        Tuning loop: the sense bias stays below ``V_pi (1 - margin)`` (a limiter). Default 0.1.
+    quadrature_lock_rate_1_s : float
+        Nulling loop: integral gain as the rate at which the quadrature decays (1/s). Default 10.
+    quadrature_tol_rad_s : float
+        Nulling loop: the model is rebuilt when the correction moves by more than this much quadrature
+        (rad/s): the quantum of the residual. Default 1e-3.
+    quadrature_lock_tol_rad_s : float
+        Nulling loop: locked while ``|quadrature|`` is below this (rad/s). Default 0.01.
+    quadrature_electrode_area_m2 : float or None
+        Area of each quadrature electrode (m^2); None (default): a quarter of ``device.electrode_area_m2``.
+    quadrature_voltage_limit_v : float
+        Largest quadrature-electrode voltage (V, a limiter). Default 10.
     sense_mode : {'open_loop', 'force_rebalance'}
         ``'open_loop'`` (default): the sense pickoff, demodulated, is the rate. ``'force_rebalance'``:
         a digital PI loop at the mid rate holds the sense mode at rest with a remodulated force on the
@@ -275,6 +312,19 @@ class EmulatorConfig:
     agc_gain: float = 0.25
     lock_phase_tol_rad: float = 0.02
     lock_amplitude_tol_fraction: float = 0.01
+    mode_matching: str = "off"
+    quadrature_nulling: str = "off"
+    loop_update_periods: int = 16
+    mode_match_lock_rate_1_s: float = 5.0
+    mode_match_tol_hz: float = 0.005
+    mode_match_lock_hz: float = 0.05
+    mode_match_pilot_rad_s: float = 0.5
+    mode_match_pull_in_margin: float = 0.1
+    quadrature_lock_rate_1_s: float = 10.0
+    quadrature_tol_rad_s: float = 1e-3
+    quadrature_lock_tol_rad_s: float = 0.01
+    quadrature_electrode_area_m2: float | None = None
+    quadrature_voltage_limit_v: float = 10.0
     sense_mode: str = "open_loop"
     ftr_bandwidth_hz: float = 20.0
     ftr_integral_ratio: float = 1.0
@@ -328,6 +378,7 @@ class EmulatorConfig:
         positive("agc_gain", self.agc_gain, hi=1.0)
         positive("lock_phase_tol_rad", self.lock_phase_tol_rad, hi=float(math.pi))
         positive("lock_amplitude_tol_fraction", self.lock_amplitude_tol_fraction, hi=1.0)
+        self._check_loops()
         if self.drive_frequency_hz is not None:
             positive("drive_frequency_hz", self.drive_frequency_hz)
             if self.drive_mode != "open_loop":
@@ -358,6 +409,19 @@ class EmulatorConfig:
             if self.fidelity == "envelope":
                 raise ParameterError("fidelity", self.fidelity, "not with sense_mode='force_rebalance' "
                                      "(use 'output' or 'carrier')")
+
+    def _check_loops(self) -> None:
+        """Validate the mode-matching and quadrature-nulling fields."""
+        choice("mode_matching", self.mode_matching, MODE_MATCHING)
+        choice("quadrature_nulling", self.quadrature_nulling, QUADRATURE_NULLING)
+        integer("loop_update_periods", self.loop_update_periods, 2, 4096)
+        for name in ("mode_match_lock_rate_1_s", "mode_match_tol_hz", "mode_match_lock_hz",
+                     "mode_match_pilot_rad_s", "quadrature_lock_rate_1_s", "quadrature_tol_rad_s",
+                     "quadrature_lock_tol_rad_s", "quadrature_voltage_limit_v"):
+            positive(name, getattr(self, name))
+        nonnegative("mode_match_pull_in_margin", self.mode_match_pull_in_margin, hi=0.99)
+        if self.quadrature_electrode_area_m2 is not None:
+            positive("quadrature_electrode_area_m2", self.quadrature_electrode_area_m2)
 
     @classmethod
     def make(cls, **fields) -> "EmulatorConfig":

@@ -74,6 +74,9 @@ class GyroEmulator(CarrierPath):
         sense), pickoff noise, and the IEEE-952 error model.
     """
 
+    #: the run-time control loops (:mod:`gyro_sim.emulator.control_loops`), or None
+    _loops = None
+
     def __init__(self, config: EmulatorConfig | None = None, seed=0, _calibrate: bool = True):
         self.config = cfg = config or EmulatorConfig()
         self.seed_sequence = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
@@ -152,6 +155,12 @@ class GyroEmulator(CarrierPath):
         self._derive_readout_constants()
         #: the real device's errors: phase error, feedthrough, tone, the environment (issue 17)
         self._real = RealDevice(self)
+        #: run-time mode matching / quadrature nulling (issue 18), or None
+        self._loops = None
+        if cfg.mode_matching != "off" or cfg.quadrature_nulling != "off":
+            from gyro_sim.emulator.control_loops import ControlLoops
+
+            self._loops = ControlLoops(self)
         self.nonlinear = self._check_linearity()
         self._derive_rate_domain()
         #: force-to-rebalance sense (:mod:`gyro_sim.emulator.ftr_sense`), or None (open-loop sense)
@@ -161,6 +170,8 @@ class GyroEmulator(CarrierPath):
 
             self._ftr = ForceRebalance(self)
         self._out_int = self._build_output_integrator() if self.fidelity == "output" else None
+        if self._loops is not None:  # the loops move the operating point: the environment's path
+            self._real._enable_env()
         #: largest ``|omega|`` (rad/s) at which a new rate costs about what a held one does: the
         #: output-rate series serves rates up to here; beyond, each new rate needs exact period
         #: maps (milliseconds). Infinite for the other fidelities (their cost does not jump).

@@ -125,3 +125,19 @@ def test_auto_mode_matching_split_sensitivity_and_both_paths():
     gamma = m.coriolis_kg / m.mass_kg[SENSE]
     sens = (on - base) / a.scale_factor[0] / a.drive_target_m  # sense / drive amplitude per rad/s
     assert sens == pytest.approx(2 * gamma * q_s / w, rel=0.005)
+
+
+def test_mode_matching_tracks_a_temperature_ramp():
+    """Locked (both loops), then a 10 K ramp at 2.5 K/s: the tracked split stays below 0.1 Hz at every
+    window (measured 0.035 Hz: the PLL's lag behind the ramping frequency, ~4e-4 rad, moves the detector's
+    zero by ``phi f / 2 Q``; the Table-1 split itself drifts only ~2 mHz over 10 K at a held bias)."""
+    kw = dict(mode_matching="auto", drive_mode="closed_loop", quadrature_nulling="on", temperature_tol_k=0.1)
+    e = _emu(**kw)
+    e.run(np.zeros((1280, 1)))
+    T = 300.0 + np.linspace(0.0, 10.0, 1600)
+    splits = []
+    for k in range(0, 1600, 32):
+        e.run(np.zeros((32, 1)), temperature_k=T[k:k + 32])
+        splits.append(float(e._loops.split_hz()[0]))
+    assert np.max(np.abs(splits)) < 0.1
+    assert e._real.rebuilds > 90  # the ramp did move the operating point (every 0.1 K)
