@@ -90,6 +90,13 @@ class DiagnosticsMixin:
                       kv("mode split [Hz]", float(np.mean(figs["mode_split_hz"]))),
                       kv("quality_factor [-]", float(self._config.quality_factor))]
         st.values += [kv(k, v) for k, v in self._env.status_values(self._emu)]  # temperature, f, Q (environment)
+        loops = getattr(self._emu, "_loops", None)  # mode matching / quadrature nulling (issue 18)
+        if loops is not None:
+            vals = loops.status_values()
+            st.values += [kv(k, v) for k, v in vals.items()]
+            if "False" in (vals.get("mode_match_locked"), vals.get("quadrature_locked")):
+                level = max(level, _WARN)
+                msgs.append("control loop not locked")
         st.level, st.message = bytes([level]), ", ".join(msgs) or "ok"
         return st
 

@@ -105,6 +105,14 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     P("drive_mode", "drive_mode", str, None,
       "Drive loop: open_loop (fixed AC at the computed resonance) or closed_loop (PLL + AGC) [-]",
       choices=("open_loop", "closed_loop")),
+    # --- run-time loops (issue 18; gyro_sim.emulator.control_loops) ----------------------------
+    P("mode_matching", "mode_matching", str, None,
+      "Run-time mode matching: off, or auto (a loop raises the stiffer plane's bias until the split is "
+      "below 0.1 Hz, from a quadrature pilot; the drive plane needs drive_mode closed_loop) [-]",
+      choices=("off", "auto"), yaml_bools={False: "off"}),
+    P("quadrature_nulling", "quadrature_nulling", str, None,
+      "Run-time quadrature nulling: off, or on (a DC voltage on diagonal electrodes cancels the "
+      "cross-coupling) [-]", choices=("off", "on"), yaml_bools={False: "off", True: "on"}),
     P("drive_amplitude_fraction", "drive_amplitude_fraction", float, None,
       "AGC drive amplitude set-point as a fraction of the electrode gap [-]", (0.0, 1.0)),
     P("temperature_k", "temperature_k", float, None,
