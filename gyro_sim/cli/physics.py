@@ -21,10 +21,7 @@ import json
 import math
 import sys
 
-import numpy as np
-
 from gyro_sim.cli.app import check_output_file
-from gyro_sim.jsonable import to_jsonable
 from gyro_sim.physics.params import DeviceParams
 from gyro_sim.validation import PullInError, ResourceLimitError, UserError, check_memory
 
@@ -70,9 +67,11 @@ def _common(p):
     p.add_argument("--csv", metavar="FILE", help="write the data (CSV)")
 
 
-def _damping_options(p, pressure_help: str):
-    from gyro_sim.physics.damping import DEFAULT_ANCHOR_Q
+#: ``gyro_sim.physics.damping.DEFAULT_ANCHOR_Q`` (tested equal), not imported: ``--help`` needs no numpy
+DEFAULT_ANCHOR_Q = 1.0e5
 
+
+def _damping_options(p, pressure_help: str):
     p.add_argument("--pressure-pa", type=float, default=101325.0, help=pressure_help)
     p.add_argument("--anchor-q", type=float, default=DEFAULT_ANCHOR_Q,
                    help=f"anchor-loss floor of the physical damping, default {DEFAULT_ANCHOR_Q:g}")
@@ -274,6 +273,8 @@ def _modes_files(args, params, model, rest: dict, biased: tuple) -> None:
             w.writerow(["unbiased_frequency_hz", rest["drive"], rest["sense"]])
             w.writerow(["biased_frequency_hz", *biased])
     if args.png:
+        import numpy as np
+
         from gyro_sim.physics.plots import plt
 
         fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
@@ -435,6 +436,8 @@ def cmd_sensitivity(args) -> int:
     if cells > MAX_MAP_CELLS:
         raise ResourceLimitError(f"{what}: at most {MAX_MAP_CELLS:.0e} cells; lower --n-rate or --n-freq")
     check_memory(cells * _MAP_CELL_BYTES, what, "lower --n-rate or --n-freq")
+    import numpy as np
+
     from gyro_sim.physics.sensitivity import sensitivity_map
 
     model = _build(params, op)
@@ -489,9 +492,12 @@ def cmd_damping(args) -> int:
         raise UserError(f"--points {args.points}: must be within 2 .. {MAX_PRESSURE_POINTS}")
     if not (math.isfinite(args.vdc) and args.vdc > 0):
         raise UserError(f"--vdc {args.vdc!r}: must be a finite bias > 0 V")
+    import numpy as np
+
     from gyro_sim.emulator.config import EmulatorConfig
     from gyro_sim.emulator.pressure_sweep import DEG_RT_H_PER_RAD_S_RTHZ as K
     from gyro_sim.emulator.pressure_sweep import pressure_sweep
+    from gyro_sim.jsonable import to_jsonable
 
     t_k = params.reference_temperature_k
     cfg = EmulatorConfig.make(device=params, v_dc_v=args.vdc, temperature_k=t_k, anchor_q=args.anchor_q)

@@ -50,8 +50,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import signal
 
+from gyro_sim.emulator import dsp
 from gyro_sim.validation import ParameterError
 
 __all__ = ["ThermalLag", "plane_accelerations", "ToneClock", "AXIS_NAMES", "rebuild_points"]
@@ -88,7 +88,7 @@ class ThermalLag:
             return amb.copy()
         a = self._decay
         # T_{k+1} = a T_k + (1 - a) T_a,k : the starts are T_0 and T_1 .. T_{n-1}
-        ends, _ = signal.lfilter([1.0 - a], [1.0, -a], amb, zi=[a * self.device_k])
+        ends, _ = dsp.lfilter([1.0 - a], [1.0, -a], amb, zi=[a * self.device_k])
         starts = np.concatenate([[self.device_k], ends[:-1]])
         if len(amb):
             self.device_k, self.ambient_k = float(ends[-1]), float(amb[-1])

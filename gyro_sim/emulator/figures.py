@@ -9,9 +9,9 @@ from __future__ import annotations
 import dataclasses as _dc
 
 import numpy as np
-from scipy import signal
 
 from gyro_sim import __version__
+from gyro_sim.emulator import dsp
 from gyro_sim.emulator.readout import lpf_enbw_hz
 from gyro_sim.physics.damping import MECHANISM_KEYS, PLANE_NAMES
 from gyro_sim.physics.dynamics import DRIVE, SENSE
@@ -151,14 +151,20 @@ def sense_sidebands(emu, f_hz):
     """
     f = np.atleast_1d(np.asarray(f_hz, dtype=float))
     ro = emu.config.readout
-    b, a_ = signal.butter(ro.lpf_order, 2 * np.pi * ro.lpf_cutoff_hz, analog=True)
-    _, hl = signal.freqs(b, a_, 2 * np.pi * f)
-    _, hfir = signal.freqz(emu.demod.fir_taps, worN=f, fs=emu.fs_internal_hz)
+    b, a_ = dsp.butter_analog_ba(ro.lpf_order, 2 * np.pi * ro.lpf_cutoff_hz)  # scipy.signal.butter, analog
+    hl = dsp.freqs(b, a_, 2 * np.pi * f)
+    hfir = dsp.freqz(emu.demod.fir_taps, f, emu.fs_internal_hz)
     hl = hl * np.abs(hfir)  # the FIR's linear phase is a pure delay of (K D - 1) / 2 samples
     hp = np.empty((len(f), emu.n_axes), dtype=complex)
     hm = np.empty_like(hp)
+    done = {}  # identical axes (the usual case) are solved once: the same inputs give the same bits
     for i, d in enumerate(emu._disc0):
         w = emu.w_drive_nominal[i]
+        key = (float(w), d.model_K.tobytes(), d.model_M.tobytes(), d.model_CG.tobytes())
+        if key in done:
+            hp[:, i], hm[:, i] = hp[:, done[key]], hm[:, done[key]]
+            continue
+        done[key] = i
         h0 = d.receptance(w)[SENSE, SENSE]
         for sign, dest in ((1.0, hp), (-1.0, hm)):
             ww = (w + sign * 2 * np.pi * f)[:, None, None]

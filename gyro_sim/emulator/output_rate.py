@@ -59,9 +59,9 @@ small products (a streamed rate costs about what a held one does).
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
 from scipy.linalg import lapack
 
+from gyro_sim.emulator import dsp
 from gyro_sim.emulator.axis_maps import AxisMaps, interleave
 from gyro_sim.emulator.one_period import OnePeriodSteps
 from gyro_sim.emulator.period_map import period_maps
@@ -554,7 +554,7 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
                 g[:a, 2:] += gv[:, col + 1, :-2].real
                 g[a:, 2:] += gv[:, col + 1, :-2].imag
             col += t.shape[1]
-            q, _ = signal.lfilter([1.0], den, g, axis=1, zi=x0 @ zmap)
+            q, _ = dsp.lfilter([1.0], den, g, axis=1, zi=x0 @ zmap)
             y += q
         x = self.x
         for s0 in range(0, n, self.LPF_BLOCK):

@@ -24,13 +24,15 @@ amplitude in metres.
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
+
+from gyro_sim.emulator import dsp
 
 __all__ = ["Demodulator", "butterworth_sos", "lpf_enbw_hz"]
 
 
 def butterworth_sos(order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
-    return signal.butter(int(order), cutoff_hz, btype="low", output="sos", fs=fs_hz)
+    """``scipy.signal.butter(order, cutoff_hz, output="sos", fs=fs_hz)``, bit for bit (:mod:`gyro_sim.emulator.dsp`)."""
+    return dsp.butter_sos(int(order), cutoff_hz, fs_hz)
 
 
 def lpf_enbw_hz(order: int, cutoff_hz: float) -> float:
@@ -49,7 +51,7 @@ def _sos_to_ss(sos: np.ndarray):
     C = np.zeros((1, 0))
     D = np.ones((1, 1))
     for sec in sos:
-        a2, b2, c2, d2 = signal.tf2ss(sec[:3], sec[3:])
+        a2, b2, c2, d2 = dsp.tf2ss(sec[:3], sec[3:])
         n1, n2 = A.shape[0], a2.shape[0]
         An = np.zeros((n1 + n2, n1 + n2))
         An[:n1, :n1] = A
@@ -90,7 +92,7 @@ class Demodulator:
         self.n_axes, self.D, self.R, self.K = n_axes, D, R, K
         self.fs_hz = fs_hz
         self.f_mid_hz = fs_hz / D
-        taps = signal.firwin(K * D, 0.25 * self.f_mid_hz, window=("kaiser", 8.0), fs=fs_hz)
+        taps = dsp.firwin_kaiser(K * D, 0.25 * self.f_mid_hz, 8.0, fs_hz)  # = signal.firwin(window=("kaiser", 8.0))
         taps = taps / taps.sum()
         self.fir_taps = taps
         # y_j = sum_t taps[t] x[end_j - t]; blocks of D samples, reversed order
@@ -223,7 +225,7 @@ class Demodulator:
         v = u @ (self._Gam_T @ T)  # (a, n, n_iir)
         xi = np.empty_like(v)
         for i in range(len(mu)):
-            xi[:, :, i], _ = signal.lfilter([1.0], [1.0, -mu[i]], v[:, :, i], axis=-1, zi=(mu[i] * xi0[:, i])[:, None])
+            xi[:, :, i], _ = dsp.lfilter([1.0], [1.0, -mu[i]], v[:, :, i], axis=-1, zi=(mu[i] * xi0[:, i])[:, None])
         # output of period k uses the state before it: xi_{k-1} (xi_{-1} = xi0)
         prev = np.concatenate([xi0[:, None, :], xi[:, :-1, :]], axis=1)
         out = prev @ (Tinv @ self._out_x) + u @ self._out_u

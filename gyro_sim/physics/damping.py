@@ -226,13 +226,16 @@ def veijola_effective_viscosity_pa_s(viscosity_pa_s, knudsen):
 _K_TAYLOR = np.arange(10)
 
 
+#: ``scipy.special.zeta(4 + 2 j)``, ``j = 0 .. 9``, as scipy computes them (tested equal, bit for bit): a
+#: table, so that neither the node's start-up nor the CLI imports scipy.special for ten constants
+ZETA_4_2J = (1.0823232337111381, 1.0173430619844492, 1.0040773561979444, 1.000994575127818, 1.000246086553308,
+             1.0000612481350588, 1.0000152822594086, 1.000003817293265, 1.0000009539620338, 1.0000002384505027)
+
+
 @functools.lru_cache(maxsize=1)
 def _zetas() -> tuple[np.ndarray, np.ndarray]:
-    """``(sum over odd k, sum over all k)`` of ``k^-(4 + 2 j)``: scipy.special imported only here
-    (it costs ~0.4 s to import, and the CLI's ``--help`` and the node's start-up need none of it)."""
-    from scipy.special import zeta
-
-    all_ = zeta(4.0 + 2 * _K_TAYLOR)
+    """``(sum over odd k, sum over all k)`` of ``k^-(4 + 2 j)``."""
+    all_ = np.array(ZETA_4_2J)
     return (1.0 - 2.0 ** -(4.0 + 2 * _K_TAYLOR)) * all_, all_
 #: below this |z^2| the closed forms give way to their Taylor series (error < 0.04^10)
 _TAYLOR_S = 0.04

@@ -31,9 +31,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.optimize import brentq
 
 from gyro_sim.physics.params import DeviceParams
+from gyro_sim.physics.roots import brentq  # = scipy.optimize.brentq, bit for bit, without its import
 
 __all__ = [
     "TipBody",

@@ -45,10 +45,10 @@ from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.optimize import brentq, minimize_scalar
 
 from gyro_sim.physics.electrostatics import _check_model, force_jacobian_per_v2, generalized_force_per_v2
 from gyro_sim.physics.params import DeviceParams
+from gyro_sim.physics.roots import brentq, minimize_bounded  # scipy.optimize's, bit for bit, without its import
 from gyro_sim.validation import ParameterError, PullInError
 
 __all__ = [
@@ -251,13 +251,8 @@ def _pull_in_cached(params, model, plane, omega, bri):
     _, _, v2 = solve_at_far_deflection(params, grid, model, plane, omega, bri)
     k = int(np.argmax(v2))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    res = minimize_scalar(
-        lambda d: -solve_at_far_deflection(params, d, model, plane, omega, bri)[2][0],
-        bounds=(lo, hi),
-        method="bounded",
-        options={"xatol": 1e-13 * g},
-    )
-    d = float(res.x)
+    d = float(minimize_bounded(  # = scipy.optimize.minimize_scalar(method="bounded").x, bit for bit
+        lambda d: -solve_at_far_deflection(params, d, model, plane, omega, bri)[2][0], (lo, hi), xatol=1e-13 * g))
     vl, th, v2 = solve_at_far_deflection(params, d, model, plane, omega, bri)
     return float(np.sqrt(v2[0])), d, float(vl[0] + params.eccentricity_m * th[0])
 

@@ -53,7 +53,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.optimize import nnls
 
 __all__ = [
     "FLICKER_ADEV_FACTOR",
@@ -182,6 +181,8 @@ def flicker_bank(tau_min_s: float, tau_max_s: float, poles_per_decade: int, fs_h
         The bank for ``B = 1`` rad/s, calibrated by non-negative least squares
         on the exact sampled Allan variance (see the module docstring). Cached.
     """
+    from scipy.optimize import nnls  # here, not at import: scipy.optimize costs ~0.15 s
+
     fs_hz = float(fs_hz)
     decades = math.log10(tau_max_s / tau_min_s)
     n_poles = max(2, int(round(decades * poles_per_decade)) + 1)

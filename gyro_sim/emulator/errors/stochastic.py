@@ -45,8 +45,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import lfilter
 
+from gyro_sim.emulator.dsp import lfilter  # scipy.signal.lfilter, without its import for short runs
 from gyro_sim.emulator.errors.flicker_bank import FlickerBank, flicker_bank
 from gyro_sim.emulator.errors.spec import TermSpec, as_term_spec
 from gyro_sim.validation import integer, positive
