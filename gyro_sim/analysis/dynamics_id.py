@@ -111,12 +111,14 @@ def step_metrics(
     min_rel_step: float = 0.05,
     max_steps: int = 6,
     ref=None,
+    sample_t_s=None,
 ):
-    """Per-step responses between consecutive settled segments (see module doc), from :func:`step_events`."""
+    """Per-step responses between consecutive settled segments (see module doc), from :func:`step_events`
+    (``sample_t_s``: the samples' grid times, see there)."""
     out = []
     for i in axes:
         for ev in step_events(t_s, y, segments, fs_hz, i, per_sample, ref_t_s, min_rel_step, pre_s=0.02,
-                              ref=ref)[:max_steps]:
+                              ref=ref, sample_t_s=sample_t_s)[:max_steps]:
             tr, yn = ev.t_rel_s, ev.normalized
             post = tr >= 0
             tp, yp = np.concatenate([[0.0], tr[post]]), np.concatenate([[0.0], yn[post]])
@@ -231,11 +233,14 @@ def frequency_response_step(t_rel_s, yn, fs_hz, axis: int, window_s: float = 0.2
     return FrequencyResponse(axis, "step (differentiated)", f, H, None, valid)
 
 
-def sine_fit(t_s, x, y, f_hz: float):
-    """Complex gain of ``y`` relative to ``x`` at ``f_hz`` (LS on cos, sin, 1)."""
+def sine_fit(t_s, x, y, f_hz: float, t_x_s=None):
+    """Complex gain of ``y`` relative to ``x`` at ``f_hz`` (LS on cos, sin, 1); ``x`` at the times ``t_x_s``
+    when given (the samples' grid times of a receive-time run), else at ``t_s``."""
     w = 2 * np.pi * f_hz
     A = np.column_stack([np.cos(w * t_s), np.sin(w * t_s), np.ones_like(t_s)])
-    cx, *_ = np.linalg.lstsq(A, x, rcond=None)
+    tx = t_s if t_x_s is None else t_x_s
+    Ax = A if t_x_s is None else np.column_stack([np.cos(w * tx), np.sin(w * tx), np.ones_like(tx)])
+    cx, *_ = np.linalg.lstsq(Ax, x, rcond=None)
     cy, *_ = np.linalg.lstsq(A, y, rcond=None)
     zx = cx[0] - 1j * cx[1]
     zy = cy[0] - 1j * cy[1]
@@ -296,9 +301,13 @@ class StepEvent:
 
 def step_events(
     t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=None, min_rel_step: float = 0.05, pre_s: float = 0.02,
-    ref=None, max_transition: int = 2,
+    ref=None, max_transition: int = 2, sample_t_s=None,
 ):
     """Every step of ``axis`` between consecutive settled segments, normalised (0 before, 1 after).
+
+    ``sample_t_s`` (s, per sample, same origin as ``t_s``): the grid time of each sample when the IMU
+    stamps are later (receive-time stamps, :mod:`gyro_sim.analysis.loading`); the step instant is then
+    taken on the grid and the response on the stamps, so the delay includes the stamp latency.
 
     Consecutive means adjacent, or separated by at most ``max_transition`` samples of a per-sample
     reference in between (a recorder that holds the per-period mean of the input gives the period
@@ -324,7 +333,7 @@ def step_events(
         k0 = b.start
         if per_sample or ref_t_s is None:
             phi = np.clip((np.asarray(ref[a.stop:b.start, axis]) - a.value[axis]) / dx, 0.0, 1.0) if gap else 0.0
-            ts = t_s[k0] - dt - float(np.sum(phi)) * dt
+            ts = (t_s if sample_t_s is None else sample_t_s)[k0] - dt - float(np.sum(phi)) * dt
         else:
             j = np.searchsorted(ref_t_s, t_s[k0], side="right") - 1
             ts = float(ref_t_s[j]) if j >= 0 else t_s[k0] - dt
@@ -528,9 +537,11 @@ def _gate(value, snr, key):
 
 def step_ensemble(t_s, y, segments, fs_hz, axis: int, per_sample: bool, ref_t_s=None, band: float = 0.02,
                   min_rel_step: float = 0.05, max_window_s: float = 1.0, pre_s: float = 0.02, fit: bool = True,
-                  ref=None):
-    """Ensemble average of all steps of ``axis`` (module doc); None without a step (``fit=False``: no model fit)."""
-    ev = step_events(t_s, y, segments, fs_hz, axis, per_sample, ref_t_s, min_rel_step, pre_s, ref=ref)
+                  ref=None, sample_t_s=None):
+    """Ensemble average of all steps of ``axis`` (module doc); None without a step (``fit=False``: no model fit;
+    ``sample_t_s``: the samples' grid times, :func:`step_events`)."""
+    ev = step_events(t_s, y, segments, fs_hz, axis, per_sample, ref_t_s, min_rel_step, pre_s, ref=ref,
+                     sample_t_s=sample_t_s)
     if not ev:
         return None
     dt = 1.0 / fs_hz

@@ -30,6 +30,22 @@ value stamped at or before it. When the reference carries one message per
 IMU sample with the same stamps (``/gyro_sim/true_rate``: the rate held over
 the output period ending at the stamp), the pairing is exact and
 :attr:`RunData.reference_per_sample` is True.
+
+Sample grid (receive-time stamps)
+---------------------------------
+A node with ``stamp_source:=receive_time`` stamps ``/imu`` with ``grid(k) + latency``
+but its internals (``/gyro_sim/true_rate``) with the sample's grid time ``grid(k)``,
+one message each, in the same order (:mod:`ros_node.timing`). Aligning those by
+stamp would pair sample ``k`` with the truth of ``k + floor(latency / dt)`` and
+measure a step from the IMU's own (late) stamps, so a step's delay would look
+shorter by the latency (all of it below one period). When the reference has as
+many messages as the IMU and every reference stamp lies at or before its IMU
+stamp by less than :data:`_MAX_LATENCY_S`, with the offsets not all zero, the
+two are paired by order instead (the sample grid): the reference is per sample,
+and :attr:`RunData.reference_sample_t_s` holds each sample's grid time, from
+which the step instants are taken (:func:`gyro_sim.analysis.dynamics_id.step_events`),
+so the reported delay = the response's stamp - the step's grid time includes
+the latency. A note gives the mean stamp offset.
 """
 from __future__ import annotations
 
@@ -54,6 +70,8 @@ _FILE_BYTES_PER_SAMPLE_MIN = 100
 #: reference topics tried in order when none is given
 REFERENCE_TOPICS = (rec.TOPIC_TRUE_RATE, rec.TOPIC_ANGULAR_RATE_CMD)
 _AXES = "xyz"
+#: largest stamp offset (s) of a per-sample reference paired by order (receive-time stamps)
+_MAX_LATENCY_S = 1.0
 
 
 class MissingTopicError(UserError):
@@ -87,6 +105,10 @@ class RunData:
     reference_t_s : (m,) float or None
         Reference message times (s, same origin as ``t_s``).
     reference_values : (m, 3) float or None
+    reference_sample_t_s : (n,) float or None
+        Grid time (s, same origin as ``t_s``) of each sample's reference when the reference is
+        paired by order with IMU stamps later than it (receive-time stamps; module doc); else None
+        (the sample times are ``t_s``).
     complete : bool
         The file was read completely (clean close, nothing lost).
     notes : list of str
@@ -115,6 +137,7 @@ class RunData:
     reference_per_sample: bool = False
     reference_t_s: np.ndarray | None = None
     reference_values: np.ndarray | None = None
+    reference_sample_t_s: np.ndarray | None = None
     complete: bool = True
     notes: list = field(default_factory=list)
     read_report: dict = field(default_factory=dict)
@@ -236,6 +259,15 @@ def _attach_reference(data: RunData, path: str, ref_topic: str, t_ns: np.ndarray
         rv = np.asarray(ref["xyz"], dtype=float)
         o = np.argsort(rt, kind="stable")
         rt, rv = rt[o], rv[o]
+        if _paired_by_grid(rt, t_ns):
+            lat = (t_ns - rt) * 1e-9
+            notes.append(f"reference {ref_topic} paired with the samples by order (the sample grid): the IMU "
+                         f"stamps lie {lat.mean() * 1e3:.4g} ms (mean; {lat.min() * 1e3:.4g} to {lat.max() * 1e3:.4g}) "
+                         "after the samples' grid times (receive-time stamps); step delays include it")
+            data.reference_topic, data.reference, data.reference_per_sample = ref_topic, rv.copy(), True
+            data.reference_t_s = data.reference_sample_t_s = (rt - t0) * 1e-9
+            data.reference_values = rv
+            return
         same = rt.size == t_ns.size and np.array_equal(rt, t_ns)
         if not same and rt.size >= t_ns.size:
             # per-sample reference with extra messages (e.g. the IMU lost a few): match stamps exactly
@@ -253,6 +285,15 @@ def _attach_reference(data: RunData, path: str, ref_topic: str, t_ns: np.ndarray
         data.reference_values = rv
     elif ref is not None:
         notes.append(f"reference {ref_topic} has no messages; reference-based figures skipped")
+
+
+def _paired_by_grid(rt: np.ndarray, t_ns: np.ndarray) -> bool:
+    """One reference stamp per IMU sample, each at or before it by less than :data:`_MAX_LATENCY_S`, not
+    all equal: the per-sample internals of a receive-time run (module doc, Sample grid)."""
+    if rt.size != t_ns.size or rt.size < 2:
+        return False
+    d = t_ns - rt
+    return bool(np.all(d >= 0) and np.any(d > 0) and d.max() < _MAX_LATENCY_S * 1e9)
 
 
 def load_run(path, imu_topic: str | None = None, reference_topic: str | None = None) -> RunData:

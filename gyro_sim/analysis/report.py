@@ -103,7 +103,7 @@ def _ensemble_settling_times(data: RunData, segments) -> list:
     times = []
     for i in data.axes:
         args = (data.t_s, data.rate, segments, data.fs_hz, i, data.reference_per_sample, data.reference_t_s)
-        e = dyn.step_ensemble(*args, fit=False, ref=data.reference)
+        e = dyn.step_ensemble(*args, fit=False, ref=data.reference, sample_t_s=data.reference_sample_t_s)
         if e is None:
             continue
         if e.metrics["settling_time_s"]["resolved"]:
@@ -175,11 +175,11 @@ def _step_part(res: dict, plot: dict, data: RunData, segs) -> dict:
     """Step ensembles and single steps into ``res`` and ``plot``; returns the ensembles by axis."""
     fs, y = data.fs_hz, data.rate
     steps = dyn.step_metrics(data.t_s, y, segs, fs, data.axes, data.reference_per_sample, data.reference_t_s,
-                             ref=data.reference)
+                             ref=data.reference, sample_t_s=data.reference_sample_t_s)
     ens = {}
     for i in data.axes:
         e = dyn.step_ensemble(data.t_s, y, segs, fs, i, data.reference_per_sample, data.reference_t_s,
-                              ref=data.reference)
+                              ref=data.reference, sample_t_s=data.reference_sample_t_s)
         if e is not None:
             ens[i] = e
     res["step_response"] = [e.as_dict() for e in ens.values()]
@@ -220,6 +220,7 @@ def _varying_reference_responses(data: RunData, fits: dict, sl: slice, min_coher
     Returns ``([(FrequencyResponse, source)], [sine fit dict])``.
     """
     fs, ref, y = data.fs_hz, data.reference, data.rate
+    grid = data.reference_sample_t_s  # receive-time stamps: the reference on the sample grid (loading)
     frs, sine_fits = [], []
     for i in data.axes:
         x = ref[sl, i]
@@ -227,7 +228,7 @@ def _varying_reference_responses(data: RunData, fits: dict, sl: slice, min_coher
             continue
         f0 = _tone_hz(data.t_s[sl], x, fs)
         if f0 is not None:
-            g = dyn.sine_fit(data.t_s[sl], x, y[sl, i], f0)
+            g = dyn.sine_fit(data.t_s[sl], x, y[sl, i], f0, None if grid is None else grid[sl])
             m = noise.get(i)
             amp = abs(_amplitude(data.t_s[sl], x, f0))
             sig = None if m is None or amp == 0 else float(np.sqrt(2 * m.s0 / len(x)) / amp)
@@ -237,6 +238,8 @@ def _varying_reference_responses(data: RunData, fits: dict, sl: slice, min_coher
                               "source": f"{sl.start / fs:.1f}-{sl.stop / fs:.1f} s"})
             continue
         fr = dyn.frequency_response_csd(x, y[sl, i], fs, i, min_coherence=min_coherence)
+        if grid is not None:  # paired by sample: the stamps' mean latency is a pure delay exp(-i w L)
+            fr.h = fr.h * np.exp(-2j * np.pi * fr.f_hz * float(np.mean(data.t_s[sl] - grid[sl])))
         dc = fits.get(i).scale_factor if fits.get(i) is not None else None
         dyn.bandwidth_and_delay(fr, dc)
         frs.append((fr, f"{sl.start / fs:.1f}-{sl.stop / fs:.1f} s"))
