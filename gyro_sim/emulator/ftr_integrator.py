@@ -36,8 +36,8 @@ def block_solve(phi: np.ndarray, rhs: np.ndarray, x0: np.ndarray) -> np.ndarray:
     """Solve ``x_{k+1} = phi_k x_k + rhs_k`` (``k = 0 .. n-1``) from ``x_0 = x0`` in one band solve.
 
     ``phi (n, ns, ns)`` per period or ``(ns, ns)`` held; ``rhs (n, ns)``. Returns ``x_{k+1} (n, ns)``.
-    The system's column block ``k - 1`` holds ``-phi_k`` at band rows ``ns + r - c`` (LAPACK lower band
-    storage, ``kd = 2 ns - 1``); the unit diagonal is not stored.
+    The system's column ``j = (k - 1) ns + c`` holds ``-phi_k[r, c]`` at band row ``ns + r - c`` (LAPACK
+    lower band storage, ``kd = 2 ns - 1``, built in Fortran order); the unit diagonal is not stored.
     """
     n, ns = rhs.shape
     rhs = rhs.copy()
@@ -45,14 +45,29 @@ def block_solve(phi: np.ndarray, rhs: np.ndarray, x0: np.ndarray) -> np.ndarray:
     if n == 1:
         return rhs
     kd = 2 * ns - 1
-    ab = np.zeros((kd + 1, n, ns))
-    r, c = np.meshgrid(np.arange(ns), np.arange(ns), indexing="ij")
-    ph = np.broadcast_to(phi, (n - 1, ns, ns)) if phi.ndim == 2 else phi[1:]
-    ab[ns + r - c, :n - 1, c] = -np.moveaxis(ph, 0, -1)
-    x, info = lapack.dtbtrs(ab.reshape(kd + 1, n * ns), rhs.reshape(-1, 1), uplo="L", diag="U")
+    base = np.zeros((n * ns, kd + 1))  # C (n ns, kd + 1) = Fortran (kd + 1, n ns)
+    idx = _band_index(n, ns)
+    base.reshape(-1)[idx] = -(np.broadcast_to(phi, (n - 1, ns, ns)) if phi.ndim == 2 else phi[1:]).reshape(-1)
+    ab = base.T
+    x, info = lapack.dtbtrs(ab, rhs.reshape(-1, 1), uplo="L", diag="U")
     if info != 0:  # pragma: no cover - unit diagonal: never singular
         raise RuntimeError(f"dtbtrs failed (info={info})")
     return x.reshape(n, ns)
+
+
+_BAND_INDEX: dict = {}
+
+
+def _band_index(n: int, ns: int) -> np.ndarray:
+    """Flat positions in the ``(n ns, 2 ns)`` C array of :func:`block_solve` of ``phi_k[r, c]``, ``k = 1 .. n-1``
+    in ``(k, r, c)`` order: row ``(k - 1) ns + c``, column ``ns + r - c`` (cached)."""
+    got = _BAND_INDEX.get((n, ns))
+    if got is None:
+        if len(_BAND_INDEX) > 16:
+            _BAND_INDEX.clear()
+        k, r, c = np.meshgrid(np.arange(n - 1), np.arange(ns), np.arange(ns), indexing="ij")
+        got = _BAND_INDEX[(n, ns)] = ((k * ns + c) * (2 * ns) + ns + r - c).reshape(-1)
+    return got
 
 
 class FtrIntegrator(OutputRateIntegrator):
@@ -67,6 +82,7 @@ class FtrIntegrator(OutputRateIntegrator):
                  rho_rad_s: float, gains, kappa=None, rng=None):
         K = demod.K
         self.lay = ftr_layout(K, demod._n_iir, False)
+        self.lay["rows_split"] = np.r_[self.lay["state_rows_real"], self.lay["head_re"], self.lay["head_im"]]
         kappa = np.zeros(len(models)) if kappa is None else np.asarray(kappa, dtype=float)
         shared = {}
 
@@ -91,9 +107,18 @@ class FtrIntegrator(OutputRateIntegrator):
     def reset(self):
         super().reset()
         self.xi = np.zeros((self.n_axes, self.lay["n_state"]))
+        self._one_ftr = {}  # per axis: (rate, factor, noise factor) of the one-period step
 
-    def _real_maps(self, i: int, o: np.ndarray, held: bool) -> np.ndarray:
-        """The deterministic columns of the map in real form: ``(1 or n, rows_r, n_det)``."""
+    def _split(self, M: np.ndarray) -> np.ndarray:
+        """Real-form map rows ``M (m, rows_r, n_det)`` as one stacked right factor ``(m, ns + 4, ns + 2 m1)``:
+        columns ``xi^+`` then ``u = (F~, f_c)``; rows ``xi'`` (``ns``), then the head's real and imaginary
+        parts (``m1`` each), so that ``[xi^+, u] @ F`` is one product per period."""
+        lay = self.lay
+        rows, cols = lay["rows_split"], np.r_[lay["state_cols"], 4:8]
+        return np.ascontiguousarray(np.swapaxes(M[:, rows][:, :, cols], 1, 2))
+
+    def _factor(self, i: int, o: np.ndarray, held: bool) -> np.ndarray:
+        """The stacked factor of :meth:`_split` at a held rate ``(1, ...)`` or per period ``(n, ...)``."""
         mp, nd = self.maps[i], self.lay["n_det"]
         if held:
             key = ("ftr_held", i, float(o[0]))
@@ -101,15 +126,18 @@ class FtrIntegrator(OutputRateIntegrator):
             if got is None:
                 if len(self._mat_cache) > 64:
                     self._mat_cache.clear()
-                got = self._mat_cache[key] = real_form(mp.at(float(o[0]))[:, :nd])[None]
+                got = self._mat_cache[key] = self._split(real_form(mp.at(float(o[0]))[:, :nd])[None])
             return got
         pw, outside = mp.powers(o)
         nt = pw.shape[1]
-        coef = real_form(mp.series.coef[:nt, :, :nd])  # (nt, rows_r, n_det)
-        M = (pw @ coef.reshape(nt, -1)).reshape((len(o),) + coef.shape[1:])
+        key = ("ftr_series", i, nt)
+        coef = self._mat_cache.get(key)
+        if coef is None:
+            coef = self._mat_cache[key] = self._split(real_form(mp.series.coef[:nt, :, :nd]))
+        F = (pw @ coef.reshape(nt, -1)).reshape((len(o),) + coef.shape[1:])
         for k in np.nonzero(outside)[0]:
-            M[k] = real_form(mp.exact(float(o[k]))[:, :nd])
-        return M
+            F[k] = self._split(real_form(mp.exact(float(o[k]))[:, :nd])[None])[0]
+        return F
 
     def run(self, omega: np.ndarray, extra=None):
         """Advance ``n`` periods at held rates ``omega (n, a)``; returns ``(bb (n, a), s_end (n, a, 4),
@@ -120,6 +148,8 @@ class FtrIntegrator(OutputRateIntegrator):
                                       "vibration tone) is not supported yet")
         omega = np.asarray(omega, dtype=float)
         n, a = omega.shape
+        if n == 1:
+            return self._one(omega[0])
         step = self.w * self.T_s
         theta = self.theta[:, None] + step[:, None] * np.arange(n + 1, dtype=float)
         rot = np.exp(1j * theta[:, :-1])  # (a, n)
@@ -137,61 +167,158 @@ class FtrIntegrator(OutputRateIntegrator):
         self.s = self.xi[:, :4].copy()
         return bb, s_end, theta[:, 1:].T
 
+    def _kicked(self, i: int, xi: np.ndarray, dw: float) -> np.ndarray:
+        """``xi^+``: the Euler impulse ``dOmega (E s + e_0)`` of a rate step on the mechanical part."""
+        if not dw:
+            return xi
+        out = xi.copy()
+        e, q = self._euler[i], xi[0:2] + self._xs[i]
+        out[2] += dw * (e[0, 0] * q[0] + e[0, 1] * q[1])
+        out[3] += dw * (e[1, 0] * q[0] + e[1, 1] * q[1])
+        return out
+
+    def _one(self, om: np.ndarray):
+        """One period for every axis (the node's tick): one product per axis with the factor at its rate
+        (summed from the series at a new rate, no decomposition; kept while the rate is held)."""
+        a, ns, m1 = self.n_axes, self.lay["n_state"], self.n_iir + 1
+        c, sn = np.cos(self.theta), np.sin(self.theta)
+        eta = self.rng.standard_normal((1, a, self._r_noise)) if self.noisy else None
+        r = np.empty((a, m1), dtype=complex)
+        cache = self._one_ftr
+        for i in range(a):
+            o = float(om[i])
+            got = cache.get(i)
+            if got is None or got[0] != o:
+                got = cache[i] = (o,) + self._one_factors(i, o, eta is not None)
+            _, F, L = got
+            x = np.empty(ns + 4)
+            x[:ns] = self._kicked(i, self.xi[i], o - float(self.omega_prev[i]))
+            x[ns] = self.f0[i] * c[i]
+            x[ns + 1] = self.f0[i] * sn[i]
+            x[ns + 2:] = o * o * self._cfxs[i]
+            y = x @ F
+            if L is not None:
+                y += eta[0, i] @ L
+            self.xi[i] = y[:ns]
+            r[i] = (y[ns:ns + m1] + 1j * y[ns + m1:]) * (c[i] - 1j * sn[i])
+        z = self._one_z
+        nn = self.n_iir
+        z[:, :nn] = self.x
+        z[:, nn:] = r
+        xo = z @ self._one_Q
+        self.x = xo[:, :nn]
+        self.theta = np.fmod(self.theta + self._one_step, 2 * np.pi)
+        self.omega_prev = om.copy()
+        self.s = self.xi[:, :4].copy()
+        return xo[None, :, nn], self.s[None].copy(), self.theta[None, :].copy()
+
+    def _one_factors(self, i: int, om: float, noisy: bool):
+        """The factor of :meth:`_split` ``(ns + 4, ns + 2 m1)`` and the noise factor ``(r, ns + 2 m1)`` (or
+        None) at one rate: Taylor sums within the series (terms from the table of the open-loop one-period
+        step, for the map's tolerance; the noise factor's series decays alike), the exact ones beyond."""
+        mp = self.maps[i]
+        rows = self.lay["rows_split"]
+        if abs(om) > mp.series.max_rate_rad_s:
+            F = self._factor(i, np.array([om]), True)[0]
+            L = self._padded_factor(i, om)[rows].T.copy() if noisy else None
+            return F, L
+        nt = self._n_terms_fast(abs(om))
+        pw = om ** self._ar[:nt]
+        C = self._series_blocks(i, nt)[3]
+        F = (pw @ C.reshape(nt, -1)).reshape(C.shape[1:])
+        L = None
+        if noisy:
+            key = ("ftr_noise_series", i)
+            Ls = self._mat_cache.get(key)
+            if Ls is None:
+                Lc = mp.noise_coef
+                r = self._r_noise
+                if Lc.shape[2] < r:
+                    Lc = np.concatenate([np.zeros(Lc.shape[:2] + (r - Lc.shape[2],)), Lc], axis=2)
+                Ls = self._mat_cache[key] = np.ascontiguousarray(np.swapaxes(Lc[:, rows], 1, 2))
+            ntn = min(nt, Ls.shape[0])
+            L = (pw[:ntn] @ Ls[:ntn].reshape(ntn, -1)).reshape(Ls.shape[1:])
+        return F, L
+
+    def _series_blocks(self, i: int, nt: int):
+        """The first ``nt`` Taylor terms of :meth:`_split` as GEMM right factors (cached): ``Phi_n`` in
+        column form ``(nt, ns ns)``, the state rows of ``u`` ``(nt 4, ns)``, the head ``(nt (ns + 4), 2 m1)``."""
+        key = ("ftr_blocks", i, nt)
+        got = self._mat_cache.get(key)
+        if got is None:
+            ns, nd = self.lay["n_state"], self.lay["n_det"]
+            C = self._split(real_form(self.maps[i].series.coef[:nt, :, :nd]))  # (nt, ns + 4, ns + 2 m1)
+            phi = np.swapaxes(C[:, :ns, :ns], 1, 2).reshape(nt, -1)
+            got = self._mat_cache[key] = (np.ascontiguousarray(phi),
+                                          np.ascontiguousarray(C[:, ns:, :ns].reshape(-1, ns)),
+                                          np.ascontiguousarray(C[:, :, ns:].reshape(nt * (ns + 4), -1)), C)
+        return got
+
     def _axis_ftr(self, i: int, o: np.ndarray, rot: np.ndarray, eta):
-        """Axis ``i`` over the batch: the states ``xi_{k+1} (n, n_s)`` and the heads ``(n, n_iir + 1)``."""
-        lay = self.lay
+        """Axis ``i`` over the batch: the states ``xi_{k+1} (n, n_s)`` and the heads ``(n, n_iir + 1)``.
+
+        A held rate: one factor for the batch. Changing rates: every period's ``Phi_k``, right-hand side
+        and head summed from the series by GEMMs on the rows ``Omega_k^n x_k`` (periods beyond the series
+        from their exact maps)."""
+        ns, m1 = self.lay["n_state"], self.n_iir + 1
         n = len(o)
         held = bool(np.all(o == o[0]))
-        M = self._real_maps(i, o, held)  # (1 or n, rows_r, n_det)
-        sr, sc = lay["state_rows_real"], lay["state_cols"]
-        hr, hi = lay["head_re"], lay["head_im"]
-        phi = M[:, sr][:, :, sc]  # (1 or n, ns, ns)
-        u = np.zeros((n, 4))  # F~ (re, im), f_c
+        u = np.empty((n, 4))  # F~ (re, im), f_c
         u[:, 0] = self.f0[i] * rot.real
         u[:, 1] = self.f0[i] * rot.imag
         u[:, 2:4] = (o**2)[:, None] * self._cfxs[i][None]
-        B = M[:, sr, 4:8]
-        rhs = np.einsum("nrc,nc->nr", B, u) if not held else u @ B[0].T
         dW = np.diff(np.concatenate([[self.omega_prev[i]], o]))
         eul, xs = self._euler[i], self._xs[i]
-        x0 = self.xi[i].copy()
+        x0 = self.xi[i]
         if held:
-            if dW[0]:
-                x0[2:4] += dW[0] * (eul @ (x0[0:2] + xs))
-            phi_eff = phi[0]
+            F = self._factor(i, o, True)[0]
+            rhs = u @ F[ns:, :ns]
+            x0 = self._kicked(i, x0, float(dW[0]))  # only the first period can carry a rate step
+            phi = F[:ns, :ns].T
         else:
-            phi_eff = phi.copy()
-            kick = dW != 0
-            phi_eff[kick, :, 0:2] += dW[kick, None, None] * (phi[kick][:, :, 2:4] @ eul)
-            rhs[kick] += dW[kick, None] * (phi[kick][:, :, 2:4] @ (eul @ xs))
+            pw, outside = self.maps[i].powers(o)
+            nt = pw.shape[1]
+            Pc, Bc, Hc, _ = self._series_blocks(i, nt)
+            phi = (pw @ Pc).reshape(n, ns, ns)
+            rhs = (pw[:, :, None] * u[:, None, :]).reshape(n, -1) @ Bc
+            Fx = {int(k): self._split(real_form(self.maps[i].exact(float(o[k]))[:, :self.lay["n_det"]])[None])[0]
+                  for k in np.nonzero(outside)[0]}
+            for k, Fk in Fx.items():
+                phi[k] = Fk[:ns, :ns].T
+                rhs[k] = u[k] @ Fk[ns:, :ns]
+            kick = np.nonzero(dW)[0]
+            if len(kick):
+                pk = phi[kick][:, :, 2:4]
+                phi_k = phi[kick]
+                phi_k[:, :, 0:2] += dW[kick, None, None] * (pk @ eul)
+                phi[kick] = phi_k
+                rhs[kick] += dW[kick, None] * (pk @ (eul @ xs))
         noise = None
         if eta is not None:
             noise = self.maps[i].noise_rows(o, eta[:, i]) if not held else \
                 eta[:, i] @ self._padded_factor(i, float(o[0])).T
-            rhs += noise[:, sr]
+            noise = noise[:, self.lay["rows_split"]]
+            rhs += noise[:, :ns]
+        xs_all = block_solve(phi, rhs, x0)
+        cols = np.empty((n, ns + 4))  # xi_k^+, then u
+        cols[0, :ns] = x0
+        cols[1:, :ns] = xs_all[:-1]
+        if not held:
+            if dW[0]:
+                cols[0, :ns] = self._kicked(i, x0, float(dW[0]))
+            k = np.nonzero(dW[1:])[0] + 1
+            cols[k, 2:4] += dW[k, None] * ((cols[k, 0:2] + xs[None]) @ eul.T)
+        cols[:, ns:] = u
         if held:
-            xs_all = block_solve(phi_eff, rhs, x0)
+            hh = cols @ F[:, ns:]
         else:
-            xs_all = block_solve(phi_eff, rhs, self.xi[i])
-        prev = np.concatenate([self.xi[i][None], xs_all[:-1]])  # xi_k before the kick
-        prev_k = prev.copy()  # xi_k^+
-        prev_k[:, 2:4] += dW[:, None] * ((prev[:, 0:2] + xs[None]) @ eul.T)
-        if held:
-            prev_k[0] = x0
-            prev_k[1:] = prev[1:]
-        cols = np.concatenate([prev_k, u], axis=1)  # (n, ns + 4): xi^+, then u
-        Mh_re = M[:, hr][:, :, np.r_[sc, 4:8]]
-        Mh_im = M[:, hi][:, :, np.r_[sc, 4:8]]
-        if held:
-            h_re, h_im = cols @ Mh_re[0].T, cols @ Mh_im[0].T
-        else:
-            h_re = np.einsum("nrc,nc->nr", Mh_re, cols)
-            h_im = np.einsum("nrc,nc->nr", Mh_im, cols)
+            hh = (pw[:, :, None] * cols[:, None, :]).reshape(n, -1) @ Hc
+            for k, Fk in Fx.items():
+                hh[k] = cols[k] @ Fk[:, ns:]
         if noise is not None:
-            h_re = h_re + noise[:, hr]
-            h_im = h_im + noise[:, hi]
+            hh += noise[:, ns:]
         self.xi[i] = xs_all[-1]
-        return xs_all, h_re + 1j * h_im
+        return xs_all, hh[:, :m1] + 1j * hh[:, m1:]
 
 
 def published_variance(mp: AxisMaps, lay: dict, demod, w_rad_s: float, T_s: float, scale: float) -> float:

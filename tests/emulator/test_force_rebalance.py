@@ -139,3 +139,14 @@ def test_validation_names_the_field():
         EmulatorConfig.make(ftr_bandwidth_hz=0.0)
     with pytest.raises(ParameterError, match="ftr_bandwidth_hz"):
         GyroEmulator(EmulatorConfig.make(n_axes=1, noise="off", ftr_bandwidth_hz=500.0, **FTR), _calibrate=False)
+
+
+def test_one_period_steps_equal_the_batch_noise_included():
+    """The node's one-period calls and one batch: the same equations and draws (period-major)."""
+    cfg = EmulatorConfig.make(n_axes=3, **FTR)
+    a, b = GyroEmulator(cfg, seed=6, _calibrate=False), GyroEmulator(cfg, seed=6, _calibrate=False)
+    w = np.concatenate([np.zeros((10, 3)), 0.3 * np.sin(np.arange(30) / 5.0)[:, None] * np.ones(3),
+                        np.full((10, 3), 0.2)])
+    ya = a.run(w).rate_i_rad_s
+    yb = np.concatenate([b.run(w[k:k + 1]).rate_i_rad_s for k in range(len(w))])
+    assert np.allclose(ya, yb, rtol=0, atol=1e-12 * np.abs(ya).max())
