@@ -169,3 +169,46 @@ def stop_streamer(proc) -> dict | None:
     except (ValueError, IndexError):
         sys.stderr.write(f"streamer failed (exit {proc.returncode}): {err[-2000:]}\n")
         return None
+
+
+# --------------------------------------------------------------------------- one core busy
+_SPIN = "import sys\nprint('spinning', flush=True)\nwhile True:\n    pass\n"
+
+
+class Spinner:
+    """A competing process spinning on a core (a busy loop, default priority, not pinned) while in use.
+
+    What a simulator beside the node does to a small machine: on 2 cores it holds one. ``with
+    Spinner() as s: ...`` starts it (returns once it spins) and stops it at the end; ``s.cpu_share``
+    is its CPU time over its wall time (about 1.0 when it had its core), read when it stops.
+    """
+
+    #: seconds it spins before ``with`` hands over (the scheduler has placed it by then)
+    SETTLE_S = 0.2
+
+    def __init__(self):
+        self.proc = None
+        self.cpu_share = float("nan")
+
+    def __enter__(self):
+        import subprocess
+
+        self.proc = subprocess.Popen([sys.executable, "-c", _SPIN], stdout=subprocess.PIPE, text=True)
+        self.proc.stdout.readline()  # it spins from here
+        self._t0, self._c0 = time.monotonic(), self._cpu_s()
+        time.sleep(self.SETTLE_S)  # on its core before the measurement starts
+        return self
+
+    def _cpu_s(self) -> float:
+        fields = open(f"/proc/{self.proc.pid}/stat").read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    def __exit__(self, *exc):
+        try:
+            self.cpu_share = (self._cpu_s() - self._c0) / max(time.monotonic() - self._t0, 1e-9)
+        except OSError:
+            pass
+        self.proc.kill()
+        self.proc.wait()
+        self.proc.stdout.close()
+        return False

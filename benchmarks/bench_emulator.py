@@ -30,7 +30,13 @@ phase error 1 mrad, feedthrough 1 fF, physical damping at 1 Pa, a -40 to 85 degC
 the run (thermal time constant 60 s; the operating point is rebuilt every 0.025 K, ~5000 times),
 1 g along z and a 0.5 m/s^2 tone at the drive frequency along y. Target: all effects / ideal <= 1.5.
 
-Usage: ``python benchmarks/bench_emulator.py [--seconds 10] [--repeat 5] [--calls 2000]``
+Then **one core busy** (issue 19, part 7): the 3-axis throughput rows (held, sine) again while a
+competing process spins on a core for the whole measurement (:class:`_common.Spinner`; on a 2-core
+machine it holds one, as a simulator beside the node does), each against the same row idle, the
+idle and busy runs alternating in this run (best of ``--repeat`` each); the ratio is busy / idle
+real-time factor (1.0: the busy core costs nothing). ``--only-busy`` runs just these rows.
+
+Usage: ``python benchmarks/bench_emulator.py [--seconds 10] [--repeat 5] [--calls 2000] [--only-busy]``
 """
 from __future__ import annotations
 
@@ -39,7 +45,7 @@ import os
 import time
 
 import numpy as np
-from _common import best_of  # benchmarks/ is the script directory
+from _common import Spinner, best_of  # benchmarks/ is the script directory
 from scipy import signal
 
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
@@ -182,6 +188,32 @@ def all_effects_rows(args) -> tuple:
     return ti, ta
 
 
+def busy_rows(args) -> list:
+    """3-axis held and sine batches idle and with one core busy, alternating; ratios busy / idle."""
+    n = int(round(args.seconds * args.rate_hz))
+    t = np.arange(n) / args.rate_hz
+    profiles = {"held": np.full((n, 3), 0.5), "sine": 10.0 * np.sin(2 * np.pi * 2 * t)[:, None] * np.ones(3)}
+    rows = []
+    for prof, w in profiles.items():
+        emu = GyroEmulator(EmulatorConfig(n_axes=3, output_rate_hz=args.rate_hz), seed=1)
+        emu.run(w[: min(n, 400)])  # warm (series, caches)
+        idle = busy = float("inf")
+        shares = []
+        for _ in range(args.repeat):
+            idle = min(idle, best_of(lambda: emu.run(w), 1))
+            with Spinner() as sp:
+                busy = min(busy, best_of(lambda: emu.run(w), 1))
+            shares.append(sp.cpu_share)
+        rows.append((f"3 axis {prof}", args.seconds / idle, args.seconds / busy, float(np.mean(shares))))
+    print(f"\none core busy (issue 19): a process spinning on a core during each busy run, {args.seconds:g} s "
+          f"batches, idle and busy alternating, best of {args.repeat}, {os.cpu_count()} CPUs")
+    print(f"{'case':22s} {'idle x real time':>17s} {'busy x real time':>17s} {'busy / idle':>12s} "
+          f"{'spinner CPU':>12s}")
+    for name, ri, rb, share in rows:
+        print(f"{name:22s} {ri:17.0f} {rb:17.0f} {rb / ri:12.2f} {100 * share:11.0f}%")
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per batch")
@@ -191,13 +223,18 @@ def main(argv=None):
     ap.add_argument("--ramp-s", type=float, default=3600.0, help="simulated seconds of the all-effects rows")
     ap.add_argument("--ramp-repeat", type=int, default=2, help="best of this many all-effects runs")
     ap.add_argument("--only-real-device", action="store_true", help="only the ideal / all-effects rows")
+    ap.add_argument("--only-busy", action="store_true", help="only the one-core-busy rows")
     args = ap.parse_args(argv)
     if args.only_real_device:
         all_effects_rows(args)
         return
+    if args.only_busy:
+        busy_rows(args)
+        return
     throughput_rows(args)
     streaming_rows(args)
     all_effects_rows(args)
+    busy_rows(args)
     t0 = time.perf_counter()
     GyroEmulator(EmulatorConfig(n_axes=3), seed=1)
     print(f"\nconstruction (3 axes, output fidelity: series from 32 exact period maps + calibration): "
