@@ -46,7 +46,7 @@ def _timed(cases, settings, **kw):
     with tempfile.TemporaryDirectory() as d:
         store = SweepStore.open(d, cases, ["quality_factor"], settings)
         t0 = time.perf_counter()
-        rows = sw.run_sweep(cases, settings, store=store, progress=None, **kw)
+        rows = ex.run_sweep(cases, settings, store=store, progress=None, **kw)
         return time.perf_counter() - t0, rows
 
 

@@ -1,23 +1,11 @@
 """``gyro-sim demo`` and ``gyro-sim replay``. rclpy is imported only inside the commands."""
 from __future__ import annotations
 
-import os
 import sys
 
+from ros_node.rosenv import ensure_ros_env  # also the commands' (its own module: no import circle)
 
-def ensure_ros_env() -> None:
-    """Loopback-only discovery and a per-run DDS domain, unless the caller set them.
-
-    Must run before rclpy is imported/initialised in this process.
-    """
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 5))
-    os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    # a venv with the Jazzy wheels is its own ament prefix
-    marker = os.path.join(sys.prefix, "share", "ament_index", "resource_index", "packages")
-    paths = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    if os.path.isdir(marker) and sys.prefix not in paths:
-        os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join([*paths, sys.prefix])
+__all__ = ["register", "main", "ensure_ros_env"]
 
 
 def _demo(args) -> int:

@@ -27,18 +27,31 @@ standard ``lifecycle_msgs`` services (``<node>/change_state``, ``<node>/get_stat
 
 Parameter changes while unconfigured are only table-checked and stored; configure validates them.
 While inactive or active they are applied as in the plain node.
+
+The class: :func:`managed_node_class` of :class:`ros_node.node.GyroSimNode` (what
+``gyro-sim-node`` runs with ``lifecycle:=true``) is ``ManagedGyroSimNode(ManagedNodeMixin,
+GyroSimNode, LifecycleNode)``. This module never imports :mod:`ros_node.node` (the node module
+imports it, when it needs the managed class): the two read one way.
 """
 from __future__ import annotations
 
+import functools
+
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from ros_node.node import GyroSimNode
-
-__all__ = ["ManagedGyroSimNode"]
+__all__ = ["ManagedNodeMixin", "managed_node_class"]
 
 
-class ManagedGyroSimNode(GyroSimNode, LifecycleNode):
-    """:class:`ros_node.node.GyroSimNode` with the managed-node state machine (see module doc)."""
+@functools.lru_cache(maxsize=None)
+def managed_node_class(node_class: type) -> type:
+    """``ManagedGyroSimNode``: ``node_class`` (:class:`ros_node.node.GyroSimNode`) as a managed node."""
+    return type("ManagedGyroSimNode", (ManagedNodeMixin, node_class, LifecycleNode),
+                {"__doc__": f":class:`{node_class.__module__}.{node_class.__name__}` with the managed-node "
+                            "state machine (:mod:`ros_node.lifecycle`).", "__module__": __name__})
+
+
+class ManagedNodeMixin:
+    """The managed-node state machine of the gyro_sim node (see module doc); placed before the node class."""
 
     MANAGED = True
     _active = False  # publishing (the active state)

@@ -769,9 +769,9 @@ def main(args=None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     try:
         if _wants_lifecycle():
-            from ros_node.lifecycle import ManagedGyroSimNode
+            from ros_node.lifecycle import managed_node_class
 
-            node = ManagedGyroSimNode()
+            node = managed_node_class(GyroSimNode)()
         else:
             node = GyroSimNode()
     except Exception as exc:  # bad parameters at start: one clear line, exit 2

@@ -242,7 +242,7 @@ def main(args) -> int:
     """``gyro-sim replay`` (see ros_node.cli)."""
     import signal
 
-    from ros_node.cli import ensure_ros_env
+    from ros_node.rosenv import ensure_ros_env
 
     check_options(args.rate, args.delay, args.wait_for_subscribers)
     prepared = prepare(args.mcap, rate=args.rate, topics=args.topics)  # file errors before any ROS set-up

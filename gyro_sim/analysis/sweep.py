@@ -52,8 +52,8 @@ Sobol-like for independent samples), with the fit's R^2.
 
 Execution and outputs
 ---------------------
-:func:`run_sweep` runs the cases here, in a local process pool or on any
-executor (a Dask cluster), in batches (:mod:`gyro_sim.analysis.sweep_exec`);
+:func:`gyro_sim.analysis.sweep_exec.run_sweep` runs the cases here, in a local process pool or on any
+executor (a Dask cluster), in batches (it imports this module, never the other way);
 each finished case goes to ``results.csv`` at once and ``--resume`` skips
 those there (:mod:`gyro_sim.analysis.sweep_store`).
 :func:`gyro_sim.analysis.sweep_report.write_sweep_outputs` writes a sweep's
@@ -75,7 +75,7 @@ from gyro_sim.runs import profiles
 from gyro_sim.validation import ResourceLimitError, UserError, check_memory
 
 __all__ = ["ALIASES", "ParamSpec", "parse_param", "parse_fixed", "sample_cases", "SweepSettings", "CaseResult",
-           "CASE_METRICS", "run_case", "rank_parameters", "run_sweep", "q_scaling", "case_count",
+           "CASE_METRICS", "run_case", "rank_parameters", "q_scaling", "case_count",
            "check_size", "METRICS", "FIG3_TOLERANCE", "MAX_CASES", "config_for", "drive_frequency_hook"]
 
 ALIASES = {
@@ -673,39 +673,6 @@ def rank_parameters(rows: list, params: list, metrics=tuple(METRICS)) -> dict:
             r["variance_share_normalised"] = r["variance_share"] / tot
         entry["params"] = sorted(rk, key=lambda r: -r["variance_share"])
     return out
-
-
-def run_sweep(cases: list, settings: SweepSettings, jobs: int = 1, progress="stderr", executor=None,
-              store=None, batch_size: int | None = None) -> list:
-    """Run all cases: here (``jobs`` 1), in a local pool of ``jobs`` processes, or on ``executor``.
-
-    Parameters
-    ----------
-    cases : list of dict
-        Parameters of each case (:func:`sample_cases`).
-    settings : SweepSettings
-        Shared profile and settings; case ``i`` is seeded :func:`case_seed` ``(settings.seed, i)`` wherever it runs.
-    jobs : int
-        Worker processes without ``executor`` (1: in this process).
-    progress : "stderr", "bar", stream or None
-        A line per finished case (stderr or the stream), a progress bar on stderr, or nothing.
-    executor : concurrent.futures.Executor-like, optional
-        Anything with ``submit`` returning a ``concurrent.futures.Future`` (``distributed.Client.get_executor()``,
-        a stdlib pool, ...); cases go to it in batches (:mod:`gyro_sim.analysis.sweep_exec`).
-    store : gyro_sim.analysis.sweep_store.SweepStore, optional
-        Each finished case is appended to it at once; the cases it holds are not run again.
-    batch_size : int, optional
-        Cases per executor task (default: chosen from a probe's per-case time).
-
-    Returns
-    -------
-    list of CaseResult
-        In case order.
-    """
-    from gyro_sim.analysis.sweep_exec import run_cases
-
-    return run_cases(cases, settings, jobs=jobs, executor=executor, store=store, progress=progress,
-                     batch_size=batch_size)
 
 
 def q_scaling(rows: list, params: list) -> dict | None:

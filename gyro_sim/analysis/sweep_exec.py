@@ -53,7 +53,7 @@ from contextlib import contextmanager
 from gyro_sim.analysis.sweep import CaseResult, SweepSettings, run_case
 from gyro_sim.validation import UserError, integer
 
-__all__ = ["run_cases", "run_batch", "noop_batch", "choose_batch_size", "executor_workers", "local_pool",
+__all__ = ["run_sweep", "run_cases", "run_batch", "noop_batch", "choose_batch_size", "executor_workers", "local_pool",
            "dask_executor", "parse_cluster", "SweepAborted", "TARGET_BATCH_S", "MIN_BATCHES_PER_WORKER"]
 
 #: wall time aimed at per batch (s)
@@ -417,3 +417,34 @@ def dask_executor(address: str, stream=sys.stderr):
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def run_sweep(cases: list, settings: SweepSettings, jobs: int = 1, progress="stderr", executor=None,
+              store=None, batch_size: int | None = None) -> list:
+    """Run all cases: here (``jobs`` 1), in a local pool of ``jobs`` processes, or on ``executor``.
+
+    Parameters
+    ----------
+    cases : list of dict
+        Parameters of each case (:func:`sample_cases`).
+    settings : SweepSettings
+        Shared profile and settings; case ``i`` is seeded :func:`case_seed` ``(settings.seed, i)`` wherever it runs.
+    jobs : int
+        Worker processes without ``executor`` (1: in this process).
+    progress : "stderr", "bar", stream or None
+        A line per finished case (stderr or the stream), a progress bar on stderr, or nothing.
+    executor : concurrent.futures.Executor-like, optional
+        Anything with ``submit`` returning a ``concurrent.futures.Future`` (``distributed.Client.get_executor()``,
+        a stdlib pool, ...); cases go to it in batches (module docstring).
+    store : gyro_sim.analysis.sweep_store.SweepStore, optional
+        Each finished case is appended to it at once; the cases it holds are not run again.
+    batch_size : int, optional
+        Cases per executor task (default: chosen from a probe's per-case time).
+
+    Returns
+    -------
+    list of CaseResult
+        In case order.
+    """
+    return run_cases(cases, settings, jobs=jobs, executor=executor, store=store, progress=progress,
+                     batch_size=batch_size)

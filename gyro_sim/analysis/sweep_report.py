@@ -39,7 +39,8 @@ def write_sweep_outputs(rows: list, params: list, out_dir, settings: SweepSettin
     Parameters
     ----------
     rows : list of CaseResult
-        The cases (:func:`run_sweep`, or :meth:`SweepStore.rows` read back from ``results.csv``).
+        The cases (:func:`~gyro_sim.analysis.sweep_exec.run_sweep`, or :meth:`SweepStore.rows` read back from
+        ``results.csv``).
     params : list of str
         Swept parameter names (the CSV's parameter columns).
     out_dir : path-like

@@ -87,17 +87,17 @@ def _mcap_dir(args, cluster) -> str | None:
 
 def _run(sw, cases, settings, store, args, jobs, cluster) -> int | None:
     """Run the missing cases into ``store``; an exit status when the sweep stopped early, else None."""
-    from gyro_sim.analysis.sweep_exec import SweepAborted, dask_executor
+    from gyro_sim.analysis.sweep_exec import SweepAborted, dask_executor, run_sweep
 
     n = len(cases)
     with _sigterm_as_interrupt() as seen:
         try:
             if cluster:
                 with dask_executor(cluster) as ex:
-                    sw.run_sweep(cases, settings, executor=ex, store=store, progress="bar",
+                    run_sweep(cases, settings, executor=ex, store=store, progress="bar",
                                  batch_size=args.batch_size)
             else:
-                sw.run_sweep(cases, settings, jobs=jobs, store=store, batch_size=args.batch_size)
+                run_sweep(cases, settings, jobs=jobs, store=store, batch_size=args.batch_size)
         except KeyboardInterrupt:
             store.close()
             name = signal.Signals(seen["sig"]).name

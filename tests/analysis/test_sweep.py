@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from gyro_sim.analysis import sweep as sw
+from gyro_sim.analysis.sweep_exec import run_sweep
 from gyro_sim.cli.app import main
 from gyro_sim.validation import UserError
 
@@ -18,7 +19,7 @@ SETTINGS = sw.SweepSettings(n_axes=1, rate_max_rad_s=math.radians(900.0), n_leve
 
 @pytest.fixture(scope="module")
 def q_rows():
-    return sw.run_sweep([{"quality_factor": q} for q in (100.0, 200.0, 400.0)], SETTINGS, jobs=1, progress=None)
+    return run_sweep([{"quality_factor": q} for q in (100.0, 200.0, 400.0)], SETTINGS, jobs=1, progress=None)
 
 
 def test_matched_mode_sensitivity_scales_with_q(q_rows):
@@ -116,7 +117,7 @@ def test_sweep_cli_parallel(tmp_path, capsys):
 
 
 def test_refused_case_is_recorded_not_fatal():
-    rows = sw.run_sweep([{"drive_amplitude_fraction": 0.5}], SETTINGS, progress=None)
+    rows = run_sweep([{"drive_amplitude_fraction": 0.5}], SETTINGS, progress=None)
     assert not rows[0].ok and "linearity" in rows[0].error
     assert rows[0].as_row() == {"case": 0, "drive_amplitude_fraction": 0.5, "ok": False, "error": rows[0].error,
                                 "wall_s": rows[0].wall_s}

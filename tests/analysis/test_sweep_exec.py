@@ -34,10 +34,10 @@ def test_parse_cluster():
 
 
 def test_a_users_executor_gives_the_in_process_results_and_fills_the_store(tmp_path):
-    ref = sw.run_sweep(CASES, SETTINGS, jobs=1, progress=None)
+    ref = ex.run_sweep(CASES, SETTINGS, jobs=1, progress=None)
     store = SweepStore.open(tmp_path, CASES, ["quality_factor"], SETTINGS)
     with ProcessPoolExecutor(2) as pool:
-        rows = sw.run_sweep(CASES, SETTINGS, executor=pool, store=store, progress=None)
+        rows = ex.run_sweep(CASES, SETTINGS, executor=pool, store=store, progress=None)
     def strip(r):
         return {k: v for k, v in r.as_row().items() if k != "wall_s"}
 
@@ -50,7 +50,7 @@ def test_a_users_executor_gives_the_in_process_results_and_fills_the_store(tmp_p
         def submit(self, *a, **k):
             raise AssertionError("no case should run")
 
-    assert [strip(r) for r in sw.run_sweep(CASES, SETTINGS, executor=Refuse(), store=again, progress=None)] == \
+    assert [strip(r) for r in ex.run_sweep(CASES, SETTINGS, executor=Refuse(), store=again, progress=None)] == \
         [strip(r) for r in ref]
 
 
