@@ -48,6 +48,10 @@ reports them.
     python benchmarks/bench_node.py [--duration 20] [--rates 400 1000] [--streams cmd100 imu400 imu1k]
                                     [--axes 3] [--json out.json]
 
+With ``--busy`` the same cases run again while a competing process spins on a core for the whole of
+each case (:class:`_common.Spinner`, issue 19), and a last table gives the node's late ticks,
+dropped samples and received share busy against idle (from the same run) with their ratio.
+
 ``--rates`` / ``--streams`` with no value skip that group. The 1 kHz late-tick and jitter figures
 of the ROS 2 node issue are over 60 s: use ``--duration 60`` for them. Loopback only, own
 ROS_DOMAIN_ID.
@@ -65,6 +69,7 @@ from pathlib import Path
 
 from _common import (  # benchmarks/ is the script directory
     STREAM_TOPICS,
+    Spinner,
     input_qos,
     ros_env,
     start_streamer,
@@ -408,6 +413,31 @@ def print_targets(nodes: list) -> None:
         print("\nnode input figures: none in its /diagnostics (keys " + ", ".join(INPUT_FIGURES) + ")")
 
 
+def busy_pass(cases: list, a, domain: int, idle: list) -> list:
+    """``--busy``: every case again with a process spinning on a core throughout; node busy vs idle."""
+    print("\none core busy (issue 19): the same cases, a process spinning on a core for the whole of each case")
+    rows, pairs = [], []
+    for (name, rate, stream, params), node_idle in zip(cases, idle, strict=True):
+        with Spinner() as sp:
+            bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup)
+        for r in (bare, node):
+            r.update(busy=True, spinner_cpu_share=sp.cpu_share)
+            print_row(r)
+        rows += [bare, node]
+        pairs.append((node_idle, node))
+    print(f"\n{'case':>8} {'late ticks idle':>16} {'busy':>8} {'busy/idle':>9} {'dropped idle':>13} {'busy':>6} "
+          f"{'received idle':>14} {'busy':>8} {'spinner CPU':>12}")
+    for i, b in pairs:
+        li, lb = i["late_tick_share"], b["late_tick_share"]
+        ratio = lb / li if li and lb is not None else None
+        print(f"{b['case']:>8} {_f(None if li is None else 100 * li, '.3f', 16, '%')} "
+              f"{_f(None if lb is None else 100 * lb, '.3f', 8, '%')} {_f(ratio, '.1f', 9, 'x')} "
+              f"{_f(i['dropped_samples'], 'd', 13)} {_f(b['dropped_samples'], 'd', 6)} "
+              f"{100 * i['received_share']:13.2f}% {100 * b['received_share']:7.2f}% "
+              f"{100 * b['spinner_cpu_share']:11.0f}%")
+    return rows
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=20.0,
@@ -418,6 +448,7 @@ def main(argv=None) -> int:
     p.add_argument("--axes", type=int, default=3)
     p.add_argument("--warmup", type=float, default=2.0)
     p.add_argument("--json", help="also write the results (node and bare rows) here")
+    p.add_argument("--busy", action="store_true", help="then every case again with one core busy (issue 19)")
     p.add_argument("--subscriber", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--bare-publisher", type=float, metavar="RATE", help=argparse.SUPPRESS)
     p.add_argument("--bare-input", choices=list(STREAM_TOPICS), help=argparse.SUPPRESS)
@@ -446,6 +477,8 @@ def main(argv=None) -> int:
         print_row(bare)
         print_row(node)
     print_targets(nodes)
+    if a.busy:
+        rows += busy_pass(cases, a, domain, nodes)
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=2))
     return 0
