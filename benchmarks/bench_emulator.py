@@ -36,7 +36,16 @@ machine it holds one, as a simulator beside the node does), each against the sam
 idle and busy runs alternating in this run (best of ``--repeat`` each); the ratio is busy / idle
 real-time factor (1.0: the busy core costs nothing). ``--only-busy`` runs just these rows.
 
-Usage: ``python benchmarks/bench_emulator.py [--seconds 10] [--repeat 5] [--calls 2000] [--only-busy]``
+Then **force-to-rebalance sense** (issue 18, item 4): 3 axes, default noise, ``sense_mode='force_rebalance'``
+against the open-loop device, measured in this run with the two interleaved (best of ``--repeat``): 10 s
+batches at a held 0.5 rad/s and at the 10 rad/s, 2 Hz sine, and the one-period step at the streamed rates.
+Target: FTR / open loop <= 2 for each. ``--only-ftr`` runs just these rows.
+
+Then the **run-time loops** (issue 18): 3 axes, held 0.5 rad/s, default noise, 0.01 deg skew, one
+``--seconds`` batch after a 2 s start-up, each architecture (quadrature nulled; PLL drive; auto
+mode-matched; matched and nulled) against the open-loop device in the same run. Target <= 2.
+
+Usage: ``python benchmarks/bench_emulator.py [--seconds 10] [--repeat 5] [--calls 2000] [--only-busy] [--only-ftr]``
 """
 from __future__ import annotations
 
@@ -214,6 +223,77 @@ def busy_rows(args) -> list:
     return rows
 
 
+#: the limit on an architecture's cost over the open-loop device's (issue 18)
+ARCH_RATIO_LIMIT = 2.0
+
+
+def ftr_rows(args) -> list:
+    """Open-loop vs force-to-rebalance sense, 3 axes, default noise: batches (held, sine), one-period calls."""
+    n = int(round(args.seconds * args.rate_hz))
+    t = np.arange(n) / args.rate_hz
+    batches = {"10 s batch, held 0.5 rad/s": np.full((n, 3), 0.5),
+               "10 s batch, sine 10 rad/s 2 Hz": 10.0 * np.sin(2 * np.pi * 2 * t)[:, None] * np.ones(3)}
+    calls = _streamed(0, (args.calls, 1, 3), args.rate_hz)
+    emus = {m: GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz, sense_mode=m), seed=1)
+            for m in ("open_loop", "force_rebalance")}
+    rows = []
+    for label, w in list(batches.items()) + [("one-period step (1, 3), streamed", None)]:
+        best = {}
+        for emu in emus.values():  # warm
+            emu.run(w[:400] if w is not None else calls[0])
+        for _ in range(args.repeat):  # interleaved: both see the same machine load
+            for m, emu in emus.items():
+                fn = (lambda emu=emu, w=w: emu.run(w)) if w is not None else \
+                    (lambda emu=emu: [emu.run(c) for c in calls])
+                best[m] = min(best.get(m, float("inf")), best_of(fn, 1))
+        per = 1.0 if w is not None else 1e6 / args.calls
+        rows.append((label, best["open_loop"] * per, best["force_rebalance"] * per))
+    print(f"\nforce-to-rebalance sense (issue 18): 3 axes, {args.rate_hz:g} Hz, default noise, best of {args.repeat}, "
+          "open loop and FTR interleaved")
+    print(f"{'case':36s} {'open loop':>12s} {'FTR':>12s} {'FTR/open':>9s}")
+    for label, to, tf in rows:
+        unit = "us" if "one-period" in label else "s"
+        verdict = "PASS" if tf / to <= ARCH_RATIO_LIMIT else "FAIL"
+        print(f"{label:36s} {to:10.4g} {unit:2s}{tf:10.4g} {unit:2s}{tf / to:9.2f}  (target <= "
+              f"{ARCH_RATIO_LIMIT:g}: {verdict})")
+    return rows
+
+
+#: the run-time loops' rows (issue 18): each architecture's fields; the ratio is to the first row
+LOOP_ROWS = (("open loop, mismatched (0.01 deg skew)", {}),
+             ("quadrature nulled", dict(quadrature_nulling="on")),
+             ("PLL drive (closed_loop)", dict(drive_mode="closed_loop")),
+             ("auto mode-matched (PLL)", dict(drive_mode="closed_loop", mode_matching="auto")),
+             ("auto mode-matched + nulled (PLL)", dict(drive_mode="closed_loop", mode_matching="auto",
+                                                       quadrature_nulling="on")))
+
+
+def loop_rows(args) -> dict:
+    """Mode matching and quadrature nulling against the open-loop device: 3 axes, held 0.5 rad/s, default
+    noise, 0.01 deg skew, one batch of ``--seconds`` after a 2 s start-up (the loops locked), same run."""
+    import math
+
+    from gyro_sim.physics.params import DeviceParams
+
+    dev = DeviceParams(cross_section_skew_rad=math.radians(0.01))
+    n = int(round(args.seconds * args.rate_hz))
+    w = np.full((n, 3), 0.5)
+    times = {}
+    for label, kw in LOOP_ROWS:
+        emu = GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz, device=dev, **kw), seed=1)
+        emu.run(w[:int(2 * args.rate_hz)])
+        t0 = time.perf_counter()
+        emu.run(w)
+        times[label] = (time.perf_counter() - t0, emu._loops.rebuilds if emu._loops is not None else 0)
+    base = times[LOOP_ROWS[0][0]][0]
+    print(f"\nrun-time loops (issue 18): 3 axes, held 0.5 rad/s, default noise, {args.seconds:g} s after 2 s")
+    print(f"{'architecture':40s} {'wall (s)':>9s} {'x real time':>12s} {'rebuilds':>9s} {'/ open loop':>12s}")
+    for label, (t, nb) in times.items():
+        verdict = "PASS" if t / base <= ARCH_RATIO_LIMIT else "FAIL"
+        print(f"{label:40s} {t:9.3f} {args.seconds / t:12.0f} {nb:9d} {t / base:8.2f} {verdict}")
+    return times
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per batch")
@@ -224,7 +304,15 @@ def main(argv=None):
     ap.add_argument("--ramp-repeat", type=int, default=2, help="best of this many all-effects runs")
     ap.add_argument("--only-real-device", action="store_true", help="only the ideal / all-effects rows")
     ap.add_argument("--only-busy", action="store_true", help="only the one-core-busy rows")
+    ap.add_argument("--only-ftr", action="store_true", help="only the open-loop / force-to-rebalance rows")
+    ap.add_argument("--only-loops", action="store_true", help="only the run-time loops' rows (issue 18)")
     args = ap.parse_args(argv)
+    if args.only_loops:
+        loop_rows(args)
+        return
+    if args.only_ftr:
+        ftr_rows(args)
+        return
     if args.only_real_device:
         all_effects_rows(args)
         return
@@ -235,6 +323,8 @@ def main(argv=None):
     streaming_rows(args)
     all_effects_rows(args)
     busy_rows(args)
+    ftr_rows(args)
+    loop_rows(args)
     t0 = time.perf_counter()
     GyroEmulator(EmulatorConfig(n_axes=3), seed=1)
     print(f"\nconstruction (3 axes, output fidelity: series from 32 exact period maps + calibration): "

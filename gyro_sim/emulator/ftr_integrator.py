@@ -32,12 +32,17 @@ from gyro_sim.emulator.output_rate import OutputRateIntegrator
 __all__ = ["FtrIntegrator", "block_solve", "published_variance"]
 
 
+#: work arrays of :func:`block_solve` per shape (the entries it never writes stay 0)
+_BAND_BUF: dict = {}
+
+
 def block_solve(phi: np.ndarray, rhs: np.ndarray, x0: np.ndarray) -> np.ndarray:
     """Solve ``x_{k+1} = phi_k x_k + rhs_k`` (``k = 0 .. n-1``) from ``x_0 = x0`` in one band solve.
 
     ``phi (n, ns, ns)`` per period or ``(ns, ns)`` held; ``rhs (n, ns)``. Returns ``x_{k+1} (n, ns)``.
     The system's column ``j = (k - 1) ns + c`` holds ``-phi_k[r, c]`` at band row ``ns + r - c`` (LAPACK
-    lower band storage, ``kd = 2 ns - 1``, built in Fortran order); the unit diagonal is not stored.
+    lower band storage, ``kd = 2 ns - 1``, built in Fortran order, one slice per column ``c``); the unit
+    diagonal is not stored.
     """
     n, ns = rhs.shape
     rhs = rhs.copy()
@@ -45,29 +50,18 @@ def block_solve(phi: np.ndarray, rhs: np.ndarray, x0: np.ndarray) -> np.ndarray:
     if n == 1:
         return rhs
     kd = 2 * ns - 1
-    base = np.zeros((n * ns, kd + 1))  # C (n ns, kd + 1) = Fortran (kd + 1, n ns)
-    idx = _band_index(n, ns)
-    base.reshape(-1)[idx] = -(np.broadcast_to(phi, (n - 1, ns, ns)) if phi.ndim == 2 else phi[1:]).reshape(-1)
-    ab = base.T
+    base = _BAND_BUF.get((n, ns))  # C (n ns, kd + 1) = Fortran (kd + 1, n ns); only the band rows written below
+    if base is None:
+        if len(_BAND_BUF) > 8:
+            _BAND_BUF.clear()
+        base = _BAND_BUF[(n, ns)] = np.zeros((n, ns, kd + 1))
+    for c in range(ns):  # column c of every block: band rows ns - c .. 2 ns - 1 - c hold -phi_k[:, c]
+        base[:n - 1, c, ns - c:2 * ns - c] = -(phi[:, c] if phi.ndim == 2 else phi[1:, :, c])
+    ab = base.reshape(n * ns, kd + 1).T
     x, info = lapack.dtbtrs(ab, rhs.reshape(-1, 1), uplo="L", diag="U")
     if info != 0:  # pragma: no cover - unit diagonal: never singular
         raise RuntimeError(f"dtbtrs failed (info={info})")
     return x.reshape(n, ns)
-
-
-_BAND_INDEX: dict = {}
-
-
-def _band_index(n: int, ns: int) -> np.ndarray:
-    """Flat positions in the ``(n ns, 2 ns)`` C array of :func:`block_solve` of ``phi_k[r, c]``, ``k = 1 .. n-1``
-    in ``(k, r, c)`` order: row ``(k - 1) ns + c``, column ``ns + r - c`` (cached)."""
-    got = _BAND_INDEX.get((n, ns))
-    if got is None:
-        if len(_BAND_INDEX) > 16:
-            _BAND_INDEX.clear()
-        k, r, c = np.meshgrid(np.arange(n - 1), np.arange(ns), np.arange(ns), indexing="ij")
-        got = _BAND_INDEX[(n, ns)] = ((k * ns + c) * (2 * ns) + ns + r - c).reshape(-1)
-    return got
 
 
 class FtrIntegrator(OutputRateIntegrator):
@@ -286,13 +280,12 @@ class FtrIntegrator(OutputRateIntegrator):
             for k, Fk in Fx.items():
                 phi[k] = Fk[:ns, :ns].T
                 rhs[k] = u[k] @ Fk[ns:, :ns]
-            kick = np.nonzero(dW)[0]
-            if len(kick):
-                pk = phi[kick][:, :, 2:4]
-                phi_k = phi[kick]
-                phi_k[:, :, 0:2] += dW[kick, None, None] * (pk @ eul)
-                phi[kick] = phi_k
-                rhs[kick] += dW[kick, None] * (pk @ (eul @ xs))
+            if np.any(dW):  # Phi_k (I + dW E), Phi_k e_0 dW: columns q', p' of Phi through the Euler matrix
+                p2, p3 = phi[:, :, 2] * dW[:, None], phi[:, :, 3] * dW[:, None]
+                phi[:, :, 0] += p2 * eul[0, 0] + p3 * eul[1, 0]
+                phi[:, :, 1] += p2 * eul[0, 1] + p3 * eul[1, 1]
+                e0 = eul @ xs
+                rhs += p2 * e0[0] + p3 * e0[1]
         noise = None
         if eta is not None:
             noise = self.maps[i].noise_rows(o, eta[:, i]) if not held else \
