@@ -113,6 +113,15 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     P("quadrature_nulling", "quadrature_nulling", str, None,
       "Run-time quadrature nulling: off, or on (a DC voltage on diagonal electrodes cancels the "
       "cross-coupling) [-]", choices=("off", "on"), yaml_bools={False: "off", True: "on"}),
+    # --- force-to-rebalance sense (issue 18; gyro_sim.emulator.force_rebalance) ----------------
+    P("sense_mode", "sense_mode", str, None,
+      "Sense readout: open_loop (the demodulated pickoff is the rate) or force_rebalance (a PI loop at the "
+      "mid rate holds the sense mode at rest; the rebalance force is the rate, scale factor 2 gamma_c w_d a_d "
+      "independent of Q and the split; needs drive_mode open_loop, no temperature/acceleration input) [-]",
+      choices=("open_loop", "force_rebalance")),
+    P("ftr_bandwidth_hz", "ftr_bandwidth_hz", float, None,
+      "Force-to-rebalance loop: closed-loop -3 dB bandwidth; the PI gains follow from it; at most ~200 Hz "
+      "at the default 6.4 kHz mid rate, keep it below lpf_cutoff_hz [Hz]", (0.0, 1.0e4)),
     P("drive_amplitude_fraction", "drive_amplitude_fraction", float, None,
       "AGC drive amplitude set-point as a fraction of the electrode gap [-]", (0.0, 1.0)),
     P("temperature_k", "temperature_k", float, None,

@@ -1,0 +1,21 @@
+"""The force-to-rebalance parameters of the node (issue 18, item 4): table rows, mapping, rejections by name."""
+from __future__ import annotations
+
+import pytest
+
+from ros_node.params import PARAMETERS, build_config
+
+
+def test_ftr_rows_map_onto_the_core_fields():
+    names = {s.name: s for s in PARAMETERS}
+    assert names["sense_mode"].choices == ("open_loop", "force_rebalance")
+    cfg = build_config({"sense_mode": "force_rebalance", "ftr_bandwidth_hz": 35.0})
+    assert cfg.sense_mode == "force_rebalance" and cfg.ftr_bandwidth_hz == 35.0
+
+
+@pytest.mark.parametrize("values, match", [({"ftr_bandwidth_hz": 0.0}, r"^ftr_bandwidth_hz=0\.0: must be > 0"),
+                                           ({"sense_mode": "force_rebalance", "drive_mode": "closed_loop"},
+                                            r"^sense_mode='force_rebalance': .*drive_mode='open_loop'")])
+def test_rejections_name_the_ros_parameter(values, match):
+    with pytest.raises(ValueError, match=match):
+        build_config(values)
