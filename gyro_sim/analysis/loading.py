@@ -109,6 +109,11 @@ class RunData:
         Grid time (s, same origin as ``t_s``) of each sample's reference when the reference is
         paired by order with IMU stamps later than it (receive-time stamps; module doc); else None
         (the sample times are ``t_s``).
+    linear_acceleration : (n, 3) float or None
+        The samples' ``linear_acceleration`` (m/s^2) when the Imu carries one (its covariance[0] >= 0,
+        REP-145), else None.
+    linear_acceleration_covariance : (n, 9) float or None
+        Its row-major covariance ((m/s^2)^2).
     complete : bool
         The file was read completely (clean close, nothing lost).
     notes : list of str
@@ -138,6 +143,8 @@ class RunData:
     reference_t_s: np.ndarray | None = None
     reference_values: np.ndarray | None = None
     reference_sample_t_s: np.ndarray | None = None
+    linear_acceleration: np.ndarray | None = None
+    linear_acceleration_covariance: np.ndarray | None = None
     complete: bool = True
     notes: list = field(default_factory=list)
     read_report: dict = field(default_factory=dict)
@@ -335,19 +342,20 @@ def load_run(path, imu_topic: str | None = None, reference_topic: str | None = N
                                 f"{_topics_line(topics)}") from None
     t_ns = _times(imu)
     w = np.asarray(imu["angular_velocity"], dtype=float)
+    src = np.arange(t_ns.size)  # the file-order index of each kept sample (for the other Imu fields)
     finite = np.all(np.isfinite(w), axis=1)
     if not finite.all():
         notes.append(f"{int((~finite).sum())} samples with non-finite rate dropped")
-        t_ns, w = t_ns[finite], w[finite]
+        t_ns, w, src = t_ns[finite], w[finite], src[finite]
     order = np.argsort(t_ns, kind="stable")
     if np.any(order != np.arange(order.size)):
         notes.append("samples were out of stamp order; sorted")
-        t_ns, w = t_ns[order], w[order]
+        t_ns, w, src = t_ns[order], w[order], src[order]
     if t_ns.size > 1:
         keep = np.concatenate([[True], np.diff(t_ns) > 0])
         if not keep.all():
             notes.append(f"{int((~keep).sum())} samples with duplicate stamps dropped")
-            t_ns, w = t_ns[keep], w[keep]
+            t_ns, w, src = t_ns[keep], w[keep], src[keep]
     if t_ns.size < 4:
         raise UserError(f"{path}: only {t_ns.size} readable samples on {topic} ({report.describe()})")
     t0 = int(t_ns[0])
@@ -382,6 +390,10 @@ def load_run(path, imu_topic: str | None = None, reference_topic: str | None = N
 
     data = RunData(path=path, imu_topic=topic, t_s=t_s, t0_ns=t0, rate=w, fs_hz=fs, axes=axes, complete=complete,
                    notes=notes, read_report=rd, topics=topics, gaps=gaps)
+    lac = imu.get("linear_acceleration_covariance")
+    if lac is not None and lac.shape[0] and np.all(lac[src, 0] >= 0):  # a known acceleration (REP-145: -1)
+        data.linear_acceleration = np.asarray(imu["linear_acceleration"], dtype=float)[src]
+        data.linear_acceleration_covariance = np.asarray(lac, dtype=float)[src]
     try:
         data.metadata = rec.read_metadata(path)
     except Exception:  # noqa: BLE001 - foreign files have none

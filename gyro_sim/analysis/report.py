@@ -48,6 +48,7 @@ import numpy as np
 
 from gyro_sim.analysis import dynamics_id as dyn
 from gyro_sim.analysis import settling
+from gyro_sim.analysis.accel_report import accel_section, render_accel_markdown
 from gyro_sim.analysis.allan import allan_analysis
 from gyro_sim.analysis.environment_fit import environment_fit
 from gyro_sim.analysis.loading import RunData, load_run, longest_uniform_stretch
@@ -364,6 +365,9 @@ def analyze_data(data: RunData, settle_s: float | None = None, min_coherence: fl
         res["environment"] = env
     if data.timing is not None:
         res["timing"] = analyze_timing(data.timing)
+    acc = accel_section(data)  # the Imu carries a known linear acceleration (gyro_sim.analysis.accel_report)
+    if acc is not None:
+        res["accelerometer"] = acc
     res["_plot"] = plot
     return res
 
@@ -553,6 +557,8 @@ def render_markdown(res: dict, plots: dict) -> str:
         L += _environment_section(res["environment"])
     if res.get("timing"):
         L += render_timing_markdown(res["timing"])
+    if res.get("accelerometer"):
+        L += render_accel_markdown(res["accelerometer"])
     if plots:
         L += ["", "## Plots", ""] + [f"![{k}]({os.path.basename(v)})" for k, v in plots.items() if v]
     L.append("")

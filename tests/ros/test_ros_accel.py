@@ -103,7 +103,9 @@ def test_recorded_channel_is_the_seeded_model_bit_for_bit(accel_run):
     assert len(pieces) >= 3
     imu = _read(pieces, rec.read_imu_arrays)
     truth = _read(pieces, lambda p: rec.read_vector3_arrays(p, rec.TOPIC_LINEAR_ACCELERATION))
-    assert np.array_equal(imu["t_ns"], truth["t_ns"]) and np.all(np.diff(imu["t_ns"]) == _NS // 400)
+    # one truth per published sample at its stamp (a skip-ahead on a loaded machine leaves a gap in both:
+    # the model, like the gyro emulator, steps only the published samples, so the pairing still holds)
+    assert np.array_equal(imu["t_ns"], truth["t_ns"]) and np.all(np.diff(imu["t_ns"]) >= _NS // 400)
     assert np.any(truth["xyz"][:, 2] == G)
     model = AccelErrorModel(accel_config("consumer_1deg_rt_h"), 3, seed=accel_seed(SEED), fs_hz=FS)
     assert np.array_equal(model.apply(truth["xyz"], FS), imu["linear_acceleration"])
@@ -127,6 +129,21 @@ def test_analyze_and_replay_take_the_pieces_as_one_run(accel_run, tmp_path):
 
     report = json.loads((out / "report.json").read_text())
     assert report["samples"] == n_all, report.get("notes")
+    # the accelerometer section (gyro_sim.analysis.accel_report) against the seeded model's own draws
+    acc = report["accelerometer"]
+    assert acc["truth"] and acc["samples"] == n_all
+    truth = _read(pieces, lambda p: rec.read_vector3_arrays(p, rec.TOPIC_LINEAR_ACCELERATION))["xyz"]
+    model = AccelErrorModel(accel_config("consumer_1deg_rt_h"), 3, seed=accel_seed(SEED), fs_hz=FS)
+    sensed = (1 + model.scale_factor_error) * (truth @ model.axis_matrix.T) + model.turn_on_bias
+    want_bias = (sensed - truth).mean(axis=0)
+    for j, ax in enumerate("xyz"):
+        r = acc["axes"][ax]
+        assert abs(r["bias_m_s2"] - want_bias[j]) < 4 * r["bias_se_m_s2"], (ax, r, want_bias)
+        sigma = 0.5 * (r["vrw_ci_m_s2_rthz"][1] - r["vrw_ci_m_s2_rthz"][0])  # 68 % chi-squared half-width
+        assert abs(r["vrw_m_s2_rthz"] - r["vrw_published_m_s2_rthz"]) < 4 * sigma, (ax, r)
+        # the fitted response to the truth's z: the model's (1 + s) A - I, column z
+        m_z = (1 + model.scale_factor_error[j]) * model.axis_matrix[j, 2] - (j == 2)
+        assert abs(r["per_truth"]["z"]["value"] - m_z) < 4 * r["per_truth"]["z"]["se"], (ax, r["per_truth"], m_z)
     msgs, channels = replay.prepare(str(d / "*.mcap"))
     assert len(msgs) == sum(sum(1 for _ in rec.read_serialized(p, warn=False)) for p in pieces)
     assert all(a[0] <= b[0] for a, b in zip(msgs, msgs[1:], strict=False))
