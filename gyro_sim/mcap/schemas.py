@@ -5,8 +5,10 @@ Topics (SI units)
 * :data:`TOPIC_ANGULAR_RATE_CMD` ``/angular_rate_cmd``,
   ``geometry_msgs/msg/Vector3Stamped``: commanded body rate x, y, z (rad/s).
 * :data:`TOPIC_IMU` ``/imu``, ``sensor_msgs/msg/Imu``: the published rate
-  estimate (rad/s) and its covariance ((rad/s)^2); no orientation and no
-  acceleration (their covariance[0] = -1, REP-145).
+  estimate (rad/s) and its covariance ((rad/s)^2); no orientation
+  (covariance[0] = -1, REP-145), and no acceleration unless the node's
+  accelerometer channel is on (``accel_model``; then the measured specific
+  force, m/s^2, and its covariance).
 * :data:`TOPIC_TRUE_RATE` ``/gyro_sim/true_rate``: true body rate (rad/s).
 * :data:`TOPIC_RATE_I` ``/gyro_sim/rate_i``: in-phase (rate) channel, the
   demodulated rate *before* the error model (rad/s).
