@@ -263,7 +263,11 @@ def plot_sweep_metrics(rows: list, params: list, metrics: list, path, labels: di
     for r, m in enumerate(metrics):
         for c, p in enumerate(params):
             ax = axs[r][c]
-            x = np.array([row.get(p, np.nan) for row in rows], float)
+            xv = [row.get(p, np.nan) for row in rows]
+            levels = sorted({v for v in xv if isinstance(v, str)})
+            x = np.array([levels.index(v) if isinstance(v, str) else v for v in xv], float)  # a choice: by level
+            if levels:
+                ax.set_xticks(range(len(levels)), levels, fontsize=7)
             y = np.array([row.get(m, np.nan) if row.get(m) is not None else np.nan for row in rows], float)
             ok = np.isfinite(x) & np.isfinite(y)
             ax.plot(x[ok], y[ok], "o", ms=4, alpha=0.75, color="#1f77b4")

@@ -138,10 +138,20 @@ class ParamSpec:
         """Map unit samples to the parameter (values: pick by index)."""
         if self.values is not None:
             idx = np.minimum((u * len(self.values)).astype(int), len(self.values) - 1)
-            return np.asarray(self.values, dtype=float)[idx]
+            return np.asarray(self.values, dtype=object)[idx]
         if self.log:
             return np.exp(np.log(self.lo) + u * (np.log(self.hi) - np.log(self.lo)))
         return self.lo + u * (self.hi - self.lo)
+
+
+def _value(v):
+    """A swept value: a float when it reads as one, else the text (a choice, e.g. ``sense_mode``)."""
+    if isinstance(v, str):
+        try:
+            return float(v)
+        except ValueError:
+            return v
+    return float(v)
 
 
 def parse_param(text: str) -> ParamSpec:
@@ -179,7 +189,7 @@ def parse_param(text: str) -> ParamSpec:
             if n is not None and n < 1:
                 raise UserError(f"--param {text!r}: n must be >= 1")
             return ParamSpec(name, lo=lo, hi=hi, n=n, log=log)
-        vals = tuple(float(v) for v in spec.split(",") if v.strip())
+        vals = tuple(_value(v.strip()) for v in spec.split(",") if v.strip())  # a choice field: its names
         if not vals:
             raise UserError(f"--param {text!r}: no values")
         return ParamSpec(name, values=vals)
@@ -265,7 +275,7 @@ def sample_cases(specs: list, method: str = "grid", n: int | None = None, seed: 
     if method == "grid":
         grids = [s.grid() for s in specs]
         names = [s.name for s in specs]
-        return [dict(zip(names, (float(v) for v in combo), strict=True)) for combo in itertools.product(*grids)]
+        return [dict(zip(names, (_value(v) for v in combo), strict=True)) for combo in itertools.product(*grids)]
     if n is None or n < 1:
         raise UserError(f"--sample {method} needs --n >= 1")
     for s in specs:
@@ -281,7 +291,7 @@ def sample_cases(specs: list, method: str = "grid", n: int | None = None, seed: 
     else:
         raise UserError(f"--sample {method!r}: expected grid, random or sobol")
     cols = [s.scale(u[:, k]) for k, s in enumerate(specs)]
-    return [{s.name: float(cols[k][i]) for k, s in enumerate(specs)} for i in range(n)]
+    return [{s.name: _value(cols[k][i]) for k, s in enumerate(specs)} for i in range(n)]
 
 
 @dataclass(frozen=True)
@@ -653,7 +663,12 @@ def rank_parameters(rows: list, params: list, metrics=tuple(METRICS)) -> dict:
         y = np.log([r.value(m) for r in ok])
         cols, logs = [], {}
         for p in varying:
-            x = np.array([r.value(p) for r in ok], float)
+            v = [r.value(p) for r in ok]
+            if any(isinstance(a, str) for a in v):  # a choice: the index of its level (two levels: a dummy)
+                lv = sorted({str(a) for a in v})
+                x = np.array([lv.index(str(a)) for a in v], float)
+            else:
+                x = np.array(v, float)
             logs[p] = bool(np.all(x > 0))
             cols.append(np.log(x) if logs[p] else x)
         X = np.column_stack([np.ones(len(ok))] + cols)
@@ -665,7 +680,7 @@ def rank_parameters(rows: list, params: list, metrics=tuple(METRICS)) -> dict:
         for k, p in enumerate(varying):
             b = float(coef[k + 1])
             xv = float(np.var(cols[k]))
-            el = b if logs[p] else b * float(np.mean([r.value(p) for r in ok]))
+            el = b if logs[p] else b * float(np.mean(cols[k]))
             share = (b * b * xv / vy) if vy > 0 else 0.0
             rk.append({"param": p, "elasticity": el, "log_regressor": logs[p], "variance_share": share})
         tot = sum(r["variance_share"] for r in rk) or 1.0

@@ -344,7 +344,11 @@ def published_variance(mp: AxisMaps, lay: dict, demod, w_rad_s: float, T_s: floa
     G[:ns] = Lf[sr]
     G[ns:ns + n] = cr * Lf[hr[:n]] - ci * Lf[hi[:n]]
     G[ns + n:] = ci * Lf[hr[:n]] + cr * Lf[hi[:n]]
-    S = solve_discrete_lyapunov(F, G @ G.T)
+    # balanced (states in m, m/s, N, m s): scale each by its per-period noise, then the 22 x 22 Kronecker solve
+    d = np.sqrt((G**2).sum(axis=1))
+    d = np.where(d > 0, d, d.max() if d.max() > 0 else 1.0)
+    Sb = solve_discrete_lyapunov(F * d[None, :] / d[:, None], (G / d[:, None]) @ (G / d[:, None]).T, method="direct")
+    S = Sb * np.outer(d, d)
     c = demod._out_x
     y_re = np.zeros(ns + 2 * n)
     y_im = np.zeros(ns + 2 * n)

@@ -94,11 +94,12 @@ def test_chirp_bandwidth_is_the_configured_one_independent_of_q(q):
     assert float(emu.figures()["bandwidth_hz"][0]) == pytest.approx(20.0, rel=0.01)
 
 
-def test_published_variance_is_the_sample_variance():
+@pytest.mark.parametrize("q", [200.0, 10000.0])
+def test_published_variance_is_the_sample_variance(q):
     """Thermomechanical + pickoff noise through the loop: sample variance over the published variance
     within 4 block standard errors (50 blocks of ~1.3 s, far longer than the 8 ms loop time) and in
     0.9-1.1."""
-    emu = GyroEmulator(EmulatorConfig.make(n_axes=1, **FTR), seed=4)
+    emu = GyroEmulator(EmulatorConfig.make(n_axes=1, quality_factor=q, **FTR), seed=4, _calibrate=False)
     emu.run(np.zeros((400, 1)))
     y = emu.run(np.zeros((25600, 1))).rate_rad_s[:, 0]
     var = float(emu.figures()["published_variance_rad2_s2"][0])
