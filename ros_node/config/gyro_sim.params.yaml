@@ -47,6 +47,10 @@ gyro_sim:
       scale_factor_sigma_ppm: 0.0  # sigma per axis [ppm]
       range: 34.9             # measurement range, saturation beyond [rad/s] (2000 deg/s)
       quantization: 0.0       # output quantum [rad/s]
+    accel_model: none         # (ro) linear_acceleration of /imu: none (unknown, REP-145) | passthrough | noisy
+                              # (the acceleration_input truth through the IEEE-1293 terms accel.*: vrw,
+                              # bias_instability, random_walk, turn_on_bias, scale_factor_sigma_ppm,
+                              # misalignment, cross_axis, range, quantization; default: the device_preset's grade)
     frame_id: imu_link        # header.frame_id of /imu
     input_type: cmd           # (ro) cmd = Vector3Stamped on angular_rate_cmd; imu = Imu on imu_truth
     input_topic: ""           # (ro) "" = the default topic of input_type
