@@ -101,6 +101,7 @@ class NodeAccelerometer:
         self.kind = values.get("accel_model", "none")
         self.enabled = self.kind != "none"
         self.model = None
+        self.failures = 0  # model calls that raised (counted, logged; /imu goes on)
         self.fs_hz = float(values["rate_hz"])
         if not self.enabled:
             self.variance_m2_s4 = None
@@ -135,7 +136,10 @@ class NodeAccelerometer:
             return truth, truth
         try:
             meas = self.model.apply(np.array(truth, dtype=float), self.fs_hz).tolist()
-        except ValueError:  # not finite: the environment rejects those, so this should not happen
+        except Exception as exc:  # noqa: BLE001 - never stops /imu (the environment keeps the truth finite)
+            self.failures += 1
+            self.node.get_logger().error(f"accelerometer model failed ({exc!r}): the truth published for "
+                                         f"{n} samples ({self.failures} failures so far)", throttle_duration_sec=2.0)
             meas = truth
         return meas, truth
 
