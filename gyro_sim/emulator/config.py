@@ -206,11 +206,15 @@ class EmulatorConfig:
         ``'on'``: a loop sets a DC voltage on diagonal electrodes whose cross-stiffness cancels the
         elastic coupling (:mod:`gyro_sim.emulator.quadrature_nulling`,
         :mod:`gyro_sim.physics.quadrature_electrodes`). Default ``'off'``.
-    loop_update_periods : int
-        Output periods per update window of those loops (2-4096). Default 16 (40 ms at 400 Hz).
+    loop_update_periods : int or None
+        Output periods per update window of those loops (2-65536). None (default): at least 16 (40 ms at
+        400 Hz) and eight sense time constants ``2 Q_s / w`` (the pilot must be slow against the sense
+        mode: 0.74 s at Q = 1e4).
     mode_match_lock_rate_1_s : float
         Tuning loop: the fraction ``rate * window`` of the Newton step per update; the split decays at
         this rate (1/s). Default 5.
+    mode_match_track_rate_1_s : float
+        Tuning loop: the same after the estimate first changes sign (tracking through noise; 1/s). Default 0.05.
     mode_match_tol_hz : float
         Tuning loop: the model is rebuilt when the commanded bias moves the split by more than this
         (Hz): the quantum of the residual split. Default 0.005.
@@ -223,6 +227,9 @@ class EmulatorConfig:
         Tuning loop: the sense bias stays below ``V_pi (1 - margin)`` (a limiter). Default 0.1.
     quadrature_lock_rate_1_s : float
         Nulling loop: integral gain as the rate at which the quadrature decays (1/s). Default 10.
+    quadrature_track_rate_1_s : float
+        Nulling loop: the same after the quadrature first changes sign (tracking through noise; 1/s).
+        Default 0.1.
     quadrature_tol_rad_s : float
         Nulling loop: the model is rebuilt when the correction moves by more than this much quadrature
         (rad/s): the quantum of the residual. Default 1e-3.
@@ -314,13 +321,15 @@ class EmulatorConfig:
     lock_amplitude_tol_fraction: float = 0.01
     mode_matching: str = "off"
     quadrature_nulling: str = "off"
-    loop_update_periods: int = 16
+    loop_update_periods: int | None = None
     mode_match_lock_rate_1_s: float = 5.0
+    mode_match_track_rate_1_s: float = 0.05
     mode_match_tol_hz: float = 0.005
     mode_match_lock_hz: float = 0.05
     mode_match_pilot_rad_s: float = 0.5
     mode_match_pull_in_margin: float = 0.1
     quadrature_lock_rate_1_s: float = 10.0
+    quadrature_track_rate_1_s: float = 0.1
     quadrature_tol_rad_s: float = 1e-3
     quadrature_lock_tol_rad_s: float = 0.01
     quadrature_electrode_area_m2: float | None = None
@@ -414,8 +423,10 @@ class EmulatorConfig:
         """Validate the mode-matching and quadrature-nulling fields."""
         choice("mode_matching", self.mode_matching, MODE_MATCHING)
         choice("quadrature_nulling", self.quadrature_nulling, QUADRATURE_NULLING)
-        integer("loop_update_periods", self.loop_update_periods, 2, 4096)
-        for name in ("mode_match_lock_rate_1_s", "mode_match_tol_hz", "mode_match_lock_hz",
+        if self.loop_update_periods is not None:
+            integer("loop_update_periods", self.loop_update_periods, 2, 65536)
+        for name in ("mode_match_lock_rate_1_s", "mode_match_track_rate_1_s", "quadrature_track_rate_1_s",
+                     "mode_match_tol_hz", "mode_match_lock_hz",
                      "mode_match_pilot_rad_s", "quadrature_lock_rate_1_s", "quadrature_tol_rad_s",
                      "quadrature_lock_tol_rad_s", "quadrature_voltage_limit_v"):
             positive(name, getattr(self, name))

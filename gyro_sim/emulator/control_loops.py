@@ -42,7 +42,11 @@ class ControlLoops:
     def __init__(self, emu):
         cfg = emu.config
         self.emu = emu
-        self.n = int(cfg.loop_update_periods)
+        if cfg.loop_update_periods is None:  # >= 16 periods and 8 sense time constants 2 Q_s / w
+            tau_s = float(np.max(2 * emu.q_sense / emu.w_drive_nominal))
+            self.n = max(16, int(np.ceil(8 * tau_s / cfg.dt_s)))
+        else:
+            self.n = int(cfg.loop_update_periods)
         window = self.n * cfg.dt_s
         a = emu.n_axes
         self.mm = [None] * a
@@ -118,20 +122,23 @@ class ControlLoops:
             (ip, qp), self._plus = self._plus, None
             di, dq, q_mean = ip - i_mean, qp - q_mean, 0.5 * (qp + q_mean)
         t = self.count * self.emu.config.dt_s
-        #: a pair that follows a change of a command (or the drive start-up) carries its transient: skipped
-        settled = not self._moved and t > self.emu.startup_s + 2 * self.n * self.emu.config.dt_s
-        rebuild = False
+        #: no update during the drive start-up; the tuning also skips a pair that follows its own bias change
+        #: (the step's transient through the sense mode and the rate filter reaches into it)
+        started = t > self.emu.startup_s
+        settled = started and not self._moved and t > self.emu.startup_s + 2 * self.n * self.emu.config.dt_s
+        rebuild = moved = False
         for i in range(self.emu.n_axes):
             mm, qn = self.mm[i], self.qn[i]
             if mm is not None and settled:
-                rebuild |= mm.update(float(di[i]), float(dq[i]))
+                r = mm.update(float(di[i]), float(dq[i]))
+                rebuild, moved = rebuild or r, moved or r
                 if mm.locked and self.lock_time_s["mode_matching"][i] is None:
                     self.lock_time_s["mode_matching"][i] = t
-            if qn is not None:
+            if qn is not None and started:
                 rebuild |= qn.update(float(q_mean[i]))
                 if qn.locked and self.lock_time_s["quadrature_nulling"][i] is None:
                     self.lock_time_s["quadrature_nulling"][i] = t
-        self._moved = rebuild
+        self._moved = moved
         return rebuild
 
     def split_hz(self) -> np.ndarray:

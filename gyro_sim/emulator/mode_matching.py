@@ -30,17 +30,20 @@ it cancels it (``Delta f = (Omega / Omega_q) f / 2 Q``: 4 Hz for 1 rad/s against
 and quadrature nulling removes it. The loop therefore injects its own **pilot**: the quadrature
 electrodes (:mod:`gyro_sim.physics.quadrature_electrodes`) add ``+k_p`` and ``-k_p`` of cross-stiffness in
 alternate update windows (``k_p = 2 gamma_c w mode_match_pilot_rad_s``: a square wave at
-``1 / (2 N T)``, 25 Hz by default), and the detector is the ratio of the differences of the window means,
+``1 / (2 N T)``, 12.5 Hz with the 16-period window), and the detector is the difference of the window
+means against the pilot's ``Q_+ - Q_- = -2 A`` at the match,
 
-.. math::  e_k = \frac{I_+ - I_-}{Q_+ - Q_-}\, w C_s ,
+.. math::  e_k = \frac{I_+ - I_-}{-2 A}\, w C_s = \sin\delta\cos\delta\, w C_s \approx \tan\delta\, w C_s,
 
-in which a rate slower than the pilot, the static quadrature and any offset cancel. Its zero is exact
-at the match: there the sense's baseband response to the modulated pilot is real (a pure decay, no
-rotation), whatever the filter and sense transients, so ``I_+ - I_- = 0`` exactly; off the match the
-ratio is ``tan(delta)`` for a pilot slow against the sense time constant ``2 Q / w`` (its gain, not its
-zero, changes otherwise). A demodulation phase error ``phi`` moves the zero to ``delta = -phi``
-(``Delta f = phi f / 2 Q``: 0.09 Hz for 1 mrad at Q = 200). The detector is a ratio (nonlinear), so the
-loop updates once per pilot pair (two windows), as the PLL and AGC update per period
+in which a rate slower than the pilot, the static quadrature and any offset cancel (linear in the
+measurement: no division by a noisy ``Q_+ - Q_-``; bounded far from the match, with the sign of
+``delta``). Its zero is exact at the match: there the sense's baseband response to the modulated
+pilot is real (a pure decay, no rotation), whatever the filter and sense transients, so
+``I_+ - I_- = 0`` exactly; off the match it is ``sin(delta) cos(delta)`` for a pilot slow against
+the sense time constant ``2 Q / w`` (its gain, not its zero, changes otherwise). A demodulation
+phase error ``phi`` moves the zero to ``delta = -phi`` (``Delta f = phi f / 2 Q``: 0.09 Hz for
+1 mrad at Q = 200). The detector is nonlinear in the bias (``sin delta cos delta``), so the loop
+updates once per pilot pair (two windows), as the PLL and AGC update per period
 (:mod:`gyro_sim.emulator.closed_loop`).
 
 Loop, steady state and lock time
@@ -52,6 +55,14 @@ integral action leaves no steady-state split. From the start split ``Delta f_0``
 ``mode_match_lock_hz`` the lock time is ``~ln(|Delta f_0| / f_lock) / lambda``. The model is rebuilt when
 the commanded bias has moved by more than ``delta V = mode_match_tol_hz / |d Delta f / dV|`` from the
 built one: the residual split is within ``mode_match_tol_hz`` (quantisation).
+
+Noise: the estimate of one pair has the spread ``sigma_e = (sigma_dI / dQ) w C_s`` (``sigma_dI`` of the
+difference of two half-window means), and an integral loop of gain ``g`` holds the bias to
+``sigma_e sqrt(g / (2 - g))``. So the loop acquires at ``mode_match_lock_rate_1_s`` until the estimate
+first changes sign (noise-free: at the quantum, after the lock) and then tracks at
+``mode_match_track_rate_1_s``; with noise it reports locked when the tracking average of the
+estimate is below ``mode_match_lock_hz``. The split is known to
+``~ (f / 2 Q) N / (A sqrt(tau))`` at best (noise density ``N``, pilot ``A``, averaging ``tau``).
 """
 from __future__ import annotations
 
@@ -160,10 +171,17 @@ class ModeMatchingLoop:
         m_s = float(model.mass_kg[SENSE])
         self.hz_per_n_m = 1.0 / (4 * np.pi**2 * (self.w / (2 * np.pi)) * m_s)  # d(f_s)/dK_s (Hz per N/m)
         self.tol_v = cfg.mode_match_tol_hz / abs(self.de_dv * self.hz_per_n_m)
-        self.gain = min(1.0, cfg.mode_match_lock_rate_1_s * 2 * window_s)  # one update per pilot pair
+        self.gain = min(0.5, cfg.mode_match_lock_rate_1_s * 2 * window_s)  # one update per pilot pair
+        self.gain_track = min(0.5, cfg.mode_match_track_rate_1_s * 2 * window_s)
+        #: acquisition until the estimate first changes sign, then the tracking gain (noise)
+        self.tracking = False
+        self._sign = 0.0
+        self._avg = 0.0
         self.lock_hz = cfg.mode_match_lock_hz
         #: the pilot's cross-stiffness amplitude (N/m): +-k_p on the quadrature electrodes, window by window
         self.k_pilot = 2.0 * model.coriolis_kg * self.w * cfg.mode_match_pilot_rad_s
+        #: the pilot's Q_+ - Q_- at the match, ``-2 A`` (the readout's design): the detector's denominator
+        self.dq_ref = -2.0 * cfg.mode_match_pilot_rad_s
         self.split_est_hz = float("nan")
         self.locked = False
         self.active = True
@@ -186,12 +204,18 @@ class ModeMatchingLoop:
     def update(self, di: float, dq: float) -> bool:
         """One pilot pair's update from the differences of the channel means (rad/s) between the ``+`` and
         ``-`` windows; True when the model must be rebuilt."""
-        if not self.active or not abs(dq) > 0:
+        if not self.active:
             return False
-        e_k = (di / dq) * self.w * self.c_s  # K_s - w^2 M_s (N/m), static detector gain
+        e_k = (di / self.dq_ref) * self.w * self.c_s  # K_s - w^2 M_s (N/m), static detector gain
         self.split_est_hz = e_k * self.hz_per_n_m
-        self.locked = abs(self.split_est_hz) < self.lock_hz
-        self.v = float(np.clip(self.v - self.gain * e_k / self.de_dv, 0.0, self.v_max))
+        sign = float(np.sign(e_k))
+        if not self.tracking and self._sign and sign and sign != self._sign:
+            self.tracking, self._avg = True, self.split_est_hz
+        self._sign = sign or self._sign
+        g = self.gain_track if self.tracking else self.gain
+        self._avg += self.gain_track * (self.split_est_hz - self._avg)
+        self.locked = abs(self.split_est_hz) < self.lock_hz or (self.tracking and abs(self._avg) < self.lock_hz)
+        self.v = float(np.clip(self.v - g * e_k / self.de_dv, 0.0, self.v_max))
         if abs(self.v - self.v_built) > self.tol_v:
             self.v_built = self.v
             return True

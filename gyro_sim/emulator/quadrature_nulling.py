@@ -28,6 +28,11 @@ model is rebuilt only when the command moves by more than ``delta k = 2 gamma_c 
 quadrature_tol_rad_s`` from the built one, so the residual quadrature is at most
 ``quadrature_tol_rad_s`` (1e-3 rad/s by default, 5e-5 of the 19.7 rad/s a 0.01 deg skew gives).
 
+Noise: the window mean of ``Q`` has the spread ``sigma_Q`` and an integral loop of gain ``g`` holds the
+correction to ``sigma_Q sqrt(g / (2 - g))`` of quadrature; the loop acquires at ``quadrature_lock_rate_1_s``
+until ``Q`` first changes sign (noise-free: at the quantum, after the lock) and then tracks at
+``quadrature_track_rate_1_s``, locked when the tracking average of ``Q`` is within the lock tolerance.
+
 Phase-error bias
 ----------------
 A reference phase error ``phi`` turns the quadrature into the bias ``Omega_q sin(phi)``
@@ -66,7 +71,12 @@ class QuadratureNullingLoop:
         self.k_per_q = 2.0 * model.coriolis_kg * float(w_drive_rad_s)  # N/m per rad/s of quadrature
         self.k_max = electrodes.max_correction_n_m
         self.tol_n_m = self.k_per_q * cfg.quadrature_tol_rad_s
-        self.gain = min(1.0, cfg.quadrature_lock_rate_1_s * window_s)
+        self.gain = min(0.5, cfg.quadrature_lock_rate_1_s * window_s)
+        self.gain_track = min(0.5, cfg.quadrature_track_rate_1_s * window_s)
+        #: acquisition until the quadrature first changes sign, then the tracking gain (noise)
+        self.tracking = False
+        self._sign = 0.0
+        self._avg = 0.0
         self.lock_tol = cfg.quadrature_lock_tol_rad_s
         self.k = self.k_built = 0.0
         self.q_mean = float("nan")
@@ -84,8 +94,14 @@ class QuadratureNullingLoop:
         self.q_mean = float(q_mean)
         if not self.active:
             return False
-        self.locked = abs(q_mean) < self.lock_tol
-        k = self.k + self.gain * self.k_per_q * q_mean
+        sign = float(np.sign(q_mean))
+        if not self.tracking and self._sign and sign and sign != self._sign:
+            self.tracking, self._avg = True, float(q_mean)
+        self._sign = sign or self._sign
+        self._avg += self.gain_track * (q_mean - self._avg)
+        self.locked = abs(q_mean) < self.lock_tol or (self.tracking and abs(self._avg) < self.lock_tol)
+        g = self.gain_track if self.tracking else self.gain
+        k = self.k + g * self.k_per_q * q_mean
         self.saturated = abs(k) > self.k_max
         self.k = float(np.clip(k, -self.k_max, self.k_max))
         if abs(self.k - self.k_built) > self.tol_n_m:

@@ -77,7 +77,7 @@ def test_quadrature_nulling_residual_lock_time_and_both_paths():
     assert resid < 0.01 * abs(q_open) and resid <= a.config.quadrature_tol_rad_s * 1.5
     qn = a._loops.qn[0]
     assert qn.k_built == pytest.approx(-(a._real.base_models[0].stiffness_coupling_n_m), rel=1e-3)
-    window = a.config.loop_update_periods * a.config.dt_s
+    window = a._loops.n * a.config.dt_s
     j = _analytic_lock_windows(q_open, a.config.quadrature_lock_tol_rad_s, qn.gain)
     assert abs(a._loops.lock_time_s["quadrature_nulling"][0] / window - j) <= 2
     assert a._loops.status_values()["quadrature_locked"] == "True"
@@ -115,7 +115,7 @@ def test_auto_mode_matching_split_sensitivity_and_both_paths():
     split = float(a._loops.split_hz()[0])
     assert abs(split) < 0.1 and abs(split) < 2 * a.config.mode_match_tol_hz
     assert a._loops.mm[0].plane == "drive" and a._loops.lock_time_s["mode_matching"][0] is not None
-    pair = 2 * a.config.loop_update_periods
+    pair = 2 * a._loops.n
     base = a.run(np.zeros((2 * pair, 1))).rate_i_rad_s[:, 0].mean()
     a.run(np.full((pair, 1), 1.0))
     on = a.run(np.full((2 * pair, 1), 1.0)).rate_i_rad_s[:, 0].mean()
