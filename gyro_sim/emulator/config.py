@@ -433,6 +433,10 @@ class EmulatorConfig:
         nonnegative("mode_match_pull_in_margin", self.mode_match_pull_in_margin, hi=0.99)
         if self.quadrature_electrode_area_m2 is not None:
             positive("quadrature_electrode_area_m2", self.quadrature_electrode_area_m2)
+        for name, off in (("mode_matching", "off"), ("quadrature_nulling", "off")):
+            if getattr(self, name) != off and getattr(self, "sense_mode", "open_loop") != "open_loop":
+                raise ParameterError(name, getattr(self, name), "only with sense_mode='open_loop' (the run-time "
+                                     "loops are not built for the force-to-rebalance sense)")
 
     @classmethod
     def make(cls, **fields) -> "EmulatorConfig":
