@@ -97,6 +97,9 @@ class DiagnosticsMixin:
             if "False" in (vals.get("mode_match_locked"), vals.get("quadrature_locked")):
                 level = max(level, _WARN)
                 msgs.append("control loop not locked")
+        ftr = getattr(self._emu, "_ftr", None)  # force-to-rebalance sense (issue 18)
+        if ftr is not None:
+            st.values += [kv(k, v) for k, v in ftr.status_values(self._emu).items()]
         st.level, st.message = bytes([level]), ", ".join(msgs) or "ok"
         return st
 

@@ -67,6 +67,14 @@ class ForceRebalance:
                              emu.phi_ref, emu._force_sigma, emu._pick_sigma, rho_rad_s, self.gains, self.kappa,
                              rng=rng)
 
+    def status_values(self, emu) -> dict:
+        """``/diagnostics`` values (strings): the mode, bandwidth, crossover, lock time and lock state (the
+        drive's start-up and then the loop's 1 % settling time elapsed)."""
+        lock = math.log(100.0) / min(g.omega_c_rad_s for g in self.gains)
+        return {"sense_mode": "force_rebalance", "ftr_bandwidth_hz": f"{self.bandwidth_hz:g}",
+                "ftr_crossover_hz": f"{min(g.omega_c_rad_s for g in self.gains) / (2 * math.pi):.4g}",
+                "ftr_lock_time_s": f"{lock:.4g}", "ftr_locked": str(bool(emu.time_s >= emu.startup_s + lock))}
+
     def rate_transfer(self, emu, f_hz) -> np.ndarray:
         """Rate-to-output transfer (complex, per axis) at baseband ``f_hz`` (Hz): loop x LPF."""
         f = np.atleast_1d(np.asarray(f_hz, dtype=float))

@@ -19,3 +19,18 @@ def test_ftr_rows_map_onto_the_core_fields():
 def test_rejections_name_the_ros_parameter(values, match):
     with pytest.raises(ValueError, match=match):
         build_config(values)
+
+
+def test_ftr_status_values_for_diagnostics():
+    import numpy as np
+
+    from gyro_sim.emulator import GyroEmulator
+
+    emu = GyroEmulator(build_config({"sense_mode": "force_rebalance", "axes": 1, "noise": "off"}), seed=0,
+                       _calibrate=False)
+    assert emu._ftr.status_values(emu)["ftr_locked"] == "False"
+    emu.run(np.zeros((int(np.ceil((emu.startup_s + 0.05) * 400)), 1)))
+    vals = emu._ftr.status_values(emu)
+    assert vals["ftr_locked"] == "True" and vals["ftr_bandwidth_hz"] == "20"
+    assert float(vals["ftr_lock_time_s"]) == pytest.approx(np.log(100) / (2 * np.pi * float(vals["ftr_crossover_hz"])),
+                                                           rel=1e-3)
