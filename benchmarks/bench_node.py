@@ -8,7 +8,8 @@ streaming case, the same *separate-process* input stream:
    reference of the CPU target. It is this script itself in the hidden mode
    ``--bare-publisher RATE``. It paces like a careful bare publisher and like the gyro_sim node
    does (:mod:`ros_node.node`): a pacer thread sleeps to an integer-nanosecond grid
-   ``t0 + k / rate`` of the node clock and publishes each due sample with its grid stamp, with
+   ``t0 + k / rate`` of the node clock and publishes each due sample with its grid stamp (the
+   node wakes ``compute_ahead_s`` earlier to emulate, then sleeps to the same grid point), with
    ``sys.setswitchinterval(0.0002)``, while the main thread spins an executor. In a streaming
    case it also subscribes to the stream (same type and QoS as the node's input: best effort,
    keep-last 100) and publishes the latest value it received. It counts ticks, late ticks and

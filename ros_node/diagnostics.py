@@ -54,7 +54,7 @@ class DiagnosticsMixin:
     def _end_window(self) -> None:
         """Start a new diagnostics window: the per-window counters return to zero."""
         self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0,
-                            inputs=0, cb_max_ns=0, qwait_max_ns=0, lock_wait_max_ns=0,
+                            inputs=0, late_computes=0, cb_max_ns=0, qwait_max_ns=0, lock_wait_max_ns=0,
                             latency=deque(maxlen=8192), delays=deque(maxlen=8192), t0_ns=time.monotonic_ns())
 
     def _device_status(self, hw: str) -> DiagnosticStatus:
@@ -120,6 +120,8 @@ class DiagnosticsMixin:
             kv("max lag in window [s]", w["max_lag_ns"] / _NS),
             kv("late ticks", c["late_ticks"]),
             kv("late ticks in window", w["late_ticks"]),
+            kv("compute ahead [s]", self._lead_ns / _NS),
+            kv("computed after the stamp in window", w["late_computes"]),
             kv("max batch in window", w["max_batch"]),
             kv("ticks", c["ticks"]),
             kv("dropped samples", c["dropped_samples"]),

@@ -83,6 +83,10 @@ def ros_env(domain_id: int, base: dict | None = None) -> dict:
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.pop("ROS_STATIC_PEERS", None)  # never a non-loopback peer
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    # Fast DDS over loopback UDP only, no shared memory: a node killed mid-test (SIGKILL, a crash)
+    # leaves shared-memory segments that can crash the next participant that touches them
+    # (eProsima/Fast-DDS#1144, #5469); the tests' traffic is small, UDP costs them nothing
+    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
     paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if sys.prefix not in paths:
         paths.insert(0, sys.prefix)
@@ -195,7 +199,8 @@ class Harness:
         self.domain_id = self._lease.domain_id
         self.env = ros_env(self.domain_id)
         self._saved_env = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID",
-                                                            "AMENT_PREFIX_PATH", "RMW_IMPLEMENTATION")}
+                                                            "AMENT_PREFIX_PATH", "RMW_IMPLEMENTATION",
+                                                            "FASTDDS_BUILTIN_TRANSPORTS")}
         for k in self._saved_env:  # the rmw of this process reads them at init
             os.environ[k] = self.env[k]
         self.context = Context()

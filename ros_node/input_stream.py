@@ -35,6 +35,11 @@ ends: twice the measurement range for the default device) every new rate costs e
 (milliseconds each), so a period whose mean lies beyond it holds the last value received instead:
 the distinct rates are then the distinct inputs (cached), and the angle is conserved to within
 one input interval. Within the range (every real body rate) the mean is exact.
+
+The node's pacer emulates ahead of the stamps (``compute_ahead_s = a``, :mod:`ros_node.node`):
+it passes the windows ``(t_{k-1} - a, t_k - a]``, each exactly one period long, so the hold above
+is the mean of the input delayed by ``a``; the windows tile the time axis, and the angle is
+conserved as before.
 """
 from __future__ import annotations
 

@@ -27,11 +27,18 @@ Publishes ``imu`` (sensor_msgs/Imu, ``qos_profile_sensor_data``) at ``rate_hz`` 
 Timing
 ------
 Output samples live on a fixed grid of the node clock, ``t_k = t_0 + k / rate_hz``
-(integer nanoseconds, no accumulated rounding). A pacer thread sleeps to each grid point
-(an rclpy timer on the ROS clock instead with ``use_sim_time``); each tick emulates and
-publishes every sample with ``t_k <= now`` in one batch, each stamped with its own ``t_k`` (the
-end of the output period it represents). A tick that had to publish more than one
-sample is a *late tick*. If the node is behind by more than ``max_catchup_s`` it skips
+(integer nanoseconds, no accumulated rounding). A pacer thread wakes ``compute_ahead_s`` (``a``,
+at most half a period) before each grid point, emulates every sample whose input window
+``(t_{k-1} - a, t_k - a]`` has closed, sleeps to the last one's ``t_k`` and publishes them in one
+batch, each stamped with its own ``t_k`` (the end of the output period it represents). So the
+emulation time is not on the publish instant: ``/imu`` leaves at the grid point with the timing of
+a bare publisher, and the input reaches the output ``a`` later than it would if the node
+emulated at the grid point (a fixed delay; the windows still tile the time axis, so the hold
+conserves the angle, :mod:`ros_node.input_stream`). A tick whose emulation ends after its stamp
+is counted in /diagnostics (``computed after the stamp``): raise ``compute_ahead_s`` on a slow
+machine. With ``use_sim_time`` an rclpy timer on the ROS clock drives the ticks instead and each
+emulates and publishes at once (``a = 0``), as does the non-ideal output stage below. A tick
+that had to publish more than one sample is a *late tick*. If the node is behind by more than ``max_catchup_s`` it skips
 ahead to ``now`` (the skipped samples are counted as dropped, with a warning), so lag
 never builds up. If the emulator ever fails or its output is not finite (it should not: inputs are
 kept inside its domain), the node rebuilds it on the same sample grid, counts an *emulator reset*
@@ -214,6 +221,10 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
         # Pacing: with the system clock a dedicated thread sleeps to each grid point (no
         # executor overhead per sample); with use_sim_time an rclpy timer on the ROS clock
         # (it fires as /clock advances). A non-ideal output stage also wakes for its releases.
+        # the ideal pacer emulates each sample compute_ahead_s before its stamp (at most half a period)
+        self._deferred = None
+        self._lead_ns = (min(int(round(v["compute_ahead_s"] * _NS)), int(self._period_ns // 2))
+                         if ideal and not self._sim_time else 0)
         tick = self._tick if ideal else self._tick_staged
         self._emit = self._publish_batch if ideal else self._stage_batch
         if self._sim_time:
@@ -442,16 +453,42 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
             self.get_logger().error(f"tick failed: {exc!r}", throttle_duration_sec=2.0)
 
     def _pace(self) -> None:
-        """Pacer thread: wake at each grid point of the node clock and run a tick."""
+        """Pacer thread: wake ``compute_ahead_s`` before each grid point, emulate, sleep to the grid
+        point and publish (the emulation time is off the publish instant; module docstring, Timing)."""
+        lead = self._lead_ns
         while not self._stop.is_set():
             if self._t0_ns is not None:
-                wait_ns = self._grid(self._k + 1) - self._now_ns()
+                wait_ns = self._grid(self._k + 1) - lead - self._now_ns()
                 if wait_ns > 0:
                     self._stop.wait(wait_ns / _NS)
                     continue
             self._tick()
+            d = self._deferred
+            if d is not None:
+                wait_ns = d[0][-1] - self._now_ns()
+                if wait_ns > 0:
+                    self._stop.wait(wait_ns / _NS)
+                else:
+                    self._window["late_computes"] += 1
+                self._publish_deferred()
             if self._t0_ns is None:
                 self._stop.wait(0.001)
+
+    def _publish_deferred(self) -> None:
+        """Publish the samples the last tick emulated ahead of their stamps (pacer thread)."""
+        try:
+            with self._lock:
+                d, self._deferred = self._deferred, None
+                if d is None:
+                    return
+                if not getattr(self, "_active", True):  # a managed node deactivated meanwhile
+                    self.counters["skipped_inactive"] += len(d[0])
+                    return
+                self._publish_batch(d[0], d[1], d[2])
+                self._published(d[0], d[3])
+        except Exception as exc:  # keep publishing whatever happens
+            self.counters["errors"] += 1
+            self.get_logger().error(f"publish failed: {exc!r}", throttle_duration_sec=2.0)
 
     def stop_pacing(self) -> None:
         self._stop.set()
@@ -497,10 +534,12 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
         if self._t0_ns is None or now < self._grid(self._k) - _NS // 10:
             self._restart_grid(now)
             return
-        k_last = self._k + int((now - self._grid(self._k)) // self._period_ns)
-        while self._grid(k_last + 1) <= now:
+        lead = self._lead_ns
+        cut = now + lead  # the samples whose input window (t_{k-1} - lead, t_k - lead] has closed
+        k_last = self._k + int((cut - self._grid(self._k)) // self._period_ns)
+        while self._grid(k_last + 1) <= cut:
             k_last += 1
-        while k_last > self._k and self._grid(k_last) > now:
+        while k_last > self._k and self._grid(k_last) > cut:
             k_last -= 1
         n = k_last - self._k
         if n <= 0:
@@ -521,13 +560,22 @@ class GyroSimNode(RecordingMixin, DiagnosticsMixin, Node):
             self._window["late_ticks"] += 1
         grid = [self._grid(k) for k in range(self._k, k_last + 1)]  # period starts, then ends
         stamps = grid[1:]
-        w = self._period_rates(grid[:-1], stamps, now)  # (n, 3)
+        cuts = [g - lead for g in grid] if lead else grid  # the input windows
+        w = self._period_rates(cuts[:-1], cuts[1:], now)  # (n, 3)
         out = self._run_emulator(w if self._n_axes == 3 else w[:, :1])
         self._k = k_last
-        self._emit(stamps, out, w)  # _publish_batch, or _stage_batch for a non-ideal output stage
-        if self._input.taken:
-            self._input_latency(self._input.taken)
         self._last_out = out
+        if lead:  # published by the pacer at stamps[-1] (_publish_deferred)
+            self._deferred = (stamps, out, w, self._input.taken)
+            return
+        self._emit(stamps, out, w)  # _publish_batch, or _stage_batch for a non-ideal output stage
+        self._published(stamps, self._input.taken)
+
+    def _published(self, stamps, taken) -> None:
+        """Counters and window figures of one published batch (latency of the inputs it took, lag)."""
+        if taken:
+            self._input_latency(taken)
+        n = len(stamps)
         self.counters["published"] += n
         self._window["published"] += n
         self._window["max_batch"] = max(self._window["max_batch"], n)

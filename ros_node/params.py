@@ -236,6 +236,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     P("max_catchup_s", None, float, 0.5,
       "If the node falls further behind than this, skip ahead (dropped samples counted) [s]",
       (0.001, 60.0)),
+    P("compute_ahead_s", None, float, 0.0005,
+      "Emulate each sample this long before its stamp, from the input received until then, and "
+      "publish it at its stamp (at most half a period; 0: emulate and publish at the stamp) [s]",
+      (0.0, 0.1), read_only=True),
     P("diagnostics_period_s", None, float, 1.0, "Period of /diagnostics [s]", (0.05, 60.0),
       read_only=True),
     P("record", None, bool, False,

@@ -29,6 +29,10 @@ def ros_base_env(domain_id: int) -> dict:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    # loopback UDP only, no shared memory: a node a test kills leaves shared-memory segments that
+    # can crash this process's participant at teardown (seen once in CI: a segfault in destroy_node
+    # after test_sigkill_leaves_readable_file; eProsima/Fast-DDS#1144, #5469). As ros_node.harness.
+    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
     prefix = sys.prefix
     paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if prefix not in paths:
@@ -201,6 +205,7 @@ def ros_domain_id(monkeypatch):
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     monkeypatch.setenv("ROS_DOMAIN_ID", str(dom))
     monkeypatch.setenv("RMW_IMPLEMENTATION", os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"))
+    monkeypatch.setenv("FASTDDS_BUILTIN_TRANSPORTS", os.environ.get("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4"))
     env = ros_base_env(dom)
     monkeypatch.setenv("AMENT_PREFIX_PATH", env["AMENT_PREFIX_PATH"])
     return dom

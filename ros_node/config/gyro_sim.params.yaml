@@ -58,6 +58,7 @@ gyro_sim:
     stale_policy: hold        # hold = keep last rate; zero = true rate 0 while stale
     input_limit_policy: clamp # beyond the validity domain: clamp = to the edge; reject = hold last valid
     max_catchup_s: 0.5        # further behind than this: skip ahead, count dropped samples [s]
+    compute_ahead_s: 0.0005   # (ro) emulate each sample this long before its stamp, publish at the stamp [s]
     diagnostics_period_s: 1.0 # (ro) /diagnostics period [s]
     record: false             # (ro) record the run to MCAP
     record_dir: recordings    # (ro) where recordings go

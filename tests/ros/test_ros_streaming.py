@@ -7,7 +7,9 @@ and carrying the truth at that time: per axis ``A sin(2 pi f (t - t_ref) + phi)`
 f = 0.2, 0.25, 0.3 Hz. The test process collects ``/imu`` (best effort, as published) and checks:
 
 * **delivery**: at least 99 % of the samples of the node's grid within the stream (from 0.5 s
-  after its start to its end) arrive, with strictly increasing stamps;
+  after its start to its end) arrive, with strictly increasing stamps, and none before its stamp
+  (receive time on the system clock, the node's clock: the pacer emulates ahead of the stamp but
+  publishes at it);
 * **tracking**, by block standard errors. The residual is ``e(t_k) = y(t_k) - u(t_k - tau)`` at
   each sample's stamp ``t_k`` (the end of its output period on the node clock), ``u`` the input
   as streamed: the value of the last message sent at or before that time, by its stamp (same
@@ -15,9 +17,10 @@ f = 0.2, 0.25, 0.3 Hz. The test process collects ``/imu`` (best effort, as publi
   value too) is not counted against the node. ``tau = 11.5 ms`` is the device's own lag: the
   rate filter's group delay (4th-order Butterworth at 50 Hz: 8.3 ms at low frequency) and the
   sense resonance's (Q = 200: ~2 ms), from the middle of the output period whose mean input
-  the node holds (the emulator alone, noise off, lags a 0.3 Hz sine by 10.3 ms so), plus about a
-  millisecond of input latency on an idle machine. It is fixed, not fitted: a least-squares fit
-  on these slow sines scatters by ~5 ms (it is reported). The means of ``e`` over blocks of 0.25 s (100 samples)
+  the node holds (the emulator alone, noise off, lags a 0.3 Hz sine by 10.3 ms so), plus the
+  node's ``compute_ahead_s`` (1 ms here) and about a millisecond of input latency on an idle
+  machine. It is fixed, not fitted: a least-squares fit on these slow sines scatters by ~5 ms
+  (it is reported). The means of ``e`` over blocks of 0.25 s (100 samples)
   are compared with the block standard error of the device's noise, ``sigma_b = N / sqrt(T_b)``,
   ``N`` its angle random walk from the emulator's figures (0.0316 rad/s/sqrt(Hz), so
   sigma_b = 0.063 rad/s; measured on the emulator: 0.062-0.064). This is the stated per-sample
@@ -60,6 +63,9 @@ BLOCK_S = 0.25
 TAU_GRID_S = np.arange(0, 241) * 0.25e-3  # 0..60 ms
 TAU_S = 0.0115  # the device's lag (module docstring)
 LAG_MISFIT_S = 0.010
+#: the pacer emulates 1 ms before each stamp (default 0.5 ms): publishing at the emulation instead of
+#: the stamp would then put most samples ~0.5 ms before their stamps at the subscriber
+COMPUTE_AHEAD_S = 0.001
 
 
 def held_input(sent: np.ndarray, t0_ns: int, t_ns: np.ndarray) -> np.ndarray:
@@ -121,8 +127,14 @@ def stream(rate_hz: float, seconds: float, t_ref_ns: int, out: str) -> dict:
 
 def _collect(ros) -> tuple[dict, np.ndarray, list]:
     """Start the node and the stream; the stream's summary, what it sent and the /imu messages received."""
-    ros.start_node({"input_type": "imu", "rate_hz": RATE_HZ, "axes": 3})
+    ros.start_node({"input_type": "imu", "rate_hz": RATE_HZ, "axes": 3, "compute_ahead_s": COMPUTE_AHEAD_S})
     imu = ros.subscribe_imu()
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Imu
+
+    rx: list = []  # (receive time on the system clock, stamp) [ns]
+    ros.node.create_subscription(Imu, "imu", lambda m: rx.append(
+        (time.time_ns(), m.header.stamp.sec * _NS + m.header.stamp.nanosec)), qos_profile_sensor_data)
     ros.wait_for_imu(imu, 20, timeout=60.0)
     t_ref = ros.node.get_clock().now().nanoseconds
     sent_path = ros.tmp_path / "sent.npy"
@@ -139,7 +151,7 @@ def _collect(ros) -> tuple[dict, np.ndarray, list]:
             proc.communicate()
     assert proc.returncode == 0, err[-3000:]
     res = json.loads(out.strip().splitlines()[-1])
-    return res, np.load(sent_path), imu
+    return res, np.load(sent_path), imu, np.array(rx, dtype=np.int64)
 
 
 def _block_means(t_ns: np.ndarray, e: np.ndarray, a_ns: int) -> tuple[np.ndarray, np.ndarray]:
@@ -181,7 +193,9 @@ def test_streamed_truth_imu_is_delivered_and_tracked(ros):
     from gyro_sim.emulator import GyroEmulator
     from ros_node.params import build_config
 
-    res, sent, imu = _collect(ros)
+    res, sent, imu, rx = _collect(ros)
+    early = rx[:, 1] - rx[:, 0]
+    assert len(rx) and early.max() <= 0, f"{int((early > 0).sum())} of {len(rx)} samples received before their stamp"
     assert res["sent"] >= 0.99 * STREAM_S * RATE_HZ, res
     a_ns, b_ns = res["t_first_ns"] + round(SKIP_S * _NS), res["t_last_ns"]
     msgs = [m for _, m in imu]
