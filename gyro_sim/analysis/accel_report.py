@@ -13,8 +13,13 @@ m/s^2:
   terms are in it). ``e`` is then fitted by least squares as ``c + sum_k M_k f_k`` over the truth
   axes ``k`` that vary (the scale factor on its own axis, misalignment and cross-axis sensitivity on
   the others: their deterministic part), reported as ``offset_m_s2`` and ``per_truth`` (``M_k``)
-  with block-clustered standard errors; the noise figures below are those of its residual (of the
-  mean-removed measured value without a truth). ``residual_sd_m_s2`` is its standard deviation.
+  with standard errors ``sqrt(phi s^2 [(X^T X)^-1]_kk)``: the OLS formula for white residuals
+  (variance ``s^2``), inflated by the residual's correlation ``phi = max(1, m var(block means) /
+  s^2)`` over :data:`N_BLOCKS` blocks of ``m`` samples (1 for white noise; the flicker and the
+  random walk raise it). A block-clustered sandwich would be wrong here: a truth that changes
+  once puts all of a regressor's variation into one or two clusters. The noise figures below are
+  those of the residual (of the mean-removed measured value without a truth);
+  ``residual_sd_m_s2`` is its standard deviation.
 * ``published_sd_m_s2``: ``sqrt`` of the mean published variance (the covariance diagonal), to be
   compared with ``residual_sd_m_s2``.
 * ``vrw_m_s2_rthz``: velocity random walk read from the overlapping Allan deviation at
@@ -58,6 +63,18 @@ def _truth(data) -> np.ndarray | None:
     return v[idx] if t.size and np.all(t[idx] == stamps) else None
 
 
+def _ols(y: np.ndarray, X: np.ndarray, blocks: np.ndarray):
+    """OLS coefficients and their covariance ``phi s^2 (X^T X)^-1`` (module doc)."""
+    xtx_inv = np.linalg.pinv(X.T @ X)
+    beta = xtx_inv @ (X.T @ y)
+    r = y - X @ beta
+    s2 = float(r.var(ddof=X.shape[1])) if r.size > X.shape[1] else 0.0
+    counts = np.bincount(blocks)
+    means = np.bincount(blocks, weights=r) / counts
+    phi = max(1.0, float(np.mean(counts)) * float(means.var(ddof=1)) / s2) if s2 > 0 else 1.0
+    return beta, phi * s2 * xtx_inv
+
+
 def accel_section(data) -> dict | None:
     """The accelerometer figures of a loaded run (module doc), or None when it carries no acceleration."""
     from gyro_sim.analysis.allan import overlapping_adev
@@ -65,8 +82,6 @@ def accel_section(data) -> dict | None:
     a = data.linear_acceleration
     if a is None or data.n < 4 * VRW_TAU_SAMPLES:
         return None
-    from gyro_sim.analysis.environment_fit import _fit  # OLS with the block-clustered sandwich covariance
-
     cov = data.linear_acceleration_covariance
     truth = _truth(data)
     e = a - truth if truth is not None else a
@@ -74,7 +89,7 @@ def accel_section(data) -> dict | None:
     blocks = np.arange(data.n) * N_BLOCKS // data.n
     varying = [k for k in range(3) if truth is not None and np.ptp(truth[:, k]) > 0]
     X = np.column_stack([np.ones(data.n)] + [truth[:, k] for k in varying])
-    fits = [_fit(e[:, j], X, blocks) for j in range(3)]
+    fits = [_ols(e[:, j], X, blocks) for j in range(3)]
     resid = np.column_stack([e[:, j] - X @ fits[j][0] for j in range(3)])
     ad = overlapping_adev(resid, fs, taus=np.array([VRW_TAU_SAMPLES / fs]))
     root_tau = np.sqrt(ad.taus_s[0])

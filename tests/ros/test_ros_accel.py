@@ -73,7 +73,13 @@ def ros_module(tmp_path_factory):
 
 
 def _read(pieces, what):
-    parts = [what(p) for p in pieces]
+    """A topic's arrays over the pieces (a last piece may hold only the closing /diagnostics)."""
+    parts = []
+    for p in pieces:
+        try:
+            parts.append(what(p))
+        except LookupError:
+            continue
     return {k: np.concatenate([x[k] for x in parts]) for k in parts[0] if k != "frame_id"}
 
 
@@ -120,7 +126,7 @@ def test_analyze_and_replay_take_the_pieces_as_one_run(accel_run, tmp_path):
     from ros_node import replay
 
     _, pieces = accel_run
-    n_all = sum(len(rec.read_imu_arrays(p)["t_ns"]) for p in pieces)
+    n_all = len(_read(pieces, rec.read_imu_arrays)["t_ns"])
     d = pieces[0].parent
     assert run_pieces(str(d)) == pieces == run_pieces(str(d / "*.mcap"))
     out = tmp_path / "an"
