@@ -73,7 +73,11 @@ half an interval of hold). With ``L = omega_c e^{-s T_d} / s`` the -3 dB point `
     \omega_c = \omega_b\left(\sqrt{1 + \sin^2 x} - \sin x\right),\quad x = \omega_b T_d
 
 (:func:`crossover_rad_s`). Validated from a chirp through ``gyro-sim analyze`` at Q = 200 and 10 000.
-The loop settles to 1 % in ``ln(100) / omega_c`` (``ftr_lock_time_s``).
+The rebalance force (the rate) settles to 1 % in ``ln(100) / omega_c`` (``ftr_lock_time_s``). The
+cancelled pole stays in the path from a force disturbance to the displacement,
+``c = g F / ((s + a)(s + omega_c))``: after a rate step the sense displacement keeps a residual of
+``~ |a| / omega_c`` of the open-loop amplitude that decays with the sense envelope time constant
+``1 / Re a = 2 Q / omega_s`` (``ftr_sense_residual_time_constant_s``); the force does not see it.
 
 Exact folding into the period maps
 ----------------------------------

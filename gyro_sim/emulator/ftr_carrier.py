@@ -123,6 +123,8 @@ class FtrCarrier:
                 z_end = zpe + d.mu_d * (z0 - zp[:, 0])
                 s[i] = 2.0 * (d.Vp @ z_end).real
             st["theta"] = np.mod(th + wd * h * D, 2 * np.pi)
+        emu._z = np.array([d.Wp @ s[i] for i, d in enumerate(discs)])  # for GyroEmulator.state()
+        emu._vp_last = np.array([d.Vp for d in discs])
         bb = emu.demod.lowpass(r)[:, 0]
         out[0] = emu.scale_factor * bb.real
         out[1] = -emu.scale_factor * bb.imag

@@ -109,6 +109,7 @@ class ForceRebalance:
             "ftr_sense_pole_rad_s": np.array([[g.pole_rad_s.real, g.pole_rad_s.imag] for g in self.gains]),
             "ftr_scale_factor_n_per_rad_s": np.array([g.scale_n_per_rad_s for g in self.gains]),
             "ftr_lock_time_s": math.log(100.0) / wc,
+            "ftr_sense_residual_time_constant_s": np.array([1.0 / g.pole_rad_s.real for g in self.gains]),
             "scale_factor_rad_s_per_n": emu.scale_factor,
             "rate_variance_physical_rad2_s2": var_phys,
             "rate_variance_rad2_s2": var,

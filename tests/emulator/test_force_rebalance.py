@@ -61,13 +61,19 @@ def test_scale_factor_is_2_gamma_omega_a_independent_of_q(q):
     emu = GyroEmulator(EmulatorConfig.make(n_axes=1, noise="off", quality_factor=q, **FTR), seed=2)
     tau_d = 2 * q / emu.w_drive_nominal[0]
     n0 = int(np.ceil(12 * tau_d / emu.dt_s)) + 40
-    w = np.concatenate([np.zeros(n0), np.full(80, 2.0)])[:, None]
+    w = np.concatenate([np.zeros(n0), np.full(n0, 2.0)])[:, None]  # 12 tau_s at the rate too (below)
     out = emu.run(w)
     force = out.rate_i_rad_s[:, 0] / emu.scale_factor[0]  # the LPF output of the rebalance force (N)
     per_rate = (force[-1] - force[n0 - 1]) / 2.0
     expected = 2 * emu.models[0].coriolis_kg * 2 * np.pi * out.drive_frequency_hz[-1, 0] * out.drive_amplitude_m[-1, 0]
     assert per_rate == pytest.approx(expected, rel=1e-4)
     assert emu.figures()["ftr_scale_factor_n_per_rad_s"][0] == pytest.approx(expected, rel=1e-4)
+    # the sense mode is held at rest: its displacement and velocity amplitude a tiny part of the open loop's.
+    # The cancelled envelope pole a keeps a residual ~ |a| / omega_c e^{-Re(a) t} in the displacement (not in
+    # the force): 12 tau_s after the step it is below 0.45 e^-12 ~ 3e-6 of the open-loop amplitude
+    s = emu.state()[0]
+    open_loop_amp = 2.0 / emu.scale_factor_model[0]  # sense amplitude (m) of the open-loop device at 2 rad/s
+    assert np.hypot(s[1], s[3] / emu.w_drive_nominal[0]) < 1e-5 * open_loop_amp
 
 
 def _rundata(t, y, ref):
