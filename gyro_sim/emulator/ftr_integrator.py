@@ -41,7 +41,7 @@ def block_solve(phi: np.ndarray, rhs: np.ndarray, x0: np.ndarray) -> np.ndarray:
 
     ``phi (n, ns, ns)`` per period or ``(ns, ns)`` held; ``rhs (n, ns)``. Returns ``x_{k+1} (n, ns)``.
     The system's column ``j = (k - 1) ns + c`` holds ``-phi_k[r, c]`` at band row ``ns + r - c`` (LAPACK
-    lower band storage, ``kd = 2 ns - 1``, built in Fortran order, one slice per column ``c``); the unit
+    lower band storage, ``kd = 2 ns - 1``, built in Fortran order through one strided view); the unit
     diagonal is not stored.
     """
     n, ns = rhs.shape
@@ -55,8 +55,11 @@ def block_solve(phi: np.ndarray, rhs: np.ndarray, x0: np.ndarray) -> np.ndarray:
         if len(_BAND_BUF) > 8:
             _BAND_BUF.clear()
         base = _BAND_BUF[(n, ns)] = np.zeros((n, ns, kd + 1))
-    for c in range(ns):  # column c of every block: band rows ns - c .. 2 ns - 1 - c hold -phi_k[:, c]
-        base[:n - 1, c, ns - c:2 * ns - c] = -(phi[:, c] if phi.ndim == 2 else phi[1:, :, c])
+    # base[k - 1, c, ns - c + r] = -phi_k[r, c] is, in the flat buffer, (k - 1) S + c kd + ns + r: one strided view
+    S = ns * (kd + 1) * base.itemsize
+    view = np.lib.stride_tricks.as_strided(base.reshape(-1)[ns:], shape=(n - 1, ns, ns),
+                                           strides=(S, kd * base.itemsize, base.itemsize))
+    np.negative(np.swapaxes(phi, -1, -2) if phi.ndim == 2 else np.swapaxes(phi[1:], 1, 2), out=view)
     ab = base.reshape(n * ns, kd + 1).T
     x, info = lapack.dtbtrs(ab, rhs.reshape(-1, 1), uplo="L", diag="U")
     if info != 0:  # pragma: no cover - unit diagonal: never singular
@@ -236,7 +239,7 @@ class FtrIntegrator(OutputRateIntegrator):
 
     def _series_blocks(self, i: int, nt: int):
         """The first ``nt`` Taylor terms of :meth:`_split` as GEMM right factors (cached): ``Phi_n`` in
-        column form ``(nt, ns ns)``, the state rows of ``u`` ``(nt 4, ns)``, the head ``(nt (ns + 4), 2 m1)``."""
+        column form ``(nt, ns ns)``, the state rows of ``u`` ``(nt 4, ns)``, the head ``(ns + 4, nt 2 m1)``."""
         key = ("ftr_blocks", i, nt)
         got = self._mat_cache.get(key)
         if got is None:
@@ -245,7 +248,8 @@ class FtrIntegrator(OutputRateIntegrator):
             phi = np.swapaxes(C[:, :ns, :ns], 1, 2).reshape(nt, -1)
             got = self._mat_cache[key] = (np.ascontiguousarray(phi),
                                           np.ascontiguousarray(C[:, ns:, :ns].reshape(-1, ns)),
-                                          np.ascontiguousarray(C[:, :, ns:].reshape(nt * (ns + 4), -1)), C)
+                                          np.ascontiguousarray(np.moveaxis(C[:, :, ns:], 0, 1).reshape(ns + 4, -1)),
+                                          C)
         return got
 
     def _axis_ftr(self, i: int, o: np.ndarray, rot: np.ndarray, eta):
@@ -305,7 +309,7 @@ class FtrIntegrator(OutputRateIntegrator):
         if held:
             hh = cols @ F[:, ns:]
         else:
-            hh = (pw[:, :, None] * cols[:, None, :]).reshape(n, -1) @ Hc
+            hh = np.einsum("kn,knr->kr", pw, (cols @ Hc).reshape(n, pw.shape[1], -1))  # sum_n Omega^n (x C_n)
             for k, Fk in Fx.items():
                 hh[k] = cols[k] @ Fk[:, ns:]
         if noise is not None:
