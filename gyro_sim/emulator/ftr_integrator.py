@@ -239,7 +239,7 @@ class FtrIntegrator(OutputRateIntegrator):
 
     def _series_blocks(self, i: int, nt: int):
         """The first ``nt`` Taylor terms of :meth:`_split` as GEMM right factors (cached): ``Phi_n`` in
-        column form ``(nt, ns ns)``, the state rows of ``u`` ``(nt 4, ns)``, the head ``(ns + 4, nt 2 m1)``."""
+        column form ``(nt, ns ns)``, the state rows of ``u`` ``(4, nt ns)``, the head ``(ns + 4, nt 2 m1)``."""
         key = ("ftr_blocks", i, nt)
         got = self._mat_cache.get(key)
         if got is None:
@@ -247,7 +247,7 @@ class FtrIntegrator(OutputRateIntegrator):
             C = self._split(real_form(self.maps[i].series.coef[:nt, :, :nd]))  # (nt, ns + 4, ns + 2 m1)
             phi = np.swapaxes(C[:, :ns, :ns], 1, 2).reshape(nt, -1)
             got = self._mat_cache[key] = (np.ascontiguousarray(phi),
-                                          np.ascontiguousarray(C[:, ns:, :ns].reshape(-1, ns)),
+                                          np.ascontiguousarray(np.moveaxis(C[:, ns:, :ns], 0, 1).reshape(4, -1)),
                                           np.ascontiguousarray(np.moveaxis(C[:, :, ns:], 0, 1).reshape(ns + 4, -1)),
                                           C)
         return got
@@ -278,7 +278,7 @@ class FtrIntegrator(OutputRateIntegrator):
             nt = pw.shape[1]
             Pc, Bc, Hc, _ = self._series_blocks(i, nt)
             phi = (pw @ Pc).reshape(n, ns, ns)
-            rhs = (pw[:, :, None] * u[:, None, :]).reshape(n, -1) @ Bc
+            rhs = np.einsum("kn,kns->ks", pw, (u @ Bc).reshape(n, nt, ns))
             Fx = {int(k): self._split(real_form(self.maps[i].exact(float(o[k]))[:, :self.lay["n_det"]])[None])[0]
                   for k in np.nonzero(outside)[0]}
             for k, Fk in Fx.items():
