@@ -106,7 +106,7 @@ class NodeAccelerometer:
         if not self.enabled:
             self.variance_m2_s4 = None
             return
-        source = values.get("acceleration_input", "none")
+        self.source = source = values.get("acceleration_input", "none")
         if source == "none" or (source == "imu" and values.get("input_type") != "imu"):
             raise ValueError(f"accel_model={self.kind!r}: needs the truth specific force: acceleration_input:=imu "
                              "(with input_type:=imu) or acceleration_input:=accel_cmd"
@@ -126,6 +126,23 @@ class NodeAccelerometer:
             return [-1.0] + [0.0] * 8
         v = self.variance_m2_s4
         return [float(v[0]), 0.0, 0.0, 0.0, float(v[1]), 0.0, 0.0, 0.0, float(v[2])]
+
+    def status(self, name: str, hw: str):
+        """The ``<node>: accelerometer`` entry of /diagnostics: the model, its truth source, the latest truth,
+        the published standard deviation per axis, failures (WARN if any)."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        from ros_node.diagnostics import kv
+
+        st = DiagnosticStatus(name=name, hardware_id=hw)
+        sd = np.sqrt(self.variance_m2_s4)
+        st.values = [kv("accel_model", self.kind), kv("truth", self.source),
+                     kv("truth [m/s^2]", "{:.6g} {:.6g} {:.6g}".format(*self.node._env.accel)),
+                     kv("published sd [m/s^2]", "{:.4g} {:.4g} {:.4g}".format(*sd)),
+                     kv("model failures", self.failures)]
+        st.level = bytes([1 if self.failures else 0])
+        st.message = f"{self.failures} model failures" if self.failures else "ok"
+        return st
 
     def measure(self, n: int):
         """``(measured rows, truth rows)`` for the next ``n`` output periods (lists of 3, m/s^2), or None."""

@@ -49,6 +49,8 @@ class DiagnosticsMixin:
                       self._input_status(now, hw, self.counters, self._window, kv)]
         if self._recorder is not None:
             arr.status.append(self._recording_status(hw))
+        if getattr(self, "_accel", None) is not None and self._accel.enabled:  # accel_model (ros_node.accel)
+            arr.status.append(self._accel.status(f"{self._status_prefix()}: accelerometer", hw))
         return arr
 
     def _end_window(self) -> None:

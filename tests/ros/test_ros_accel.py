@@ -15,6 +15,7 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import diag_values
 
 from gyro_sim import mcap as rec
 from gyro_sim.design.presets import accel_config
@@ -40,6 +41,7 @@ def accel_run(tmp_path_factory, request):
                            "input_type": "imu", "acceleration_input": "imu", "accel_model": "noisy",
                            "record": True, "record_dir": str(d), "record_max_duration_s": 1.0})
     imu = ros.subscribe_imu()
+    diags = ros.subscribe_diagnostics()
     pub = ros.node.create_publisher(Imu, "imu_truth", 10)
     truth = Imu()
     truth.linear_acceleration.z = G
@@ -49,7 +51,8 @@ def accel_run(tmp_path_factory, request):
         ros.spin_for(0.005)
     assert node.stop() == 0, node.log_path.read_text()
     pieces = sorted(d.glob("*.mcap"), key=lambda p: int(re.search(r"_(\d+)\.mcap$", p.name).group(1)))
-    return imu, pieces
+    accel_diag = [d for arr in diags for name, d in diag_values(arr).items() if name.endswith(": accelerometer")]
+    return imu, pieces, accel_diag
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +89,9 @@ def _read(pieces, what):
 def test_rest_reads_plus_g_on_z_with_the_model_covariance(accel_run):
     """REP-103: the truth's +9.81 on z comes out on z (x, y near 0); the covariance diagonal is the
     consumer grade's N^2 fs + q^2/12 + B^2 sum w (70 ug/sqrt(Hz), 2048 LSB/g, 40 ug) computed here."""
-    imu, _ = accel_run
+    imu, _, accel_diag = accel_run
+    assert accel_diag and accel_diag[-1]["accel_model"] == "noisy" and accel_diag[-1]["model failures"] == "0"
+    assert accel_diag[-1]["truth [m/s^2]"].split()[-1] == "9.81"  # /diagnostics: the latest truth
     la = np.array([[m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z]
                    for _, m in imu[-400:]])
     cfg = accel_config("consumer_1deg_rt_h")
@@ -105,7 +110,7 @@ def test_rest_reads_plus_g_on_z_with_the_model_covariance(accel_run):
 def test_recorded_channel_is_the_seeded_model_bit_for_bit(accel_run):
     """The recorded truth (/gyro_sim/linear_acceleration, per sample) through AccelErrorModel seeded with
     accel_seed(seed) reproduces every recorded linear_acceleration exactly, across the pieces."""
-    _, pieces = accel_run
+    _, pieces, _ = accel_run
     assert len(pieces) >= 3
     imu = _read(pieces, rec.read_imu_arrays)
     truth = _read(pieces, lambda p: rec.read_vector3_arrays(p, rec.TOPIC_LINEAR_ACCELERATION))
@@ -125,7 +130,7 @@ def test_analyze_and_replay_take_the_pieces_as_one_run(accel_run, tmp_path):
     from gyro_sim.mcap.pieces import run_pieces
     from ros_node import replay
 
-    _, pieces = accel_run
+    _, pieces, _ = accel_run
     n_all = len(_read(pieces, rec.read_imu_arrays)["t_ns"])
     d = pieces[0].parent
     assert run_pieces(str(d)) == pieces == run_pieces(str(d / "*.mcap"))
