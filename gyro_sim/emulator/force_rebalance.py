@@ -217,6 +217,22 @@ def _cmul(alpha: complex, pair):
     return alpha.real * re - alpha.imag * im, alpha.real * im + alpha.imag * re
 
 
+def _controller(gains: FtrGains, cj, z, gam_j, g_j, head_re, head_im):
+    """One mid-rate step of the loop on (re, im) rows: ``z += T c``, ``G = -(K_p c + K_i z)``, and the rate
+    channel's input ``r = -G e^{-i phi_F}`` added to the LPF head (weights ``gam_j``, ``g_j``). Returns
+    ``(z, G)``."""
+    z = (z[0] + gains.t_mid_s * cj[0], z[1] + gains.t_mid_s * cj[1])
+    p1, p2 = _cmul(gains.kp, cj), _cmul(gains.ki, z)
+    G = (-(p1[0] + p2[0]), -(p1[1] + p2[1]))
+    r = _cmul(-gains.readout_rot, G)
+    n = len(gam_j)
+    head_re[:, :n] += gam_j[None, :, None] * r[0][:, None, :]
+    head_im[:, :n] += gam_j[None, :, None] * r[1][:, None, :]
+    head_re[:, n] += g_j * r[0]
+    head_im[:, n] += g_j * r[1]
+    return z, G
+
+
 def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, fir_blocks: np.ndarray,
                     gam: np.ndarray, g_out: np.ndarray, phi_ref_rad: float, sigma_force_n, sigma_pick_m: float,
                     gains: FtrGains, *, feedthrough_m_per_n: float = 0.0, tone=None) -> np.ndarray:
@@ -301,15 +317,7 @@ def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, f
             c_re[:, m_out] += dr + const.real
             c_im[:, m_out] += di + const.imag
         # mid-rate point j: c_j is complete -> integrator, force for interval j + 1, rate channel input
-        cj = (c_re[:, j], c_im[:, j])
-        z = (z[0] + gains.t_mid_s * cj[0], z[1] + gains.t_mid_s * cj[1])
-        p1, p2 = _cmul(gains.kp, cj), _cmul(gains.ki, z)
-        G = (-(p1[0] + p2[0]), -(p1[1] + p2[1]))
-        r = _cmul(-gains.readout_rot, G)
-        head_re[:, :n_iir] += gam[j][None, :, None] * r[0][:, None, :]
-        head_im[:, :n_iir] += gam[j][None, :, None] * r[1][:, None, :]
-        head_re[:, n_iir] += g_out[j] * r[0]
-        head_im[:, n_iir] += g_out[j] * r[1]
+        z, G = _controller(gains, (c_re[:, j], c_im[:, j]), z, gam[j], g_out[j], head_re, head_im)
         X = np.einsum("nij,njc->nic", E_D, X)
     out = np.empty((N, 4 + lay["nq"], n_in), dtype=complex)
     out[:, 0:4] = X[:, 0:4]
