@@ -51,6 +51,9 @@ from gyro_sim.emulator.errors.flicker_bank import FlickerBank, flicker_bank
 from gyro_sim.emulator.errors.spec import TermSpec, as_term_spec
 from gyro_sim.validation import integer, positive
 
+#: blocks of at most this many samples run the vectorised recursion (:meth:`BiasInstability._recur`)
+_SHORT_BLOCK = 16
+
 __all__ = [
     "white_sample_sigma",
     "white_sample_sigma_rad_s",
@@ -228,10 +231,26 @@ class BiasInstability:
         if n_p == 0 or n == 0:
             return out
         e = self._rng.standard_normal((n, n_p, self.n_axes))
+        if n <= _SHORT_BLOCK:  # the node's per-period calls: every pole and axis at once
+            return self._recur(e, out)
         for p in range(n_p):
             y, zf = lfilter([self._gain[p]], [1.0, -self._phi[p]], e[:, p, :], axis=0, zi=self._z[p][None, :])
             self._z[p] = zf[0]
             out += y
+        return out
+
+    def _recur(self, e: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The recursion ``lfilter`` runs per pole (transposed direct form II of ``g / (1 - phi q^-1)``:
+        ``y = z + g e``, ``z = phi y``), for all poles and axes at once, one sample at a time; the poles
+        are summed in order (``cumsum`` is sequential, as ``out += y`` pole by pole): bit-identical to
+        the per-pole ``lfilter`` path, without its per-call overhead (9 calls per sample at 2 poles per
+        decade)."""
+        g, phi, z = self._gain[:, None], self._phi[:, None], self._z
+        for k in range(e.shape[0]):
+            y = z + g * e[k]
+            z = phi * y
+            out[k] = np.cumsum(y, axis=0)[-1]
+        self._z = z
         return out
 
 
