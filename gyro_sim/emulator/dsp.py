@@ -16,8 +16,8 @@ and rates, and ``tests/emulator/test_default_pinned.py`` pins the emulator's out
   direct form II does (about 8 us a sample of a 6-row second-order filter against scipy's C loop's
   few tens of ns), while ``scipy.signal`` is not imported yet and the samples recurred here stay
   within :data:`RECUR_BUDGET` (about the import's own cost): a node's start-up calibration and its
-  ticks never import it, a long run imports it once and then uses its C loop. Complex inputs and
-  every other case call ``scipy.signal.lfilter``.
+  ticks never import it, a long run imports it once and then uses its C loop (a batch run says so up
+  front with :func:`batch_run`). Complex inputs and every other case call ``scipy.signal.lfilter``.
 
 Port of scipy's code (BSD-3-Clause, Copyright (c) 2001-2002 Enthought, Inc. 2003, SciPy
 Developers), restricted to the cases above.
@@ -31,7 +31,7 @@ import warnings
 import numpy as np
 
 __all__ = ["RECUR_BUDGET", "firwin_kaiser", "i0", "butter_sos", "butter_analog_ba", "tf2ss", "freqs", "freqz",
-           "lfilter"]
+           "lfilter", "batch_run"]
 
 #: samples :func:`lfilter` recurs in numpy (over all calls) before it imports ``scipy.signal`` for good
 RECUR_BUDGET = 20_000
@@ -365,6 +365,12 @@ def lfilter(b, a, x, axis: int = -1, zi=None):
         z[n - 2] = xk * bb[n - 1] - yk * aa[n - 1]
         y[k] = yk
     return np.moveaxis(y, 0, axis), np.moveaxis(z, 0, axis)
+
+
+def batch_run() -> None:
+    """A long batch run follows (``gyro-sim simulate``): import ``scipy.signal`` now, so that :func:`lfilter`
+    uses its C loop throughout rather than switching to it (and paying the import) somewhere mid-run."""
+    from scipy import signal  # noqa: F401
 
 
 def _zi_shape(shape, axis: int, n: int) -> tuple:

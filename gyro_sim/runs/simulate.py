@@ -33,6 +33,7 @@ import numpy as np
 
 from gyro_sim import mcap as rec
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+from gyro_sim.emulator.dsp import batch_run
 from gyro_sim.emulator.figures import angular_velocity_covariance
 from gyro_sim.jsonable import to_jsonable
 from gyro_sim.runs.profiles import RateProfile
@@ -124,6 +125,7 @@ def run_to_mcap(config: EmulatorConfig, omega_rad_s, path, seed=0, frame_id: str
     """
     prof = omega_rad_s if isinstance(omega_rad_s, RateProfile) else \
         RateProfile.from_array(omega_rad_s, config.output_rate_hz)
+    batch_run()  # scipy.signal's C loop from the start (the node's start-up does without it)
     emu = GyroEmulator(config, seed=seed)
     n = prof.n_steps
     dt_ns = _NS / config.output_rate_hz
