@@ -157,3 +157,16 @@ def test_one_period_steps_equal_the_batch_noise_included():
     ya = a.run(w).rate_i_rad_s
     yb = np.concatenate([b.run(w[k:k + 1]).rate_i_rad_s for k in range(len(w))])
     assert np.allclose(ya, yb, rtol=0, atol=1e-12 * np.abs(ya).max())
+
+
+def test_carrier_reference_noise_has_the_published_variance():
+    """The carrier reference draws its own force and pickoff noise per interval and sample: its sample
+    variance over the published (map) variance within 4 block standard errors (3000 periods, 30 blocks:
+    ~5 % each; 16 000 periods measured 1.00 +- 0.03 and 1.01 +- 0.02)."""
+    emu = GyroEmulator(EmulatorConfig.make(n_axes=1, fidelity="carrier", **FTR), seed=11, _calibrate=False)
+    emu.run(np.zeros((40, 1)))
+    y = emu.run(np.zeros((3000, 1))).rate_rad_s[:, 0]
+    var = float(emu.figures()["published_variance_rad2_s2"][0])
+    sq = ((y - y.mean()) ** 2).reshape(30, -1).mean(axis=1)
+    ratio, se = sq.mean() / var, sq.std(ddof=1) / np.sqrt(len(sq)) / var
+    assert abs(ratio - 1) < 4 * se
