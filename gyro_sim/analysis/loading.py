@@ -35,7 +35,7 @@ Sample grid (receive-time stamps)
 ---------------------------------
 A node with ``stamp_source:=receive_time`` stamps ``/imu`` with ``grid(k) + latency``
 but its internals (``/gyro_sim/true_rate``) with the sample's grid time ``grid(k)``,
-one message each, in the same order (:mod:`ros_node.timing`). Aligning those by
+one message each, in the same order (the node's stamp-source timing). Aligning those by
 stamp would pair sample ``k`` with the truth of ``k + floor(latency / dt)`` and
 measure a step from the IMU's own (late) stamps, so a step's delay would look
 shorter by the latency (all of it below one period). When the reference has as

@@ -2,7 +2,7 @@
 
 The node splits a long recording (``record_max_duration_s``, ``record_max_size_mb``) into
 complete MCAP files ``<base>_<k>.mcap``, ``k = 0, 1, ...``, each with the run description in its
-metadata and ``run.piece = {index, base, split}`` (:mod:`ros_node.recording`). An item (one tick's
+metadata and ``run.piece = {index, base, split}`` (written by the node's recorder). An item (one tick's
 samples, one input) lies in exactly one piece, so the pieces in index order are the run.
 
 :func:`run_pieces` turns what a user gives ``gyro-sim analyze`` / ``gyro-sim replay`` into the
