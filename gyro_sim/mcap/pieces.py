@@ -9,7 +9,9 @@ samples, one input) lies in exactly one piece, so the pieces in index order are 
 ordered files of one run:
 
 * a file: itself (a piece alone is analysed as its own file);
-* a directory: its ``*.mcap`` files; a glob (``rec/gyro_sim_*_?.mcap``): its matches;
+* a directory: its ``*.mcap`` files; a glob (``rec/gyro_sim_*_?.mcap``): its matches (a directory
+  without a ``*.mcap`` file, or a glob that matches nothing, is a one-line error saying what was
+  looked for);
 * several files must be pieces of one run: every file carries ``run.piece``, all with one
   ``base``, indices ``0 .. n-1`` each once (contiguous). Anything else is one
   :class:`~gyro_sim.validation.UserError` line naming what is wrong (a missing index, two runs,
@@ -57,13 +59,19 @@ def run_pieces(spec) -> list[Path]:
     if p.is_file():
         return [p]
     if p.is_dir():
-        files, what = sorted(p.glob("*.mcap")), f"{text}/ (a directory)"
+        looked_for = os.path.join(text, "*.mcap")
+        files, what = sorted(f for f in p.glob("*.mcap") if f.is_file()), f"{text} (a directory)"
+        if not files:
+            raise UserError(f"{text}: is a directory with no .mcap files (looked for {looked_for}, the pieces "
+                            "<base>_<k>.mcap of a split recording); give an MCAP file, or a directory or glob "
+                            "of a run's pieces")
     elif _GLOB & set(text):
         files, what = sorted(Path(f) for f in glob.glob(text) if os.path.isfile(f)), f"{text!r} (a glob)"
+        if not files:
+            raise UserError(f"{text!r}: the glob matches no file; give an MCAP file, or a directory or glob "
+                            "of a split recording's pieces <base>_<k>.mcap")
     else:
         raise UserError(f"{text}: no such file, directory or glob")
-    if not files:
-        raise UserError(f"{what}: no .mcap files")
     if len(files) == 1:
         return files
     pieces = {}

@@ -75,7 +75,9 @@ CASES = [
                                             "{tmp}/o.mcap"], ["--topic /nope", "/imu", "/gyro_sim/true_rate"]),
     # --- analyze
     ("analyze-missing", "analyze", ["{tmp}/missing.mcap"], ["missing.mcap", "no such file"]),
-    ("analyze-dir", "analyze", ["{tmp}/adir"], ["is a directory"]),
+    # a directory is the pieces of one split run: one without any names what was looked for
+    ("analyze-dir", "analyze", ["{tmp}/adir"], ["adir: is a directory with no .mcap files", "adir/*.mcap"]),
+    ("analyze-empty-glob", "analyze", ["{tmp}/adir/run_*.mcap"], ["run_*.mcap", "matches no file"]),
     ("analyze-garbage-mcap", "analyze", ["{tmp}/garbage.mcap"], ["garbage.mcap", "not an MCAP file"]),
     ("analyze-truncated-mcap", "analyze", ["{tmp}/truncated.mcap"], ["truncated.mcap"]),
     ("analyze-unknown-topic", "analyze", ["{tmp}/good.mcap", "--imu-topic", "/nope"],
@@ -99,7 +101,7 @@ CASES = [
     ("demo-bad-rate", "demo", ["--rate-hz", "1e6", "--out-dir", "{tmp}/demo"], ["--rate-hz"]),
     # --- replay (ROS)
     ("replay-missing", "replay", ["{tmp}/missing.mcap"], ["missing.mcap", "no such file"]),
-    ("replay-dir", "replay", ["{tmp}/adir"], ["is a directory"]),
+    ("replay-dir", "replay", ["{tmp}/adir"], ["adir: is a directory with no .mcap files", "adir/*.mcap"]),
     ("replay-garbage-mcap", "replay", ["{tmp}/garbage.mcap"], ["garbage.mcap", "not an MCAP file"]),
     ("replay-truncated-mcap", "replay", ["{tmp}/truncated.mcap"], ["truncated.mcap"]),
     ("replay-unknown-topic", "replay", ["{tmp}/good.mcap", "--topics", "/nope"], ["--topics /nope", "/imu"]),
