@@ -252,8 +252,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
       "free space than this or than 5 % of its size, whichever is smaller; 0 = never [MB]", (0.0, 1.0e7),
       read_only=True),
     P("record_max_duration_s", None, float, 0.0,
-      "Split the recording into pieces <base>_<k>.mcap of at most this long (each complete, with its summary; "
-      "no message lost or repeated at a boundary); 0 = one file [s]", (0.0, 1.0e7), read_only=True),
+      "Split the recording into pieces <base>_<k>.mcap of this long (each complete, with its summary; a "
+      "piece rolls over at the first tick past it; no message lost or repeated at a boundary); "
+      "0 = one file [s]", (0.0, 1.0e7), read_only=True),
     P("record_max_size_mb", None, float, 0.0,
       "Split the recording into pieces of at most about this size (checked as it is written); 0 = no size "
       "limit [MB]", (0.0, 1.0e7), read_only=True),

@@ -14,11 +14,17 @@ delays a tick or a callback, the way rosbag2 writes from its own thread.
   written stays readable: chunks are whole records, so a file cut by ENOSPC gives every complete
   chunk to a streaming reader (``NonSeekingReader``, ``gyro-sim analyze``, which calls it incomplete).
 * **Pieces.** With ``next_piece`` (a factory of piece ``k``) the writer closes the current
-  file (summary written) and opens the next before the first item whose log time is
-  ``max_duration_ns`` past the piece's first, or once the file holds ``max_bytes``: an item
-  (one tick's samples, one input, one diagnostics array) lies in exactly one piece, so no
+  file (summary written) and opens the next before the first tick (``samples`` item) whose log
+  time is ``max_duration_ns`` past the piece's first, or once the file holds ``max_bytes``: an
+  item (one tick's samples, one input, one diagnostics array) lies in exactly one piece, so no
   message is lost or repeated at a boundary, and memory stays flat (a closed piece's summary
-  is freed).
+  is freed). The other items (inputs, diagnostics) go into the current piece until it is past
+  *twice* a limit, which only a node that has not ticked for a whole limit reaches (inactive,
+  or a paused simulation clock): so every piece of a pacing node starts with ``/imu`` samples,
+  and the closing diagnostics, which come after the last tick, never open a piece of their own
+  (a piece holding nothing but ``/diagnostics``, which ``read_imu_arrays`` cannot read and a
+  user would not expect). A piece then overruns its limit by what arrives before the next
+  tick: at most one output period of inputs and diagnostics.
 * **Low disk.** With ``min_free_bytes`` the writer checks the file system's free space (at most
   every :attr:`RecordQueue.FREE_CHECK_S`) and, below it, stops cleanly before the disk is full:
   the file is finalised with its summary and the status says why.
@@ -207,15 +213,17 @@ class RecordQueue:
                 self.recorded += 1
 
     def _maybe_next_piece(self, item: tuple) -> None:
-        """Close the piece and open the next before ``item`` if the piece is long or big enough."""
+        """Close the piece and open the next before ``item`` if the piece is long or big enough: at the
+        limits for a tick's samples, at twice them for any other item (module docstring, *Pieces*)."""
         t = _log_time(item)
         if t is None:
             return
         if self._piece_t0 is None:
             self._piece_t0 = t
             return
-        long_enough = self._max_duration_ns and t - self._piece_t0 >= self._max_duration_ns
-        big_enough = self._max_bytes and self.recorder.bytes_written >= self._max_bytes
+        over = 1 if item[0] == "samples" else 2
+        long_enough = self._max_duration_ns and t - self._piece_t0 >= over * self._max_duration_ns
+        big_enough = self._max_bytes and self.recorder.bytes_written >= over * self._max_bytes
         if not (long_enough or big_enough) or self.failure is not None or self.stopped is not None:
             return
         self.recorder.close()  # the summary of this piece; an error here is a write failure

@@ -735,18 +735,26 @@ def analyze(path, imu_topic: str | None = None, reference_topic: str | None = No
         if len(pieces) > 1:
             with tempfile.TemporaryDirectory(prefix="gyro_sim_pieces_") as tmp:
                 base = pieces[0].name.rsplit("_", 1)[0]  # <base>_0.mcap
-                merged = merge_pieces(pieces, Path(tmp) / f"{base}.mcap")
-                return _analyze_file(merged, pieces=pieces, **kw)
+                counts: list = []
+                merged = merge_pieces(pieces, Path(tmp) / f"{base}.mcap", counts=counts)
+                return _analyze_file(merged, pieces=(pieces, counts), **kw)
         text = str(pieces[0])
     return _analyze_file(text, **kw)
 
 
 def _analyze_file(path, imu_topic, reference_topic, out_dir, settle_s, make_plots, pieces=None) -> dict:
-    """:func:`analyze` of one file (``pieces``: the split recording's files it was merged from, in order)."""
+    """:func:`analyze` of one file (``pieces``: the split recording's files it was merged from, in order,
+    and their ``{topic: messages}`` counts; a piece without IMU samples is named in a note)."""
     data = load_run(path, imu_topic, reference_topic)
     if pieces:
+        from gyro_sim.mcap.pieces import pieces_without
+
+        pieces, counts = pieces
         data.notes.insert(0, f"one run of {len(pieces)} pieces ({pieces[0].name} .. {pieces[-1].name}), "
                              "read in index order")
+        note = pieces_without(pieces, counts, data.imu_topic)
+        if note:
+            data.notes.insert(1, note)
     res = analyze_data(data, settle_s=settle_s)
     if pieces:
         res["pieces"] = [str(p) for p in pieces]

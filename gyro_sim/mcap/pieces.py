@@ -29,7 +29,7 @@ from pathlib import Path
 
 from gyro_sim.validation import UserError
 
-__all__ = ["run_pieces", "merge_pieces", "PIECES_METADATA_NAME"]
+__all__ = ["run_pieces", "merge_pieces", "pieces_without", "PIECES_METADATA_NAME"]
 
 #: metadata record of a merged run: ``count`` and ``files`` (comma separated) of its pieces
 PIECES_METADATA_NAME = "gyro_sim_pieces"
@@ -114,11 +114,14 @@ def _metadata_records(path: Path) -> list:
     return out
 
 
-def merge_pieces(pieces, out_path) -> Path:
+def merge_pieces(pieces, out_path, counts: list | None = None) -> Path:
     """Write the messages of ``pieces`` (in order) into one MCAP ``out_path``; returns its path.
 
     Channels are keyed by (topic, schema name, encoding, metadata) and declared once; each piece is read
-    with the tolerant reader (a cut last piece gives what it holds).
+    with the tolerant reader (a cut last piece gives what it holds). A piece without a topic (a last
+    piece holding only the closing ``/diagnostics``) simply adds nothing to it. With ``counts`` (a
+    list), one ``{topic: messages}`` dict per piece is appended to it, so a caller can say which
+    pieces contributed nothing to a topic (:func:`pieces_without`).
     """
     from mcap.writer import CompressionType, Writer
 
@@ -135,7 +138,11 @@ def merge_pieces(pieces, out_path) -> Path:
         schemas: dict = {}
         channels: dict = {}
         for path in pieces:
+            seen: dict[str, int] = {}
+            if counts is not None:
+                counts.append(seen)
             for m in read_serialized(path, warn=False):
+                seen[m.topic] = seen.get(m.topic, 0) + 1
                 s = m.schema
                 skey = None if s is None else (s.name, s.encoding, bytes(s.data))
                 if skey not in schemas:
@@ -148,3 +155,18 @@ def merge_pieces(pieces, out_path) -> Path:
                 w.add_message(channels[ckey], m.log_time_ns, bytes(m.data), m.publish_time_ns)
         w.finish()
     return out_path
+
+
+def pieces_without(pieces, counts, topic: str) -> str | None:
+    """A note naming the pieces with no ``topic`` message (``counts`` of :func:`merge_pieces`), or None.
+
+    E.g. ``"piece b_3.mcap holds no /imu message (only /diagnostics): it adds nothing to the samples"``.
+    """
+    empty = [(Path(p).name, c) for p, c in zip(pieces, counts, strict=True) if not c.get(topic)]
+    if not empty:
+        return None
+    names = ", ".join(name for name, _ in empty)
+    held = sorted({t for _, c in empty for t in c})
+    what = f"only {', '.join(held)}" if held else "no message"
+    return (f"piece{'s' if len(empty) > 1 else ''} {names} hold{'' if len(empty) > 1 else 's'} no {topic} message "
+            f"({what}): {'they add' if len(empty) > 1 else 'it adds'} nothing to the samples")

@@ -88,3 +88,60 @@ def test_size_split_closes_each_piece_at_the_limit(tmp_path):
     assert len(made) == 8 and q.pieces == [m.path for m in made]
     assert all(m.closed_at == 50_000 for m in made)  # items never split: 5 ticks per piece
     assert q.recorded == 400 and q.not_recorded == 0
+
+
+class _LogRecorder(_SizedRecorder):
+    """Stands in for RunRecorder: keeps the topic of each message written."""
+
+    def __init__(self, path):
+        super().__init__(path)
+        self.topics = []
+
+    def write(self, topic, data, log_ns, publish_time_ns=None):
+        super().write(topic, data, log_ns)
+        self.topics.append(topic)
+
+
+def _diagnostics_split(ticks_ns, diagnostics_ns):
+    """The topics of each piece of a 1 s split of ticks (one sample each) and raw /diagnostics items."""
+    from ros_node.record_queue import RecordQueue
+
+    made = []
+
+    def piece(k):
+        made.append(_LogRecorder(f"b_{k}.mcap"))
+        return made[-1]
+
+    q = RecordQueue(piece(0), "imu", period_s=0.005, next_piece=piece, max_duration_ns=_NS)
+    items = sorted([(t, "tick") for t in ticks_ns] + [(t, "diag") for t in diagnostics_ns])
+    for t, kind in items:
+        if kind == "tick":
+            q.samples([t], [(0.0, 0.0, 0.0)])
+        else:
+            q.write("/diagnostics", b"", t)
+    q.close()
+    assert q.recorded == len(items) and q.not_recorded == 0
+    return [m.topics for m in made]
+
+
+def test_closing_diagnostics_never_open_a_piece_of_their_own():
+    """The last tick at 0.9975 s, the closing /diagnostics 3 ms later (past the 1 s limit): they close
+    piece 0 instead of opening a piece holding nothing but /diagnostics (record_queue, *Pieces*)."""
+    ticks = [k * (_NS // 400) for k in range(400)]  # 0 .. 0.9975 s at 400 Hz
+    pieces = _diagnostics_split(ticks, [ticks[-1] + 3_000_000])
+    assert len(pieces) == 1 and pieces[0][-1] == "/diagnostics" and pieces[0].count("/imu") == 400
+    # with ticks after it, the first tick past the limit still opens piece 1
+    more = ticks + [_NS + k * (_NS // 400) for k in range(10)]
+    pieces = _diagnostics_split(more, [ticks[-1] + 1_000_000, more[-1] + 1_000_000])
+    assert [p.count("/imu") for p in pieces] == [400, 10]
+    assert all(p[0] == "/imu" for p in pieces), "every piece of a pacing node starts with /imu"
+
+
+def test_a_node_that_stopped_ticking_still_splits_at_twice_the_limit():
+    """Inactive after 0.5 s, /diagnostics at 1 Hz until 5 s: a piece is closed once past 2 s (twice the
+    limit), so a node left inactive for days still writes bounded pieces (of /diagnostics only)."""
+    ticks = [k * (_NS // 400) for k in range(200)]
+    pieces = _diagnostics_split(ticks, [k * _NS for k in range(1, 6)])
+    # piece 0 from 0 s: ticks, diagnostics at 1 s (past the limit, not twice); 2 s opens piece 1,
+    # 4 s (2 s past 2 s) opens piece 2
+    assert [(p.count("/imu"), p.count("/diagnostics")) for p in pieces] == [(200, 1), (0, 2), (0, 2)]
