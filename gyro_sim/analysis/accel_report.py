@@ -44,13 +44,13 @@ _AX = "xyz"
 def _truth(data) -> np.ndarray | None:
     """The truth per sample (n, 3) m/s^2, or None (module doc)."""
     from gyro_sim import mcap as rec
+    from gyro_sim.analysis.loading import namespaced_topic
 
-    want = rec.TOPIC_LINEAR_ACCELERATION
-    cands = sorted(t for t in data.topics if t == want or t.endswith(want))
-    if len(cands) != 1:
+    topic = namespaced_topic(data.topics, rec.TOPIC_LINEAR_ACCELERATION, data.imu_topic)
+    if topic is None:
         return None
     try:
-        arr = rec.read_vector3_arrays(data.path, cands[0], skip_bad_chunks=True)
+        arr = rec.read_vector3_arrays(data.path, topic, skip_bad_chunks=True)
     except (LookupError, ValueError):
         return None
     t = np.asarray(arr["t_ns"], dtype=np.int64)

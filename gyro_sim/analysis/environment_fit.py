@@ -1,7 +1,9 @@
 r"""Bias and scale factor against temperature, and the bias's g-sensitivity, from a recording.
 
 When a run carries the device temperature (``/gyro_sim/temperature``, ``x`` = device K) or the
-linear acceleration (``/gyro_sim/linear_acceleration``, m/s^2), each axis's settled samples are
+linear acceleration (``/gyro_sim/linear_acceleration``, m/s^2; under a namespace
+``/robot1/gyro_sim/...``, found as the accelerometer report finds it:
+:func:`gyro_sim.analysis.loading.namespaced_topic`), each axis's settled samples are
 fitted, by linear least squares, to
 
 .. math::
@@ -37,6 +39,8 @@ _AX = "xyz"
 def _series(path, topic):
     from gyro_sim import mcap as rec
 
+    if topic is None:
+        return None
     try:
         a = rec.read_vector3_arrays(path, topic)
     except Exception:  # noqa: BLE001 - absent or unreadable: no such input
@@ -77,9 +81,10 @@ def environment_fit(data, margin_s: float, block_s: float = 0.1) -> dict | None:
         Block length of the clustered covariance (s).
     """
     from gyro_sim import mcap as rec
+    from gyro_sim.analysis.loading import namespaced_topic
 
-    temp = _series(data.path, rec.TOPIC_TEMPERATURE)
-    acc = _series(data.path, rec.TOPIC_LINEAR_ACCELERATION)
+    temp, acc = (_series(data.path, namespaced_topic(data.topics, want, data.imu_topic))
+                 for want in (rec.TOPIC_TEMPERATURE, rec.TOPIC_LINEAR_ACCELERATION))
     if temp is None and acc is None:
         return None
     t_ns = data.t0_ns + np.round(data.t_s * 1e9).astype(np.int64)

@@ -59,7 +59,8 @@ from gyro_sim.analysis.timing import load_timing_input
 from gyro_sim.validation import UserError, check_memory
 
 __all__ = ["RunData", "MissingTopicError", "load_run", "emulator_run_data", "choose_imu_topic",
-           "choose_reference_topic", "REFERENCE_TOPICS", "longest_uniform_stretch", "ANALYSIS_BYTES_PER_SAMPLE"]
+           "choose_reference_topic", "namespaced_topic", "REFERENCE_TOPICS", "longest_uniform_stretch",
+           "ANALYSIS_BYTES_PER_SAMPLE"]
 
 #: peak memory of ``gyro-sim analyze`` per IMU sample (bytes), 1.5x the measured ~400 B (peak RSS over
 #: 1.44 M samples, 3 axes, with a per-sample reference, plots off)
@@ -211,6 +212,33 @@ def choose_reference_topic(topics: dict, requested: str | None, path: str) -> st
         if len(under) == 1:
             return under[0]
     return None
+
+
+def namespaced_topic(topics, want: str, imu_topic: str | None = None) -> str | None:
+    """The recorded name of the gyro_sim topic ``want`` (e.g. ``/gyro_sim/linear_acceleration``), or None.
+
+    A node under a namespace records its topics fully resolved (``/robot1/gyro_sim/...``), so, in order:
+    the topic in the namespace of ``imu_topic`` (``/robot1`` for ``/robot1/imu``); ``want`` itself; the
+    only topic ending in ``want`` (several: not guessed, None).
+
+    Parameters
+    ----------
+    topics : iterable of str
+        The file's topics (e.g. the keys of :attr:`RunData.topics`).
+    want : str
+        The topic as a root node records it (starts with ``/``).
+    imu_topic : str, optional
+        The analysed Imu topic; its namespace is tried first.
+    """
+    topics = set(topics)
+    if imu_topic and imu_topic.endswith(rec.TOPIC_IMU):
+        ns = imu_topic[:-len(rec.TOPIC_IMU)]
+        if ns + want in topics:
+            return ns + want
+    if want in topics:
+        return want
+    under = sorted(t for t in topics if t.endswith(want))
+    return under[0] if len(under) == 1 else None
 
 
 def _report_dict(r: rec.ReadReport) -> dict:

@@ -78,3 +78,46 @@ def test_g_sensitivity_matches_the_device_figure(tmp_path):
         assert abs(want[j]) > 1e-3
         assert abs(got - want[j]) <= ci + 0.02 * abs(want[j]), (c, got, ci, want[j])
     assert g["x"] == "not resolved (no variation)"
+
+
+def test_g_sensitivity_of_a_namespaced_recording(tmp_path):
+    """A node under ``/robot1`` records ``/robot1/imu`` and ``/robot1/gyro_sim/linear_acceleration`` (and a
+    second robot's truth is in the file too): the fit finds robot1's truth without options.
+
+    Synthetic, written by the project's own writer: ``y = b + g a_y + e`` at 400 Hz for 10 s, ``a_y``
+    stepping over -9.81, 0, +9.81 m/s^2 every 0.5 s, ``a_z = 9.81`` fixed, white ``e`` of ``sigma =
+    1e-3`` rad/s. Independent check: the OLS standard error of ``g`` for white noise is ``sigma /
+    sqrt(sum (a_y - mean)^2)`` (2.0e-6 here); the fit's sandwich interval must be that within 30 %
+    (its relative spread over 100 blocks is ~ 1 / sqrt(2 * 100) = 7 %: 4 sigma), and the estimate
+    within 2.5 of its 95 % half-widths (5 sigma) of the true ``g``.
+    """
+    from gyro_sim import mcap as rec
+    from gyro_sim.analysis.accel_report import _truth
+    from gyro_sim.analysis.environment_fit import environment_fit
+    from gyro_sim.analysis.loading import load_run, namespaced_topic
+
+    n, fs, g, b, sigma = 4000, 400.0, 2e-4, 1e-3, 1e-3
+    st = (1 + np.arange(n)) * int(1e9 / fs)
+    a = np.zeros((n, 3))
+    a[:, 1] = 9.81 * ((np.arange(n) // 200) % 3 - 1)
+    a[:, 2] = 9.81
+    w = np.zeros((n, 3))
+    w[:, 0] = b + g * a[:, 1] + sigma * np.random.default_rng(3).standard_normal(n)
+    run = tmp_path / "ns.mcap"
+    with rec.McapRecorder(run) as r:
+        r.write_imu_batch(st, w, np.zeros(9), topic="/robot1/imu")
+        r.write_vector3_stamped_batch("/robot1" + rec.TOPIC_LINEAR_ACCELERATION, st, a)
+        r.write_vector3_stamped_batch("/robot2" + rec.TOPIC_LINEAR_ACCELERATION, st, -a)
+    data = load_run(run, reference_topic="none")
+    assert data.imu_topic == "/robot1/imu"
+    assert namespaced_topic(data.topics, rec.TOPIC_LINEAR_ACCELERATION, data.imu_topic) == \
+        "/robot1/gyro_sim/linear_acceleration"
+    assert namespaced_topic(data.topics, rec.TOPIC_LINEAR_ACCELERATION) is None  # two: not guessed
+    assert np.array_equal(_truth(data), a)  # the accelerometer report reads the same truth
+    env = environment_fit(data, margin_s=0.0)
+    gs = env["axes"]["x"]["g_sensitivity_rad_s_per_m_s2"]
+    got, ci = gs["y"]
+    se = sigma / np.sqrt(np.sum((a[:, 1] - a[:, 1].mean()) ** 2))
+    assert 0.7 < ci / (1.959963984540054 * se) < 1.3, (ci, se)
+    assert abs(got - g) <= 2.5 * ci, (got, ci, g)
+    assert gs["z"] == gs["x"] == "not resolved (no variation)"
