@@ -23,7 +23,9 @@ plus 100 kB/h.
     python benchmarks/bench_soak.py [--minutes 5] [--cases record norecord] [--held]
                                     [--rate 400] [--cmd-hz 100] [--sample-s 3]
 
-Cases: ``record`` / ``norecord`` (stream on, unless ``--held``), ``record-nocmd`` /
+Cases: ``record`` / ``norecord`` (stream on, unless ``--held``), ``record-split`` (recording
+in pieces of ``record_max_duration_s`` = 60 s, issue 19: each piece's summary is written and
+freed when it closes, so its need is 0 and memory must stay flat across pieces), ``record-nocmd`` /
 ``norecord-nocmd`` (no stream). Cases run one after the other (``--parallel``: at the
 same time, on domains ``--domain``, ``--domain`` + 1, ...; shares the CPUs). Loopback only
 (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), own ROS_DOMAIN_ID (``--domain``, default
@@ -48,11 +50,14 @@ from _common import ros_env, start_streamer, stop_streamer, streamer  # benchmar
 _NS = 1_000_000_000
 #: the target's allowance over the MCAP summary's need (issue 16) [B/h]
 SLACK_B_PER_H = 100e3
-CASES = {  # name: (record, stream the commands)
-    "record": (True, True),
-    "norecord": (False, True),
-    "record-nocmd": (True, False),
-    "norecord-nocmd": (False, False),
+#: the split case's piece length (issue 19 part 1) [s]
+SPLIT_S = 60.0
+CASES = {  # name: (record, stream the commands, record_max_duration_s: 0 = one file)
+    "record": (True, True, 0.0),
+    "norecord": (False, True, 0.0),
+    "record-split": (True, True, SPLIT_S),
+    "record-nocmd": (True, False, 0.0),
+    "norecord-nocmd": (False, False, 0.0),
 }
 
 
@@ -146,7 +151,7 @@ def client(seconds: float) -> dict:
 class Case:
     def __init__(self, name: str, domain: int, a, workdir: Path):
         self.name, self.domain, self.a = name, domain, a
-        self.record, self.cmds = CASES[name]
+        self.record, self.cmds, self.split_s = CASES[name]
         self.cmds = self.cmds and not a.held
         self.env = ros_env(domain)
         self.dir = workdir / name
@@ -159,6 +164,8 @@ class Case:
         args = [str(exe), "--ros-args", "-p", f"rate_hz:={float(self.a.rate)!r}",
                 "-p", f"record:={'true' if self.record else 'false'}",
                 "-p", f"record_dir:={self.dir / 'rec'}"]
+        if self.split_s:
+            args += ["-p", f"record_max_duration_s:={self.split_s!r}"]
         self._log = open(self.dir / "node.log", "wb")
         self.node = subprocess.Popen(args, env=self.env, stdout=self._log, stderr=subprocess.STDOUT)
         self.t0 = time.monotonic()
@@ -209,7 +216,11 @@ class Case:
         for key in ("VmRSS", "RssAnon", "RssFile", "RssShmem"):
             row[f"{key}_slope_b_per_h"], row[f"{key}_se_b_per_h"] = _slope_b_per_h(
                 [t for t, _ in half], [s.get(key, 0) for _, s in half])
-        if self.record:
+        if self.record and self.split_s:  # each piece's summary is written and freed when it closes
+            files = sorted((self.dir / "rec").glob("*.mcap"))
+            row.update({"need_b_per_h": 0.0, "pieces": len(files)})
+            row["mcap"] = str(files[-1]) if files else None
+        elif self.record:
             files = sorted((self.dir / "rec").glob("*.mcap"))
             row.update(summary_need(files[-1]) if files else {"need_b_per_h": float("nan")})
             row["mcap"] = str(files[-1]) if files else None
@@ -247,6 +258,9 @@ def print_table(rows) -> None:
         print(f"  {r['case']}: VmRSS slope {_fmt_bh(r['VmRSS_slope_b_per_h'])}B/h "
               f"(+-{_fmt_bh(r['VmRSS_se_b_per_h'])[1:]}) <= {_fmt_bh(r['target_b_per_h'])[1:]}B/h "
               f"{'PASS' if r['target_met'] else 'FAIL'}")
+    for r in rows:
+        if r.get("pieces"):
+            print(f"  {r['case']}: {r['pieces']} pieces of {SPLIT_S:g} s, each complete with its summary")
     for r in rows:
         if r.get("chunks"):
             print(f"  {r['case']}: {r['chunks']} chunks, {r['chunk_index_bytes'] / r['chunks']:.0f} B "

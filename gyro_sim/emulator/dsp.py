@@ -14,9 +14,11 @@ and rates, and ``tests/emulator/test_default_pinned.py`` pins the emulator's out
 * :func:`tf2ss`, :func:`freqs` and :func:`freqz` (``worN`` an array of frequencies);
 * :func:`lfilter`: real recursions (``len(a) > 1``, with ``zi``) run here, as scipy's transposed
   direct form II does (about 8 us a sample of a 6-row second-order filter against scipy's C loop's
-  few tens of ns), while ``scipy.signal`` is not imported yet and the samples recurred here stay
-  within :data:`RECUR_BUDGET` (about the import's own cost): a node's start-up calibration and its
-  ticks never import it, a long run imports it once and then uses its C loop (a batch run says so up
+  few tens of ns) while ``scipy.signal`` is not imported yet and the call is at most
+  :data:`RECUR_BUDGET` samples long (about the import's own cost): the node's start-up calibration,
+  its ticks and its catch-up batches (at most ``max_catchup_s`` of samples) never import it, however
+  long the node runs -- the rule is per call, so a real-time process never pays the 0.5-2 s import
+  mid-run. A longer call imports it once and then every call uses its C loop (a batch run says so up
   front with :func:`batch_run`). Complex inputs and every other case call ``scipy.signal.lfilter``.
 
 Port of scipy's code (BSD-3-Clause, Copyright (c) 2001-2002 Enthought, Inc. 2003, SciPy
@@ -33,8 +35,9 @@ import numpy as np
 __all__ = ["RECUR_BUDGET", "firwin_kaiser", "i0", "butter_sos", "butter_analog_ba", "tf2ss", "freqs", "freqz",
            "lfilter", "batch_run"]
 
-#: samples :func:`lfilter` recurs in numpy (over all calls) before it imports ``scipy.signal`` for good
+#: the longest call (samples along ``axis``) :func:`lfilter` recurs in numpy; a longer one imports ``scipy.signal``
 RECUR_BUDGET = 20_000
+#: samples recurred in numpy so far (informational: tests check which path a call took)
 _recurred = 0
 
 
@@ -342,7 +345,7 @@ def lfilter(b, a, x, axis: int = -1, zi=None):
     global _recurred
     b, a, x = np.atleast_1d(b), np.atleast_1d(a), np.asarray(x)
     if (zi is None or len(a) < 2 or b.ndim != 1 or a.ndim != 1 or x.ndim == 0 or "scipy.signal" in sys.modules
-            or _recurred + x.shape[axis] > RECUR_BUDGET
+            or x.shape[axis] > RECUR_BUDGET
             or np.iscomplexobj(b) or np.iscomplexobj(a) or np.iscomplexobj(x) or np.iscomplexobj(zi)):
         from scipy import signal
 

@@ -79,10 +79,15 @@ def test_lfilter_real_recursion(order, monkeypatch):
 
 
 def test_lfilter_hands_long_and_complex_runs_to_scipy(monkeypatch):
-    monkeypatch.setattr(dsp, "_recurred", dsp.RECUR_BUDGET - 5)
+    monkeypatch.delitem(__import__("sys").modules, "scipy.signal", raising=False)
+    monkeypatch.setattr(dsp, "_recurred", 10 * dsp.RECUR_BUDGET)  # a long-running process
     x = np.arange(10.0)
     y, _ = dsp.lfilter([1.0], [1.0, -0.5], x, zi=[0.0])
-    assert dsp._recurred == dsp.RECUR_BUDGET - 5  # beyond the budget: scipy's loop
+    assert dsp._recurred == 10 * dsp.RECUR_BUDGET + 10  # the rule is per call: a short call still recurs
+    assert same_bits(y, signal.lfilter([1.0], [1.0, -0.5], x, zi=[0.0])[0])
+    x = np.arange(dsp.RECUR_BUDGET + 1.0)
+    y, _ = dsp.lfilter([1.0], [1.0, -0.5], x, zi=[0.0])
+    assert dsp._recurred == 10 * dsp.RECUR_BUDGET + 10  # longer than the budget: scipy's loop
     assert same_bits(y, signal.lfilter([1.0], [1.0, -0.5], x, zi=[0.0])[0])
     yc, _ = dsp.lfilter([1.0], [1.0, -0.5 + 0.1j], x, zi=[0.0j])
     assert same_bits(yc, signal.lfilter([1.0], [1.0, -0.5 + 0.1j], x, zi=[0.0j])[0])
