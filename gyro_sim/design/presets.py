@@ -97,7 +97,8 @@ from gyro_sim.physics.params import DeviceParams, parse_text, read_text
 from gyro_sim.validation import InputFileError, ParameterError
 
 __all__ = ["PRESETS_DIR", "preset_dirs", "list_presets", "resolve_preset", "load_device", "load_preset",
-           "emulator_config", "emulator_fields", "write_preset", "SECTIONS", "ACCEL_GRADES", "accel_config"]
+           "emulator_config", "emulator_fields", "write_preset", "SECTIONS", "ACCEL_GRADES", "accel_config",
+           "accelerometer_section_of"]
 
 #: the sections of a preset file
 SECTIONS = ("device", "emulator", "accelerometer", "design")
@@ -249,6 +250,32 @@ def _accelerometer_section(section: dict, path: Path) -> dict:
     return out
 
 
+def accelerometer_section_of(path) -> dict | None:
+    """The ``accelerometer:`` section of the preset file ``path`` as written (its ``grade`` and field
+    overrides, not expanded), for a rewrite to keep; None when there is none to keep (no such file, a
+    file that does not parse or is not a mapping, no section).
+
+    Raises
+    ------
+    ParameterError
+        The section is there but invalid (names the file and the field), so it cannot be kept.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        data = parse_text(read_text(path), path.suffix.lower(), path)
+    except InputFileError:
+        return None
+    section = data.get("accelerometer") if isinstance(data, dict) else None
+    if not section:
+        return None
+    if not isinstance(section, dict):
+        raise ParameterError(f"{path}: accelerometer", section, "must be a mapping")
+    _accelerometer_section(dict(section), path)
+    return dict(section)
+
+
 def accel_config(name_or_path, **more):
     """The :class:`~gyro_sim.emulator.errors.accel.AccelErrorModelConfig` of a preset (its ``accelerometer:``
     section; all terms off without one), ``more`` (its field names) overriding it."""
@@ -330,17 +357,28 @@ def write_preset(path, device: DeviceParams, overrides: dict, design: dict | Non
                  header: str = "", accelerometer: dict | None = None) -> Path:
     """Write a preset file (see the module docstring); ``header`` lines become ``#`` comments.
 
-    The file is checked by reading it back (:func:`load_preset`).
+    ``accelerometer`` (e.g. ``{"grade": "consumer"}``, plus any AccelErrorModelConfig field) is written
+    as given, its ``grade`` first with a comment pointing at :data:`ACCEL_GRADES`. The file is checked by
+    reading it back (:func:`load_preset`).
     """
     import yaml
 
     path = Path(path)
     body = {"device": device.to_dict(), "emulator": _plain(dict(overrides))}
-    if accelerometer:  # e.g. {"grade": "consumer"}
-        body["accelerometer"] = _plain(dict(accelerometer))
+    grade_line = None
+    if accelerometer:
+        acc = dict(accelerometer)
+        if "grade" in acc:
+            acc = {"grade": acc.pop("grade"), **acc}
+            grade_line = f"accelerometer:\n  grade: {acc['grade']}\n"
+        body["accelerometer"] = _plain(acc)
     if design:
         body["design"] = _plain(design)
     lines = "".join(f"# {ln}".rstrip() + "\n" for ln in header.splitlines()) if header else ""
-    path.write_text(lines + yaml.safe_dump(body, sort_keys=False, default_flow_style=False))
+    text = yaml.safe_dump(body, sort_keys=False, default_flow_style=False)
+    if grade_line is not None:
+        text = text.replace("\n" + grade_line, "\n" + grade_line[:-1]
+                            + "  # datasheet-class figures: gyro_sim.design.presets.ACCEL_GRADES\n", 1)
+    path.write_text(lines + text)
     load_preset(path)
     return path

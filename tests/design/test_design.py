@@ -45,7 +45,14 @@ BAD_ARGS = [
                              "--pressure-pa", "10"], "--vacuum"),
     ("q-and-pressure", ["--arw-deg-rt-h", "1", "--bandwidth-hz", "50", "--range-deg-s", "2000", "--q", "100",
                         "--pressure-pa", "10"], "--q 100"),
+    ("bad-accel-grade", ["--arw-deg-rt-h", "1", "--bandwidth-hz", "50", "--range-deg-s", "2000", "--accel-grade",
+                         "navigation"], "--accel-grade navigation: must be one of consumer, industrial, tactical"),
+    # --out rewrites a preset whose accelerometer: section (kept by default) is invalid (file written below)
+    ("out-bad-accelerometer", ["--arw-deg-rt-h", "1", "--bandwidth-hz", "50", "--range-deg-s", "2000"],
+     "accelerometer.grade='bogus'"),
 ]
+#: the accelerometer: section of the preset the "easy" design rewrites: kept as written
+KEPT_ACCELEROMETER = {"grade": "tactical", "scale_factor_sigma_ppm": 100.0}
 #: the package pressure each shipped preset assumes (Pa)
 PRESET_PRESSURE_PA = {"paper_air": 101325.0, "paper_vacuum": 1.0, "consumer_1deg_rt_h": 101325.0,
                       "tactical_0p1deg_rt_h": 1.0}
@@ -58,8 +65,12 @@ def _run(args, timeout=120):
 @pytest.fixture(scope="module")
 def cli(tmp_path_factory):
     """Every CLI case of this file, run concurrently: {case: (CompletedProcess, out path)}."""
+    import yaml
+
     tmp = tmp_path_factory.mktemp("design")
     (tmp / "adir").mkdir()
+    (tmp / "easy.yaml").write_text(yaml.safe_dump({"device": {}, "accelerometer": KEPT_ACCELEROMETER}))
+    (tmp / "out-bad-accelerometer.yaml").write_text("device: {}\naccelerometer:\n  grade: bogus\n")
     jobs = {"easy": (EASY + ["--json", "--out", str(tmp / "easy.yaml")], tmp / "easy.yaml"),
             "infeasible": (INFEASIBLE + ["--out", str(tmp / "inf.yaml")], tmp / "inf.yaml")}
     for case, args, _ in BAD_ARGS:
@@ -166,6 +177,44 @@ def test_cli_writes_a_preset_that_reads_back_to_its_figures(cli):
     assert "quality_factor" not in overrides
     assert printed["figures"]["sense"]["q_total"] == pytest.approx(fig["sense"]["q_total"][0], rel=1e-9)
     assert printed["design"]["damping"]["sense"]["q_squeeze_film"] < 1e4  # air: the film dominates
+    # the rewritten preset's accelerometer: section is kept as written (grade first, its override)
+    assert printed["accelerometer"] == KEPT_ACCELEROMETER == yaml_section(out, "accelerometer")
+    assert load_preset(out)["accelerometer"]["scale_factor_sigma_ppm"] == 100.0
+    assert "--accel-grade" not in printed["command"]  # a section with overrides is not a grade alone
+
+
+def yaml_section(path, name):
+    import yaml
+
+    return yaml.safe_load(Path(path).read_text())[name]
+
+
+def test_accelerometer_section_of_a_design(tmp_path):
+    """--accel-grade sets the section (none: no section, recorded in the command when a grade alone);
+    without it a rewrite keeps the section the preset has, and a new preset has none."""
+    from argparse import Namespace
+
+    from gyro_sim.cli.design import _accelerometer, command_line
+
+    out = tmp_path / "d.yaml"
+    args = Namespace(arw_deg_rt_h=1.0, bandwidth_hz=50.0, range_deg_s=2000.0, q=None, vacuum=False,
+                     pressure_pa=None, output_rate_hz=400.0, max_evals=900, out=out, accel_grade=None)
+    assert _accelerometer(args, out) is None  # a new preset
+    out.write_text("device: {}\naccelerometer:\n  grade: consumer\n")
+    assert _accelerometer(args, out) == {"grade": "consumer"}  # a rewrite keeps it
+    assert command_line(args, {"grade": "consumer"}).endswith(f"--accel-grade consumer --out {out}")
+    assert _accelerometer(Namespace(**{**vars(args), "accel_grade": "tactical"}), out) == {"grade": "tactical"}
+    assert _accelerometer(Namespace(**{**vars(args), "accel_grade": "none"}), out) is None
+
+
+def test_regenerating_a_table1_preset_reproduces_the_shipped_file(tmp_path):
+    """The command in paper_air.yaml's header, to another path, writes the shipped file byte for byte,
+    its accelerometer: section (industrial grade) included."""
+    from gyro_sim.design.record import TABLE1_ACCELEROMETER, write_table1_preset
+
+    out = write_table1_preset(tmp_path / "paper_air.yaml", package_pressure_pa=101325.0)
+    assert out.read_text() == (PRESETS_DIR / "paper_air.yaml").read_text()
+    assert yaml_section(out, "accelerometer") == TABLE1_ACCELEROMETER
 
 
 def test_cli_infeasible_names_the_binding_constraint(cli):
