@@ -243,8 +243,10 @@ class EmulatorConfig:
         ``'open_loop'`` (default): the sense pickoff, demodulated, is the rate. ``'force_rebalance'``:
         a digital PI loop at the mid rate holds the sense mode at rest with a remodulated force on the
         sense electrode; the force, demodulated, is the rate (scale factor ``2 gamma_c omega_d a_d`` N
-        per rad/s, independent of Q and the split; :mod:`gyro_sim.emulator.force_rebalance`). Open-loop
-        drive only, no environment (temperature, acceleration, tone) and not ``fidelity='envelope'``.
+        per rad/s, independent of Q and the split; :mod:`gyro_sim.emulator.force_rebalance`). With either
+        drive mode, every real-device error and the environment, and quadrature nulling; not with
+        ``mode_matching='auto'`` (its pilot reads the split, which the rebalance force does not carry)
+        nor ``fidelity='envelope'``.
     ftr_bandwidth_hz : float
         FTR loop: closed-loop -3 dB bandwidth (Hz); the PI gains follow from it (pole cancellation and
         the loop delay). Default 20. At most ``0.5 / (2 pi T_d)`` (~200 Hz at the default 6.4 kHz mid
@@ -413,8 +415,6 @@ class EmulatorConfig:
         positive("ftr_bandwidth_hz", self.ftr_bandwidth_hz)
         positive("ftr_integral_ratio", self.ftr_integral_ratio, hi=10.0)
         if self.sense_mode == "force_rebalance":
-            if self.drive_mode != "open_loop":
-                raise ParameterError("sense_mode", self.sense_mode, "force_rebalance needs drive_mode='open_loop'")
             if self.fidelity == "envelope":
                 raise ParameterError("fidelity", self.fidelity, "not with sense_mode='force_rebalance' "
                                      "(use 'output' or 'carrier')")
@@ -433,10 +433,11 @@ class EmulatorConfig:
         nonnegative("mode_match_pull_in_margin", self.mode_match_pull_in_margin, hi=0.99)
         if self.quadrature_electrode_area_m2 is not None:
             positive("quadrature_electrode_area_m2", self.quadrature_electrode_area_m2)
-        for name, off in (("mode_matching", "off"), ("quadrature_nulling", "off")):
-            if getattr(self, name) != off and getattr(self, "sense_mode", "open_loop") != "open_loop":
-                raise ParameterError(name, getattr(self, name), "only with sense_mode='open_loop' (the run-time "
-                                     "loops are not built for the force-to-rebalance sense)")
+        if self.mode_matching != "off" and getattr(self, "sense_mode", "open_loop") != "open_loop":
+            raise ParameterError("mode_matching", self.mode_matching, "only with sense_mode='open_loop': its pilot "
+                                 "reads the split in the sense response, which the rebalance force does not carry "
+                                 "(FTR is independent of the split); match statically (v_dc_sense_v, "
+                                 "gyro-sim modes --match)")
 
     @classmethod
     def make(cls, **fields) -> "EmulatorConfig":

@@ -459,8 +459,6 @@ class GyroEmulator(CarrierPath):
             the state is left untouched.
         """
         with single_blas_thread():
-            if self._ftr is not None:
-                self._ftr.check_run(temperature_k, acceleration_m_s2)
             if self._real.wants(temperature_k, acceleration_m_s2):  # a vibration tone, or an environment
                 return self._real.run(omega_rad_s, temperature_k, acceleration_m_s2)
             return self._run(omega_rad_s)
@@ -532,7 +530,7 @@ class GyroEmulator(CarrierPath):
         if self._out_int is not None:
             return self._run_output_rate(w, extra)
         if self._ftr is not None:
-            return self._ftr.carrier.run(self, w)
+            return self._ftr.carrier.run(self, w, extra)
         out = np.empty((6, n, a))
         smax = 1 if self._closed else self.BATCH_STEPS  # the drive loops feed back every period
         for s0 in range(0, n, smax):

@@ -217,6 +217,11 @@ def _cmul(alpha: complex, pair):
     return alpha.real * re - alpha.imag * im, alpha.real * im + alpha.imag * re
 
 
+def _pmul(a, b):
+    """``a b`` of two (re, im) pairs, each part analytic in the rate and the NCO frequency."""
+    return a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]
+
+
 def _controller(gains: FtrGains, cj, z, gam_j, g_j, head_re, head_im):
     """One mid-rate step of the loop on (re, im) rows: ``z += T c``, ``G = -(K_p c + K_i z)``, and the rate
     channel's input ``r = -G e^{-i phi_F}`` added to the LPF head (weights ``gam_j``, ``g_j``). Returns
@@ -252,18 +257,20 @@ def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, f
     lay = ftr_layout(K, n_iir, tone is not None)
     nc, c0, n_det = lay["nc"], lay["c0"], lay["n_det"]
     n_in = n_det + 6 * R
-    w, h = float(w_rad_s), float(h_s)
+    w, h = complex(w_rad_s), float(h_s)  # complex w: the NCO-frequency series (every pair analytic in w)
+    if w.imag == 0.0:
+        w = w.real
     Aug = _generator(model, om, w, tone)
     na = Aug.shape[1]
     E_h, E_D = _expm_balanced(Aug, model, (h, h * D))
     e_p = np.zeros((N, na), dtype=complex)
     e_p[:, 1] = 1.0
     P = _row_powers(e_p, E_h, D)  # (N, D, na): rows [e^{A i h}]_{p,:}, real on the real axis
-    kap = fir_blocks * np.exp(-1j * w * h * np.arange(D))[None, :]  # (K, D) constant FIR x mixer weights
-    W_re = np.einsum("bi,nij->nbj", kap.real, P)
-    W_im = np.einsum("bi,nij->nbj", kap.imag, P)
+    kh = w * h * np.arange(D)
+    # constant FIR x mixer weights kappa = h_b e^{-i w k h} as the pair (Re, Im) continued analytically in w
+    W_re = np.einsum("bi,nij->nbj", fir_blocks * np.cos(kh)[None, :], P)
+    W_im = np.einsum("bi,nij->nbj", -fir_blocks * np.sin(kh)[None, :], P)
     S0 = fir_blocks.sum(axis=1)
-    S2 = fir_blocks @ np.exp(-2j * w * h * np.arange(D))
     rot_ref = 2.0 * np.exp(-1j * phi_ref_rad)
     sig_d, sig_s = (float(x) for x in np.asarray(sigma_force_n, dtype=float))
     tau_step = w * h * D
@@ -293,8 +300,8 @@ def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, f
     head_re = np.zeros((N, n_iir + 1, n_in), dtype=complex)
     head_im = np.zeros_like(head_re)
     for j in range(R):
-        rj = np.array([[math.cos(tau_step * j), -math.sin(tau_step * j)],
-                       [math.sin(tau_step * j), math.cos(tau_step * j)]])
+        cj, sj = np.cos(tau_step * j), np.sin(tau_step * j)
+        rj = np.array([[cj, -sj], [sj, cj]])
         ad = np.zeros((N, 2, n_in), dtype=complex)
         ad[:, 0, 4] = ad[:, 1, 5] = 1.0
         ad[:, 0, n_det + 2 * j] = ad[:, 1, n_det + 2 * j + 1] = sig_d
@@ -303,27 +310,30 @@ def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, f
         as_[:, 1, n_det + 2 * R + 2 * j + 1] += sig_s
         X[:, 4:6] = np.einsum("uv,nvc->nuc", rj, ad)
         X[:, 6:8] = np.einsum("uv,nvc->nuc", rj, as_)
-        rho = rot_ref * np.exp(-1j * tau_step * j)
+        rho = _cmul(rot_ref, (cj, -sj))  # rot_ref e^{-i w tau_j}
         npk = np.zeros(n_in, dtype=complex)
         npk[n_det + 4 * R + 2 * j] = sigma_pick_m
         npk[n_det + 4 * R + 2 * j + 1] = 1j * sigma_pick_m
-        e2 = np.exp(-2j * tau_step * j)
+        A = npk + ft  # a w-free complex coefficient row
+        ph2 = 2.0 * (kh + tau_step * j)
+        beta = _cmul(0.5 * rot_ref, (fir_blocks @ np.cos(ph2), -(fir_blocks @ np.sin(ph2))))  # rot/2 S2 e^{-2iwtau_j}
         for b in range(K):
             m_out = j + K - 1 - b
             wr = np.einsum("nk,nkc->nc", W_re[:, b], X)
             wi = np.einsum("nk,nkc->nc", W_im[:, b], X)
-            dr, di = _cmul(rho, (wr, wi))
-            const = 0.5 * rot_ref * (S0[b] * (npk + ft) + S2[b] * e2 * np.conj(npk + ft))
-            c_re[:, m_out] += dr + const.real
-            c_im[:, m_out] += di + const.imag
+            dr, di = _pmul(rho, (wr, wi))
+            al = 0.5 * rot_ref * S0[b]  # const = al A + beta_b conj(A), as a pair
+            br, bi = beta[0][b], beta[1][b]
+            c_re[:, m_out] += dr + (al.real + br) * A.real + (bi - al.imag) * A.imag
+            c_im[:, m_out] += di + (al.imag + bi) * A.real + (al.real - br) * A.imag
         # mid-rate point j: c_j is complete -> integrator, force for interval j + 1, rate channel input
         z, G = _controller(gains, (c_re[:, j], c_im[:, j]), z, gam[j], g_out[j], head_re, head_im)
         X = np.einsum("nij,njc->nic", E_D, X)
     out = np.empty((N, 4 + lay["nq"], n_in), dtype=complex)
     out[:, 0:4] = X[:, 0:4]
-    nxt = np.exp(1j * tau_step * R)  # into the next period's frame
+    nxt = (np.cos(tau_step * R), np.sin(tau_step * R))  # e^{i w T}: into the next period's frame
     for q, pair in enumerate([z, G] + [(c_re[:, R + m], c_im[:, R + m]) for m in range(K - 1)]):
-        re, im = _cmul(nxt, pair)
+        re, im = _pmul(nxt, pair)
         out[:, 4 + q] = re + 1j * im
     out[:, 4 + nc:] = head_re + 1j * head_im
     return out

@@ -15,7 +15,14 @@ electronics do (the loop of :mod:`gyro_sim.emulator.force_rebalance`):
 3. at the interval end: ``z += T_m c``, ``G = -(K_p c + K_i z)``, the rate channel input
    ``r = -G e^{-i phi_F}``;
 4. per output period the Butterworth LPF of the ``R`` inputs (:meth:`Demodulator.lowpass
-   <gyro_sim.emulator.readout.Demodulator.lowpass>`), the Euler impulse at each rate step.
+   <gyro_sim.emulator.readout.Demodulator.lowpass>`), the Euler impulse at each rate step;
+5. the environment: the period's constant forces (inertial load, the static point's thermal drift)
+   add to ``f_c``; a vibration tone ``b_v Re(V_j e^{i w_v (t - t_j)})`` (``V_j = V e^{i w_v tau_j}``,
+   ``V`` the phasor at the period start) adds its modal particular solution
+   ``1/2 b b_v V_j e^{i w_v (t - t_j)} / (i w_v - lambda) + c.c.`` to ``z_p``; a rebuilt operating
+   point re-references the state (:meth:`FtrCarrier.rebuilt`) and rediscretises the modes;
+6. with the closed-loop drive, after each period the PLL and AGC update the NCO frequency and the
+   drive force from the period-end state, by the rules of :mod:`gyro_sim.emulator.closed_loop`.
 
 Nothing here shares code with the period maps (no augmented generator, no matrix exponential, no
 series): noise-free the two agree to 1e-9 of full scale (tested), which checks both.
@@ -59,16 +66,24 @@ class FtrCarrier:
             d = st["disc"][key] = discretize(emu.models[i], om, emu.h_s, emu.D, 1)
         return d
 
-    def run(self, emu, w: np.ndarray) -> tuple:
-        """The channels ``(rate_i, quad, amp, phase, freq, locked)`` of ``emu`` over the held rates ``w (n, a)``."""
+    def run(self, emu, w: np.ndarray, extra=None) -> tuple:
+        """The channels ``(rate_i, quad, amp, phase, freq, locked)`` of ``emu`` over the held rates ``w (n, a)``;
+        ``extra (n, a, 2 [+ 2])`` the environment's constant forces and the tone's phasor, or None."""
         n, a = w.shape
         out = np.empty((6, n, a))
         for k in range(n):
-            self._period(emu, w[k], out[:, k])
+            self._period(emu, w[k], out[:, k], None if extra is None else extra[k])
         rate_i, quad, amp, phase, freq, locked = out
         return rate_i, quad, amp, phase, freq, locked.astype(bool)
 
-    def _period(self, emu, om: np.ndarray, out: np.ndarray) -> None:
+    def rebuilt(self, emu, dxs: np.ndarray) -> None:
+        """A rebuilt operating point: the state re-referenced to its static point (``dxs (a, 2)``, m), the
+        modes rediscretised on their next use."""
+        st = self._state(emu)
+        st["s"][:, :2] += dxs
+        st["disc"].clear()
+
+    def _period(self, emu, om: np.ndarray, out: np.ndarray, ex=None) -> None:
         st = self._state(emu)
         a, R, D, h = emu.n_axes, emu.R, emu.D, emu.h_s
         wd = emu._w
@@ -82,6 +97,14 @@ class FtrCarrier:
         st["om_prev"] = om.copy()
         discs = [self._disc(emu, st, i, float(om[i])) for i in range(a)]
         fc = (om**2)[:, None] * emu._cf_xs  # (a, 2)
+        tone = None
+        if ex is not None:
+            fc = fc + ex[:, :2]
+            if emu._tone is not None and ex.shape[1] > 2:
+                w_v = emu._tone[0]
+                tone = (ex[:, 2] + 1j * ex[:, 3])[:, None] * np.exp(1j * w_v * h * D * np.arange(R))[None]  # V_j
+                ev = np.exp(1j * w_v * h * np.arange(D + 1))  # e^{i w_v (t - t_j)} at the samples and the end
+        kappa = emu._ft_kappa if emu._ft_kappa is not None else self.kappa
         r = np.empty((a, R), dtype=complex)
         sig_f, sig_p = emu._force_sigma, emu._pick_sigma
         for j in range(R):
@@ -105,9 +128,16 @@ class FtrCarrier:
                 zc = -(d.b @ fc[i]) / d.lam
                 e = np.exp(1j * (th[i] + wd[i] * kh))  # carrier at the interval's samples
                 zp = 0.5 * (up[:, None] * e[None] + um[:, None] * np.conj(e)[None]) + zc[:, None]  # (2, D)
+                zv = 0.0
+                if tone is not None:  # the tone's particular solution at the samples and the interval end
+                    bv = d.b @ emu._tone[1][i]
+                    vt = tone[i, j] * ev
+                    zv = 0.5 * (bv[:, None] * vt[None] / (1j * w_v - d.lam)[:, None]
+                                + bv[:, None] * np.conj(vt)[None] / (-1j * w_v - d.lam)[:, None])
+                    zp = zp + zv[:, :D]
                 z0 = d.Wp @ s[i]
                 zt = zp + d.powers * (z0 - zp[:, 0])[:, None]  # (2 modes, D)
-                p = 2.0 * (d.Vp[SENSE] @ zt).real + ((self.kappa[i] * emu._f0[i] + npk[i]) * e).real
+                p = 2.0 * (d.Vp[SENSE] @ zt).real + ((kappa[i] * emu._f0[i] + npk[i]) * e).real
                 mixed = 2.0 * p * np.conj(e) * np.conj(emu._ref_rot[i])
                 buf = st["buf"][i]
                 buf[:-D] = buf[D:]
@@ -119,7 +149,7 @@ class FtrCarrier:
                 st["G"][i] = G
                 r[i, j] = -G * g.readout_rot
                 e_end = np.exp(1j * (th[i] + wd[i] * h * D))
-                zpe = 0.5 * (up * e_end + um * np.conj(e_end)) + zc
+                zpe = 0.5 * (up * e_end + um * np.conj(e_end)) + zc + (zv[:, D] if tone is not None else 0.0)
                 z_end = zpe + d.mu_d * (z0 - zp[:, 0])
                 s[i] = 2.0 * (d.Vp @ z_end).real
             st["theta"] = np.mod(th + wd * h * D, 2 * np.pi)
@@ -132,4 +162,14 @@ class FtrCarrier:
         out[2] = np.abs(env)
         out[3] = np.angle(env)
         out[4] = wd / (2 * np.pi)
-        out[5] = np.abs(out[2] / emu.drive_amplitude_m - 1) < emu.config.lock_amplitude_tol_fraction
+        cfg = emu.config
+        if emu._closed:  # PLL on the phase, AGC on the amplitude (the rules of closed_loop)
+            err = np.angle(env * 1j)
+            emu._pll_int = emu._pll_int + err * emu.dt_s
+            emu._w = emu._w_start + emu._k_pll * emu._pll_int
+            tgt = emu.drive_target_m
+            emu._f0 = np.maximum(emu._f0 * (1.0 + cfg.agc_gain * (tgt - out[2]) / tgt), 0.0)
+            out[5] = (np.abs(err) < cfg.lock_phase_tol_rad) & (
+                np.abs(out[2] / tgt - 1) < cfg.lock_amplitude_tol_fraction)
+        else:
+            out[5] = np.abs(out[2] / emu.drive_amplitude_m - 1) < cfg.lock_amplitude_tol_fraction

@@ -71,15 +71,18 @@ class FtrIntegrator(OutputRateIntegrator):
     """Exact output-rate stepping of ``n_axes`` open-loop-driven devices with FTR sense.
 
     Parameters as :class:`~gyro_sim.emulator.output_rate.OutputRateIntegrator`, plus ``gains`` (one
-    :class:`~gyro_sim.emulator.force_rebalance.FtrGains` per axis) and ``kappa`` (feedthrough, m/N, per
-    axis).
+    :class:`~gyro_sim.emulator.force_rebalance.FtrGains` per axis), ``kappa`` (feedthrough, m/N, per
+    axis) and ``tone`` (``(w_v, b_v (a, 2))`` of a vibration tone, or None). The period's inputs
+    ``u`` are ``(F~, f_c)`` and, with the tone, its phasor ``(Re V, Im V)``; ``run``'s ``extra (n, a,
+    2 [+ 2])`` (the environment's constant forces, then the tone) adds to ``f_c`` and fills the tone.
     """
 
     def __init__(self, models, w_drive_rad_s, f0_n, h_s, D, R, demod, phi_ref_rad, force_sigma_n, pick_sigma_m,
-                 rho_rad_s: float, gains, kappa=None, rng=None):
+                 rho_rad_s: float, gains, kappa=None, rng=None, tone=None):
         K = demod.K
-        self.lay = ftr_layout(K, demod._n_iir, False)
+        self.lay = ftr_layout(K, demod._n_iir, tone is not None)
         self.lay["rows_split"] = np.r_[self.lay["state_rows_real"], self.lay["head_re"], self.lay["head_im"]]
+        self.n_u = 4 + (2 if tone is not None else 0)  # (F~, f_c[, V])
         kappa = np.zeros(len(models)) if kappa is None else np.asarray(kappa, dtype=float)
         shared = {}
 
@@ -89,10 +92,13 @@ class FtrIntegrator(OutputRateIntegrator):
                    float(w_drive_rad_s[i]), float(phi_ref_rad[i]), tuple(force_sigma_n[i]), float(pick_sigma_m[i]),
                    gains[i], float(kappa[i]))
             if key not in shared:
-                def fn(omegas, i=i, m=m):
+                tn = None if tone is None else (tone[0], tone[1][i])
+
+                def fn(omegas, i=i, m=m, tn=tn):
                     return ftr_period_maps(m, omegas, float(w_drive_rad_s[i]), h_s, D, R, demod._h_blocks,
                                            demod._Gam_T, demod._out_u, float(phi_ref_rad[i]), force_sigma_n[i],
-                                           float(pick_sigma_m[i]), gains[i], feedthrough_m_per_n=float(kappa[i]))
+                                           float(pick_sigma_m[i]), gains[i], feedthrough_m_per_n=float(kappa[i]),
+                                           tone=tn)
                 mp = AxisMaps(fn, rho_rad_s)
                 mp.n_det = self.lay["n_det"]
                 shared[key] = mp
@@ -104,14 +110,15 @@ class FtrIntegrator(OutputRateIntegrator):
     def reset(self):
         super().reset()
         self.xi = np.zeros((self.n_axes, self.lay["n_state"]))
+        self.s = self.xi[:, :4]
         self._one_ftr = {}  # per axis: (rate, factor, noise factor) of the one-period step
 
     def _split(self, M: np.ndarray) -> np.ndarray:
-        """Real-form map rows ``M (m, rows_r, n_det)`` as one stacked right factor ``(m, ns + 4, ns + 2 m1)``:
-        columns ``xi^+`` then ``u = (F~, f_c)``; rows ``xi'`` (``ns``), then the head's real and imaginary
+        """Real-form map rows ``M (m, rows_r, n_det)`` as one stacked right factor ``(m, ns + n_u, ns + 2 m1)``:
+        columns ``xi^+`` then ``u = (F~, f_c[, V])``; rows ``xi'`` (``ns``), then the head's real and imaginary
         parts (``m1`` each), so that ``[xi^+, u] @ F`` is one product per period."""
         lay = self.lay
-        rows, cols = lay["rows_split"], np.r_[lay["state_cols"], 4:8]
+        rows, cols = lay["rows_split"], np.r_[lay["state_cols"], 4:4 + self.n_u]
         return np.ascontiguousarray(np.swapaxes(M[:, rows][:, :, cols], 1, 2))
 
     def _factor(self, i: int, o: np.ndarray, held: bool) -> np.ndarray:
@@ -140,12 +147,9 @@ class FtrIntegrator(OutputRateIntegrator):
         """Advance ``n`` periods at held rates ``omega (n, a)``; returns ``(bb (n, a), s_end (n, a, 4),
         theta_end (n, a))`` as :meth:`OutputRateIntegrator.run` (``bb``: the LPF output of the force
         channel ``r``, N)."""
-        if extra is not None and np.any(extra):
-            raise NotImplementedError("sense_mode='force_rebalance' with an environment (temperature, acceleration, "
-                                      "vibration tone) is not supported yet")
         omega = np.asarray(omega, dtype=float)
         n, a = omega.shape
-        if n == 1:
+        if n == 1 and extra is None and self.n_u == 4:
             return self._one(omega[0])
         step = self.w * self.T_s
         theta = self.theta[:, None] + step[:, None] * np.arange(n + 1, dtype=float)
@@ -155,13 +159,13 @@ class FtrIntegrator(OutputRateIntegrator):
         v = np.empty((a, m1, n), dtype=complex)
         s_end = np.empty((n, a, 4))
         for i in range(a):
-            xi_next, head = self._axis_ftr(i, omega[:, i], rot[i], eta)
+            xi_next, head = self._axis_ftr(i, omega[:, i], rot[i], eta, None if extra is None else extra[:, i])
             v[i] = (head * rot[i].conj()[:, None]).T
             s_end[:, i] = xi_next[:, :4]
         bb = self._lowpass(v)
         self.theta = np.mod(theta[:, -1], 2 * np.pi)
         self.omega_prev = omega[-1].copy()
-        self.s = self.xi[:, :4].copy()
+        self.s = self.xi[:, :4]  # a view: a rebuild's re-reference of s moves xi
         return bb, s_end, theta[:, 1:].T
 
     def _kicked(self, i: int, xi: np.ndarray, dw: float) -> np.ndarray:
@@ -188,7 +192,7 @@ class FtrIntegrator(OutputRateIntegrator):
             if got is None or got[0] != o:
                 got = cache[i] = (o,) + self._one_factors(i, o, eta is not None)
             _, F, L = got
-            x = np.empty(ns + 4)
+            x = np.empty(ns + self.n_u)
             x[:ns] = self._kicked(i, self.xi[i], o - float(self.omega_prev[i]))
             x[ns] = self.f0[i] * c[i]
             x[ns + 1] = self.f0[i] * sn[i]
@@ -206,11 +210,11 @@ class FtrIntegrator(OutputRateIntegrator):
         self.x = xo[:, :nn]
         self.theta = np.fmod(self.theta + self._one_step, 2 * np.pi)
         self.omega_prev = om.copy()
-        self.s = self.xi[:, :4].copy()
+        self.s = self.xi[:, :4]  # a view: a rebuild's re-reference of s moves xi
         return xo[None, :, nn], self.s[None].copy(), self.theta[None, :].copy()
 
     def _one_factors(self, i: int, om: float, noisy: bool):
-        """The factor of :meth:`_split` ``(ns + 4, ns + 2 m1)`` and the noise factor ``(r, ns + 2 m1)`` (or
+        """The factor of :meth:`_split` ``(ns + n_u, ns + 2 m1)`` and the noise factor ``(r, ns + 2 m1)`` (or
         None) at one rate: Taylor sums within the series (terms from the table of the open-loop one-period
         step, for the map's tolerance; the noise factor's series decays alike), the exact ones beyond."""
         mp = self.maps[i]
@@ -239,20 +243,21 @@ class FtrIntegrator(OutputRateIntegrator):
 
     def _series_blocks(self, i: int, nt: int):
         """The first ``nt`` Taylor terms of :meth:`_split` as GEMM right factors (cached): ``Phi_n`` in
-        column form ``(nt, ns ns)``, the state rows of ``u`` ``(4, nt ns)``, the head ``(ns + 4, nt 2 m1)``."""
+        column form ``(nt, ns ns)``, the state rows of ``u`` ``(n_u, nt ns)``, the head ``(ns + n_u, nt 2 m1)``."""
         key = ("ftr_blocks", i, nt)
         got = self._mat_cache.get(key)
         if got is None:
             ns, nd = self.lay["n_state"], self.lay["n_det"]
-            C = self._split(real_form(self.maps[i].series.coef[:nt, :, :nd]))  # (nt, ns + 4, ns + 2 m1)
+            C = self._split(real_form(self.maps[i].series.coef[:nt, :, :nd]))  # (nt, ns + n_u, ns + 2 m1)
             phi = np.swapaxes(C[:, :ns, :ns], 1, 2).reshape(nt, -1)
             got = self._mat_cache[key] = (np.ascontiguousarray(phi),
-                                          np.ascontiguousarray(np.moveaxis(C[:, ns:, :ns], 0, 1).reshape(4, -1)),
-                                          np.ascontiguousarray(np.moveaxis(C[:, :, ns:], 0, 1).reshape(ns + 4, -1)),
+                                          np.ascontiguousarray(np.moveaxis(C[:, ns:, :ns], 0, 1).reshape(self.n_u, -1)),
+                                          np.ascontiguousarray(np.moveaxis(C[:, :, ns:], 0, 1).reshape(ns + self.n_u,
+                                                                                                       -1)),
                                           C)
         return got
 
-    def _axis_ftr(self, i: int, o: np.ndarray, rot: np.ndarray, eta):
+    def _axis_ftr(self, i: int, o: np.ndarray, rot: np.ndarray, eta, extra=None):
         """Axis ``i`` over the batch: the states ``xi_{k+1} (n, n_s)`` and the heads ``(n, n_iir + 1)``.
 
         A held rate: one factor for the batch. Changing rates: every period's ``Phi_k``, right-hand side
@@ -261,10 +266,13 @@ class FtrIntegrator(OutputRateIntegrator):
         ns, m1 = self.lay["n_state"], self.n_iir + 1
         n = len(o)
         held = bool(np.all(o == o[0]))
-        u = np.empty((n, 4))  # F~ (re, im), f_c
+        u = np.zeros((n, self.n_u))  # F~ (re, im), f_c[, the tone's phasor]
         u[:, 0] = self.f0[i] * rot.real
         u[:, 1] = self.f0[i] * rot.imag
         u[:, 2:4] = (o**2)[:, None] * self._cfxs[i][None]
+        if extra is not None:  # the environment's constant forces, then the tone
+            u[:, 2:4] += extra[:, :2]
+            u[:, 4:] = extra[:, 2:2 + self.n_u - 4]
         dW = np.diff(np.concatenate([[self.omega_prev[i]], o]))
         eul, xs = self._euler[i], self._xs[i]
         x0 = self.xi[i]
@@ -297,7 +305,7 @@ class FtrIntegrator(OutputRateIntegrator):
             noise = noise[:, self.lay["rows_split"]]
             rhs += noise[:, :ns]
         xs_all = block_solve(phi, rhs, x0)
-        cols = np.empty((n, ns + 4))  # xi_k^+, then u
+        cols = np.empty((n, ns + self.n_u))  # xi_k^+, then u
         cols[0, :ns] = x0
         cols[1:, :ns] = xs_all[:-1]
         if not held:

@@ -8,6 +8,18 @@ It designs each axis' PI gains from the model at the operating point, sets the r
 (:mod:`gyro_sim.emulator.ftr_carrier`), and gives the figures that change with the loop: the rate
 transfer and bandwidth, the exact published variance, the gains and the lock time.
 
+With the closed-loop drive the output-rate integrator is :mod:`gyro_sim.emulator.ftr_closed_loop`
+(the FTR map at each period's rate and NCO frequency). With the environment, a vibration tone or
+quadrature nulling, the operating point moves (:mod:`gyro_sim.emulator.real_device`) and the maps of
+each new point are FTR maps (:meth:`ForceRebalance.map_fn`) with the **gains kept as designed at
+construction**: they are the chip's digital constants, so a split or Q that moves with temperature
+leaves the pole cancellation imperfect, as in the electronics (the integral action still nulls the
+sense tone: the scale factor stays ``2 gamma_c omega_d a_d`` at the drive's own amplitude and frequency).
+Run-time mode matching is refused with FTR (:mod:`gyro_sim.emulator.config`): its pilot detector reads
+the sense response's dependence on the split, which the rebalance force does not have at steady
+state -- that independence is what FTR is for; match statically (``v_dc_sense_v`` from
+``gyro-sim modes --match``) instead.
+
 The rate transfer (a model figure; the emulated runs are exact) is the first-order loop with its
 delay, ``T(s) = omega_c e^{-s T_d} / (s + omega_c e^{-s T_d})``, times the rate LPF.
 """
@@ -18,9 +30,11 @@ import math
 import numpy as np
 
 from gyro_sim.emulator.figures import NUMERICAL_FLOOR_FS, sense_sidebands
-from gyro_sim.emulator.force_rebalance import check_bandwidth, design_gains
+from gyro_sim.emulator.force_rebalance import check_bandwidth, design_gains, ftr_layout, ftr_period_maps
 from gyro_sim.emulator.ftr_carrier import FtrCarrier
+from gyro_sim.emulator.ftr_closed_loop import FtrClosedLoopIntegrator
 from gyro_sim.emulator.ftr_integrator import FtrIntegrator, published_variance
+from gyro_sim.emulator.period_map import RateFrequencySeries
 from gyro_sim.validation import ParameterError
 
 __all__ = ["ForceRebalance"]
@@ -32,12 +46,9 @@ class ForceRebalance:
     def __init__(self, emu):
         cfg = emu.config
         real = emu._real
-        if real.tone is not None:
-            raise ParameterError("vibration_m_s2", cfg.vibration_m_s2,
-                                 "a vibration tone is not supported with sense_mode='force_rebalance' yet")
-        if getattr(emu, "_loops", None) is not None:
-            raise ParameterError("sense_mode", cfg.sense_mode, "force_rebalance with mode_matching or "
-                                 "quadrature_nulling is not supported yet")
+        if getattr(emu, "_loops", None) is not None and any(x is not None for x in emu._loops.mm):
+            raise ParameterError("mode_matching", cfg.mode_matching, "not with sense_mode='force_rebalance' "
+                                 "(the rebalance force does not depend on the split; match statically)")
         self.bandwidth_hz = float(cfg.ftr_bandwidth_hz)
         phase_err = real.phase_error_rad
         self.gains = []
@@ -53,19 +64,46 @@ class ForceRebalance:
         self.carrier = FtrCarrier(self.gains, self.kappa)
         self.emu = emu
 
-    @staticmethod
-    def check_run(temperature_k, acceleration_m_s2) -> None:
-        """An environment given to ``run`` is not supported with FTR yet: ``ParameterError``."""
-        for name, v in (("temperature_k", temperature_k), ("acceleration_m_s2", acceleration_m_s2)):
-            if v is not None:
-                raise ParameterError(name, "given", "an environment is not supported with "
-                                     "sense_mode='force_rebalance' yet")
+    def map_fn(self, i: int, model, force_sigma, pick_sigma: float, kappa: float):
+        """``fn(omegas, w=w_nominal)``: the exact FTR period maps of axis ``i``'s ``model`` (an operating
+        point the environment or a loop moved to) with the construction's gains, reference and tone."""
+        emu = self.emu
+        dm = emu.demod
+        tone = None if emu._tone is None else (emu._tone[0], emu._tone[1][i])
+        fs = np.asarray(force_sigma, dtype=float)
 
-    def output_integrator(self, emu, rho_rad_s: float, rng):
-        """The output-rate integrator of ``emu`` (:class:`~gyro_sim.emulator.ftr_integrator.FtrIntegrator`)."""
-        return FtrIntegrator(emu.models, emu.w_drive_nominal, emu._f0_nominal, emu.h_s, emu.D, emu.R, emu.demod,
-                             emu.phi_ref, emu._force_sigma, emu._pick_sigma, rho_rad_s, self.gains, self.kappa,
-                             rng=rng)
+        def fn(omegas, w=float(emu.w_drive_nominal[i])):
+            return ftr_period_maps(model, omegas, w, emu.h_s, emu.D, emu.R, dm._h_blocks, dm._Gam_T, dm._out_u,
+                                   float(emu.phi_ref[i]), fs, float(pick_sigma), self.gains[i],
+                                   feedthrough_m_per_n=float(kappa), tone=tone)
+        return fn
+
+    def output_integrator(self, emu, rho_rad_s: float, rng, closed: bool | None = None):
+        """The output-rate integrator of ``emu``: :class:`~gyro_sim.emulator.ftr_integrator.FtrIntegrator`
+        (open-loop drive) or :class:`~gyro_sim.emulator.ftr_closed_loop.FtrClosedLoopIntegrator`."""
+        closed = emu._closed if closed is None else closed
+        if not closed:
+            return FtrIntegrator(emu.models, emu.w_drive_nominal, emu._f0_nominal, emu.h_s, emu.D, emu.R, emu.demod,
+                                 emu.phi_ref, emu._force_sigma, emu._pick_sigma, rho_rad_s, self.gains, self.kappa,
+                                 rng=rng, tone=emu._tone)
+        cfg = emu.config
+        rho_w = 2.5 * max(abs(2 * np.pi * cfg.pll_start_offset_hz), 2 * np.pi * 5.0)
+        loop = {"w_start": emu._w_start.copy(), "k_pll": emu._k_pll, "f0_start": emu._f0_nominal.copy(),
+                "target_m": emu.drive_target_m, "agc_gain": cfg.agc_gain, "lock_phase_rad": cfg.lock_phase_tol_rad,
+                "lock_amplitude_fraction": cfg.lock_amplitude_tol_fraction}
+        shared = {}
+
+        def fn_factory(i, m):
+            key = (emu._real._dev_keys[i], None if emu._tone is None else tuple(emu._tone[1][i]))
+            if key not in shared:
+                fn = self.map_fn(i, m, emu._force_sigma[i], emu._pick_sigma[i], self.kappa[i])
+                fn2 = (lambda om, w, fn=fn: fn(om, w))
+                shared[key] = (fn2, RateFrequencySeries(fn2, float(emu.w_drive_nominal[i]), rho_rad_s, rho_w))
+            return shared[key]
+        lay = ftr_layout(emu.demod.K, emu.demod._n_iir, emu._tone is not None)
+        return FtrClosedLoopIntegrator(emu.models, emu.w_drive_nominal, emu.h_s, emu.D, emu.R, emu.demod, emu.phi_ref,
+                                       emu._force_sigma, emu._pick_sigma, loop=loop, rho_rad_s=rho_rad_s,
+                                       rho_w_rad_s=rho_w, rng=rng, fn_factory=fn_factory, n_det=lay["n_det"], lay=lay)
 
     def status_values(self, emu) -> dict:
         """``/diagnostics`` values (strings): the mode, bandwidth, crossover, lock time and lock state (the
@@ -88,9 +126,9 @@ class ForceRebalance:
     def figures(self, emu, fig: dict) -> dict:
         """The figures that the loop changes (merged over :func:`~gyro_sim.emulator.figures.compute_figures`)."""
         integ = emu._out_int if isinstance(emu._out_int, FtrIntegrator) else None
-        if integ is None and emu.config.physics_noise:
+        if integ is None and emu.config.physics_noise:  # at lock, the closed loop's map is the open loop's at w_0
             integ = self.output_integrator(emu, max(4.0 * (emu.config.errors.measurement_range_rad_s or 35.0), 100.0),
-                                           None)
+                                           None, closed=False)
         if emu.config.physics_noise and integ is not None:
             var_phys = np.array([published_variance(integ.maps[i], integ.lay, emu.demod, float(emu.w_drive_nominal[i]),
                                                     emu.dt_s, float(emu.scale_factor[i])) for i in range(emu.n_axes)])

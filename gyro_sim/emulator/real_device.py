@@ -39,6 +39,7 @@ import math
 import numpy as np
 
 from gyro_sim.emulator.axis_maps import AxisMaps
+from gyro_sim.emulator.closed_loop_fast import SeriesCache, model_key
 from gyro_sim.emulator.environment import ThermalLag, ToneClock, plane_accelerations, rebuild_points, tone_planes
 from gyro_sim.emulator.epochs import Epoch, held_epochs
 from gyro_sim.emulator.operating_point import OperatingPointTable, accelerated_model
@@ -142,6 +143,7 @@ class RealDevice:
         self._dev_keys = [repr(d) for d in emu.devices]  # like devices share tables and maps
         self._drift = None  # (a, 2) static point's drift force per kelvin at the operating point
         self.rebuilds = 0
+        self._series_cache = SeriesCache()  # the closed loop's operating points seen twice
         self.kappa = np.array([self.kappa_m_per_n(m) for m in emu.models])
         if self.phase_error_rad:
             emu.phi_ref = emu.phi_ref + self.phase_error_rad
@@ -170,6 +172,8 @@ class RealDevice:
 
     def _map_fn(self, i: int, model, force_sigma, pick_sigma, noise: bool = True):
         emu = self.emu
+        if getattr(emu, "_ftr", None) is not None:  # force-to-rebalance: its maps, the construction's gains
+            return emu._ftr.map_fn(i, model, force_sigma, pick_sigma, self.kappa_m_per_n(model))
         dm = emu.demod
         tone = None if self.tone is None else (self.tone[0], self.tone[1][i])
         kappa = self.kappa_m_per_n(model)
@@ -411,12 +415,14 @@ class RealDevice:
         emu = self.emu
         rank, n_rows = integ._r_noise, integ.maps[0].n_rows
         rho = getattr(integ.maps[0], "_rho", None) or integ.maps[0].series.rho_rad_s  # not building a series
-        n_det = n_det_columns(self.tone is not None)
+        ftr = getattr(emu, "_ftr", None) is not None  # FTR: exact maps of each point (no temperature windows)
+        n_det = integ.lay["n_det"] if ftr else n_det_columns(self.tone is not None)
         shared = {}
         maps = []
         for i, m in enumerate(emu.models):
             key = (self._dev_keys[i], self._tone_key(i), tuple(planes[i]))
-            if key not in shared and T != float(emu.config.temperature_k) and getattr(emu, "_loops", None) is None:
+            if (key not in shared and T != float(emu.config.temperature_k) and getattr(emu, "_loops", None) is None
+                    and not ftr):
                 shared[key] = ThermalAxisMaps(self._map_table(integ, i, planes[i]), T, n_det, rank, n_rows)
             elif key not in shared:
                 fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
@@ -445,6 +451,7 @@ class RealDevice:
         integ._mat_cache = {k: v for k, v in integ._mat_cache.items()  # the LPF's own terms stay
                             if k == "lpf" or (isinstance(k, tuple) and k[0] == "lpf_pow")}
         integ._one_key = None
+        integ._one_ftr = {}  # FTR's one-period factors
         integ._ser_cache = {}
         integ._ser_max = -1.0  # held rates from the exact map; the series from the third distinct rate on
         integ._lazy_rates = 0
@@ -460,10 +467,15 @@ class RealDevice:
         return self._map_fn(i, m, fs, ps, noise=noisy), terms
 
     def _swap_closed(self, integ, dxs, fpv, force_sigma, pick_sigma) -> None:
-        for i, m in enumerate(self.emu.models):
+        emu = self.emu
+        for i, m in enumerate(emu.models):
             fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
-            integ._fns[i] = (lambda om, w, fn=fn: fn(om, w))
-            integ.series[i] = None  # each period's exact map at its own rate and NCO frequency
+            integ._fns[i] = fn2 = (lambda om, w, fn=fn: fn(om, w))
+            # exact maps per period at a first visit, the point's series from its second (closed_loop_fast)
+            key = model_key(m, float(force_sigma[i][0]), float(force_sigma[i][1]), float(pick_sigma[i]),
+                            float(emu.phi_ref[i]), self._tone_key(i), float(self.kappa_m_per_n(m)), integ.noisy)
+            integ.series[i] = self._series_cache.get(key, fn2, float(m.natural_frequencies_rad_s()[0]), *integ.rho)
+        integ.two_pass = True
         self._device_terms(integ)
         integ.f0 = integ.f0 * fpv
         integ.s[:, :2] += dxs
@@ -482,6 +494,8 @@ class RealDevice:
         emu._bcast = {}
         emu._vp_last = emu._cur_stack["Vp"].copy()
         emu._z = np.einsum("aij,aj->ai", emu._cur_stack["Wp"], s)
+        if getattr(emu, "_ftr", None) is not None:  # the FTR reference keeps its own state
+            emu._ftr.carrier.rebuilt(emu, dxs)
 
     def status_values(self) -> dict:
         """The device's state for ``/diagnostics``: temperature, both natural frequencies and Q (first axis)."""
@@ -504,7 +518,7 @@ class RealDevice:
     def _epochs_ok(self, w: np.ndarray) -> bool:
         integ = self.emu._out_int
         return (integ is not None and hasattr(integ, "maps") and integ._xi_source is None and w.shape[0] > 1
-                and getattr(self.emu, "_loops", None) is None
+                and getattr(self.emu, "_loops", None) is None and getattr(self.emu, "_ftr", None) is None
                 and bool(np.all(w == w[0])))
 
     #: periods per batch of the held-rate epochs path (as the engine's output-rate batches)

@@ -9,6 +9,8 @@ block standard error.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -140,8 +142,8 @@ def test_block_solve_is_the_recursion():
 def test_validation_names_the_field():
     with pytest.raises(ParameterError, match="sense_mode"):
         EmulatorConfig.make(sense_mode="closed")
-    with pytest.raises(ParameterError, match="sense_mode"):
-        EmulatorConfig.make(sense_mode="force_rebalance", drive_mode="closed_loop")
+    with pytest.raises(ParameterError, match="mode_matching"):  # the pilot reads a split FTR does not carry
+        EmulatorConfig.make(sense_mode="force_rebalance", mode_matching="auto")
     with pytest.raises(ParameterError, match="ftr_bandwidth_hz"):
         EmulatorConfig.make(ftr_bandwidth_hz=0.0)
     with pytest.raises(ParameterError, match="ftr_bandwidth_hz"):
@@ -149,14 +151,17 @@ def test_validation_names_the_field():
 
 
 def test_one_period_steps_equal_the_batch_noise_included():
-    """The node's one-period calls and one batch: the same equations and draws (period-major)."""
+    """The node's one-period calls and one batch: the same equations and draws (period-major). The two sum
+    the maps' series in different orders (one-period Taylor sums vs the batch's GEMMs and band solve):
+    rounding, carried by the lightly damped sense states, measured up to 1.1e-12 of the peak over these
+    50 periods, hence 1e-11."""
     cfg = EmulatorConfig.make(n_axes=3, **FTR)
     a, b = GyroEmulator(cfg, seed=6, _calibrate=False), GyroEmulator(cfg, seed=6, _calibrate=False)
     w = np.concatenate([np.zeros((10, 3)), 0.3 * np.sin(np.arange(30) / 5.0)[:, None] * np.ones(3),
                         np.full((10, 3), 0.2)])
     ya = a.run(w).rate_i_rad_s
     yb = np.concatenate([b.run(w[k:k + 1]).rate_i_rad_s for k in range(len(w))])
-    assert np.allclose(ya, yb, rtol=0, atol=1e-12 * np.abs(ya).max())
+    assert np.allclose(ya, yb, rtol=0, atol=1e-11 * np.abs(ya).max())
 
 
 def test_carrier_reference_noise_has_the_published_variance():
@@ -170,3 +175,55 @@ def test_carrier_reference_noise_has_the_published_variance():
     sq = ((y - y.mean()) ** 2).reshape(30, -1).mean(axis=1)
     ratio, se = sq.mean() / var, sq.std(ddof=1) / np.sqrt(len(sq)) / var
     assert abs(ratio - 1) < 4 * se
+
+
+SKEW = DeviceParams(cross_section_skew_rad=math.radians(0.01))
+
+
+@pytest.mark.parametrize("drive_mode, n", [("closed_loop", 120), ("open_loop", 120)])
+def test_every_effect_at_once_output_rate_equals_carrier(drive_mode, n):
+    """FTR with the drive mode, skew, phase error, feedthrough, physical damping, a 6 K/s temperature ramp,
+    1 g with a 2 m/s^2 step and a vibration tone at once: the output-rate maps (with the closed-loop
+    drive, the FTR map at each period's NCO frequency) and the carrier reference (every sample and
+    controller step, the PLL/AGC on its own state) agree to 1e-9 of full scale through > 20 rebuilds of
+    the operating point, noise-free (measured ~1e-11)."""
+    kw = dict(n_axes=1, device=SKEW, demod_phase_error_rad=1e-3, feedthrough_capacitance_f=1e-15,
+              damping_model="physical", package_pressure_pa=100.0, vibration_m_s2=0.5, vibration_axis="y",
+              thermal_time_constant_s=0.3, drive_mode=drive_mode, noise="off", **FTR)
+    new = GyroEmulator(EmulatorConfig.make(**kw), seed=0, _calibrate=False)
+    ref = GyroEmulator(EmulatorConfig.make(**kw, fidelity="carrier"), seed=0, _calibrate=False)
+    t = np.arange(n) / 400.0
+    w = np.where(t > 0.1, 1.0, 0.0)[:, None] + 2.0 * np.sin(2 * np.pi * 3 * t)[:, None]
+    T = 300.0 + 6.0 * t
+    acc = np.zeros((n, 3))
+    acc[:, 2] = 9.81
+    acc[n // 2:, 1] = 2.0
+    a, b = new.run(w, temperature_k=T, acceleration_m_s2=acc), ref.run(w, temperature_k=T, acceleration_m_s2=acc)
+    assert new._real.rebuilds == ref._real.rebuilds > 20
+    fs = new.config.errors.measurement_range_rad_s
+    assert np.max(np.abs(a.rate_i_rad_s - b.rate_i_rad_s)) < 1e-9 * fs
+    assert np.max(np.abs(a.quadrature_rad_s - b.quadrature_rad_s)) < 1e-9 * fs
+    assert np.max(np.abs(a.drive_amplitude_m - b.drive_amplitude_m)) < 1e-9 * new.drive_amplitude_m[0]
+    assert np.max(np.abs(a.drive_frequency_hz - b.drive_frequency_hz)) < 1e-9 * new.w_drive_nominal[0]
+    if drive_mode == "closed_loop":  # the PLL moved the NCO
+        assert np.ptp(a.drive_frequency_hz) > 1.0
+
+
+def test_quadrature_nulling_with_ftr():
+    """Nulling reads the FTR quadrature channel (the rebalance force's quadrature part,
+    ``-(k_vw + k_q) / (2 gamma_c w)`` as open loop): it falls below 1 % of its unnulled value
+    (-19.7 rad/s for a 0.01 deg skew) and the bias from a 1 mrad phase error by the same factor; the
+    carrier reference runs the same windows and rebuilds (1e-9 of full scale)."""
+    kw = dict(n_axes=1, noise="off", device=SKEW, demod_phase_error_rad=1e-3, **FTR)
+    off = GyroEmulator(EmulatorConfig.make(**kw), seed=0, _calibrate=False).run(np.zeros((200, 1)))
+    on = GyroEmulator(EmulatorConfig.make(quadrature_nulling="on", **kw), seed=0, _calibrate=False)
+    car = GyroEmulator(EmulatorConfig.make(quadrature_nulling="on", fidelity="carrier", **kw), seed=0,
+                       _calibrate=False)
+    a, b = on.run(np.zeros((260, 1))), car.run(np.zeros((260, 1)))
+    assert on._loops.rebuilds == car._loops.rebuilds > 3
+    fs = on.config.errors.measurement_range_rad_s
+    assert np.max(np.abs(a.rate_i_rad_s - b.rate_i_rad_s)) < 1e-9 * fs
+    q0, b0 = off.quadrature_rad_s[-1, 0], off.rate_i_rad_s[-1, 0]
+    assert abs(q0) > 19.0 and abs(b0) > 1e-2  # the unnulled quadrature and its phase-error bias
+    assert abs(a.quadrature_rad_s[-1, 0]) < 0.01 * abs(q0)
+    assert abs(a.rate_i_rad_s[-1, 0]) < 0.01 * abs(b0)
