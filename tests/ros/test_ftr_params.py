@@ -14,8 +14,8 @@ def test_ftr_rows_map_onto_the_core_fields():
 
 
 @pytest.mark.parametrize("values, match", [({"ftr_bandwidth_hz": 0.0}, r"^ftr_bandwidth_hz=0\.0: must be > 0"),
-                                           ({"sense_mode": "force_rebalance", "drive_mode": "closed_loop"},
-                                            r"^sense_mode='force_rebalance': .*drive_mode='open_loop'")])
+                                           ({"sense_mode": "force_rebalance", "mode_matching": "auto"},
+                                            r"^mode_matching='auto': only with sense_mode='open_loop'")])
 def test_rejections_name_the_ros_parameter(values, match):
     with pytest.raises(ValueError, match=match):
         build_config(values)
