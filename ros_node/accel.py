@@ -17,8 +17,10 @@ The truth is the specific force the node already takes for the gyro's g-sensitiv
 (``acceleration_input``, :mod:`ros_node.environment`): the ``linear_acceleration`` of the
 ``imu_truth`` input (``input_type:=imu``) or ``accel_cmd``; so ``accel_model`` other than ``none``
 needs one of them. REP-103 body frame (x forward, y left, z up): at rest on the ground it reads
-``+9.81`` on z, which comes out on z. The value is held between messages, like the environment's,
-and every output period of a tick takes the latest one.
+``+9.81`` on z, which comes out on z. The truth of each output period is the environment's hold:
+the mean of the input over the period, which conserves the velocity change as the rate's hold
+conserves the angle (:meth:`NodeEnvironment.period_accel <ros_node.environment.NodeEnvironment.period_accel>`;
+the latest value for the whole tick until the pacer hands the environment its periods).
 
 Seeding: the model's streams come from ``SeedSequence(seed, spawn_key=(ACCEL_STREAM,))``
 (:func:`gyro_sim.emulator.errors.accel.accel_seed`), never the gyro emulator's: one node seed
@@ -148,11 +150,12 @@ class NodeAccelerometer:
         """``(measured rows, truth rows)`` for the next ``n`` output periods (lists of 3, m/s^2), or None."""
         if not self.enabled:
             return None
-        truth = [tuple(self.node._env.accel)] * n
+        rows = self.node._env.period_accel(n)  # (n, 3): each period's mean (ros_node.environment)
+        truth = rows.tolist()
         if self.model is None:  # passthrough
             return truth, truth
         try:
-            meas = self.model.apply(np.array(truth, dtype=float), self.fs_hz).tolist()
+            meas = self.model.apply(np.asarray(rows, dtype=float), self.fs_hz).tolist()
         except Exception as exc:  # noqa: BLE001 - never stops /imu (the environment keeps the truth finite)
             self.failures += 1
             self.node.get_logger().error(f"accelerometer model failed ({exc!r}): the truth published for "

@@ -133,3 +133,65 @@ def test_a_failing_disk_stops_the_recording_and_counts_what_was_not_recorded(tmp
     assert st["state"] == "failed" and st["recorded"] == 30
     assert st["recorded"] + st["not_recorded"] == 1000 + 10
     assert fake.closed_calls >= 1
+
+
+class _Node:
+    """What NodeEnvironment and NodeAccelerometer use of the node: its clock and logger (no ROS)."""
+
+    def __init__(self):
+        self.now = 0
+        self._env = None
+
+    def _now_ns(self):
+        return self.now
+
+    def get_logger(self):
+        return self
+
+    def warn(self, *a, **k):
+        pass
+
+
+def _a(x, y, z):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(linear_acceleration=SimpleNamespace(x=x, y=y, z=z))
+
+
+def test_acceleration_truth_is_the_velocity_conserving_period_mean():
+    """The accelerometer's truth (and the gyro's g input) per output period is the mean of the held
+    acceleration input over the period, by the rate's own code (ros_node.environment): checked against
+    the independent integral above, and the velocity change over the whole run is conserved."""
+    from ros_node.accel import NodeAccelerometer, accel_base
+    from ros_node.environment import NodeEnvironment
+
+    node = _Node()
+    env = node._env = NodeEnvironment(node, {"temperature_k": 300.0, "acceleration_input": "imu"})
+    acc = NodeAccelerometer(node, {"accel_model": "passthrough", "acceleration_input": "imu", "input_type": "imu",
+                                   "rate_hz": 400.0, "seed": 0}, accel_base(""))
+    env.from_imu(_a(0.0, 0.0, 9.81), rx_ns=-1)  # before the first tick: the held value, nothing queued
+    assert env.period_accel(2).tolist() == [[0.0, 0.0, 9.81]] * 2 and env.run_kwargs()["acceleration_m_s2"] == \
+        (0.0, 0.0, 9.81)
+    assert env.take_periods(*_periods(-1, 1), 0).tolist() == [[0.0, 0.0, 9.81]]  # the first tick: queued from here
+    rng = np.random.default_rng(7)
+    events = sorted((int(t), tuple(rng.normal(0, 3, 3))) for t in rng.uniform(0, 40 * _T, 90))
+    held0 = (0.0, 0.0, 9.81)
+    got, truth = [], []
+    i = 0
+    for k0, n in ((0, 1), (1, 4), (5, 1), (6, 20), (26, 14)):  # one-period ticks and catch-up batches
+        s, e = _periods(k0, n)
+        while i < len(events) and events[i][0] <= e[-1]:  # the inputs received before this tick
+            env.from_imu(_a(*events[i][1]), rx_ns=events[i][0])
+            i += 1
+        got.append(env.take_periods(s, e, e[-1]).copy())
+        assert np.array_equal(env.run_kwargs()["acceleration_m_s2"], got[-1])  # the gyro's g input
+        truth += acc.measure(n)[1]  # the accelerometer's truth rows
+    got = np.concatenate(got)
+    assert np.array_equal(np.array(truth), got)
+    held, rest = held0, events
+    for k in range(40):
+        want, held = _integral(rest, held, k * _T, (k + 1) * _T)
+        rest = [(t, w) for t, w in rest if t > (k + 1) * _T]
+        assert np.allclose(got[k], want / _T, rtol=0, atol=1e-12), k
+    dv, _ = _integral(events, held0, 0, 40 * _T)  # velocity change over the run (m/s * ns)
+    assert np.allclose(got.sum(0) * _T, dv, rtol=1e-12, atol=1e-6)
