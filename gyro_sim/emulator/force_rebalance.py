@@ -105,6 +105,7 @@ full scale, tested, with the real-device errors on).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -192,6 +193,12 @@ def check_bandwidth(bandwidth_hz: float, f_mid_hz: float, delay_s: float) -> Non
 
 
 def ftr_layout(K: int, n_iir: int, tone: bool) -> dict:
+    """Row and column layout of :func:`ftr_period_maps` (a fresh dict of the cached one; :func:`_layout`)."""
+    return dict(_layout(int(K), int(n_iir), bool(tone)))
+
+
+@functools.lru_cache(maxsize=16)
+def _layout(K: int, n_iir: int, tone: bool) -> dict:
     """Row and column layout of :func:`ftr_period_maps`.
 
     Columns (real inputs): ``s`` (4), ``Re F~, Im F~``, ``f_c`` (2), the tone ``(Re V, Im V)`` if any,
@@ -316,16 +323,12 @@ def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, f
         npk[n_det + 4 * R + 2 * j + 1] = 1j * sigma_pick_m
         A = npk + ft  # a w-free complex coefficient row
         ph2 = 2.0 * (kh + tau_step * j)
-        beta = _cmul(0.5 * rot_ref, (fir_blocks @ np.cos(ph2), -(fir_blocks @ np.sin(ph2))))  # rot/2 S2 e^{-2iwtau_j}
-        for b in range(K):
-            m_out = j + K - 1 - b
-            wr = np.einsum("nk,nkc->nc", W_re[:, b], X)
-            wi = np.einsum("nk,nkc->nc", W_im[:, b], X)
-            dr, di = _pmul(rho, (wr, wi))
-            al = 0.5 * rot_ref * S0[b]  # const = al A + beta_b conj(A), as a pair
-            br, bi = beta[0][b], beta[1][b]
-            c_re[:, m_out] += dr + (al.real + br) * A.real + (bi - al.imag) * A.imag
-            c_im[:, m_out] += di + (al.imag + bi) * A.real + (al.real - br) * A.imag
+        br, bi = _cmul(0.5 * rot_ref, (fir_blocks @ np.cos(ph2), -(fir_blocks @ np.sin(ph2))))  # rot/2 S2 e^{-2iwt_j}
+        dr, di = _pmul(rho, (W_re @ X, W_im @ X))  # (N, K, n_in): every block's FIR rows at once
+        al = 0.5 * rot_ref * S0  # const = al A + beta_b conj(A), as a pair (K, n_in)
+        m_out = j + K - 1 - np.arange(K)  # block b feeds the output j + K - 1 - b
+        c_re[:, m_out] += dr + ((al.real + br)[:, None] * A.real + (bi - al.imag)[:, None] * A.imag)[None]
+        c_im[:, m_out] += di + ((al.imag + bi)[:, None] * A.real + (al.real - br)[:, None] * A.imag)[None]
         # mid-rate point j: c_j is complete -> integrator, force for interval j + 1, rate channel input
         z, G = _controller(gains, (c_re[:, j], c_im[:, j]), z, gam[j], g_out[j], head_re, head_im)
         X = np.einsum("nij,njc->nic", E_D, X)

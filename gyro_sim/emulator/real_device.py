@@ -415,14 +415,13 @@ class RealDevice:
         emu = self.emu
         rank, n_rows = integ._r_noise, integ.maps[0].n_rows
         rho = getattr(integ.maps[0], "_rho", None) or integ.maps[0].series.rho_rad_s  # not building a series
-        ftr = getattr(emu, "_ftr", None) is not None  # FTR: exact maps of each point (no temperature windows)
+        ftr = getattr(emu, "_ftr", None) is not None  # FTR: its maps' own input columns
         n_det = integ.lay["n_det"] if ftr else n_det_columns(self.tone is not None)
         shared = {}
         maps = []
         for i, m in enumerate(emu.models):
             key = (self._dev_keys[i], self._tone_key(i), tuple(planes[i]))
-            if (key not in shared and T != float(emu.config.temperature_k) and getattr(emu, "_loops", None) is None
-                    and not ftr):
+            if key not in shared and T != float(emu.config.temperature_k) and getattr(emu, "_loops", None) is None:
                 shared[key] = ThermalAxisMaps(self._map_table(integ, i, planes[i]), T, n_det, rank, n_rows)
             elif key not in shared:
                 fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
