@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ros_node.harness import GyroSimNodeError, ImuSamples, finite3, ros_args, signal_name
+from gyro_sim.testing import ImuSamples
+from ros_node.fixture_params import GyroSimNodeError, check_params, finite3, ros_args, signal_name
 from ros_node.timing import grid_fraction
 
 _NS = 1_000_000_000
@@ -331,8 +332,6 @@ class NodeHandle:
         __tracebackhide__ = True  # pytest: the failure points at the test's line
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
-
-        from ros_node.harness import check_params
 
         checked = check_params(values, where="set_params")
         if not checked:

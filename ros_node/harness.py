@@ -2,17 +2,16 @@
 
 :class:`Harness` is one test's ROS side: its own DDS domain (leased, see :class:`DomainLease`), an
 rclpy context and node in the test process, and the node processes it started. :class:`NodeHandle`
-is what the fixture returns for one node. Nothing here spins in the background: every call spins
+is what the fixture returns for one node. Imports read one way: this module -> :mod:`ros_node.handle`
+-> :mod:`ros_node.fixture_params` (the error, the parameter checks and the node's arguments, which both
+use). Nothing here spins in the background: every call spins
 the test's executor until what it waits for has arrived, so callbacks run only inside calls, in the
 test's thread.
 """
 from __future__ import annotations
 
 import fcntl
-import json
-import math
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -20,7 +19,13 @@ import time
 from pathlib import Path
 
 from gyro_sim.testing import ImuSamples  # noqa: F401 - re-exported: the handle returns these
-from ros_node import params as P
+from ros_node.fixture_params import (  # noqa: F401 - re-exported (the fixture's API)
+    GyroSimNodeError,
+    check_params,
+    parse_param_option,
+    ros_args,
+)
+from ros_node.handle import NodeHandle
 
 __all__ = ["GyroSimNodeError", "ImuSamples", "Harness", "DomainLease", "ros_env", "check_params", "ros_args"]
 
@@ -28,17 +33,6 @@ _NS = 1_000_000_000
 #: DDS domains the harness leases: 215-232 first (above Linux's ephemeral ports, and away from the
 #: 1-100 that ad-hoc test harnesses pick), then 1-101; never 0, the default every ROS install shares
 DOMAIN_IDS = tuple(range(215, 233)) + tuple(range(1, 102))
-_SPECS = {s.name: s for s in P.PARAMETERS}
-#: parameters the fixture sets itself (``lockstep`` owns ``use_sim_time``)
-_RESERVED = {"use_sim_time": "use lockstep=True to run the node on a harness-owned /clock",
-             "lifecycle": "gyro_sim_node starts plain nodes (it waits for the first /imu)"}
-
-
-class GyroSimNodeError(AssertionError):
-    """A node under test misbehaved (exited, did not answer in time, rejected a command). One clear message.
-
-    An ``AssertionError``, so pytest reports it as a test failure, not an internal error.
-    """
 
 
 # ------------------------------------------------------------------ environment
@@ -109,65 +103,6 @@ def node_command() -> list[str]:
     return [sys.executable, "-m", "ros_node.node"]
 
 
-# ------------------------------------------------------------------ parameters
-def check_params(values: dict, where: str = "gyro_sim_node") -> dict:
-    """Node parameters ``{name: value}`` checked against the node's table; typed values (floats as floats).
-
-    Raises ValueError (one line) for an unknown name, a reserved one or a bad value.
-    """
-    out = {}
-    for name, value in values.items():
-        if name in _RESERVED:
-            raise ValueError(f"{where}: {name} is set by the fixture ({_RESERVED[name]})")
-        spec = _SPECS.get(name)
-        if spec is None:
-            raise ValueError(f"{where}: unknown node parameter {name!r} (`python -m ros_node.params` lists them; "
-                             "dotted names go as **{'errors.arw': ...})")
-        if spec.type is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        value = P.normalize(spec, value)
-        try:
-            P.check_value(spec, value)
-        except ValueError as exc:
-            raise ValueError(f"{where}: {exc}") from None
-        out[name] = value
-    return out
-
-
-def parse_param_option(text: str) -> tuple[str, object]:
-    """``NAME=VALUE`` of ``--gyro-sim-param`` (VALUE read as YAML, as ``-p NAME:=VALUE`` is); ValueError."""
-    import yaml
-
-    name, sep, raw = text.partition("=")
-    name = name.strip()
-    if not sep or not name:
-        raise ValueError(f"--gyro-sim-param {text!r}: expected NAME=VALUE, e.g. rate_hz=200.0")
-    try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError as exc:
-        raise ValueError(f"--gyro-sim-param {text!r}: VALUE is not YAML ({' '.join(str(exc).split())})") from None
-    spec = _SPECS.get(name)
-    if spec is not None and spec.type is str and not isinstance(value, str) and spec.yaml_bools is None:
-        value = raw.strip()  # e.g. frame_id=123: a string parameter takes the text
-    return name, check_params({name: value}, where="--gyro-sim-param")[name]
-
-
-def ros_args(values: dict) -> list[str]:
-    """``-p name:=value`` for checked values, typed as the node declares them (strings quoted)."""
-    out = []
-    for name, v in values.items():
-        if isinstance(v, bool):
-            text = "true" if v else "false"
-        elif isinstance(v, float):
-            text = repr(v)
-        elif isinstance(v, int):
-            text = str(v)
-        else:
-            text = json.dumps(str(v))  # a YAML double-quoted scalar: rcl reads it as a string
-        out += ["-p", f"{name}:={text}"]
-    return out
-
-
 # ------------------------------------------------------------------ the test's ROS side
 class Harness:
     """One test's ROS side: leased domain, rclpy context, test node and executor, node processes.
@@ -221,8 +156,6 @@ class Harness:
     def start(self, params: dict, lockstep: bool = False, namespace: str | None = None, ready: bool = True):
         """Start one node process; returns its :class:`ros_node.handle.NodeHandle` once it is ready."""
         __tracebackhide__ = True  # pytest: the failure points at the test's line
-        from ros_node.handle import NodeHandle
-
         values = check_params({**self.defaults, **params})
         i = len(self.handles)
         ns = _namespace(f"/gyro_sim_{i}" if namespace is None and i else (namespace or ""))
@@ -324,24 +257,3 @@ def _namespace(ns: str) -> str:
             raise ValueError(f"gyro_sim_node: namespace {ns!r}: ROS names are letters, digits and '_', "
                              "not starting with a digit")
     return ns
-
-
-def signal_name(rc: int) -> str:
-    """``"status 3"`` or ``"killed by SIGKILL"`` for a Popen return code."""
-    if rc is not None and rc < 0:
-        try:
-            return f"killed by {signal.Signals(-rc).name}"
-        except ValueError:
-            return f"killed by signal {-rc}"
-    return f"status {rc}"
-
-
-def finite3(x, y, z, what: str = "command") -> tuple[float, float, float]:
-    """Three finite floats (rad/s) or ValueError (one line)."""
-    try:
-        w = (float(x), float(y), float(z))
-    except (TypeError, ValueError):
-        raise ValueError(f"{what}({x!r}, {y!r}, {z!r}): rates must be numbers (rad/s)") from None
-    if not all(math.isfinite(c) for c in w):
-        raise ValueError(f"{what}({x!r}, {y!r}, {z!r}): rates must be finite (rad/s)")
-    return w

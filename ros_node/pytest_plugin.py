@@ -148,7 +148,7 @@ if _ROS:
                         help="longest single wait on a gyro_sim node before the test fails (default 120)")
 
     def pytest_configure(config):
-        from ros_node.harness import parse_param_option
+        from ros_node.fixture_params import parse_param_option
 
         params = {}
         for text in config.getoption("--gyro-sim-param") or ():

@@ -51,6 +51,37 @@ def test_core_never_names_the_ros_layer():
     assert offenders == []
 
 
+def _imported(path: Path) -> set[str]:
+    """Every module ``path`` imports (at any level of the file, relative imports resolved), and each
+    ``from M import N`` as ``M.N`` too (N may be a module)."""
+    import ast
+
+    pkg = list(path.relative_to(ROOT).with_suffix("").parts[:-1])
+    out = set()
+    for n in ast.walk(ast.parse(path.read_text())):
+        if isinstance(n, ast.Import):
+            out.update(a.name for a in n.names)
+        elif isinstance(n, ast.ImportFrom):
+            base = ".".join(pkg[:len(pkg) - n.level + 1] + ([n.module] if n.module else [])) if n.level \
+                else n.module
+            out.add(base)
+            out.update(f"{base}.{a.name}" for a in n.names)
+    return out
+
+
+#: module pairs that import each other no more (issue 19): each reads one way, first -> second
+ONE_WAY = [("gyro_sim/analysis/sweep_exec.py", "gyro_sim/analysis/sweep.py"),
+           ("ros_node/cli.py", "ros_node/replay.py"), ("ros_node/node.py", "ros_node/lifecycle.py"),
+           ("ros_node/harness.py", "ros_node/handle.py")]
+
+
+@pytest.mark.parametrize("first, second", ONE_WAY, ids=[f"{a.rsplit('/', 1)[1]}->{b.rsplit('/', 1)[1]}"
+                                                        for a, b in ONE_WAY])
+def test_import_pairs_read_one_way(first, second):
+    back = first[:-3].replace("/", ".")
+    assert back not in _imported(ROOT / second), f"{second} imports {back}: the pair is a circle again"
+
+
 def test_ros_commands_come_from_the_entry_point_group():
     from gyro_sim.cli import app
 
