@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from gyro_sim.emulator.output_rate import PeriodState
+from gyro_sim.emulator.closed_loop_fast import run_two_pass
+from gyro_sim.emulator.output_rate import OutputRateIntegrator, PeriodState
 from gyro_sim.emulator.period_map import N_FIXED, RateFrequencySeries, period_maps
 
 __all__ = ["ClosedLoopIntegrator"]
@@ -57,6 +58,10 @@ class ClosedLoopIntegrator(PeriodState):
     def __init__(self, models, w_nominal_rad_s, h_s, D, R, demod, phi_ref_rad, force_sigma_n, pick_sigma_m,
                  loop: dict, rho_rad_s: float, rho_w_rad_s: float, rng=None, fn_factory=None, n_det: int = N_FIXED):
         self.n_det = int(n_det)
+        #: a real device's maps: the two-pass stepping (:mod:`gyro_sim.emulator.closed_loop_fast`)
+        self.two_pass = fn_factory is not None
+        self._mat_cache = {}
+        self.rho = (float(rho_rad_s), float(rho_w_rad_s))
         self.models = list(models)
         self.n_axes = len(self.models)
         self.T_s = h_s * D * R
@@ -86,6 +91,8 @@ class ClosedLoopIntegrator(PeriodState):
             self.series.append(shared[key])
             self._fns.append(fn2)
         self._out_x = demod._out_x.astype(complex)
+        #: per axis after a rebuild: (SeriesCache, key, fn2, w0) of its operating point, None: its series is set
+        self.point = [None] * self.n_axes
         self.reset()
 
     def reset(self):
@@ -111,12 +118,24 @@ class ClosedLoopIntegrator(PeriodState):
     #: deterministic input columns of the maps (``N_FIXED``, more with a vibration tone)
     n_det = N_FIXED
 
+    # the LPF over a batch of periods in its exact modal form, as the open-loop integrator's
+    LPF_BLOCK = OutputRateIntegrator.LPF_BLOCK
+    _lpf_sections = OutputRateIntegrator._lpf_sections
+    _lpf_powers = OutputRateIntegrator._lpf_powers
+    _lowpass = OutputRateIntegrator._lowpass
+
     def run(self, omega: np.ndarray, extra=None):
         """Advance ``n`` periods; returns ``bb (n, a)``, ``s_end (n, a, 4)``, ``theta_end (n, a)``,
         ``w (n, a)`` (the NCO frequency of each period), ``locked (n, a)``.
 
         ``extra (n, a, n_det - 6)``: the real device's inputs per period (added constant forces on
         drive and sense, then the vibration tone's phasor), or None (today's device)."""
+        for i, p in enumerate(self.point):  # a rebuilt point: its series once its rented periods pay for it
+            if p is not None:
+                self.series[i] = p[0].get(p[1], p[2], p[3], *self.rho, periods=omega.shape[0])
+                self.point[i] = None if self.series[i] is not None else p
+        if self.two_pass and omega.shape[0] and all(s is not None for s in self.series):
+            return run_two_pass(self, omega, extra)
         n, a = omega.shape
         bb = np.empty((n, a), dtype=complex)
         s_end = np.empty((n, a, 4))

@@ -470,10 +470,11 @@ class RealDevice:
         for i, m in enumerate(emu.models):
             fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
             integ._fns[i] = fn2 = (lambda om, w, fn=fn: fn(om, w))
-            # exact maps per period at a first visit, the point's series from its second (closed_loop_fast)
+            # exact maps per period until the point has been rented long enough for its series (SeriesCache)
             key = model_key(m, float(force_sigma[i][0]), float(force_sigma[i][1]), float(pick_sigma[i]),
                             float(emu.phi_ref[i]), self._tone_key(i), float(self.kappa_m_per_n(m)), integ.noisy)
-            integ.series[i] = self._series_cache.get(key, fn2, float(m.natural_frequencies_rad_s()[0]), *integ.rho)
+            integ.series[i] = None
+            integ.point[i] = (self._series_cache, key, fn2, float(m.natural_frequencies_rad_s()[0]))
         integ.two_pass = True
         self._device_terms(integ)
         integ.f0 = integ.f0 * fpv

@@ -1,0 +1,283 @@
+r"""The closed-loop drive's output-rate stepping split into the part the loops need and the part they do not.
+
+:class:`~gyro_sim.emulator.closed_loop.ClosedLoopIntegrator` steps period ``k`` with the map
+``M(Omega_k, w_k)`` of its held rate and NCO frequency, ``y_k = M u_k``. Only the first four rows
+(the period-end mechanical state ``s_{k+1}``) feed back: the PLL and AGC read the drive pickoff
+envelope from ``s_{k+1}`` and set ``w_{k+1}`` and ``F_{0,k+1}``. The readout rows (the FIR head and
+tail projections of :mod:`gyro_sim.emulator.period_map`) and the LPF behind them are linear in the
+period's inputs and never feed back. So a run is done in two passes, with the same arithmetic
+meaning as one:
+
+1. **State pass**, period by period: with the bivariate series ``M = sum_{n,m} C_nm Omega^n d^m``
+   (``d = w - w0``; :class:`~gyro_sim.emulator.period_map.RateFrequencySeries`),
+   ``s_{k+1} = Re( sum_{n,m} Omega_k^n d_k^m C_nm[:4] ) u_k`` -- ``u_k`` is real (state, the drive
+   phasor's real and imaginary parts, constant forces, the unit normals ``xi_k`` of the noise), so
+   the real parts of the coefficients suffice. The coefficient stack of all ``n1 n2`` terms is one
+   ``(n1 n2, 4 cols)`` matrix per axis: two small products per period for all axes at once, then
+   the drive loops. The period's ``u_k``, the monomials ``z_k = (Omega_k^n d_k^m)`` and the carrier
+   phase ``theta_k`` are kept.
+2. **Readout pass**, all periods at once: ``r_k = e^{-i theta_k} z_k . (C[4:] u_k)`` -- one real GEMM
+   of the kept ``u`` against the stacked readout coefficients per block of periods -- then the FIR
+   tails carried into the next period and the LPF over the periods in its exact modal form
+   (:meth:`~gyro_sim.emulator.output_rate.OutputRateIntegrator._lowpass`).
+
+The numbers of terms ``(n1, n2)`` come from the series' own truncation rule
+(:meth:`~gyro_sim.emulator.period_map.RateFrequencySeries.terms`: the neglected terms below ``1e-16``
+of the map) at the batch's largest ``|Omega|`` and at a frequency bound ``b``: twice the largest
+``|d|`` at the batch start, at least ``0.02`` of the series' reach (the PLL's noise jitter of ``w``
+is ~0.1 rad/s, the bound ~3 rad/s), at most the reach. A period whose ``|d|`` leaves ``b`` (the
+start-up's pull-in, a re-tuned drive) or whose rate leaves the series' reach takes its full map as
+before (the series at its own terms, or the exact map) and its readout rows at once. With the rate
+held through a block of periods (:data:`READOUT_BLOCK`) the rate's powers are summed into the
+block's coefficients first (``n2`` terms instead of ``n1 n2``). The inputs known up front (constant
+forces, tone, the noise normals) reach the state rows through one GEMM per block; only the state
+and the drive phasor are applied per period, and the PLL/AGC rules run on floats per axis. The
+noise normals are drawn for the whole batch up front, period-major: the same stream as one draw per
+period. The result differs from the one-pass stepping by the order of the sums only (measured
+~2e-12 rad/s of the rate channel, 6e-14 of full scale, over 1200 noisy periods); the default device
+keeps the one-pass code (:mod:`gyro_sim.emulator.closed_loop`; pinned bit for bit), every real
+device's maps take this one.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["run_two_pass"]
+
+#: periods per block of the readout GEMM (bounds its temporaries)
+READOUT_BLOCK = 256
+
+
+def _stacks(integ, i: int, n1: int, n2: int, cols: int):
+    """Axis ``i``'s coefficient stacks for ``(n1, n2)`` terms and the first ``cols`` input columns, cached on
+    its series: the real state rows split by input, ``(6, n1 n2 4)`` for the state and drive phasor and
+    ``(cols - 6, n1 n2 4)`` for the rest, and the readout rows as interleaved real ``(cols, 2 n1 n2 rr)``."""
+    ser = integ.series[i]
+    cache = ser.__dict__.setdefault("_two_pass", {})
+    got = cache.get((n1, n2, cols))
+    if got is None:
+        c = ser.coef[:n1, :n2, :, :cols]  # (n1, n2, rows, cols)
+        st = np.moveaxis(c[:, :, :4].real, 3, 0).reshape(cols, -1)  # (cols, n1 n2 4)
+        rd = np.ascontiguousarray(np.moveaxis(c[:, :, 4:], 3, 0)).reshape(cols, -1)  # (cols, n1 n2 rr)
+        got = cache[(n1, n2, cols)] = (np.ascontiguousarray(st[:6]), np.ascontiguousarray(st[6:]), rd.view(float))
+    return got
+
+
+def _terms(integ, om_abs: np.ndarray, d_abs: np.ndarray):
+    """``(n1, n2, bound)`` for the batch: the series' terms at ``|Omega|`` max and the bound ``b``."""
+    n1 = n2 = 1
+    bound = np.empty(integ.n_axes)
+    for i, ser in enumerate(integ.series):
+        bound[i] = min(ser.max_dw_rad_s, max(2.0 * d_abs[i], 0.02 * ser.max_dw_rad_s))
+        t1, t2 = ser.terms(float(om_abs[i]), float(bound[i]))
+        n1, n2 = max(n1, t1), max(n2, t2)
+    return n1, n2, bound
+
+
+def _inputs(integ, omega, extra, cols: int):
+    """The periods' input vectors ``(n, a, cols)`` but the state and drive phasor (written per period)."""
+    n, a = omega.shape
+    nd = integ.n_det
+    U = np.zeros((n, a, cols))
+    U[:, :, 6:8] = (omega**2)[:, :, None] * integ._cfxs[None]
+    if extra is not None:
+        U[:, :, 6:8] += extra[:, :, :2]
+        U[:, :, 8:nd] = extra[:, :, 2:]
+    if cols > nd:
+        if integ._xi_source is not None:
+            U[:, :, nd:] = np.swapaxes(integ._xi_source(n), 0, 1)
+        else:
+            U[:, :, nd:] = integ.rng.standard_normal((n, a, cols - nd))
+    return U
+
+
+def run_two_pass(integ, omega: np.ndarray, extra=None):
+    """:meth:`ClosedLoopIntegrator.run <gyro_sim.emulator.closed_loop.ClosedLoopIntegrator.run>` in two
+    passes (module docstring); same arguments and returns."""
+    n, a = omega.shape
+    noise = integ.noisy or integ._xi_source is not None
+    cols = integ.series[0].coef.shape[3] if noise else integ.n_det
+    n1, n2, bound = _terms(integ, np.abs(omega).max(axis=0), np.abs(integ.w - np.array([s.w0 for s in integ.series])))
+    stacks = [_stacks(integ, i, n1, n2, cols) for i in range(a)]
+    U = _inputs(integ, omega, extra, cols)
+    Z = np.empty((n, a, n1 * n2))
+    th0 = np.empty((n, a))
+    rows_r = integ.series[0].coef.shape[2] - 4
+    R = np.empty((n, a, rows_r), dtype=complex)
+    slow = np.zeros(n, dtype=bool)
+    out = _state_pass(integ, omega, U, Z, th0, R, slow, stacks, n1, n2, bound, cols)
+    _readout_pass(integ, U, Z, th0, R, slow, stacks, n1, n2, omega)
+    nn = integ.n_iir
+    v = R[:, :, :nn + 1].copy()
+    v[0] += integ.tail
+    v[1:] += R[:-1, :, nn + 1:]
+    integ.tail = R[-1, :, nn + 1:].copy()
+    bb = integ._lowpass(np.ascontiguousarray(np.transpose(v, (1, 2, 0))))
+    return (bb,) + out
+
+
+def _state_pass(integ, omega, U, Z, th0, R, slow, stacks, n1, n2, bound, cols):
+    """Pass 1 (module docstring): the state and the drive loops, period by period; the inputs known up
+    front (constant forces, tone, noise) through the state rows per block of periods as one GEMM, the
+    drive loops' scalar rules per axis in floats."""
+    n, a = omega.shape
+    c6_full = np.stack([np.ascontiguousarray(x[0].T) for x in stacks])  # (a, n1 n2 4, 6)
+    pre_buf = np.empty((a, min(n, READOUT_BLOCK), n1 * n2 * 4))
+    s_end = np.empty((n, a, 4))
+    th_end = np.empty((n, a))
+    w_used = np.empty((n, a))
+    err_amp = np.empty((n, 2, a))
+    lp = integ.loop
+    target, agc, T = float(lp["target_m"]), float(lp["agc_gain"]), integ.T_s
+    w_start, k_pll = np.broadcast_to(lp["w_start"], (a,)).tolist(), np.broadcast_to(lp["k_pll"], (a,)).tolist()
+    w0 = np.array([x.w0 for x in integ.series])
+    max_om = np.array([x.max_rate_rad_s for x in integ.series])
+    om_pw = omega[:, :, None, None] ** np.arange(n1)[:, None]  # (n, a, n1, 1)
+    prev = np.concatenate([integ.omega_prev[None], omega[:-1]])
+    kick = np.any(omega != prev, axis=1)
+    m_pw = np.arange(n2)
+    fast_ok = np.all(np.abs(omega) <= max_om, axis=1)
+    s = integ.s.copy()
+    th, wl, f0, pint = integ.theta.tolist(), integ.w.tolist(), integ.f0.tolist(), integ.pll_int.tolist()
+    b_lo, b_hi = (w0 - bound).tolist(), (w0 + bound).tolist()
+    two_pi, cos, sin, hypot, atan2 = 2 * math.pi, math.cos, math.sin, math.hypot, math.atan2
+    ax = range(a)
+    for k in range(n):
+        j = k % READOUT_BLOCK
+        if j == 0:
+            blk = slice(k, min(n, k + READOUT_BLOCK))
+            held = bool(np.all(omega[blk] == omega[k]))
+            c6, pre, nz = _block_terms(stacks, c6_full, pre_buf, U[blk], omega[k], held, n1, n2)
+        if kick[k]:
+            s[:, 2:4] += (omega[k] - prev[k])[:, None] * np.einsum("aij,aj->ai", integ._euler, s[:, :2] + integ._xs)
+        u = U[k]
+        u[:, :4] = s
+        u[:, 4:6] = [(f0[i] * cos(th[i]), f0[i] * sin(th[i])) for i in ax]
+        th0[k] = th
+        w_used[k] = wl
+        if fast_ok[k] and all(b_lo[i] <= wl[i] <= b_hi[i] for i in ax):
+            z = Z[k]
+            if held:  # the rate's powers are in the block's coefficients: z = d^m
+                np.power((w_used[k] - w0)[:, None], m_pw, out=z[:, :n2])
+                zz = z[:, None, :n2]
+            else:
+                np.multiply(om_pw[k], (w_used[k] - w0)[:, None, None] ** m_pw, out=z.reshape(a, n1, n2))
+                zz = z[:, None, :]
+            q = np.matmul(c6, u[:, :6, None]).reshape(a, nz, 4)
+            q += pre[:, j].reshape(a, nz, 4)
+            s = np.matmul(zz, q)[:, 0]
+        else:  # the full map of the period, its readout rows at once
+            slow[k] = True
+            y = np.stack([integ._map(i, float(omega[k, i]), wl[i])[:, :cols] @ u[i] for i in ax])
+            R[k] = y[:, 4:] * np.exp(-1j * th0[k])[:, None]
+            s = np.ascontiguousarray(y[:, :4].real)
+        s_end[k] = s
+        sl = s.tolist()
+        for i in ax:  # the drive loops, as the carrier path: PLL on the phase, AGC on the amplitude
+            wi = wl[i]
+            t = (th[i] + wi * T) % two_pi
+            c, sn, v = cos(t), sin(t), sl[i][2] / wi
+            re, im = sl[i][0] * c - v * sn, -sl[i][0] * sn - v * c  # env = (q - i q'/w) e^{-i theta}
+            amp, e = hypot(re, im), atan2(re, -im)  # |env|, arg(i env)
+            th[i] = t
+            pint[i] += e * T
+            wl[i] = w_start[i] + k_pll[i] * pint[i]
+            f0[i] = max(f0[i] * (1.0 + agc * (target - amp) / target), 0.0)
+            err_amp[k, 0, i], err_amp[k, 1, i] = e, amp
+        th_end[k] = th
+    integ.s, integ.theta, integ.w, integ.f0, integ.pll_int = s, np.array(th), np.array(wl), np.array(f0), np.array(pint)
+    integ.omega_prev = omega[-1].copy()
+    locked = ((np.abs(err_amp[:, 0]) < lp["lock_phase_rad"])
+              & (np.abs(err_amp[:, 1] / target - 1) < lp["lock_amplitude_fraction"]))
+    return s_end, th_end, w_used, locked
+
+
+def _block_terms(stacks, c6_full, pre_buf, U_blk, om, held: bool, n1: int, n2: int):
+    """A block's state-row terms: the phasor/state coefficients ``c6 (a, nz 4, 6)``, the known inputs'
+    share ``pre (a, m, nz 4)`` and ``nz`` (``n2`` with the rate held through the block: its powers
+    summed into the coefficients, else ``n1 n2``)."""
+    a, m = U_blk.shape[1], U_blk.shape[0]
+    if not held:
+        for i in range(a):
+            np.matmul(U_blk[:, i, 6:], stacks[i][1], out=pre_buf[i, :m])
+        return c6_full, pre_buf, n1 * n2
+    c6 = np.empty((a, n2 * 4, 6))
+    pre = pre_buf.reshape(-1)[:a * pre_buf.shape[1] * n2 * 4].reshape(a, pre_buf.shape[1], n2 * 4)
+    for i in range(a):
+        p = float(om[i]) ** np.arange(n1)
+        c6[i] = np.tensordot(p, c6_full[i].reshape(n1, n2 * 4, 6), axes=1)
+        st = np.tensordot(p, stacks[i][1].reshape(-1, n1, n2 * 4), axes=([0], [1]))
+        np.matmul(U_blk[:, i, 6:], st, out=pre[i, :m])
+    return c6, pre, n2
+
+
+def _readout_pass(integ, U, Z, th0, R, slow, stacks, n1: int, n2: int, omega):
+    """Pass 2 (module docstring): the readout rows of the series periods, one GEMM per block and axis
+    (a rate held through the block: the coefficients summed over its powers first, ``n2`` terms)."""
+    fast = np.nonzero(~slow)[0]
+    rr = R.shape[2]
+    for b0 in range(0, len(fast), READOUT_BLOCK):
+        idx = fast[b0:b0 + READOUT_BLOCK]
+        m = len(idx)
+        for i in range(U.shape[1]):
+            rd = stacks[i][2]  # (cols, 2 n1 n2 rr)
+            om = omega[idx, i]
+            if np.all(om == om[0]):
+                rd = np.tensordot(float(om[0]) ** np.arange(n1), rd.reshape(-1, n1, 2 * n2 * rr), axes=([0], [1]))
+                P = (U[idx, i, :] @ rd).view(complex).reshape(m, n2, rr)
+                y = np.matmul(Z[idx, i, :n2][:, None, :], P)[:, 0]  # z[0, m] = d^m
+            else:
+                P = (U[idx, i, :] @ rd).view(complex).reshape(m, n1 * n2, rr)
+                y = np.matmul(Z[idx, i][:, None, :], P)[:, 0]
+            R[idx, i] = y * np.exp(-1j * th0[idx, i])[:, None]
+
+
+def model_key(model, *extra) -> bytes:
+    """A key of everything a model's period maps depend on (its numbers, exactly) and ``extra``."""
+    parts = [repr(model.op).encode(), repr(extra).encode()]
+    for name in ("mass_kg", "stiffness_bending_n_m", "stiffness_electrostatic_n_m", "centrifugal_kg", "damping_n_s_m",
+                 "euler_kg", "static_offset_m"):
+        parts.append(np.asarray(getattr(model, name), dtype=float).tobytes())
+    parts.append(np.array([model.coriolis_kg, model.drive_force_per_vac_n_v, model.stiffness_coupling_n_m]).tobytes())
+    return b"|".join(parts)
+
+
+class SeriesCache:
+    r"""The bivariate series of the operating points a closed-loop run stays at (rent or buy).
+
+    After a rebuild (:meth:`RealDevice._swap_closed <gyro_sim.emulator.real_device.RealDevice._swap_closed>`)
+    each period's map is exact at its own rate and NCO frequency (one map per period and axis, ~1.6 ms;
+    the "rent"). An operating point's :class:`~gyro_sim.emulator.period_map.RateFrequencySeries` costs
+    ``16 x 16`` exact maps on its Cauchy circles, about :attr:`BUY_PERIODS` periods' worth (the "buy").
+    The cache counts the periods each point has been rented for (over all its visits: the mode-matching
+    pilot alternates between two points, like axes share a point, a temperature hold stays at one) and
+    buys the series once they reach :attr:`BUY_PERIODS`: a point never costs more than twice its
+    cheaper option (the ski-rental bound), a point used long is served by its series from then on, a
+    point seen for a few periods (a temperature ramp's, a noisy loop's command) keeps the exact maps.
+    At most :attr:`MAX` series are kept (first in, first out).
+    """
+
+    MAX = 16
+    #: periods of exact maps worth one series (0.2 s against ~1.6 ms per map, measured)
+    BUY_PERIODS = 128
+
+    def __init__(self):
+        self.rented = {}
+        self.series = {}
+
+    def get(self, key: bytes, fn2, w0: float, rho_om: float, rho_w: float, periods: int = 0):
+        """The key's series, after ``periods`` more periods rented at it; None while it is rented."""
+        from gyro_sim.emulator.period_map import RateFrequencySeries
+
+        got = self.series.get(key)
+        if got is not None:
+            return got
+        self.rented[key] = self.rented.get(key, 0) + int(periods)
+        if self.rented[key] < self.BUY_PERIODS:
+            return None
+        if len(self.series) >= self.MAX:
+            self.series.pop(next(iter(self.series)))
+        got = self.series[key] = RateFrequencySeries(fn2, w0, rho_om, rho_w)
+        return got
