@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 from conftest import diag_values
 
+_NS = 1_000_000_000
+
 pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -72,10 +74,14 @@ def test_pull_in_and_q_rejected_with_reason_node_keeps_publishing(ros):
     (r,) = _set(ros, client, stale_policy="sometimes")
     assert not r.successful and "hold" in r.reason
 
-    # the node kept publishing at its rate throughout
-    n0 = len(imu)
-    ros.spin_for(1.0)
-    assert len(imu) - n0 >= 0.9 * 400, len(imu) - n0
+    # the node kept publishing at its rate throughout: the samples stamped in one second, counted after
+    # a margin for delivery (arrivals during a 1 s spin also count this process's own receive hiccups:
+    # 265 of 400 once on a loaded machine)
+    t_mark = ros.node.get_clock().now().nanoseconds
+    ros.spin_for(1.5)
+    st = np.array([m.header.stamp.sec * _NS + m.header.stamp.nanosec for _, m in imu])
+    n1 = int(np.count_nonzero((st > t_mark) & (st <= t_mark + _NS)))
+    assert n1 >= 0.9 * 400, n1
     assert node.alive(), node.log()
 
 
