@@ -756,8 +756,9 @@ def _analyze_file(path, imu_topic, reference_topic, out_dir, settle_s, make_plot
         if note:
             data.notes.insert(1, note)
     res = analyze_data(data, settle_s=settle_s)
-    if pieces:
+    if pieces:  # the run as the user knows it, not the merged copy (deleted after the analysis)
         res["pieces"] = [str(p) for p in pieces]
+        res["file"] = str(pieces[0].parent / (pieces[0].name.rsplit("_", 1)[0] + "_*.mcap"))
     res["_plot"]["_timeseries"] = (data.t_s, data.rate, data.axes, data.reference)
     if out_dir is not None:
         res["outputs"] = write_report(res, out_dir, make_plots=make_plots)

@@ -68,3 +68,4 @@ def test_a_piece_without_imu_adds_nothing_and_is_named(tmp_path):
     assert note == "piece b_1.mcap holds no /imu message (only /diagnostics): it adds nothing to the samples"
     res = analyze(d, reference_topic="none", make_plots=False)
     assert note in res["notes"], res["notes"]
+    assert res["file"] == str(d / "b_*.mcap") and res["pieces"] == [str(d / "b_0.mcap"), str(last)]
