@@ -77,10 +77,12 @@ def test_managed_node_through_its_states(ros):
 
     assert mgr.transition("activate") and mgr.state() == "active"
     ros.spin_until(lambda: len(imu) >= 20, 10.0, "/imu after activate")
-    n0 = len(imu)
-    t0 = time.monotonic()
+    # the rate from the stamps of 1.5 s, counted after a margin for delivery (not from arrivals, which
+    # also count this process's own receive hiccups on a loaded machine)
+    t_mark = ros.node.get_clock().now().nanoseconds
     ros.spin_for(2.0)
-    rate = (len(imu) - n0) / (time.monotonic() - t0)
+    st = _stamps(imu)
+    rate = np.count_nonzero((st > t_mark) & (st <= t_mark + 1_500_000_000)) / 1.5
     assert 0.9 * RATE_HZ <= rate <= 1.1 * RATE_HZ, rate
     ros.spin_until(lambda: len(diags) >= 1, 5.0, "/diagnostics while active")
 
