@@ -24,6 +24,8 @@ gyro_sim:
     drive_amplitude_fraction: 0.05  # drive amplitude target, fraction of the gap [-]
     quality_factor: 200.0     # mechanical Q of drive and sense modes [-], > 0.5
     drive_mode: open_loop     # open_loop | closed_loop (PLL + AGC)
+    mode_matching: "off"      # off | auto: a loop tunes the stiffer plane's bias onto the match (pilot); quoted: YAML 1.1 reads off as false
+    quadrature_nulling: "off" # off | on: a DC voltage on diagonal electrodes cancels the cross-coupling at run time
     temperature_k: 300.0      # device temperature at start; with temperature_input param the ambient [K]
     thermal_time_constant_s: 0.0  # lag of the device temperature behind the ambient [s]; 0 = none
     temperature_input: param  # (ro) param = temperature_k; topic = sensor_msgs/Temperature on temperature (degC)
