@@ -125,6 +125,11 @@ class NodeEnvironment:
         self._period_accel = self._accel_stream.period_rates(starts_ns, ends_ns, now_ns)
         return self._period_accel
 
+    def restart_holds(self) -> None:
+        """The node clock jumped back: the acceleration hold restarts from its newest input."""
+        if self._accel_stream is not None:
+            self._accel_stream.restart()
+
     def period_accel(self, n: int) -> np.ndarray:
         """The truth acceleration of the tick's ``n`` periods, ``(n, 3)`` m/s^2: the means of the last
         :meth:`take_periods` when it had ``n`` periods, else the latest value for all ``n``."""

@@ -82,6 +82,14 @@ class InputStream:
         """Drop queued inputs (the pacer restarts)."""
         self._q.clear()
 
+    def restart(self) -> None:
+        """The node clock jumped back (pacer thread): inputs received "later" than the new clock would
+        wait until it caught up, so the newest queued value becomes the held rate and the queue is emptied."""
+        q = self._q
+        if q:
+            self.set_held(q[-1][1])
+            q.clear()
+
     # -- pacer thread
     def period_rates(self, starts_ns, ends_ns, now_ns: int, fast_limit: float = float("inf")) -> np.ndarray:
         """Mean input rate over each period ``(starts_ns[j], ends_ns[j]]`` (ascending), ``(n, 3)`` rad/s.

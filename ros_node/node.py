@@ -422,6 +422,7 @@ class GyroSimNode(PacerMixin, RecordingMixin, DiagnosticsMixin, Node):
         """The true rate held over each output period ``(starts[j], ends[j]]`` (n, 3) rad/s: the mean of
         the input over it (:mod:`ros_node.input_stream`), zero while stale with ``stale_policy=zero``."""
         inp = self._input
+        self._env.take_periods(starts, ends, now_ns)  # the acceleration held over the same periods
         rates = inp.period_rates(starts, ends, now_ns, self._emu.fast_rate_limit_rad_s)
         rx = inp.last_rx_ns
         self._stale = rx is None or now_ns - rx > self._values["input_timeout_s"] * _NS

@@ -102,6 +102,8 @@ class PacerMixin:
             self.get_logger().warn("node clock jumped back: sample grid restarted")
             if self._stage is not None:
                 self._stage.drop_all()
+            self._input.restart()  # inputs stamped by the old clock would otherwise wait for it
+            self._env.restart_holds()
         self._t0_ns, self._k = now, 0
 
     def _last_due(self, now: int) -> int:

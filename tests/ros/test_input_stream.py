@@ -80,6 +80,19 @@ def test_later_inputs_stay_queued_and_a_late_one_counts_from_the_period_start():
     assert inp.pending == 0
 
 
+def test_a_clock_jump_back_holds_the_newest_input_instead_of_waiting_for_the_old_clock():
+    inp = InputStream()
+    inp.push(100 * _T, (1.0, 2.0, 3.0))
+    inp.push(101 * _T, (4.0, 5.0, 6.0))  # received on the old clock, "later" than the new one
+    s, e = _periods(0, 2)
+    assert np.array_equal(inp.period_rates(s, e, e[-1]), np.zeros((2, 3)))  # they would wait
+    inp.restart()
+    assert inp.pending == 0 and inp.held == (4.0, 5.0, 6.0)
+    assert np.array_equal(inp.period_rates(s, e, e[-1]), np.full((2, 3), (4.0, 5.0, 6.0)))
+    inp.restart()  # nothing queued: the held rate stays
+    assert inp.held == (4.0, 5.0, 6.0)
+
+
 def test_beyond_the_fast_limit_the_period_holds_the_last_value():
     inp = InputStream()
     inp.push(_T // 2, (200.0, 0.0, 0.0))
