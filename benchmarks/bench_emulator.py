@@ -50,6 +50,7 @@ Usage: ``python benchmarks/bench_emulator.py [--seconds 10] [--repeat 5] [--call
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import time
 
@@ -259,6 +260,59 @@ def ftr_rows(args) -> list:
     return rows
 
 
+def _ftr_combos(seconds: float):
+    """The FTR combinations' rows: ``(label, config fields, temperature (n,) or None, acceleration or None)``."""
+    import math
+
+    from gyro_sim.physics.params import DeviceParams
+
+    n = int(round(seconds * 400.0))
+    skew = DeviceParams(cross_section_skew_rad=math.radians(0.01))
+    env = dict(device=skew, demod_phase_error_rad=1e-3, feedthrough_capacitance_f=1e-15, damping_model="physical",
+               package_pressure_pa=1.0, vibration_m_s2=0.5, vibration_axis="y", thermal_time_constant_s=0.0)
+    ramp = 300.0 + 0.5 * np.arange(n) / n  # +0.5 K over the batch: a rebuild every ~0.025 K
+    return (("PLL drive", dict(drive_mode="closed_loop"), None),
+            ("quadrature nulled (0.01 deg skew)", dict(device=skew, quadrature_nulling="on"), None),
+            ("all effects + ramp + 1 g + tone", env, ramp),
+            ("PLL + all effects + ramp + 1 g + tone", dict(env, drive_mode="closed_loop"), ramp))
+
+
+def ftr_combo_rows(args) -> list:
+    """Each combination FTR now runs with, 3 axes, default noise, held 0.5 rad/s, one ``--seconds`` batch (the
+    environment rows: 1 s, a +0.5 K ramp, 1 g along z) after a 1.5 s start-up, FTR against the same
+    combination with the open-loop sense (interleaved, best of ``--repeat``) and against the plain open-loop
+    device of this run."""
+    rows = []
+    base = GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz), seed=1)
+    n = int(round(args.seconds * args.rate_hz))
+    w = np.full((n, 3), 0.5)
+    base.run(w[:600])
+    t_base = best_of(lambda: base.run(w), args.repeat)
+    for label, kw, temp in _ftr_combos(1.0):
+        m = n if temp is None else int(round(args.rate_hz))
+        acc = None if temp is None else np.array([0.0, 0.0, 9.81])
+        emus = {sm: GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz, sense_mode=sm, **kw),
+                                 seed=1) for sm in ("open_loop", "force_rebalance")}
+        best = {}
+        for emu in emus.values():
+            emu.run(w[:600], temperature_k=None if temp is None else 300.0, acceleration_m_s2=acc)
+        for _ in range(args.repeat):
+            for sm, emu in emus.items():
+                best[sm] = min(best.get(sm, math.inf), best_of(lambda emu=emu: emu.run(
+                    w[:m], temperature_k=temp, acceleration_m_s2=acc), 1))
+        rows.append((label, m / args.rate_hz, best["open_loop"], best["force_rebalance"], t_base * m / n,
+                     emus["force_rebalance"]._real.rebuilds))
+    print(f"\nFTR combinations (issue 18): 3 axes, {args.rate_hz:g} Hz, default noise, held 0.5 rad/s, best of "
+          f"{args.repeat}, open-loop and FTR sense interleaved; 'plain' = the open-loop device's held batch")
+    print(f"{'combination':40s} {'sim (s)':>7s} {'open sense':>11s} {'FTR':>9s} {'FTR/open':>9s} {'FTR/plain':>10s} "
+          f"{'rebuilds':>9s}")
+    for label, sim, to, tf, tb, nb in rows:
+        verdict = "PASS" if tf / to <= ARCH_RATIO_LIMIT else "FAIL"
+        print(f"{label:40s} {sim:7.1f} {to:9.3f} s {tf:7.3f} s {tf / to:9.2f} {tf / tb:10.2f} {nb:9d}  "
+              f"(FTR/open target <= {ARCH_RATIO_LIMIT:g}: {verdict})")
+    return rows
+
+
 #: the run-time loops' rows (issue 18): each architecture's fields; the ratio is to the first row
 LOOP_ROWS = (("open loop, mismatched (0.01 deg skew)", {}),
              ("quadrature nulled", dict(quadrature_nulling="on")),
@@ -312,6 +366,7 @@ def main(argv=None):
         return
     if args.only_ftr:
         ftr_rows(args)
+        ftr_combo_rows(args)
         return
     if args.only_real_device:
         all_effects_rows(args)
@@ -324,6 +379,7 @@ def main(argv=None):
     all_effects_rows(args)
     busy_rows(args)
     ftr_rows(args)
+    ftr_combo_rows(args)
     loop_rows(args)
     t0 = time.perf_counter()
     GyroEmulator(EmulatorConfig(n_axes=3), seed=1)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from gyro_sim.emulator.closed_loop import ClosedLoopIntegrator
+from gyro_sim.emulator.period_map import RateFrequencySeries
 
 __all__ = ["FtrClosedLoopIntegrator"]
 
@@ -40,9 +41,29 @@ class FtrClosedLoopIntegrator(ClosedLoopIntegrator):
     that a rebuild's re-reference of ``s`` needs nothing of the loop.
     """
 
+    #: exact maps at one rebuilt operating point before its bivariate series is built: the series costs
+    #: about 16 x 16 single-rate maps in 16 calls, ~40 single maps; beyond, each period sums the series
+    SERIES_AFTER = 40
+
     def __init__(self, *args, lay: dict, **kwargs):
         self.lay = lay
+        self._w0 = np.asarray(args[1], dtype=float).copy()
+        self._rho = (float(kwargs["rho_rad_s"]), float(kwargs["rho_w_rad_s"]))
+        self._exact_calls = {}
         super().__init__(*args, **kwargs)
+
+    def _map(self, i: int, om: float, w: float) -> np.ndarray:
+        """As :meth:`ClosedLoopIntegrator._map`; at an operating point a rebuild left without a series (the
+        environment's), the exact map per period, and the series once the point has lasted
+        :attr:`SERIES_AFTER` periods (the cost of the two is then within 2x of the cheaper one)."""
+        if self.series[i] is None:
+            fn = self._fns[i]
+            k = self._exact_calls.get(i)
+            k = 0 if k is None or k[0] is not fn else k[1]
+            self._exact_calls[i] = (fn, k + 1)
+            if k + 1 >= self.SERIES_AFTER:
+                self.series[i] = RateFrequencySeries(fn, float(self._w0[i]), *self._rho)
+        return super()._map(i, om, w)
 
     def reset(self):
         super().reset()

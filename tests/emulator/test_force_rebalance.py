@@ -227,3 +227,22 @@ def test_quadrature_nulling_with_ftr():
     assert abs(q0) > 19.0 and abs(b0) > 1e-2  # the unnulled quadrature and its phase-error bias
     assert abs(a.quadrature_rad_s[-1, 0]) < 0.01 * abs(q0)
     assert abs(a.rate_i_rad_s[-1, 0]) < 0.01 * abs(b0)
+
+
+def test_closed_loop_series_rebuilt_after_a_g_step(monkeypatch):
+    """PLL drive, a 1 g step (one rebuild): exact FTR maps per period, then the new operating point's
+    bivariate series (``SERIES_AFTER`` periods later; 5 here to keep the test short) -- the output still
+    equals the carrier reference to 1e-9 of full scale (measured 6e-13 over 200 periods)."""
+    from gyro_sim.emulator.ftr_closed_loop import FtrClosedLoopIntegrator
+
+    monkeypatch.setattr(FtrClosedLoopIntegrator, "SERIES_AFTER", 5)
+    kw = dict(n_axes=1, noise="off", drive_mode="closed_loop", demod_phase_error_rad=1e-3,
+              feedthrough_capacitance_f=1e-15, **FTR)
+    a = GyroEmulator(EmulatorConfig.make(**kw), seed=0, _calibrate=False)
+    b = GyroEmulator(EmulatorConfig.make(**kw, fidelity="carrier"), seed=0, _calibrate=False)
+    acc = np.zeros((40, 3))
+    acc[5:, 1] = 9.81
+    w = np.full((40, 1), 0.7)
+    x, y = a.run(w, acceleration_m_s2=acc), b.run(w, acceleration_m_s2=acc)
+    assert a._real.rebuilds == 1 and a._out_int.series[0] is not None
+    assert np.max(np.abs(x.rate_i_rad_s - y.rate_i_rad_s)) < 1e-9 * a.config.errors.measurement_range_rad_s
