@@ -78,7 +78,15 @@ from gyro_sim.physics.statics import equilibrium
 from gyro_sim.physics.tuning import max_bias_v
 from gyro_sim.validation import ParameterError
 
-__all__ = ["retuned", "sense_error_n_m", "ModeMatchingLoop"]
+__all__ = ["retuned", "sense_error_n_m", "ModeMatchingLoop", "ACQ_MIN_COS2", "ACQ_MAX_GAIN"]
+
+#: acquisition takes the exact ``tan(delta) = (I+ - I-) / (Q+ - Q-)`` while ``cos^2(delta)`` reads above this
+#: (``|delta| < 82 deg``, ``|tan delta| < 7``: 12 Hz at Q = 1e4; beyond, the bounded detector's sign drives
+#: the bias towards the match)
+ACQ_MIN_COS2 = 0.02
+#: the acquisition's largest fraction of the Newton step: ``e_{j+1} = (1 - g) e_j`` is monotone for ``g <= 1``;
+#: 0.8 leaves 20 % for the slope's change along the way (``de/dV`` of the design point) and the detector's lag
+ACQ_MAX_GAIN = 0.8
 
 
 def retuned(model, plane: str, v_dc_v: float):
@@ -172,6 +180,8 @@ class ModeMatchingLoop:
         self.hz_per_n_m = 1.0 / (4 * np.pi**2 * (self.w / (2 * np.pi)) * m_s)  # d(f_s)/dK_s (Hz per N/m)
         self.tol_v = cfg.mode_match_tol_hz / abs(self.de_dv * self.hz_per_n_m)
         self.gain = min(0.5, cfg.mode_match_lock_rate_1_s * 2 * window_s)  # one update per pilot pair
+        #: acquisition with the exact detector: up to ACQ_MAX_GAIN of the Newton step (module docstring)
+        self.gain_acq = min(ACQ_MAX_GAIN, cfg.mode_match_lock_rate_1_s * 2 * window_s)
         self.gain_track = min(0.5, cfg.mode_match_track_rate_1_s * 2 * window_s)
         #: acquisition until the estimate first changes sign, then the tracking gain (noise)
         self.tracking = False
@@ -206,13 +216,17 @@ class ModeMatchingLoop:
         ``-`` windows; True when the model must be rebuilt."""
         if not self.active:
             return False
-        e_k = (di / self.dq_ref) * self.w * self.c_s  # K_s - w^2 M_s (N/m), static detector gain
+        c2 = dq / self.dq_ref  # cos^2(delta): the pilot's quadrature response against the matched design's
+        if not self.tracking and c2 > ACQ_MIN_COS2:  # acquisition: the exact tan(delta) = sin cos / cos^2
+            e_k = (di / dq) * self.w * self.c_s
+        else:  # tracking: the linear, bounded detector (no division by a noisy dQ)
+            e_k = (di / self.dq_ref) * self.w * self.c_s  # K_s - w^2 M_s (N/m), static detector gain
         self.split_est_hz = e_k * self.hz_per_n_m
         sign = float(np.sign(e_k))
         if not self.tracking and self._sign and sign and sign != self._sign:
             self.tracking, self._avg = True, self.split_est_hz
         self._sign = sign or self._sign
-        g = self.gain_track if self.tracking else self.gain
+        g = self.gain_track if self.tracking else self.gain_acq
         self._avg += self.gain_track * (self.split_est_hz - self._avg)
         self.locked = abs(self.split_est_hz) < self.lock_hz or (self.tracking and abs(self._avg) < self.lock_hz)
         self.v = float(np.clip(self.v - g * e_k / self.de_dv, 0.0, self.v_max))

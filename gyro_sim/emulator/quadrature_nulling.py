@@ -46,9 +46,31 @@ quadrature it would remove; :mod:`gyro_sim.emulator.mode_matching`).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["QuadratureNullingLoop"]
+__all__ = ["QuadratureNullingLoop", "check_open_loop_detuning", "MAX_OPEN_LOOP_DETUNING"]
+
+#: the largest detuning of a fixed (open-loop) drive by the correction's softening, in drive half-bandwidths
+MAX_OPEN_LOOP_DETUNING = 0.25
+
+
+def check_open_loop_detuning(model, w_drive_rad_s: float) -> float:
+    """The fixed drive's detuning by the full correction's softening, ``|k_vw| Q_d / (m_d w_d^2)`` half-bandwidths
+    (module docstring); raises :class:`~gyro_sim.validation.ParameterError` beyond :data:`MAX_OPEN_LOOP_DETUNING`."""
+    from gyro_sim.validation import ParameterError
+
+    k_vw = abs(float(model.stiffness_coupling_n_m))
+    m_d, q_d = float(model.mass_kg[0]), float(model.op.q_drive)
+    r = k_vw * q_d / (m_d * w_drive_rad_s**2)
+    if r > MAX_OPEN_LOOP_DETUNING:
+        df = k_vw / (2 * m_d * w_drive_rad_s) / (2 * math.pi)
+        raise ParameterError("quadrature_nulling", "on",
+                             f"with drive_mode='open_loop' at Q_drive = {q_d:g} the electrodes' softening by "
+                             f"|k_vw| = {k_vw:.4g} N/m detunes the fixed drive by {df:.3g} Hz, {r:.3g} of its "
+                             f"half-bandwidth (> {MAX_OPEN_LOOP_DETUNING:g}): use drive_mode='closed_loop'")
+    return r
 
 
 class QuadratureNullingLoop:
@@ -67,6 +89,8 @@ class QuadratureNullingLoop:
     """
 
     def __init__(self, model, w_drive_rad_s: float, electrodes, cfg, window_s: float):
+        if cfg.drive_mode == "open_loop":
+            check_open_loop_detuning(model, float(w_drive_rad_s))
         self.electrodes = electrodes
         self.k_per_q = 2.0 * model.coriolis_kg * float(w_drive_rad_s)  # N/m per rad/s of quadrature
         self.k_max = electrodes.max_correction_n_m

@@ -1,0 +1,85 @@
+"""The closed-loop drive's two-pass stepping and the loops' high-Q and open-loop limits (issue 18, item 6 and the
+Q = 10 000 rows), each against an independent check: the one-pass stepping, the ski-rental bound, the loop's
+geometric decay ``(1 - g)^j`` with the exact acquisition detector, the drive's detuning in half-bandwidths."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+from gyro_sim.emulator.closed_loop_fast import SeriesCache
+from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN
+from gyro_sim.physics.params import DeviceParams
+from gyro_sim.validation import ParameterError
+
+FS = math.radians(2000.0)
+SKEW = DeviceParams(cross_section_skew_rad=math.radians(0.01))
+
+
+def test_two_pass_equals_the_one_pass_stepping():
+    """A skewed device with the PLL drive: the two-pass stepping (closed_loop_fast) and the one-pass one give the
+    same outputs to 1e-12 of full scale (the order of the sums; measured ~6e-14) from the same noise stream,
+    through the start-up pull-in (full maps), a held rate (its powers summed first) and a changing one (the
+    noise-free real device's closed-loop runs go through it in the carrier-agreement tests)."""
+    def make(two_pass):
+        e = GyroEmulator(EmulatorConfig.make(n_axes=3, device=SKEW, drive_mode="closed_loop"), seed=5,
+                         _calibrate=False)
+        e._out_int.two_pass = two_pass
+        return e
+
+    a, b = make(True), make(False)
+    t = np.arange(360) / 400.0
+    w = np.stack([np.where(t < 0.5, 0.5, 2.0 * np.sin(2 * np.pi * 3 * t)), np.full_like(t, -0.7), np.zeros_like(t)], 1)
+    for part in (slice(0, 5), slice(5, 200), slice(200, 360)):
+        oa, ob = a.run(w[part]), b.run(w[part])
+        for f in ("rate_i_rad_s", "quadrature_rad_s"):
+            assert np.max(np.abs(getattr(oa, f) - getattr(ob, f))) < 1e-12 * FS, (part, f)
+        np.testing.assert_allclose(oa.drive_amplitude_m, ob.drive_amplitude_m, rtol=1e-12)
+
+
+def test_series_cache_rents_then_buys():
+    """A point is served by exact maps until its rented periods reach BUY_PERIODS, then by its series (built once);
+    like points (equal keys) share it; the oldest series goes first beyond MAX."""
+    calls = []
+
+    def fn2(om, w):
+        calls.append(w)
+        return np.zeros((len(om), 2, 3))
+
+    c = SeriesCache()
+    assert c.get(b"a", fn2, 1.0, 1.0, 1.0, periods=c.BUY_PERIODS - 1) is None and not calls
+    s = c.get(b"a", fn2, 1.0, 1.0, 1.0, periods=1)
+    assert s is not None and len(calls) == 16  # one exact-map call per frequency node (16 rates each)
+    assert c.get(b"a", fn2, 1.0, 1.0, 1.0, periods=5) is s and len(calls) == 16
+    for k in range(c.MAX):
+        c.get(bytes([k]), fn2, 1.0, 1.0, 1.0, periods=c.BUY_PERIODS)
+    assert b"a" not in c.series and len(c.series) == c.MAX
+
+
+def test_matching_at_q_10000_acquires_with_the_exact_detector():
+    """Q = 10 000, noise-free, the PLL drive, 8.5 Hz start split: acquisition takes the exact tan(delta) =
+    dI / dQ and g = ACQ_MAX_GAIN of the Newton step, so each update leaves (1 - g) of the split (the
+    integral loop's decay; 0.19-0.24 measured: the slope de/dV of the design point against the local one),
+    < 0.1 Hz within 10 s (before: 0.4 Hz after 30 s)."""
+    e = GyroEmulator(EmulatorConfig.make(n_axes=1, noise="off", drive_mode="closed_loop", mode_matching="auto",
+                                         quality_factor=1e4, allow_nonlinear=True), seed=0, _calibrate=False)
+    splits = [float(e._loops.split_hz()[0])]
+    for _ in range(10):
+        e.run(np.zeros((400, 1)))
+        s = float(e._loops.split_hz()[0])
+        if abs(s - splits[-1]) > 0.01 * abs(splits[-1]):  # an update (the pilot's first build moves it ~2e-6)
+            splits.append(s)
+    assert abs(splits[-1]) < 0.1
+    ratios = np.array(splits[1:4]) / np.array(splits[:3])
+    np.testing.assert_allclose(ratios, 1 - ACQ_MAX_GAIN, atol=0.06)
+
+
+def test_open_loop_nulling_at_high_q_is_refused_by_name():
+    """The fixed drive would be detuned by the correction's softening |k_vw| Q / (m w^2) = 1.8 half-bandwidths at
+    Q = 10 000 (0.036 at Q = 200: accepted): refused naming the field and the closed-loop drive."""
+    cfg = EmulatorConfig.make(n_axes=1, noise="off", device=SKEW, quadrature_nulling="on", quality_factor=1e4,
+                              allow_nonlinear=True)
+    with pytest.raises(ParameterError, match=r"quadrature_nulling.*1\.8\d of its half-bandwidth.*'closed_loop'"):
+        GyroEmulator(cfg, seed=0, _calibrate=False)
