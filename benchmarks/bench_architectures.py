@@ -150,9 +150,9 @@ def arw_run(row: str, q: float, quick: bool) -> dict:
             "published_variance_rad2_s2": float(emu.figures()["published_variance_rad2_s2"][0])}
 
 
-def bias_run(row: str, q: float, quick: bool) -> dict:
-    """Noise-free with the skew and a 1 mrad phase error: the mean rate and quadrature at rest."""
-    emu = GyroEmulator(row_config(row, q, noise="off", device=SKEW, demod_phase_error_rad=1e-3), seed=1,
+def bias_run(row: str, q: float, quick: bool, phase_error_rad: float = 1e-3) -> dict:
+    """Noise-free with the skew and a phase error: the mean rate and quadrature at rest."""
+    emu = GyroEmulator(row_config(row, q, noise="off", device=SKEW, demod_phase_error_rad=phase_error_rad), seed=1,
                        _calibrate=False)
     _settle(emu, None)
     out = emu.run(np.zeros((int(2 * FS_HZ), 1)))
@@ -161,19 +161,33 @@ def bias_run(row: str, q: float, quick: bool) -> dict:
             "nulling_lock_time_s": lt}
 
 
-def one_row(row: str, q: float, quick: bool) -> dict:
-    """Every column of one architecture at one Q."""
+def bias_runs(row: str, q: float, quick: bool) -> dict:
+    """The bias with the skew and 1 mrad of phase error, and with the skew alone (``skew_only``)."""
+    out = bias_run(row, q, quick, 1e-3)
+    out["skew_only"] = bias_run(row, q, quick, 0.0)
+    return out
+
+
+COLUMNS = ("sf", "bw", "arw", "bias")
+
+
+def one_row(row: str, q: float, quick: bool, columns=COLUMNS, res: dict | None = None) -> dict:
+    """The ``columns`` of one architecture at one Q (merged into ``res``, a previous result)."""
     t0 = time.perf_counter()
-    res = {"row": ROWS[row], "q": q}
-    sf = {}
-    for name, T in (("T0", None), ("T0-40", T0_K - 40.0), ("T0+40", T0_K + 40.0)):
-        sf[name] = scale_factor_run(row, q, T, quick)
-    res["scale_factor"] = sf
-    res["sf_drift"] = {k: sf[k]["slope"] / sf["T0"]["slope"] - 1.0 for k in ("T0-40", "T0+40")}
-    res["bandwidth"] = bandwidth_run(row, q, quick)
-    res["arw"] = arw_run(row, q, quick)
-    res["bias"] = bias_run(row, q, quick)
-    res["wall_s"] = time.perf_counter() - t0
+    res = dict(res or {}, row=ROWS[row], q=q)
+    if "sf" in columns:
+        sf = {}
+        for name, T in (("T0", None), ("T0-40", T0_K - 40.0), ("T0+40", T0_K + 40.0)):
+            sf[name] = scale_factor_run(row, q, T, quick)
+        res["scale_factor"] = sf
+        res["sf_drift"] = {k: sf[k]["slope"] / sf["T0"]["slope"] - 1.0 for k in ("T0-40", "T0+40")}
+    if "bw" in columns:
+        res["bandwidth"] = bandwidth_run(row, q, quick)
+    if "arw" in columns:
+        res["arw"] = arw_run(row, q, quick)
+    if "bias" in columns:
+        res["bias"] = bias_runs(row, q, quick)
+    res["wall_s"] = res.get("wall_s", 0.0) + time.perf_counter() - t0
     return res
 
 
@@ -185,13 +199,14 @@ def _fmt_sf(r: dict) -> str:
 def markdown(results: list) -> str:
     """The table (one line per architecture and Q)."""
     lines = ["| architecture | Q | scale factor | bandwidth (Hz) | ARW (rad/s/√Hz) | bias, 1 mrad φ (rad/s) | "
-             "SF drift −40 K / +40 K |", "|---|---|---|---|---|---|---|"]
+             "bias, skew alone (rad/s) | SF drift −40 K / +40 K |", "|---|---|---|---|---|---|---|---|"]
     for r in results:
         bw = r["bandwidth"]["bandwidth_hz"]
         arw = r["arw"]["arw_rad_s_rthz"]
         d = r["sf_drift"]
         lines.append(f"| {r['row']} | {r['q']:g} | {_fmt_sf(r)} | {bw:.3g} | "
-                     f"{'n/a' if arw is None else f'{arw:.2g}'} | {r['bias']['bias_rad_s']:.2g} | "
+                     f"{'n/a' if arw is None else f'{arw:.2g}'} | {r['bias']['bias_rad_s']:.3g} | "
+                     f"{r['bias'].get('skew_only', {}).get('bias_rad_s', float('nan')):.3g} | "
                      f"{100 * d['T0-40']:+.3g} % / {100 * d['T0+40']:+.3g} % |")
     return "\n".join(lines)
 
@@ -202,16 +217,24 @@ def main(argv=None) -> int:
     ap.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS))
     ap.add_argument("--json", type=Path, default=None, help="write every figure here")
     ap.add_argument("--quick", action="store_true", help="short runs (smoke test)")
+    ap.add_argument("--columns", nargs="+", default=list(COLUMNS), choices=list(COLUMNS),
+                    help="only these columns, merged into --json's previous results")
     args = ap.parse_args(argv)
-    results = []
+    results = json.loads(args.json.read_text()) if args.json is not None and args.json.exists() else []
     for q in args.q:
         for row in args.rows:
-            r = one_row(row, q, args.quick)
-            results.append(r)
+            k = next((j for j, r in enumerate(results) if r["row"] == ROWS[row] and r["q"] == q), None)
+            r = one_row(row, q, args.quick, args.columns, None if k is None else results[k])
+            if k is None:
+                results.append(r)
+            else:
+                results[k] = r
             print(f"# {r['row']}, Q = {q:g}: {r['wall_s']:.0f} s", flush=True)
             if args.json is not None:
                 args.json.write_text(json.dumps(results, indent=1, default=float))
-    print(markdown(results))
+    order = {v: j for j, v in enumerate(ROWS.values())}
+    print(markdown(sorted((r for r in results if "arw" in r and "bias" in r and "bandwidth" in r),
+                          key=lambda r: (r["q"], order[r["row"]]))))
     return 0
 
 

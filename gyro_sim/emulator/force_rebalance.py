@@ -267,12 +267,18 @@ def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, f
     w, h = complex(w_rad_s), float(h_s)  # complex w: the NCO-frequency series (every pair analytic in w)
     if w.imag == 0.0:
         w = w.real
+    # real rates and frequency (an exact map): every pair is real, the pass runs in real arithmetic
+    dt = float if isinstance(w, float) and not np.any(np.imag(om)) else complex
     Aug = _generator(model, om, w, tone)
+    if dt is float:
+        Aug = Aug.real
     na = Aug.shape[1]
     E_h, E_D = _expm_balanced(Aug, model, (h, h * D))
     e_p = np.zeros((N, na), dtype=complex)
     e_p[:, 1] = 1.0
     P = _row_powers(e_p, E_h, D)  # (N, D, na): rows [e^{A i h}]_{p,:}, real on the real axis
+    if dt is float:
+        P = P.real
     kh = w * h * np.arange(D)
     # constant FIR x mixer weights kappa = h_b e^{-i w k h} as the pair (Re, Im) continued analytically in w
     W_re = np.einsum("bi,nij->nbj", fir_blocks * np.cos(kh)[None, :], P)
@@ -283,33 +289,33 @@ def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, f
     tau_step = w * h * D
 
     def unit(col, val=1.0):
-        v = np.zeros((N, n_in), dtype=complex)
+        v = np.zeros((N, n_in), dtype=dt)
         v[:, col] = val
         return v
 
     def cstate(q):  # the complex carried input q as a (re, im) pair of rows
         return unit(c0 + q), unit(c0 + nc + q)
 
-    X = np.zeros((N, na, n_in), dtype=complex)
+    X = np.zeros((N, na, n_in), dtype=dt)
     X[:, np.arange(4), np.arange(4)] = 1.0
     X[:, 8, 6] = X[:, 9, 7] = 1.0  # f_c
     if tone is not None:
         X[:, 10, 8] = X[:, 11, 9] = 1.0  # the tone's phasor at the period start
     z = cstate(0)
     G = cstate(1)
-    c_re = np.zeros((N, R + K - 1, n_in), dtype=complex)
+    c_re = np.zeros((N, R + K - 1, n_in), dtype=dt)
     c_im = np.zeros_like(c_re)
     for m in range(K - 1):
         c_re[:, m], c_im[:, m] = cstate(2 + m)
     # constant (rate-free) mixer inputs of every interval: feedthrough kappa F~ and the pickoff noise
     ft = np.zeros(n_in, dtype=complex)
     ft[4], ft[5] = feedthrough_m_per_n, 1j * feedthrough_m_per_n
-    head_re = np.zeros((N, n_iir + 1, n_in), dtype=complex)
+    head_re = np.zeros((N, n_iir + 1, n_in), dtype=dt)
     head_im = np.zeros_like(head_re)
     for j in range(R):
         cj, sj = np.cos(tau_step * j), np.sin(tau_step * j)
         rj = np.array([[cj, -sj], [sj, cj]])
-        ad = np.zeros((N, 2, n_in), dtype=complex)
+        ad = np.zeros((N, 2, n_in), dtype=dt)
         ad[:, 0, 4] = ad[:, 1, 5] = 1.0
         ad[:, 0, n_det + 2 * j] = ad[:, 1, n_det + 2 * j + 1] = sig_d
         as_ = np.stack([G[0], G[1]], axis=1)
