@@ -132,8 +132,9 @@ class ClosedLoopIntegrator(PeriodState):
         drive and sense, then the vibration tone's phasor), or None (today's device)."""
         for i, p in enumerate(self.point):  # a rebuilt point: its series once its rented periods pay for it
             if p is not None:
-                self.series[i] = p[0].get(p[1], p[2], p[3], *self.rho, periods=omega.shape[0])
-                self.point[i] = None if self.series[i] is not None else p
+                held = float(omega[0, i]) if len(omega) and np.all(omega[:, i] == omega[0, i]) else None
+                ser = self.series[i] = p[0].get(p[1], p[2], p[3], *self.rho, periods=omega.shape[0], held_om=held)
+                self.point[i] = None if isinstance(ser, RateFrequencySeries) else p
         if self.two_pass and omega.shape[0] and all(s is not None for s in self.series):
             return run_two_pass(self, omega, extra)
         n, a = omega.shape

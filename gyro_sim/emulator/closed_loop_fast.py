@@ -59,6 +59,8 @@ def _stacks(integ, i: int, n1: int, n2: int, cols: int):
     got = cache.get((n1, n2, cols))
     if got is None:
         c = ser.coef[:n1, :n2, :, :cols]  # (n1, n2, rows, cols)
+        if c.shape[0] < n1:  # a held rate's series: no rate powers beyond the 0th (used at that rate only)
+            c = np.concatenate([c, np.zeros((n1 - c.shape[0],) + c.shape[1:], dtype=c.dtype)])
         st = np.moveaxis(c[:, :, :4].real, 3, 0).reshape(cols, -1)  # (cols, n1 n2 4)
         rd = np.ascontiguousarray(np.moveaxis(c[:, :, 4:], 3, 0)).reshape(cols, -1)  # (cols, n1 n2 rr)
         got = cache[(n1, n2, cols)] = (np.ascontiguousarray(st[:6]), np.ascontiguousarray(st[6:]), rd.view(float))
@@ -134,11 +136,15 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, stacks, n1, n2, bound, cols):
     w_start, k_pll = np.broadcast_to(lp["w_start"], (a,)).tolist(), np.broadcast_to(lp["k_pll"], (a,)).tolist()
     w0 = np.array([x.w0 for x in integ.series])
     max_om = np.array([x.max_rate_rad_s for x in integ.series])
+    held_ok = np.ones(n, dtype=bool)
+    for i, x in enumerate(integ.series):  # a held rate's series serves that rate only
+        if getattr(x, "held_om", None) is not None:
+            held_ok &= omega[:, i] == x.held_om
     om_pw = omega[:, :, None, None] ** np.arange(n1)[:, None]  # (n, a, n1, 1)
     prev = np.concatenate([integ.omega_prev[None], omega[:-1]])
     kick = np.any(omega != prev, axis=1)
     m_pw = np.arange(n2)
-    fast_ok = np.all(np.abs(omega) <= max_om, axis=1)
+    fast_ok = np.all(np.abs(omega) <= max_om, axis=1) & held_ok
     s = integ.s.copy()
     th, wl, f0, pint = integ.theta.tolist(), integ.w.tolist(), integ.f0.tolist(), integ.pll_int.tolist()
     b_lo, b_hi = (w0 - bound).tolist(), (w0 + bound).tolist()
@@ -256,23 +262,41 @@ class SeriesCache:
     buys the series once they reach :attr:`BUY_PERIODS`: a point never costs more than twice its
     cheaper option (the ski-rental bound), a point used long is served by its series from then on, a
     point seen for a few periods (a temperature ramp's, a noisy loop's command) keeps the exact maps.
-    At most :attr:`MAX` series are kept (first in, first out).
+    A batch at a held rate (the loops' update windows at a held input) rents and buys the cheaper
+    :class:`HeldRateSeries` of that rate instead (16 maps, after :attr:`HELD_BUY_PERIODS` periods at
+    that rate: the same bound). At most :attr:`MAX` series of each kind are kept (first in, first out).
     """
 
     MAX = 16
     #: periods of exact maps worth one series (0.2 s against ~1.6 ms per map, measured)
     BUY_PERIODS = 128
+    #: periods of exact maps worth one held rate's series (16 maps)
+    HELD_BUY_PERIODS = 16
 
     def __init__(self):
         self.rented = {}
         self.series = {}
+        self.held = {}
 
-    def get(self, key: bytes, fn2, w0: float, rho_om: float, rho_w: float, periods: int = 0):
-        """The key's series, after ``periods`` more periods rented at it; None while it is rented."""
+    def get(self, key: bytes, fn2, w0: float, rho_om: float, rho_w: float, periods: int = 0, held_om=None):
+        """The key's series, after ``periods`` more periods rented at it; with the rate held at ``held_om``
+        (rad/s) through them, the held rate's :class:`HeldRateSeries` from :attr:`HELD_BUY_PERIODS` on; None
+        while it is rented."""
         from gyro_sim.emulator.period_map import RateFrequencySeries
 
         got = self.series.get(key)
         if got is not None:
+            return got
+        if held_om is not None:  # a held rate: its own series (rented by rate)
+            hk = (key, float(held_om))
+            got = self.held.get(hk)
+            if got is None:
+                self.rented[hk] = self.rented.get(hk, 0) + int(periods)
+                if self.rented[hk] < self.HELD_BUY_PERIODS:
+                    return None
+                if len(self.held) >= self.MAX:
+                    self.held.pop(next(iter(self.held)))
+                got = self.held[hk] = HeldRateSeries(fn2, float(held_om), w0, rho_w)
             return got
         self.rented[key] = self.rented.get(key, 0) + int(periods)
         if self.rented[key] < self.BUY_PERIODS:
@@ -281,3 +305,40 @@ class SeriesCache:
             self.series.pop(next(iter(self.series)))
         got = self.series[key] = RateFrequencySeries(fn2, w0, rho_om, rho_w)
         return got
+
+
+class HeldRateSeries:
+    r"""The period map at one held rate ``Omega_h`` as a Taylor series in the NCO offset ``d = w - w0`` only:
+    ``M(Omega_h, w0 + d) = sum_m C_m d^m``, the coefficients from 16 exact maps on the circle ``|d| = rho_w``
+    (Cauchy's integral as an FFT, as :class:`~gyro_sim.emulator.period_map.RateFrequencySeries` in its
+    second variable; the map is entire in ``w``). It serves ``Omega = Omega_h`` exactly and
+    ``|d| <= rho_w / 2``; at any other rate :meth:`at` gives the exact map. ``coef`` has the bivariate
+    layout with one rate power, ``(1, n_w, rows, cols)``.
+    """
+
+    max_rate_rad_s = float("inf")
+
+    def __init__(self, fn2, om_rad_s: float, w0_rad_s: float, rho_w_rad_s: float, n_w: int = 16):
+        self.fn2, self.held_om, self.w0 = fn2, float(om_rad_s), float(w0_rad_s)
+        self.rho_w = float(rho_w_rad_s)
+        z = self.rho_w * np.exp(2j * np.pi * np.arange(n_w) / n_w)
+        vals = np.stack([fn2(np.array([self.held_om]), self.w0 + dz)[0] for dz in z])  # (n_w, rows, cols)
+        coef = np.fft.fft(vals, axis=0) / n_w  # the terms' sizes at |d| = rho_w
+        size = np.abs(coef).reshape(n_w, -1).max(axis=1)
+        coef *= (self.rho_w ** -np.arange(n_w, dtype=float)).reshape((n_w,) + (1,) * (coef.ndim - 1))
+        self.coef = coef[None]
+        self._size = size / size.max() * 0.5 ** np.arange(n_w)
+        self.max_dw_rad_s = 0.5 * self.rho_w
+
+    def terms(self, om_abs: float, dw_abs: float, tol: float = 1e-16):
+        """``(1, n_w)`` terms for ``|d| <= dw_abs`` (the rule of ``RateFrequencySeries.terms``)."""
+        q = max(dw_abs, 1e-300) / self.max_dw_rad_s
+        big = np.nonzero(self._size * q ** np.arange(len(self._size)) > tol)[0]
+        return 1, int(min(len(self._size) // 2 + 2, big.max() + 2)) if len(big) else 1
+
+    def at(self, om: float, w: float, cols: slice = slice(None)) -> np.ndarray:
+        d = w - self.w0
+        if om != self.held_om or abs(d) > self.max_dw_rad_s:
+            return self.fn2(np.array([om]), w)[0][:, cols]
+        n2 = self.terms(0.0, abs(d))[1]
+        return np.tensordot(d ** np.arange(n2), self.coef[0, :n2, :, cols], axes=1)

@@ -70,48 +70,105 @@ class ControlLoops:
         self.sum_i = np.zeros(a)
         self.sum_q = np.zeros(a)
         self.rebuilds = 0
+        self._actuated = {}
         self.lock_time_s = {"mode_matching": [None] * a, "quadrature_nulling": [None] * a}
 
     def actuate(self, i: int, model):
         """``model`` (axis ``i``'s at the environment's operating point) with the built sense bias and
         cross-stiffness correction."""
         k_q = 0.0
+        v = self.mm[i].v_built if self.mm[i] is not None else None
         if self.mm[i] is not None:
-            model = retuned(model, self.mm[i].plane, self.mm[i].v_built)
             k_q = self.mm[i].k_pilot * self.pilot_sign()
         if self.qn[i] is not None:
             k_q += self.qn[i].k_built
-        return with_cross_correction(model, k_q)
+        key = (i, id(model), v, k_q)  # the pilot's two points come back every pair: kept (with their model)
+        got = self._actuated.get(key)
+        if got is None or got[0] is not model:
+            out = with_cross_correction(model if v is None else retuned(model, self.mm[i].plane, v), k_q)
+            if len(self._actuated) > 8 * self.emu.n_axes:
+                self._actuated.clear()
+            got = self._actuated[key] = (model, out)
+        return got[1]
 
     def pilot_sign(self) -> float:
         """The pilot's sign in the current window: + in even windows, - in odd ones."""
         return 1.0 if (self.count // self.n) % 2 == 0 else -1.0
 
+    #: update windows per speculative batch (module docstring)
+    SPEC_WINDOWS = 16
+    #: the integrator's state that a speculative batch restores (those it has)
+    _STATE = ("s", "x", "tail", "theta", "omega_prev", "f0", "w", "pll_int")
+
     def run_physics(self, w: np.ndarray, extra=None):
-        """``GyroEmulator._run_physics`` over ``w`` in update windows, the loops updated at each window's end."""
+        """``GyroEmulator._run_physics`` over ``w`` in update windows, the loops updated at each window's end
+        (without the pilot, whole windows in speculative batches: module docstring)."""
         emu = self.emu
         n = w.shape[0]
         parts = []
         k = 0
+        spec = not self.pilot and emu._ftr is None and hasattr(emu._out_int, "reset_period_state")
         while k < n:
             m = min(self.n - self.count % self.n, n - k)
+            if spec and self.count % self.n == 0 and n - k >= 2 * self.n:
+                k += self._speculate(w, extra, k, parts)
+                continue
             part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
             parts.append(part)
-            j0 = self.count % self.n  # the window's index of the part's first period
-            skip = max(0, self.n_skip - j0)  # the window's first periods carry the last change's transient
-            self.sum_i += part[0][skip:].sum(axis=0)
-            self.sum_q += part[1][skip:].sum(axis=0)
-            self.count += m
+            self._window_part(part, m)
             k += m
-            if self.count % self.n == 0:
-                n_avg = self.n - self.n_skip
-                if self._update(self.sum_i / n_avg, self.sum_q / n_avg) or self.pilot:  # the pilot toggles
-                    real = emu._real
-                    real._rebuild(real.t_built, real.a_built)
-                    self.rebuilds += 1
-                self.sum_i[:] = 0.0
-                self.sum_q[:] = 0.0
         return tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
+
+    def _window_part(self, part, m: int, rebuild: bool = True) -> bool:
+        """Account ``m`` periods' channels ``part`` to the current window; at its end, the loops' update and,
+        if ``rebuild``, the rebuild it asks for. Returns whether it asked for one."""
+        j0 = self.count % self.n  # the window's index of the part's first period
+        skip = max(0, self.n_skip - j0)  # the window's first periods carry the last change's transient
+        self.sum_i += part[0][skip:].sum(axis=0)
+        self.sum_q += part[1][skip:].sum(axis=0)
+        self.count += m
+        due = False
+        if self.count % self.n == 0:
+            n_avg = self.n - self.n_skip
+            due = self._update(self.sum_i / n_avg, self.sum_q / n_avg) or self.pilot  # the pilot toggles
+            if due and rebuild:
+                self._rebuild()
+            self.sum_i[:] = 0.0
+            self.sum_q[:] = 0.0
+        return due
+
+    def _rebuild(self) -> None:
+        real = self.emu._real
+        real._rebuild(real.t_built, real.a_built)
+        self.rebuilds += 1
+
+    def _speculate(self, w, extra, k: int, parts: list) -> int:
+        """Whole windows from period ``k`` in one batch, the loops updated after it window by window; at the
+        first window whose update asks for a rebuild the batch is cut there: the state and noise stream of
+        its start restored, the periods up to the cut run again (the same inputs and draws: the same
+        outputs), then the rebuild. Returns the periods done."""
+        emu, integ = self.emu, self.emu._out_int
+        m = min(self.SPEC_WINDOWS, (w.shape[0] - k) // self.n) * self.n
+        snap = {a: getattr(integ, a).copy() for a in self._STATE if hasattr(integ, a)}
+        rng = integ.rng.bit_generator.state if integ.rng is not None else None
+        steps = emu._steps
+        part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
+        for j in range(m // self.n):
+            if not self._window_part(tuple(p[j * self.n:(j + 1) * self.n] for p in part), self.n, rebuild=False):
+                continue
+            e = (j + 1) * self.n
+            if e < m:  # the model changes after window j: its periods again from the batch start, then the rebuild
+                for a, v in snap.items():
+                    setattr(integ, a, v)
+                if rng is not None:
+                    integ.rng.bit_generator.state = rng
+                emu._steps = steps
+                part = emu._run_physics(w[k:k + e], None if extra is None else extra[k:k + e])
+            self._rebuild()
+            parts.append(tuple(p[:e] for p in part))
+            return e
+        parts.append(part)
+        return m
 
     def _update(self, i_mean: np.ndarray, q_mean: np.ndarray) -> bool:
         """The loops at a window's end (with the pilot: a pair's end, from both windows' means)."""

@@ -187,6 +187,7 @@ class ModeMatchingLoop:
         self.tracking = False
         self._sign = 0.0
         self._avg = 0.0
+        self._var = 0.0  # tracking: the running mean of e_k^2 ((N/m)^2)
         self.lock_hz = cfg.mode_match_lock_hz
         #: the pilot's cross-stiffness amplitude (N/m): +-k_p on the quadrature electrodes, window by window
         self.k_pilot = 2.0 * model.coriolis_kg * self.w * cfg.mode_match_pilot_rad_s
@@ -195,6 +196,13 @@ class ModeMatchingLoop:
         self.split_est_hz = float("nan")
         self.locked = False
         self.active = True
+
+    @property
+    def quantum_v(self) -> float:
+        """The rebuild quantum (V): ``mode_match_tol_hz``'s, or while tracking three standard deviations of
+        the bias command's own noise ``sigma_e sqrt(g / (2 - g)) / |de/dV|`` if larger (module docstring)."""
+        g = self.gain_track
+        return max(self.tol_v, 3.0 * math.sqrt(self._var * g / (2.0 - g)) / abs(self.de_dv))
 
     def design_readout(self, emu, i: int) -> None:
         """Set axis ``i``'s I/Q reference and scale factor to the matched device's (module docstring)."""
@@ -230,7 +238,9 @@ class ModeMatchingLoop:
         self._avg += self.gain_track * (self.split_est_hz - self._avg)
         self.locked = abs(self.split_est_hz) < self.lock_hz or (self.tracking and abs(self._avg) < self.lock_hz)
         self.v = float(np.clip(self.v - g * e_k / self.de_dv, 0.0, self.v_max))
-        if abs(self.v - self.v_built) > self.tol_v:
+        if self.tracking:  # the estimate's spread, and the quantum against the command's own noise
+            self._var += self.gain_track * (e_k**2 - self._var)
+        if abs(self.v - self.v_built) > self.quantum_v:
             self.v_built = self.v
             return True
         return False

@@ -24,9 +24,16 @@ quadrature decays as ``(1 - g)^j ~ exp(-lambda_q t)``; from ``Q_0`` to ``quadrat
 it locks after ``ln(|Q_0| / Q_lock) / lambda_q`` (+ one window). The loop acts on the operating point
 (the cross-stiffness is a coefficient of the state, ``k_q q``: a product of the loop's state and the
 mechanics', not a linear input), so each change is a rebuild of the model and its period maps; the
-model is rebuilt only when the command moves by more than ``delta k = 2 gamma_c w
-quadrature_tol_rad_s`` from the built one, so the residual quadrature is at most
-``quadrature_tol_rad_s`` (1e-3 rad/s by default, 5e-5 of the 19.7 rad/s a 0.01 deg skew gives).
+model is rebuilt only when the command moves by more than the quantum ``delta k`` from the built one,
+so the residual quadrature is at most ``delta k / (2 gamma_c w)``. Noise-free (and in acquisition)
+``delta k = 2 gamma_c w quadrature_tol_rad_s`` (1e-3 rad/s by default, 5e-5 of the 19.7 rad/s a
+0.01 deg skew gives). While tracking with noise, the command itself wanders with the standard
+deviation ``sigma_k = 2 gamma_c w sigma_Q sqrt(g / (2 - g))`` (below), ~7e-3 rad/s in the default noisy
+device: a quantum below it rebuilds at nearly every window (151 rebuilds in 10 s, 3 axes) for moves
+the loop cannot tell from its noise. So the quantum is ``max(2 gamma_c w quadrature_tol_rad_s,
+3 sigma_k)``, ``sigma_Q^2`` the tracking's running mean of ``Q_j^2`` (5 rebuilds in 10 s; the residual
+then stays within three of the loop's own standard deviations, below its noise floor
+``sigma_Q``, which the window means show anyway).
 
 Noise: the window mean of ``Q`` has the spread ``sigma_Q`` and an integral loop of gain ``g`` holds the
 correction to ``sigma_Q sqrt(g / (2 - g))`` of quadrature; the loop acquires at ``quadrature_lock_rate_1_s``
@@ -101,12 +108,20 @@ class QuadratureNullingLoop:
         self.tracking = False
         self._sign = 0.0
         self._avg = 0.0
+        self._var = 0.0  # tracking: the running mean of Q_j^2 (rad^2/s^2)
         self.lock_tol = cfg.quadrature_lock_tol_rad_s
         self.k = self.k_built = 0.0
         self.q_mean = float("nan")
         self.locked = False
         self.active = True
         self.saturated = False
+
+    @property
+    def quantum_n_m(self) -> float:
+        """The rebuild quantum (N/m): ``quadrature_tol_rad_s``, or while tracking three standard deviations
+        of the command's own noise ``k_per_q sigma_Q sqrt(g / (2 - g))`` if larger (module docstring)."""
+        g = self.gain_track
+        return max(self.tol_n_m, 3.0 * self.k_per_q * math.sqrt(self._var * g / (2.0 - g)))
 
     @property
     def voltage_v(self) -> float:
@@ -128,7 +143,9 @@ class QuadratureNullingLoop:
         k = self.k + g * self.k_per_q * q_mean
         self.saturated = abs(k) > self.k_max
         self.k = float(np.clip(k, -self.k_max, self.k_max))
-        if abs(self.k - self.k_built) > self.tol_n_m:
+        if self.tracking:  # the window mean's spread, and the quantum against the command's own noise
+            self._var += self.gain_track * (q_mean**2 - self._var)
+        if abs(self.k - self.k_built) > self.quantum_n_m:
             self.k_built = self.k
             return True
         return False
