@@ -3,7 +3,9 @@ r"""Four sense architectures on the Table-1 device at Q = 200 and Q = 10 000, fr
 Rows: **open loop, mismatched** (today's biases, the modes split by ~8.5 Hz); **mode-matched open loop**
 (the static electrostatic match of :mod:`gyro_sim.emulator.matched`, ``gyro-sim modes --match``: the
 stiffer plane's bias raised until the split is < 1e-6 Hz); **mode-matched + quadrature-nulled** (the
-same match and the run-time nulling loop, :mod:`gyro_sim.emulator.quadrature_nulling`); **force-to-
+same match and the run-time nulling loop, :mod:`gyro_sim.emulator.quadrature_nulling`, at Q = 200; at
+Q = 10 000, where that loop does not settle on the matched skewed device, the static trim of
+:func:`static_null`); **force-to-
 rebalance** (today's mismatched biases, ``sense_mode='force_rebalance'``, ``ftr_bandwidth_hz`` 20).
 Every row runs the PLL/AGC drive (``drive_mode='closed_loop'``): over +-40 K the drive resonance moves
 far more than an open-loop drive's bandwidth ``f/2Q`` (0.17 Hz at Q = 10 000), which would measure the
@@ -16,9 +18,11 @@ Columns, each from its own emulated run analysed by the project's analysis code 
   the pickoff's own units -- the sense displacement amplitude per rad/s (open-loop sense, m/(rad/s)) or
   the rebalance force per rad/s (FTR, N/(rad/s)) -- i.e. the fitted slope over the readout's scale
   factor (``GyroEmulator.scale_factor``, rad/s per m or per N);
-* **bandwidth**: a 16 s chirp 0.1-150 Hz, 0.5 rad/s, with only a 1e-4 rad/s/sqrt(Hz) IEEE white noise
-  (``noise='ieee_only'``), ``frequency_response[].bandwidth_hz`` of
-  :func:`gyro_sim.analysis.report.analyze_data` (the cross-spectral -3 dB point);
+* **bandwidth**: a logarithmic chirp of 0.5 rad/s, 16 s from 0.1 to 150 Hz (64 s from 0.05 to 20 Hz
+  where the model's bandwidth is below 5 Hz: the matched Q = 10 000 device, whose 1.7 Hz the fast sweep
+  reads 25 % high), with only a 1e-4 rad/s/sqrt(Hz) IEEE white noise (``noise='ieee_only'``),
+  ``frequency_response[].bandwidth_hz`` of :func:`gyro_sim.analysis.report.analyze_data` (the
+  cross-spectral -3 dB point);
 * **ARW**: 120 s at rest with the physical noise (thermomechanical + pickoff), the IEEE 952 ``N`` of
   :func:`gyro_sim.analysis.allan.allan_analysis` on the published rate;
 * **bias, 1 mrad phase error**: noise-free, a 0.01 deg cross-section skew (19.7 rad/s of quadrature)
@@ -82,6 +86,29 @@ def row_config(row: str, q: float, **kw) -> EmulatorConfig:
     return base.replace(**kw)
 
 
+#: above this Q the nulled row holds the electrodes at the static trim ``k_q = -k_vw`` (:func:`static_null`)
+STATIC_NULL_ABOVE_Q = 1000.0
+
+
+def static_null(emu) -> None:
+    """The quadrature electrodes held at the exact trim ``k_q = -k_vw`` of the device's skew (the value the
+    run-time loop converges to at Q = 200), the loop's updates off, the operating point rebuilt. The
+    fallback at Q = 10 000, where the run-time loop does not settle on the matched, skewed device (it
+    limit-cycles at its default gains; at 0.2 1/s it locks after 25 s and then drifts off in tracking)."""
+    qn = emu._loops.qn[0]
+    qn.k = qn.k_built = -float(emu._real.base_models[0].stiffness_coupling_n_m)
+    qn.active = False
+    emu._real._rebuild(emu._real.t_built, emu._real.a_built)
+
+
+def make_emu(row: str, q: float, seed: int, **kw) -> GyroEmulator:
+    """The emulator of ``row`` at ``q`` (the static trim applied where :func:`static_null` says)."""
+    emu = GyroEmulator(row_config(row, q, **kw), seed=seed, _calibrate=False)
+    if row == "nulled" and q > STATIC_NULL_ABOVE_Q:
+        static_null(emu)
+    return emu
+
+
 def tau_sense_s(emu) -> float:
     """The sense envelope time constant ``2 Q_s / omega`` (s)."""
     return float(2 * emu.q_sense[0] / emu.w_drive_nominal[0])
@@ -93,17 +120,18 @@ def _settle(emu, temperature_k: float | None, extra_s: float = 0.0, lock_limit_s
     emu.run(np.zeros((n, 1)), temperature_k=temperature_k)
     loops = emu._loops
     t = n / FS_HZ
-    while loops is not None and loops.lock_time_s["quadrature_nulling"][0] is None and t < lock_limit_s:
+    active = loops is not None and loops.qn[0] is not None and loops.qn[0].active
+    while active and loops.lock_time_s["quadrature_nulling"][0] is None and t < lock_limit_s:
         m = int(2 * FS_HZ)
         emu.run(np.zeros((m, 1)), temperature_k=temperature_k)
         t += m / FS_HZ
-    if loops is not None:  # a few windows of tracking after the lock
+    if active:  # a few windows of tracking after the lock
         emu.run(np.zeros((int(4 * loops.n), 1)), temperature_k=temperature_k)
 
 
 def scale_factor_run(row: str, q: float, temperature_k: float | None, quick: bool) -> dict:
     """The level table noise-free at ``temperature_k`` (None: T0): the fitted slope and the raw SF."""
-    emu = GyroEmulator(row_config(row, q, noise="off"), seed=1, _calibrate=False)
+    emu = make_emu(row, q, 1, noise="off")
     _settle(emu, temperature_k)
     tau = tau_sense_s(emu)
     dwell = max(0.5 if quick else 1.0, 15 * tau)
@@ -126,19 +154,21 @@ def _rundata(t, y, ref) -> RunData:
 
 def bandwidth_run(row: str, q: float, quick: bool) -> dict:
     """A chirp through the device; the analysis' -3 dB bandwidth (Hz)."""
-    emu = GyroEmulator(row_config(row, q, noise="ieee_only", angle_random_walk_rad_s_rthz=1e-4), seed=3,
-                       _calibrate=False)
+    emu = make_emu(row, q, 3, noise="ieee_only", angle_random_walk_rad_s_rthz=1e-4)
     _settle(emu, None)
-    prof = profiles.chirp(FS_HZ, 8.0 if quick else 16.0, 0.1, 150.0, 0.5, n_axes=1)
+    narrow = float(emu.figures()["bandwidth_hz"][0]) < 5.0  # a matched high-Q device: a slower, lower sweep
+    dur, f0, f1 = (64.0, 0.05, 20.0) if narrow else (16.0, 0.1, 150.0)
+    prof = profiles.chirp(FS_HZ, dur / 2 if quick else dur, f0, f1, 0.5, n_axes=1)
     out = emu.run(prof)
     res = analyze_data(_rundata(out.t_s - out.t_s[0], out.rate_rad_s, out.true_rate_rad_s))
     (fr,) = res["frequency_response"]
-    return {"bandwidth_hz": fr["bandwidth_hz"], "model_bandwidth_hz": float(emu.figures()["bandwidth_hz"][0])}
+    return {"bandwidth_hz": fr["bandwidth_hz"], "model_bandwidth_hz": float(emu.figures()["bandwidth_hz"][0]),
+            "chirp": [dur, f0, f1]}
 
 
 def arw_run(row: str, q: float, quick: bool) -> dict:
     """Rest with the physical noise; the Allan ARW (rad/s/sqrt(Hz)) and the published variance."""
-    emu = GyroEmulator(row_config(row, q), seed=5, _calibrate=False)
+    emu = make_emu(row, q, 5)
     _settle(emu, None)
     y = emu.run(np.zeros((int((20.0 if quick else 120.0) * FS_HZ), 1))).rate_rad_s
     _, terms = allan_analysis(y - y.mean(axis=0), FS_HZ, [0])
@@ -152,8 +182,7 @@ def arw_run(row: str, q: float, quick: bool) -> dict:
 
 def bias_run(row: str, q: float, quick: bool, phase_error_rad: float = 1e-3) -> dict:
     """Noise-free with the skew and a phase error: the mean rate and quadrature at rest."""
-    emu = GyroEmulator(row_config(row, q, noise="off", device=SKEW, demod_phase_error_rad=phase_error_rad), seed=1,
-                       _calibrate=False)
+    emu = make_emu(row, q, 1, noise="off", device=SKEW, demod_phase_error_rad=phase_error_rad)
     _settle(emu, None)
     out = emu.run(np.zeros((int(2 * FS_HZ), 1)))
     lt = None if emu._loops is None else emu._loops.lock_time_s["quadrature_nulling"][0]
