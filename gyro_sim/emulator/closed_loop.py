@@ -104,6 +104,8 @@ class ClosedLoopIntegrator(PeriodState):
 
     #: ``callable(n) -> (a, n, 6 R)`` given noise phasors in the period frame (tests), or None
     _xi_source = None
+    #: ``[(start, series per axis)]`` for the next run (the loops' pilot batch), or None
+    _schedule = None
 
     def _map(self, i: int, om: float, w: float) -> np.ndarray:
         """The period map at ``(om, w)``: all columns with noise, the 8 deterministic ones without."""
@@ -130,6 +132,8 @@ class ClosedLoopIntegrator(PeriodState):
 
         ``extra (n, a, n_det - 6)``: the real device's inputs per period (added constant forces on
         drive and sense, then the vibration tone's phasor), or None (today's device)."""
+        if self._schedule is not None:  # the loops' pilot batch (control_loops): the given points' series
+            return run_two_pass(self, omega, extra, self._schedule)
         for i, p in enumerate(self.point):  # a rebuilt point: its series once its rented periods pay for it
             if p is not None:
                 held = float(omega[0, i]) if len(omega) and np.all(omega[:, i] == omega[0, i]) else None

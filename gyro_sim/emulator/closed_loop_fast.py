@@ -50,11 +50,14 @@ __all__ = ["run_two_pass"]
 READOUT_BLOCK = 256
 
 
-def _stacks(integ, i: int, n1: int, n2: int, cols: int):
-    """Axis ``i``'s coefficient stacks for ``(n1, n2)`` terms and the first ``cols`` input columns, cached on
-    its series: the real state rows split by input, ``(6, n1 n2 4)`` for the state and drive phasor and
+class SpeculationAbort(Exception):
+    """A scheduled batch met a period outside its series' reach (the caller runs it window by window)."""
+
+
+def _stacks(ser, n1: int, n2: int, cols: int):
+    """A series' coefficient stacks for ``(n1, n2)`` terms and the first ``cols`` input columns, cached on
+    it: the real state rows split by input, ``(6, n1 n2 4)`` for the state and drive phasor and
     ``(cols - 6, n1 n2 4)`` for the rest, and the readout rows as interleaved real ``(cols, 2 n1 n2 rr)``."""
-    ser = integ.series[i]
     cache = ser.__dict__.setdefault("_two_pass", {})
     got = cache.get((n1, n2, cols))
     if got is None:
@@ -67,14 +70,37 @@ def _stacks(integ, i: int, n1: int, n2: int, cols: int):
     return got
 
 
-def _terms(integ, om_abs: np.ndarray, d_abs: np.ndarray):
-    """``(n1, n2, bound)`` for the batch: the series' terms at ``|Omega|`` max and the bound ``b``."""
+class _Segment:
+    """The periods ``[start, stop)`` of a batch on one operating point: its series per axis and their terms."""
+
+    def __init__(self, start: int, stop: int, series: list):
+        self.start, self.stop, self.series = start, stop, list(series)
+        self.w0 = np.array([x.w0 for x in self.series])
+
+    def setup(self, omega, n1: int, n2: int, bound, cols: int) -> None:
+        seg = omega[self.start:self.stop]
+        self.stacks = [_stacks(x, n1, n2, cols) for x in self.series]
+        self.c6 = np.stack([np.ascontiguousarray(x[0].T) for x in self.stacks])  # (a, n1 n2 4, 6)
+        ok = np.all(np.abs(seg) <= np.array([x.max_rate_rad_s for x in self.series]), axis=1)
+        for i, x in enumerate(self.series):  # a held rate's series serves that rate only
+            if getattr(x, "held_om", None) is not None:
+                ok &= seg[:, i] == x.held_om
+        self.fast_ok = ok
+        self.b_lo, self.b_hi = (self.w0 - bound).tolist(), (self.w0 + bound).tolist()
+
+
+def _terms(segs, om_abs: np.ndarray, w: np.ndarray):
+    """``(n1, n2, bound)`` for the batch: the series' terms at ``|Omega|`` max and the frequency bound ``b``
+    (per axis, from the first segment's centres)."""
     n1 = n2 = 1
-    bound = np.empty(integ.n_axes)
-    for i, ser in enumerate(integ.series):
-        bound[i] = min(ser.max_dw_rad_s, max(2.0 * d_abs[i], 0.02 * ser.max_dw_rad_s))
-        t1, t2 = ser.terms(float(om_abs[i]), float(bound[i]))
-        n1, n2 = max(n1, t1), max(n2, t2)
+    bound = np.empty(len(w))
+    for i, ser in enumerate(segs[0].series):
+        d_abs = max(abs(w[i] - sg.w0[i]) for sg in segs)
+        bound[i] = min(ser.max_dw_rad_s, max(2.0 * d_abs, 0.02 * ser.max_dw_rad_s))
+    for sg in segs:
+        for i, ser in enumerate(sg.series):
+            t1, t2 = ser.terms(float(om_abs[i]), float(bound[i]))
+            n1, n2 = max(n1, t1), max(n2, t2)
     return n1, n2, bound
 
 
@@ -95,22 +121,27 @@ def _inputs(integ, omega, extra, cols: int):
     return U
 
 
-def run_two_pass(integ, omega: np.ndarray, extra=None):
+def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     """:meth:`ClosedLoopIntegrator.run <gyro_sim.emulator.closed_loop.ClosedLoopIntegrator.run>` in two
-    passes (module docstring); same arguments and returns."""
+    passes (module docstring); same arguments and returns. ``schedule``: ``[(start, series per axis)]``,
+    the operating point from each start on (the mode-matching pilot's alternation; points that differ in
+    their stiffness only: no re-referencing between them); None: the installed series throughout. A
+    scheduled period outside its series' reach raises :class:`SpeculationAbort`."""
     n, a = omega.shape
+    sched = schedule if schedule is not None else [(0, integ.series)]
+    segs = [_Segment(st, (sched[j + 1][0] if j + 1 < len(sched) else n), sr) for j, (st, sr) in enumerate(sched)]
     noise = integ.noisy or integ._xi_source is not None
-    cols = integ.series[0].coef.shape[3] if noise else integ.n_det
-    n1, n2, bound = _terms(integ, np.abs(omega).max(axis=0), np.abs(integ.w - np.array([s.w0 for s in integ.series])))
-    stacks = [_stacks(integ, i, n1, n2, cols) for i in range(a)]
+    cols = segs[0].series[0].coef.shape[3] if noise else integ.n_det
+    n1, n2, bound = _terms(segs, np.abs(omega).max(axis=0), integ.w)
+    for sg in segs:
+        sg.setup(omega, n1, n2, bound, cols)
     U = _inputs(integ, omega, extra, cols)
     Z = np.empty((n, a, n1 * n2))
     th0 = np.empty((n, a))
-    rows_r = integ.series[0].coef.shape[2] - 4
-    R = np.empty((n, a, rows_r), dtype=complex)
+    R = np.empty((n, a, segs[0].series[0].coef.shape[2] - 4), dtype=complex)
     slow = np.zeros(n, dtype=bool)
-    out = _state_pass(integ, omega, U, Z, th0, R, slow, stacks, n1, n2, bound, cols)
-    _readout_pass(integ, U, Z, th0, R, slow, stacks, n1, n2, omega)
+    out = _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, schedule is not None)
+    _readout_pass(U, Z, th0, R, slow, segs, n1, n2, omega)
     nn = integ.n_iir
     v = R[:, :, :nn + 1].copy()
     v[0] += integ.tail
@@ -120,12 +151,11 @@ def run_two_pass(integ, omega: np.ndarray, extra=None):
     return (bb,) + out
 
 
-def _state_pass(integ, omega, U, Z, th0, R, slow, stacks, n1, n2, bound, cols):
+def _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, abort):
     """Pass 1 (module docstring): the state and the drive loops, period by period; the inputs known up
     front (constant forces, tone, noise) through the state rows per block of periods as one GEMM, the
     drive loops' scalar rules per axis in floats."""
     n, a = omega.shape
-    c6_full = np.stack([np.ascontiguousarray(x[0].T) for x in stacks])  # (a, n1 n2 4, 6)
     pre_buf = np.empty((a, min(n, READOUT_BLOCK), n1 * n2 * 4))
     s_end = np.empty((n, a, 4))
     th_end = np.empty((n, a))
@@ -134,28 +164,23 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, stacks, n1, n2, bound, cols):
     lp = integ.loop
     target, agc, T = float(lp["target_m"]), float(lp["agc_gain"]), integ.T_s
     w_start, k_pll = np.broadcast_to(lp["w_start"], (a,)).tolist(), np.broadcast_to(lp["k_pll"], (a,)).tolist()
-    w0 = np.array([x.w0 for x in integ.series])
-    max_om = np.array([x.max_rate_rad_s for x in integ.series])
-    held_ok = np.ones(n, dtype=bool)
-    for i, x in enumerate(integ.series):  # a held rate's series serves that rate only
-        if getattr(x, "held_om", None) is not None:
-            held_ok &= omega[:, i] == x.held_om
     om_pw = omega[:, :, None, None] ** np.arange(n1)[:, None]  # (n, a, n1, 1)
     prev = np.concatenate([integ.omega_prev[None], omega[:-1]])
     kick = np.any(omega != prev, axis=1)
     m_pw = np.arange(n2)
-    fast_ok = np.all(np.abs(omega) <= max_om, axis=1) & held_ok
     s = integ.s.copy()
     th, wl, f0, pint = integ.theta.tolist(), integ.w.tolist(), integ.f0.tolist(), integ.pll_int.tolist()
-    b_lo, b_hi = (w0 - bound).tolist(), (w0 + bound).tolist()
     two_pi, cos, sin, hypot, atan2 = 2 * math.pi, math.cos, math.sin, math.hypot, math.atan2
     ax = range(a)
+    nxt, b0, sg = 0, 0, segs[0]
     for k in range(n):
-        j = k % READOUT_BLOCK
-        if j == 0:
-            blk = slice(k, min(n, k + READOUT_BLOCK))
-            held = bool(np.all(omega[blk] == omega[k]))
-            c6, pre, nz = _block_terms(stacks, c6_full, pre_buf, U[blk], omega[k], held, n1, n2)
+        if k == nxt:  # a new block: within one segment and READOUT_BLOCK periods
+            sg = next(x for x in segs if x.start <= k < x.stop)
+            b0, nxt = k, min(k + READOUT_BLOCK, sg.stop)
+            held = bool(np.all(omega[k:nxt] == omega[k]))
+            c6, pre, nz = _block_terms(sg.stacks, sg.c6, pre_buf, U[k:nxt], omega[k], held, n1, n2)
+            w0, b_lo, b_hi, fast_ok = sg.w0, sg.b_lo, sg.b_hi, sg.fast_ok[k - sg.start:nxt - sg.start]
+        j = k - b0
         if kick[k]:
             s[:, 2:4] += (omega[k] - prev[k])[:, None] * np.einsum("aij,aj->ai", integ._euler, s[:, :2] + integ._xs)
         u = U[k]
@@ -163,7 +188,7 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, stacks, n1, n2, bound, cols):
         u[:, 4:6] = [(f0[i] * cos(th[i]), f0[i] * sin(th[i])) for i in ax]
         th0[k] = th
         w_used[k] = wl
-        if fast_ok[k] and all(b_lo[i] <= wl[i] <= b_hi[i] for i in ax):
+        if fast_ok[j] and all(b_lo[i] <= wl[i] <= b_hi[i] for i in ax):
             z = Z[k]
             if held:  # the rate's powers are in the block's coefficients: z = d^m
                 np.power((w_used[k] - w0)[:, None], m_pw, out=z[:, :n2])
@@ -174,6 +199,8 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, stacks, n1, n2, bound, cols):
             q = np.matmul(c6, u[:, :6, None]).reshape(a, nz, 4)
             q += pre[:, j].reshape(a, nz, 4)
             s = np.matmul(zz, q)[:, 0]
+        elif abort:
+            raise SpeculationAbort(k)
         else:  # the full map of the period, its readout rows at once
             slow[k] = True
             y = np.stack([integ._map(i, float(omega[k, i]), wl[i])[:, :cols] @ u[i] for i in ax])
@@ -219,25 +246,26 @@ def _block_terms(stacks, c6_full, pre_buf, U_blk, om, held: bool, n1: int, n2: i
     return c6, pre, n2
 
 
-def _readout_pass(integ, U, Z, th0, R, slow, stacks, n1: int, n2: int, omega):
-    """Pass 2 (module docstring): the readout rows of the series periods, one GEMM per block and axis
-    (a rate held through the block: the coefficients summed over its powers first, ``n2`` terms)."""
-    fast = np.nonzero(~slow)[0]
+def _readout_pass(U, Z, th0, R, slow, segs, n1: int, n2: int, omega):
+    """Pass 2 (module docstring): the readout rows of the series periods, one GEMM per block, segment and
+    axis (a rate held through the block: the coefficients summed over its powers first, ``n2`` terms)."""
     rr = R.shape[2]
-    for b0 in range(0, len(fast), READOUT_BLOCK):
-        idx = fast[b0:b0 + READOUT_BLOCK]
-        m = len(idx)
-        for i in range(U.shape[1]):
-            rd = stacks[i][2]  # (cols, 2 n1 n2 rr)
-            om = omega[idx, i]
-            if np.all(om == om[0]):
-                rd = np.tensordot(float(om[0]) ** np.arange(n1), rd.reshape(-1, n1, 2 * n2 * rr), axes=([0], [1]))
-                P = (U[idx, i, :] @ rd).view(complex).reshape(m, n2, rr)
-                y = np.matmul(Z[idx, i, :n2][:, None, :], P)[:, 0]  # z[0, m] = d^m
-            else:
-                P = (U[idx, i, :] @ rd).view(complex).reshape(m, n1 * n2, rr)
-                y = np.matmul(Z[idx, i][:, None, :], P)[:, 0]
-            R[idx, i] = y * np.exp(-1j * th0[idx, i])[:, None]
+    for sg in segs:
+        fast = sg.start + np.nonzero(~slow[sg.start:sg.stop])[0]
+        for b0 in range(0, len(fast), READOUT_BLOCK):
+            idx = fast[b0:b0 + READOUT_BLOCK]
+            m = len(idx)
+            for i in range(U.shape[1]):
+                rd = sg.stacks[i][2]  # (cols, 2 n1 n2 rr)
+                om = omega[idx, i]
+                if np.all(om == om[0]):
+                    rd = np.tensordot(float(om[0]) ** np.arange(n1), rd.reshape(-1, n1, 2 * n2 * rr), axes=([0], [1]))
+                    P = (U[idx, i, :] @ rd).view(complex).reshape(m, n2, rr)
+                    y = np.matmul(Z[idx, i, :n2][:, None, :], P)[:, 0]  # z[0, m] = d^m
+                else:
+                    P = (U[idx, i, :] @ rd).view(complex).reshape(m, n1 * n2, rr)
+                    y = np.matmul(Z[idx, i][:, None, :], P)[:, 0]
+                R[idx, i] = y * np.exp(-1j * th0[idx, i])[:, None]
 
 
 def model_key(model, *extra) -> bytes:

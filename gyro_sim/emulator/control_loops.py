@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gyro_sim.emulator.closed_loop_fast import SpeculationAbort
 from gyro_sim.emulator.mode_matching import ModeMatchingLoop, retuned
 from gyro_sim.emulator.quadrature_nulling import QuadratureNullingLoop
 from gyro_sim.physics.dynamics import DRIVE, SENSE
@@ -71,6 +72,7 @@ class ControlLoops:
         self.sum_q = np.zeros(a)
         self.rebuilds = 0
         self._actuated = {}
+        self._pilot_pts = {}  # (commands, pilot sign) -> the installed series seen there
         self.lock_time_s = {"mode_matching": [None] * a, "quadrature_nulling": [None] * a}
 
     def actuate(self, i: int, model):
@@ -102,26 +104,44 @@ class ControlLoops:
 
     def run_physics(self, w: np.ndarray, extra=None):
         """``GyroEmulator._run_physics`` over ``w`` in update windows, the loops updated at each window's end
-        (without the pilot, whole windows in speculative batches: module docstring)."""
+        (whole windows in speculative batches where the integrator allows: module docstring)."""
         emu = self.emu
+        integ = emu._out_int
         n = w.shape[0]
         parts = []
         k = 0
-        spec = not self.pilot and emu._ftr is None and hasattr(emu._out_int, "reset_period_state")
+        spec = emu._ftr is None and hasattr(integ, "reset_period_state")
+        pilot_spec = spec and self.pilot and getattr(integ, "two_pass", False)
         while k < n:
             m = min(self.n - self.count % self.n, n - k)
-            if spec and self.count % self.n == 0 and n - k >= 2 * self.n:
+            if spec and not self.pilot and self.count % self.n == 0 and n - k >= 2 * self.n:
                 k += self._speculate(w, extra, k, parts)
                 continue
+            if pilot_spec and self.count % (2 * self.n) == 0 and n - k >= 4 * self.n:
+                done = self._speculate_pilot(w, extra, k, parts)
+                if done:
+                    k += done
+                    continue
             part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
+            # the series this window ran on (from the first rebuild on: the construction's point has no pilot)
+            if pilot_spec and self.rebuilds and all(x is not None for x in integ.series):
+                if len(self._pilot_pts) > 16:
+                    self._pilot_pts.clear()
+                self._pilot_pts[(self._cmds(), self.pilot_sign())] = list(integ.series)
             parts.append(part)
             self._window_part(part, m)
             k += m
         return tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
 
+    def _cmds(self) -> tuple:
+        """The built commands of every axis (the operating point but the pilot's sign)."""
+        return tuple((None if mm is None else mm.v_built, None if qn is None else qn.k_built)
+                     for mm, qn in zip(self.mm, self.qn, strict=True))
+
     def _window_part(self, part, m: int, rebuild: bool = True) -> bool:
         """Account ``m`` periods' channels ``part`` to the current window; at its end, the loops' update and,
-        if ``rebuild``, the rebuild it asks for. Returns whether it asked for one."""
+        if ``rebuild``, the rebuild it asks for (or the pilot's toggle). Returns whether the update asked
+        for one (a command moved)."""
         j0 = self.count % self.n  # the window's index of the part's first period
         skip = max(0, self.n_skip - j0)  # the window's first periods carry the last change's transient
         self.sum_i += part[0][skip:].sum(axis=0)
@@ -130,8 +150,8 @@ class ControlLoops:
         due = False
         if self.count % self.n == 0:
             n_avg = self.n - self.n_skip
-            due = self._update(self.sum_i / n_avg, self.sum_q / n_avg) or self.pilot  # the pilot toggles
-            if due and rebuild:
+            due = self._update(self.sum_i / n_avg, self.sum_q / n_avg)
+            if (due or self.pilot) and rebuild:  # the pilot toggles every window
                 self._rebuild()
             self.sum_i[:] = 0.0
             self.sum_q[:] = 0.0
@@ -142,33 +162,88 @@ class ControlLoops:
         real._rebuild(real.t_built, real.a_built)
         self.rebuilds += 1
 
+    def _snapshot(self):
+        """A function restoring the integrator's state, noise stream and step count of now."""
+        emu, integ = self.emu, self.emu._out_int
+        snap = {a: getattr(integ, a).copy() for a in self._STATE if hasattr(integ, a)}
+        rng = integ.rng.bit_generator.state if integ.rng is not None else None
+        steps = emu._steps
+
+        def restore():
+            for a, v in snap.items():
+                setattr(integ, a, v.copy())
+            if rng is not None:
+                integ.rng.bit_generator.state = rng
+            emu._steps = steps
+        return restore
+
     def _speculate(self, w, extra, k: int, parts: list) -> int:
         """Whole windows from period ``k`` in one batch, the loops updated after it window by window; at the
         first window whose update asks for a rebuild the batch is cut there: the state and noise stream of
         its start restored, the periods up to the cut run again (the same inputs and draws: the same
         outputs), then the rebuild. Returns the periods done."""
-        emu, integ = self.emu, self.emu._out_int
+        emu = self.emu
         m = min(self.SPEC_WINDOWS, (w.shape[0] - k) // self.n) * self.n
-        snap = {a: getattr(integ, a).copy() for a in self._STATE if hasattr(integ, a)}
-        rng = integ.rng.bit_generator.state if integ.rng is not None else None
-        steps = emu._steps
+        restore = self._snapshot()
         part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
         for j in range(m // self.n):
             if not self._window_part(tuple(p[j * self.n:(j + 1) * self.n] for p in part), self.n, rebuild=False):
                 continue
             e = (j + 1) * self.n
             if e < m:  # the model changes after window j: its periods again from the batch start, then the rebuild
-                for a, v in snap.items():
-                    setattr(integ, a, v)
-                if rng is not None:
-                    integ.rng.bit_generator.state = rng
-                emu._steps = steps
+                restore()
                 part = emu._run_physics(w[k:k + e], None if extra is None else extra[k:k + e])
             self._rebuild()
             parts.append(tuple(p[:e] for p in part))
             return e
         parts.append(part)
         return m
+
+    def _speculate_pilot(self, w, extra, k: int, parts: list) -> int:
+        """As :meth:`_speculate` with the pilot: whole pairs from a pair's start on the two pilot points'
+        series (seen installed at these commands), switched window by window inside one two-pass batch
+        (:func:`~gyro_sim.emulator.closed_loop_fast.run_two_pass`'s schedule: the points differ in their
+        cross-stiffness only). Returns the periods done (0: not possible here, windows as before)."""
+        emu, integ, n = self.emu, self.emu._out_int, self.n
+        cmds = self._cmds()
+        plus, minus = self._pilot_pts.get((cmds, 1.0)), self._pilot_pts.get((cmds, -1.0))
+        if plus is None or minus is None:
+            return 0
+        wins = 2 * min(self.SPEC_WINDOWS // 2, (w.shape[0] - k) // (2 * n))
+        sched = [(j * n, plus if j % 2 == 0 else minus) for j in range(wins)]
+        restore = self._snapshot()
+
+        def batch(e):
+            integ._schedule = sched[:e // n]
+            try:
+                return emu._run_physics(w[k:k + e], None if extra is None else extra[k:k + e])
+            finally:
+                integ._schedule = None
+
+        try:
+            part = batch(wins * n)
+        except SpeculationAbort:  # a period outside the series' reach: windows as before
+            restore()
+            return 0
+        for j in range(wins):
+            moved = self._window_part(tuple(p[j * n:(j + 1) * n] for p in part), n, rebuild=False)
+            if not moved and j < wins - 1:
+                continue
+            self._toggled(j if moved else wins)  # the pilot's toggles inside the batch
+            e = (j + 1) * n
+            if moved:
+                if e < wins * n:  # the commands move after window j: its periods again, then the rebuild
+                    restore()
+                    part = batch(e)
+                self._rebuild()
+            parts.append(tuple(p[:e] for p in part))
+            return e
+        return 0  # not reached
+
+    def _toggled(self, windows: int) -> None:
+        """Count the pilot toggles a batch made by switching series (the windows' rebuilds)."""
+        self.rebuilds += windows
+        self.emu._real.rebuilds += windows
 
     def _update(self, i_mean: np.ndarray, q_mean: np.ndarray) -> bool:
         """The loops at a window's end (with the pilot: a pair's end, from both windows' means)."""
