@@ -332,15 +332,23 @@ def loop_rows(args) -> dict:
     dev = DeviceParams(cross_section_skew_rad=math.radians(0.01))
     n = int(round(args.seconds * args.rate_hz))
     w = np.full((n, 3), 0.5)
-    times = {}
+    emus = {}
     for label, kw in LOOP_ROWS:
         emu = GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz, device=dev, **kw), seed=1)
         emu.run(w[:int(2 * args.rate_hz)])
-        t0 = time.perf_counter()
-        emu.run(w)
-        times[label] = (time.perf_counter() - t0, emu._loops.rebuilds if emu._loops is not None else 0)
+        emus[label] = emu
+    best, nb = {}, {}
+    for _ in range(args.repeat):  # interleaved: every row sees the same machine load; each batch runs on
+        for label, emu in emus.items():
+            r0 = emu._loops.rebuilds if emu._loops is not None else 0
+            t0 = time.perf_counter()
+            emu.run(w)
+            best[label] = min(best.get(label, float("inf")), time.perf_counter() - t0)
+            nb[label] = (emu._loops.rebuilds if emu._loops is not None else 0) - r0
+    times = {label: (best[label], nb[label]) for label in emus}
     base = times[LOOP_ROWS[0][0]][0]
-    print(f"\nrun-time loops (issue 18): 3 axes, held 0.5 rad/s, default noise, {args.seconds:g} s after 2 s")
+    print(f"\nrun-time loops (issue 18): 3 axes, held 0.5 rad/s, default noise, {args.seconds:g} s batches after "
+          f"2 s, best of {args.repeat} interleaved (rebuilds: the last batch's)")
     print(f"{'architecture':40s} {'wall (s)':>9s} {'x real time':>12s} {'rebuilds':>9s} {'/ open loop':>12s}")
     for label, (t, nb) in times.items():
         verdict = "PASS" if t / base <= ARCH_RATIO_LIMIT else "FAIL"

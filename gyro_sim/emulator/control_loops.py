@@ -21,6 +21,18 @@ electrodes' cross-stiffness window by window (a rebuild at every window's end) a
 at the end of each pilot pair (``2 N`` periods) from the two windows' means, each over the window's
 second half (the first carries the switching transient through the sense mode and the rate filter).
 
+Speculative batches (cost only; the outputs are those of the windows). Without the pilot, whole
+windows run as one batch of the integrator (:attr:`ControlLoops.SPEC_WINDOWS`) and the loops are
+updated after it window by window from its outputs; at the first window whose update rebuilds, the
+integrator's state, noise stream and step count of the batch start are restored and the periods up
+to that window run again -- the same inputs and draws, so the same outputs as window by window --
+before the rebuild. With the pilot and the closed-loop drive's two-pass stepping, whole pairs run
+on the two pilot points' series (recorded as they were installed at the current commands), switched
+window by window inside one batch (:func:`~gyro_sim.emulator.closed_loop_fast.run_two_pass`'s
+schedule; the two points differ in their cross-stiffness only: no static offset, force per volt or
+noise moves between them), cut at the first window whose commands move. Noise-free, a pilot run
+equals the window-by-window one to 2e-17 rad/s and the carrier path to 1e-9 of full scale (tested).
+
 Lock times (``lock_time_s``) are the end of the first window in which each loop's lock condition
 holds (``|split estimate| < mode_match_lock_hz``; ``|quadrature| < quadrature_lock_tol_rad_s``).
 """

@@ -63,6 +63,23 @@ first changes sign (noise-free: at the quantum, after the lock) and then tracks 
 ``mode_match_track_rate_1_s``; with noise it reports locked when the tracking average of the
 estimate is below ``mode_match_lock_hz``. The split is known to
 ``~ (f / 2 Q) N / (A sqrt(tau))`` at best (noise density ``N``, pilot ``A``, averaging ``tau``).
+Measured at Q = 200 in air (16-period windows, the design bias held): one pair's estimate spreads by
+``sigma_1 = D / (A sqrt(T_pair))``, ``D = 7.0 Hz (rad/s) sqrt(s)`` (49.6 Hz at A = 0.5 rad/s, 5.06 Hz
+at 5 rad/s), so tracking at ``lambda = mode_match_track_rate_1_s`` holds the split to
+``sigma_1 sqrt(g / (2 - g)) ~ D sqrt(lambda / 2) / A``: 2.2 Hz with the default pilot, 0.055 Hz with
+``mode_match_pilot_rad_s = 20`` (the setting for < 0.1 Hz there; docs/PHYSICS.md for why it is not
+the default).
+
+Acquisition with the exact detector: before the first sign change the update takes
+``e_k = (I_+ - I_-) / (Q_+ - Q_-) w C_s = tan(delta) w C_s`` (:data:`ACQ_MIN_COS2`: while
+``cos^2 delta`` reads above it) and up to :data:`ACQ_MAX_GAIN` of the Newton step: the bounded
+detector's ``sin(delta) cos(delta)`` reads 1/25 of ``tan(delta)`` at an 8.5 Hz split at Q = 1e4, so its
+updates crawled (0.4 Hz after 30 s); with ``tan(delta)`` the split after an update is ``1 - g`` of the
+one before (tested), < 0.1 Hz after ~10 s there.
+
+Rebuild quantum: ``mode_match_tol_hz`` (noise-free and while acquiring), while tracking with noise
+three standard deviations of the bias command's own noise if larger (:attr:`ModeMatchingLoop.quantum_v`;
+as :mod:`gyro_sim.emulator.quadrature_nulling`).
 """
 from __future__ import annotations
 
