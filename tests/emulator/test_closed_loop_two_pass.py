@@ -83,3 +83,28 @@ def test_open_loop_nulling_at_high_q_is_refused_by_name():
                               allow_nonlinear=True)
     with pytest.raises(ParameterError, match=r"quadrature_nulling.*1\.8\d of its half-bandwidth.*'closed_loop'"):
         GyroEmulator(cfg, seed=0, _calibrate=False)
+
+
+def test_nulling_quantum_follows_the_command_noise():
+    """Tracking white window means of spread sigma about zero: the rebuild quantum becomes three standard
+    deviations of the integral command's own noise, 3 k_per_q sigma sqrt(g / (2 - g)) (within 10 %: the
+    running mean of Q^2 over ~1/g updates), and the command is rebuilt at few windows (14 of 20 000 measured,
+    < 100 asserted; with the fixed 1e-3 rad/s quantum 3807)."""
+    from types import SimpleNamespace
+
+    from gyro_sim.emulator.quadrature_nulling import QuadratureNullingLoop
+
+    cfg = SimpleNamespace(drive_mode="closed_loop", quadrature_tol_rad_s=1e-3, quadrature_lock_rate_1_s=10.0,
+                          quadrature_track_rate_1_s=0.1, quadrature_lock_tol_rad_s=0.01)
+    model = SimpleNamespace(coriolis_kg=1e-9, stiffness_coupling_n_m=0.0)
+    el = SimpleNamespace(max_correction_n_m=1.0, voltage_v=lambda k: 0.0)
+    loop = QuadratureNullingLoop(model, 2e5, el, cfg, 0.04)
+    rng = np.random.default_rng(3)
+    sigma = 0.15
+    loop.update(1.0)
+    loop.update(-1.0)  # a sign change: tracking from here
+    moves = sum(loop.update(float(q)) for q in sigma * rng.standard_normal(20000))
+    g = loop.gain_track
+    expect = 3 * loop.k_per_q * sigma * math.sqrt(g / (2 - g))
+    assert loop.tracking and loop.quantum_n_m == pytest.approx(expect, rel=0.1)
+    assert expect > 3 * loop.tol_n_m and moves < 100
