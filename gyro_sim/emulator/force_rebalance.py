@@ -229,20 +229,34 @@ def _pmul(a, b):
     return a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]
 
 
-def _controller(gains: FtrGains, cj, z, gam_j, g_j, head_re, head_im):
+def _controller(gains: FtrGains, cj, z):
     """One mid-rate step of the loop on (re, im) rows: ``z += T c``, ``G = -(K_p c + K_i z)``, and the rate
-    channel's input ``r = -G e^{-i phi_F}`` added to the LPF head (weights ``gam_j``, ``g_j``). Returns
-    ``(z, G)``."""
+    channel's input ``r = -G e^{-i phi_F}`` (the LPF head sums it after the pass). Returns ``(z, G, r)``."""
     z = (z[0] + gains.t_mid_s * cj[0], z[1] + gains.t_mid_s * cj[1])
     p1, p2 = _cmul(gains.kp, cj), _cmul(gains.ki, z)
     G = (-(p1[0] + p2[0]), -(p1[1] + p2[1]))
-    r = _cmul(-gains.readout_rot, G)
-    n = len(gam_j)
-    head_re[:, :n] += gam_j[None, :, None] * r[0][:, None, :]
-    head_im[:, :n] += gam_j[None, :, None] * r[1][:, None, :]
-    head_re[:, n] += g_j * r[0]
-    head_im[:, n] += g_j * r[1]
-    return z, G
+    return z, G, _cmul(-gains.readout_rot, G)
+
+
+def _interval_constants(tau_step, kh, fir_blocks, rot_ref, R: int, n_in: int, n_det: int, kappa: float,
+                        sigma_pick_m: float):
+    """Per interval ``j``: ``(cos, sin)(w tau_j)``, the pair of ``rot_ref e^{-i w tau_j}`` and the FIR's
+    constant inputs (feedthrough ``kappa F~`` and the pickoff noise, ``al A + beta_b conj(A)``) as pairs
+    ``(R, K, n_in)``; every pair analytic in ``w``."""
+    js = np.arange(R)
+    cs, sn = np.cos(tau_step * js), np.sin(tau_step * js)
+    rho = _cmul(rot_ref, (cs, -sn))
+    ph2 = 2.0 * (kh[None, :] + tau_step * js[:, None])  # (R, D)
+    br, bi = _cmul(0.5 * rot_ref, (np.cos(ph2) @ fir_blocks.T, -(np.sin(ph2) @ fir_blocks.T)))  # (R, K)
+    al = 0.5 * rot_ref * fir_blocks.sum(axis=1)  # (K,)
+    a_re = np.zeros((R, n_in))
+    a_im = np.zeros((R, n_in))
+    a_re[:, 4] = a_im[:, 5] = kappa  # kappa (Re F~ + i Im F~)
+    a_re[js, n_det + 4 * R + 2 * js] = sigma_pick_m
+    a_im[js, n_det + 4 * R + 2 * js + 1] = sigma_pick_m
+    k_re = ((al.real[None] + br)[:, :, None] * a_re[:, None] + (bi - al.imag[None])[:, :, None] * a_im[:, None])
+    k_im = ((al.imag[None] + bi)[:, :, None] * a_re[:, None] + (al.real[None] - br)[:, :, None] * a_im[:, None])
+    return cs, sn, rho, k_re, k_im
 
 
 def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, fir_blocks: np.ndarray,
@@ -283,10 +297,13 @@ def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, f
     # constant FIR x mixer weights kappa = h_b e^{-i w k h} as the pair (Re, Im) continued analytically in w
     W_re = np.einsum("bi,nij->nbj", fir_blocks * np.cos(kh)[None, :], P)
     W_im = np.einsum("bi,nij->nbj", -fir_blocks * np.sin(kh)[None, :], P)
-    S0 = fir_blocks.sum(axis=1)
     rot_ref = 2.0 * np.exp(-1j * phi_ref_rad)
     sig_d, sig_s = (float(x) for x in np.asarray(sigma_force_n, dtype=float))
     tau_step = w * h * D
+    cs, sn, rho, k_re, k_im = _interval_constants(tau_step, kh, fir_blocks, rot_ref, R, n_in, n_det,
+                                                  float(feedthrough_m_per_n), float(sigma_pick_m))
+    if dt is float:
+        cs, sn, rho, k_re, k_im = (np.real(x) for x in (cs, sn, rho, k_re, k_im))
 
     def unit(col, val=1.0):
         v = np.zeros((N, n_in), dtype=dt)
@@ -307,37 +324,30 @@ def ftr_period_maps(model, omegas, w_rad_s: float, h_s: float, D: int, R: int, f
     c_im = np.zeros_like(c_re)
     for m in range(K - 1):
         c_re[:, m], c_im[:, m] = cstate(2 + m)
-    # constant (rate-free) mixer inputs of every interval: feedthrough kappa F~ and the pickoff noise
-    ft = np.zeros(n_in, dtype=complex)
-    ft[4], ft[5] = feedthrough_m_per_n, 1j * feedthrough_m_per_n
-    head_re = np.zeros((N, n_iir + 1, n_in), dtype=dt)
-    head_im = np.zeros_like(head_re)
+    r_re = np.empty((R, N, n_in), dtype=dt)  # the rate channel's input of every mid-rate point
+    r_im = np.empty_like(r_re)
     for j in range(R):
-        cj, sj = np.cos(tau_step * j), np.sin(tau_step * j)
-        rj = np.array([[cj, -sj], [sj, cj]])
-        ad = np.zeros((N, 2, n_in), dtype=dt)
-        ad[:, 0, 4] = ad[:, 1, 5] = 1.0
-        ad[:, 0, n_det + 2 * j] = ad[:, 1, n_det + 2 * j + 1] = sig_d
-        as_ = np.stack([G[0], G[1]], axis=1)
-        as_[:, 0, n_det + 2 * R + 2 * j] += sig_s
-        as_[:, 1, n_det + 2 * R + 2 * j + 1] += sig_s
-        X[:, 4:6] = np.einsum("uv,nvc->nuc", rj, ad)
-        X[:, 6:8] = np.einsum("uv,nvc->nuc", rj, as_)
-        rho = _cmul(rot_ref, (cj, -sj))  # rot_ref e^{-i w tau_j}
-        npk = np.zeros(n_in, dtype=complex)
-        npk[n_det + 4 * R + 2 * j] = sigma_pick_m
-        npk[n_det + 4 * R + 2 * j + 1] = 1j * sigma_pick_m
-        A = npk + ft  # a w-free complex coefficient row
-        ph2 = 2.0 * (kh + tau_step * j)
-        br, bi = _cmul(0.5 * rot_ref, (fir_blocks @ np.cos(ph2), -(fir_blocks @ np.sin(ph2))))  # rot/2 S2 e^{-2iwt_j}
-        dr, di = _pmul(rho, (W_re @ X, W_im @ X))  # (N, K, n_in): every block's FIR rows at once
-        al = 0.5 * rot_ref * S0  # const = al A + beta_b conj(A), as a pair (K, n_in)
+        cj, sj = cs[j], sn[j]
+        nd, ns = n_det + 2 * j, n_det + 2 * R + 2 * j  # the interval's drive and sense noise columns
+        # the phasor states reset to rot(w tau_j) (F~ + drive noise) and rot(w tau_j) (G + sense noise)
+        X[:, 4:6] = 0.0
+        X[:, 4, 4], X[:, 4, 5], X[:, 5, 4], X[:, 5, 5] = cj, -sj, sj, cj
+        X[:, 4, nd], X[:, 4, nd + 1], X[:, 5, nd], X[:, 5, nd + 1] = cj * sig_d, -sj * sig_d, sj * sig_d, cj * sig_d
+        X[:, 6] = cj * G[0] - sj * G[1]
+        X[:, 7] = sj * G[0] + cj * G[1]
+        X[:, 6, ns] += cj * sig_s
+        X[:, 6, ns + 1] -= sj * sig_s
+        X[:, 7, ns] += sj * sig_s
+        X[:, 7, ns + 1] += cj * sig_s
+        dr, di = _pmul((rho[0][j], rho[1][j]), (W_re @ X, W_im @ X))  # (N, K, n_in): every block at once
         m_out = j + K - 1 - np.arange(K)  # block b feeds the output j + K - 1 - b
-        c_re[:, m_out] += dr + ((al.real + br)[:, None] * A.real + (bi - al.imag)[:, None] * A.imag)[None]
-        c_im[:, m_out] += di + ((al.imag + bi)[:, None] * A.real + (al.real - br)[:, None] * A.imag)[None]
+        c_re[:, m_out] += dr + k_re[j][None]
+        c_im[:, m_out] += di + k_im[j][None]
         # mid-rate point j: c_j is complete -> integrator, force for interval j + 1, rate channel input
-        z, G = _controller(gains, (c_re[:, j], c_im[:, j]), z, gam[j], g_out[j], head_re, head_im)
-        X = np.einsum("nij,njc->nic", E_D, X)
+        z, G, (r_re[j], r_im[j]) = _controller(gains, (c_re[:, j], c_im[:, j]), z)
+        X = E_D @ X
+    head_re, head_im = (np.concatenate([np.einsum("jk,jnc->nkc", gam[:R], r),  # the LPF head: sum_j (gam_j, g_j) r_j
+                                        np.einsum("j,jnc->nc", g_out[:R], r)[:, None]], axis=1) for r in (r_re, r_im))
     out = np.empty((N, 4 + lay["nq"], n_in), dtype=complex)
     out[:, 0:4] = X[:, 0:4]
     nxt = (np.cos(tau_step * R), np.sin(tau_step * R))  # e^{i w T}: into the next period's frame
