@@ -292,10 +292,12 @@ class SeriesCache:
     point seen for a few periods (a temperature ramp's, a noisy loop's command) keeps the exact maps.
     A batch at a held rate (the loops' update windows at a held input) rents and buys the cheaper
     :class:`HeldRateSeries` of that rate instead (16 maps, after :attr:`HELD_BUY_PERIODS` periods at
-    that rate: the same bound). At most :attr:`MAX` series of each kind are kept (first in, first out).
+    that rate: the same bound). At most :attr:`MAX` held-rate series (~0.4 MB each with noise) and
+    :attr:`MAX_BIVARIATE` bivariate ones (~6 MB each) are kept, first in, first out.
     """
 
     MAX = 16
+    MAX_BIVARIATE = 4
     #: periods of exact maps worth one series (0.2 s against ~1.6 ms per map, measured)
     BUY_PERIODS = 128
     #: periods of exact maps worth one held rate's series (16 maps)
@@ -329,7 +331,7 @@ class SeriesCache:
         self.rented[key] = self.rented.get(key, 0) + int(periods)
         if self.rented[key] < self.BUY_PERIODS:
             return None
-        if len(self.series) >= self.MAX:
+        if len(self.series) >= self.MAX_BIVARIATE:
             self.series.pop(next(iter(self.series)))
         got = self.series[key] = RateFrequencySeries(fn2, w0, rho_om, rho_w)
         return got

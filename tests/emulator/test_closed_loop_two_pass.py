@@ -41,7 +41,7 @@ def test_two_pass_equals_the_one_pass_stepping():
 
 def test_series_cache_rents_then_buys():
     """A point is served by exact maps until its rented periods reach BUY_PERIODS, then by its series (built once);
-    like points (equal keys) share it; the oldest series goes first beyond MAX."""
+    like points (equal keys) share it; the oldest series goes first beyond MAX_BIVARIATE."""
     calls = []
 
     def fn2(om, w):
@@ -53,9 +53,9 @@ def test_series_cache_rents_then_buys():
     s = c.get(b"a", fn2, 1.0, 1.0, 1.0, periods=1)
     assert s is not None and len(calls) == 16  # one exact-map call per frequency node (16 rates each)
     assert c.get(b"a", fn2, 1.0, 1.0, 1.0, periods=5) is s and len(calls) == 16
-    for k in range(c.MAX):
+    for k in range(c.MAX_BIVARIATE):
         c.get(bytes([k]), fn2, 1.0, 1.0, 1.0, periods=c.BUY_PERIODS)
-    assert b"a" not in c.series and len(c.series) == c.MAX
+    assert b"a" not in c.series and len(c.series) == c.MAX_BIVARIATE
 
 
 def test_matching_at_q_10000_acquires_with_the_exact_detector():
