@@ -162,11 +162,28 @@ class FtrIntegrator(OutputRateIntegrator):
             xi_next, head = self._axis_ftr(i, omega[:, i], rot[i], eta, None if extra is None else extra[:, i])
             v[i] = (head * rot[i].conj()[:, None]).T
             s_end[:, i] = xi_next[:, :4]
-        bb = self._lowpass(v)
+        bb = self._lowpass(v) if n > self.SHORT_BATCH else self._lowpass_short(v)
         self.theta = np.mod(theta[:, -1], 2 * np.pi)
         self.omega_prev = omega[-1].copy()
         self.s = self.xi[:, :4]  # a view: a rebuild's re-reference of s moves xi
         return bb, s_end, theta[:, 1:].T
+
+    #: up to this many periods the LPF runs as its recurrence (a loop's update window, an epoch of the
+    #: environment), beyond as the parallel sections of :meth:`OutputRateIntegrator._lowpass`
+    SHORT_BATCH = 32
+
+    def _lowpass_short(self, v: np.ndarray) -> np.ndarray:
+        """The LPF recurrence ``out_k = x_k c + v_k[n]``, ``x_{k+1} = x_k A^R + v_k[:n]`` period by period
+        (the equations of :meth:`OutputRateIntegrator._lowpass`); ``v (a, n_iir + 1, n)``, returns ``(n, a)``."""
+        nn, n = self.n_iir, v.shape[2]
+        AR, c = self.demod._AR_T, self.demod._out_x
+        x = self.x
+        bb = np.empty((n, v.shape[0]), dtype=complex)
+        for k in range(n):
+            bb[k] = x @ c + v[:, nn, k]
+            x = x @ AR + v[:, :nn, k]
+        self.x = x
+        return bb
 
     def _kicked(self, i: int, xi: np.ndarray, dw: float) -> np.ndarray:
         """``xi^+``: the Euler impulse ``dOmega (E s + e_0)`` of a rate step on the mechanical part."""
