@@ -15,11 +15,12 @@ and rates, and ``tests/emulator/test_default_pinned.py`` pins the emulator's out
 * :func:`lfilter`: real recursions (``len(a) > 1``, with ``zi``) run here, as scipy's transposed
   direct form II does (about 8 us a sample of a 6-row second-order filter against scipy's C loop's
   few tens of ns) while ``scipy.signal`` is not imported yet and the call is at most
-  :data:`RECUR_BUDGET` samples long (about the import's own cost): the node's start-up calibration,
-  its ticks and its catch-up batches (at most ``max_catchup_s`` of samples) never import it, however
-  long the node runs -- the rule is per call, so a real-time process never pays the 0.5-2 s import
-  mid-run. A longer call imports it once and then every call uses its C loop (a batch run says so up
-  front with :func:`batch_run`). Complex inputs and every other case call ``scipy.signal.lfilter``.
+  :data:`RECUR_BUDGET` samples long (~8 ms of recursion): the node's start-up calibration (calls of
+  80-1024 samples for the shipped presets), its ticks and its catch-up batches (0.5 s of samples by
+  default) never import it, however long the node runs -- the rule is per call, so a real-time
+  process never pays the 0.5-2 s import mid-run. A longer call (a batch run's) imports it once and
+  from then on every call uses its C loop (a batch run says so up front with :func:`batch_run`).
+  Complex inputs and every other case call ``scipy.signal.lfilter``.
 
 Port of scipy's code (BSD-3-Clause, Copyright (c) 2001-2002 Enthought, Inc. 2003, SciPy
 Developers), restricted to the cases above.
@@ -36,7 +37,7 @@ __all__ = ["RECUR_BUDGET", "firwin_kaiser", "i0", "butter_sos", "butter_analog_b
            "lfilter", "batch_run"]
 
 #: the longest call (samples along ``axis``) :func:`lfilter` recurs in numpy; a longer one imports ``scipy.signal``
-RECUR_BUDGET = 20_000
+RECUR_BUDGET = 1024
 #: samples recurred in numpy so far (informational: tests check which path a call took)
 _recurred = 0
 
