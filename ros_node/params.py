@@ -117,7 +117,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     P("sense_mode", "sense_mode", str, None,
       "Sense readout: open_loop (the demodulated pickoff is the rate) or force_rebalance (a PI loop at the "
       "mid rate holds the sense mode at rest; the rebalance force is the rate, scale factor 2 gamma_c w_d a_d "
-      "independent of Q and the split; needs drive_mode open_loop, no temperature/acceleration input) [-]",
+      "independent of Q and the split; either drive_mode, the environment, quadrature nulling; not with "
+      "mode_matching auto) [-]",
       choices=("open_loop", "force_rebalance")),
     P("ftr_bandwidth_hz", "ftr_bandwidth_hz", float, None,
       "Force-to-rebalance loop: closed-loop -3 dB bandwidth; the PI gains follow from it; at most ~200 Hz "
