@@ -112,7 +112,7 @@ class ControlLoops:
     #: update windows per speculative batch (module docstring)
     SPEC_WINDOWS = 16
     #: the integrator's state that a speculative batch restores (those it has)
-    _STATE = ("s", "x", "tail", "theta", "omega_prev", "f0", "w", "pll_int")
+    _STATE = ("s", "x", "tail", "theta", "omega_prev", "f0", "w", "pll_int", "xi", "xc")  # xi, xc: FTR's
 
     def run_physics(self, w: np.ndarray, extra=None):
         """``GyroEmulator._run_physics`` over ``w`` in update windows, the loops updated at each window's end
@@ -122,7 +122,7 @@ class ControlLoops:
         n = w.shape[0]
         parts = []
         k = 0
-        spec = emu._ftr is None and hasattr(integ, "reset_period_state")
+        spec = hasattr(integ, "reset_period_state")
         pilot_spec = spec and self.pilot and getattr(integ, "two_pass", False)
         while k < n:
             m = min(self.n - self.count % self.n, n - k)
@@ -184,6 +184,8 @@ class ControlLoops:
         def restore():
             for a, v in snap.items():
                 setattr(integ, a, v.copy())
+            if "xi" in snap:  # the FTR integrator's s is a view of its carried state
+                integ.s = integ.xi[:, :4]
             if rng is not None:
                 integ.rng.bit_generator.state = rng
             emu._steps = steps
