@@ -118,20 +118,22 @@ class FtrIntegrator(OutputRateIntegrator):
         columns ``xi^+`` then ``u = (F~, f_c[, V])``; rows ``xi'`` (``ns``), then the head's real and imaginary
         parts (``m1`` each), so that ``[xi^+, u] @ F`` is one product per period."""
         lay = self.lay
-        rows, cols = lay["rows_split"], np.r_[lay["state_cols"], 4:4 + self.n_u]
+        rows, cols = lay["rows_split"], lay.get("split_cols")
+        if cols is None:
+            cols = lay["split_cols"] = np.r_[lay["state_cols"], 4:4 + self.n_u]
         return np.ascontiguousarray(np.swapaxes(M[:, rows][:, :, cols], 1, 2))
 
     def _factor(self, i: int, o: np.ndarray, held: bool) -> np.ndarray:
         """The stacked factor of :meth:`_split` at a held rate ``(1, ...)`` or per period ``(n, ...)``."""
         mp, nd = self.maps[i], self.lay["n_det"]
         if held:
-            key = ("ftr_held", i, float(o[0]))
+            key = ("ftr_held", id(mp), float(o[0]))  # like axes share their map object: one factor
             got = self._mat_cache.get(key)
-            if got is None:
+            if got is None or got[0] is not mp:
                 if len(self._mat_cache) > 64:
                     self._mat_cache.clear()
-                got = self._mat_cache[key] = self._split(real_form(mp.at(float(o[0]))[:, :nd])[None])
-            return got
+                got = self._mat_cache[key] = (mp, self._split(real_form(mp.at(float(o[0]))[:, :nd])[None]))
+            return got[1]
         pw, outside = mp.powers(o)
         nt = pw.shape[1]
         key = ("ftr_series", i, nt)
