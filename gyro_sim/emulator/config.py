@@ -239,6 +239,14 @@ class EmulatorConfig:
         Area of each quadrature electrode (m^2); None (default): a quarter of ``device.electrode_area_m2``.
     quadrature_voltage_limit_v : float
         Largest quadrature-electrode voltage (V, a limiter). Default 10.
+    quadrature_common_bias_v : float or None
+        Common-mode bias ``V_c`` of both quadrature-electrode pairs (V): the pairs at
+        ``sqrt(V_c^2 -+ k_q g^3 / (2 eps A))`` soften both planes by the constant ``2 eps A V_c^2 / g^3``
+        whatever the cross-stiffness ``k_q`` (:mod:`gyro_sim.physics.quadrature_electrodes`); the models are
+        built with that softening from the start (the drive designed for it). 0: one pair at a time (softening
+        ``|k_q|``). None (default): ``V_max / sqrt(2)`` when ``mode_matching='auto'`` and
+        ``quadrature_nulling='on'`` run together (the pilot then leaves the softening, and the PLL's
+        frequency, unmoved), else 0.
     sense_mode : {'open_loop', 'force_rebalance'}
         ``'open_loop'`` (default): the sense pickoff, demodulated, is the rate. ``'force_rebalance'``:
         a digital PI loop at the mid rate holds the sense mode at rest with a remodulated force on the
@@ -336,6 +344,7 @@ class EmulatorConfig:
     quadrature_lock_tol_rad_s: float = 0.01
     quadrature_electrode_area_m2: float | None = None
     quadrature_voltage_limit_v: float = 10.0
+    quadrature_common_bias_v: float | None = None
     sense_mode: str = "open_loop"
     ftr_bandwidth_hz: float = 20.0
     ftr_integral_ratio: float = 1.0
@@ -433,6 +442,12 @@ class EmulatorConfig:
         nonnegative("mode_match_pull_in_margin", self.mode_match_pull_in_margin, hi=0.99)
         if self.quadrature_electrode_area_m2 is not None:
             positive("quadrature_electrode_area_m2", self.quadrature_electrode_area_m2)
+        if self.quadrature_common_bias_v is not None:
+            nonnegative("quadrature_common_bias_v", self.quadrature_common_bias_v)
+            if self.quadrature_common_bias_v >= self.quadrature_voltage_limit_v:
+                raise ParameterError("quadrature_common_bias_v", self.quadrature_common_bias_v,
+                                     f"must be below quadrature_voltage_limit_v = "
+                                     f"{self.quadrature_voltage_limit_v:g} V (no room left for a cross-stiffness)")
         if self.mode_matching != "off" and getattr(self, "sense_mode", "open_loop") != "open_loop":
             raise ParameterError("mode_matching", self.mode_matching, "only with sense_mode='open_loop': its pilot "
                                  "reads the split in the sense response, which the rebalance force does not carry "

@@ -46,7 +46,31 @@ from gyro_sim.emulator.quadrature_nulling import QuadratureNullingLoop
 from gyro_sim.physics.dynamics import DRIVE, SENSE
 from gyro_sim.physics.quadrature_electrodes import QuadratureElectrodes, with_cross_correction
 
-__all__ = ["ControlLoops"]
+__all__ = ["ControlLoops", "electrodes_for", "soften_models"]
+
+
+def electrodes_for(cfg, device) -> QuadratureElectrodes:
+    """The quadrature electrodes of ``device`` with ``cfg``'s common-mode bias resolved: ``quadrature_common_bias_v``,
+    or (None) ``V_max / sqrt(2)`` with both loops on, else one pair at a time
+    (:mod:`gyro_sim.physics.quadrature_electrodes`)."""
+    v_c = cfg.quadrature_common_bias_v
+    if v_c is None:
+        both = cfg.mode_matching == "auto" and cfg.quadrature_nulling == "on"
+        v_c = cfg.quadrature_voltage_limit_v / np.sqrt(2.0) if both else 0.0
+    return QuadratureElectrodes.for_device(device, cfg.quadrature_electrode_area_m2, cfg.quadrature_voltage_limit_v,
+                                           float(v_c))
+
+
+def soften_models(cfg, devices, models) -> list:
+    """``models`` with the quadrature electrodes' constant common-mode softening (unchanged with one pair at a
+    time): the emulator's construction models, before its drive and readout are designed on them. A softening
+    beyond a plane's stiffness is refused naming ``quadrature_common_bias_v``."""
+    out = []
+    for d, m in zip(devices, models, strict=True):
+        el = electrodes_for(cfg, d)
+        el.check_softening(m)
+        out.append(with_cross_correction(m, 0.0, el.softening_n_m))
+    return out
 
 
 class ControlLoops:
@@ -64,15 +88,17 @@ class ControlLoops:
         a = emu.n_axes
         self.mm = [None] * a
         self.qn = [None] * a
+        #: per axis: the quadrature electrodes and their common-mode softening (N/m, None: one pair at a time)
+        self.electrodes = [electrodes_for(cfg, d) for d in emu.devices]
+        self.softening = [el.softening_n_m for el in self.electrodes]
         for i, m in enumerate(emu.models):
             w = float(emu.w_drive_nominal[i])
-            if cfg.mode_matching == "auto":
-                self.mm[i] = ModeMatchingLoop(m, w, cfg, window)
-                self.mm[i].design_readout(emu, i)
+            if cfg.mode_matching == "auto":  # from the bare build (retuned rebuilds the plane), then softened
+                self.mm[i] = ModeMatchingLoop(emu._real.base_models[i], w, cfg, window, self.softening[i])
+                self.mm[i].design_readout(emu, i, nulled=cfg.quadrature_nulling == "on")
             if cfg.quadrature_nulling == "on":
-                el = QuadratureElectrodes.for_device(emu.devices[i], cfg.quadrature_electrode_area_m2,
-                                                     cfg.quadrature_voltage_limit_v)
-                self.qn[i] = QuadratureNullingLoop(m, w, el, cfg, 2 * window if self.mm[i] is not None else window)
+                self.qn[i] = QuadratureNullingLoop(m, w, self.electrodes[i], cfg,
+                                                   2 * window if self.mm[i] is not None else window)
         self.pilot = any(x is not None for x in self.mm)
         #: with the pilot, the first half of each window (its switching transient) is not averaged
         self.n_skip = self.n // 2 if self.pilot else 0
@@ -99,7 +125,8 @@ class ControlLoops:
         key = (i, id(model), v, k_q)  # the pilot's two points come back every pair: kept (with their model)
         got = self._actuated.get(key)
         if got is None or got[0] is not model:
-            out = with_cross_correction(model if v is None else retuned(model, self.mm[i].plane, v), k_q)
+            out = with_cross_correction(model if v is None else retuned(model, self.mm[i].plane, v), k_q,
+                                        self.softening[i])
             if len(self._actuated) > 8 * self.emu.n_axes:
                 self._actuated.clear()
             got = self._actuated[key] = (model, out)
@@ -266,26 +293,49 @@ class ControlLoops:
                 self._plus = (i_mean.copy(), q_mean.copy())
                 return False
             (ip, qp), self._plus = self._plus, None
-            di, dq, q_mean = ip - i_mean, qp - q_mean, 0.5 * (qp + q_mean)
+            di, dq, i_avg, q_mean = ip - i_mean, qp - q_mean, 0.5 * (ip + i_mean), 0.5 * (qp + q_mean)
         t = self.count * self.emu.config.dt_s
         #: no update during the drive start-up; the tuning also skips a pair that follows its own bias change
         #: (the step's transient through the sense mode and the rate filter reaches into it)
         started = t > self.emu.startup_s
         settled = started and not self._moved and t > self.emu.startup_s + 2 * self.n * self.emu.config.dt_s
+        exact = np.zeros(self.emu.n_axes, dtype=bool)
+        if self.pilot and settled:
+            q_mean, exact = self._pilot_referenced(di, dq, i_avg, q_mean)
         rebuild = moved = False
         for i in range(self.emu.n_axes):
             mm, qn = self.mm[i], self.qn[i]
-            if mm is not None and settled:
+            #: with nulling, the tuning waits for its lock: an uncancelled coupling of ~ a half-bandwidth (the
+            #: skew's 1.8 at Q = 1e4) couples the modes and biases the detector (docs/PHYSICS.md)
+            if mm is not None and settled and (qn is None or qn.locked):
                 r = mm.update(float(di[i]), float(dq[i]))
                 rebuild, moved = rebuild or r, moved or r
                 if mm.locked and self.lock_time_s["mode_matching"][i] is None:
                     self.lock_time_s["mode_matching"][i] = t
             if qn is not None and started:
-                rebuild |= qn.update(float(q_mean[i]))
+                rebuild |= qn.update(float(q_mean[i]), exact=bool(exact[i]))
                 if qn.locked and self.lock_time_s["quadrature_nulling"][i] is None:
                     self.lock_time_s["quadrature_nulling"][i] = t
         self._moved = moved
         return rebuild
+
+    def _pilot_referenced(self, di, dq, i_avg, q_avg) -> np.ndarray:
+        """The nulling loop's quadrature per axis against the pilot while the tuning acquires: the static coupling
+        and the pilot reach the readout through the same ``H_ss``, so ``Q_c = dQ_ref F Re(z / dz)`` (``z = I + iQ``
+        the pair's mean, ``dz`` the pilot's difference, ``dQ_ref F`` its matched reading; the rate, at 90 deg,
+        drops out) reads the coupling's quadrature at any split, where the plain ``Q`` reads ``cos^2 delta`` of
+        it and the rest in ``I`` (docs/PHYSICS.md). Tracking (noise) and without the tuning: the plain ``Q``.
+        Returns the quadrature (rad/s) and where it is the pilot-referenced one."""
+        out = np.array(q_avg, dtype=float)
+        exact = np.zeros(out.shape, dtype=bool)
+        for i, mm in enumerate(self.mm):
+            if mm is None or mm.tracking or self.qn[i] is None or self.qn[i].tracking:
+                continue
+            dz = complex(di[i], dq[i])
+            if dz != 0.0:
+                out[i] = mm.dq_ref * mm.win_f * (complex(i_avg[i], q_avg[i]) / dz).real
+                exact[i] = True
+        return out, exact
 
     def split_hz(self) -> np.ndarray:
         """The built models' split ``f_sense - f_drive`` (Hz) per axis."""

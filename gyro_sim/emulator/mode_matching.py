@@ -91,11 +91,12 @@ from scipy.optimize import brentq
 
 from gyro_sim.physics.dynamics import DRIVE, SENSE
 from gyro_sim.physics.electrostatics import force_jacobian_per_v2, generalized_force_per_v2
+from gyro_sim.physics.quadrature_electrodes import with_cross_correction
 from gyro_sim.physics.statics import equilibrium
 from gyro_sim.physics.tuning import max_bias_v
 from gyro_sim.validation import ParameterError
 
-__all__ = ["retuned", "sense_error_n_m", "ModeMatchingLoop", "ACQ_MIN_COS2", "ACQ_MAX_GAIN"]
+__all__ = ["retuned", "sense_error_n_m", "window_gains", "ModeMatchingLoop", "ACQ_MIN_COS2", "ACQ_MAX_GAIN"]
 
 #: acquisition takes the exact ``tan(delta) = (I+ - I-) / (Q+ - Q-)`` while ``cos^2(delta)`` reads above this
 #: (``|delta| < 82 deg``, ``|tan delta| < 7``: 12 Hz at Q = 1e4; beyond, the bounded detector's sign drives
@@ -150,6 +151,19 @@ def sense_error_n_m(model, plane: str, w_rad_s: float) -> float:
     return float(k[SENSE] - w_rad_s**2 * model.mass_kg[SENSE])
 
 
+def window_gains(x: float) -> tuple[float, float]:
+    """The square pilot's window factors at ``x = sigma W`` (the sense decay rate ``sigma = C_s / (2 M_s)`` times
+    the window ``W``; module docstring): ``F(x) = 1 - (4 / x) (e^{-x/2} - e^{-x}) / (1 + e^{-x})``, the second
+    half's mean response over the static one at the match, and ``G(x) = 1 - x F'(x) / F(x)``, the slope of the
+    read angle against ``delta`` at the match."""
+    a, b = math.exp(-x / 2), math.exp(-x)
+    f = 1.0 - (4.0 / x) * (a - b) / (1.0 + b)
+    # F'(x) = (4 / x^2) u / v - (4 / x) (u' v - u v') / v^2 with u = a - b, v = 1 + b
+    u, v, du, dv = a - b, 1.0 + b, -a / 2 + b, -b
+    fp = 4.0 / x**2 * u / v - 4.0 / x * (du * v - u * dv) / v**2
+    return f, 1.0 - x * fp / f
+
+
 class ModeMatchingLoop:
     """The tuning loop's state and update (module docstring).
 
@@ -164,10 +178,14 @@ class ModeMatchingLoop:
         Update window ``N T`` (s).
     """
 
-    def __init__(self, model, w_drive_rad_s: float, cfg, window_s: float):
+    def __init__(self, model, w_drive_rad_s: float, cfg, window_s: float, softening_n_m: float | None = None):
         self.w = float(w_drive_rad_s)
         op = model.op
-        e0 = sense_error_n_m(model, "sense", self.w)
+
+        def soft(m):  # the quadrature electrodes' constant common-mode softening on top of the plane's build
+            return with_cross_correction(m, 0.0, softening_n_m) if softening_n_m else m
+
+        e0 = sense_error_n_m(soft(model), "sense", self.w)
         #: the stiffer plane is tuned: the sense (e0 > 0) or, with the PLL following it, the drive
         self.plane = plane = "sense" if e0 > 0 else "drive"
         if plane == "drive" and cfg.drive_mode != "closed_loop":
@@ -181,20 +199,34 @@ class ModeMatchingLoop:
             raise ParameterError("mode_match_pull_in_margin", cfg.mode_match_pull_in_margin,
                                  f"the {plane} bias {self.v0:g} V is already beyond {self.v_max:.6g} V")
 
+        if softening_n_m:  # the softening takes the plane to pull-in at a lower bias: the margin of that one
+            def k_plane(v):
+                m = soft(retuned(model, plane, v))
+                i = DRIVE if plane == "drive" else SENSE
+                return float(np.diag(m.K())[i])
+
+            if k_plane(self.v_max / (1.0 - cfg.mode_match_pull_in_margin) * (1 - 1e-9)) <= 0.0:
+                v_pi = brentq(k_plane, self.v0, self.v_max / (1.0 - cfg.mode_match_pull_in_margin) * (1 - 1e-9))
+                self.v_max = min(self.v_max, v_pi * (1.0 - cfg.mode_match_pull_in_margin))
+
         def err(v):
-            return sense_error_n_m(retuned(model, plane, v), plane, self.w)
+            return sense_error_n_m(soft(retuned(model, plane, v)), plane, self.w)
 
         if (err(self.v_max) > 0) == (e0 > 0):
             raise ParameterError("mode_matching", cfg.mode_matching, f"raising the {plane} bias to {self.v_max:.6g} V "
                                  "(mode_match_pull_in_margin) cannot take out the split")
         #: the design (matched) bias: the root of the detector's quantity
         self.v_design = brentq(err, self.v0, self.v_max, xtol=1e-12)
-        self.design_model = retuned(model, plane, self.v_design)
+        self._design_bare = retuned(model, plane, self.v_design)
+        self._softening = softening_n_m
+        self.design_model = soft(self._design_bare)
         dv = 1e-4
         self.de_dv = (err(self.v_design + dv) - err(self.v_design - dv)) / (2 * dv)  # N/m per V
         self.c_s = float(self.design_model.damping_n_s_m[SENSE])
         m_s = float(model.mass_kg[SENSE])
-        self.hz_per_n_m = 1.0 / (4 * np.pi**2 * (self.w / (2 * np.pi)) * m_s)  # d(f_s)/dK_s (Hz per N/m)
+        self.hz_per_n_m = 1.0 / (8 * np.pi**2 * (self.w / (2 * np.pi)) * m_s)  # d(f_s)/dK_s (Hz per N/m)
+        #: the window's gains on the detector (module docstring): tan(delta) read as G tan(delta), sin cos as F G
+        self.win_f, self.win_g = window_gains(self.c_s / (2 * m_s) * window_s)
         self.tol_v = cfg.mode_match_tol_hz / abs(self.de_dv * self.hz_per_n_m)
         self.gain = min(0.5, cfg.mode_match_lock_rate_1_s * 2 * window_s)  # one update per pilot pair
         #: acquisition with the exact detector: up to ACQ_MAX_GAIN of the Newton step (module docstring)
@@ -221,13 +253,15 @@ class ModeMatchingLoop:
         g = self.gain_track
         return max(self.tol_v, 3.0 * math.sqrt(self._var * g / (2.0 - g)) / abs(self.de_dv))
 
-    def design_readout(self, emu, i: int) -> None:
-        """Set axis ``i``'s I/Q reference and scale factor to the matched device's (module docstring)."""
+    def design_readout(self, emu, i: int, nulled: bool = False) -> None:
+        """Set axis ``i``'s I/Q reference and scale factor to the matched device's (module docstring), with its
+        cross-coupling cancelled when ``nulled`` (quadrature nulling on: the device the loops make)."""
         from gyro_sim.emulator.discretization import discretize
 
         w = emu.w_drive_nominal[i]
         h_mis = emu._disc[i].receptance(w)[SENSE, SENSE]
-        dm = self.design_model
+        k_null = -float(self._design_bare.stiffness_coupling_n_m) if nulled else 0.0
+        dm = with_cross_correction(self._design_bare, k_null, self._softening)
         w_m = w if self.plane == "sense" else float(dm.natural_frequencies_rad_s()[DRIVE])  # the PLL's frequency
         h_mat = discretize(dm, 0.0, emu.h_s, emu.D, emu.R).receptance(w_m)[SENSE, SENSE]
         emu.phi_ref[i] += float(np.angle(h_mat) - np.angle(h_mis))
@@ -243,9 +277,9 @@ class ModeMatchingLoop:
             return False
         c2 = dq / self.dq_ref  # cos^2(delta): the pilot's quadrature response against the matched design's
         if not self.tracking and c2 > ACQ_MIN_COS2:  # acquisition: the exact tan(delta) = sin cos / cos^2
-            e_k = (di / dq) * self.w * self.c_s
+            e_k = (di / dq) * self.w * self.c_s / self.win_g
         else:  # tracking: the linear, bounded detector (no division by a noisy dQ)
-            e_k = (di / self.dq_ref) * self.w * self.c_s  # K_s - w^2 M_s (N/m), static detector gain
+            e_k = (di / self.dq_ref) * self.w * self.c_s / (self.win_f * self.win_g)  # K_s - w^2 M_s (N/m)
         self.split_est_hz = e_k * self.hz_per_n_m
         sign = float(np.sign(e_k))
         if not self.tracking and self._sign and sign and sign != self._sign:

@@ -57,6 +57,8 @@ import math
 
 import numpy as np
 
+from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN
+
 __all__ = ["QuadratureNullingLoop", "check_open_loop_detuning", "MAX_OPEN_LOOP_DETUNING"]
 
 #: the largest detuning of a fixed (open-loop) drive by the correction's softening, in drive half-bandwidths
@@ -96,7 +98,7 @@ class QuadratureNullingLoop:
     """
 
     def __init__(self, model, w_drive_rad_s: float, electrodes, cfg, window_s: float):
-        if cfg.drive_mode == "open_loop":
+        if cfg.drive_mode == "open_loop" and electrodes.softening_n_m is None:  # common mode: designed for it
             check_open_loop_detuning(model, float(w_drive_rad_s))
         self.electrodes = electrodes
         self.k_per_q = 2.0 * model.coriolis_kg * float(w_drive_rad_s)  # N/m per rad/s of quadrature
@@ -104,6 +106,8 @@ class QuadratureNullingLoop:
         self.tol_n_m = self.k_per_q * cfg.quadrature_tol_rad_s
         self.gain = min(0.5, cfg.quadrature_lock_rate_1_s * window_s)
         self.gain_track = min(0.5, cfg.quadrature_track_rate_1_s * window_s)
+        #: with the pilot-referenced estimate (:mod:`gyro_sim.emulator.control_loops`), as the tuning's exact one
+        self.gain_exact = min(ACQ_MAX_GAIN, cfg.quadrature_lock_rate_1_s * window_s)
         #: acquisition until the quadrature first changes sign, then the tracking gain (noise)
         self.tracking = False
         self._sign = 0.0
@@ -128,8 +132,9 @@ class QuadratureNullingLoop:
         """The signed electrode voltage of the built correction (V)."""
         return self.electrodes.voltage_v(self.k_built)
 
-    def update(self, q_mean: float) -> bool:
-        """One window's update from the quadrature channel's mean (rad/s); True when the model must be rebuilt."""
+    def update(self, q_mean: float, exact: bool = False) -> bool:
+        """One window's update from the quadrature channel's mean (rad/s); True when the model must be rebuilt.
+        ``exact``: the pilot-referenced estimate (its gain one at any split: up to ``ACQ_MAX_GAIN`` of the step)."""
         self.q_mean = float(q_mean)
         if not self.active:
             return False
@@ -139,12 +144,12 @@ class QuadratureNullingLoop:
         self._sign = sign or self._sign
         self._avg += self.gain_track * (q_mean - self._avg)
         self.locked = abs(q_mean) < self.lock_tol or (self.tracking and abs(self._avg) < self.lock_tol)
-        g = self.gain_track if self.tracking else self.gain
+        g = self.gain_track if self.tracking else (self.gain_exact if exact else self.gain)
         k = self.k + g * self.k_per_q * q_mean
         self.saturated = abs(k) > self.k_max
         self.k = float(np.clip(k, -self.k_max, self.k_max))
-        if self.tracking:  # the window mean's spread, and the quantum against the command's own noise
-            self._var += self.gain_track * (q_mean**2 - self._var)
+        if self.tracking:  # the window mean's spread (about its tracking average), and the quantum against it
+            self._var += self.gain_track * ((q_mean - self._avg)**2 - self._var)
         if abs(self.k - self.k_built) > self.quantum_n_m:
             self.k_built = self.k
             return True

@@ -120,7 +120,7 @@ class RealDevice:
         a = emu.n_axes
         self.phase_error_rad = float(ro.demod_phase_error_rad)
         self.c_ft_f = float(ro.feedthrough_capacitance_f)
-        self.base_models = list(emu.models)
+        self.base_models = list(getattr(emu, "_models_bare", emu.models))
         self.tone = None
         if cfg.vibration_m_s2 > 0:
             f_v = cfg.vibration_frequency_hz if cfg.vibration_frequency_hz is not None else \
