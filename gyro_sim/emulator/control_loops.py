@@ -33,6 +33,11 @@ schedule; the two points differ in their cross-stiffness only: no static offset,
 noise moves between them), cut at the first window whose commands move. Noise-free, a pilot run
 equals the window-by-window one to 2e-17 rad/s and the carrier path to 1e-9 of full scale (tested).
 
+Both loops together: the quadrature electrodes in common mode (:func:`electrodes_for`; the constant softening
+built into the emulator's models from the start, :func:`soften_models`), the nulling first, reading the
+pilot-referenced quadrature while the tuning acquires (:meth:`ControlLoops._pilot_referenced`), and the tuning
+once the nulling has locked (:mod:`gyro_sim.emulator.quadrature_nulling`).
+
 Lock times (``lock_time_s``) are the end of the first window in which each loop's lock condition
 holds (``|split estimate| < mode_match_lock_hz``; ``|quadrature| < quadrature_lock_tol_rad_s``).
 """

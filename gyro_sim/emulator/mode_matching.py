@@ -77,6 +77,24 @@ detector's ``sin(delta) cos(delta)`` reads 1/25 of ``tan(delta)`` at an 8.5 Hz s
 updates crawled (0.4 Hz after 30 s); with ``tan(delta)`` the split after an update is ``1 - g`` of the
 one before (tested), < 0.1 Hz after ~10 s there.
 
+Split estimate and the window's gain: the detector's ``K_s - w^2 M_s`` is the split
+``Delta f = (K_s - w^2 M_s) / (8 pi^2 f M_s)`` (``df/dK = 1 / (4 pi sqrt(K M))``). The pilot is not slow against
+the sense at high Q (``W`` = 8 sense time constants at Q = 1e4): the baseband ``z' = -p z + b u``,
+``p = sigma (1 + i tan(delta))``, ``sigma = C_s / (2 M_s)``, under the square ``u = +-1`` of windows ``W`` has in
+the + window ``z = (b / p) (1 - 2 e^{-pt} / (1 + e^{-pW}))``, whose second-half mean is ``(b / p) F(pW)``,
+
+.. math::  F(x) = 1 - \frac{4}{x}\, \frac{e^{-x/2} - e^{-x}}{1 + e^{-x}},
+
+real at the match (the zero stays exact) and complex off it: the read angle is ``delta - arg F``, its slope at
+the match ``G(x) = 1 - x F'(x) / F(x)`` (:func:`window_gains`; 0.956 at ``x = sigma W = 8.0``, 1.0000 at the
+Q = 200 window's 21.7). The exact detector divides by ``G``, the bounded one by ``F G``; ``split_est_hz`` then
+follows the true split through ``tan(delta - arg F) / G`` (tested at Q = 200 and 1e4). The readout is designed
+for the matched device and, with quadrature nulling on, for the nulled one (:meth:`ModeMatchingLoop.design_readout`):
+the coupling's receptance at the match is ``1 / (w C_s) / (1 + r^2)``, ``r = k_vw Q / (M w^2)`` (1.84 for the
+0.01 deg skew at Q = 1e4), and a readout designed with it read the nulled device 4.4x too large. With the
+quadrature electrodes in common mode the loop's design point is the softened device's
+(``softening_n_m``; the tuned plane's pull-in margin is that of the softened plane).
+
 Rebuild quantum: ``mode_match_tol_hz`` (noise-free and while acquiring), while tracking with noise
 three standard deviations of the bias command's own noise if larger (:attr:`ModeMatchingLoop.quantum_v`;
 as :mod:`gyro_sim.emulator.quadrature_nulling`).

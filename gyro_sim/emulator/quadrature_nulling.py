@@ -31,7 +31,8 @@ so the residual quadrature is at most ``delta k / (2 gamma_c w)``. Noise-free (a
 deviation ``sigma_k = 2 gamma_c w sigma_Q sqrt(g / (2 - g))`` (below), ~7e-3 rad/s in the default noisy
 device: a quantum below it rebuilds at nearly every window (151 rebuilds in 10 s, 3 axes) for moves
 the loop cannot tell from its noise. So the quantum is ``max(2 gamma_c w quadrature_tol_rad_s,
-3 sigma_k)``, ``sigma_Q^2`` the tracking's running mean of ``Q_j^2`` (5 rebuilds in 10 s; the residual
+3 sigma_k)``, ``sigma_Q^2`` the tracking's running mean of ``(Q_j - <Q>)^2`` about its tracking average
+``<Q>`` (a settled nonzero residual is no noise; 5 rebuilds in 10 s; the residual
 then stays within three of the loop's own standard deviations, below its noise floor
 ``sigma_Q``, which the window means show anyway).
 
@@ -48,8 +49,16 @@ same factor as the quadrature channel. (With a rate ``Omega`` held, the nulled *
 ``Omega_q cos(phi) - Omega sin(phi)`` leaves the true ``Omega_q = Omega tan(phi)``: the loop changes the
 scale factor from ``cos(phi)`` to ``1 / cos(phi)``, second order in ``phi``.)
 
-With mode matching on, nulling engages once the match has locked (the matching detector reads the
-quadrature it would remove; :mod:`gyro_sim.emulator.mode_matching`).
+With mode matching on, the nulling runs first and the tuning waits for its lock (an uncancelled coupling
+of ~ a half-bandwidth couples the modes and biases the pilot detector; :mod:`gyro_sim.emulator.mode_matching`).
+While the tuning acquires, the nulling reads the pilot-referenced ``Q_c = dQ_ref F Re(z / dz)``
+(:meth:`ControlLoops._pilot_referenced <gyro_sim.emulator.control_loops.ControlLoops._pilot_referenced>`):
+the static coupling and the pilot pass the same ``H_ss``, so their ratio reads the coupling at any split,
+where the plain ``Q`` reads ``cos^2 delta`` of it; with that estimate's unit gain an update takes up to
+``ACQ_MAX_GAIN`` of the step (``e_{j+1} = (1 - g) e_j``, 0.2 per pair). Both loops together drive the
+electrodes in common mode (:mod:`gyro_sim.physics.quadrature_electrodes`): the softening stays constant
+under the command and the pilot, and the check below is not needed (the device is built softened, the
+drive designed for it).
 """
 from __future__ import annotations
 
