@@ -131,3 +131,31 @@ def test_split_estimate_against_the_true_split(q, seconds, tol_rel):
         residual = abs(e._real.base_models[0].stiffness_coupling_n_m + qn.k_built) / qn.k_per_q
         assert abs(prev) < 0.1 and mm.locked
         assert residual < 0.01 * q_open and abs(qn.q_mean) < 0.01 * q_open
+
+
+def test_open_loop_nulling_at_q_10000_in_common_mode():
+    """The fixed drive with the electrodes in common mode (``quadrature_common_bias_v``): accepted at Q = 1e4 (one
+    pair at a time is refused there: test_closed_loop_two_pass), the drive frequency the softened device's drive
+    resonance, the quadrature nulled below 1 % (to the 1e-3 rad/s quantum). The nulled coupling no longer loads
+    the drive resonance: the fixed drive's amplitude rises by the drive receptance's ratio nulled / coupled at
+    the fixed frequency (1.31, within 1e-3: the residual coupling), which an open-loop drive cannot correct."""
+    from gyro_sim.emulator.discretization import discretize
+    from gyro_sim.physics.dynamics import DRIVE
+
+    cfg = EmulatorConfig.make(n_axes=1, noise="off", device=SKEW, quadrature_nulling="on", quality_factor=1e4,
+                              allow_nonlinear=True, quadrature_common_bias_v=10.0 / math.sqrt(2))
+    e = GyroEmulator(cfg, seed=0, _calibrate=False)
+    w, m0 = float(e.w_drive_nominal[0]), e.models[0]
+    assert w == pytest.approx(math.sqrt(m0.K()[DRIVE, DRIVE] / m0.mass_kg[DRIVE]), rel=1e-12)
+
+    def h_dd(m):
+        return abs(discretize(m, 0.0, e.h_s, e.D, e.R).receptance(w)[DRIVE, DRIVE])
+
+    h0 = h_dd(m0)
+    o = e.run(np.zeros((6000, 1)))
+    qn = e._loops.qn[0]
+    q_open = abs(e._real.base_models[0].stiffness_coupling_n_m) / qn.k_per_q
+    assert abs(o.quadrature_rad_s[-200:, 0].mean()) < min(0.01 * q_open, 1.5 * cfg.quadrature_tol_rad_s)
+    assert e._loops.lock_time_s["quadrature_nulling"][0] is not None
+    ratio = float(o.drive_amplitude_m[-1, 0]) / e.drive_target_m
+    assert ratio == pytest.approx(h_dd(e.models[0]) / h0, rel=1e-3) and ratio > 1.25
