@@ -35,8 +35,8 @@ equals the window-by-window one to 2e-17 rad/s and the carrier path to 1e-9 of f
 
 Both loops together: the quadrature electrodes in common mode (:func:`electrodes_for`; the constant softening
 built into the emulator's models from the start, :func:`soften_models`), the nulling first, reading the
-pilot-referenced quadrature while the tuning acquires (:meth:`ControlLoops._pilot_referenced`), and the tuning
-once the nulling has locked (:mod:`gyro_sim.emulator.quadrature_nulling`).
+pilot-referenced quadrature while the tuning's split is large (:meth:`ControlLoops._pilot_referenced`), and the
+tuning once the nulling has locked (or saturated) (:mod:`gyro_sim.emulator.quadrature_nulling`).
 
 Lock times (``lock_time_s``) are the end of the first window in which each loop's lock condition
 holds (``|split estimate| < mode_match_lock_hz``; ``|quadrature| < quadrature_lock_tol_rad_s``).
@@ -51,7 +51,14 @@ from gyro_sim.emulator.quadrature_nulling import QuadratureNullingLoop
 from gyro_sim.physics.dynamics import DRIVE, SENSE
 from gyro_sim.physics.quadrature_electrodes import QuadratureElectrodes, with_cross_correction
 
-__all__ = ["ControlLoops", "electrodes_for", "soften_models"]
+__all__ = ["ControlLoops", "electrodes_for", "soften_models", "PILOT_REF_MIN_TAN"]
+
+
+#: the nulling reads the pilot-referenced quadrature only while the tuning's design slope predicts
+#: ``|tan(delta)|`` above this: below, the plain Q reads ``cos^2(delta) > 0.92`` of the coupling (an integral
+#: loop's gain within 8 %) and the division by the pilot's noisy difference is not worth it (Q = 200 in air:
+#: the 8.5 Hz start split is tan(delta) = 0.1, never referenced)
+PILOT_REF_MIN_TAN = 0.3
 
 
 def electrodes_for(cfg, device) -> QuadratureElectrodes:
@@ -312,7 +319,8 @@ class ControlLoops:
             mm, qn = self.mm[i], self.qn[i]
             #: with nulling, the tuning waits for its lock: an uncancelled coupling of ~ a half-bandwidth (the
             #: skew's 1.8 at Q = 1e4) couples the modes and biases the detector (docs/PHYSICS.md)
-            if mm is not None and settled and (qn is None or qn.locked):
+            if mm is not None and settled and (qn is None or qn.saturated
+                                               or self.lock_time_s["quadrature_nulling"][i] is not None):
                 r = mm.update(float(di[i]), float(dq[i]))
                 rebuild, moved = rebuild or r, moved or r
                 if mm.locked and self.lock_time_s["mode_matching"][i] is None:
@@ -335,6 +343,8 @@ class ControlLoops:
         exact = np.zeros(out.shape, dtype=bool)
         for i, mm in enumerate(self.mm):
             if mm is None or mm.tracking or self.qn[i] is None or self.qn[i].tracking:
+                continue
+            if abs(mm.predicted_tan_delta) < PILOT_REF_MIN_TAN:  # the plain Q reads > 0.92 of it: no noisy ratio
                 continue
             dz = complex(di[i], dq[i])
             if dz != 0.0:

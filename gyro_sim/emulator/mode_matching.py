@@ -271,6 +271,11 @@ class ModeMatchingLoop:
         g = self.gain_track
         return max(self.tol_v, 3.0 * math.sqrt(self._var * g / (2.0 - g)) / abs(self.de_dv))
 
+    @property
+    def predicted_tan_delta(self) -> float:
+        """``tan(delta)`` the design slope predicts at the built bias: ``de/dV (V - V_design) / (w C_s)``."""
+        return self.de_dv * (self.v_built - self.v_design) / (self.w * self.c_s)
+
     def design_readout(self, emu, i: int, nulled: bool = False) -> None:
         """Set axis ``i``'s I/Q reference and scale factor to the matched device's (module docstring), with its
         cross-coupling cancelled when ``nulled`` (quadrature nulling on: the device the loops make)."""
