@@ -70,6 +70,25 @@ def test_softening_is_constant_across_the_pilot_windows():
             assert abs(a[3] - b[3]) == pytest.approx(2 * kp, rel=1e-6)
             pairs += 1
     assert pairs >= 3
+    # the tuning's bias limit: the pull-in margin of the softened plane (its stiffness zero at v_max / (1 - m))
+    from gyro_sim.emulator.mode_matching import retuned
+    from gyro_sim.physics.quadrature_electrodes import with_cross_correction
+    from gyro_sim.physics.tuning import max_bias_v
+
+    mm, base = e._loops.mm[0], e._real.base_models[0]
+    i = 0 if mm.plane == "drive" else 1
+    margin = e.config.mode_match_pull_in_margin
+    assert mm.v_max < max_bias_v(base.params, base.op, mm.plane, margin)
+    k_pi = with_cross_correction(retuned(base, mm.plane, mm.v_max / (1 - margin)), 0.0, el.softening_n_m).K()[i, i]
+    assert abs(k_pi) < 1e-6 * base.K()[i, i]
+
+
+def test_softening_beyond_a_plane_is_refused_by_name():
+    """Electrodes 400x the default area at V_c = V_max / sqrt(2) would soften the planes by ~2.8 N/m, beyond their
+    0.70 N/m: the electrodes' pull-in, refused naming ``quadrature_common_bias_v``."""
+    area = 400 * DeviceParams().electrode_area_m2 / 4
+    with pytest.raises(ParameterError, match="quadrature_common_bias_v.*pull-in"):
+        _both(200.0, quadrature_electrode_area_m2=area)
 
 
 def test_window_gains_against_a_direct_integration():
