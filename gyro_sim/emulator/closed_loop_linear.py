@@ -42,21 +42,6 @@ rounding (measured ~1e-13 of full scale, the tests). With the rate varying throu
 loop unlocked at its start (``|e| >= lock_phase_rad`` or the amplitude off by the lock fraction), an
 iterate leaving the series' frequency bound, the AGC clipping at zero, or no convergence within
 :data:`MAX_ITER` steps the caller falls back to the exact period-by-period stepping.
-
-**Cost** (measured, ``benchmarks/bench_emulator.py``'s PLL-drive row: 3 axes, 10 s at 400 Hz, default noise,
-0.01 deg skew, locked): from the held-loops guess the phase steps are 1.4, 0.034, 2e-4, 2e-8, 9e-12 rad
-(quadratic once the update follows the phase symmetry; in plain Cartesian updates it stalls for ~9 steps,
-the tangent of a 1.4 rad rotation being far from the rotation), so 5 steps with the Jacobian frozen
-(the chord method) below :data:`CHORD_RAD`. Each step touches ``(a, n, 7, 7)`` arrays: ~6 ms per
-evaluation and ~4 ms per recurrence solve, ~73 ms per batch against the exact period-by-period stepping's
-~75 ms; with the inputs (the noise draw, 15 ms) and the readout pass (17 ms) both ~105 ms, 10.7x the open
-loop's 9.7 ms in one run. So the pass is off (:data:`ENABLED`), kept with its tests as the exact
-reference of a batch-vectorised state pass. What the numbers say about the route of a linearised LTI
-recurrence: the noise moves the NCO phase by ~1 rad over 10 s (a random walk of the oscillator's neutral
-phase) and the first linear step around the held loops leaves 0.034 rad, i.e. the second-order terms of a
-linearisation are ~0.2 rad^-1 times the squared excursion, ~1e-7 relative at 1e-3 rad: far above a
-1e-11 of full-scale bound, so with default noise such a path would fall back at every batch; and even a
-free state pass leaves the noise draw and the readout at ~3x the open loop.
 """
 from __future__ import annotations
 
@@ -64,33 +49,34 @@ import math
 
 import numpy as np
 
-__all__ = ["solve_state_pass", "affine_solve", "affine_factor", "MAX_ITER", "MIN_PERIODS"]
+__all__ = ["solve_state_pass", "affine_solve", "MAX_ITER", "MIN_PERIODS"]
 
-#: the Newton pass is off by default: measured it costs what the exact stepping does (module docstring, "Cost")
-ENABLED = False
 #: Newton steps before falling back to the period-by-period stepping
 MAX_ITER = 8
 #: batches shorter than this step period by period (the vectorised setup does not pay)
 MIN_PERIODS = 64
 #: the last Newton step's acceptance: (states rel. to their max, theta rad, k_PLL I rad/s, F_0 rel.)
 TOL = (1e-11, 1e-10, 1e-9, 1e-12)
-#: the phase step below which the Jacobian is frozen (the chord method: each later step gains ~ this factor)
-CHORD_RAD = 1e-3
 
 
-def affine_solve(J: np.ndarray, R: np.ndarray, fac=None) -> np.ndarray:
+def affine_solve(J: np.ndarray, R: np.ndarray) -> np.ndarray:
     """``x_{k+1} = J_k x_k + R_k`` from ``x_0 = 0``; ``J (a, n, D, D)``, ``R (a, n, D)``; returns
     ``x_1..x_n (a, n, D)``. In blocks of ``L ~ sqrt(n)`` periods: each block's particular solution and
-    transition matrix (vectorised over blocks), the block starts in sequence, then the blocks again.
-    ``fac``: :func:`affine_factor` of ``J`` (its blocks' transition matrices), reused between calls."""
-    Jb, phi, L, nb = fac if fac is not None else affine_factor(J)
+    transition matrix (vectorised over blocks), the block starts in sequence, then the blocks again."""
     a, n, D = R.shape
-    if nb * L > n:
-        R = np.concatenate([R, np.zeros((a, nb * L - n, D))], axis=1)
+    L = max(1, int(math.isqrt(n)))
+    nb = -(-n // L)
+    pad = nb * L - n
+    if pad:
+        J = np.concatenate([J, np.zeros((a, pad, D, D))], axis=1)
+        R = np.concatenate([R, np.zeros((a, pad, D))], axis=1)
+    Jb = J.reshape(a, nb, L, D, D)
     Rb = R.reshape(a, nb, L, D, 1)
     x = np.zeros((a, nb, D, 1))
+    phi = np.broadcast_to(np.eye(D), (a, nb, D, D)).copy()
     for j in range(L):
         x = Jb[:, :, j] @ x + Rb[:, :, j]
+        phi = Jb[:, :, j] @ phi
     starts = np.zeros((a, nb, D, 1))
     for b in range(1, nb):
         starts[:, b] = phi[:, b - 1] @ starts[:, b - 1] + x[:, b - 1]
@@ -102,27 +88,13 @@ def affine_solve(J: np.ndarray, R: np.ndarray, fac=None) -> np.ndarray:
     return out.reshape(a, nb * L, D)[:, :n]
 
 
-def affine_factor(J: np.ndarray):
-    """The blocks of :func:`affine_solve`: ``(Jb (a, nb, L, D, D), phi (a, nb, D, D), L, nb)``."""
-    a, n, D = J.shape[:3]
-    L = max(1, int(math.isqrt(n)))
-    nb = -(-n // L)
-    if nb * L > n:
-        J = np.concatenate([J, np.zeros((a, nb * L - n, D, D))], axis=1)
-    Jb = J.reshape(a, nb, L, D, D)
-    phi = np.broadcast_to(np.eye(D), (a, nb, D, D)).copy()
-    for j in range(L):
-        phi = Jb[:, :, j] @ phi
-    return Jb, phi, L, nb
-
-
 def _evaluate(X, c6r, pre, pars, jac: bool):
     """The maps ``F_k(X_k)`` of all periods (module docstring) and, with ``jac``, their Jacobians.
 
     ``X = (S (a, n+1, 4), TH, P, F0 (a, n+1))``; returns ``(s1, th1, P1, F1, e, amp, d, Z)`` and ``J``."""
     S, TH, P, F0 = X
     w0, wst, kp, T, agc, target = pars
-    n2 = c6r.n2
+    n2 = c6r.shape[1]
     d = wst[:, None] + kp[:, None] * P[:, :-1] - w0[:, None]  # (a, n)
     w = w0[:, None] + d
     Z = np.empty(d.shape + (n2,))  # (a, n, n2): the powers d^m by products (as np.power's, to rounding)
@@ -132,7 +104,8 @@ def _evaluate(X, c6r, pre, pars, jac: bool):
     cs, sn0 = np.cos(TH[:, :-1]), np.sin(TH[:, :-1])
     u6 = np.concatenate([S[:, :-1], (F0[:, :-1] * cs)[..., None], (F0[:, :-1] * sn0)[..., None]], axis=2)
     a, n = d.shape
-    q = (u6 @ c6r.T6).reshape(a, n, n2, 4)
+    c6T = np.swapaxes(c6r.reshape(a, n2 * 4, 6), 1, 2)  # (a, 6, n2 4)
+    q = (u6 @ c6T).reshape(a, n, n2, 4)
     q += pre  # (a, n, n2, 4)
     s1 = (Z[:, :, None, :] @ q)[:, :, 0]
     th1 = (TH[:, :-1] + w * T) % (2 * math.pi)
@@ -148,22 +121,21 @@ def _evaluate(X, c6r, pre, pars, jac: bool):
         return out, None
     J = np.zeros((a, n, 7, 7))
     Ds = J[:, :, :4]  # the state rows' derivatives (a, n, 4, 7), written in place
-    Ds[..., :4] = (Z @ c6r.A16).reshape(a, n, 4, 4)
-    B = (Z @ c6r.B8).reshape(a, n, 4, 2)
+    Ds[..., :4] = (Z @ c6r[..., :4].reshape(a, n2, 16)).reshape(a, n, 4, 4)
+    B = (Z @ c6r[..., 4:6].reshape(a, n2, 8)).reshape(a, n, 4, 2)
     Ds[..., 4] = F0[:, :-1, None] * (B[..., 1] * cs[..., None] - B[..., 0] * sn0[..., None])
     Ds[..., 6] = B[..., 0] * cs[..., None] + B[..., 1] * sn0[..., None]
     dZ = np.zeros_like(Z)
     dZ[..., 1:] = Z[..., :-1] * np.arange(1, n2)
     Ds[..., 5] = kp[:, None, None] * (dZ[:, :, None, :] @ q)[:, :, 0]
+    dth = np.zeros((a, n, 7))
+    dth[..., 4], dth[..., 5] = 1.0, (kp * T)[:, None]
+    dw = np.zeros((a, n, 7))
+    dw[..., 5] = kp[:, None]
     x = lambda z: z[..., None]  # noqa: E731
-    dre = x(c) * Ds[..., 0, :] - x(sn / w) * Ds[..., 2, :]  # then the phase's and the frequency's shares
-    dim = -x(sn) * Ds[..., 0, :] - x(c / w) * Ds[..., 2, :]
-    kT = (kp * T)[:, None]
-    dre[..., 4] += im
-    dre[..., 5] += im * kT + v * sn / w * kp[:, None]
-    dim[..., 4] -= re
-    dim[..., 5] += -re * kT + v * c / w * kp[:, None]
-    J[:, :, 4, 4], J[:, :, 4, 5] = 1.0, kT
+    dre = x(c) * Ds[..., 0, :] - x(sn / w) * Ds[..., 2, :] + x(im) * dth + x(v * sn / w) * dw
+    dim = -x(sn) * Ds[..., 0, :] - x(c / w) * Ds[..., 2, :] - x(re) * dth + x(v * c / w) * dw
+    J[:, :, 4] = dth
     J[:, :, 5] = T * (x(-im) * dre + x(re) * dim) / x(amp * amp)
     J[:, :, 5, 5] += 1.0
     J[:, :, 6] = -x(F0[:, :-1] * agc / target) * (x(re) * dre + x(im) * dim) / x(amp)
@@ -181,18 +153,6 @@ def _retract(S, ds, dth, w0):
     dz = (ds[..., :2] - 1j * ds[..., 2:] / w) - 1j * z * dth[..., None]  # the step less the rotation's share
     z = (z + dz) * np.exp(1j * dth)[..., None]
     return np.concatenate([z.real, -w * z.imag], axis=2)
-
-
-class _Coef:
-    """The held rate's state-row coefficients ``C_m`` per axis, ``full (a, n2, 4, 6)``, in the layouts the
-    evaluation multiplies with (contiguous: ``T6 (a, 6, n2 4)``, ``A16 (a, n2, 16)``, ``B8 (a, n2, 8)``)."""
-
-    def __init__(self, full: np.ndarray):
-        a, self.n2 = full.shape[0], full.shape[1]
-        self.full = full
-        self.T6 = np.ascontiguousarray(np.swapaxes(full.reshape(a, self.n2 * 4, 6), 1, 2))
-        self.A16 = np.ascontiguousarray(full[..., :4]).reshape(a, self.n2, 16)
-        self.B8 = np.ascontiguousarray(full[..., 4:6]).reshape(a, self.n2, 8)
 
 
 def _wrap(x):
@@ -216,7 +176,7 @@ def solve_state_pass(integ, omega, U, seg, n1: int, n2: int):
     n, a = omega.shape
     lp = integ.loop
     target, agc, T = float(lp["target_m"]), float(lp["agc_gain"]), float(integ.T_s)
-    if (not ENABLED or n < MIN_PERIODS or not np.all(omega == omega[0]) or not np.all(seg.fast_ok)
+    if (n < MIN_PERIODS or not np.all(omega == omega[0]) or not np.all(seg.fast_ok)
             or not _locked_start(integ, target, lp)):
         return None
     s0 = integ.s.copy()
@@ -227,37 +187,32 @@ def solve_state_pass(integ, omega, U, seg, n1: int, n2: int):
     kp = np.broadcast_to(np.asarray(lp["k_pll"], dtype=float), (a,)).copy()
     w0 = seg.w0
     pars = (w0, wst, kp, T, agc, target)
-    full = np.empty((a, n2, 4, 6))
+    c6r = np.empty((a, n2, 4, 6))
     pre = np.empty((a, n, n2, 4))
     for i in range(a):  # the rate's powers summed into the coefficients (held rate)
         p = float(omega[0, i]) ** np.arange(n1)
         c6 = np.tensordot(p, seg.c6[i].reshape(n1, n2 * 4, 6), axes=1)  # (n2 4, 6)
-        full[i] = c6.reshape(n2, 4, 6)
+        c6r[i] = c6.reshape(n2, 4, 6)
         st = np.tensordot(p, seg.stacks[i][1].reshape(-1, n1, n2 * 4), axes=([0], [1]))
         pre[i] = (U[:, i, 6:] @ st).reshape(n, n2, 4)
-    c6r = _Coef(full)
     lo, hi = np.array(seg.b_lo) - w0, np.array(seg.b_hi) - w0
     X = _guess(integ, s0, c6r, pre, pars, n)
     scale = np.maximum(np.abs(X[0]).max(axis=1), 1e-300)  # (a, 4)
-    fac = None
     for _ in range(MAX_ITER):
         d = wst[:, None] + kp[:, None] * X[2][:, :-1] - w0[:, None]
         if np.any(d < lo[:, None]) or np.any(d > hi[:, None]):
             return None
-        (s1, th1, P1, F1, *_), J = _evaluate(X, c6r, pre, pars, fac is None)
+        (s1, th1, P1, F1, *_), J = _evaluate(X, c6r, pre, pars, True)
         R = np.concatenate([s1 - X[0][:, 1:], _wrap(th1 - X[1][:, 1:])[..., None],
                             (P1 - X[2][:, 1:])[..., None], (F1 - X[3][:, 1:])[..., None]], axis=2)
-        dl = affine_solve(J, R, fac if fac is not None else affine_factor(J))
-        if fac is None and np.abs(dl[..., 4]).max() < CHORD_RAD:  # near the root: this step's J from here on
-            fac = affine_factor(J)
+        dl = affine_solve(J, R)
         X[0][:, 1:] = _retract(X[0][:, 1:], dl[..., :4], dl[..., 4], w0)
         X[1][:, 1:] = (X[1][:, 1:] + dl[..., 4]) % (2 * math.pi)
         X[2][:, 1:] += dl[..., 5]
         X[3][:, 1:] += dl[..., 6]
-        m = max(float((np.abs(dl[..., :4]) / scale[:, None]).max()) / TOL[0], float(np.abs(dl[..., 4]).max()) / TOL[1],
-                float(np.abs(kp[:, None] * dl[..., 5]).max()) / TOL[2],
-                float((np.abs(dl[..., 6]) / np.abs(X[3][:, 1:])).max()) / TOL[3])  # the step in tolerances
-        if m <= 1.0:  # the step within the tolerances: the error left is second order in it
+        if (np.all(np.abs(dl[..., :4]) <= TOL[0] * scale[:, None]) and np.all(np.abs(dl[..., 4]) <= TOL[1])
+                and np.all(np.abs(kp[:, None] * dl[..., 5]) <= TOL[2])
+                and np.all(np.abs(dl[..., 6]) <= TOL[3] * np.abs(X[3][:, 1:]))):
             break
     else:
         return None
@@ -285,9 +240,9 @@ def _guess(integ, s0, c6r, pre, pars, n):
     w = wst + kp * integ.pll_int
     TH = (integ.theta[:, None] + ((np.arange(n + 1) * T) [None] * w[:, None]) % (2 * math.pi)) % (2 * math.pi)
     d = w - w0
-    z = d[:, None] ** np.arange(c6r.n2)  # (a, n2)
-    A = np.einsum("am,amij->aij", z, c6r.full[..., :4])
-    B = np.einsum("am,amij->aij", z, c6r.full[..., 4:6])
+    z = d[:, None] ** np.arange(c6r.shape[1])  # (a, n2)
+    A = np.einsum("am,amij->aij", z, c6r[..., :4])
+    B = np.einsum("am,amij->aij", z, c6r[..., 4:6])
     ph = np.stack([F0[:, :-1] * np.cos(TH[:, :-1]), F0[:, :-1] * np.sin(TH[:, :-1])], axis=2)
     b = np.einsum("aij,anj->ani", B, ph) + np.einsum("am,anmi->ani", z, pre)
     b[:, 0] += np.einsum("aij,aj->ai", A, s0)

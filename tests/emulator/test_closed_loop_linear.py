@@ -1,5 +1,4 @@
-"""The closed-loop drive's batch state pass by Newton on its trajectory (:mod:`gyro_sim.emulator.closed_loop_linear`;
-off by default, switched on here)
+"""The closed-loop drive's batch state pass by Newton on its trajectory (:mod:`gyro_sim.emulator.closed_loop_linear`)
 against two independent checks: the exact period-by-period stepping from the same noise draws, and the carrier
 reference path noise-free; and its run-time check falling back (an unlocked start, a Newton step budget too small)."""
 from __future__ import annotations
@@ -30,7 +29,6 @@ def taken(monkeypatch):
         return got
 
     monkeypatch.setattr(fast, "solve_state_pass", spy)
-    monkeypatch.setattr(lin, "ENABLED", True)  # off by default (its cost: the module docstring)
     return log
 
 
