@@ -44,8 +44,6 @@ import math
 
 import numpy as np
 
-from gyro_sim.emulator.closed_loop_linear import solve_state_pass
-
 __all__ = ["run_two_pass"]
 
 #: periods per block of the readout GEMM (bounds its temporaries)
@@ -142,14 +140,7 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     th0 = np.empty((n, a))
     R = np.empty((n, a, segs[0].series[0].coef.shape[2] - 4), dtype=complex)
     slow = np.zeros(n, dtype=bool)
-    got = solve_state_pass(integ, omega, U, segs[0], n1, n2) if schedule is None and len(segs) == 1 else None
-    if got is not None:  # the held rate's batch by Newton on its trajectory (closed_loop_linear)
-        (Z, th0, s_end, th_end, w_used, locked), end = got
-        integ.s, integ.theta, integ.w, integ.f0, integ.pll_int = end
-        integ.omega_prev = omega[-1].copy()
-        out = (s_end, th_end, w_used, locked)
-    else:
-        out = _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, schedule is not None)
+    out = _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, schedule is not None)
     _readout_pass(U, Z, th0, R, slow, segs, n1, n2, omega)
     nn = integ.n_iir
     v = R[:, :, :nn + 1].copy()
