@@ -104,12 +104,6 @@ class GyroEmulator(CarrierPath):
         except PullInError as exc:  # named by the field that set that plane's bias (v_dc_v or its own)
             field = cfg.bias_field(getattr(exc, "plane", "drive"))
             raise PullInError(field, getattr(cfg, field), exc.reason) from None
-        #: the models without the quadrature electrodes' common-mode softening (the environment's base)
-        self._models_bare = self.models
-        if cfg.mode_matching != "off" or cfg.quadrature_nulling != "off":
-            from gyro_sim.emulator.control_loops import soften_models
-
-            self.models = soften_models(cfg, self.devices, self.models)
         self.q_drive = np.array([m.op.q_drive for m in self.models])  # per axis (quality_factor, or physical)
         self.q_sense = np.array([m.op.q_sense for m in self.models])
         self.w_drive_resonance = np.array([m.natural_frequencies_rad_s()[DRIVE] for m in self.models])
@@ -216,6 +210,12 @@ class GyroEmulator(CarrierPath):
         self.v_ac_v = v_ac
         self.models: list[GyroModel] = [build_model(d, o.replace(v_ac_v=v_ac))
                                         for d, o in zip(self.devices, ops0, strict=True)]
+        #: the models without the quadrature electrodes' common-mode softening (the environment's base)
+        self._models_bare = self.models
+        if cfg.mode_matching != "off" or cfg.quadrature_nulling != "off":
+            from gyro_sim.emulator.control_loops import soften_models
+
+            self.models = soften_models(cfg, self.devices, self.models)
 
     # ------------------------------------------------------------------ setup
     def reset_state(self):
