@@ -372,6 +372,7 @@ class ControlLoops:
             out.update({"quadrature_correction_n_m": f"{qn.k_built:.6g}", "quadrature_voltage_v": f"{qn.voltage_v:.6f}",
                         "quadrature_residual_rad_s": f"{qn.q_mean:.6g}", "quadrature_locked": str(bool(qn.locked)),
                         "quadrature_saturated": str(bool(qn.saturated)),
+                        "quadrature_common_bias_v": f"{self.electrodes[0].common_bias_v:.6f}",
                         "quadrature_lock_time_s": "-" if lt["quadrature_nulling"][0] is None else
                         f"{lt['quadrature_nulling'][0]:.4f}"})
         return out
