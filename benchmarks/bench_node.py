@@ -53,7 +53,11 @@ With ``--busy`` the same cases run again while a competing process spins on a co
 each case (:class:`_common.Spinner`, issue 19), and a last table gives the node's late ticks,
 dropped samples and received share busy against idle (from the same run) with their ratio.
 
-``--rates`` / ``--streams`` with no value skip that group. The 1 kHz late-tick and jitter figures
+``--rates`` / ``--streams`` with no value skip that group. ``--repeat N`` runs the whole set N
+times (the cases interleaved) and adds, per case and figure, the median and range over the runs and
+in how many of them the node met its target: one run's p99 jitter or late-tick share of either
+publisher moves by several times between runs on a 2-core machine, so a single comparison of two
+such figures says little. The 1 kHz late-tick and jitter figures
 of the ROS 2 node issue are over 60 s: use ``--duration 60`` for them. Loopback only, own
 ROS_DOMAIN_ID.
 """
@@ -414,6 +418,31 @@ def print_targets(nodes: list) -> None:
         print("\nnode input figures: none in its /diagnostics (keys " + ", ".join(INPUT_FIGURES) + ")")
 
 
+def print_repeats(runs: dict) -> None:
+    """``--repeat N``: per case and figure the medians over the N runs (node / bare) and in how many runs
+    the node met its target, so that a comparison within the run-to-run scatter is read as such."""
+    keys = (("cpu_ratio", "CPU node/bare", lambda v: f"{v:.2f}x"),
+            ("late_tick_share", "late ticks", lambda v: f"{100 * v:.3f}%"),
+            ("jitter_p99_ms", "p99 jitter", lambda v: f"{v:.3f}ms"),
+            ("received_share", "received", lambda v: f"{100 * v:.2f}%"))
+    n = len(next(iter(runs.values())))
+    print(f"\nover {n} runs per case (cases interleaved): median node [range] vs median bare [range], "
+          "runs that met the target")
+    for name, pairs in runs.items():
+        parts = []
+        for key, label, show in keys:
+            ts = [node["targets"][key] for _, node in pairs if node["targets"][key] is not None]
+            if not ts:
+                continue
+            v = sorted(t[0] for t in ts)
+            lim = sorted(t[1] for t in ts)
+            met = sum(t[2] for t in ts)
+            ref = "" if key in ("cpu_ratio", "received_share") else (
+                f" vs {show(lim[len(lim) // 2])} [{show(lim[0])}-{show(lim[-1])}]")
+            parts.append(f"{label} {show(v[len(v) // 2])} [{show(v[0])}-{show(v[-1])}]{ref} met {met}/{len(ts)}")
+        print(f"{name:>8}: " + " | ".join(parts))
+
+
 def busy_pass(cases: list, a, domain: int, idle: list) -> list:
     """``--busy``: every case again with a process spinning on a core throughout; node busy vs idle."""
     print("\none core busy (issue 19): the same cases, a process spinning on a core for the whole of each case")
@@ -449,6 +478,8 @@ def main(argv=None) -> int:
     p.add_argument("--axes", type=int, default=3)
     p.add_argument("--warmup", type=float, default=2.0)
     p.add_argument("--json", help="also write the results (node and bare rows) here")
+    p.add_argument("--repeat", type=int, default=1,
+                   help="run the whole set of cases this many times, interleaved; print medians and ranges")
     p.add_argument("--busy", action="store_true", help="then every case again with one core busy (issue 19)")
     p.add_argument("--subscriber", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--bare-publisher", type=float, metavar="RATE", help=argparse.SUPPRESS)
@@ -470,14 +501,20 @@ def main(argv=None) -> int:
     print(f"{'case':>8} {'pub':>4} {'input':>8} {'published':>10} {'delivered':>10} {'received':>9} "
           f"{'jitter p50':>10} {'p99':>8} {'max':>8} {'late ticks':>10} {'dropped':>8} {'gaps':>5} "
           f"{'CPU':>7} {'node/bare':>9}")
-    rows, nodes = [], []
-    for name, rate, stream, params in cases:
-        bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup)
-        rows += [bare, node]
-        nodes.append(node)
-        print_row(bare)
-        print_row(node)
+    rows, nodes, runs = [], [], {name: [] for name, *_ in cases}
+    for rep in range(a.repeat):  # the cases in turn, again and again: drifts of the machine hit all alike
+        for name, rate, stream, params in cases:
+            bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup)
+            bare["repeat"] = node["repeat"] = rep
+            rows += [bare, node]
+            runs[name].append((bare, node))
+            if rep == 0:
+                nodes.append(node)
+            print_row(bare)
+            print_row(node)
     print_targets(nodes)
+    if a.repeat > 1:
+        print_repeats(runs)
     if a.busy:
         rows += busy_pass(cases, a, domain, nodes)
     if a.json:
