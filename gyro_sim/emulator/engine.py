@@ -127,19 +127,7 @@ class GyroEmulator(CarrierPath):
                                  ro.lpf_cutoff_hz)
         self._kD = np.arange(R * D).reshape(R, D) * self.h_s  # sample times within a period
 
-        # --- noise intensities (per axis)
-        kT = BOLTZMANN_J_K * cfg.temperature_k
-        damp = np.array([m.damping_n_s_m for m in self.models])  # (a, 2)
-        on = cfg.thermomechanical_noise and cfg.physics_noise
-        self.force_psd_n2_hz = 4.0 * kT * damp if on else np.zeros_like(damp)
-        self._force_sigma = np.sqrt(self.force_psd_n2_hz * self.f_mid_hz)  # per quadrature, per interval
-        dcdp = np.array([d.permittivity_f_m * d.electrode_area_m2 / (d.gap_m - m.statics[SENSE].com_m) ** 2
-                         for d, m in zip(self.devices, self.models, strict=True)])  # F/m
-        self.pickoff_dc_dp_f_m = dcdp
-        self.pickoff_noise_m_rthz = (ro.pickoff_noise_f_rthz if cfg.physics_noise else 0.0) / dcdp
-        self._pick_sigma = self.pickoff_noise_m_rthz * np.sqrt(self.f_mid_hz)
-        self._noisy_force = bool(np.any(self._force_sigma))
-        self._noisy_pickoff = bool(np.any(self._pick_sigma))
+        self._derive_noise_intensities(cfg)
 
         # --- drive electronics
         self._closed = cfg.drive_mode == "closed_loop"
@@ -187,6 +175,22 @@ class GyroEmulator(CarrierPath):
         self._f_drive_hz = self._w / (2 * np.pi)
         self._inv_w = 1.0 / self._w
         self.calibration = self._startup_calibration() if _calibrate else None
+
+    def _derive_noise_intensities(self, cfg: EmulatorConfig) -> None:
+        """Per-axis noise intensities: thermomechanical force PSD ``4 kT c`` (N^2/Hz per plane) and the
+        pickoff's equivalent displacement noise (m/sqrt(Hz)), and their per-interval sigmas at ``f_mid``."""
+        kT = BOLTZMANN_J_K * cfg.temperature_k
+        damp = np.array([m.damping_n_s_m for m in self.models])  # (a, 2)
+        on = cfg.thermomechanical_noise and cfg.physics_noise
+        self.force_psd_n2_hz = 4.0 * kT * damp if on else np.zeros_like(damp)
+        self._force_sigma = np.sqrt(self.force_psd_n2_hz * self.f_mid_hz)  # per quadrature, per interval
+        dcdp = np.array([d.permittivity_f_m * d.electrode_area_m2 / (d.gap_m - m.statics[SENSE].com_m) ** 2
+                         for d, m in zip(self.devices, self.models, strict=True)])  # F/m
+        self.pickoff_dc_dp_f_m = dcdp
+        self.pickoff_noise_m_rthz = (cfg.readout.pickoff_noise_f_rthz if cfg.physics_noise else 0.0) / dcdp
+        self._pick_sigma = self.pickoff_noise_m_rthz * np.sqrt(self.f_mid_hz)
+        self._noisy_force = bool(np.any(self._force_sigma))
+        self._noisy_pickoff = bool(np.any(self._pick_sigma))
 
     def _build_models(self, cfg: EmulatorConfig) -> None:
         """Per-axis damping, V_AC and models at the operating point ``self._op0`` (each plane at its own bias)."""
