@@ -44,7 +44,7 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q -ra --doctest-modules tests gyro_sim
+	$(PY) -m pytest -q -ra --durations=25 --doctest-modules tests gyro_sim
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

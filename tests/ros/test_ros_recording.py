@@ -134,11 +134,16 @@ def test_replay_reproduces_imu_on_the_wire(ros, tmp_path):
     np.testing.assert_array_equal(got_stamps, stamps)  # same samples, same order
     np.testing.assert_array_equal(got, rates)
     np.testing.assert_array_equal([m.angular_velocity_covariance[0] for _, m in imu], cov[:, 0])
-    # original timing at x2
+    # original timing at x2: over the middle 80 % of the samples (a receive hiccup of this process at
+    # either end is not the replayer's: the full span read 1.32 s for 0.81 s once on a loaded machine),
+    # and 90 % of the samples within 50 ms of the x2 schedule
     arrivals = np.array([t for t, _ in imu])
-    span = arrivals[-1] - arrivals[0]
-    expect = (stamps[-1] - stamps[0]) / _NS / 2.0
-    assert abs(span - expect) < 0.25 * expect + 0.1, (span, expect)
+    i, j = len(arrivals) // 10, len(arrivals) - 1 - len(arrivals) // 10
+    span = arrivals[j] - arrivals[i]
+    expect = (stamps[j] - stamps[i]) / _NS / 2.0
+    assert abs(span - expect) < 0.25 * expect + 0.05, (span, expect)
+    off = arrivals - (stamps - stamps[0]) / _NS / 2.0
+    assert np.mean(np.abs(off - np.median(off)) < 0.05) >= 0.9, off
     assert time.monotonic() - t0 < 30
 
 
