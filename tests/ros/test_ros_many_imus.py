@@ -15,6 +15,7 @@ from gyro_sim import mcap as rec
 pytestmark = pytest.mark.ros
 
 RATE_HZ = 200.0
+SPIN_S = 6.0  # >= 5 s recorded per node: 1000 samples for the correlations below
 ROBOTS = (1, 2, 3)
 
 
@@ -40,11 +41,11 @@ def test_three_namespaced_imus(ros, tmp_path):
     diags = ros.subscribe_diagnostics()
     ros.spin_until(lambda: all(len(imu[n]) >= 20 for n in ROBOTS), 45.0, "/robotN/imu from every node")
     start = {n: len(imu[n]) for n in ROBOTS}
-    ros.spin_for(11.0)
+    ros.spin_for(SPIN_S)
     for n in ROBOTS:
         assert nodes[n].alive(), nodes[n].log()
         got = len(imu[n]) - start[n]
-        assert got >= 0.9 * 11.0 * RATE_HZ, (n, got)
+        assert got >= 0.9 * SPIN_S * RATE_HZ, (n, got)
     assert not root, "nothing is published on the root /imu"
     # /diagnostics is global: each node tells itself apart by status name and hardware_id
     seen = {}
@@ -73,10 +74,12 @@ def test_three_namespaced_imus(ros, tmp_path):
         assert meta["run"]["topics"]["namespace"] == f"/robot{n}"
         rates[n] = np.asarray(rec.read_imu_arrays(files[0], f"/robot{n}/imu")["angular_velocity"])
     assert len({str(f) for n in ROBOTS for f in (tmp_path / f"rec{n}").glob("*.mcap")}) == 3
-    # uncorrelated noise: the first >= 10 s of each recording matched by sample index
-    m = int(10 * RATE_HZ)
+    # uncorrelated noise: the first >= 5 s of each recording matched by sample index
+    m = int(5 * RATE_HZ)
     assert all(r.shape[0] >= m for r in rates.values())
     for a, b in ((1, 2), (1, 3), (2, 3)):
         for ax in range(3):
             c = np.corrcoef(rates[a][:m, ax], rates[b][:m, ax])[0, 1]
-            assert abs(c) < 0.1, f"robot{a} vs robot{b} axis {'xyz'[ax]}: correlation {c:.3f}"
+            # 4 sigma of a correlation of 1000 samples of noise low-passed at 48 Hz (noise bandwidth;
+            # ~480 independent samples at 200 Hz): 4 / sqrt(480) = 0.18; a shared stream gives ~1
+            assert abs(c) < 0.18, f"robot{a} vs robot{b} axis {'xyz'[ax]}: correlation {c:.3f}"

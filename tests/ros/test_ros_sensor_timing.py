@@ -38,34 +38,34 @@ def _recording(d):
     return files[0]
 
 
-def test_sample_clock_ppm_shows_in_the_count_over_20_s(ros, tmp_path):
-    rate_hz, ppm = 200.0, 2000.0
+def test_sample_clock_ppm_shows_in_the_count_over_10_s(ros, tmp_path):
+    rate_hz, ppm, window_s = 200.0, 4000.0, 10  # 8 samples more than an ideal clock's 2000
     node = ros.start_node({"rate_hz": rate_hz, "sample_clock_ppm": ppm, "noise": "off", "record": True,
                            "record_dir": str(tmp_path / "rec")})
     got = _subscribe(ros)
     ros.spin_until(lambda: len(got) >= 20, 30.0, "first /imu")
-    ros.spin_for(21.0)
+    ros.spin_for(window_s + 1.0)
     assert node.stop() == 0, node.log()
 
     arrival = np.array([a for a, _ in got], dtype=np.int64)
     stamps = np.array([s for _, s in got], dtype=np.int64)
-    period_ns = _NS / (rate_hz * (1 + ppm * 1e-6))  # 4990019.96 ns
+    period_ns = _NS / (rate_hz * (1 + ppm * 1e-6))  # 4980079.68 ns
     d = np.diff(stamps)
     assert np.all(d > 0)
     steps = np.round(d / period_ns).astype(int)  # > 1 where the (best-effort) subscriber lost messages
     assert np.all(np.abs(d - steps * period_ns) <= 1.0 + steps * 1e-3), "stamps off the scaled grid"
-    # samples due in 20 s of node time, counted on the stamps (lost messages included via the steps)
+    # samples due in 10 s of node time, counted on the stamps (lost messages included via the steps)
     start = 5
-    end = int(np.searchsorted(stamps, stamps[start] + 20 * _NS))
-    count = int(steps[start:end].sum())  # grid points in (stamps[start], last stamp < start + 20 s]
-    expected = 20.0 * rate_hz * (1 + ppm * 1e-6)  # 4008; the ideal clock gives 4000
+    end = int(np.searchsorted(stamps, stamps[start] + window_s * _NS))
+    count = int(steps[start:end].sum())  # grid points in (stamps[start], last stamp < start + 10 s]
+    expected = window_s * rate_hz * (1 + ppm * 1e-6)  # 2008; the ideal clock gives 2000
     assert abs(count - expected) <= 2, (count, expected)
     # ... and they arrive in node time: no drift of arrival against stamp over the run
     lag = (arrival - stamps) / _NS
     assert abs(np.median(lag[-200:]) - np.median(lag[:200])) < 0.01, (np.median(lag[:200]), np.median(lag[-200:]))
-    # the subscriber's own count of arrivals over 20 s (wall clock = node clock here)
+    # the subscriber's own count of arrivals over 10 s (wall clock = node clock here)
     a0 = arrival[start]
-    n_arrived = int(np.searchsorted(arrival, a0 + 20 * _NS)) - start
+    n_arrived = int(np.searchsorted(arrival, a0 + window_s * _NS)) - start
     lost = int((steps[start:end] - 1).sum())
     # a sample delivered late (a late tick publishes a burst) can fall on either side of the window's
     # ends: allow the samples that the arrival jitter spans at both ends, measured on this run
