@@ -177,17 +177,21 @@ class ClosedLoopIntegrator(PeriodState):
             self.tail = r[:, nn + 1:]
             self.s = y[:, :4].real
             w_used[k] = self.w
-            self.theta = np.mod(self.theta + self.w * self.T_s, 2 * np.pi)
-            # drive loops, as the carrier path: PLL on the phase, AGC on the amplitude
-            env = (self.s[:, 0] - 1j * self.s[:, 2] / self.w) * np.exp(-1j * self.theta)
-            amp = np.abs(env)
-            err = np.angle(env * 1j)
-            self.pll_int += err * self.T_s
-            self.w = self.loop["w_start"] + self.loop["k_pll"] * self.pll_int
-            self.f0 = np.maximum(self.f0 * (1.0 + self.loop["agc_gain"] * (target - amp) / target), 0.0)
-            locked[k] = ((np.abs(err) < self.loop["lock_phase_rad"])
-                         & (np.abs(amp / target - 1) < self.loop["lock_amplitude_fraction"]))
+            locked[k] = self._drive_loops_step(target)
             s_end[k] = self.s
             th_end[k] = self.theta
             self.omega_prev = om.copy()
         return bb, s_end, th_end, w_used, locked
+
+    def _drive_loops_step(self, target) -> np.ndarray:
+        """Period end: advance the NCO phase, then the PLL on the pickoff envelope's phase and the AGC on
+        its amplitude (the module docstring's rules, as the carrier path); returns the lock flags (a,)."""
+        self.theta = np.mod(self.theta + self.w * self.T_s, 2 * np.pi)
+        env = (self.s[:, 0] - 1j * self.s[:, 2] / self.w) * np.exp(-1j * self.theta)
+        amp = np.abs(env)
+        err = np.angle(env * 1j)
+        self.pll_int += err * self.T_s
+        self.w = self.loop["w_start"] + self.loop["k_pll"] * self.pll_int
+        self.f0 = np.maximum(self.f0 * (1.0 + self.loop["agc_gain"] * (target - amp) / target), 0.0)
+        return ((np.abs(err) < self.loop["lock_phase_rad"])
+                & (np.abs(amp / target - 1) < self.loop["lock_amplitude_fraction"]))

@@ -110,15 +110,7 @@ class FtrClosedLoopIntegrator(ClosedLoopIntegrator):
             bb[k] = self.x @ self._out_x + r[:, nn]
             self.x = self.x @ self.demod._AR_T + r[:, :nn]
             w_used[k] = self.w
-            self.theta = np.mod(self.theta + self.w * self.T_s, 2 * np.pi)
-            env = (self.s[:, 0] - 1j * self.s[:, 2] / self.w) * np.exp(-1j * self.theta)
-            amp = np.abs(env)
-            err = np.angle(env * 1j)
-            self.pll_int += err * self.T_s
-            self.w = self.loop["w_start"] + self.loop["k_pll"] * self.pll_int
-            self.f0 = np.maximum(self.f0 * (1.0 + self.loop["agc_gain"] * (target - amp) / target), 0.0)
-            locked[k] = ((np.abs(err) < self.loop["lock_phase_rad"])
-                         & (np.abs(amp / target - 1) < self.loop["lock_amplitude_fraction"]))
+            locked[k] = self._drive_loops_step(target)
             s_end[k] = self.s
             th_end[k] = self.theta
             self.omega_prev = om.copy()
