@@ -147,15 +147,26 @@ class RosHarness:
             self.executor.spin_once(timeout_sec=0.01)
 
     # -- common subscriptions
-    def subscribe_imu(self, topic="imu", depth=5000):
-        """Best effort (as the node publishes) with a deep history so the test loses nothing."""
+    def subscribe_imu(self, topic="imu", depth=5000, source_time=False):
+        """Best effort (as the node publishes) with a deep history so the test loses nothing.
+
+        Each entry is ``(t_s, msg)``: ``t_s`` is this process's monotonic time when the callback ran,
+        or with ``source_time=True`` the publisher's own send time (the DDS source timestamp, system
+        clock, s), which a stall of this test process does not move.
+        """
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import Imu
 
         got: list = []
         qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.node.create_subscription(Imu, topic, lambda m: got.append((time.monotonic(), m)), qos)
+        if source_time:
+            def on_imu(m, info):
+                got.append((info["source_timestamp"] / 1e9, m))
+        else:
+            def on_imu(m):
+                got.append((time.monotonic(), m))
+        self.node.create_subscription(Imu, topic, on_imu, qos)
         return got
 
     def subscribe_diagnostics(self):

@@ -120,7 +120,7 @@ def test_replay_reproduces_imu_on_the_wire(ros, tmp_path):
     path = _recording(rec_dir)
     stamps, rates, cov, _ = R.read_imu(path)
 
-    imu = ros.subscribe_imu(depth=10000)
+    imu = ros.subscribe_imu(depth=10000, source_time=True)  # the replayer's send times
     proc = ros.popen_cli("replay", path, "--topics", "/imu", "--rate", "2.0",
                          "--wait-for-subscribers", "1", "--delay", "0.3")
     t0 = time.monotonic()
@@ -134,9 +134,9 @@ def test_replay_reproduces_imu_on_the_wire(ros, tmp_path):
     np.testing.assert_array_equal(got_stamps, stamps)  # same samples, same order
     np.testing.assert_array_equal(got, rates)
     np.testing.assert_array_equal([m.angular_velocity_covariance[0] for _, m in imu], cov[:, 0])
-    # original timing at x2: over the middle 80 % of the samples (a receive hiccup of this process at
-    # either end is not the replayer's: the full span read 1.32 s for 0.81 s once on a loaded machine),
-    # and 90 % of the samples within 50 ms of the x2 schedule
+    # original timing at x2, judged on the replayer's send times (the DDS source timestamps: a stall of
+    # this test process moved a third of its receive times by > 50 ms in CI once): over the middle
+    # 80 % of the samples, and 90 % of the samples within 50 ms of the x2 schedule
     arrivals = np.array([t for t, _ in imu])
     i, j = len(arrivals) // 10, len(arrivals) - 1 - len(arrivals) // 10
     span = arrivals[j] - arrivals[i]
