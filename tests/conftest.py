@@ -25,23 +25,15 @@ def _unique_domain_id() -> int:
 
 
 def ros_base_env(domain_id: int) -> dict:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    # loopback UDP only, no shared memory: a node a test kills leaves shared-memory segments that
-    # can crash this process's participant at teardown (seen once in CI: a segfault in destroy_node
-    # after test_sigkill_leaves_readable_file; eProsima/Fast-DDS#1144, #5469). As ros_node.harness.
-    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
-    prefix = sys.prefix
-    paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    if prefix not in paths:
-        paths.insert(0, prefix)
-    env["AMENT_PREFIX_PATH"] = os.pathsep.join(paths)
-    # what activating the venv does: the executable's `#!/usr/bin/env python3` finds this python
-    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
+    """The environment of a node process: :func:`ros_node.harness.ros_env` (the pytest plugin's), one copy.
+
+    Loopback discovery, this domain, Fast DDS over UDPv4 only (a node a test kills leaves
+    shared-memory segments that can crash this process's participant at teardown), the venv on
+    ``AMENT_PREFIX_PATH`` and ``PATH``, unbuffered output, never a ``ROS_STATIC_PEERS`` peer.
+    """
+    from ros_node.harness import ros_env  # imported here: the core's tests never load the ROS layer
+
+    return ros_env(domain_id)
 
 
 def node_executable() -> Path:

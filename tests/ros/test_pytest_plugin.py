@@ -2,7 +2,8 @@
 
 * ``pytester`` runs a generated test file in its own pytest process: the guide's example (docs/NODE.md)
   (lock-step) passes; a test whose node is killed fails with a clear message; a node killed after
-  the test's last call fails the test at teardown;
+  the test's last call fails the test at teardown; a node that exits 0 but logged a traceback fails
+  teardown too (the handle's stop, with a stand-in process);
 * without rclpy the plugin registers nothing and pytest works;
 * bad options and parameters are one-line errors;
 * the handle in real time: two nodes in their namespaces, commands, streams, ``imu()`` arrays,
@@ -92,6 +93,33 @@ def test_pytester_readme_example_passes_killed_nodes_fail(pytester):
     assert errors.count("not with status 0") == 1, out
     assert "/gyro_sim_1/gyro_sim (pid" not in errors, out
     assert "Traceback" not in out.split("short test summary")[-1]
+
+
+class _ExitedZero:
+    """A node process that has already exited with status 0 (teardown's SIGINT finds it gone)."""
+
+    pid, returncode = 4242, 0
+
+    def poll(self):
+        return 0
+
+
+def test_teardown_fails_a_node_that_exited_0_but_logged_a_traceback(tmp_path):
+    """The other teardown failure (the killed-node runs above cover a non-zero exit): status 0, a traceback logged."""
+    from types import SimpleNamespace
+
+    from ros_node.handle import NodeHandle
+
+    harness = SimpleNamespace(workdir=tmp_path, keep_logs=False, kept_logs=[])
+    handle = NodeHandle(harness, {}, lockstep=False, namespace="", index=0)
+    handle.log_path = tmp_path / "node_0.log"
+    handle.log_path.write_text("[INFO] [gyro_sim]: started\nTraceback (most recent call last):\n"
+                               '  File "node.py", line 1, in <module>\nRuntimeError: boom\n')
+    handle._proc, handle._log_file = _ExitedZero(), open(tmp_path / "unused", "wb")
+    problem = handle.stop(check=False)
+    assert problem is not None and problem.startswith("gyro_sim node /gyro_sim (pid 4242) logged a traceback"), problem
+    assert "RuntimeError: boom" in problem  # the end of its log is in the failure
+    assert handle.log_path.exists()  # a failing node's log is never deleted
 
 
 def test_pytester_bad_options_are_one_line_usage_errors(pytester):
