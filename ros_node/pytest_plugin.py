@@ -120,6 +120,7 @@ Example::
 
     def test_heading(gyro_sim_node):
         gyro = gyro_sim_node(lockstep=True, seed=1, device_preset="consumer_1deg_rt_h")
+        gyro.imu(seconds=0.25)  # power-up: the drive amplitude (and the scale factor) settles in ~25 ms
         s = gyro.stream(lambda t: (0.0, 0.0, math.pi / 4 if t < 2.0 else 0.0), seconds=3.0)
         heading = s.rate_rad_s[:, 2].sum() / gyro.rate_hz
         assert abs(heading - math.pi / 2) < 4 * 2.9e-4 * math.sqrt(3.0)  # 4 sigma of a 1 deg/sqrt(h) ARW

@@ -1,9 +1,10 @@
 """The ``gyro_sim`` pytest plugin as a user's CI sees it: installed by the ``pytest11`` entry point.
 
-* ``pytester`` runs a generated test file in its own pytest process: the guide's example (docs/NODE.md)
-  (lock-step) passes; a test whose node is killed fails with a clear message; a node killed after
-  the test's last call fails the test at teardown; a node that exits 0 but logged a traceback fails
-  teardown too (the handle's stop, with a stand-in process);
+* ``pytester`` runs a generated test file in its own pytest process: the guide's example
+  (docs/NODE.md) and the plugin docstring's (both lock-step) pass; a test whose node is killed
+  fails with a clear message; a node killed after the test's last call fails the test at
+  teardown; a node that exits 0 but logged a traceback fails teardown too (the handle's stop,
+  with a stand-in process);
 * without rclpy the plugin registers nothing and pytest works;
 * bad options and parameters are one-line errors;
 * the handle in real time: two nodes in their namespaces, commands, streams, ``imu()`` arrays,
@@ -54,6 +55,15 @@ def readme_example() -> str:
     return m.group(1)
 
 
+def docstring_example() -> str:
+    """The ``Example::`` of the plugin's docstring (its reference), as a test file."""
+    import textwrap
+
+    import ros_node.pytest_plugin as plugin
+
+    return "import math\n\n\n" + textwrap.dedent(plugin.__doc__.split("Example::", 1)[1]).strip() + "\n"
+
+
 def _inner(pytester, *args):
     """An inner pytest run; once more if it ended without its summary line (a crashed interpreter:
     seen once on a loaded CI machine, with only its first progress character printed). A second
@@ -70,9 +80,10 @@ def _inner(pytester, *args):
 
 
 def test_pytester_readme_example_passes_killed_nodes_fail(pytester):
-    pytester.makepyfile(test_readme_example=readme_example(), test_killed=KILLED)
-    res = _inner(pytester, "-p", "no:cacheprovider", "-q", "test_readme_example.py")
-    res.assert_outcomes(passed=1)
+    pytester.makepyfile(test_readme_example=readme_example(), test_docstring_example=docstring_example(),
+                        test_killed=KILLED)
+    res = _inner(pytester, "-p", "no:cacheprovider", "-q", "test_readme_example.py", "test_docstring_example.py")
+    res.assert_outcomes(passed=2)
     res = _inner(pytester, "-p", "no:cacheprovider", "-q", "-rA", "test_killed.py",
                  "--gyro-sim-param", "rate_hz=200.0", "--gyro-sim-keep-logs")
     out = res.stdout.str()
