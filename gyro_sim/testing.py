@@ -3,8 +3,9 @@
 Which to use
 ------------
 * :func:`emulate` (this module): a unit test of an estimator, a filter or a calibration routine
-  that only needs the gyroscope's samples. No ROS, no processes, no ``/clock``: about 30 µs per
-  3-axis output period, and nothing to install beyond the core.
+  that only needs the gyroscope's samples. No ROS, no processes, no ``/clock``, nothing to install
+  beyond the core. One call per period costs ~0.2 ms of CPU per 3-axis period with the default
+  device, ~1 ms closed loop (measured on a loaded 2-core VM): 1 s at 400 Hz in 0.1-0.4 s.
 * the ``gyro_sim_node`` pytest fixture of the ROS layer (installed with the ``[ros]`` extra): an
   integration test of a ROS stack, through the real node, its topics, QoS, parameters and
   recording; with ``lockstep=True`` its ``/imu`` is exactly what :func:`emulate` returns for the
