@@ -11,13 +11,19 @@
   and the file is complete.
 * **Low disk.** ``record_min_free_mb`` stops the recording cleanly before the disk is full: the
   file is finalised with its summary (complete), the status is WARN and says why.
-* **CLI.** ``gyro-sim simulate`` onto a full disk: one ``error:`` line, exit 2.
+* **Queue full.** A writer stuck in a write: recorded items beyond the bound are dropped and
+  counted as not recorded; queuing never blocks.
+* **SIGINT** after a disk failure exits 0 with no traceback, as SIGTERM does.
+* **CLI.** ``gyro-sim simulate``, ``sweep`` and ``replay`` onto a full disk: one ``error:`` line,
+  exit 2; ``sweep`` keeps its finished cases and ``--resume`` completes it.
 
 Rates are counted from the /imu stamps received by a best-effort subscriber with a deep queue
 (the node's grid stamps: 400 per second), so a 99 % bound allows 12 lost samples in 3 s.
 """
 from __future__ import annotations
 
+import os
+import resource
 import signal
 import subprocess
 import sys
@@ -73,7 +79,7 @@ def _status(diags, name="gyro_sim: recording"):
     return diag_values(diags[-1]).get(name)
 
 
-def _run_and_stop(ros, params, env, seconds, name):
+def _run_and_stop(ros, params, env, seconds, name, sig=signal.SIGTERM):
     ros.env.update(env)
     node = ros.start_node({"rate_hz": RATE_HZ, "record": True, **params}, name=name)
     imu = ros.subscribe_imu(depth=20000)
@@ -84,7 +90,7 @@ def _run_and_stop(ros, params, env, seconds, name):
     rate = _rate_in(imu, t0 + 1.0, time.monotonic())  # the window after the disk filled (~0.5 s in)
     n_diag = len(diags)
     ros.spin_until(lambda: len(diags) > n_diag, 5.0, "diagnostics")
-    rc = node.stop(sig=signal.SIGTERM)
+    rc = node.stop(sig=sig)
     for k in env:
         ros.env.pop(k, None)
     return node, rate, diags, rc
@@ -180,6 +186,121 @@ def test_simulate_onto_a_full_disk_is_one_error_line(tmp_path):
         if mounted:
             _umount(mnt)
             mnt.rmdir()
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "error:" in lines[0] and "Traceback" not in r.stderr, r.stderr
+
+
+def test_sigint_after_a_disk_failure_exits_0(ros):
+    """The failed state ended by SIGINT (Ctrl-C), not only SIGTERM: exit 0, no traceback."""
+    d = ros.tmp_path / "failing"
+    node, rate, diags, rc = _run_and_stop(ros, {"record_dir": str(d), "record_min_free_mb": 0.0},
+                                          {"GYRO_SIM_RECORD_FAULTS": "enospc_after_bytes=30000"}, 2.5, "sigint",
+                                          sig=signal.SIGINT)
+    log = node.log_path.read_text(errors="replace")
+    assert rc == 0 and "Traceback" not in log, log
+    st = _status(diags)
+    assert st["_level"] == 2 and st["state"] == "failed" and "errno 28" in st["reason"], st
+
+
+class _StuckRecorder:
+    """A recorder whose first write blocks until released (a disk that hangs)."""
+
+    def __init__(self, path):
+        import threading
+
+        self.path, self.writes = path, 0
+        self.entered, self.release = threading.Event(), threading.Event()
+
+    def write(self, topic, data, log_ns, publish_time_ns=None):
+        self.entered.set()
+        self.release.wait(10.0)
+        self.writes += 1
+
+    def maybe_flush(self):
+        pass
+
+    def flush(self):
+        pass
+
+    def close(self):
+        pass
+
+
+def test_a_full_queue_drops_recorded_messages_and_counts_them(tmp_path):
+    from ros_node.record_queue import RecordQueue
+
+    rec = _StuckRecorder(tmp_path / "stuck.mcap")
+    q = RecordQueue(rec, "imu", max_items=5, period_s=0.005)
+    stamps, rates = [1, 2, 3, 4], [(0.0, 0.0, 0.0)] * 4  # 4 /imu messages an item
+    q.samples(stamps, rates)
+    assert rec.entered.wait(5.0)  # the writer is stuck in the first item's write
+    t0 = time.monotonic()
+    for _ in range(20):
+        q.samples(stamps, rates)
+    assert time.monotonic() - t0 < 0.5  # queuing never waits for the writer
+    st = q.status
+    assert st["queued"] == 5 and st["not_recorded"] == 15 * 4 and st["state"] == "recording", st
+    rec.release.set()
+    q.close()
+    st = q.status
+    assert st["recorded"] == 6 * 4 and st["recorded"] + st["not_recorded"] == 21 * 4, st
+
+
+def _gyro_sim() -> str:
+    return str(Path(sys.executable).parent / "gyro-sim")
+
+
+def _error_lines(stderr: str) -> list[str]:
+    return [ln for ln in stderr.splitlines() if "error" in ln.lower() or "Traceback" in ln]
+
+
+def test_sweep_onto_a_full_disk_keeps_its_resumable_state(tmp_path):
+    """On a 600 kB tmpfs (two cases' MCAPs fit), else with files limited to 3 kB (RLIMIT_FSIZE, EFBIG:
+    results.csv holds its header and about two rows): one error line, exit 2, the finished cases kept,
+    ``--resume`` (with room again) runs only the rest."""
+    mnt = Path("/tmp") / f"gyro_sim_fs_{uuid.uuid4().hex[:8]}"
+    mounted = _mount_tmpfs(mnt, "600k")
+    out = mnt / "sw" if mounted else tmp_path / "sw"
+    args = [_gyro_sim(), "sweep", "--param", "q=100,200,300,400", "--axes", "1", "--noise-s", "1",
+            "--batch-size", "1", "--no-plots", "--out", str(out)] + (["--mcap"] if mounted else [])
+
+    def small_files():  # in the child: writes past 3 kB fail with EFBIG instead of a SIGXFSZ kill
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (3000, resource.RLIM_INFINITY))
+
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+    try:
+        r = subprocess.run(args, capture_output=True, text=True, timeout=300, env=env,
+                           preexec_fn=None if mounted else small_files)
+        assert r.returncode == 2, (r.returncode, r.stderr)
+        errs = _error_lines(r.stderr)
+        assert len(errs) == 1 and "error:" in errs[0], r.stderr
+        saved = sum(1 for ln in r.stderr.splitlines() if ln.startswith("[") and " ok;" in ln)
+        assert 1 <= saved < 4, r.stderr
+        if mounted:
+            subprocess.run(["mount", "-o", "remount,size=8m", str(mnt)], check=True, capture_output=True)
+        r2 = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=300, env=env)
+        assert r2.returncode == 0, r2.stderr
+        assert f"{saved} already in" in r2.stderr or saved == 0, r2.stderr
+        from gyro_sim.analysis.sweep_store import read_csv
+
+        rows, _ = read_csv(out / "results.csv", ["quality_factor"])
+        assert sorted(row.case for row in rows) == [0, 1, 2, 3], rows
+    finally:
+        if mounted:
+            _umount(mnt)
+            mnt.rmdir()
+
+
+def test_replay_onto_a_full_output_is_one_error_line(ros, tmp_path):
+    """replay writes nothing but its report on stdout: stdout on a full device is one line, exit 2."""
+    rec_path = tmp_path / "short.mcap"
+    subprocess.run([_gyro_sim(), "simulate", "--profile", "sine", "--duration", "0.5", "--out", str(rec_path),
+                    "--quiet"], check=True, capture_output=True, timeout=300)
+    with open("/dev/full", "w") as full:
+        r = subprocess.run([_gyro_sim(), "replay", str(rec_path), "--rate", "10"], stdout=full,
+                           stderr=subprocess.PIPE, text=True, timeout=120, env=ros.env)
     assert r.returncode == 2, (r.returncode, r.stderr)
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "error:" in lines[0] and "Traceback" not in r.stderr, r.stderr
