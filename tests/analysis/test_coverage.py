@@ -12,12 +12,15 @@ against a standard error of ~0.02), bias ``b_i``, and the angle random walk
 ``N_phys`` = ``figures()["arw_physical_rad_s_rthz"]``).
 
 Criterion: the count of covering intervals, pooled over runs and axes (the axes are
-independent devices), lies inside the central 99.9 % region of Binomial(n, 0.95): three
-such checks (scale factor, bias, ARW) fail together by chance with probability <= 0.3 %.
-With 3 x 100 intervals the region is 91.3-98.3 %: a 90 % (or a 99 %) coverage fails. The
-old rule of the issue (every hold a segment after a 4.5 ms margin, intervals from the residual
-scatter) on the same runs must fail it: the test can fail. The runs are emulated and analysed
-in two worker processes (this machine has two cores).
+independent devices), lies inside the central 99.9 % region of Binomial(n, 0.95): one of
+the three checks (scale factor, bias, ARW) fails by chance with probability <= 0.3 %.
+With 3 x 100 intervals the region is 271-296 of 300 (90.3-98.7 %): a true coverage of 90 %
+(or 99 %) fails a check with probability 0.53 (0.65), of 93 % only 0.03; what it catches
+for sure is a gross miss such as the old rule's ~84 %. (400 further seeds, 1200 intervals
+each: scale factor 94.3 %, bias 95.0 %, ARW 94.6 %.) The old rule of the issue (every hold
+a segment after a 4.5 ms margin, intervals from the residual scatter) on the same runs must
+fail it: the test can fail. The runs are emulated and analysed in two worker processes (this
+machine has two cores). With ``pytest -s`` both tests print their counts.
 """
 from __future__ import annotations
 
@@ -124,6 +127,8 @@ def test_scale_factor_bias_and_arw_intervals_cover_the_truth(runs):
     assert seg["settle_s"] >= seg["device_settling_time_s"] > 0.03
     counts = {k: _count(runs, k) for k in ("scale factor", "bias", "ARW")}
     report = {k: f"{v[0]}/{v[1]} = {100 * v[0] / v[1]:.1f} %" for k, v in counts.items()}
+    print(f"\ncoverage over {N_RUNS} seeds x 3 axes: {report}; accepted {LEVEL:.1%} binomial region "
+          f"{_accepted(0, counts['bias'][1])[1]}")  # shown with pytest -s
     for k, (v, n) in counts.items():
         ok, region = _accepted(v, n)
         assert ok, f"{k}: {v}/{n} intervals cover the truth, outside the {LEVEL:.1%} region {region}: {report}"
@@ -135,4 +140,5 @@ def test_the_old_segment_rule_fails_the_same_criterion(runs):
     the issue): the lagging transients bias the means and the intervals miss the truth far too often."""
     k, n = _count(runs, "old rule")
     ok, region = _accepted(k, n)
+    print(f"\nold rule: {k}/{n} = {100 * k / n:.1f} % cover, region {region}")  # shown with pytest -s
     assert not ok and k < region[0], (k, n, region)

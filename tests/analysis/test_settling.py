@@ -126,3 +126,37 @@ def test_transient_bound_never_binds_on_the_default_device():
     n2 = S.margin_samples(S.settling_time_s(tr), FS)
     for k in range(200, len(ref), 200):
         assert np.all(bound[k + n2:k + 200] <= S.TRANSIENT_KAPPA * sigma)
+
+
+def test_foreign_recording_of_short_holds_gets_the_stated_default():
+    """The issue's failure on a recording without gyro_sim metadata: the default device's output, long holds and
+    a streamed sine held 12.5 ms a command (the median segment). The step ensemble does not resolve a settling
+    time at this noise, so the margin is the stated 0.5 s default (never 0.3 x the 12.5 ms median segment), the
+    sine's holds are left out as transients, and each scale factor lies within its interval of 1 (widened from
+    95 % to the family-wise 1 - 0.001 / 3 level with the report's own standard error and degrees of freedom)."""
+    from scipy import stats
+
+    from gyro_sim.analysis.loading import RunData
+    from gyro_sim.analysis.report import analyze_data, render_summary
+    from gyro_sim.runs import profiles
+
+    head = profiles.piecewise_constant(FS, [(2.0, (0, 0, 0)), (3.0, (0.5, -0.3, 0.2)), (3.0, (-0.5, 0.3, 1.0)),
+                                            (2.0, (0, 0, 0))], n_axes=3)
+    k = np.arange(500)  # commands every 12.5 ms, each held 5 output periods
+    sine = np.column_stack([0.8 * np.sin(2 * np.pi * f * k * 0.0125) for f in (0.5, 1.0, 2.0)])
+    prof = np.concatenate([head, np.repeat(sine, 5, axis=0),
+                           profiles.piecewise_constant(FS, [(4.0, (1.0, 1.0, -1.0))], n_axes=3)])
+    o = GyroEmulator(EmulatorConfig.make(n_axes=3), seed=0).run(prof)
+    data = RunData(path="<foreign>", imu_topic="/imu", t_s=np.arange(len(prof)) / FS, t0_ns=0, rate=o.rate_rad_s,
+                   fs_hz=FS, axes=[0, 1, 2], reference=o.true_rate_rad_s, reference_topic="/angular_rate_cmd",
+                   reference_per_sample=True, metadata=None)
+    res = analyze_data(data)
+    seg = res["segments"]
+    assert seg["device_settling_time_s"] is None and seg["ensemble_settling_time_s"] is None, seg
+    assert seg["settle_s"] == pytest.approx(S.DEFAULT_SETTLE_S) and seg["settle_rule"].startswith("default 0.5 s")
+    assert seg["median_segment_s"] == pytest.approx(0.0125)
+    assert seg["count"] == 5 and seg["excluded"]["transient"]["count"] >= 490 and seg["excluded"]["short"]["count"] == 0
+    assert "settling margin 500 ms (default 0.5 s" in render_summary(res, {})
+    for ax, f in res["scale_factor"].items():
+        q = stats.t.ppf(1 - 1e-3 / 3 / 2, f["ci_dof"])
+        assert abs(f["scale_factor"] - 1.0) <= q * f["scale_factor_se"], (ax, f["scale_factor"], f["scale_factor_se"])
