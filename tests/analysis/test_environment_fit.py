@@ -4,10 +4,12 @@ A noise-free ``gyro-sim simulate`` run with a 295..305 K ramp and a staircase of
 the fitted scale-factor temperature coefficient must equal the one from the emulator held at fixed
 temperatures (+-1 rad/s after settling at 295 K and 305 K, a direct steady-state measurement):
 within the reported 95 % interval plus 5 % of the value (the interval is the fit's, the 5 % the
-curvature of SF(T) over +-5 K). A run without temperature or acceleration has no such section.
+curvature of SF(T) over +-5 K); the report draws temperature.png. A run without temperature or
+acceleration has no such section.
 """
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -38,9 +40,12 @@ def test_scale_factor_temperature_coefficient_matches_the_steady_state(tmp_path)
     run = tmp_path / "run.mcap"
     subprocess.run([str(GYRO_SIM), "simulate", "--profile", str(csv), "--duration", "40", "--axes", "1",
                     "--temperature-ramp", "295:305", "--noise", "off", "--out", str(run), "--quiet"], check=True)
-    res = analyze(run, out_dir=None, make_plots=False)
+    res = analyze(run, out_dir=tmp_path / "an", make_plots=True)
     env = res["environment"]
     assert env["temperature_range_k"][0] < 296 and env["temperature_range_k"][1] > 304
+    # the plot of bias and scale factor against temperature, listed in report.json
+    assert json.loads((tmp_path / "an" / "report.json").read_text())["plots"]["temperature"] == "temperature.png"
+    assert (tmp_path / "an" / "temperature.png").stat().st_size > 10_000
     got, ci = env["axes"]["x"]["scale_factor_tc_per_k"]
     s295, s305 = _steady_sf(295.0), _steady_sf(305.0)
     want = (s305 - s295) / 10.0 / ((s305 + s295) / 2)

@@ -27,6 +27,41 @@ def test_set_takes_the_sweeps_names_and_aliases():
     assert cfg.drive_frequency_hz is None and cfg.errors.angle_random_walk_rad_s_rthz == 1e-4
 
 
+#: issue 17's fields (sweep name, a value, where it lands in the EmulatorConfig)
+NEW_FIELDS = [("device.cross_section_skew_rad", 1e-4, "device.cross_section_skew_rad"),
+              ("device.youngs_modulus_tc_per_k", -5e-5, "device.youngs_modulus_tc_per_k"),
+              ("device.thermal_expansion_per_k", 3e-6, "device.thermal_expansion_per_k"),
+              ("device.reference_temperature_k", 290.0, "device.reference_temperature_k"),
+              ("demod_phase_error_rad", 2e-3, "readout.demod_phase_error_rad"),
+              ("feedthrough_capacitance_f", 2e-16, "readout.feedthrough_capacitance_f"),
+              ("package_pressure_pa", 10.0, "package_pressure_pa"), ("anchor_q", 5e4, "anchor_q"),
+              ("temperature_k", 310.0, "temperature_k"), ("thermal_time_constant_s", 2.0, "thermal_time_constant_s"),
+              ("vibration_m_s2", 0.1, "vibration_m_s2"), ("vibration_frequency_hz", 3e4, "vibration_frequency_hz"),
+              ("vibration_phase_rad", 0.5, "vibration_phase_rad")]
+
+
+def _field(cfg, path):
+    for part in path.split("."):
+        cfg = getattr(cfg, part)
+    return cfg
+
+
+def test_every_new_field_can_be_swept_and_set():
+    """Each issue-17 field is a ``gyro-sim sweep --param`` axis (its case configs carry the value) and a
+    ``simulate --set`` name; the text ones (damping_model, vibration_axis) are ``--set`` values of both."""
+    from gyro_sim.analysis.sweep import SweepSettings, config_for, parse_param
+
+    settings = SweepSettings(n_axes=1)
+    for name, value, where in NEW_FIELDS:
+        spec = parse_param(f"{name}={value}:{2 * value}:2")
+        assert spec.name == name, name
+        assert _field(config_for({name: 2 * value}, settings), where) == 2 * value, name
+        assert _field(apply_settings(EmulatorConfig(), [f"{name}={value}"]), where) == value, name
+    cfg = apply_settings(EmulatorConfig(), ["damping_model=physical", "vibration_axis=x"])
+    assert cfg.damping_model == "physical" and cfg.vibration_axis == "x"
+    assert config_for({}, SweepSettings(n_axes=1, base={"damping_model": "physical"})).damping_model == "physical"
+
+
 @pytest.mark.parametrize("bad, what", [("nope=1", "nope"), ("excitation_ratio=1.0", "drive_frequency_hz"),
                                        ("demod_phase_error_rad=3", "demod_phase_error_rad"),
                                        ("device.cross_section_skew_rad=0.5", "cross_section_skew_rad")])
