@@ -64,6 +64,8 @@ class RecordQueue:
 
     #: seconds between free-space checks
     FREE_CHECK_S = 0.5
+    #: the window of the file's growth rate behind the free-space floor (s)
+    RATE_WINDOW_S = 3.0
 
     def __init__(self, recorder, frame_id: str, max_items: int = 20000, period_s: float = 0.02, logger=None,
                  min_free_bytes: int = 0, next_piece=None, max_duration_ns: int = 0, max_bytes: int = 0,
@@ -88,6 +90,7 @@ class RecordQueue:
         self.finished = False
         self.min_free_bytes = int(min_free_bytes)
         self._free_checked = 0.0
+        self._marks: deque = deque()  # (time, bytes written) at the free-space checks
         self._imu_topic = R.IMU_TOPIC if topics is None else topics["imu"]
         self._internal_topics = _INTERNALS if topics is None else tuple(topics["internals"])
         self._accel_topic = None if topics is None else topics.get("linear_acceleration")
@@ -233,20 +236,54 @@ class RecordQueue:
         self.pieces.append(self.path)
         self._piece_t0 = t  # the /imu template (covariance, frame) carries over
 
+    def close_reserve_bytes(self, step_bytes: int) -> int:
+        """The least free space the recording keeps (B), whatever ``record_min_free_mb`` says: what
+        closing the file writes (:attr:`RunRecorder.close_bytes_bound`: the buffered chunk, its
+        indexes, the summary) plus twice ``step_bytes``, what reaches the disk in one check interval
+        (a chunk is written whole, so the interval may end with the next chunk buffered). On a disk of
+        a few hundred kB, 5 % of it is less than one chunk: below this floor the next check could come
+        too late for a whole file."""
+        return max(self.min_free_bytes, self.recorder.close_bytes_bound + 2 * step_bytes)
+
+    def _interval_bytes(self, now: float) -> int:
+        """Bytes written per check interval (at least the writer's 0.5 s flush period), from the file's
+        growth over the last :data:`RATE_WINDOW_S` (chunks arrive whole: a single interval reads 0 or
+        a chunk)."""
+        marks, written = self._marks, self.recorder.bytes_written
+        if marks and written < marks[-1][1]:
+            marks.clear()  # a new piece
+        marks.append((now, written))
+        while len(marks) > 2 and now - marks[1][0] >= self.RATE_WINDOW_S:
+            marks.popleft()
+        span = now - marks[0][0]
+        rate = (written - marks[0][1]) / span if span > 0 else 0.0
+        return int(rate * max(self.FREE_CHECK_S, 0.5))
+
+    def _free_bytes(self) -> int | None:
+        try:
+            st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
+        except OSError:
+            return None  # the write itself will tell
+        return st.f_bavail * st.f_frsize
+
     def _check_free_space(self) -> None:
         now = time.monotonic()
         if now - self._free_checked < self.FREE_CHECK_S:
             return
         self._free_checked = now
-        try:
-            st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
-        except OSError:
-            return  # the write itself will tell
-        free = st.f_bavail * st.f_frsize
-        if free >= self.min_free_bytes:
+        step = self._interval_bytes(now)
+        free = self._free_bytes()
+        if free is None or free >= self.close_reserve_bytes(step):
             return
-        self.stopped = (f"free space {free / 1e6:.3g} MB below record_min_free_mb "
-                        f"({self.min_free_bytes / 1e6:.3g} MB): recording stopped, file finalised")
+        if free >= self.recorder.close_bytes_bound:  # room for the buffered chunk: write it, look again
+            self.recorder.flush()  # (the floor then holds only the summary and the next interval)
+            free = self._free_bytes()
+            if free is None or free >= self.close_reserve_bytes(step):
+                return
+        floor = self.close_reserve_bytes(step)
+        self.stopped = (f"free space {free / 1e6:.3g} MB below the recording's floor "
+                        f"({floor / 1e6:.3g} MB: record_min_free_mb or what closing the file needs): "
+                        "recording stopped, file finalised")
         while self._q:
             self.not_recorded += _messages(self._q.popleft())
         try:

@@ -86,6 +86,11 @@ class RunRecorder:
         except (OSError, ValueError):
             return 0
 
+    @property
+    def close_bytes_bound(self) -> int:
+        """At most the bytes :meth:`close` still writes (the buffered chunk, indexes and summary)."""
+        return self._rec.close_bytes_bound
+
     def add_channel(self, topic: str, msg_class, reliable: bool = False, depth: int = 10) -> None:
         """Declare `topic` of rclpy message class `msg_class` (one of the embedded definitions).
 

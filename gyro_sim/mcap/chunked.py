@@ -99,6 +99,8 @@ class ChunkedWriter:
         self._t0 = 0
         self._t1 = 0
         self.chunk_count = 0
+        self._ratio_bound = 1.01  # of the open chunk's compressed size to its size (finish_bytes_bound)
+        self._ratio_max = 0.0
         stream.write(MAGIC)
         Header(profile, library).write(self._rb)
         self._flush_rb()
@@ -115,6 +117,27 @@ class ChunkedWriter:
     def chunk_bytes(self) -> int:
         """Bytes of records in the open chunk."""
         return len(self._chunk)
+
+    @property
+    def finish_bytes_bound(self) -> int:
+        """An upper bound of the bytes :meth:`finish` will write (B): the open chunk compressed with
+        its record headers (its size times 1.25 x the worst compression ratio of the chunks closed so
+        far, capped at 1.01: compression expands incompressible data by < 1 %, zstd's frame bound; the
+        same data stream does not turn incompressible from one chunk to the next, and if it did the
+        bound would be short by that chunk only), its MessageIndex records (8 B per entry + 15 B
+        per channel), DataEnd, the summary (schemas and channels as registered, the statistics,
+        the ChunkIndex records kept, the metadata indexes, the summary offsets), the footer and
+        the magic."""
+        if not self._ratio_max and len(self._chunk) > 4096 and self._compression != "none":
+            self._note_ratio(len(self._compress(bytes(self._chunk))[0]), len(self._chunk))  # no chunk closed yet
+        entries = sum(len(v) for v in self._mi.values())
+        chunk = int(len(self._chunk) * self._ratio_bound) + 512 + 8 * entries + 15 * len(self._mi)
+        schemas = sum(64 + len(x.name) + len(x.encoding) + len(x.data) for x in self._schemas.values())
+        channels = sum(64 + len(c.topic) + len(c.message_encoding)
+                       + sum(8 + len(k) + len(v) for k, v in c.metadata.items()) for c in self._channels.values())
+        stats = 64 + 10 * len(self._channels)
+        meta = sum(64 + len(m.name) for m in self._metadata_indexes)
+        return chunk + 13 + schemas + channels + stats + len(self._chunk_index_records) + meta + 7 * 26 + 29 + 8
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._flush_rb()
@@ -215,20 +238,25 @@ class ChunkedWriter:
         self.message_count += n
         self._counts[cid] = self._counts.get(cid, 0) + n
 
+    def _compress(self, data: bytes) -> tuple[bytes, str]:
+        if self._compression == "zstd":
+            return _zstd.compress(data), "zstd"
+        if self._compression == "lz4":
+            return _lz4.compress(data), "lz4"
+        return data, ""
+
+    def _note_ratio(self, compressed: int, size: int) -> None:
+        self._ratio_max = max(self._ratio_max, compressed / max(size, 1))
+        self._ratio_bound = min(1.01, 1.25 * self._ratio_max)
+
     def finalize_chunk(self) -> None:
         """Close the open chunk (if it has messages): Chunk + MessageIndex records."""
         if not self._chunk_n:
             return
         self.chunk_count += 1
         chunk_data = bytes(self._chunk)
-        if self._compression == "zstd":
-            compressed = _zstd.compress(chunk_data)
-            name = "zstd"
-        elif self._compression == "lz4":
-            compressed = _lz4.compress(chunk_data)
-            name = "lz4"
-        else:
-            compressed, name = chunk_data, ""
+        compressed, name = self._compress(chunk_data)
+        self._note_ratio(len(compressed), len(chunk_data))
         chunk = Chunk(compression=name, data=compressed, message_start_time=self._chunk_t0,
                       message_end_time=self._chunk_t1, uncompressed_crc=zlib.crc32(chunk_data),
                       uncompressed_size=len(chunk_data))

@@ -186,6 +186,14 @@ class McapRecorder:
         return self._closed
 
     @property
+    def close_bytes_bound(self) -> int:
+        """At most the bytes :meth:`close` still writes (B): the buffered chunk, its indexes and the
+        summary (0 once closed). A writer that stops while this much space is free ends with a
+        complete file."""
+        with self._lock:
+            return 0 if self._closed else self._writer.finish_bytes_bound
+
+    @property
     def message_counts(self) -> dict[str, int]:
         """Messages written so far, per topic."""
         with self._lock:

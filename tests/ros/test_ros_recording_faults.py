@@ -172,6 +172,53 @@ def test_low_free_space_stops_the_recording_cleanly(tmp_path):
     assert report.complete  # finalised with its summary
 
 
+def test_a_tiny_disk_stops_cleanly_even_when_5_percent_is_less_than_a_chunk(tmp_path, monkeypatch):
+    """A 100 kB disk, the default floor min(100 MB, 5 %) = 5 kB: less than what closing the file
+    writes. The floor is then the writer's own reserve (the buffered chunk at the compression seen so
+    far, its indexes, the summary, and twice one check interval's writes), so the recording stops
+    with a complete file whose size never passed the disk's capacity, and not long before it. The
+    disk is emulated (its free space is the capacity minus this file's size); the data are a node's
+    at 400 Hz in real time (an /imu and four internal series per sample, random rates)."""
+    from geometry_msgs.msg import Vector3Stamped
+    from sensor_msgs.msg import Imu
+
+    from gyro_sim import mcap as rec
+    from ros_node import record_queue as RQ
+    from ros_node import recorder as R
+
+    capacity, path = 100_000, tmp_path / "tiny.mcap"
+    rr = R.RunRecorder(path)
+    rr.add_channel(R.IMU_TOPIC, Imu)
+    for k in ("TRUE_RATE_TOPIC", "IN_PHASE_TOPIC", "QUADRATURE_TOPIC", "DRIVE_AMPLITUDE_TOPIC"):
+        rr.add_channel(getattr(R, k), Vector3Stamped)
+
+    class _Disk:
+        f_frsize, f_blocks = 1, capacity
+
+        @property
+        def f_bavail(self):
+            return capacity - os.path.getsize(path)
+
+    monkeypatch.setattr(RQ.os, "statvfs", lambda _d: _Disk())
+    q = RQ.RecordQueue(rr, "imu", min_free_bytes=capacity // 20)
+    rng = np.random.default_rng(5)
+    t, peak, end = 10**9, 0, time.monotonic() + 20.0
+    while q.stopped is None and q.failure is None and time.monotonic() < end:
+        stamps = [t + k * 2_500_000 for k in range(4)]  # a 10 ms tick at 400 Hz
+        rows = rng.standard_normal((4, 3)).tolist()
+        q.samples(stamps, rows, [rows] * 4)
+        t += 4 * 2_500_000
+        time.sleep(0.01)
+        peak = max(peak, os.path.getsize(path))
+    q.close()
+    assert q.failure is None and q.status["state"] == "stopped", q.status
+    size = os.path.getsize(path)
+    assert peak <= size <= capacity and size > 0.6 * capacity, (peak, size, capacity)
+    report = rec.ReadReport()
+    n = sum(1 for _ in rec.read_serialized(path, topics=[rec.TOPIC_IMU], report=report))
+    assert report.complete and n > 400, (report, n)
+
+
 def test_simulate_onto_a_full_disk_is_one_error_line(tmp_path):
     mnt = Path("/tmp") / f"gyro_sim_fs_{uuid.uuid4().hex[:8]}"
     target = mnt / "run.mcap"
