@@ -14,7 +14,8 @@ Which to use
 Semantics (the node's, in lock-step)
 ------------------------------------
 The emulator steps one output period at a time, the node's own call, so the samples are the node's
-bit for bit (``gyro-sim simulate`` runs batches: the same process to 1e-9 of full scale).
+bit for bit (``gyro-sim simulate`` runs batches: the same samples to 1e-12 rad/s, the rounding of
+the same recursion solved in another order; tests/emulator/test_lockstep_equals_batch.py).
 Command ``i`` of the profile is held over output period ``i`` (``(i / rate, (i + 1) / rate]``),
 the hold a lock-step run gives a profile sampled at the output rate; sample ``i`` is stamped at
 the period's end, ``(i + 1) / rate`` s after the start (the lock-step node's stamps are these plus

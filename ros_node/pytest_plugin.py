@@ -91,11 +91,9 @@ ms with a CPU-burning process on each core as well).
   lock-step node on the same seed, profile and parameters and compares every ``/imu`` sample: the
   closed-loop device with its physical noise bit for bit, also under a CPU-burning process on every
   core; the open-loop device with the IEEE-952 terms within 1e-13 rad/s (simulate's one-second
-  batches and the node's one-period steps order the same sums differently). With the open-loop
-  device's physical noise the two differ by ~1e-11 rad/s after 1 s (the core's batch path carries
-  the carrier phase unreduced within a batch, its one-period path reduces it every period: 1e-10
-  rad of rounding that the noise phasors turn with); the lock-step run itself gives the same bits
-  on every run, whatever the load.
+  batches and the node's one-period steps order the same sums differently), with its physical
+  noise within 1e-12 rad/s too (the carrier phase is one function of the period count in both
+  paths); the lock-step run itself gives the same bits on every run, whatever the load.
 
 Real time or lock-step?
 -----------------------

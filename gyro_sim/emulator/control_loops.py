@@ -151,7 +151,8 @@ class ControlLoops:
     #: update windows per speculative batch (module docstring)
     SPEC_WINDOWS = 16
     #: the integrator's state that a speculative batch restores (those it has)
-    _STATE = ("s", "x", "tail", "theta", "omega_prev", "f0", "w", "pll_int", "xi", "xc")  # xi, xc: FTR's
+    _STATE = ("s", "x", "tail", "theta", "phase_base", "phase_j", "omega_prev", "f0", "w", "pll_int", "xi",
+              "xc")  # xi, xc: FTR's; phase_base, phase_j: the open loop's carrier phase
 
     def run_physics(self, w: np.ndarray, extra=None):
         """``GyroEmulator._run_physics`` over ``w`` in update windows, the loops updated at each window's end
@@ -216,13 +217,13 @@ class ControlLoops:
     def _snapshot(self):
         """A function restoring the integrator's state, noise stream and step count of now."""
         emu, integ = self.emu, self.emu._out_int
-        snap = {a: getattr(integ, a).copy() for a in self._STATE if hasattr(integ, a)}
+        snap = {a: np.copy(getattr(integ, a)) for a in self._STATE if hasattr(integ, a)}
         rng = integ.rng.bit_generator.state if integ.rng is not None else None
         steps = emu._steps
 
         def restore():
             for a, v in snap.items():
-                setattr(integ, a, v.copy())
+                setattr(integ, a, v.copy() if v.ndim else v.item())  # phase_j: an int
             if "xi" in snap:  # the FTR integrator's s is a view of its carried state
                 integ.s = integ.xi[:, :4]
             if rng is not None:

@@ -52,8 +52,7 @@ def held_epochs(integ, om: np.ndarray, extra: np.ndarray, epochs: list):
     """
     a = integ.n_axes
     n = epochs[-1].k1
-    step = integ.w * integ.T_s
-    theta = integ.theta[:, None] + step[:, None] * np.arange(n + 1, dtype=float)
+    theta, phase = integ.carrier_phases(n)  # the integrator's own phase rule (one-period calls' bits)
     cos, sin = np.cos(theta[:, :-1]), np.sin(theta[:, :-1])  # (a, n)
     eta = None
     r = integ._r_noise if integ.noisy else 0
@@ -77,7 +76,7 @@ def held_epochs(integ, om: np.ndarray, extra: np.ndarray, epochs: list):
     integ.tail = yr[:, -1, m1:].copy()
     integ.s = s_next[:, -1].copy()
     bb = integ._lowpass(v)
-    integ.theta = np.mod(theta[:, -1], 2 * np.pi)
+    integ.set_phase(phase)
     integ.omega_prev = om.copy()
     return bb, np.swapaxes(s_next, 0, 1), theta[:, 1:].T
 

@@ -111,7 +111,7 @@ class OnePeriodSteps:
         self.x = xo[:, :nn]
         self.tail = r[:, nn + 1:]
         self.s = s_new = y[:, :4]
-        self.theta = np.fmod(self.theta + self._one_step, 2 * np.pi)
+        self.next_phase(self._one_step)  # the batch's phase of the next period, bit for bit
         return xo[None, :, nn], s_new[None], self.theta[None, :]
 
     # ------------------------------------------------------------------ the matrix

@@ -49,6 +49,20 @@ rotation, so the covariance does not depend on the carrier phase: this is
 exact in distribution, and the published samples are the same Gaussian
 process as the carrier-resolved path's.
 
+Carrier phase
+-------------
+The open-loop carrier phase of period ``k`` is one function of ``k`` alone, whatever the calls:
+``theta_k = theta_b + (w T) j`` (one product and one sum in floating point), ``k = b P + j``,
+``0 <= j < P`` with ``P =`` :data:`PHASE_BLOCK` periods, and ``theta_b`` the exact
+``(theta_(b-1) + P w T) mod 2 pi`` (rational arithmetic on the floats' values, 2 pi to 60
+digits, rounded once; ``theta_0 = 0``). A batch and the node's one-period calls therefore rotate
+by the same ``e^{i theta_k}`` bit for bit, however the periods are split (a phase accumulated
+``theta += w T`` per call and one reduced per batch drift apart by ~1e-11 rad/s after 1 s, which
+the noise phasors, fixed in the device frame, turn into ~1e-11 rad/s of output). The phase is
+unreduced within a block (``|theta| < 2 pi + P w T ~ 6e5`` rad: rounding ~1e-10 rad, bounded,
+not accumulated; ``cos``/``sin`` reduce exactly); each block start rounds ``theta_b`` once
+(<= 4.4e-16 rad), and no error of a float ``2 pi`` accumulates.
+
 One period at a time
 --------------------
 :meth:`OutputRateIntegrator.run` with one period (the node's call) goes through
@@ -57,6 +71,9 @@ rate cached as one matrix, and at a new rate summed from the series in two
 small products (a streamed rate costs about what a held one does).
 """
 from __future__ import annotations
+
+import math
+from fractions import Fraction
 
 import numpy as np
 from scipy.linalg import lapack
@@ -106,12 +123,26 @@ def _ltv_solve(band: np.ndarray, rhs: np.ndarray, s0: np.ndarray) -> np.ndarray:
     return x.reshape(n, 4)
 
 
+#: periods per block of the open-loop carrier phase (module docstring, "Carrier phase")
+PHASE_BLOCK = 1024
+#: 2 pi to 60 digits, for the exact reduction of the phase at each block start
+_TWO_PI = 2 * Fraction("3.14159265358979323846264338327950288419716939937510582097494459")
+
+
+def _phase_base(base: float, step: float) -> float:
+    """``(base + PHASE_BLOCK step) mod 2 pi`` from the floats' exact values, rounded once."""
+    x = Fraction(base) + PHASE_BLOCK * Fraction(step)
+    return float(x - _TWO_PI * math.floor(x / _TWO_PI))
+
+
 class PeriodState:
     """The state both output-rate integrators carry between periods, per axis.
 
     ``s`` mechanical state (4), ``x`` LPF state (``n_iir``, complex), ``tail`` the FIR part that
     reaches into the next period (``n_iir + 1``, complex), ``theta`` carrier phase (rad),
-    ``omega_prev`` the last held rate (rad/s, for the Euler kick of the next step).
+    ``omega_prev`` the last held rate (rad/s, for the Euler kick of the next step). The open loop's
+    phase is ``theta = phase_base + (w T) phase_j`` (:meth:`carrier_phases`); the closed loop
+    carries ``theta`` itself (its frequency moves every period).
     """
 
     def reset_period_state(self) -> None:
@@ -121,6 +152,40 @@ class PeriodState:
         self.tail = np.zeros((a, n + 1), dtype=complex)
         self.theta = np.zeros(a)
         self.omega_prev = np.zeros(a)
+        self.phase_base = np.zeros(a)  # theta of the current block's first period (reduced, exact)
+        self.phase_j = 0  # periods since then
+
+    def carrier_phases(self, n: int):
+        """The open-loop carrier phase at the next ``n + 1`` period boundaries, ``(a, n + 1)`` (rad), and
+        the phase state after ``n`` periods (for :meth:`set_phase`): one function of the period count,
+        the same in a batch and one period at a time (module docstring, "Carrier phase")."""
+        step = self.w * self.T_s
+        j = np.arange(self.phase_j, self.phase_j + n + 1)
+        blk = j // PHASE_BLOCK
+        bases = [self.phase_base]
+        for _ in range(int(blk[-1])):
+            bases.append(np.array([_phase_base(b, s) for b, s in zip(bases[-1].tolist(), step.tolist(), strict=True)]))
+        jf = (j - blk * PHASE_BLOCK).astype(float)
+        if len(bases) == 1:
+            theta = self.phase_base[:, None] + step[:, None] * jf
+        else:
+            theta = np.stack(bases, axis=1)[:, blk] + step[:, None] * jf
+        return theta, (bases[-1], int(j[-1] - blk[-1] * PHASE_BLOCK), theta[:, -1].copy())
+
+    def set_phase(self, state) -> None:
+        """Install a phase state of :meth:`carrier_phases`."""
+        self.phase_base, self.phase_j, self.theta = state
+
+    def next_phase(self, step: np.ndarray) -> np.ndarray:
+        """Advance the open-loop phase by one period (``step = w T``); returns the new ``theta``."""
+        j = self.phase_j + 1
+        if j == PHASE_BLOCK:
+            self.phase_base = np.array([_phase_base(b, s) for b, s in
+                                        zip(self.phase_base.tolist(), step.tolist(), strict=True)])
+            j = 0
+        self.phase_j = j
+        self.theta = self.phase_base + step * j
+        return self.theta
 
     def clone_noise_free(self):
         """Same device and maps, fresh state, no noise (start-up calibration)."""
@@ -220,7 +285,7 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         s_end : ndarray (n, a, 4)
             Mechanical state at each period end.
         theta_end : ndarray (n, a)
-            Carrier phase at each period end (rad; not reduced mod 2 pi within the batch).
+            Carrier phase at each period end (rad; reduced mod 2 pi once per :data:`PHASE_BLOCK` periods).
         """
         n, a = omega.shape
         if extra is None and self.n_x:  # no environment this call (the start-up calibration): inputs 0
@@ -229,10 +294,7 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
             return self._step_one(omega[0]) if extra is None else self._step_one(omega[0], extra[0])
         if self._xi_source is None and n <= self.SMALL_BATCH and (n <= 4 or np.any(omega[1:] != omega[:-1])):
             return self._small_batch(np.ascontiguousarray(omega, dtype=float), extra)
-        step = self.w * self.T_s
-        # unreduced within the batch (|theta| <= 2 pi + n w T ~ 6e5 rad: rounding ~1e-10 rad, and
-        # cos/sin reduce exactly); only the carried phase is reduced mod 2 pi
-        theta = self.theta[:, None] + step[:, None] * np.arange(n + 1, dtype=float)  # (a, n + 1)
+        theta, phase = self.carrier_phases(n)  # (a, n + 1): the one-period calls' phases, bit for bit
         om = np.ascontiguousarray(omega.T)  # (a, n): axis by axis
         dW = np.empty_like(om)
         dW[:, 0] = om[:, 0] - self.omega_prev
@@ -266,7 +328,7 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         self.tail = r[:, m1:, -1].copy()
         self.s = s_next[:, -1].copy()
         bb = self._lowpass(v)
-        self.theta = np.mod(theta[:, -1], 2 * np.pi)
+        self.set_phase(phase)
         self.omega_prev = omega[-1].copy()
         return bb, np.swapaxes(s_next, 0, 1), theta[:, 1:].T
 

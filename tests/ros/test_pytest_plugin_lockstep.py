@@ -11,12 +11,11 @@ Cases:
 * ``ieee_only`` (the default open-loop device, the seeded IEEE-952 terms ARW and bias instability
   instead of the physics noise): within 1e-12 rad/s (measured ~1e-13: simulate's one-second
   batches and the node's one-period steps solve the same recursion in a different order);
-* ``default`` (open loop with the physical noise): the core's batch path carries the carrier
-  phase unreduced within a batch (``theta_0 + k w T``, ~1e-11 rad of rounding per batch,
-  :meth:`gyro_sim.emulator.output_rate.OutputRateIntegrator.run`), the one-period path reduces it
-  every period; the thermomechanical noise rotated by that phase makes the two differ by
-  ~1e-11 rad/s per simulated second. Checked against the integrators' stated agreement (1e-9 of
-  full scale) and the figure printed: a property of the core, not of the lock-step.
+* ``default`` (open loop with the physical noise): within 1e-12 rad/s (measured ~1e-13). The
+  carrier phase is one function of the period count in the batch and the one-period path
+  (:mod:`gyro_sim.emulator.output_rate`, "Carrier phase"; before, a phase reduced per batch
+  against one accumulated per call made them differ by ~1e-11 rad/s per simulated second through
+  the noise phasors it turns), so as for ``ieee_only`` only the order of the sums differs.
 
 ``gyro_sim.testing.emulate`` (the ROS-free twin for pure-Python CI) steps one period per call as
 the node does: for ``closed_loop`` and ``default`` its samples equal the lock-step node's bit for
@@ -46,7 +45,7 @@ CASES = {  # name: (simulate options, node parameters, tolerance in rad/s)
     "ieee_only": (["--noise", "ieee_only", "--arw", "1.0", "--bias-instability-deg-h", "30"],
                   {"noise": "ieee_only", "errors.arw": math.radians(1.0) / 60.0,
                    "errors.bias_instability": math.radians(30.0) / 3600.0}, 1e-12),
-    "default": ([], {}, 1e-9 * FULL_SCALE),
+    "default": ([], {}, 1e-12),
 }
 
 

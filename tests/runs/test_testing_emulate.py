@@ -1,6 +1,6 @@
 """``gyro_sim.testing.emulate``: the ROS-free twin of the lock-step node (its node-side equality is in
 tests/ros/test_pytest_plugin_lockstep.py). Here: against a batch run of the emulator (the same
-process, 1e-9 of full scale: the batch and the one-period path differ only in rounding), a
+process, 1e-12 rad/s: the batch and the one-period path differ only in rounding), a
 callable profile equals its array, the covariance is the stated one, and bad input is one line."""
 from __future__ import annotations
 
@@ -10,8 +10,6 @@ import pytest
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
 from gyro_sim.emulator.figures import angular_velocity_covariance
 from gyro_sim.testing import emulate
-
-FS = 34.9  # rad/s, the default measurement range
 
 
 def _profile(t):
@@ -23,7 +21,7 @@ def test_emulate_is_the_emulator_one_period_at_a_time():
     got = emulate(_profile, seconds=0.75, seed=4)
     np.testing.assert_array_equal(got.rate_rad_s, emulate(rows, seed=4).rate_rad_s)
     batch = GyroEmulator(EmulatorConfig.make(), seed=4).run(rows)
-    assert np.max(np.abs(got.rate_rad_s - batch.rate_rad_s)) < 1e-9 * FS
+    assert np.max(np.abs(got.rate_rad_s - batch.rate_rad_s)) <= 1e-12
     assert np.std(got.rate_rad_s) > 0.1  # the noise is there: the draws line up
     np.testing.assert_array_equal(got.stamp_ns, (np.arange(1, 301) * 2_500_000))
     cov = np.asarray(angular_velocity_covariance(GyroEmulator(EmulatorConfig.make(), seed=4).figures()))
