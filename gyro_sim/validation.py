@@ -21,13 +21,16 @@ by the free disk space instead.
 """
 from __future__ import annotations
 
+import errno
 import math
 import os
+from contextlib import contextmanager
 from numbers import Integral, Real
 
 __all__ = ["ParameterError", "PullInError", "UserError", "InputFileError", "ResourceLimitError",
            "MEMORY_FRACTION", "available_memory_bytes", "check_memory", "format_bytes", "one_line",
-           "os_error_text", "real", "positive", "nonnegative", "integer", "choice"]
+           "os_error_text", "os_error_message", "os_error_hint", "DISK_FULL_ERRNOS", "STDOUT_NAME", "naming_path",
+           "real", "positive", "nonnegative", "integer", "choice"]
 
 #: fraction of the available memory that one command's non-streamed arrays may take
 MEMORY_FRACTION = 0.5
@@ -166,3 +169,53 @@ def os_error_text(exc: OSError) -> str:
     if exc.filename is not None:
         return f"{exc.filename}: {what}"
     return what
+
+
+#: the errnos of a disk (or quota) that has no room left
+DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
+
+#: the name :func:`os_error_hint` gives a failed write to standard output
+STDOUT_NAME = "<stdout>"
+
+
+def os_error_hint(exc: OSError, option: str | None = None) -> str | None:
+    """What to do about ``exc``, by its errno; None when the system's reason is all there is to say.
+
+    ``option`` is the command's output option (``"--out"``) named in the disk-full hint; a failed
+    write to standard output (``filename`` :data:`STDOUT_NAME`) asks for another redirection."""
+    code = exc.errno
+    if code in DISK_FULL_ERRNOS:
+        if exc.filename == STDOUT_NAME:
+            return "the disk is full: free space or redirect standard output elsewhere"
+        return f"the disk is full: free space or choose another {option or 'output location'}"
+    if code in (errno.EACCES, errno.EPERM):
+        return "check the permissions"
+    if code == errno.EROFS:
+        return "the file system is read-only"
+    if code == errno.ENOENT:
+        return "the directory does not exist"
+    return None
+
+
+def os_error_message(exc: OSError, path=None, option: str | None = None) -> str:
+    """One line for the user: ``'<path>: <strerror>; <hint>'`` (:func:`os_error_text`, :func:`os_error_hint`).
+
+    ``path`` names the file when ``exc`` carries none (a failed ``write`` has no file name)."""
+    if exc.filename is None and isinstance(path, (str, os.PathLike)):
+        exc.filename = os.fspath(path)
+    hint = os_error_hint(exc, option)
+    return os_error_text(exc) + (f"; {hint}" if hint else "")
+
+
+@contextmanager
+def naming_path(path):
+    """Give an ``OSError`` raised inside the block ``path`` as its ``filename`` when it has none.
+
+    A write, flush or fsync that fails (ENOSPC, EIO) names no file; the writer of ``path`` wraps its
+    writes in this so that the one-line error of the CLI can say which file it was."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is None and isinstance(path, (str, os.PathLike)):
+            exc.filename = os.fspath(path)
+        raise

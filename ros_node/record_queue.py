@@ -7,7 +7,9 @@ writer thread builds and serializes the messages and writes them with
 delays a tick or a callback, the way rosbag2 writes from its own thread.
 
 * **Bounded.** At most ``max_items`` items wait (default about 10 s of a 1 kHz node); beyond,
-  an item is dropped and its messages counted as *not recorded*, never an ``/imu`` sample.
+  an item is dropped and its messages counted as *not recorded*, never an ``/imu`` sample. The
+  logger says so at the first drop, then at most every :attr:`RecordQueue.DROP_LOG_S` with the
+  count since (the only work a drop adds on the pacer thread, and only then).
 * **Failure.** A write error (ENOSPC, EIO, the directory removed, a read-only remount) stops the
   recording: the writer closes what it can, records the reason, and counts every later message
   as not recorded. Publishing goes on. :attr:`RecordQueue.status` tells /diagnostics. What was
@@ -66,6 +68,8 @@ class RecordQueue:
     FREE_CHECK_S = 0.5
     #: the window of the file's growth rate behind the free-space floor (s)
     RATE_WINDOW_S = 3.0
+    #: at most one "queue full" log line per this many seconds (the first drop is logged at once)
+    DROP_LOG_S = 10.0
 
     def __init__(self, recorder, frame_id: str, max_items: int = 20000, period_s: float = 0.02, logger=None,
                  min_free_bytes: int = 0, next_piece=None, max_duration_ns: int = 0, max_bytes: int = 0,
@@ -85,6 +89,8 @@ class RecordQueue:
         self._stop = threading.Event()
         self.recorded = 0  # messages written
         self.not_recorded = 0  # messages dropped (queue full, or after a failure)
+        self._full_dropped = 0  # messages dropped on a full queue since the last log line
+        self._full_logged: float | None = None  # time.monotonic() of that line (None: none yet)
         self.failure: str | None = None
         self.stopped: str | None = None  # a clean stop (low disk): the file is finalised
         self.finished = False
@@ -106,10 +112,28 @@ class RecordQueue:
     # -- producers (pacer, executor)
     def submit(self, item: tuple, n_messages: int = 1) -> None:
         """Queue one item (never blocks); dropped and counted if the queue is full or recording stopped."""
-        if self.failure is not None or self.stopped is not None or self.finished or len(self._q) >= self.max_items:
+        if self.failure is not None or self.stopped is not None or self.finished:
             self.not_recorded += n_messages
             return
+        if len(self._q) >= self.max_items:
+            self.not_recorded += n_messages
+            self._full_dropped += n_messages
+            if self._logger is not None:
+                self._log_full()
+            return
         self._q.append(item)
+
+    def _log_full(self) -> None:
+        """The throttled line of a full queue: the first drop, then at most every :attr:`DROP_LOG_S`."""
+        now = time.monotonic()
+        last = self._full_logged
+        if last is not None and now - last < self.DROP_LOG_S:
+            return
+        n, self._full_dropped, self._full_logged = self._full_dropped, 0, now
+        since = "" if last is None else f" in the last {now - last:.0f} s"
+        self._logger.warn(f"recording queue full ({self.max_items} items, the writer is behind): {n} recorded "
+                          f"message(s) dropped{since}, {self.not_recorded} not recorded in all; /imu goes on "
+                          f"({self.path})")
 
     def imu_static(self, covariance, frame_id: str, accel_covariance=None) -> None:
         """The recorded /imu's covariance, frame and (when given) linear-acceleration covariance."""

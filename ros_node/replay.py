@@ -238,6 +238,14 @@ def play(path, rate: float = 1.0, topics=None, loop: bool = False, clock: bool =
         node.destroy_node()
 
 
+def _print_out(line: str) -> None:
+    """``print`` whose failure (stdout on a full disk) names standard output in the CLI's error line."""
+    from gyro_sim.validation import STDOUT_NAME, naming_path
+
+    with naming_path(STDOUT_NAME):
+        print(line, flush=True)
+
+
 def main(args) -> int:
     """``gyro-sim replay`` (see ros_node.cli)."""
     import signal
@@ -263,8 +271,8 @@ def main(args) -> int:
     try:
         n = play(args.mcap, rate=args.rate, topics=args.topics, loop=args.loop, clock=args.clock,
                  wait_for_subscribers=args.wait_for_subscribers, delay_s=args.delay,
-                 should_stop=lambda: stop["flag"], prepared=prepared)
-        print(f"published {n} messages")
+                 should_stop=lambda: stop["flag"], prepared=prepared, log=_print_out)
+        _print_out(f"published {n} messages")
         return 0
     finally:
         signal.signal(signal.SIGINT, old[0])

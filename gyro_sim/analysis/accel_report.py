@@ -50,7 +50,7 @@ def _truth(data) -> np.ndarray | None:
     if topic is None:
         return None
     try:
-        arr = rec.read_vector3_arrays(data.path, topic, skip_bad_chunks=True)
+        arr = rec.read_vector3_arrays(data.path, topic, skip_bad_chunks=True, warn=False)
     except (LookupError, ValueError):
         return None
     t = np.asarray(arr["t_ns"], dtype=np.int64)

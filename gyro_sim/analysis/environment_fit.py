@@ -42,7 +42,7 @@ def _series(path, topic):
     if topic is None:
         return None
     try:
-        a = rec.read_vector3_arrays(path, topic)
+        a = rec.read_vector3_arrays(path, topic, warn=False)
     except Exception:  # noqa: BLE001 - absent or unreadable: no such input
         return None
     t = np.asarray(a["t_ns"], dtype=np.int64)

@@ -285,7 +285,7 @@ def _attach_reference(data: RunData, path: str, ref_topic: str, t_ns: np.ndarray
                       notes: list) -> None:
     """Read the reference topic and align it to the IMU samples (zero-order hold; see module doc)."""
     try:
-        ref = rec.read_vector3_arrays(path, ref_topic, skip_bad_chunks=True)
+        ref = rec.read_vector3_arrays(path, ref_topic, skip_bad_chunks=True, warn=False)
     except (LookupError, ValueError) as exc:
         notes.append(f"reference {ref_topic} unreadable ({exc}); reference-based figures skipped")
         ref = None
@@ -364,7 +364,7 @@ def load_run(path, imu_topic: str | None = None, reference_topic: str | None = N
 
     report = rec.ReadReport()
     try:
-        imu = rec.read_imu_arrays(path, topic, report=report, skip_bad_chunks=True)
+        imu = rec.read_imu_arrays(path, topic, report=report, skip_bad_chunks=True, warn=False)
     except LookupError:
         raise MissingTopicError(f"{path}: no readable {topic} messages; topics in the file: "
                                 f"{_topics_line(topics)}") from None

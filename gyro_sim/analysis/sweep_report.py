@@ -29,6 +29,7 @@ from gyro_sim.analysis.sweep import (
 )
 from gyro_sim.analysis.sweep_store import write_csv
 from gyro_sim.jsonable import to_jsonable
+from gyro_sim.validation import naming_path
 
 __all__ = ["write_sweep_outputs"]
 
@@ -69,13 +70,14 @@ def write_sweep_outputs(rows: list, params: list, out_dir, settings: SweepSettin
                "fig3": {"points": pts, "max_rel_dev": fig3_dev, "tolerance": FIG3_TOLERANCE,
                         "drive_frequency_hook": drive_frequency_hook()},
                "cases": flat}
-    with open(out / "results.json", "w") as fh:
+    with naming_path(out / "results.json"), open(out / "results.json", "w") as fh:  # a failed write names it
         json.dump(to_jsonable(summary), fh, indent=1)
     paths = {"csv": str(out / "results.csv"), "json": str(out / "results.json")}
     if make_plots:
-        paths.update(_write_plots(rows, params, out, ranking, qsc, pts))
+        with naming_path(out):  # the plots' writer names no file when a write fails
+            paths.update(_write_plots(rows, params, out, ranking, qsc, pts))
     md = _sweep_markdown(summary, paths)
-    with open(out / "report.md", "w") as fh:
+    with naming_path(out / "report.md"), open(out / "report.md", "w") as fh:
         fh.write(md)
     paths["report_md"] = str(out / "report.md")
     return paths

@@ -41,7 +41,7 @@ import os
 from pathlib import Path
 
 from gyro_sim.analysis.sweep import CASE_METRICS, CaseResult, SweepSettings
-from gyro_sim.validation import UserError
+from gyro_sim.validation import UserError, naming_path
 
 __all__ = ["SweepStore", "csv_columns", "write_csv", "read_csv", "META_NAME", "CSV_NAME", "STORE_FORMAT"]
 
@@ -153,18 +153,35 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
+def _replace_atomically(path: Path, tmp: Path, write) -> None:
+    """``write(fh)`` into ``tmp`` (text), fsync, rename it over ``path``. On any failure (ENOSPC: the
+    disk filled) the temporary is removed and ``path`` is left as it was; a failed write names ``path``."""
+    try:
+        with naming_path(path), open(tmp, "w", newline="") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    _fsync_dir(path.parent)
+
+
 def write_csv(path, rows: list, params: list) -> None:
-    """Write ``rows`` (CaseResult) as a complete ``results.csv``, atomically (temporary file, fsync, rename)."""
+    """Write ``rows`` (CaseResult) as a complete ``results.csv``, atomically (temporary file, fsync, rename;
+    no temporary is left behind when it fails)."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", newline="") as fh:
+
+    def write(fh) -> None:
         w = csv.writer(fh)
         w.writerow(csv_columns(params))
         w.writerows(_cells(r, params) for r in rows)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
+
+    _replace_atomically(path, path.with_name(f".{path.name}.{os.getpid()}.tmp"), write)
 
 
 def _case_digest(cases: list, params: list) -> str:
@@ -247,9 +264,8 @@ class SweepStore:
                             f"{old.get('n_cases')} cases); add --resume (same options) to continue it, "
                             "or choose another --out")
         else:
-            tmp = meta_path.with_name(f".{META_NAME}.tmp")
-            tmp.write_text(json.dumps(meta, indent=1))
-            os.replace(tmp, meta_path)
+            _replace_atomically(meta_path, meta_path.with_name(f".{META_NAME}.tmp"),
+                                lambda fh: fh.write(json.dumps(meta, indent=1)))
         write_csv(csv_path, [store.done[i] for i in sorted(store.done)], params)
         return store
 
@@ -291,14 +307,15 @@ class SweepStore:
 
     def append(self, rows: list) -> None:
         """Append finished cases to ``results.csv``; flushed and fsync-ed before returning."""
-        if self._fh is None:
-            self._fh = open(self.csv_path, "a", newline="")
-            self._writer = csv.writer(self._fh)
-        for r in rows:
-            self._writer.writerow(_cells(r, self.params))
-            self.done.setdefault(r.case, r)
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        with naming_path(self.csv_path):
+            if self._fh is None:
+                self._fh = open(self.csv_path, "a", newline="")
+                self._writer = csv.writer(self._fh)
+            for r in rows:
+                self._writer.writerow(_cells(r, self.params))
+                self.done.setdefault(r.case, r)
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
 
     def close(self) -> None:
         """Close ``results.csv`` (everything appended is already on disk)."""

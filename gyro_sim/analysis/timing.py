@@ -69,8 +69,8 @@ def load_timing_input(path: str, topics: dict, imu: dict, metadata: dict, notes:
     sample = None
     if SAMPLE_TIME_TOPIC in topics:
         try:
-            sample = np.asarray(rec.read_vector3_arrays(path, SAMPLE_TIME_TOPIC, skip_bad_chunks=True)["t_ns"],
-                                dtype=np.int64)
+            sample = np.asarray(rec.read_vector3_arrays(path, SAMPLE_TIME_TOPIC, skip_bad_chunks=True,
+                                                      warn=False)["t_ns"], dtype=np.int64)
         except (LookupError, ValueError) as exc:
             notes.append(f"{SAMPLE_TIME_TOPIC} unreadable ({exc}); timing from the IMU stamps only")
     nominal = None

@@ -23,7 +23,7 @@ import tempfile
 from pathlib import Path
 
 from gyro_sim import __version__
-from gyro_sim.validation import UserError, one_line, os_error_text
+from gyro_sim.validation import UserError, one_line, os_error_message
 
 #: sub-command modules, in the order they appear in ``--help``
 COMMAND_MODULES = [
@@ -75,8 +75,11 @@ def dispatch(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> 
     """Parse ``argv`` and run the chosen sub-command; user errors become one line and exit 2.
 
     ``UserError`` and ``ValueError`` carry their own message; ``OSError`` is
-    reported with its path and the system's reason, ``MemoryError`` with
-    what could not be allocated.
+    reported with its path (when known: the writers name their file, see
+    :func:`gyro_sim.validation.naming_path`), the system's reason and what to do
+    about it (:func:`gyro_sim.validation.os_error_hint`: a full disk, the
+    permissions, a read-only file system, a missing directory), ``MemoryError``
+    with what could not be allocated.
     """
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -87,7 +90,7 @@ def dispatch(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> 
     except (UserError, ValueError) as exc:
         message = str(exc) or type(exc).__name__
     except OSError as exc:
-        message = f"{os_error_text(exc)}; check the path and its permissions"
+        message = os_error_message(exc, option=_output_option(args))
     except MemoryError as exc:
         message = f"out of memory ({str(exc) or 'allocation failed'}); ask for a shorter run or smaller sizes"
     except KeyboardInterrupt:
@@ -95,6 +98,14 @@ def dispatch(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> 
         return 130
     print(f"gyro-sim {args.command}: error: {one_line(message)}", file=sys.stderr)
     return 2
+
+
+def _output_option(args) -> str | None:
+    """The command's output option, named in the hint of a full disk (None: the command has none)."""
+    for dest, option in (("out", "--out"), ("output", "--output"), ("out_dir", "--out-dir")):
+        if hasattr(args, dest):
+            return option
+    return None
 
 
 # ------------------------------------------------------------------ path checks (before any heavy work)

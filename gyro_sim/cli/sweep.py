@@ -15,19 +15,21 @@ extra). Each finished case is appended to ``OUT/results.csv`` at once
 missing from it. The report files are made from the full CSV at the end.
 
 Exit codes: 0 when at least one case ran, 1 when every case was refused, 2
-user error (one line), 3 the executor failed (finished cases saved), 130 /
-143 interrupted by SIGINT / SIGTERM (finished cases saved; ``--resume``).
+user error (one line; a full disk too: finished cases saved, ``--resume`` once
+there is space), 3 the executor failed (finished cases saved), 130 / 143
+interrupted by SIGINT / SIGTERM (finished cases saved; ``--resume``).
 """
 from __future__ import annotations
 
 import contextlib
+import errno
 import math
 import os
 import signal
 import sys
 import threading
 
-from gyro_sim.validation import UserError
+from gyro_sim.validation import DISK_FULL_ERRNOS, UserError, os_error_text
 
 __all__ = ["register", "cmd_sweep", "add_sweep_arguments"]
 
@@ -112,6 +114,24 @@ def _run(sw, cases, settings, store, args, jobs, cluster) -> int | None:
     return None
 
 
+@contextlib.contextmanager
+def _resumable_on_a_full_disk(store):
+    """A full disk (ENOSPC, EDQUOT) or a file past the size limit (EFBIG) while the cases run or the
+    report is written: one line naming the file, that the finished cases are kept and how to go on."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.errno not in DISK_FULL_ERRNOS and exc.errno != errno.EFBIG:
+            raise
+        try:
+            store.close()
+        except OSError:
+            pass  # what was appended before is on disk; a torn last line is dropped on --resume
+        why = "the disk is full; " if exc.errno in DISK_FULL_ERRNOS else ""
+        raise UserError(f"{os_error_text(exc)}; {why}the finished cases are kept in {store.csv_path}: "
+                        "rerun with --resume once there is space") from None
+
+
 def cmd_sweep(args) -> int:
     """Run ``gyro-sim sweep``: every option, the output directory and the size checked before the first case.
 
@@ -159,11 +179,12 @@ def cmd_sweep(args) -> int:
     where = f"Dask cluster {cluster}" if cluster else f"{jobs} job(s)"
     print(f"gyro-sim sweep: {len(cases)} cases, {where}"
           + (f"; {len(store.done)} already in {store.csv_path}" if args.resume else ""), file=sys.stderr)
-    status = _run(sw, cases, settings, store, args, jobs, cluster)
-    if status is not None:
-        return status
-    rows = store.rows()  # the report is made from the full CSV
-    paths = write_sweep_outputs(rows, names, args.out, settings, make_plots=not args.no_plots)
+    with _resumable_on_a_full_disk(store):
+        status = _run(sw, cases, settings, store, args, jobs, cluster)
+        if status is not None:
+            return status
+        rows = store.rows()  # the report is made from the full CSV
+        paths = write_sweep_outputs(rows, names, args.out, settings, make_plots=not args.no_plots)
     print(open(paths["report_md"]).read())
     return 0 if any(r.ok for r in rows) else 1
 

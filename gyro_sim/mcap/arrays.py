@@ -191,9 +191,9 @@ class _ArrayBuilder:
 
 
 def _read_arrays(path: Any, topic: str, msgtype: str, report: ReadReport | None,
-                 skip_bad_chunks: bool) -> dict[str, np.ndarray]:
+                 skip_bad_chunks: bool, warn: bool = True) -> dict[str, np.ndarray]:
     rep = report if report is not None else ReadReport()
-    scanner = _Scanner(path, rep, skip_bad_chunks=skip_bad_chunks)
+    scanner = _Scanner(path, rep, skip_bad_chunks=skip_bad_chunks, quiet=not warn)
     builder = _ArrayBuilder(msgtype, rep.path)
     factory = _Ros2DecoderFactory()
     default_decoder = None
@@ -246,7 +246,7 @@ def _read_arrays(path: Any, topic: str, msgtype: str, report: ReadReport | None,
 
 
 def read_imu_arrays(path: Any, topic: str = TOPIC_IMU, *, report: ReadReport | None = None,
-                    skip_bad_chunks: bool = False) -> dict[str, np.ndarray]:
+                    skip_bad_chunks: bool = False, warn: bool = True) -> dict[str, np.ndarray]:
     """Decode every ``sensor_msgs/msg/Imu`` of `topic` into numpy arrays (fast path).
 
     Parameters
@@ -255,8 +255,9 @@ def read_imu_arrays(path: Any, topic: str = TOPIC_IMU, *, report: ReadReport | N
     topic : str
     report : ReadReport, optional
         Filled in (see :func:`gyro_sim.mcap.reader.read_serialized`).
-    skip_bad_chunks : bool
-        See :func:`gyro_sim.mcap.reader.read_serialized`.
+    skip_bad_chunks, warn : bool
+        See :func:`gyro_sim.mcap.reader.read_serialized` (``warn=False``: a caller that reads the
+        file several times and reports it incomplete itself logs nothing).
 
     Returns
     -------
@@ -276,11 +277,11 @@ def read_imu_arrays(path: Any, topic: str = TOPIC_IMU, *, report: ReadReport | N
     ValueError
         The topic carries another type, or a message does not decode.
     """
-    return _read_arrays(path, topic, IMU_TYPE, report, skip_bad_chunks)
+    return _read_arrays(path, topic, IMU_TYPE, report, skip_bad_chunks, warn)
 
 
 def read_vector3_arrays(path: Any, topic: str, *, report: ReadReport | None = None,
-                        skip_bad_chunks: bool = False) -> dict[str, np.ndarray]:
+                        skip_bad_chunks: bool = False, warn: bool = True) -> dict[str, np.ndarray]:
     """Decode every ``geometry_msgs/msg/Vector3Stamped`` of `topic` into numpy arrays.
 
     Returns
@@ -294,4 +295,4 @@ def read_vector3_arrays(path: Any, topic: str, *, report: ReadReport | None = No
     LookupError, ValueError
         As :func:`read_imu_arrays`.
     """
-    return _read_arrays(path, topic, VECTOR3_STAMPED_TYPE, report, skip_bad_chunks)
+    return _read_arrays(path, topic, VECTOR3_STAMPED_TYPE, report, skip_bad_chunks, warn)

@@ -414,7 +414,8 @@ class _Scanner:
     def _skip_chunk(self, pos: int, exc: Exception) -> None:
         self.report.chunks_skipped += 1
         self.report.skipped.append((pos, str(exc)))
-        _log.warning("%s: skipping chunk at byte %d: %s", self.report.path, pos, exc)
+        if not self.quiet:
+            _log.warning("%s: skipping chunk at byte %d: %s", self.report.path, pos, exc)
 
     def _settle(self, pending: tuple[bytes, int, int, list[bytes]]) -> _Block | None:
         """Block of a decompressed chunk (via its message indexes, else by scanning)."""
@@ -657,7 +658,8 @@ def read_serialized(path: Any, topics: str | Sequence[str] | None = None, *,
         Skip a chunk whose framing is intact but whose content is corrupt
         (CRC, decompression) and go on, instead of stopping there.
     warn : bool
-        Log a warning when the file turns out incomplete (the report says it anyway).
+        Log a warning when the file turns out incomplete, and one per corrupt chunk skipped (the
+        report says it anyway).
 
     Yields
     ------

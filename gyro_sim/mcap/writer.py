@@ -81,7 +81,7 @@ from gyro_sim.mcap.schemas import (
     full_message_definition,
     normalize_msgtype,
 )
-from gyro_sim.validation import ParameterError, choice, integer, positive, real
+from gyro_sim.validation import ParameterError, choice, integer, naming_path, positive, real
 
 __all__ = ["LIBRARY", "McapRecorder", "ImuSeries", "Vector3Series", "Diagnostics", "write_run"]
 
@@ -667,8 +667,8 @@ def write_run(path: str | os.PathLike, blocks: Iterable[Sequence[Any]], *, sourc
         Messages written per topic.
     """
     meta = run_metadata(source, config=config, figures=figures, seed=seed, run=run)
-    with McapRecorder(path, meta, flush_period_s=flush_period_s, compression=compression,
-                      chunk_size=chunk_size) as rec:
+    with naming_path(path), McapRecorder(path, meta, flush_period_s=flush_period_s, compression=compression,
+                                         chunk_size=chunk_size) as rec:  # a failed write names the file
         for block in blocks:
             for item in block:
                 if isinstance(item, ImuSeries):

@@ -33,7 +33,7 @@ def test_complete_file(full_run):
         assert f["scale_factor"] == pytest.approx(1.01, rel=1e-3)
 
 
-def test_truncated_file_analysed_as_far_as_readable(full_run, tmp_path, capsys):
+def test_truncated_file_analysed_as_far_as_readable(full_run, tmp_path, capsys, caplog):
     path, n = full_run
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"
@@ -45,9 +45,13 @@ def test_truncated_file_analysed_as_far_as_readable(full_run, tmp_path, capsys):
     assert f"{res['samples']} /imu samples" in note and "bytes unread" in note
     assert res["scale_factor"]["x"]["scale_factor"] == pytest.approx(1.01, rel=1e-3)  # x table is in the first 60 %
     # the CLI succeeds, writes the report, and warns on stderr
+    caplog.clear()
     rc = main(["analyze", str(cut), "--out", str(tmp_path / "rep"), "--no-plots", "--quiet"])
     err = capsys.readouterr().err
     assert rc == 0 and "INCOMPLETE" in err
+    # said once (the command's warning), not again by each read of the file (logged to stderr outside pytest)
+    assert err.count("INCOMPLETE") == 1, err
+    assert not [r.getMessage() for r in caplog.records if "INCOMPLETE" in r.getMessage()], caplog.records
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "file complete: **NO**" in md and "INCOMPLETE FILE" in md
 

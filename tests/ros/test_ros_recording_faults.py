@@ -12,16 +12,20 @@
 * **Low disk.** ``record_min_free_mb`` stops the recording cleanly before the disk is full: the
   file is finalised with its summary (complete), the status is WARN and says why.
 * **Queue full.** A writer stuck in a write: recorded items beyond the bound are dropped and
-  counted as not recorded; queuing never blocks.
+  counted as not recorded; queuing never blocks; the logger says so once, then at most once per
+  ``DROP_LOG_S`` with the count.
 * **SIGINT** after a disk failure exits 0 with no traceback, as SIGTERM does.
-* **CLI.** ``gyro-sim simulate``, ``sweep`` and ``replay`` onto a full disk: one ``error:`` line,
-  exit 2; ``sweep`` keeps its finished cases and ``--resume`` completes it.
+* **CLI.** ``gyro-sim simulate``, ``sweep`` and ``replay`` onto a full disk: one ``error:`` line
+  naming the file (standard output for ``replay``) and saying the disk is full, exit 2; ``sweep``
+  keeps its finished cases, says to rerun with ``--resume``, leaves no temporary file, and
+  ``--resume`` completes it. Any ``OSError`` of a command: the path and the hint of its errno.
 
 Rates are counted from the /imu stamps received by a best-effort subscriber with a deep queue
 (the node's grid stamps: 400 per second), so a 99 % bound allows 12 lost samples in 3 s.
 """
 from __future__ import annotations
 
+import errno
 import os
 import resource
 import signal
@@ -126,6 +130,7 @@ def test_a_full_disk_stops_the_recording_not_imu(ros, small_disk, tmp_path):
                         "--no-plots", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "INCOMPLETE" in r.stdout + r.stderr
+    assert r.stderr.count("INCOMPLETE") == 1, r.stderr  # said once, not once per read of the file
 
 
 def test_a_slow_disk_stalls_the_writer_not_imu(ros, tmp_path):
@@ -236,6 +241,54 @@ def test_simulate_onto_a_full_disk_is_one_error_line(tmp_path):
     assert r.returncode == 2, (r.returncode, r.stderr)
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "error:" in lines[0] and "Traceback" not in r.stderr, r.stderr
+    # the 64 kB tmpfs is refused before the run (its directory named); /dev/full fails at the first write
+    assert (str(mnt) if mounted else str(target)) in lines[0] and "permissions" not in lines[0], lines[0]
+
+
+def test_simulate_whose_writes_fail_with_enospc_names_the_file_and_the_full_disk():
+    """/dev/full passes the size check (its file system has room) and then fails every write with ENOSPC,
+    which names no file: the line names the output and says the disk is full, not "permissions"."""
+    r = subprocess.run([_gyro_sim(), "simulate", "--profile", "sine", "--duration", "1", "--out", "/dev/full",
+                        "--quiet"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0] == ("gyro-sim simulate: error: /dev/full: No space left on device; the disk is full: "
+                        "free space or choose another --out"), lines[0]
+
+
+@pytest.mark.parametrize("code, hint", [
+    (errno.ENOSPC, "the disk is full: free space or choose another --out"),
+    (errno.EDQUOT, "the disk is full: free space or choose another --out"),
+    (errno.EACCES, "check the permissions"),
+    (errno.EPERM, "check the permissions"),
+    (errno.EROFS, "the file system is read-only"),
+    (errno.ENOENT, "the directory does not exist"),
+    (errno.EIO, None),
+])
+@pytest.mark.parametrize("named", [True, False])
+def test_an_os_error_is_one_line_with_its_path_and_the_hint_of_its_errno(code, hint, named, capsys):
+    """``dispatch`` maps any ``OSError`` of a command: the file (``filename``, or the one its writer
+    named with ``naming_path``), the system's reason, then the hint of the errno (none: the reason alone)."""
+    import argparse
+
+    from gyro_sim.cli.app import dispatch
+    from gyro_sim.validation import naming_path
+
+    def cmd(args):
+        exc = OSError(code, os.strerror(code), "/x/out.mcap") if named else OSError(code, os.strerror(code))
+        with naming_path("/x/out.mcap"):  # a writer's failed write (no file name) gets its path
+            raise exc
+
+    parser = argparse.ArgumentParser(prog="gyro-sim")
+    sub = parser.add_subparsers(dest="command")
+    p = sub.add_parser("simulate")
+    p.add_argument("--out")
+    p.set_defaults(func=cmd)
+    assert dispatch(parser, ["simulate"]) == 2
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    want = f"gyro-sim simulate: error: /x/out.mcap: {os.strerror(code)}" + (f"; {hint}" if hint else "")
+    assert lines == [want], lines
 
 
 def test_sigint_after_a_disk_failure_exits_0(ros):
@@ -274,11 +327,30 @@ class _StuckRecorder:
         pass
 
 
+class _Logger:
+    """A stand-in for the node's logger: the lines, by level."""
+
+    def __init__(self):
+        self.lines = []
+
+    def info(self, msg):
+        self.lines.append(("info", msg))
+
+    def warn(self, msg):
+        self.lines.append(("warn", msg))
+
+    warning = warn
+
+    def error(self, msg):
+        self.lines.append(("error", msg))
+
+
 def test_a_full_queue_drops_recorded_messages_and_counts_them(tmp_path):
     from ros_node.record_queue import RecordQueue
 
     rec = _StuckRecorder(tmp_path / "stuck.mcap")
-    q = RecordQueue(rec, "imu", max_items=5, period_s=0.005)
+    log = _Logger()
+    q = RecordQueue(rec, "imu", max_items=5, period_s=0.005, logger=log)
     stamps, rates = [1, 2, 3, 4], [(0.0, 0.0, 0.0)] * 4  # 4 /imu messages an item
     q.samples(stamps, rates)
     assert rec.entered.wait(5.0)  # the writer is stuck in the first item's write
@@ -288,10 +360,20 @@ def test_a_full_queue_drops_recorded_messages_and_counts_them(tmp_path):
     assert time.monotonic() - t0 < 0.5  # queuing never waits for the writer
     st = q.status
     assert st["queued"] == 5 and st["not_recorded"] == 15 * 4 and st["state"] == "recording", st
+    # 15 drops, one line (the first; the next no sooner than DROP_LOG_S later), naming the file
+    assert len(log.lines) == 1, log.lines
+    level, line = log.lines[0]
+    assert level == "warn" and "queue full" in line and "4 recorded message(s) dropped" in line, line
+    assert str(rec.path) in line and "/imu goes on" in line, line
+    q.DROP_LOG_S = 0.0  # the throttle's time has passed: the next drop logs the count since the first line
+    q.samples(stamps, rates)
+    assert len(log.lines) == 2, log.lines
+    assert f"{15 * 4} recorded message(s) dropped in the last" in log.lines[1][1], log.lines[1]
+    assert f"{16 * 4} not recorded in all" in log.lines[1][1], log.lines[1]
     rec.release.set()
     q.close()
     st = q.status
-    assert st["recorded"] == 6 * 4 and st["recorded"] + st["not_recorded"] == 21 * 4, st
+    assert st["recorded"] == 6 * 4 and st["recorded"] + st["not_recorded"] == 22 * 4, st
 
 
 def _gyro_sim() -> str:
@@ -323,8 +405,14 @@ def test_sweep_onto_a_full_disk_keeps_its_resumable_state(tmp_path):
         assert r.returncode == 2, (r.returncode, r.stderr)
         errs = _error_lines(r.stderr)
         assert len(errs) == 1 and "error:" in errs[0], r.stderr
+        # the file that did not fit, why, where the finished cases are and how to go on
+        assert f"{out}/cases/case_" in errs[0] or f"{out}/results.csv:" in errs[0], errs[0]
+        assert ("No space left on device; the disk is full" if mounted else "File too large") in errs[0], errs[0]
+        assert f"kept in {out}/results.csv: rerun with --resume once there is space" in errs[0], errs[0]
+        assert "permissions" not in errs[0], errs[0]
         saved = sum(1 for ln in r.stderr.splitlines() if ln.startswith("[") and " ok;" in ln)
         assert 1 <= saved < 4, r.stderr
+        assert not list(out.glob(".*.tmp")), list(out.iterdir())
         if mounted:
             subprocess.run(["mount", "-o", "remount,size=8m", str(mnt)], check=True, capture_output=True)
         r2 = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=300, env=env)
@@ -340,6 +428,45 @@ def test_sweep_onto_a_full_disk_keeps_its_resumable_state(tmp_path):
             mnt.rmdir()
 
 
+def test_sweep_whose_final_results_rewrite_hits_enospc_leaves_no_temporary(tmp_path, monkeypatch, capsys):
+    """Every case done, then the atomic rewrite of results.csv at the end fails (ENOSPC at its fsync): the
+    temporary is removed, results.csv keeps the appended cases, the line says how to go on, and
+    ``--resume`` (with room again) finishes the report."""
+    import gyro_sim.analysis.sweep_report as report
+    from gyro_sim.analysis.sweep_store import read_csv
+    from gyro_sim.cli.app import main
+
+    real_fsync, real_write_csv = os.fsync, report.write_csv
+    final = {"on": False}
+
+    def write_csv(*a, **k):  # the report's rewrite, not the store's
+        final["on"] = True
+        return real_write_csv(*a, **k)
+
+    def fsync(fd):
+        if final["on"] and os.readlink(f"/proc/self/fd/{fd}").endswith(".tmp"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_fsync(fd)
+
+    monkeypatch.setattr(report, "write_csv", write_csv)
+    monkeypatch.setattr(os, "fsync", fsync)
+    out = tmp_path / "sw"
+    args = ["sweep", "--param", "q=100,200", "--axes", "1", "--noise-s", "1", "--batch-size", "1", "--no-plots",
+            "--out", str(out)]
+    assert main(args) == 2
+    assert final["on"]
+    errs = _error_lines(capsys.readouterr().err)
+    assert errs == [f"gyro-sim sweep: error: {out}/results.csv: No space left on device; the disk is full; the "
+                    f"finished cases are kept in {out}/results.csv: rerun with --resume once there is space"], errs
+    assert not list(out.glob(".*.tmp")), list(out.iterdir())
+    rows, _ = read_csv(out / "results.csv", ["quality_factor"])
+    assert sorted(row.case for row in rows) == [0, 1], rows
+    monkeypatch.undo()
+    assert main(args + ["--resume"]) == 0
+    assert "2 already in" in capsys.readouterr().err
+    assert (out / "report.md").exists() and not list(out.glob(".*.tmp"))
+
+
 def test_replay_onto_a_full_output_is_one_error_line(ros, tmp_path):
     """replay writes nothing but its report on stdout: stdout on a full device is one line, exit 2."""
     rec_path = tmp_path / "short.mcap"
@@ -351,3 +478,5 @@ def test_replay_onto_a_full_output_is_one_error_line(ros, tmp_path):
     assert r.returncode == 2, (r.returncode, r.stderr)
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "error:" in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert lines[0] == ("gyro-sim replay: error: <stdout>: No space left on device; the disk is full: free space "
+                        "or redirect standard output elsewhere"), lines[0]
