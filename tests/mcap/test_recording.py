@@ -1129,9 +1129,13 @@ def test_throughput(tmp_path):
 
 
 @pytest.mark.parametrize("chunk_size, period_s", [(4096, None), (1 << 20, 0.05), (3000, 0.02)])
-def test_batch_writer_keeps_the_chunk_boundaries_of_single_writes(tmp_path, chunk_size, period_s):
+def test_batch_writer_keeps_the_chunk_boundaries_of_single_writes(tmp_path, monkeypatch, chunk_size, period_s):
     """The batched Message records split into chunks exactly where one-by-one writes do
-    (size criterion, and the log-time span of ``flush_period_s``)."""
+    (size criterion, and the log-time span of ``flush_period_s``). The wall-clock criterion is held
+    still (a loaded machine took > 50 ms over the one-by-one writes once and flushed there)."""
+    from gyro_sim.mcap import writer as W
+
+    monkeypatch.setattr(W.time, "monotonic", lambda: 1000.0)
     rng = np.random.default_rng(3)
     n = 900
     stamps = 5 * NS + np.arange(n, dtype=np.int64) * DT
