@@ -479,11 +479,14 @@ class GyroSimNode(PacerMixin, RecordingMixin, DiagnosticsMixin, Node):
         return r if len(r) == 3 else (r[0], 0.0, 0.0)
 
     def _internals(self, out, w):
-        """Rows (n, 3) of the recorded internals: true rate, in-phase (before the error model, as
-        ``gyro-sim simulate``), quadrature, drive amplitude."""
-        rows = [w.tolist(), out.rate_i_rad_s.tolist(), out.quadrature_rad_s.tolist(), out.drive_amplitude_m.tolist()]
-        if self._n_axes != 3:
-            rows[1:] = [[self._row3(r) for r in series] for series in rows[1:]]
+        """The recorded internals, one (4, n, 3) array (a copy: the recorder's thread turns it into
+        rows; a queued tick then holds ~0.3 kB, not ~2.5 kB of Python floats): true rate, in-phase
+        (before the error model, as ``gyro-sim simulate``), quadrature, drive amplitude."""
+        na = self._n_axes
+        rows = np.zeros((4, len(w), 3))
+        rows[0] = w
+        rows[1, :, :na], rows[2, :, :na] = out.rate_i_rad_s, out.quadrature_rad_s
+        rows[3, :, :na] = out.drive_amplitude_m
         return rows
 
     def _publish_imu(self, stamps, rates, acc=None) -> None:

@@ -38,6 +38,7 @@ import threading
 import time
 from collections import deque
 
+import numpy as np
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
@@ -228,6 +229,8 @@ class RecordQueue:
                 la.x, la.y, la.z = a
             rec.write(self._imu_topic, serialize_message(msg), s)
             self.recorded += 1
+        if isinstance(internals, np.ndarray):  # the node's (4, n, 3) array: rows here, off the pacer
+            internals = internals.tolist()
         series = list(zip(self._internal_topics, internals, strict=True)) if internals is not None else []
         if accel is not None and self._accel_topic is not None:
             series.append((self._accel_topic, accel[1]))
