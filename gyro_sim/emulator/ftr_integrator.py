@@ -13,6 +13,11 @@ together like :mod:`gyro_sim.emulator.output_rate` does for the open loop:
 3. **Readout**: ``head_k = e^{-i theta_k}(C_k xi_k^+ + D_k u_k + noise)``, the LPF over the periods
    (the rate channel's inputs all lie inside their period: no tail).
 
+The carrier phase ``theta_k`` follows the open loop's rule (:mod:`gyro_sim.emulator.output_rate`,
+"Carrier phase"; :meth:`~gyro_sim.emulator.output_rate.PeriodState.carrier_phases`): one function of
+the period count, so a batch and one-period calls rotate the drive and the noise by the same
+``e^{i theta_k}`` bit for bit, however the periods are split.
+
 The maps at a held rate are the exact maps (cached); at changing rates each period's map is summed
 from the Taylor series in the rate (:class:`~gyro_sim.emulator.axis_maps.AxisMaps`), beyond the series
 taken exactly. The noise is ``L(Omega_k) eta_k`` on the fixed basis of :class:`AxisMaps` (every
@@ -153,8 +158,7 @@ class FtrIntegrator(OutputRateIntegrator):
         n, a = omega.shape
         if n == 1 and extra is None and self.n_u == 4:
             return self._one(omega[0])
-        step = self.w * self.T_s
-        theta = self.theta[:, None] + step[:, None] * np.arange(n + 1, dtype=float)
+        theta, phase = self.carrier_phases(n)  # the open loop's phase rule: the one-period calls' bits
         rot = np.exp(1j * theta[:, :-1])  # (a, n)
         eta = self.rng.standard_normal((n, a, self._r_noise)) if self.noisy else None
         m1 = self.n_iir + 1
@@ -165,7 +169,7 @@ class FtrIntegrator(OutputRateIntegrator):
             v[i] = (head * rot[i].conj()[:, None]).T
             s_end[:, i] = xi_next[:, :4]
         bb = self._lowpass(v) if n > self.SHORT_BATCH else self._lowpass_short(v)
-        self.theta = np.mod(theta[:, -1], 2 * np.pi)
+        self.set_phase(phase)
         self.omega_prev = omega[-1].copy()
         self.s = self.xi[:, :4]  # a view: a rebuild's re-reference of s moves xi
         return bb, s_end, theta[:, 1:].T
@@ -227,7 +231,7 @@ class FtrIntegrator(OutputRateIntegrator):
         z[:, nn:] = r
         xo = z @ self._one_Q
         self.x = xo[:, :nn]
-        self.theta = np.fmod(self.theta + self._one_step, 2 * np.pi)
+        self.next_phase(self._one_step)  # the batch's phase of the next period, bit for bit
         self.omega_prev = om.copy()
         self.s = self.xi[:, :4]  # a view: a rebuild's re-reference of s moves xi
         return xo[None, :, nn], self.s[None].copy(), self.theta[None, :].copy()

@@ -10,10 +10,16 @@ irregular split. The carrier phase is one function of the period count in both p
 rounding of the same recursion solved in a different order: measured ~7e-14 rad/s (before: a
 phase accumulated per call against one reduced per batch, 1.4e-11 after 1 s, 7e-11 after 4 s,
 growing with time, through the thermomechanical noise the phase rotates).
+
+The force-to-rebalance sense (:mod:`gyro_sim.emulator.ftr_integrator`) follows the same phase rule
+with the open-loop drive: measured 7e-14 rad/s (before: 1.3e-11 after 1 s, up to 9e-11 after 4 s). With
+the closed-loop drive the NCO phase is the loops' own, advanced one period at a time in a batch as
+in a one-period call: bit for bit.
 """
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
 from gyro_sim.emulator.dsp import batch_run
@@ -49,6 +55,23 @@ def test_one_period_calls_equal_simulate_batches_default_device():
     np.testing.assert_array_equal(ref["rate_rad_s"], node.rate_rad_s)  # emulate: the one-period calls
     assert np.std(node.rate_rad_s) > 0.1  # the physical noise is on
     for sizes in ([400], [N], [17, 1, 1000, 3, 250]):  # simulate's one-second blocks, one call, any split
+        got = _split(cfg, w, sizes)
+        for f in ("rate_rad_s", "rate_i_rad_s", "quadrature_rad_s"):
+            diff = np.abs(got[f] - ref[f]).max(axis=1)
+            assert diff.max() <= TOL, (sizes, f, float(diff.max()), int(diff.argmax()))
+        amp = np.abs(got["drive_amplitude_m"] / ref["drive_amplitude_m"] - 1).max()
+        assert amp <= 1e-13, (sizes, float(amp))
+
+
+@pytest.mark.parametrize("drive_mode", ["open_loop", "closed_loop"])
+def test_one_period_calls_equal_simulate_batches_ftr(drive_mode):
+    """The same with the force-to-rebalance sense, physical noise on, 4 s (a phase block crossed)."""
+    cfg = EmulatorConfig.make(sense_mode="force_rebalance", drive_mode=drive_mode)
+    w = _sine(N)
+    batch_run()
+    ref = _split(cfg, w, [1])  # the node's one-period calls
+    assert np.std(ref["rate_rad_s"]) > 0.1  # the physical noise is on
+    for sizes in ([400], [N], [17, 1, 1000, 3, 250]):
         got = _split(cfg, w, sizes)
         for f in ("rate_rad_s", "rate_i_rad_s", "quadrature_rad_s"):
             diff = np.abs(got[f] - ref[f]).max(axis=1)
