@@ -40,12 +40,24 @@ import numpy as np
 
 from gyro_sim.emulator.period_map import N_FIXED, RateSeries
 
-__all__ = ["AxisMaps", "real_form"]
+__all__ = ["AxisMaps", "real_form", "grid_noise_basis"]
 
 
 def real_form(g: np.ndarray) -> np.ndarray:
     """Complex map rows ``(s (4), head, tail)`` as real rows ``(s, Re(head, tail), Im(head, tail))``."""
     return np.concatenate([g[..., :4, :].real, g[..., 4:, :].real, g[..., 4:, :].imag], axis=-2)
+
+
+def grid_noise_basis(G: np.ndarray, g_ref: np.ndarray, rank: int) -> np.ndarray:
+    """``P (6 R, rank)``: the leading ``rank`` right singular vectors of the noise rows ``G (..., rows_r, 6 R)``
+    (real form; any leading axes: rates, temperatures), each row normalised by its norm in ``g_ref
+    (rows_r, 6 R)`` (the eigenvectors of the stack's Gram matrix), as :meth:`AxisMaps._basis` takes them.
+    A function of ``G``'s values alone: the same bits give the same basis whichever path computes it."""
+    d0 = np.sqrt((g_ref ** 2).sum(axis=1))
+    d0 = np.where(d0 > 0, d0, 1.0)
+    stack = (G / d0[:, None]).reshape(-1, G.shape[-1])
+    _, V = np.linalg.eigh(stack.T @ stack)  # ascending
+    return np.ascontiguousarray(V[:, ::-1][:, :rank])
 
 
 class AxisMaps:

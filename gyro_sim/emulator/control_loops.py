@@ -154,9 +154,14 @@ class ControlLoops:
     _STATE = ("s", "x", "tail", "theta", "phase_base", "phase_j", "omega_prev", "f0", "w", "pll_int", "xi",
               "xc")  # xi, xc: FTR's; phase_base, phase_j: the open loop's carrier phase
 
-    def run_physics(self, w: np.ndarray, extra=None):
+    def run_physics(self, w: np.ndarray, extra=None, env=None):
         """``GyroEmulator._run_physics`` over ``w`` in update windows, the loops updated at each window's end
-        (whole windows in speculative batches where the integrator allows: module docstring)."""
+        (whole windows in speculative batches where the integrator allows: module docstring).
+
+        ``env``: the environment's ``(temperatures, plane accelerations, tone)`` of the periods, from which
+        ``extra`` was made (:meth:`RealDevice._extras <gyro_sim.emulator.real_device.RealDevice._extras>`):
+        after a rebuild the rest of ``extra`` is made again, its thermal drift force from the rebuilt model
+        (the stiffness the loops moved), as a call per period makes it."""
         emu = self.emu
         integ = emu._out_int
         n = w.shape[0]
@@ -165,25 +170,32 @@ class ControlLoops:
         spec = hasattr(integ, "reset_period_state")
         pilot_spec = spec and self.pilot and getattr(integ, "two_pass", False)
         while k < n:
-            m = min(self.n - self.count % self.n, n - k)
-            if spec and not self.pilot and self.count % self.n == 0 and n - k >= 2 * self.n:
-                k += self._speculate(w, extra, k, parts)
-                continue
-            if pilot_spec and self.count % (2 * self.n) == 0 and n - k >= 4 * self.n:
-                done = self._speculate_pilot(w, extra, k, parts)
-                if done:
-                    k += done
-                    continue
-            part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
-            # the series this window ran on (from the first rebuild on: the construction's point has no pilot)
-            if pilot_spec and self.rebuilds and all(x is not None for x in integ.series):
-                if len(self._pilot_pts) > 16:
-                    self._pilot_pts.clear()
-                self._pilot_pts[(self._cmds(), self.pilot_sign())] = list(integ.series)
-            parts.append(part)
-            self._window_part(part, m)
-            k += m
+            built = self.rebuilds
+            k += self._advance(w, extra, k, parts, spec, pilot_spec)
+            if env is not None and self.rebuilds != built and k < n:
+                extra[k:] = emu._real._extras(*(None if x is None else x[k:] for x in env))
         return tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
+
+    def _advance(self, w, extra, k: int, parts: list, spec: bool, pilot_spec: bool) -> int:
+        """:meth:`run_physics`' periods from ``k``: a speculative batch where one applies, else the rest of the
+        current window. Returns the periods done."""
+        emu, integ, n = self.emu, self.emu._out_int, w.shape[0]
+        m = min(self.n - self.count % self.n, n - k)
+        if spec and not self.pilot and self.count % self.n == 0 and n - k >= 2 * self.n:
+            return self._speculate(w, extra, k, parts)
+        if pilot_spec and self.count % (2 * self.n) == 0 and n - k >= 4 * self.n:
+            done = self._speculate_pilot(w, extra, k, parts)
+            if done:
+                return done
+        part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
+        # the series this window ran on (from the first rebuild on: the construction's point has no pilot)
+        if pilot_spec and self.rebuilds and all(x is not None for x in integ.series):
+            if len(self._pilot_pts) > 16:
+                self._pilot_pts.clear()
+            self._pilot_pts[(self._cmds(), self.pilot_sign())] = list(integ.series)
+        parts.append(part)
+        self._window_part(part, m)
+        return m
 
     def _cmds(self) -> tuple:
         """The built commands of every axis (the operating point but the pilot's sign)."""
@@ -215,11 +227,15 @@ class ControlLoops:
         self.rebuilds += 1
 
     def _snapshot(self):
-        """A function restoring the integrator's state, noise stream and step count of now."""
+        """A function restoring the integrator's state, noise stream and step count of now (and a rebuilt
+        point's maps serving their exact maps, if the batch switched them to their series: one_period)."""
         emu, integ = self.emu, self.emu._out_int
         snap = {a: np.copy(getattr(integ, a)) for a in self._STATE if hasattr(integ, a)}
         rng = integ.rng.bit_generator.state if integ.rng is not None else None
         steps = emu._steps
+        # a rebuilt point's switch from its exact maps to its series (:mod:`gyro_sim.emulator.one_period`)
+        ser_max = getattr(integ, "_ser_max", None)
+        flags = [(mp, mp.__dict__.get("use_series")) for mp in getattr(integ, "maps", ())]
 
         def restore():
             for a, v in snap.items():
@@ -229,6 +245,17 @@ class ControlLoops:
             if rng is not None:
                 integ.rng.bit_generator.state = rng
             emu._steps = steps
+            if ser_max is not None and integ._ser_max != ser_max:  # the batch switched: back to the exact maps
+                integ._ser_max = ser_max
+                for mp, f in flags:
+                    if f is None:
+                        mp.__dict__.pop("use_series", None)
+                    else:
+                        mp.use_series = f
+                integ._mat_cache = {k: v for k, v in integ._mat_cache.items()
+                                    if k == "lpf" or (isinstance(k, tuple) and k[0] == "lpf_pow")}
+                integ._one_key = None
+                integ._one_ftr = {}
         return restore
 
     def _speculate(self, w, extra, k: int, parts: list) -> int:

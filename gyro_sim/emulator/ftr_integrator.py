@@ -156,6 +156,10 @@ class FtrIntegrator(OutputRateIntegrator):
         channel ``r``, N)."""
         omega = np.asarray(omega, dtype=float)
         n, a = omega.shape
+        if self._ser_max < 0:  # a rebuilt point's exact maps, then its series (one_period, "Rebuilt operating points")
+            got = self._split_at_switch(omega, extra, self.run)
+            if got is not None:
+                return got
         if n == 1 and extra is None and self.n_u == 4:
             return self._one(omega[0])
         theta, phase = self.carrier_phases(n)  # the open loop's phase rule: the one-period calls' bits

@@ -29,6 +29,18 @@ batched ``(1, n_t) x (n_t, rows cols)`` product over the axes, with ``n_t`` for 
 from a lookup table. There is no per-rate set-up (no decomposition, no matrix exponential), so
 a rate streamed in every period costs about what a held one does. Rates beyond the series
 (``|Omega| > rho / 2``) take ``M`` from the exact maps (cached per rate).
+
+Rebuilt operating points
+------------------------
+The maps of an operating point the environment or the control loops rebuilt
+(:class:`~gyro_sim.emulator.real_device.LazyAxisMaps`,
+:class:`~gyro_sim.emulator.thermal_maps.ThermalAxisMaps`) serve a held rate from its exact map and build
+their series only when a rate changes. Which of the two serves a period is one function of the
+periods since the rebuild, the same in a batch and one period at a time: the exact maps until the
+first period whose rate differs from its predecessor's on any axis, the series from that period on
+(:meth:`OnePeriodSteps._series_switch`; a batch is cut there). The two agree to rounding only (1e-12
+rad/s in the rate), which the split of the calls would otherwise decide (before: the one-period
+step took the exact maps for its first two rates, a batch the series for all of them).
 """
 from __future__ import annotations
 
@@ -114,16 +126,44 @@ class OnePeriodSteps:
         self.next_phase(self._one_step)  # the batch's phase of the next period, bit for bit
         return xo[None, :, nn], s_new[None], self.theta[None, :]
 
+    # ------------------------------------------------------------------ rebuilt operating points
+    def _series_switch(self, omega: np.ndarray):
+        """The first period of ``omega (n, a)`` at which a rebuilt operating point's maps switch to their series
+        (module docstring, "Rebuilt operating points"; ``_ser_max < 0``: not yet), or None."""
+        if self._ser_max >= 0:
+            return None
+        prev = np.concatenate([self.omega_prev[None], omega[:-1]])
+        moved = np.nonzero(np.any(omega != prev, axis=1))[0]
+        return int(moved[0]) if len(moved) else None
+
+    def _switch_to_series(self) -> None:
+        """Every map serves its series from now on (:meth:`_term_table`); the matrices built from the exact
+        maps are dropped (the LPF's own terms stay)."""
+        self._term_table()
+        self._mat_cache = {k: v for k, v in self._mat_cache.items()
+                           if k == "lpf" or (isinstance(k, tuple) and k[0] == "lpf_pow")}
+        self._one_key = None
+        self._one_ftr = {}  # FTR's one-period factors
+
+    def _split_at_switch(self, omega: np.ndarray, extra, run):
+        """``run`` (the batch method) over ``omega`` with the switch of :meth:`_series_switch` in place: the
+        periods before it on the exact maps, the rest on the series; None if there is no switch here."""
+        p = self._series_switch(omega)
+        if p is None:
+            return None
+        if p == 0:
+            self._switch_to_series()
+            return None
+        head = run(omega[:p], None if extra is None else extra[:p])
+        tail = run(omega[p:], None if extra is None else extra[p:])  # switches at its first period
+        return tuple(np.concatenate([h, t]) for h, t in zip(head, tail, strict=True))
+
     # ------------------------------------------------------------------ the matrix
     def _matrix_at(self, om: np.ndarray) -> np.ndarray:
         """``M (a, rows, N_DET + r)`` at the rates ``om`` (rad/s): from the series, or the exact maps."""
         a = self.n_axes
         big = max(map(abs, om.tolist()))
-        if self._ser_max < 0:  # maps of a new operating point: their series from the third distinct rate on
-            self._lazy_rates = getattr(self, "_lazy_rates", 0) + 1
-            if self._lazy_rates > 2:
-                self._term_table()
-        if big <= self._ser_max:
+        if big <= self._ser_max:  # (a rebuilt point's maps: the series from its first rate change, run())
             nt = self._n_terms_fast(big)
             pw = om[:, None] ** self._ar[:nt]  # (a, nt)
             C = self._series_stack(nt)
@@ -185,6 +225,8 @@ class OnePeriodSteps:
     def _term_table(self) -> None:
         """``_nt_tab[j]``: series terms for ``|Omega| <= rho/2 * 2^(-j / _NT_STEPS)`` on every axis."""
         self._ser_max = m = min(mp.series.max_rate_rad_s for mp in self.maps)  # the rate every series serves
+        for mp in self.maps:  # a rebuilt operating point's maps serve their series from now on
+            mp.use_series = True
         g = m * 2.0 ** (-np.arange(50 * self._NT_STEPS + 1) / self._NT_STEPS)  # 50 octaves
         self._nt_tab = np.max([_n_terms_many(mp.series, g) for mp in {id(m): m for m in self.maps}.values()],
                               axis=0).tolist()

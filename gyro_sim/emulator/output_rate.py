@@ -290,6 +290,10 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         n, a = omega.shape
         if extra is None and self.n_x:  # no environment this call (the start-up calibration): inputs 0
             extra = np.zeros((n, a, self.n_x))
+        if self._ser_max < 0:  # a rebuilt point's exact maps, then its series (one_period, "Rebuilt operating points")
+            got = self._split_at_switch(omega, extra, self.run)
+            if got is not None:
+                return got
         if n == 1 and self._xi_source is None:
             return self._step_one(omega[0]) if extra is None else self._step_one(omega[0], extra[0])
         if self._xi_source is None and n <= self.SMALL_BATCH and (n <= 4 or np.any(omega[1:] != omega[:-1])):

@@ -36,6 +36,14 @@ the loop cannot tell from its noise. So the quantum is ``max(2 gamma_c w quadrat
 then stays within three of the loop's own standard deviations, below its noise floor
 ``sigma_Q``, which the window means show anyway).
 
+The built correction sits on a grid of :data:`BUILT_STEPS` steps per quantum ``2 gamma_c w
+quadrature_tol_rad_s`` (``k_built = delta round(k / delta)``, 1e-6 rad/s of quadrature by default; the
+loop's own state ``k`` is not rounded): a DAC's step, far below every residual the loop can tell. The
+same run computes ``k`` with a different rounding in a batch and one period at a time (the window
+means are sums in another order, ~1e-16 relative); on the grid both build the same model bit for bit,
+hence the same period maps and the same noise basis (an eigenbasis, whose weak directions a 1e-13
+change of the model turns by up to ~1e-6 or flips: 1e-5 rad/s of the noise after a rebuild otherwise).
+
 Noise: the window mean of ``Q`` has the spread ``sigma_Q`` and an integral loop of gain ``g`` holds the
 correction to ``sigma_Q sqrt(g / (2 - g))`` of quadrature; the loop acquires at ``quadrature_lock_rate_1_s``
 until ``Q`` first changes sign (noise-free: at the quantum, after the lock) and then tracks at
@@ -69,6 +77,9 @@ import numpy as np
 from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN
 
 __all__ = ["QuadratureNullingLoop", "check_open_loop_detuning", "MAX_OPEN_LOOP_DETUNING"]
+
+#: steps of the built correction's grid per rebuild quantum ``2 gamma_c w quadrature_tol_rad_s`` (module docstring)
+BUILT_STEPS = 1024
 
 #: the largest detuning of a fixed (open-loop) drive by the correction's softening, in drive half-bandwidths
 MAX_OPEN_LOOP_DETUNING = 0.25
@@ -113,6 +124,7 @@ class QuadratureNullingLoop:
         self.k_per_q = 2.0 * model.coriolis_kg * float(w_drive_rad_s)  # N/m per rad/s of quadrature
         self.k_max = electrodes.max_correction_n_m
         self.tol_n_m = self.k_per_q * cfg.quadrature_tol_rad_s
+        self.step_n_m = self.tol_n_m / BUILT_STEPS  # the built correction's grid (module docstring)
         self.gain = min(0.5, cfg.quadrature_lock_rate_1_s * window_s)
         self.gain_track = min(0.5, cfg.quadrature_track_rate_1_s * window_s)
         #: with the pilot-referenced estimate (:mod:`gyro_sim.emulator.control_loops`), as the tuning's exact one
@@ -160,6 +172,7 @@ class QuadratureNullingLoop:
         if self.tracking:  # the window mean's spread (about its tracking average), and the quantum against it
             self._var += self.gain_track * ((q_mean - self._avg)**2 - self._var)
         if abs(self.k - self.k_built) > self.quantum_n_m:
-            self.k_built = self.k
+            k_grid = self.step_n_m * round(self.k / self.step_n_m)  # on the grid: the same bits in any split
+            self.k_built = float(np.clip(k_grid, -self.k_max, self.k_max))
             return True
         return False

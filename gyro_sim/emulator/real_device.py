@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from gyro_sim.emulator.axis_maps import AxisMaps
+from gyro_sim.emulator.axis_maps import AxisMaps, grid_noise_basis, real_form
 from gyro_sim.emulator.closed_loop_fast import SeriesCache, model_key
 from gyro_sim.emulator.environment import ThermalLag, ToneClock, plane_accelerations, rebuild_points, tone_planes
 from gyro_sim.emulator.epochs import Epoch, held_epochs
@@ -54,10 +54,26 @@ __all__ = ["RealDevice", "LazyAxisMaps"]
 
 
 class LazyAxisMaps(AxisMaps):
-    """:class:`~gyro_sim.emulator.axis_maps.AxisMaps` of an operating point the environment moved to:
-    the exact map of a held rate at once (one fast map), the Taylor series and its noise basis only
-    when a changing rate needs them. The noise rank is the construction device's (the draws per
-    period stay fixed): the basis keeps its ``noise_rank`` leading directions."""
+    """:class:`~gyro_sim.emulator.axis_maps.AxisMaps` of an operating point the environment or the control
+    loops moved to: the exact map of a held rate at once (one fast map), the Taylor series only when a
+    changing rate needs it. The noise rank is the construction device's (the draws per period stay fixed).
+
+    The noise basis ``P`` is one function of the operating point, whatever path asks first: the leading
+    ``noise_rank`` right singular vectors of the row-normalised noise columns of the exact maps at the
+    :attr:`NOISE_GRID` rates of ``[-rho/2, rho/2]`` (:func:`~gyro_sim.emulator.axis_maps.grid_noise_basis`;
+    one call of the map function, no series). A held rate's factor is ``G(Omega) P`` of its exact map,
+    the series' coefficients ``G_n P``: the two agree to rounding, so a period draws the same noise from
+    ``eta`` in a batch (series) and in a one-period call (exact map, before the series exists). Before,
+    a held rate took the eigen-decomposition of its own covariance until the series was built and the
+    series' basis after: the same ``eta``, another factor, another noise, depending on how the calls
+    were split (0.3 rad/s after a rebuild). Beyond the series (``|Omega| > rho/2``) the factor is the
+    exact covariance's eigen-decomposition at that rate, as :class:`AxisMaps`'.
+    """
+
+    #: rates of the exact maps that fix the noise basis (``-rho/2, 0, rho/2``): the noise columns vary little
+    #: over the series range, and at off-grid rates every covariance entry is reproduced to 4e-11 of
+    #: ``sigma_i sigma_j`` (the default device and Q ~ 9e4 at 0.1 Pa; the construction's 41-rate basis 3.5e-11)
+    NOISE_GRID = 3
 
     def __init__(self, fn, rho_rad_s: float, n_det: int, noise_rank: int, n_rows: int):
         self.fn = fn
@@ -66,7 +82,9 @@ class LazyAxisMaps(AxisMaps):
         self._rank = int(noise_rank)
         self.n_rows = int(n_rows)
         self._exact, self._noise, self._gemm = {}, {}, {}
+        self._noise_exact = {}  # the exact maps' factors (before the switch to the series)
         self._series = None
+        self._P = None
 
     @property
     def series(self):
@@ -78,30 +96,44 @@ class LazyAxisMaps(AxisMaps):
     def noise_rank(self) -> int:
         return self._rank
 
+    def noise_basis(self) -> np.ndarray:
+        """``P (6 R, noise_rank)`` from the exact maps at the grid rates (class docstring), cached."""
+        if self._P is None:
+            grid = np.linspace(-0.5 * self._rho, 0.5 * self._rho, self.NOISE_GRID)  # the middle rate is 0
+            G = real_form(self.fn(grid)[:, :, self.n_det:])
+            self._P = grid_noise_basis(G, G[self.NOISE_GRID // 2], self._rank)
+        return self._P
+
     def _basis(self):
         got = getattr(self, "_basis_cache", None)
         if got is None:
-            P, coef = AxisMaps._basis(self)
-            if P.shape[1] > self._rank:
-                P = P[:, :self._rank]
-                coef = coef[..., :self._rank]
-            elif P.shape[1] < self._rank:  # pad like _padded_factor (zeros first)
-                P = np.concatenate([np.zeros((P.shape[0], self._rank - P.shape[1])), P], axis=1)
-                coef = np.concatenate([np.zeros(coef.shape[:2] + (self._rank - coef.shape[2],)), coef], axis=2)
-            got = self._basis_cache = (P, coef)
+            P = self.noise_basis()
+            got = self._basis_cache = (P, real_form(self.series.coef[:, :, self.n_det:]) @ P)
         return got
 
+    #: set by the integrator at the first rate change since the rebuild (:mod:`gyro_sim.emulator.one_period`,
+    #: "Rebuilt operating points"): the series serves from then on, the exact maps before
+    use_series = False
+
+    @property
+    def serves_exact(self) -> bool:
+        return not self.use_series
+
     def at(self, om: float) -> np.ndarray:
-        return self.exact(om) if self._series is None else AxisMaps.at(self, om)
+        return AxisMaps.at(self, om) if self.use_series else self.exact(om)
 
     def noise_factor(self, om: float) -> np.ndarray:
-        if self._series is not None:
+        if self.use_series:  # the series' factor on the same basis (eigen beyond the series)
             return AxisMaps.noise_factor(self, om)
-        L = self._noise.get(om)
+        L = self._noise_exact.get(om)
         if L is None:
-            if len(self._noise) > 64:
-                self._noise.clear()
-            L = self._noise[om] = self._eigen_factor(om)
+            if len(self._noise_exact) > 64:
+                self._noise_exact.clear()
+            if abs(om) <= 0.5 * self._rho:  # the series' range: the exact map's noise on the fixed basis
+                L = real_form(self.exact(om)[:, self.n_det:]) @ self.noise_basis()
+            else:
+                L = self._eigen_factor(om)
+            self._noise_exact[om] = L
         return L
 
 
@@ -282,10 +314,11 @@ class RealDevice:
             if j > 0:
                 self._rebuild(float(temps[k0]), planes[k0])
             if k1 > k0:
-                extra = self._extras(temps[k0:k1], planes[k0:k1], None if tone is None else tone[k0:k1])
+                env = (temps[k0:k1], planes[k0:k1], None if tone is None else tone[k0:k1])
+                extra = self._extras(*env)
                 loops = getattr(emu, "_loops", None)
-                physics = emu._run_physics if loops is None else loops.run_physics
-                parts.append(physics(w[k0:k1], extra))
+                parts.append(emu._run_physics(w[k0:k1], extra) if loops is None else
+                             loops.run_physics(w[k0:k1], extra, env))
         phys = tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
         out = emu._assemble(w, phys)
         out.device_temperature_k = temps
@@ -452,8 +485,7 @@ class RealDevice:
         integ._one_key = None
         integ._one_ftr = {}  # FTR's one-period factors
         integ._ser_cache = {}
-        integ._ser_max = -1.0  # held rates from the exact map; the series from the third distinct rate on
-        integ._lazy_rates = 0
+        integ._ser_max = -1.0  # held rates from the exact map; the series from the first rate change on
 
     def _axis_map_fn(self, i: int, T: float, planes, noisy: bool):
         """The period-map function of axis ``i``'s device at ``(T, planes)`` (a temperature window's node)
@@ -530,6 +562,8 @@ class RealDevice:
         emu, integ = self.emu, self.emu._out_int
         n, a = w.shape
         om = w[0].copy()
+        if integ._series_switch(w[:1]) == 0:  # a rate step at the start: the current point's series (one_period)
+            integ._switch_to_series()
         bounds = np.array([0] + points + [n])
         T_e = np.concatenate([[self.t_built], temps[points]])  # each epoch's operating point
         A_e = np.concatenate([self.a_built[None], planes[points]])

@@ -14,11 +14,18 @@ coefficients on the window fall like ``(dw(W) T_s / 2)^k / k!`` with ``dw(W) T_s
 = 0.08``: ten nodes leave ``~1e-20``, far below rounding (tested against exact maps: 1e-13).
 
 Noise: the noise columns ``G(T)`` interpolate like the rest, so every ``G(T)`` of the window lies in the
-span of the nodes' rows, and one orthonormal basis ``P_w`` of that span (the nodes' stacked
-``G_j``, as :class:`~gyro_sim.emulator.axis_maps.AxisMaps` takes one over rates, capped at the
-device's noise rank) turns the noise factor ``L(T) = G(T) P_w`` into the same interpolation of the
-nodes' ``L_j``. For a changing rate the nodes are whole Taylor series in the rate (32 maps each), their
-coefficients interpolated likewise.
+span of the nodes' rows, and one orthonormal basis ``P_w`` of that span turns the noise factor
+``L(T) = G(T) P_w`` into the same interpolation of the nodes' ``L_j``. For a changing rate the nodes
+are whole Taylor series in the rate (32 maps each), their coefficients interpolated likewise.
+
+``P_w`` is one function of the window: the nodes' exact maps at :attr:`ThermalMapTable.NOISE_GRID`
+rates of ``[-rho/2, rho/2]``, stacked (as :class:`~gyro_sim.emulator.axis_maps.AxisMaps` takes one
+over rates, capped at the device's noise rank; :func:`~gyro_sim.emulator.axis_maps.grid_noise_basis`).
+A held rate's factor (``G_j(Omega) P_w`` of the nodes' exact maps) and the series' (``G_{j,n} P_w``)
+then agree to rounding, so a period draws the same noise from the same normals whether it runs in a
+batch or a one-period call, before or after the window's series exists. (Before, a held rate took a
+basis of its own rate's node maps and the series one of the series' grid: two factors, two noises for
+the same draws.) Beyond the series a held rate keeps a basis of its own rate's node maps.
 """
 from __future__ import annotations
 
@@ -26,7 +33,7 @@ import math
 
 import numpy as np
 
-from gyro_sim.emulator.axis_maps import AxisMaps, real_form
+from gyro_sim.emulator.axis_maps import AxisMaps, grid_noise_basis, real_form
 from gyro_sim.emulator.period_map import RateSeries
 
 __all__ = ["ThermalMapTable", "ThermalAxisMaps", "barycentric_weights"]
@@ -122,7 +129,7 @@ class ThermalMapTable:
             Ls = None
             if self.noisy:
                 G = real_form(maps[:, :, n_det:])  # (n, rows_r, 6 R)
-                Ls = G @ self._basis(G)
+                Ls = G @ (self._window_basis(win, n_det) if abs(om) <= 0.5 * self.rho else self._basis(G))
             got = win["held"][om] = (maps, Ls)
         maps, Ls = got
         c = barycentric_weights(win["nodes"], float(T))
@@ -177,8 +184,20 @@ class ThermalMapTable:
         lam, V = np.linalg.eigh(stack.T @ stack)
         return V[:, ::-1][:, :self.rank]
 
-    #: rates of the grid that fixes a window's noise basis for changing rates (over ``[-rho/2, rho/2]``)
-    NOISE_GRID = 11
+    #: rates of the nodes' exact maps that fix a window's noise basis (``-rho/2, 0, rho/2``; module docstring):
+    #: the window's covariance is reproduced to ~4e-10 of ``sigma_i sigma_j``, set by the rank cap (5 or 11
+    #: rates: the same)
+    NOISE_GRID = 3
+
+    def _window_basis(self, win: dict, n_det: int) -> np.ndarray:
+        """``P_w (6 R, rank)`` of a window (module docstring), cached: one function of its nodes."""
+        key = ("P", n_det)
+        P = win.get(key)
+        if P is None:
+            grid = np.linspace(-0.5 * self.rho, 0.5 * self.rho, self.NOISE_GRID)  # the middle rate is 0
+            G = np.stack([real_form(fn(grid)[:, :, n_det:]) for fn in win["fns"]])  # (n, grid, rows_r, 6 R)
+            P = win[key] = grid_noise_basis(G, G[0, self.NOISE_GRID // 2], self.rank)
+        return P
 
     def has_series(self, T: float) -> bool:
         """Whether the window of ``T`` has its Taylor series already (then a new rate costs a sum)."""
@@ -194,14 +213,8 @@ class ThermalMapTable:
             coef = np.stack([s.coef for s in sers])  # (n, n_points, rows, cols)
             size = np.max([s._size for s in sers], axis=0)
             Lc = None
-            if self.noisy:
-                like = sers[0]
-                rmax = like.max_rate_rad_s
-                nt = like.n_terms(rmax)
-                grid = np.linspace(-rmax, rmax, self.NOISE_GRID)
-                G = real_form(np.einsum("gk,nkrc->ngrc", grid[:, None] ** np.arange(nt), coef[:, :nt, :, n_det:]))
-                P = self._basis(G.reshape(-1, *G.shape[2:]))
-                Lc = real_form(coef[:, :, :, n_det:]) @ P  # (n, n_points, rows_r, rank)
+            if self.noisy:  # the window's basis, as a held rate's
+                Lc = real_form(coef[:, :, :, n_det:]) @ self._window_basis(win, n_det)  # (n, n_points, rows_r, rank)
             win["series"] = (sers[0], coef, size, Lc)
         like, coef, size, Lc = win["series"]
         c = barycentric_weights(win["nodes"], float(T))
@@ -246,10 +259,18 @@ class ThermalAxisMaps(AxisMaps):
             self._exact[om] = m
         return m
 
+    #: set by the integrator at the first rate change since the rebuild (:mod:`gyro_sim.emulator.one_period`,
+    #: "Rebuilt operating points")
+    use_series = False
+
     def _serial(self) -> bool:
-        """Serve from the Taylor series: asked for already, or its window has it (a new rate then costs
-        a sum, not ten exact maps)."""
-        return self._series is not None or self.table.has_series(self.T)
+        """Serve from the Taylor series: switched to it, or its window has it (a new rate then costs a sum,
+        not ten exact maps)."""
+        return self.use_series or self.table.has_series(self.T)
+
+    @property
+    def serves_exact(self) -> bool:
+        return not self._serial()
 
     def at(self, om: float) -> np.ndarray:
         return AxisMaps.at(self, om) if self._serial() else self.exact(om)

@@ -226,3 +226,53 @@ def test_environment_inputs_are_checked():
         emu.run(np.zeros((3, 1)), acceleration_m_s2=np.zeros((2, 3)))
     with pytest.raises(ValueError, match="temperature_k"):
         emu.run(np.zeros((3, 1)), temperature_k=-5.0)
+
+
+def _rebuilt_maps(case):
+    """Axis 0's maps at an operating point the run moved to: the nulled skew (the loop's correction
+    ``-k_vw``), 1 g on the drive plane, 310 K (a temperature window's)."""
+    from gyro_sim.emulator.real_device import LazyAxisMaps
+    from gyro_sim.physics.quadrature_electrodes import with_cross_correction
+
+    if case == "nulled":
+        emu = _emu(device=SKEW, quadrature_nulling="on")
+        real, integ = emu._real, emu._out_int
+        m0 = real.base_models[0]
+        m = with_cross_correction(m0, -m0.stiffness_coupling_n_m, emu._loops.softening[0])
+        fn = real._map_fn(0, m, emu._force_sigma[0], emu._pick_sigma[0])
+        mp = LazyAxisMaps(fn, integ.maps[0].series.rho_rad_s, integ.maps[0].n_det, integ._r_noise,
+                          integ.maps[0].n_rows)
+        return mp, float(integ.maps[0].series.rho_rad_s)
+    emu = _emu()
+    rho = float(emu._out_int.maps[0].series.rho_rad_s)
+    emu.run(np.zeros((2, 1)), **({"acceleration_m_s2": [0.0, 0.0, 9.81]} if case == "one_g" else
+                                 {"temperature_k": 310.0}))
+    return emu._out_int.maps[0], rho
+
+
+@pytest.mark.parametrize("case", ["nulled", "one_g", "temperature"])
+def test_rebuilt_point_noise_covariance_is_the_map_covariance(case):
+    """A rebuilt operating point's noise factor (one basis from its exact maps at three rates:
+    :class:`~gyro_sim.emulator.real_device.LazyAxisMaps`, a temperature window's for
+    :class:`~gyro_sim.emulator.thermal_maps.ThermalAxisMaps`) reproduces its map's covariance ``G G^T`` to
+    1e-9 of ``sigma_i sigma_j`` at rates on and off the grid and beyond the series, served from the exact
+    maps (before the point's first rate change) and from the series (after): the same factor to 1e-12 of
+    its largest entry within the series, so a period's draws give the same noise either way."""
+    from gyro_sim.emulator.axis_maps import real_form
+
+    mp, rho = _rebuilt_maps(case)
+    assert type(mp).__name__ == ("ThermalAxisMaps" if case == "temperature" else "LazyAxisMaps")
+    top = 0.5 * rho
+    rates = (0.0, 0.37, -7.0, 35.0, -0.987 * top, 1.5 * top)
+    held = {om: mp.noise_factor(om) for om in rates}  # the exact maps' factors (no series yet)
+    assert mp.serves_exact
+    mp.use_series = True  # the integrator's switch at a rate change
+    for om in rates:
+        G = real_form(mp.exact(om)[:, mp.n_det:])
+        S = G @ G.T
+        d = np.sqrt(np.diag(S))
+        for L in (held[om], mp.noise_factor(om)):
+            assert L.shape[1] == mp.noise_rank
+            assert np.max(np.abs(L @ L.T - S) / np.outer(d, d)) < 1e-9, (case, om)
+        if abs(om) <= top:
+            assert np.max(np.abs(mp.noise_factor(om) - held[om])) < 1e-12 * np.abs(held[om]).max(), (case, om)

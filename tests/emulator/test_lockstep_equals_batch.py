@@ -15,14 +15,28 @@ The force-to-rebalance sense (:mod:`gyro_sim.emulator.ftr_integrator`) follows t
 with the open-loop drive: measured 7e-14 rad/s (before: 1.3e-11 after 1 s, up to 9e-11 after 4 s). With
 the closed-loop drive the NCO phase is the loops' own, advanced one period at a time in a batch as
 in a one-period call: bit for bit.
+
+Rebuilt operating points (quadrature nulling, the environment), physical noise on, 2 s: the noise of a
+period is ``L(Omega) eta`` with the same draws ``eta`` in every split; a rebuilt point's factor ``L`` was
+not one function of the point (the eigen-decomposition of a held rate's covariance before the point's
+series existed, the series' basis after; and a nulling command one rounding apart built a model whose
+eigenbasis turned), so the same draws gave another noise after a rebuild, depending on the split: 0.84
+rad/s with nulling, 0.3-0.5 rad/s with 1 g or a temperature ramp (1.2-1.4 rad/s FTR). Now one basis
+per point from its exact maps, the nulling command on a grid, the exact maps until the first rate change
+then the series in every split (:mod:`gyro_sim.emulator.one_period`, "Rebuilt operating points"): measured
+~1e-13 rad/s. Noise-free with nulling and a temperature ramp a batch kept the thermal drift force of the
+model before a loop's rebuild (1e-9 rad/s); now made again after it, as one period at a time.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
 from gyro_sim.emulator.dsp import batch_run
+from gyro_sim.physics.params import DeviceParams
 from gyro_sim.testing import emulate
 
 SEED = 5
@@ -35,13 +49,16 @@ def _sine(n):
     return np.radians(30.0) * np.sin(2 * np.pi * 3 * t[:, None] + np.array([0.0, 1.0, 2.0]))
 
 
-def _split(cfg, w, sizes):
+def _split(cfg, w, sizes, env=None, emu_out=None):
     emu = GyroEmulator(cfg, seed=SEED)
+    env = env or {}
     out, k, i = [], 0, 0
     while k < len(w):
         m = sizes[i % len(sizes)]
-        out.append(emu.run(w[k:k + m]))
+        out.append(emu.run(w[k:k + m], **{name: v[k:k + m] for name, v in env.items()}))
         k, i = k + m, i + 1
+    if emu_out is not None:
+        emu_out.append(emu)
     return {f: np.concatenate([getattr(o, f) for o in out])
             for f in ("rate_rad_s", "rate_i_rad_s", "quadrature_rad_s", "drive_amplitude_m")}
 
@@ -78,3 +95,49 @@ def test_one_period_calls_equal_simulate_batches_ftr(drive_mode):
             assert diff.max() <= TOL, (sizes, f, float(diff.max()), int(diff.argmax()))
         amp = np.abs(got["drive_amplitude_m"] / ref["drive_amplitude_m"] - 1).max()
         assert amp <= 1e-13, (sizes, float(amp))
+
+
+N_REBUILT = 800  # 2 s
+SKEW = DeviceParams(cross_section_skew_rad=math.radians(0.01))  # 19.7 rad/s of quadrature to null
+
+
+def _rebuilt_cases():
+    t = np.arange(N_REBUILT) / 400.0
+    one_g = np.zeros((N_REBUILT, 3))
+    one_g[:, 2] = 9.81
+    ramp = 300.0 + 1.0 * t  # 1 K/s: a rebuild every ~10 periods
+    cases = {}
+    for sense in ("open_loop", "force_rebalance"):
+        tag = "open" if sense == "open_loop" else "ftr"
+        cases[f"nulling_{tag}"] = (dict(sense_mode=sense, quadrature_nulling="on", device=SKEW), {})
+        cases[f"1g_{tag}"] = (dict(sense_mode=sense), {"acceleration_m_s2": one_g})
+        cases[f"ramp_{tag}"] = (dict(sense_mode=sense, thermal_time_constant_s=0.3), {"temperature_k": ramp})
+    cases["nulling_ramp_noise_free"] = (dict(quadrature_nulling="on", device=SKEW, thermal_time_constant_s=0.3,
+                                             noise="off"), {"temperature_k": ramp})
+    return cases
+
+
+@pytest.mark.parametrize("case", list(_rebuilt_cases()))
+def test_one_period_calls_equal_simulate_batches_through_rebuilds(case):
+    """Quadrature nulling (0.01 deg skew), a constant 1 g, a temperature ramp through a 0.3 s thermal lag
+    (open-loop sense and FTR, physical noise on), and nulling through the ramp noise-free: every split of
+    2 s (3 axes, a 3 Hz 30 deg/s sine) equals the one-period calls within 1e-12 rad/s (the quadrature,
+    19.7 rad/s until nulled, within 1e-12 of its size: its rounding), through every rebuild."""
+    kw, env = _rebuilt_cases()[case]
+    cfg = EmulatorConfig.make(**kw)
+    w = _sine(N_REBUILT)
+    batch_run()
+    emus = []
+    ref = _split(cfg, w, [1], env, emus)  # the node's one-period calls
+    assert emus[0]._real.rebuilds > 0  # the operating point moved
+    if kw.get("noise") != "off":
+        assert np.std(ref["rate_rad_s"]) > 0.1  # the physical noise is on
+    for sizes in ([400], [N_REBUILT], [17, 1, 1000, 3, 250]):
+        got = _split(cfg, w, sizes, env)
+        for f in ("rate_rad_s", "rate_i_rad_s", "quadrature_rad_s"):
+            diff = np.abs(got[f] - ref[f]).max(axis=1)
+            tol = TOL * max(1.0, float(np.abs(ref[f]).max()))
+            assert diff.max() <= tol, (sizes, f, float(diff.max()), int(diff.argmax()))
+        amp = np.abs(got["drive_amplitude_m"] / ref["drive_amplitude_m"] - 1).max()
+        assert amp <= 1e-13, (sizes, float(amp))
+
