@@ -38,7 +38,8 @@ The maps of an operating point the environment or the control loops rebuilt
 their series only when a rate changes. Which of the two serves a period is one function of the
 periods since the rebuild, the same in a batch and one period at a time: the exact maps until the
 first period whose rate differs from its predecessor's on any axis, the series from that period on
-(:meth:`OnePeriodSteps._series_switch`; a batch is cut there). The two agree to rounding only (1e-12
+(:meth:`OnePeriodSteps._series_switch`; a batch is cut there; a point met before, an axis the loops did
+not move, keeps its maps as they were). The two agree to rounding only (1e-12
 rad/s in the rate), which the split of the calls would otherwise decide (before: the one-period
 step took the exact maps for its first two rates, a batch the series for all of them).
 """

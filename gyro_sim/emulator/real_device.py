@@ -176,6 +176,7 @@ class RealDevice:
         self._drift = None  # (a, 2) static point's drift force per kelvin at the operating point
         self.rebuilds = 0
         self._series_cache = SeriesCache()  # the closed loop's operating points seen twice
+        self._lazy_maps = {}  # the open loop's exact-map operating points, by model (_open_maps)
         self.kappa = np.array([self.kappa_m_per_n(m) for m in emu.models])
         if self.phase_error_rad:
             emu.phi_ref = emu.phi_ref + self.phase_error_rad
@@ -450,16 +451,31 @@ class RealDevice:
         rho = getattr(integ.maps[0], "_rho", None) or integ.maps[0].series.rho_rad_s  # not building a series
         ftr = getattr(emu, "_ftr", None) is not None  # FTR: its maps' own input columns
         n_det = integ.lay["n_det"] if ftr else n_det_columns(self.tone is not None)
+        thermal = T != float(emu.config.temperature_k) and getattr(emu, "_loops", None) is None
         shared = {}
         maps = []
         for i, m in enumerate(emu.models):
-            key = (self._dev_keys[i], self._tone_key(i), tuple(planes[i]))
-            if key not in shared and T != float(emu.config.temperature_k) and getattr(emu, "_loops", None) is None:
-                shared[key] = ThermalAxisMaps(self._map_table(integ, i, planes[i]), T, n_det, rank, n_rows)
-            elif key not in shared:
+            if thermal:  # the models are the device's at (T, planes): like axes share the window's maps
+                key = (self._dev_keys[i], self._tone_key(i), tuple(planes[i]))
+                if key not in shared:
+                    shared[key] = ThermalAxisMaps(self._map_table(integ, i, planes[i]), T, n_det, rank, n_rows)
+                maps.append(shared[key])
+                continue
+            # the exact maps of the axis' own model (the loops move each axis' commands): keyed by everything they
+            # depend on, and kept over rebuilds (an axis whose model did not move keeps its maps)
+            key = model_key(m, *map(float, force_sigma[i]), float(pick_sigma[i]), float(emu.phi_ref[i]),
+                            float(emu.w_drive_nominal[i]), self._tone_key(i), float(self.kappa_m_per_n(m)),
+                            bool(integ.noisy), repr(emu._ftr.gains[i]) if ftr else None)
+            mp = shared.get(key)
+            if mp is None:
+                mp = self._lazy_maps.get(key)
+            if mp is None:
                 fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
-                shared[key] = LazyAxisMaps(fn, rho, n_det, rank, n_rows)
-            maps.append(shared[key])
+                mp = LazyAxisMaps(fn, rho, n_det, rank, n_rows)
+                if len(self._lazy_maps) >= 4 * emu.n_axes:
+                    self._lazy_maps.clear()
+                self._lazy_maps[key] = mp
+            maps.append(shared.setdefault(key, mp))
         return maps
 
     def _map_table(self, integ, i: int, planes_i) -> ThermalMapTable:

@@ -141,3 +141,20 @@ def test_mode_matching_tracks_a_temperature_ramp():
         splits.append(float(e._loops.split_hz()[0]))
     assert np.max(np.abs(splits)) < 0.1
     assert e._real.rebuilds > 90  # the ramp did move the operating point (every 0.1 K)
+
+
+def test_each_axis_nulls_on_its_own_model():
+    """Three axes nulling at once, the y axis at 0.3 rad/s (its command moves apart from x's and z's): the y
+    axis's channels equal a one-axis emulator's at the same rate to rounding (each axis's period maps are
+    its own model's; before, every axis ran on the first axis's maps, and y's quadrature settled at 0.0225
+    rad/s instead of 8.4e-4, its rate off by 1.6e-3 rad/s)."""
+    w = np.zeros((800, 3))
+    w[:, 1] = 0.3
+    kw = dict(noise="off", device=DeviceParams(cross_section_skew_rad=SKEW), quadrature_nulling="on")
+    e3 = GyroEmulator(EmulatorConfig.make(**kw), seed=1)
+    o3 = e3.run(w)
+    o1 = GyroEmulator(EmulatorConfig.make(n_axes=1, **kw), seed=1).run(w[:, 1:2])
+    assert e3._loops.qn[1].k_built != e3._loops.qn[0].k_built  # the commands differ
+    assert e3._real.rebuilds > 5
+    assert np.max(np.abs(o3.quadrature_rad_s[:, 1] - o1.quadrature_rad_s[:, 0])) < 1e-11
+    assert np.max(np.abs(o3.rate_i_rad_s[:, 1] - o1.rate_i_rad_s[:, 0])) < 1e-11
