@@ -27,7 +27,8 @@ Vibration at kHz cannot travel on a 400 Hz topic, so it is a configured tone
 ``A_v cos(w_v t + phi_v)`` along one body axis (``vibration_m_s2``, ``vibration_frequency_hz``,
 ``vibration_axis``, ``vibration_phase_rad``; ``t`` from the emulator start). Its phasor at the start of
 period ``k`` is ``V_k = A_v e^{i (w_v t_k + phi_v)}`` (the acceleration within the period is
-``Re(V_k e^{i w_v tau})``); the phase is carried reduced mod ``2 pi`` from call to call.
+``Re(V_k e^{i w_v tau})``); the phase is one function of the period count, reduced mod ``2 pi`` exactly
+once per block of periods (:class:`ToneClock`), the same however a run is split into calls.
 
 Operating point and its rebuilds
 --------------------------------
@@ -52,6 +53,7 @@ import math
 import numpy as np
 
 from gyro_sim.emulator import dsp
+from gyro_sim.emulator.output_rate import PHASE_BLOCK, _phase_base
 from gyro_sim.validation import ParameterError
 
 __all__ = ["ThermalLag", "plane_accelerations", "ToneClock", "AXIS_NAMES", "rebuild_points"]
@@ -115,19 +117,41 @@ def tone_planes(axis: str, n_axes: int) -> np.ndarray:
 
 
 class ToneClock:
-    """The vibration tone's phasor at each period start, ``V_k = A_v e^{i (w_v t_k + phi_v)}`` (module docstring)."""
+    """The vibration tone's phasor at each period start, ``V_k = A_v e^{i (w_v t_k + phi_v)}`` (module docstring).
+
+    The phase of period ``k`` is one function of ``k``, whatever the calls: ``phi_b + s j`` (one product and
+    one sum) for ``k = b P + j``, ``0 <= j < P`` (:data:`~gyro_sim.emulator.output_rate.PHASE_BLOCK`
+    periods), ``s = fmod(w_v T, 2 pi)`` and ``phi_b`` the exact ``(phi_(b-1) + P s) mod 2 pi``, rounded once
+    (``phi_0 = phi_v mod 2 pi``), as the carrier's phase (:mod:`gyro_sim.emulator.output_rate`, "Carrier
+    phase"). Before, each call reduced its end phase: one period a call and one batch drifted apart by
+    ~1e-15 rad a call, 3e-12 rad/s in the quadrature after 4 s (of the 0.25 rad/s a 0.5 m/s^2 tone at the
+    drive frequency puts there).
+    """
 
     def __init__(self, amplitude_m_s2: float, frequency_hz: float, phase_rad: float, period_s: float):
         self.amplitude = float(amplitude_m_s2)
         self.w_v = 2 * math.pi * float(frequency_hz)
         self.step = math.fmod(self.w_v * period_s, 2 * math.pi)
-        self.phase = float(phase_rad) % (2 * math.pi)
+        self.phase = float(phase_rad) % (2 * math.pi)  # the phase of the next period
+        self._base, self._j = self.phase, 0  # the current block's first phase (reduced, exact), periods since
 
     def advance(self, n: int) -> np.ndarray:
         """Phasors ``(n,)`` complex of the next ``n`` periods (m/s^2)."""
-        ph = self.phase + self.step * np.arange(n)
-        self.phase = math.fmod(self.phase + self.step * n, 2 * math.pi)
-        return self.amplitude * np.exp(1j * ph)
+        if n == 1:  # the node's call: the same operations on scalars
+            ph = self._base + self.step * float(self._j)
+            j = self._j + 1
+            if j == PHASE_BLOCK:
+                self._base, j = _phase_base(self._base, self.step), 0
+            self._j, self.phase = j, self._base + self.step * float(j)
+            return self.amplitude * np.exp(1j * np.array([ph]))
+        j = np.arange(self._j, self._j + n + 1)
+        blk = j // PHASE_BLOCK
+        bases = [self._base]
+        for _ in range(int(blk[-1])):
+            bases.append(_phase_base(bases[-1], self.step))
+        ph = np.array(bases)[blk] + self.step * (j - blk * PHASE_BLOCK).astype(float)
+        self._base, self._j, self.phase = bases[-1], int(j[-1] - blk[-1] * PHASE_BLOCK), float(ph[-1])
+        return self.amplitude * np.exp(1j * ph[:-1])
 
 
 def rebuild_points(temps_k: np.ndarray, accel_planes: np.ndarray, t_built: float, a_built: np.ndarray,

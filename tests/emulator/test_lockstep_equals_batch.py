@@ -141,3 +141,22 @@ def test_one_period_calls_equal_simulate_batches_through_rebuilds(case):
         amp = np.abs(got["drive_amplitude_m"] / ref["drive_amplitude_m"] - 1).max()
         assert amp <= 1e-13, (sizes, float(amp))
 
+
+@pytest.mark.parametrize("sense_mode", ["open_loop", "force_rebalance"])
+def test_one_period_calls_equal_simulate_batches_with_a_vibration_tone(sense_mode):
+    """A 0.5 m/s^2 tone along y at the drive frequency, noise-free, 4 s (a phase block crossed): every split
+    equals the one-period calls within 1e-12 of each channel's size (the tone puts 14.7 rad/s on the x rate
+    channel and 0.25 rad/s on its quadrature). The tone's phase is one function of the period count
+    (:class:`~gyro_sim.emulator.environment.ToneClock`); before, each call reduced its end phase and the
+    quadrature of one period a call and of one batch differed by 3e-12 rad/s after 4 s."""
+    cfg = EmulatorConfig.make(sense_mode=sense_mode, vibration_m_s2=0.5, vibration_axis="y", noise="off")
+    w = _sine(N)
+    batch_run()
+    ref = _split(cfg, w, [1])
+    assert np.abs(ref["rate_rad_s"][:, 0]).max() > 10.0  # the tone is there
+    for sizes in ([400], [N], [17, 1, 1000, 3, 250]):
+        got = _split(cfg, w, sizes)
+        for f in ("rate_rad_s", "rate_i_rad_s", "quadrature_rad_s"):
+            diff = np.abs(got[f] - ref[f]).max(axis=1)
+            tol = TOL * max(1.0, float(np.abs(ref[f]).max()))
+            assert diff.max() <= tol, (sizes, f, float(diff.max()), int(diff.argmax()))
