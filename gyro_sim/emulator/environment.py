@@ -53,7 +53,7 @@ import math
 import numpy as np
 
 from gyro_sim.emulator import dsp
-from gyro_sim.emulator.output_rate import PHASE_BLOCK, _phase_base
+from gyro_sim.emulator.phase_blocks import PHASE_BLOCK, block_start, phases
 from gyro_sim.validation import ParameterError
 
 __all__ = ["ThermalLag", "plane_accelerations", "ToneClock", "AXIS_NAMES", "rebuild_points"]
@@ -120,10 +120,11 @@ class ToneClock:
     """The vibration tone's phasor at each period start, ``V_k = A_v e^{i (w_v t_k + phi_v)}`` (module docstring).
 
     The phase of period ``k`` is one function of ``k``, whatever the calls: ``phi_b + s j`` (one product and
-    one sum) for ``k = b P + j``, ``0 <= j < P`` (:data:`~gyro_sim.emulator.output_rate.PHASE_BLOCK`
+    one sum) for ``k = b P + j``, ``0 <= j < P`` (:data:`~gyro_sim.emulator.phase_blocks.PHASE_BLOCK`
     periods), ``s = fmod(w_v T, 2 pi)`` and ``phi_b`` the exact ``(phi_(b-1) + P s) mod 2 pi``, rounded once
     (``phi_0 = phi_v mod 2 pi``), as the carrier's phase (:mod:`gyro_sim.emulator.output_rate`, "Carrier
-    phase"). Before, each call reduced its end phase: one period a call and one batch drifted apart by
+    phase"; :mod:`~gyro_sim.emulator.phase_blocks`).
+    Before, each call reduced its end phase: one period a call and one batch drifted apart by
     ~1e-15 rad a call, 3e-12 rad/s in the quadrature after 4 s (of the 0.25 rad/s a 0.5 m/s^2 tone at the
     drive frequency puts there).
     """
@@ -141,16 +142,12 @@ class ToneClock:
             ph = self._base + self.step * float(self._j)
             j = self._j + 1
             if j == PHASE_BLOCK:
-                self._base, j = _phase_base(self._base, self.step), 0
+                self._base, j = block_start(self._base, self.step), 0
             self._j, self.phase = j, self._base + self.step * float(j)
             return self.amplitude * np.exp(1j * np.array([ph]))
-        j = np.arange(self._j, self._j + n + 1)
-        blk = j // PHASE_BLOCK
-        bases = [self._base]
-        for _ in range(int(blk[-1])):
-            bases.append(_phase_base(bases[-1], self.step))
-        ph = np.array(bases)[blk] + self.step * (j - blk * PHASE_BLOCK).astype(float)
-        self._base, self._j, self.phase = bases[-1], int(j[-1] - blk[-1] * PHASE_BLOCK), float(ph[-1])
+        ph, base, self._j = phases(np.array([self._base]), self._j, np.array([self.step]), n)
+        ph = ph[0]
+        self._base, self.phase = float(base[0]), float(ph[-1])
         return self.amplitude * np.exp(1j * ph[:-1])
 
 

@@ -53,7 +53,7 @@ Carrier phase
 -------------
 The open-loop carrier phase of period ``k`` is one function of ``k`` alone, whatever the calls:
 ``theta_k = theta_b + (w T) j`` (one product and one sum in floating point), ``k = b P + j``,
-``0 <= j < P`` with ``P =`` :data:`PHASE_BLOCK` periods, and ``theta_b`` the exact
+``0 <= j < P`` with ``P =`` :data:`~gyro_sim.emulator.phase_blocks.PHASE_BLOCK` periods, and ``theta_b`` the exact
 ``(theta_(b-1) + P w T) mod 2 pi`` (rational arithmetic on the floats' values, 2 pi to 60
 digits, rounded once; ``theta_0 = 0``). A batch and the node's one-period calls therefore rotate
 by the same ``e^{i theta_k}`` bit for bit, however the periods are split (a phase accumulated
@@ -61,7 +61,7 @@ by the same ``e^{i theta_k}`` bit for bit, however the periods are split (a phas
 the noise phasors, fixed in the device frame, turn into ~1e-11 rad/s of output). The phase is
 unreduced within a block (``|theta| < 2 pi + P w T ~ 6e5`` rad: rounding ~1e-10 rad, bounded,
 not accumulated; ``cos``/``sin`` reduce exactly); each block start rounds ``theta_b`` once
-(<= 4.4e-16 rad), and no error of a float ``2 pi`` accumulates.
+(<= 4.4e-16 rad), and no error of a float ``2 pi`` accumulates (:mod:`gyro_sim.emulator.phase_blocks`).
 
 One period at a time
 --------------------
@@ -72,9 +72,6 @@ small products (a streamed rate costs about what a held one does).
 """
 from __future__ import annotations
 
-import math
-from fractions import Fraction
-
 import numpy as np
 from scipy.linalg import lapack
 
@@ -82,6 +79,7 @@ from gyro_sim.emulator import dsp
 from gyro_sim.emulator.axis_maps import AxisMaps, interleave
 from gyro_sim.emulator.one_period import OnePeriodSteps
 from gyro_sim.emulator.period_map import period_maps
+from gyro_sim.emulator.phase_blocks import PHASE_BLOCK, block_starts, phases
 
 __all__ = ["OutputRateIntegrator"]
 
@@ -123,18 +121,6 @@ def _ltv_solve(band: np.ndarray, rhs: np.ndarray, s0: np.ndarray) -> np.ndarray:
     return x.reshape(n, 4)
 
 
-#: periods per block of the open-loop carrier phase (module docstring, "Carrier phase")
-PHASE_BLOCK = 1024
-#: 2 pi to 60 digits, for the exact reduction of the phase at each block start
-_TWO_PI = 2 * Fraction("3.14159265358979323846264338327950288419716939937510582097494459")
-
-
-def _phase_base(base: float, step: float) -> float:
-    """``(base + PHASE_BLOCK step) mod 2 pi`` from the floats' exact values, rounded once."""
-    x = Fraction(base) + PHASE_BLOCK * Fraction(step)
-    return float(x - _TWO_PI * math.floor(x / _TWO_PI))
-
-
 class PeriodState:
     """The state both output-rate integrators carry between periods, per axis.
 
@@ -158,19 +144,9 @@ class PeriodState:
     def carrier_phases(self, n: int):
         """The open-loop carrier phase at the next ``n + 1`` period boundaries, ``(a, n + 1)`` (rad), and
         the phase state after ``n`` periods (for :meth:`set_phase`): one function of the period count,
-        the same in a batch and one period at a time (module docstring, "Carrier phase")."""
-        step = self.w * self.T_s
-        j = np.arange(self.phase_j, self.phase_j + n + 1)
-        blk = j // PHASE_BLOCK
-        bases = [self.phase_base]
-        for _ in range(int(blk[-1])):
-            bases.append(np.array([_phase_base(b, s) for b, s in zip(bases[-1].tolist(), step.tolist(), strict=True)]))
-        jf = (j - blk * PHASE_BLOCK).astype(float)
-        if len(bases) == 1:
-            theta = self.phase_base[:, None] + step[:, None] * jf
-        else:
-            theta = np.stack(bases, axis=1)[:, blk] + step[:, None] * jf
-        return theta, (bases[-1], int(j[-1] - blk[-1] * PHASE_BLOCK), theta[:, -1].copy())
+        the same in a batch and one period at a time (:mod:`gyro_sim.emulator.phase_blocks`)."""
+        theta, base, j = phases(self.phase_base, self.phase_j, self.w * self.T_s, n)
+        return theta, (base, j, theta[:, -1].copy())
 
     def set_phase(self, state) -> None:
         """Install a phase state of :meth:`carrier_phases`."""
@@ -180,9 +156,7 @@ class PeriodState:
         """Advance the open-loop phase by one period (``step = w T``); returns the new ``theta``."""
         j = self.phase_j + 1
         if j == PHASE_BLOCK:
-            self.phase_base = np.array([_phase_base(b, s) for b, s in
-                                        zip(self.phase_base.tolist(), step.tolist(), strict=True)])
-            j = 0
+            self.phase_base, j = block_starts(self.phase_base, step), 0
         self.phase_j = j
         self.theta = self.phase_base + step * j
         return self.theta

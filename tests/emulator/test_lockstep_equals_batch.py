@@ -1,7 +1,7 @@
 """Truth: the node's one-period calls equal ``gyro-sim simulate``'s batches (issue 21), default device.
 
 The default device (open-loop drive, physical noise on) over 4 s of 400 Hz output (1600 periods:
-a :data:`~gyro_sim.emulator.output_rate.PHASE_BLOCK` boundary at 1024 is crossed), a 3 Hz 30 deg/s
+a :data:`~gyro_sim.emulator.phase_blocks.PHASE_BLOCK` boundary at 1024 is crossed), a 3 Hz 30 deg/s
 sine on every axis: :func:`gyro_sim.testing.emulate` (one period per call, the lock-step node's
 path) against the batches ``gyro-sim simulate`` runs (one second each, after
 :func:`~gyro_sim.emulator.dsp.batch_run`), against one call for the whole profile and against an
@@ -63,6 +63,18 @@ def _split(cfg, w, sizes, env=None, emu_out=None):
             for f in ("rate_rad_s", "rate_i_rad_s", "quadrature_rad_s", "drive_amplitude_m")}
 
 
+def _assert_splits_equal(cfg, w, ref):
+    """Batches of simulate's one-second blocks, one call and an irregular split equal ``ref`` (the
+    one-period calls) to :data:`TOL` rad/s, the drive amplitude to 1e-13 relative."""
+    for sizes in ([400], [N], [17, 1, 1000, 3, 250]):
+        got = _split(cfg, w, sizes)
+        for f in ("rate_rad_s", "rate_i_rad_s", "quadrature_rad_s"):
+            diff = np.abs(got[f] - ref[f]).max(axis=1)
+            assert diff.max() <= TOL, (sizes, f, float(diff.max()), int(diff.argmax()))
+        amp = np.abs(got["drive_amplitude_m"] / ref["drive_amplitude_m"] - 1).max()
+        assert amp <= 1e-13, (sizes, float(amp))
+
+
 def test_one_period_calls_equal_simulate_batches_default_device():
     cfg = EmulatorConfig.make()
     w = _sine(N)
@@ -71,13 +83,7 @@ def test_one_period_calls_equal_simulate_batches_default_device():
     ref = _split(cfg, w, [1])
     np.testing.assert_array_equal(ref["rate_rad_s"], node.rate_rad_s)  # emulate: the one-period calls
     assert np.std(node.rate_rad_s) > 0.1  # the physical noise is on
-    for sizes in ([400], [N], [17, 1, 1000, 3, 250]):  # simulate's one-second blocks, one call, any split
-        got = _split(cfg, w, sizes)
-        for f in ("rate_rad_s", "rate_i_rad_s", "quadrature_rad_s"):
-            diff = np.abs(got[f] - ref[f]).max(axis=1)
-            assert diff.max() <= TOL, (sizes, f, float(diff.max()), int(diff.argmax()))
-        amp = np.abs(got["drive_amplitude_m"] / ref["drive_amplitude_m"] - 1).max()
-        assert amp <= 1e-13, (sizes, float(amp))
+    _assert_splits_equal(cfg, w, ref)
 
 
 @pytest.mark.parametrize("drive_mode", ["open_loop", "closed_loop"])
@@ -88,13 +94,7 @@ def test_one_period_calls_equal_simulate_batches_ftr(drive_mode):
     batch_run()
     ref = _split(cfg, w, [1])  # the node's one-period calls
     assert np.std(ref["rate_rad_s"]) > 0.1  # the physical noise is on
-    for sizes in ([400], [N], [17, 1, 1000, 3, 250]):
-        got = _split(cfg, w, sizes)
-        for f in ("rate_rad_s", "rate_i_rad_s", "quadrature_rad_s"):
-            diff = np.abs(got[f] - ref[f]).max(axis=1)
-            assert diff.max() <= TOL, (sizes, f, float(diff.max()), int(diff.argmax()))
-        amp = np.abs(got["drive_amplitude_m"] / ref["drive_amplitude_m"] - 1).max()
-        assert amp <= 1e-13, (sizes, float(amp))
+    _assert_splits_equal(cfg, w, ref)
 
 
 N_REBUILT = 800  # 2 s
