@@ -34,12 +34,33 @@ class Epoch:
     """One operating point's share of a batch: periods ``k0 .. k1 - 1`` and, per axis, the map's
     deterministic columns ``M (a, rows, n_det)``, the noise factor ``L (a, rows_r, r)`` (or None),
     the re-reference of the positions ``delta (a, 2)`` at ``k0``, the drive force ``f0 (a,)``, the
-    centrifugal ``cfxs (a, 2)`` and the static point ``xs (a, 2)`` (the Euler impulse's)."""
+    centrifugal ``cfxs (a, 2)`` and the static point ``xs (a, 2)`` (the Euler impulse's).
 
-    __slots__ = ("k0", "k1", "M", "L", "delta", "f0", "cfxs", "xs")
+    ``prep``: the factors the band solve and the readout take from ``M`` and ``L`` (:func:`prepared`),
+    made once per operating point and shared by its pieces in several batches."""
 
-    def __init__(self, k0, k1, M, L, delta, f0, cfxs, xs):
+    __slots__ = ("k0", "k1", "M", "L", "delta", "f0", "cfxs", "xs", "prep")
+
+    def __init__(self, k0, k1, M, L, delta, f0, cfxs, xs, prep=None):
         self.k0, self.k1, self.M, self.L, self.delta, self.f0, self.cfxs, self.xs = k0, k1, M, L, delta, f0, cfxs, xs
+        self.prep = prepared(M, L) if prep is None else prep
+
+
+def prepared(M: np.ndarray, L) -> tuple:
+    """Every axis' factors of one operating point, stacked over the axes: the band rows of ``Phi``
+    ``(a, 32)``, ``Phi``'s position columns ``(a, 4, 2)`` (the re-reference), ``Psi^T (a, n_u, 4)``, the
+    noise rows of the state ``L_s^T (a, r, 4)`` (or None) and the readout's right factors, real
+    interleaved (:func:`_interleaved`): ``H (a, 4 + n_u, 2 nr)`` and ``L_y (a, r, 2 nr)`` (or None)."""
+    phi = M[:, :4, :4].real
+    band = _band(phi)
+    psi_t = np.ascontiguousarray(np.swapaxes(M[:, :4, 4:].real, 1, 2))
+    H = _interleaved(M[:, 4:])
+    if L is None:
+        return band, phi[:, :, 0:2].copy(), psi_t, None, H, None
+    nr = M.shape[1] - 4
+    ls_t = np.ascontiguousarray(np.swapaxes(L[:, :4], 1, 2))
+    ly = _interleaved(L[:, 4:4 + nr] + 1j * L[:, 4 + nr:4 + 2 * nr])
+    return band, phi[:, :, 0:2].copy(), psi_t, ls_t, H, ly
 
 
 def held_epochs(integ, om: np.ndarray, extra: np.ndarray, epochs: list):
@@ -82,11 +103,12 @@ def held_epochs(integ, om: np.ndarray, extra: np.ndarray, epochs: list):
 
 
 def _interleaved(Mc: np.ndarray) -> np.ndarray:
-    """Complex ``(rows, cols)`` as the real right factor ``(cols, 2 rows)``: ``x @ it``, viewed as
+    """Complex ``(..., rows, cols)`` as the real right factor ``(..., cols, 2 rows)``: ``x @ it``, viewed as
     complex, is ``x @ Mc.T``."""
-    out = np.empty((Mc.shape[1], Mc.shape[0], 2))
-    out[..., 0], out[..., 1] = Mc.T.real, Mc.T.imag
-    return out.reshape(Mc.shape[1], -1)
+    mt = np.swapaxes(Mc, -1, -2)
+    out = np.empty(mt.shape + (2,))
+    out[..., 0], out[..., 1] = mt.real, mt.imag
+    return out.reshape(mt.shape[:-1] + (2 * Mc.shape[-2],))
 
 
 def _axis_epochs(integ, i, om, dw, cos, sin, xin, eta, r, epochs, y) -> np.ndarray:
@@ -108,26 +130,25 @@ def _axis_epochs(integ, i, om, dw, cos, sin, xin, eta, r, epochs, y) -> np.ndarr
     u[:, 4:] = xin[:, 2:]
     for ep in epochs:
         sl = slice(ep.k0, ep.k1)
+        band_e, phid, psi_t, ls_t, _, _ = ep.prep
         np.multiply(ep.f0[i], cos[sl], out=u[sl, 0])
         np.multiply(ep.f0[i], sin[sl], out=u[sl, 1])
         u[sl, 2:4] += om * om * ep.cfxs[i]
-        phi = ep.M[i][:4, :4].real
-        band[sl] = _band(phi[None])[0]
-        rhs[sl] = u[sl] @ ep.M[i][:4, 4:].real.T
+        band[sl] = band_e[i]
+        np.matmul(u[sl], psi_t[i], out=rhs[sl])
         if r:
-            rhs[sl] += eta[sl, i] @ ep.L[i][:4].T
+            rhs[sl] += eta[sl, i] @ ls_t[i]
         if ep.k0 > 0:  # re-referenced at the epoch's start
-            rhs[ep.k0] += phi[:, 0:2] @ ep.delta[i]
+            rhs[ep.k0] += phid[i] @ ep.delta[i]
     s = _ltv_solve(band, rhs, s0)
     x[0, :4] = s0
     x[1:, :4] = s[:-1]
-    nr = y.shape[1] // 2
     for ep in epochs:
         sl = slice(ep.k0, ep.k1)
+        H, ly = ep.prep[4], ep.prep[5]
         if ep.k0 > 0:
             x[ep.k0, 0:2] += ep.delta[i]
-        np.matmul(x[sl], _interleaved(ep.M[i][4:]), out=y[sl])
+        np.matmul(x[sl], H[i], out=y[sl])
         if r:
-            L = ep.L[i]
-            y[sl] += eta[sl, i] @ _interleaved(L[4:4 + nr] + 1j * L[4 + nr:4 + 2 * nr])
+            y[sl] += eta[sl, i] @ ly[i]
     return s

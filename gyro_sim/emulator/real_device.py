@@ -648,7 +648,7 @@ class RealDevice:
         for c0 in range(0, n, self.EPOCH_BATCH):
             c1 = min(n, c0 + self.EPOCH_BATCH)
             part = [Epoch(max(e.k0, c0) - c0, min(e.k1, c1) - c0, e.M, e.L,
-                          e.delta if e.k0 >= c0 else np.zeros_like(e.delta), e.f0, e.cfxs, e.xs)
+                          e.delta if e.k0 >= c0 else np.zeros_like(e.delta), e.f0, e.cfxs, e.xs, e.prep)
                     for e in epochs if e.k1 > c0 and e.k0 < c1]
             parts.append(held_epochs(integ, om, extra[c0:c1], part))
         bb, s_end, th_end = (np.concatenate([p[j] for p in parts]) for j in range(3))

@@ -7,18 +7,22 @@ rebuild cost tens of microseconds.
 
 The map ``M(Omega; T)`` of a held rate is an entire function of the model's stiffness, damping and
 forcing, and those are analytic in ``T`` (:mod:`gyro_sim.emulator.operating_point`). On a window of
-``2 W`` (``W`` = :attr:`ThermalMapTable.HALF_WIDTH_K` = 5 K) the exact maps at ``n`` = 10 Chebyshev
+``2 W`` (``W`` = :attr:`ThermalMapTable.HALF_WIDTH_K` = 10 K) the exact maps at ``n`` = 10 Chebyshev
 temperatures are interpolated (barycentric formula). The map depends on ``T`` through the modes'
 frequency shift (~1 Hz/K) over one period ``T_s``: ``M ~ e^{i dw(T) t}``, ``t <= T_s``, whose Chebyshev
-coefficients on the window fall like ``(dw(W) T_s / 2)^k / k!`` with ``dw(W) T_s = 2 pi 5 Hz 2.5 ms
-= 0.08``: ten nodes leave ``~1e-20``, far below rounding (tested against exact maps: 1e-13).
+coefficients on the window fall like ``(dw(W) T_s / 2)^k / k!`` with ``dw(W) T_s = 2 pi 10 Hz 2.5 ms
+= 0.16``: ten nodes leave ``~3e-18``, far below rounding (tested against exact maps: 1e-12). The
+damping, forcing and static point move with ``T`` through the material and gas laws (powers of ``T``,
+smooth on 20 K), which the same nodes resolve alike. (The window was 10 K wide; 20 K halves the windows
+a -40..85 degC ramp builds, each 10 node models and their maps.)
 
 Noise: the noise columns ``G(T)`` interpolate like the rest, so every ``G(T)`` of the window lies in the
 span of the nodes' rows, and one orthonormal basis ``P_w`` of that span turns the noise factor
 ``L(T) = G(T) P_w`` into the same interpolation of the nodes' ``L_j``. For a changing rate the nodes
 are whole Taylor series in the rate (32 maps each), their coefficients interpolated likewise.
 
-``P_w`` is one function of the window: the nodes' exact maps at :attr:`ThermalMapTable.NOISE_GRID`
+``P_w`` is one function of the window: the exact maps of three of its nodes
+(:attr:`ThermalMapTable.NOISE_NODES`: both ends and the middle) at :attr:`ThermalMapTable.NOISE_GRID`
 rates of ``[-rho/2, rho/2]``, stacked (as :class:`~gyro_sim.emulator.axis_maps.AxisMaps` takes one
 over rates, capped at the device's noise rank; :func:`~gyro_sim.emulator.axis_maps.grid_noise_basis`).
 A held rate's factor (``G_j(Omega) P_w`` of the nodes' exact maps) and the series' (``G_{j,n} P_w``)
@@ -66,6 +70,27 @@ def _weights_many(nodes: np.ndarray, xs: np.ndarray) -> np.ndarray:
     return c / c.sum(axis=1, keepdims=True)
 
 
+_LAST_WEIGHTS: list = [None, None]  # (key, groups) of the last window_weights call
+
+
+def window_weights(Ts) -> list:
+    """``[(k, indices into Ts, weights (m, n))]``: the temperatures ``Ts`` grouped by window ``k`` with their
+    barycentric weights on its nodes. The same for every table (the nodes are a function of ``k``), so
+    the last call's answer is kept: an epoch batch asks once per axis and per kind of term."""
+    Ts = np.ascontiguousarray(Ts, dtype=float)
+    key = Ts.tobytes()
+    last = _LAST_WEIGHTS[0]
+    if last is not None and last[0] == key:
+        return last[1]
+    ks = np.floor(Ts / (2 * ThermalMapTable.HALF_WIDTH_K) + 0.5).astype(int)
+    out = []
+    for k in np.unique(ks):
+        idx = np.nonzero(ks == k)[0]
+        out.append((int(k), idx, _weights_many(ThermalMapTable.window_nodes(int(k)), Ts[idx])))
+    _LAST_WEIGHTS[0] = (key, out)
+    return out
+
+
 class _SeriesAt:
     """A :class:`~gyro_sim.emulator.period_map.RateSeries` with given coefficients (an interpolated one)."""
 
@@ -94,7 +119,7 @@ class ThermalMapTable:
         Whether the maps carry the noise columns.
     """
 
-    HALF_WIDTH_K = 5.0
+    HALF_WIDTH_K = 10.0
     NODES = 10
 
     def __init__(self, make_fn, rho_rad_s: float, noise_rank: int, noisy: bool):
@@ -104,12 +129,24 @@ class ThermalMapTable:
         self.noisy = bool(noisy)
         self._win: dict[int, dict] = {}
 
+    @classmethod
+    def window_index(cls, T: float) -> int:
+        """The window ``k`` of ``T`` (K): ``[2 W k - W, 2 W k + W)``."""
+        return int(math.floor(T / (2 * cls.HALF_WIDTH_K) + 0.5))
+
+    @classmethod
+    def window_nodes(cls, k: int) -> np.ndarray:
+        """The Chebyshev temperatures (K) of window ``k``: the same for every table."""
+        n = cls.NODES
+        return 2 * cls.HALF_WIDTH_K * k + cls.HALF_WIDTH_K * np.cos((2 * np.arange(n) + 1) * np.pi / (2 * n))
+
     def _window(self, T: float) -> dict:
-        k = int(math.floor(T / (2 * self.HALF_WIDTH_K) + 0.5))
+        return self._window_at(self.window_index(T))
+
+    def _window_at(self, k: int) -> dict:
         got = self._win.get(k)
         if got is None:
-            n = self.NODES
-            nodes = 2 * self.HALF_WIDTH_K * k + self.HALF_WIDTH_K * np.cos((2 * np.arange(n) + 1) * np.pi / (2 * n))
+            nodes = self.window_nodes(k)
             if len(self._win) > 16:
                 self._win.clear()
             made = [self.make_fn(float(t)) for t in nodes]
@@ -117,10 +154,8 @@ class ThermalMapTable:
                                   "held": {}, "series": None}
         return got
 
-    def held(self, T: float, om: float, n_det: int):
-        """``(M, L)`` at rate ``om`` and temperature ``T``: the map (rows, cols) and the noise factor
-        ``(rows_r, rank)`` (None noise-free)."""
-        win = self._window(T)
+    def _held_nodes(self, win: dict, om: float, n_det: int):
+        """The window's node maps ``(n, rows, cols)`` at rate ``om`` and their noise factors (or None), cached."""
         got = win["held"].get(om)
         if got is None:
             if len(win["held"]) > 64:
@@ -131,30 +166,27 @@ class ThermalMapTable:
                 G = real_form(maps[:, :, n_det:])  # (n, rows_r, 6 R)
                 Ls = G @ (self._window_basis(win, n_det) if abs(om) <= 0.5 * self.rho else self._basis(G))
             got = win["held"][om] = (maps, Ls)
-        maps, Ls = got
+        return got
+
+    def held(self, T: float, om: float, n_det: int):
+        """``(M, L)`` at rate ``om`` and temperature ``T``: the map (rows, cols) and the noise factor
+        ``(rows_r, rank)`` (None noise-free)."""
+        win = self._window(T)
+        maps, Ls = self._held_nodes(win, om, n_det)
         c = barycentric_weights(win["nodes"], float(T))
         M = (c @ maps.reshape(len(c), -1)).reshape(maps.shape[1:])
         return M, (None if Ls is None else (c @ Ls.reshape(len(c), -1)).reshape(Ls.shape[1:]))
 
-    def _groups(self, Ts: np.ndarray) -> dict:
-        """``{window: (indices into Ts, barycentric weights (m, n))}`` of the temperatures ``Ts``."""
-        out = {}
-        for j, T in enumerate(np.asarray(Ts, dtype=float)):
-            k = int(math.floor(T / (2 * self.HALF_WIDTH_K) + 0.5))
-            out.setdefault(k, []).append(j)
-        res = {}
-        for k, idx in out.items():
-            win = self._window(float(Ts[idx[0]]))
-            res[k] = (np.array(idx), _weights_many(win["nodes"], Ts[idx]), win)
-        return res
+    def _groups(self, Ts: np.ndarray) -> list:
+        """``[(indices into Ts, barycentric weights (m, n), window)]`` of the temperatures ``Ts``."""
+        return [(idx, c, self._window_at(k)) for k, idx, c in window_weights(Ts)]
 
     def held_many(self, Ts, om: float, n_det: int):
         """:meth:`held` at every temperature of ``Ts (m,)``: ``M (m, rows, cols)``, ``L (m, rows_r, rank)`` or None."""
         Ts = np.asarray(Ts, dtype=float)
         M = L = None
-        for idx, c, win in self._groups(Ts).values():
-            self.held(float(Ts[idx[0]]), om, n_det)  # the window's nodes at this rate
-            maps, Ls = win["held"][om]
+        for idx, c, win in self._groups(Ts):
+            maps, Ls = self._held_nodes(win, om, n_det)
             Mi = (c @ maps.reshape(len(win["nodes"]), -1)).reshape((len(idx),) + maps.shape[1:])
             if M is None:
                 M = np.empty((len(Ts),) + maps.shape[1:], dtype=complex)
@@ -168,7 +200,7 @@ class ThermalMapTable:
         """The operating point's terms (``make_fn``'s vector) at every temperature of ``Ts``: ``(m, k)``."""
         Ts = np.asarray(Ts, dtype=float)
         out = None
-        for idx, c, win in self._groups(Ts).values():
+        for idx, c, win in self._groups(Ts):
             v = c @ win["terms"]
             if out is None:
                 out = np.empty((len(Ts), v.shape[1]))
@@ -188,6 +220,11 @@ class ThermalMapTable:
     #: the window's covariance is reproduced to ~4e-10 of ``sigma_i sigma_j``, set by the rank cap (5 or 11
     #: rates: the same)
     NOISE_GRID = 3
+    #: the nodes whose exact maps at those rates fix the basis: the window's two end nodes and a middle one
+    #: (module docstring). Its span is the rank-capped span of all ten nodes' to the same ~4e-10 (the
+    #: noise rows move smoothly with ``T``); 3 nodes instead of 10 make a window's basis cost 9 exact maps,
+    #: not 30, which was a tenth of an all-effects run over a temperature ramp
+    NOISE_NODES = (0, 4, 9)
 
     def _window_basis(self, win: dict, n_det: int) -> np.ndarray:
         """``P_w (6 R, rank)`` of a window (module docstring), cached: one function of its nodes."""
@@ -195,7 +232,8 @@ class ThermalMapTable:
         P = win.get(key)
         if P is None:
             grid = np.linspace(-0.5 * self.rho, 0.5 * self.rho, self.NOISE_GRID)  # the middle rate is 0
-            G = np.stack([real_form(fn(grid)[:, :, n_det:]) for fn in win["fns"]])  # (n, grid, rows_r, 6 R)
+            fns = [win["fns"][j] for j in self.NOISE_NODES]
+            G = np.stack([real_form(fn(grid)[:, :, n_det:]) for fn in fns])  # (nodes, grid, rows_r, 6 R)
             P = win[key] = grid_noise_basis(G, G[0, self.NOISE_GRID // 2], self.rank)
         return P
 

@@ -51,20 +51,25 @@ def test_fast_map_equals_todays_map(emu, case):
 
 
 def test_thermal_map_table_interpolates_exact_maps():
-    """A temperature window's interpolated maps (10 Chebyshev nodes on 10 K) against the exact map at
-    random temperatures: every entry to 1e-12 (row and column scaled), noise factor included (its
-    covariance against the exact map's noise columns to the basis floor)."""
+    """A temperature window's interpolated maps (10 Chebyshev nodes on 20 K) against the exact map at
+    random temperatures: every entry to 1e-12 (row and column scaled), noise factor included: its
+    covariance against the exact map's noise columns to 1e-9 of ``sigma_i sigma_j`` (the basis floor,
+    :attr:`~gyro_sim.emulator.axis_maps.AxisMaps.NOISE_REL_FLOOR`) at rates on and off the basis' grid,
+    though the window's basis comes from three of its ten nodes (``ThermalMapTable.NOISE_NODES``)."""
     from gyro_sim.emulator.axis_maps import real_form
     from gyro_sim.emulator.thermal_maps import ThermalMapTable
 
     emu = GyroEmulator(EmulatorConfig.make(n_axes=1, feedthrough_capacitance_f=1e-15), seed=0, _calibrate=False)
     real = emu._real
     tab = ThermalMapTable(lambda T: real._axis_map_fn(0, T, np.zeros(2), True), 140.0, 36, True)
-    for T in (300.2, 303.7, 296.1):
-        want = real._axis_map_fn(0, T, np.zeros(2), True)[0](np.array([0.4]))[0]
-        got, L = tab.held(T, 0.4, N_FIXED)
-        assert _rel(got[None], want[None]) < 1e-12
-        G = real_form(want[:, N_FIXED:])
-        S = G @ G.T
-        d = np.sqrt(np.diag(S))
-        assert np.max(np.abs(L @ L.T - S) / np.outer(d, d)) < 1e-8
+    assert tab.NOISE_NODES == (0, 4, 9)
+    assert tab.HALF_WIDTH_K == 10.0
+    for T in (300.2, 303.7, 296.1, 290.01, 309.99):
+        for om in (0.4, -7.0, 0.987 * 70.0):
+            want = real._axis_map_fn(0, T, np.zeros(2), True)[0](np.array([om]))[0]
+            got, L = tab.held(T, om, N_FIXED)
+            assert _rel(got[None], want[None]) < 1e-12
+            G = real_form(want[:, N_FIXED:])
+            S = G @ G.T
+            d = np.sqrt(np.diag(S))
+            assert np.max(np.abs(L @ L.T - S) / np.outer(d, d)) < 1e-9, (T, om)
