@@ -22,6 +22,7 @@ objects (~6x that in Python memory): a node records for days.
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from typing import IO, Any, Sequence
 
@@ -52,6 +53,22 @@ except ImportError:  # pragma: no cover
     _lz4 = None
 
 __all__ = ["ChunkedWriter", "COMPRESSIONS", "MAGIC"]
+
+_LOCAL = threading.local()
+
+
+def _zstd_compressor():
+    """This thread's ``zstandard.ZstdCompressor`` (level 3, as ``zstandard.compress``: the same bytes).
+
+    ``zstandard.compress`` builds a compressor, and with it a compression context, for every call
+    (its own docstring advises against that in a loop); a live node's writer compresses 2-3 chunks a
+    second for days. One compressor per thread (a compressor is not thread-safe) allocates its
+    context once."""
+    zc = getattr(_LOCAL, "zstd", None)
+    if zc is None:
+        zc = _LOCAL.zstd = _zstd.ZstdCompressor(level=3)
+    return zc
+
 
 #: chunk compressions
 COMPRESSIONS = ("zstd", "lz4", "none")
@@ -240,7 +257,7 @@ class ChunkedWriter:
 
     def _compress(self, data: bytes) -> tuple[bytes, str]:
         if self._compression == "zstd":
-            return _zstd.compress(data), "zstd"
+            return _zstd_compressor().compress(data), "zstd"
         if self._compression == "lz4":
             return _lz4.compress(data), "lz4"
         return data, ""
