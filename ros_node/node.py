@@ -63,6 +63,8 @@ Three threads, none of which waits for another's work:
 * the **recorder** (with ``record``) drains a bounded queue into the MCAP file
   (:mod:`ros_node.record_queue`): a slow or failing disk never delays a tick; an overflow drops
   recorded messages (counted), never ``/imu`` samples.
+  Before any thread starts, ``main`` sets two glibc malloc options (:mod:`ros_node.heap`): what
+  these threads allocate and free on each other's behalf then grows the heap a third as fast.
 
 ``_lock`` is held by a tick while it runs and, briefly, by a parameter change (to swap in the
 emulator it built outside the lock), by the lifecycle transitions and by /diagnostics (to read
@@ -111,6 +113,7 @@ from ros_node.accel import NodeAccelerometer, accel_base, publish_with_accel
 from ros_node.diagnostics import DiagnosticsMixin
 from ros_node.diagnostics import stamp_ns as _stamp_ns
 from ros_node.environment import NodeEnvironment
+from ros_node.heap import tune_heap
 from ros_node.input_stream import InputStream
 from ros_node.lockstep import InputAck
 from ros_node.pacer import PacerMixin
@@ -624,6 +627,7 @@ def _wants_lifecycle() -> bool:
 def main(args=None) -> int:
     # the pacer thread must get the GIL back quickly while callbacks run (default 5 ms)
     sys.setswitchinterval(0.0002)
+    tune_heap()  # before any thread: two malloc settings that keep a recording node flat (ros_node.heap)
     captured, failure = _quiet_fd2(lambda: rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO))
     if failure is not None:  # e.g. a missing or malformed --params-file: rcl refuses to start
         print(f"gyro-sim node: error: {_rcl_init_reason(failure)}", file=sys.stderr)
