@@ -89,9 +89,11 @@ def test_nan_inf_out_of_order_and_flood(ros):
     (p0, s0), (p1, s1) = published(d_before), published(diags[-1])
     assert (p1 - p0) >= 0.95 * rate_hz * (s1 - s0) / _NS, (p1 - p0, (s1 - s0) / _NS, rt)
     assert int(rt["dropped samples"]) == 0, rt  # never had to skip ahead
-    # and kept up: its lag stayed under half the catch-up limit (max_catchup_s, 0.5 s, beyond which it would
-    # skip ahead and drop samples); a 2-core CI machine saw 0.21 s once under the 10 kHz flood
-    assert float(rt["max lag in window [s]"]) < 0.25, rt
+    # and kept up: its lag stayed under the catch-up limit (max_catchup_s, 0.5 s, beyond which it would skip
+    # ahead and drop samples). The flood (25x the output rate, this process saturating the other core)
+    # starves the pacer of the GIL for a while: six runs on a 2-core machine gave 0.01-0.36 s (a clean-clone
+    # suite 0.36 s), so half the limit, the bound before, was not a property of the node
+    assert float(rt["max lag in window [s]"]) < 0.5, rt
     # on the wire: best effort, and this process saturates a core with the flood while its
     # DDS threads receive, so some /imu samples may be lost here, not in the node
     assert during >= 0.5 * expected, (during, expected, rt)
