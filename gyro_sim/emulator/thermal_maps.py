@@ -70,7 +70,7 @@ def _weights_many(nodes: np.ndarray, xs: np.ndarray) -> np.ndarray:
     return c / c.sum(axis=1, keepdims=True)
 
 
-_LAST_WEIGHTS: list = [None, None]  # (key, groups) of the last window_weights call
+_LAST_WEIGHTS: list = [None]  # (key, groups) of the last window_weights call
 
 
 def window_weights(Ts) -> list:
@@ -82,7 +82,7 @@ def window_weights(Ts) -> list:
     last = _LAST_WEIGHTS[0]
     if last is not None and last[0] == key:
         return last[1]
-    ks = np.floor(Ts / (2 * ThermalMapTable.HALF_WIDTH_K) + 0.5).astype(int)
+    ks = np.floor(Ts / (2 * ThermalMapTable.HALF_WIDTH_K) + 0.5).astype(int)  # window_index, vectorised
     out = []
     for k in np.unique(ks):
         idx = np.nonzero(ks == k)[0]
@@ -239,8 +239,7 @@ class ThermalMapTable:
 
     def has_series(self, T: float) -> bool:
         """Whether the window of ``T`` has its Taylor series already (then a new rate costs a sum)."""
-        k = int(math.floor(T / (2 * self.HALF_WIDTH_K) + 0.5))
-        win = self._win.get(k)
+        win = self._win.get(self.window_index(T))
         return win is not None and win["series"] is not None
 
     def series(self, T: float, n_det: int):
