@@ -44,6 +44,9 @@ import math
 
 import numpy as np
 
+from gyro_sim.emulator.axis_maps import AxisMaps
+from gyro_sim.emulator.closed_loop_noise import eigen_factor, noise_basis, noise_rank, reach_rad_s
+
 __all__ = ["run_two_pass"]
 
 #: periods per block of the readout GEMM (bounds its temporaries)
@@ -54,19 +57,26 @@ class SpeculationAbort(Exception):
     """A scheduled batch met a period outside its series' reach (the caller runs it window by window)."""
 
 
-def _stacks(ser, n1: int, n2: int, cols: int):
+def _stacks(ser, n1: int, n2: int, cols: int, r=None):
     """A series' coefficient stacks for ``(n1, n2)`` terms and the first ``cols`` input columns, cached on
     it: the real state rows split by input, ``(6, n1 n2 4)`` for the state and drive phasor and
-    ``(cols - 6, n1 n2 4)`` for the rest, and the readout rows as interleaved real ``(cols, 2 n1 n2 rr)``."""
+    ``(cols - 6, n1 n2 4)`` for the rest, and the readout rows as interleaved real ``(cols, 2 n1 n2 rr)``.
+    ``r``: the noise columns on the series' basis of ``r`` directions (:mod:`gyro_sim.emulator.closed_loop_noise`;
+    ``cols = n_det + r``), None: as they are."""
     cache = ser.__dict__.setdefault("_two_pass", {})
-    got = cache.get((n1, n2, cols))
+    got = cache.get((n1, n2, cols, r))
     if got is None:
-        c = ser.coef[:n1, :n2, :, :cols]  # (n1, n2, rows, cols)
+        if r is None:
+            c = ser.coef[:n1, :n2, :, :cols]  # (n1, n2, rows, cols)
+        else:
+            nd = cols - r
+            c = np.concatenate([ser.coef[:n1, :n2, :, :nd],
+                                ser.coef[:n1, :n2, :, nd:] @ noise_basis(ser, nd, r)], axis=3)
         if c.shape[0] < n1:  # a held rate's series: no rate powers beyond the 0th (used at that rate only)
             c = np.concatenate([c, np.zeros((n1 - c.shape[0],) + c.shape[1:], dtype=c.dtype)])
         st = np.moveaxis(c[:, :, :4].real, 3, 0).reshape(cols, -1)  # (cols, n1 n2 4)
         rd = np.ascontiguousarray(np.moveaxis(c[:, :, 4:], 3, 0)).reshape(cols, -1)  # (cols, n1 n2 rr)
-        got = cache[(n1, n2, cols)] = (np.ascontiguousarray(st[:6]), np.ascontiguousarray(st[6:]), rd.view(float))
+        got = cache[(n1, n2, cols, r)] = (np.ascontiguousarray(st[:6]), np.ascontiguousarray(st[6:]), rd.view(float))
     return got
 
 
@@ -77,26 +87,29 @@ class _Segment:
         self.start, self.stop, self.series = start, stop, list(series)
         self.w0 = np.array([x.w0 for x in self.series])
 
-    def setup(self, omega, n1: int, n2: int, bound, cols: int) -> None:
+    def setup(self, omega, n1: int, n2: int, bound, cols: int, r=None) -> None:
         seg = omega[self.start:self.stop]
-        self.stacks = [_stacks(x, n1, n2, cols) for x in self.series]
+        self.stacks = [_stacks(x, n1, n2, cols, r) for x in self.series]
+        self.key = (n1, n2, cols, r)
         self.c6 = np.stack([np.ascontiguousarray(x[0].T) for x in self.stacks])  # (a, n1 n2 4, 6)
         ok = np.all(np.abs(seg) <= np.array([x.max_rate_rad_s for x in self.series]), axis=1)
         for i, x in enumerate(self.series):  # a held rate's series serves that rate only
             if getattr(x, "held_om", None) is not None:
                 ok &= seg[:, i] == x.held_om
         self.fast_ok = ok
-        self.b_lo, self.b_hi = (self.w0 - bound).tolist(), (self.w0 + bound).tolist()
+        self.b_lo, self.b_hi = self.w0 - bound, self.w0 + bound
 
 
-def _terms(segs, om_abs: np.ndarray, w: np.ndarray):
+def _terms(segs, om_abs: np.ndarray, w: np.ndarray, reduced: bool = False):
     """``(n1, n2, bound)`` for the batch: the series' terms at ``|Omega|`` max and the frequency bound ``b``
-    (per axis, from the first segment's centres)."""
+    (per axis, from the first segment's centres; ``reduced``: within the noise basis' reach too)."""
     n1 = n2 = 1
     bound = np.empty(len(w))
     for i, ser in enumerate(segs[0].series):
         d_abs = max(abs(w[i] - sg.w0[i]) for sg in segs)
         bound[i] = min(ser.max_dw_rad_s, max(2.0 * d_abs, 0.02 * ser.max_dw_rad_s))
+        if reduced:
+            bound[i] = min([bound[i]] + [reach_rad_s(sg.series[i]) for sg in segs])
     for sg in segs:
         for i, ser in enumerate(sg.series):
             t1, t2 = ser.terms(float(om_abs[i]), float(bound[i]))
@@ -132,16 +145,20 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     segs = [_Segment(st, (sched[j + 1][0] if j + 1 < len(sched) else n), sr) for j, (st, sr) in enumerate(sched)]
     noise = integ.noisy or integ._xi_source is not None
     cols = segs[0].series[0].coef.shape[3] if noise else integ.n_det
-    n1, n2, bound = _terms(segs, np.abs(omega).max(axis=0), integ.w)
+    r = None  # the noise on each point's fixed basis of r directions (closed_loop_noise); given phasors: as they are
+    if noise and integ._xi_source is None:
+        r = max(noise_rank(x, integ.n_det) for sg in segs for x in sg.series)
+        cols = integ.n_det + r
+    n1, n2, bound = _terms(segs, np.abs(omega).max(axis=0), integ.w, r is not None)
     for sg in segs:
-        sg.setup(omega, n1, n2, bound, cols)
+        sg.setup(omega, n1, n2, bound, cols, r)
     U = _inputs(integ, omega, extra, cols)
     Z = np.empty((n, a, n1 * n2))
     th0 = np.empty((n, a))
     R = np.empty((n, a, segs[0].series[0].coef.shape[2] - 4), dtype=complex)
     slow = np.zeros(n, dtype=bool)
-    out = _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, schedule is not None)
-    _readout_pass(U, Z, th0, R, slow, segs, n1, n2, omega)
+    out = _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, schedule is not None, r)
+    _readout_pass(U, Z, th0, R, slow, segs, n1, n2, omega, out[2], integ.n_det)
     nn = integ.n_iir
     v = R[:, :, :nn + 1].copy()
     v[0] += integ.tail
@@ -151,10 +168,13 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     return (bb,) + out
 
 
-def _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, abort):
-    """Pass 1 (module docstring): the state and the drive loops, period by period; the inputs known up
-    front (constant forces, tone, noise) through the state rows per block of periods as one GEMM, the
-    drive loops' scalar rules per axis in floats."""
+def _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, abort, r=None):
+    """Pass 1 (module docstring): the state and the drive loops, period by period, in the compiled kernel
+    (:mod:`gyro_sim.emulator.drive_kernel`) block by block; the inputs known up front (constant forces, tone,
+    noise) through the state rows per block of periods as one GEMM; a period outside the series' reach here,
+    with its full map."""
+    from gyro_sim.emulator.drive_kernel import drive_loops, state_block  # numba: only with a closed loop
+
     n, a = omega.shape
     pre_buf = np.empty((a, min(n, READOUT_BLOCK), n1 * n2 * 4))
     s_end = np.empty((n, a, 4))
@@ -162,110 +182,166 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, abort):
     w_used = np.empty((n, a))
     err_amp = np.empty((n, 2, a))
     lp = integ.loop
-    target, agc, T = float(lp["target_m"]), float(lp["agc_gain"]), integ.T_s
-    w_start, k_pll = np.broadcast_to(lp["w_start"], (a,)).tolist(), np.broadcast_to(lp["k_pll"], (a,)).tolist()
-    om_pw = omega[:, :, None, None] ** np.arange(n1)[:, None]  # (n, a, n1, 1)
+    target, agc, T = float(lp["target_m"]), float(lp["agc_gain"]), float(integ.T_s)
+    w_start = np.ascontiguousarray(np.broadcast_to(lp["w_start"], (a,)), dtype=float)
+    k_pll = np.ascontiguousarray(np.broadcast_to(lp["k_pll"], (a,)), dtype=float)
     prev = np.concatenate([integ.omega_prev[None], omega[:-1]])
     kick = np.any(omega != prev, axis=1)
-    m_pw = np.arange(n2)
-    s = integ.s.copy()
-    th, wl, f0, pint = integ.theta.tolist(), integ.w.tolist(), integ.f0.tolist(), integ.pll_int.tolist()
-    two_pi, cos, sin, hypot, atan2 = 2 * math.pi, math.cos, math.sin, math.hypot, math.atan2
-    ax = range(a)
-    nxt, b0, sg = 0, 0, segs[0]
-    for k in range(n):
-        if k == nxt:  # a new block: within one segment and READOUT_BLOCK periods
-            sg = next(x for x in segs if x.start <= k < x.stop)
-            b0, nxt = k, min(k + READOUT_BLOCK, sg.stop)
-            held = bool(np.all(omega[k:nxt] == omega[k]))
-            c6, pre, nz = _block_terms(sg.stacks, sg.c6, pre_buf, U[k:nxt], omega[k], held, n1, n2)
-            w0, b_lo, b_hi, fast_ok = sg.w0, sg.b_lo, sg.b_hi, sg.fast_ok[k - sg.start:nxt - sg.start]
-        j = k - b0
-        if kick[k]:
-            s[:, 2:4] += (omega[k] - prev[k])[:, None] * np.einsum("aij,aj->ai", integ._euler, s[:, :2] + integ._xs)
-        u = U[k]
-        u[:, :4] = s
-        u[:, 4:6] = [(f0[i] * cos(th[i]), f0[i] * sin(th[i])) for i in ax]
-        th0[k] = th
-        w_used[k] = wl
-        if fast_ok[j] and all(b_lo[i] <= wl[i] <= b_hi[i] for i in ax):
-            z = Z[k]
-            if held:  # the rate's powers are in the block's coefficients: z = d^m
-                np.power((w_used[k] - w0)[:, None], m_pw, out=z[:, :n2])
-                zz = z[:, None, :n2]
-            else:
-                np.multiply(om_pw[k], (w_used[k] - w0)[:, None, None] ** m_pw, out=z.reshape(a, n1, n2))
-                zz = z[:, None, :]
-            q = np.matmul(c6, u[:, :6, None]).reshape(a, nz, 4)
-            q += pre[:, j].reshape(a, nz, 4)
-            s = np.matmul(zz, q)[:, 0]
-        elif abort:
-            raise SpeculationAbort(k)
-        else:  # the full map of the period, its readout rows at once
-            slow[k] = True
-            y = np.stack([integ._map(i, float(omega[k, i]), wl[i])[:, :cols] @ u[i] for i in ax])
-            R[k] = y[:, 4:] * np.exp(-1j * th0[k])[:, None]
-            s = np.ascontiguousarray(y[:, :4].real)
-        s_end[k] = s
-        sl = s.tolist()
-        for i in ax:  # the drive loops, as the carrier path: PLL on the phase, AGC on the amplitude
-            wi = wl[i]
-            t = (th[i] + wi * T) % two_pi
-            c, sn, v = cos(t), sin(t), sl[i][2] / wi
-            re, im = sl[i][0] * c - v * sn, -sl[i][0] * sn - v * c  # env = (q - i q'/w) e^{-i theta}
-            amp, e = hypot(re, im), atan2(re, -im)  # |env|, arg(i env)
-            th[i] = t
-            pint[i] += e * T
-            wl[i] = w_start[i] + k_pll[i] * pint[i]
-            f0[i] = max(f0[i] * (1.0 + agc * (target - amp) / target), 0.0)
-            err_amp[k, 0, i], err_amp[k, 1, i] = e, amp
-        th_end[k] = th
-    integ.s, integ.theta, integ.w, integ.f0, integ.pll_int = s, np.array(th), np.array(wl), np.array(f0), np.array(pint)
+    omega = np.ascontiguousarray(omega, dtype=float)
+    euler, xs = np.ascontiguousarray(integ._euler), np.ascontiguousarray(integ._xs, dtype=float)
+    s = np.array(integ.s, dtype=float)
+    th, wl = np.array(integ.theta, dtype=float), np.array(integ.w, dtype=float)
+    f0, pint = np.array(integ.f0, dtype=float), np.array(integ.pll_int, dtype=float)
+    loop_args = (T, w_start, k_pll, target, agc)
+    k = 0
+    while k < n:  # a block: within one segment and READOUT_BLOCK periods
+        sg = next(x for x in segs if x.start <= k < x.stop)
+        b0, nxt = k, min(k + READOUT_BLOCK, sg.stop)
+        held = bool(np.all(omega[k:nxt] == omega[k]))
+        c6, pre, _ = _block_terms(sg, pre_buf, U[k:nxt], omega[k], held, n1, n2)
+        bounds = (sg.b_lo, sg.b_hi, sg.fast_ok[b0 - sg.start:nxt - sg.start])
+        while k < nxt:
+            k = state_block(k, nxt, b0, held, n1, n2, omega, prev, kick, euler, xs, c6, pre, sg.w0, *bounds,
+                            U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end, err_amp, *loop_args)
+            if k == nxt:
+                break
+            if abort:
+                raise SpeculationAbort(k)
+            _full_map_period(integ, k, omega, prev, kick, U, th0, w_used, R, slow, s, th, wl, f0, cols, r)
+            s_end[k] = s
+            drive_loops(k, s, th, wl, f0, pint, th_end, err_amp, *loop_args)
+            k += 1
+    integ.s, integ.theta, integ.w, integ.f0, integ.pll_int = s, th, wl, f0, pint
     integ.omega_prev = omega[-1].copy()
     locked = ((np.abs(err_amp[:, 0]) < lp["lock_phase_rad"])
               & (np.abs(err_amp[:, 1] / target - 1) < lp["lock_amplitude_fraction"]))
     return s_end, th_end, w_used, locked
 
 
-def _block_terms(stacks, c6_full, pre_buf, U_blk, om, held: bool, n1: int, n2: int):
+def _full_map_period(integ, k, omega, prev, kick, U, th0, w_used, R, slow, s, th, wl, f0, cols, r=None) -> None:
+    """Period ``k`` outside the series' reach (the start-up's pull-in, a re-tuned drive): its full map (the
+    series at its own terms, or the exact map) and its readout rows at once; ``s`` updated in place. ``r``:
+    the noise drawn as ``r`` normals, through the period's own eigen factor
+    (:func:`~gyro_sim.emulator.closed_loop_noise.eigen_factor`)."""
+    if kick[k]:
+        s[:, 2:4] += (omega[k] - prev[k])[:, None] * np.einsum("aij,aj->ai", integ._euler, s[:, :2] + integ._xs)
+    u = U[k]
+    u[:, :4] = s
+    u[:, 4], u[:, 5] = f0 * np.cos(th), f0 * np.sin(th)
+    th0[k] = th
+    w_used[k] = wl
+    slow[k] = True
+    if r is None:
+        y = np.stack([integ._map(i, float(omega[k, i]), float(wl[i]))[:, :cols] @ u[i] for i in range(len(wl))])
+    else:
+        nd, y = cols - r, np.empty((len(wl), R.shape[2] + 4), dtype=complex)
+        for i in range(len(wl)):
+            M = integ._map(i, float(omega[k, i]), float(wl[i]))
+            ln = eigen_factor(M[:, nd:], r) @ u[i, nd:]  # real form: s, Re(rows), Im(rows)
+            rr = M.shape[0] - 4
+            y[i] = M[:, :nd] @ u[i, :nd]
+            y[i, :4] += ln[:4]
+            y[i, 4:] += ln[4:4 + rr] + 1j * ln[4 + rr:]
+    R[k] = y[:, 4:] * np.exp(-1j * th0[k])[:, None]
+    s[:] = y[:, :4].real
+
+
+def _held(ser, key, om: float, build):
+    """``build()`` cached on the series for ``key`` at the held rate ``om`` (a few rates kept)."""
+    cache = ser.__dict__.setdefault("_held_terms", {})
+    got = cache.get((key, om))
+    if got is None:
+        if len(cache) > 32:
+            cache.clear()
+        got = cache[(key, om)] = build()
+    return got
+
+
+def _block_terms(sg, pre_buf, U_blk, om, held: bool, n1: int, n2: int):
     """A block's state-row terms: the phasor/state coefficients ``c6 (a, nz 4, 6)``, the known inputs'
     share ``pre (a, m, nz 4)`` and ``nz`` (``n2`` with the rate held through the block: its powers
-    summed into the coefficients, else ``n1 n2``)."""
+    summed into the coefficients once per rate, else ``n1 n2``)."""
     a, m = U_blk.shape[1], U_blk.shape[0]
     if not held:
         for i in range(a):
-            np.matmul(U_blk[:, i, 6:], stacks[i][1], out=pre_buf[i, :m])
-        return c6_full, pre_buf, n1 * n2
+            np.matmul(U_blk[:, i, 6:], sg.stacks[i][1], out=pre_buf[i, :m])
+        return sg.c6, pre_buf, n1 * n2
     c6 = np.empty((a, n2 * 4, 6))
     pre = pre_buf.reshape(-1)[:a * pre_buf.shape[1] * n2 * 4].reshape(a, pre_buf.shape[1], n2 * 4)
     for i in range(a):
-        p = float(om[i]) ** np.arange(n1)
-        c6[i] = np.tensordot(p, c6_full[i].reshape(n1, n2 * 4, 6), axes=1)
-        st = np.tensordot(p, stacks[i][1].reshape(-1, n1, n2 * 4), axes=([0], [1]))
+        def build(i=i):
+            p = float(om[i]) ** np.arange(n1)
+            return (np.tensordot(p, sg.c6[i].reshape(n1, n2 * 4, 6), axes=1),
+                    np.tensordot(p, sg.stacks[i][1].reshape(-1, n1, n2 * 4), axes=([0], [1])))
+        c6[i], st = _held(sg.series[i], ("state",) + sg.key, float(om[i]), build)
         np.matmul(U_blk[:, i, 6:], st, out=pre[i, :m])
     return c6, pre, n2
 
 
-def _readout_pass(U, Z, th0, R, slow, segs, n1: int, n2: int, omega):
-    """Pass 2 (module docstring): the readout rows of the series periods, one GEMM per block, segment and
-    axis (a rate held through the block: the coefficients summed over its powers first, ``n2`` terms)."""
+#: truncation of the noise columns' series in the readout pass, relative (the open-loop noise series' rule,
+#: :attr:`~gyro_sim.emulator.axis_maps.AxisMaps.NOISE_SERIES_TOL`: within the basis' own 1e-9 of the covariance)
+NOISE_SERIES_TOL = AxisMaps.NOISE_SERIES_TOL
+
+
+def _readout_matrices(sg, i: int, om, terms, nd: int, n1: int, n2: int, rr: int):
+    """Axis ``i``'s readout rows as two real matrices, ``(nd, T_d 2 rr)`` for the deterministic input columns
+    and ``(cols - nd, T_n 2 rr)`` for the noise, over the terms ``t1d x t2d`` and ``t1n x t2n`` (``terms``;
+    ``T = t1 t2``); at the held rate ``om`` the rate's ``n1`` powers summed in (``T = t2``), else ``om``
+    None. Cached on the series."""
+    t1d, t2d, t1n, t2n = terms
+
+    def build():
+        rdc = sg.stacks[i][2].view(complex).reshape(-1, n1, n2, rr)  # (cols, n1, n2, rr)
+        if om is not None:
+            h = np.tensordot(float(om) ** np.arange(n1), rdc, axes=([0], [1]))  # (cols, n2, rr)
+            parts = (h[:nd, :t2d], h[nd:, :t2n])
+        else:
+            parts = (rdc[:nd, :t1d, :t2d], rdc[nd:, :t1n, :t2n])
+        return tuple(np.ascontiguousarray(x).view(float).reshape(x.shape[0], 2 * math.prod(x.shape[1:])) for x in parts)
+    return _held(sg.series[i], ("readout", terms) + sg.key, None if om is None else float(om), build)
+
+
+def _readout_pass(U, Z, th0, R, slow, segs, n1: int, n2: int, omega, w_used, nd: int):
+    """Pass 2 (module docstring): the readout rows of the series periods, per block and segment: for the axes
+    that share a series, a rate and terms at once, ``P = u @ C`` (the deterministic and the noise columns
+    apart, :func:`_readout_matrices`; a rate held through the block: its powers summed first), then
+    ``y_k = z_k . P_k``. The terms are the series' own rule at the segment's largest ``|Omega|`` and ``|d|``
+    (``Z`` holds all ``n1 n2``; not the state pass' bound), to 1e-16 for the deterministic columns and to
+    :data:`NOISE_SERIES_TOL` for the noise."""
     rr = R.shape[2]
+    noisy = U.shape[2] > nd
     for sg in segs:
         fast = sg.start + np.nonzero(~slow[sg.start:sg.stop])[0]
+        if not len(fast):
+            continue
+        om_abs = np.abs(omega[fast]).max(axis=0)
+        d_abs = np.abs(w_used[fast] - sg.w0).max(axis=0)
+        terms = []
+        for i, ser in enumerate(sg.series):
+            t1d, t2d = ser.terms(float(om_abs[i]), float(d_abs[i]))
+            t1n, t2n = ser.terms(float(om_abs[i]), float(d_abs[i]), tol=NOISE_SERIES_TOL) if noisy else (1, 1)
+            terms.append((min(t1d, n1), min(t2d, n2), min(t1n, n1), min(t2n, n2)))
         for b0 in range(0, len(fast), READOUT_BLOCK):
             idx = fast[b0:b0 + READOUT_BLOCK]
             m = len(idx)
+            sel = slice(int(idx[0]), int(idx[-1]) + 1) if idx[-1] - idx[0] == m - 1 else idx
+            groups = {}
             for i in range(U.shape[1]):
-                rd = sg.stacks[i][2]  # (cols, 2 n1 n2 rr)
-                om = omega[idx, i]
-                if np.all(om == om[0]):
-                    rd = np.tensordot(float(om[0]) ** np.arange(n1), rd.reshape(-1, n1, 2 * n2 * rr), axes=([0], [1]))
-                    P = (U[idx, i, :] @ rd).view(complex).reshape(m, n2, rr)
-                    y = np.matmul(Z[idx, i, :n2][:, None, :], P)[:, 0]  # z[0, m] = d^m
-                else:
-                    P = (U[idx, i, :] @ rd).view(complex).reshape(m, n1 * n2, rr)
-                    y = np.matmul(Z[idx, i][:, None, :], P)[:, 0]
-                R[idx, i] = y * np.exp(-1j * th0[idx, i])[:, None]
+                om = omega[sel, i]
+                om0 = float(om[0]) if np.all(om == om[0]) else None
+                groups.setdefault((id(sg.series[i]), om0, terms[i]), []).append(i)
+            for (_, om0, tm), ax in groups.items():
+                t1d, t2d, t1n, t2n = tm
+                g = len(ax)
+                cd, cn = _readout_matrices(sg, ax[0], om0, tm, nd, n1, n2, rr)
+                u = U[sel][:, ax].reshape(m * g, -1)
+                z = Z[sel][:, ax].reshape(m * g, n1, n2)
+                zd = z[:, 0, :t2d] if om0 is not None else z[:, :t1d, :t2d].reshape(m * g, -1)
+                y = np.matmul(zd[:, None], (u[:, :nd] @ cd).reshape(m * g, zd.shape[1], 2 * rr))[:, 0]
+                if noisy:
+                    zn = z[:, 0, :t2n] if om0 is not None else z[:, :t1n, :t2n].reshape(m * g, -1)
+                    y += np.matmul(zn[:, None], (u[:, nd:] @ cn).reshape(m * g, zn.shape[1], 2 * rr))[:, 0]
+                R[sel, ax] = y.view(complex).reshape(m, g, rr) * np.exp(-1j * th0[sel][:, ax])[:, :, None]
 
 
 def model_key(model, *extra) -> bytes:

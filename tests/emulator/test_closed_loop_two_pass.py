@@ -19,14 +19,24 @@ SKEW = DeviceParams(cross_section_skew_rad=math.radians(0.01))
 
 
 def test_two_pass_equals_the_one_pass_stepping():
-    """A skewed device with the PLL drive: the two-pass stepping (closed_loop_fast) and the one-pass one give the
-    same outputs to 1e-12 of full scale (the order of the sums; measured ~6e-14) from the same noise stream,
-    through the start-up pull-in (full maps), a held rate (its powers summed first) and a changing one (the
-    noise-free real device's closed-loop runs go through it in the carrier-agreement tests)."""
+    """A skewed device with the PLL drive: the two-pass stepping (closed_loop_fast, its state pass compiled) and
+    the one-pass one give the same outputs to 1e-12 of full scale (the order of the sums; measured ~6e-14) from
+    the same noise phasors (given to both: from a generator each draws its own basis' normals, below), through
+    the start-up pull-in (full maps), a held rate (its powers summed first) and a changing one (the noise-free
+    real device's closed-loop runs go through it in the carrier-agreement tests)."""
+    xi = np.random.default_rng(11).standard_normal((3, 360, 6 * 16))
+
     def make(two_pass):
         e = GyroEmulator(EmulatorConfig.make(n_axes=3, device=SKEW, drive_mode="closed_loop"), seed=5,
                          _calibrate=False)
         e._out_int.two_pass = two_pass
+        assert e._out_int.series[0].coef.shape[3] - e._out_int.n_det == xi.shape[2]
+        pos = [0]
+
+        def source(m):
+            pos[0] += m
+            return xi[:, pos[0] - m:pos[0]]
+        e._out_int._xi_source = source
         return e
 
     a, b = make(True), make(False)
@@ -34,9 +44,47 @@ def test_two_pass_equals_the_one_pass_stepping():
     w = np.stack([np.where(t < 0.5, 0.5, 2.0 * np.sin(2 * np.pi * 3 * t)), np.full_like(t, -0.7), np.zeros_like(t)], 1)
     for part in (slice(0, 5), slice(5, 200), slice(200, 360)):
         oa, ob = a.run(w[part]), b.run(w[part])
+        assert np.std(oa.rate_i_rad_s) > 0.05  # the noise is there
         for f in ("rate_i_rad_s", "quadrature_rad_s"):
             assert np.max(np.abs(getattr(oa, f) - getattr(ob, f))) < 1e-12 * FS, (part, f)
         np.testing.assert_allclose(oa.drive_amplitude_m, ob.drive_amplitude_m, rtol=1e-12)
+
+
+def test_noise_on_the_fixed_basis_keeps_the_covariance():
+    """The two-pass stepping draws ``r`` normals per period on each point's fixed basis (closed_loop_noise), not
+    ``6 R``: at random rates over the series' reach and NCO offsets over the basis' reach (twice its box and more),
+    ``L L^T`` with ``L = G P`` equals the exact map's ``G G^T`` within 1e-9 of ``sigma_i sigma_j`` (the floor
+    of the open-loop basis; measured 6e-11 at the reach's edge), with fewer than half the normals; a period
+    beyond takes its own eigen factor, exact to rounding (1e-12). Checked to fail with the basis' box shrunk to
+    a point (the rate reach alone: 5.7e-7 at 12 rad/s)."""
+    from gyro_sim.emulator.axis_maps import real_form
+    from gyro_sim.emulator.closed_loop_noise import eigen_factor, noise_basis, noise_rank, reach_rad_s
+
+    e = GyroEmulator(EmulatorConfig.make(n_axes=1, device=SKEW, drive_mode="closed_loop"), seed=1, _calibrate=False)
+    it = e._out_int
+    ser, nd = it.series[0], it.n_det
+    r = noise_rank(ser, nd)
+    assert 16 <= r <= (ser.coef.shape[3] - nd) // 2
+    P = noise_basis(ser, nd, r)
+    np.testing.assert_allclose(P.T @ P, np.eye(r), atol=1e-12)
+    reach = 0.08 * ser.max_dw_rad_s  # 12.6 rad/s (2 Hz): a locked PLL moves by ~0.1 rad/s
+    assert reach_rad_s(ser) == pytest.approx(reach)
+    rng = np.random.default_rng(2)
+
+    def rel(S2, S):
+        d = np.sqrt(np.diag(S))
+        return np.abs((S2 - S) / np.outer(d, d)).max()
+    for _ in range(6):
+        om = rng.uniform(-1, 1) * ser.max_rate_rad_s
+        d = rng.uniform(-1, 1) * reach
+        G = real_form(it._fns[0](np.array([om]), ser.w0 + d)[0][:, nd:])
+        L = G @ P
+        assert rel(L @ L.T, G @ G.T) < 1e-9, (om, d)
+    g = it._fns[0](np.array([3.0]), ser.w0 + 10 * reach_rad_s(ser))[0][:, nd:]
+    L, G = eigen_factor(g, r), real_form(g)
+    assert L.shape == (G.shape[0], r) and rel(L @ L.T, G @ G.T) < 1e-12
+    u = e.run(np.full((40, 1), 0.5))  # the batch draws r normals per period and axis
+    assert np.std(u.rate_i_rad_s) > 0.05
 
 
 def test_series_cache_rents_then_buys():
