@@ -121,11 +121,13 @@ def _inputs(integ, omega, extra, cols: int):
     """The periods' input vectors ``(n, a, cols)`` but the state and drive phasor (written per period)."""
     n, a = omega.shape
     nd = integ.n_det
-    U = np.zeros((n, a, cols))
-    U[:, :, 6:8] = (omega**2)[:, :, None] * integ._cfxs[None]
+    U = np.empty((n, a, cols))  # columns 0-5 (state, drive phasor): written by the state pass, period by period
+    np.multiply((omega**2)[:, :, None], integ._cfxs[None], out=U[:, :, 6:8])
     if extra is not None:
         U[:, :, 6:8] += extra[:, :, :2]
         U[:, :, 8:nd] = extra[:, :, 2:]
+    else:
+        U[:, :, 8:nd] = 0.0
     if cols > nd:
         if integ._xi_source is not None:
             U[:, :, nd:] = np.swapaxes(integ._xi_source(n), 0, 1)
@@ -334,14 +336,22 @@ def _readout_pass(U, Z, th0, R, slow, segs, n1: int, n2: int, omega, w_used, nd:
                 t1d, t2d, t1n, t2n = tm
                 g = len(ax)
                 cd, cn = _readout_matrices(sg, ax[0], om0, tm, nd, n1, n2, rr)
-                u = U[sel][:, ax].reshape(m * g, -1)
-                z = Z[sel][:, ax].reshape(m * g, n1, n2)
+                axs = slice(None) if g == U.shape[1] else ax  # all axes: views, no copies
+
+                def take(A, sel=sel, axs=axs):
+                    return A[sel, axs] if isinstance(sel, slice) else A[sel][:, axs]
+                u = take(U).reshape(m * g, -1)
+                z = take(Z).reshape(m * g, n1, n2)
                 zd = z[:, 0, :t2d] if om0 is not None else z[:, :t1d, :t2d].reshape(m * g, -1)
                 y = np.matmul(zd[:, None], (u[:, :nd] @ cd).reshape(m * g, zd.shape[1], 2 * rr))[:, 0]
                 if noisy:
                     zn = z[:, 0, :t2n] if om0 is not None else z[:, :t1n, :t2n].reshape(m * g, -1)
                     y += np.matmul(zn[:, None], (u[:, nd:] @ cn).reshape(m * g, zn.shape[1], 2 * rr))[:, 0]
-                R[sel, ax] = y.view(complex).reshape(m, g, rr) * np.exp(-1j * th0[sel][:, ax])[:, :, None]
+                val = y.view(complex).reshape(m, g, rr) * np.exp(-1j * take(th0))[:, :, None]
+                if isinstance(sel, slice):
+                    R[sel, axs] = val
+                else:
+                    R[np.ix_(sel, ax)] = val
 
 
 def model_key(model, *extra) -> bytes:

@@ -149,7 +149,7 @@ class ControlLoops:
         return 1.0 if (self.count // self.n) % 2 == 0 else -1.0
 
     #: update windows per speculative batch (module docstring)
-    SPEC_WINDOWS = 16
+    SPEC_WINDOWS = 64
     #: the integrator's state that a speculative batch restores (those it has)
     _STATE = ("s", "x", "tail", "theta", "phase_base", "phase_j", "omega_prev", "f0", "w", "pll_int", "xi",
               "xc")  # xi, xc: FTR's; phase_base, phase_j: the open loop's carrier phase
@@ -211,15 +211,24 @@ class ControlLoops:
         self.sum_i += part[0][skip:].sum(axis=0)
         self.sum_q += part[1][skip:].sum(axis=0)
         self.count += m
-        due = False
-        if self.count % self.n == 0:
-            n_avg = self.n - self.n_skip
-            due = self._update(self.sum_i / n_avg, self.sum_q / n_avg)
-            if (due or self.pilot) and rebuild:  # the pilot toggles every window
-                self._rebuild()
-            self.sum_i[:] = 0.0
-            self.sum_q[:] = 0.0
+        return self._window_end(rebuild) if self.count % self.n == 0 else False
+
+    def _window_end(self, rebuild: bool) -> bool:
+        """A window's end: the loops' update from its sums, and if ``rebuild`` the rebuild it asks for (or the
+        pilot's toggle). Returns whether the update asked for one."""
+        n_avg = self.n - self.n_skip
+        due = self._update(self.sum_i / n_avg, self.sum_q / n_avg)
+        if (due or self.pilot) and rebuild:  # the pilot toggles every window
+            self._rebuild()
+        self.sum_i[:] = 0.0
+        self.sum_q[:] = 0.0
         return due
+
+    def _whole_windows(self, part, windows: int):
+        """The sums of ``windows`` whole windows of ``part`` (from a window's start), all at once: ``(W, a)``
+        for the rate and the quadrature channel, each window's first ``n_skip`` periods left out."""
+        n, a = self.n, part[0].shape[1]
+        return tuple(p[:windows * n].reshape(windows, n, a)[:, self.n_skip:].sum(axis=1) for p in part[:2])
 
     def _rebuild(self) -> None:
         real = self.emu._real
@@ -267,8 +276,12 @@ class ControlLoops:
         m = min(self.SPEC_WINDOWS, (w.shape[0] - k) // self.n) * self.n
         restore = self._snapshot()
         part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
+        si, sq = self._whole_windows(part, m // self.n)
         for j in range(m // self.n):
-            if not self._window_part(tuple(p[j * self.n:(j + 1) * self.n] for p in part), self.n, rebuild=False):
+            self.sum_i += si[j]
+            self.sum_q += sq[j]
+            self.count += self.n
+            if not self._window_end(rebuild=False):
                 continue
             e = (j + 1) * self.n
             if e < m:  # the model changes after window j: its periods again from the batch start, then the rebuild
@@ -306,8 +319,12 @@ class ControlLoops:
         except SpeculationAbort:  # a period outside the series' reach: windows as before
             restore()
             return 0
+        si, sq = self._whole_windows(part, wins)
         for j in range(wins):
-            moved = self._window_part(tuple(p[j * n:(j + 1) * n] for p in part), n, rebuild=False)
+            self.sum_i += si[j]
+            self.sum_q += sq[j]
+            self.count += n
+            moved = self._window_end(rebuild=False)
             if not moved and j < wins - 1:
                 continue
             self._toggled(j if moved else wins)  # the pilot's toggles inside the batch

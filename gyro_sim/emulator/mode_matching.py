@@ -304,14 +304,14 @@ class ModeMatchingLoop:
         else:  # tracking: the linear, bounded detector (no division by a noisy dQ)
             e_k = (di / self.dq_ref) * self.w * self.c_s / (self.win_f * self.win_g)  # K_s - w^2 M_s (N/m)
         self.split_est_hz = e_k * self.hz_per_n_m
-        sign = float(np.sign(e_k))
+        sign = float((float(e_k) > 0) - (float(e_k) < 0))  # np.sign's value, no numpy call per window
         if not self.tracking and self._sign and sign and sign != self._sign:
             self.tracking, self._avg = True, self.split_est_hz
         self._sign = sign or self._sign
         g = self.gain_track if self.tracking else self.gain_acq
         self._avg += self.gain_track * (self.split_est_hz - self._avg)
         self.locked = abs(self.split_est_hz) < self.lock_hz or (self.tracking and abs(self._avg) < self.lock_hz)
-        self.v = float(np.clip(self.v - g * e_k / self.de_dv, 0.0, self.v_max))
+        self.v = float(min(max(float(self.v - g * e_k / self.de_dv), 0.0), self.v_max))  # np.clip's value
         if self.tracking:  # the estimate's spread, and the quantum against the command's own noise
             self._var += self.gain_track * (e_k**2 - self._var)
         if abs(self.v - self.v_built) > self.quantum_v:

@@ -72,8 +72,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN
 
 __all__ = ["QuadratureNullingLoop", "check_open_loop_detuning", "MAX_OPEN_LOOP_DETUNING"]
@@ -159,7 +157,7 @@ class QuadratureNullingLoop:
         self.q_mean = float(q_mean)
         if not self.active:
             return False
-        sign = float(np.sign(q_mean))
+        sign = float((float(q_mean) > 0) - (float(q_mean) < 0))  # np.sign's value, no numpy call per window
         if not self.tracking and self._sign and sign and sign != self._sign:
             self.tracking, self._avg = True, float(q_mean)
         self._sign = sign or self._sign
@@ -168,11 +166,11 @@ class QuadratureNullingLoop:
         g = self.gain_track if self.tracking else (self.gain_exact if exact else self.gain)
         k = self.k + g * self.k_per_q * q_mean
         self.saturated = abs(k) > self.k_max
-        self.k = float(np.clip(k, -self.k_max, self.k_max))
+        self.k = float(min(max(float(k), -self.k_max), self.k_max))  # np.clip's value
         if self.tracking:  # the window mean's spread (about its tracking average), and the quantum against it
             self._var += self.gain_track * ((q_mean - self._avg)**2 - self._var)
         if abs(self.k - self.k_built) > self.quantum_n_m:
             k_grid = self.step_n_m * round(self.k / self.step_n_m)  # on the grid: the same bits in any split
-            self.k_built = float(np.clip(k_grid, -self.k_max, self.k_max))
+            self.k_built = float(min(max(float(k_grid), -self.k_max), self.k_max))
             return True
         return False
