@@ -24,8 +24,8 @@ meaning as one:
 The numbers of terms ``(n1, n2)`` come from the series' own truncation rule
 (:meth:`~gyro_sim.emulator.period_map.RateFrequencySeries.terms`: the neglected terms below ``1e-16``
 of the map) at the batch's largest ``|Omega|`` and at a frequency bound ``b``: twice the largest
-``|d|`` at the batch start, at least ``0.02`` of the series' reach (the PLL's noise jitter of ``w``
-is ~0.1 rad/s, the bound ~3 rad/s), at most the reach. A period whose ``|d|`` leaves ``b`` (the
+``|d|`` at the batch start, at least :data:`BOUND_MIN_RAD_S` (pi rad/s; the PLL's noise jitter of ``w``
+is ~0.8 rad/s), at most the reach. A period whose ``|d|`` leaves ``b`` (the
 start-up's pull-in, a re-tuned drive) or whose rate leaves the series' reach takes its full map as
 before (the series at its own terms, or the exact map) and its readout rows at once. With the rate
 held through a block of periods (:data:`READOUT_BLOCK`) the rate's powers are summed into the
@@ -49,8 +49,13 @@ from gyro_sim.emulator.closed_loop_noise import eigen_factor, noise_basis, noise
 
 __all__ = ["run_two_pass"]
 
+#: the frequency bound's floor (rad/s): 0.5 Hz, against a locked PLL's ~0.8 rad/s of jitter (module docstring)
+BOUND_MIN_RAD_S = math.pi
+
 #: periods per block of the readout GEMM (bounds its temporaries)
 READOUT_BLOCK = 256
+#: periods per product of the readout pass (per point: the pilot's two points interleave window by window)
+READOUT_PERIODS = 256
 
 
 class SpeculationAbort(Exception):
@@ -80,38 +85,55 @@ def _stacks(ser, n1: int, n2: int, cols: int, r=None):
     return got
 
 
-class _Segment:
-    """The periods ``[start, stop)`` of a batch on one operating point: its series per axis and their terms."""
+class _Point:
+    """An operating point of a batch: its series per axis, their coefficient stacks and NCO bounds."""
 
-    def __init__(self, start: int, stop: int, series: list):
-        self.start, self.stop, self.series = start, stop, list(series)
+    def __init__(self, series: list):
+        self.series = list(series)
         self.w0 = np.array([x.w0 for x in self.series])
 
-    def setup(self, omega, n1: int, n2: int, bound, cols: int, r=None) -> None:
-        seg = omega[self.start:self.stop]
+    def setup(self, n1: int, n2: int, bound, cols: int, r=None) -> None:
         self.stacks = [_stacks(x, n1, n2, cols, r) for x in self.series]
         self.key = (n1, n2, cols, r)
         self.c6 = np.stack([np.ascontiguousarray(x[0].T) for x in self.stacks])  # (a, n1 n2 4, 6)
-        ok = np.all(np.abs(seg) <= np.array([x.max_rate_rad_s for x in self.series]), axis=1)
-        for i, x in enumerate(self.series):  # a held rate's series serves that rate only
-            if getattr(x, "held_om", None) is not None:
-                ok &= seg[:, i] == x.held_om
-        self.fast_ok = ok
         self.b_lo, self.b_hi = self.w0 - bound, self.w0 + bound
 
+    def fast_ok(self, om: np.ndarray) -> np.ndarray:
+        """Which of the periods ``om (m, a)`` its series serve (the rate within reach, a held rate's own)."""
+        ok = np.all(np.abs(om) <= np.array([x.max_rate_rad_s for x in self.series]), axis=1)
+        for i, x in enumerate(self.series):  # a held rate's series serves that rate only
+            if getattr(x, "held_om", None) is not None:
+                ok &= om[:, i] == x.held_om
+        return ok
 
-def _terms(segs, om_abs: np.ndarray, w: np.ndarray, reduced: bool = False):
+
+def _points(schedule, n: int):
+    """The distinct operating points of a schedule ``[(start, series per axis)]`` (the pilot alternates two) and
+    the point of every period ``(n,)``."""
+    pts, index = [], {}
+    pt = np.empty(n, dtype=np.intp)
+    for j, (start, series) in enumerate(schedule):
+        stop = schedule[j + 1][0] if j + 1 < len(schedule) else n
+        key = tuple(id(x) for x in series)
+        if key not in index:
+            index[key] = len(pts)
+            pts.append(_Point(series))
+        pt[start:stop] = index[key]
+    return pts, pt
+
+
+def _terms(pts, om_abs: np.ndarray, w: np.ndarray, reduced: bool = False):
     """``(n1, n2, bound)`` for the batch: the series' terms at ``|Omega|`` max and the frequency bound ``b``
-    (per axis, from the first segment's centres; ``reduced``: within the noise basis' reach too)."""
+    (per axis, from the points' centres; ``reduced``: within the noise basis' reach too)."""
     n1 = n2 = 1
     bound = np.empty(len(w))
-    for i, ser in enumerate(segs[0].series):
-        d_abs = max(abs(w[i] - sg.w0[i]) for sg in segs)
-        bound[i] = min(ser.max_dw_rad_s, max(2.0 * d_abs, 0.02 * ser.max_dw_rad_s))
+    for i, ser in enumerate(pts[0].series):
+        d_abs = max(abs(w[i] - p.w0[i]) for p in pts)
+        bound[i] = min(ser.max_dw_rad_s, max(2.0 * d_abs, BOUND_MIN_RAD_S))
         if reduced:
-            bound[i] = min([bound[i]] + [reach_rad_s(sg.series[i]) for sg in segs])
-    for sg in segs:
-        for i, ser in enumerate(sg.series):
+            bound[i] = min([bound[i]] + [reach_rad_s(p.series[i]) for p in pts])
+    for p in pts:
+        for i, ser in enumerate(p.series):
             t1, t2 = ser.terms(float(om_abs[i]), float(bound[i]))
             n1, n2 = max(n1, t1), max(n2, t2)
     return n1, n2, bound
@@ -143,24 +165,25 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     their stiffness only: no re-referencing between them); None: the installed series throughout. A
     scheduled period outside its series' reach raises :class:`SpeculationAbort`."""
     n, a = omega.shape
-    sched = schedule if schedule is not None else [(0, integ.series)]
-    segs = [_Segment(st, (sched[j + 1][0] if j + 1 < len(sched) else n), sr) for j, (st, sr) in enumerate(sched)]
+    pts, pt = _points(schedule if schedule is not None else [(0, integ.series)], n)
     noise = integ.noisy or integ._xi_source is not None
-    cols = segs[0].series[0].coef.shape[3] if noise else integ.n_det
+    cols = pts[0].series[0].coef.shape[3] if noise else integ.n_det
     r = None  # the noise on each point's fixed basis of r directions (closed_loop_noise); given phasors: as they are
     if noise and integ._xi_source is None:
-        r = max(noise_rank(x, integ.n_det) for sg in segs for x in sg.series)
+        r = max(noise_rank(x, integ.n_det) for p in pts for x in p.series)
         cols = integ.n_det + r
-    n1, n2, bound = _terms(segs, np.abs(omega).max(axis=0), integ.w, r is not None)
-    for sg in segs:
-        sg.setup(omega, n1, n2, bound, cols, r)
+    n1, n2, bound = _terms(pts, np.abs(omega).max(axis=0), integ.w, r is not None)
+    fast_ok = np.empty(n, dtype=bool)
+    for j, p in enumerate(pts):
+        p.setup(n1, n2, bound, cols, r)
+        fast_ok[pt == j] = p.fast_ok(omega[pt == j])
     U = _inputs(integ, omega, extra, cols)
     Z = np.empty((n, a, n1 * n2))
     th0 = np.empty((n, a))
-    R = np.empty((n, a, segs[0].series[0].coef.shape[2] - 4), dtype=complex)
+    R = np.empty((n, a, pts[0].series[0].coef.shape[2] - 4), dtype=complex)
     slow = np.zeros(n, dtype=bool)
-    out = _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, schedule is not None, r)
-    _readout_pass(U, Z, th0, R, slow, segs, n1, n2, omega, out[2], integ.n_det)
+    out = _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, schedule is not None, r)
+    _readout_pass(U, Z, th0, R, slow, pts, pt, n1, n2, omega, out[2], integ.n_det)
     nn = integ.n_iir
     v = R[:, :, :nn + 1].copy()
     v[0] += integ.tail
@@ -170,12 +193,12 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     return (bb,) + out
 
 
-def _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, abort, r=None):
+def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, abort, r=None):
     """Pass 1 (module docstring): the state and the drive loops, period by period, in the compiled kernel
-    (:mod:`gyro_sim.emulator.drive_kernel`) block by block; the inputs known up front (constant forces, tone,
-    noise) through the state rows per block of periods as one GEMM; a period outside the series' reach here,
-    with its full map."""
-    from gyro_sim.emulator.drive_kernel import drive_loops, state_block  # numba: only with a closed loop
+    (:mod:`gyro_sim.emulator.drive_kernel`) block by block, each period on its point ``pt``; the inputs known
+    up front (constant forces, tone, noise) through the state rows per block of periods and point as one GEMM;
+    a period outside the series' reach here, with its full map."""
+    from gyro_sim.emulator.drive_kernel import check_batch, drive_loops, state_block  # numba: with a closed loop
 
     n, a = omega.shape
     pre_buf = np.empty((a, min(n, READOUT_BLOCK), n1 * n2 * 4))
@@ -194,16 +217,17 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, segs, n1, n2, cols, abort, r=N
     s = np.array(integ.s, dtype=float)
     th, wl = np.array(integ.theta, dtype=float), np.array(integ.w, dtype=float)
     f0, pint = np.array(integ.f0, dtype=float), np.array(integ.pll_int, dtype=float)
+    check_batch(n1, n2, omega, prev, kick, euler, xs, U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end, err_amp,
+                w_start, k_pll, fast_ok, pt)
+    bounds = tuple(np.ascontiguousarray([getattr(p, x) for p in pts]) for x in ("w0", "b_lo", "b_hi"))  # (P, a)
     loop_args = (T, w_start, k_pll, target, agc)
     k = 0
-    while k < n:  # a block: within one segment and READOUT_BLOCK periods
-        sg = next(x for x in segs if x.start <= k < x.stop)
-        b0, nxt = k, min(k + READOUT_BLOCK, sg.stop)
+    while k < n:  # a block of READOUT_BLOCK periods
+        b0, nxt = k, min(k + READOUT_BLOCK, n)
         held = bool(np.all(omega[k:nxt] == omega[k]))
-        c6, pre, _ = _block_terms(sg, pre_buf, U[k:nxt], omega[k], held, n1, n2)
-        bounds = (sg.b_lo, sg.b_hi, sg.fast_ok[b0 - sg.start:nxt - sg.start])
+        c6, pre = _block_terms(pts, pt[k:nxt], pre_buf, U[k:nxt], omega[k], held, n1, n2)
         while k < nxt:
-            k = state_block(k, nxt, b0, held, n1, n2, omega, prev, kick, euler, xs, c6, pre, sg.w0, *bounds,
+            k = state_block(k, nxt, b0, held, n1, n2, omega, prev, kick, euler, xs, c6, pre, *bounds, fast_ok, pt,
                             U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end, err_amp, *loop_args)
             if k == nxt:
                 break
@@ -259,25 +283,30 @@ def _held(ser, key, om: float, build):
     return got
 
 
-def _block_terms(sg, pre_buf, U_blk, om, held: bool, n1: int, n2: int):
-    """A block's state-row terms: the phasor/state coefficients ``c6 (a, nz 4, 6)``, the known inputs'
-    share ``pre (a, m, nz 4)`` and ``nz`` (``n2`` with the rate held through the block: its powers
-    summed into the coefficients once per rate, else ``n1 n2``)."""
+def _block_terms(pts, pt_blk, pre_buf, U_blk, om, held: bool, n1: int, n2: int):
+    """A block's state-row terms: the phasor/state coefficients ``c6 (P, a, nz 4, 6)`` of every point and the
+    known inputs' share ``pre (a, m, nz 4)``, each period's through its own point (``nz``: ``n2`` with the rate
+    held through the block, its powers summed into the coefficients once per rate and point, else ``n1 n2``)."""
     a, m = U_blk.shape[1], U_blk.shape[0]
-    if not held:
+    nz = n2 if held else n1 * n2
+    pre = pre_buf.reshape(-1)[:a * pre_buf.shape[1] * nz * 4].reshape(a, pre_buf.shape[1], nz * 4)
+    rows = [slice(0, m)] if len(pts) == 1 else [np.nonzero(pt_blk == j)[0] for j in range(len(pts))]
+    c6 = np.empty((len(pts), a, nz * 4, 6))
+    for j, p in enumerate(pts):
         for i in range(a):
-            np.matmul(U_blk[:, i, 6:], sg.stacks[i][1], out=pre_buf[i, :m])
-        return sg.c6, pre_buf, n1 * n2
-    c6 = np.empty((a, n2 * 4, 6))
-    pre = pre_buf.reshape(-1)[:a * pre_buf.shape[1] * n2 * 4].reshape(a, pre_buf.shape[1], n2 * 4)
-    for i in range(a):
-        def build(i=i):
-            p = float(om[i]) ** np.arange(n1)
-            return (np.tensordot(p, sg.c6[i].reshape(n1, n2 * 4, 6), axes=1),
-                    np.tensordot(p, sg.stacks[i][1].reshape(-1, n1, n2 * 4), axes=([0], [1])))
-        c6[i], st = _held(sg.series[i], ("state",) + sg.key, float(om[i]), build)
-        np.matmul(U_blk[:, i, 6:], st, out=pre[i, :m])
-    return c6, pre, n2
+            if held:
+                def build(p=p, i=i):
+                    pw = float(om[i]) ** np.arange(n1)
+                    return (np.tensordot(pw, p.c6[i].reshape(n1, n2 * 4, 6), axes=1),
+                            np.tensordot(pw, p.stacks[i][1].reshape(-1, n1, n2 * 4), axes=([0], [1])))
+                c6[j, i], st = _held(p.series[i], ("state",) + p.key, float(om[i]), build)
+            else:
+                c6[j, i], st = p.c6[i], p.stacks[i][1]
+            if len(pts) == 1:
+                np.matmul(U_blk[:, i, 6:], st, out=pre[i, :m])
+            elif len(rows[j]):
+                pre[i, rows[j]] = U_blk[rows[j], i, 6:] @ st
+    return c6, pre
 
 
 #: truncation of the noise columns' series in the readout pass, relative (the open-loop noise series' rule,
@@ -285,7 +314,7 @@ def _block_terms(sg, pre_buf, U_blk, om, held: bool, n1: int, n2: int):
 NOISE_SERIES_TOL = AxisMaps.NOISE_SERIES_TOL
 
 
-def _readout_matrices(sg, i: int, om, terms, nd: int, n1: int, n2: int, rr: int):
+def _readout_matrices(pt, i: int, om, terms, nd: int, n1: int, n2: int, rr: int):
     """Axis ``i``'s readout rows as two real matrices, ``(nd, T_d 2 rr)`` for the deterministic input columns
     and ``(cols - nd, T_n 2 rr)`` for the noise, over the terms ``t1d x t2d`` and ``t1n x t2n`` (``terms``;
     ``T = t1 t2``); at the held rate ``om`` the rate's ``n1`` powers summed in (``T = t2``), else ``om``
@@ -293,65 +322,79 @@ def _readout_matrices(sg, i: int, om, terms, nd: int, n1: int, n2: int, rr: int)
     t1d, t2d, t1n, t2n = terms
 
     def build():
-        rdc = sg.stacks[i][2].view(complex).reshape(-1, n1, n2, rr)  # (cols, n1, n2, rr)
+        rdc = pt.stacks[i][2].view(complex).reshape(-1, n1, n2, rr)  # (cols, n1, n2, rr)
         if om is not None:
             h = np.tensordot(float(om) ** np.arange(n1), rdc, axes=([0], [1]))  # (cols, n2, rr)
             parts = (h[:nd, :t2d], h[nd:, :t2n])
         else:
             parts = (rdc[:nd, :t1d, :t2d], rdc[nd:, :t1n, :t2n])
         return tuple(np.ascontiguousarray(x).view(float).reshape(x.shape[0], 2 * math.prod(x.shape[1:])) for x in parts)
-    return _held(sg.series[i], ("readout", terms) + sg.key, None if om is None else float(om), build)
+    return _held(pt.series[i], ("readout", terms) + pt.key, None if om is None else float(om), build)
 
 
-def _readout_pass(U, Z, th0, R, slow, segs, n1: int, n2: int, omega, w_used, nd: int):
-    """Pass 2 (module docstring): the readout rows of the series periods, per block and segment: for the axes
-    that share a series, a rate and terms at once, ``P = u @ C`` (the deterministic and the noise columns
-    apart, :func:`_readout_matrices`; a rate held through the block: its powers summed first), then
-    ``y_k = z_k . P_k``. The terms are the series' own rule at the segment's largest ``|Omega|`` and ``|d|``
-    (``Z`` holds all ``n1 n2``; not the state pass' bound), to 1e-16 for the deterministic columns and to
-    :data:`NOISE_SERIES_TOL` for the noise."""
+def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, nd: int):
+    """Pass 2 (module docstring): the readout rows of the series periods, point by point (all of a point's
+    periods together, wherever the pilot put them) in blocks: for the axes that share a series, a rate and
+    terms at once, ``P = u @ C`` (the deterministic and the noise columns apart, :func:`_readout_matrices`; a
+    rate held through the block: its powers summed first), then ``y_k = z_k . P_k``. The terms are the series'
+    own rule at the point's largest ``|Omega|`` and ``|d|`` (``Z`` holds all ``n1 n2``; not the state pass'
+    bound), to 1e-16 for the deterministic columns and to :data:`NOISE_SERIES_TOL` for the noise."""
     rr = R.shape[2]
     noisy = U.shape[2] > nd
-    for sg in segs:
-        fast = sg.start + np.nonzero(~slow[sg.start:sg.stop])[0]
+    for j, p in enumerate(pts):
+        fast = np.nonzero(~slow & (pt == j))[0]
         if not len(fast):
             continue
         om_abs = np.abs(omega[fast]).max(axis=0)
-        d_abs = np.abs(w_used[fast] - sg.w0).max(axis=0)
-        terms = []
-        for i, ser in enumerate(sg.series):
-            t1d, t2d = ser.terms(float(om_abs[i]), float(d_abs[i]))
-            t1n, t2n = ser.terms(float(om_abs[i]), float(d_abs[i]), tol=NOISE_SERIES_TOL) if noisy else (1, 1)
-            terms.append((min(t1d, n1), min(t2d, n2), min(t1n, n1), min(t2n, n2)))
-        for b0 in range(0, len(fast), READOUT_BLOCK):
-            idx = fast[b0:b0 + READOUT_BLOCK]
-            m = len(idx)
-            sel = slice(int(idx[0]), int(idx[-1]) + 1) if idx[-1] - idx[0] == m - 1 else idx
-            groups = {}
-            for i in range(U.shape[1]):
-                om = omega[sel, i]
-                om0 = float(om[0]) if np.all(om == om[0]) else None
-                groups.setdefault((id(sg.series[i]), om0, terms[i]), []).append(i)
-            for (_, om0, tm), ax in groups.items():
-                t1d, t2d, t1n, t2n = tm
-                g = len(ax)
-                cd, cn = _readout_matrices(sg, ax[0], om0, tm, nd, n1, n2, rr)
-                axs = slice(None) if g == U.shape[1] else ax  # all axes: views, no copies
+        d_abs = np.abs(w_used[fast] - p.w0).max(axis=0)
+        terms, by_series = [], {}  # the axes that share a series share its terms (at their largest |Omega|, |d|)
+        for ser in p.series:
+            got = by_series.get(id(ser))
+            if got is None:
+                ax = [j for j, x in enumerate(p.series) if x is ser]
+                oa, da = float(om_abs[ax].max()), float(d_abs[ax].max())
+                t1d, t2d = ser.terms(oa, da)
+                t1n, t2n = ser.terms(oa, da, tol=NOISE_SERIES_TOL) if noisy else (1, 1)
+                got = by_series[id(ser)] = (min(t1d, n1), min(t2d, n2), min(t1n, n1), min(t2n, n2))
+            terms.append(got)
+        for b0 in range(0, len(fast), READOUT_PERIODS):
+            idx = fast[b0:b0 + READOUT_PERIODS]
+            sel = slice(int(idx[0]), int(idx[-1]) + 1) if idx[-1] - idx[0] == len(idx) - 1 else idx
+            _readout_block(U, Z, th0, R, p, sel, len(idx), terms, omega, n1, n2, nd, rr, noisy)
 
-                def take(A, sel=sel, axs=axs):
-                    return A[sel, axs] if isinstance(sel, slice) else A[sel][:, axs]
-                u = take(U).reshape(m * g, -1)
-                z = take(Z).reshape(m * g, n1, n2)
-                zd = z[:, 0, :t2d] if om0 is not None else z[:, :t1d, :t2d].reshape(m * g, -1)
-                y = np.matmul(zd[:, None], (u[:, :nd] @ cd).reshape(m * g, zd.shape[1], 2 * rr))[:, 0]
-                if noisy:
-                    zn = z[:, 0, :t2n] if om0 is not None else z[:, :t1n, :t2n].reshape(m * g, -1)
-                    y += np.matmul(zn[:, None], (u[:, nd:] @ cn).reshape(m * g, zn.shape[1], 2 * rr))[:, 0]
-                val = y.view(complex).reshape(m, g, rr) * np.exp(-1j * take(th0))[:, :, None]
-                if isinstance(sel, slice):
-                    R[sel, axs] = val
-                else:
-                    R[np.ix_(sel, ax)] = val
+
+def _readout_block(U, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, noisy) -> None:
+    """One block ``sel`` (a slice, or the indices of a point's periods) of :func:`_readout_pass`."""
+    groups = {}
+    for i in range(U.shape[1]):
+        om = omega[sel, i]
+        om0 = float(om[0]) if np.all(om == om[0]) else None
+        groups.setdefault((id(p.series[i]), om0, terms[i]), []).append(i)
+    for (_, om0, tm), ax in groups.items():
+        t1d, t2d, t1n, t2n = tm
+        g = len(ax)
+        cd, cn = _readout_matrices(p, ax[0], om0, tm, nd, n1, n2, rr)
+        # all axes or one: views, or a copy of that axis' periods only (the pilot's points interleave)
+        def take(A, ax=ax, g=g):
+            if isinstance(sel, slice):
+                return A[sel] if g == A.shape[1] else A[sel, ax[0]:ax[0] + 1] if g == 1 else A[sel][:, ax]
+            if g == A.shape[1]:
+                return A[sel]
+            return A[sel, ax[0]][:, None] if g == 1 else A[np.ix_(sel, ax)]
+        u = take(U).reshape(m * g, -1)
+        z = take(Z).reshape(m * g, n1, n2)
+        zd = z[:, 0, :t2d] if om0 is not None else z[:, :t1d, :t2d].reshape(m * g, -1)
+        y = np.matmul(zd[:, None], (u[:, :nd] @ cd).reshape(m * g, zd.shape[1], 2 * rr))[:, 0]
+        if noisy:
+            zn = z[:, 0, :t2n] if om0 is not None else z[:, :t1n, :t2n].reshape(m * g, -1)
+            y += np.matmul(zn[:, None], (u[:, nd:] @ cn).reshape(m * g, zn.shape[1], 2 * rr))[:, 0]
+        val = y.view(complex).reshape(m, g, rr) * np.exp(-1j * take(th0).reshape(m, g))[:, :, None]
+        if g == U.shape[1]:
+            R[sel] = val
+        elif g == 1:
+            R[sel, ax[0]] = val[:, 0]
+        else:
+            R[np.ix_(sel, ax)] = val
 
 
 def model_key(model, *extra) -> bytes:
@@ -377,7 +420,7 @@ class SeriesCache:
     cheaper option (the ski-rental bound), a point used long is served by its series from then on, a
     point seen for a few periods (a temperature ramp's, a noisy loop's command) keeps the exact maps.
     A batch at a held rate (the loops' update windows at a held input) rents and buys the cheaper
-    :class:`HeldRateSeries` of that rate instead (16 maps, after :attr:`HELD_BUY_PERIODS` periods at
+    :class:`HeldRateSeries` of that rate instead (12 maps, after :attr:`HELD_BUY_PERIODS` periods at
     that rate: the same bound). At most :attr:`MAX` held-rate series (~0.4 MB each with noise) and
     :attr:`MAX_BIVARIATE` bivariate ones (~6 MB each) are kept, first in, first out.
     """
@@ -386,8 +429,8 @@ class SeriesCache:
     MAX_BIVARIATE = 4
     #: periods of exact maps worth one series (0.2 s against ~1.6 ms per map, measured)
     BUY_PERIODS = 128
-    #: periods of exact maps worth one held rate's series (16 maps)
-    HELD_BUY_PERIODS = 16
+    #: periods of exact maps worth one held rate's series (:attr:`HeldRateSeries.N_W` maps)
+    HELD_BUY_PERIODS = 12
 
     def __init__(self):
         self.rented = {}
@@ -412,7 +455,8 @@ class SeriesCache:
                     return None
                 if len(self.held) >= self.MAX:
                     self.held.pop(next(iter(self.held)))
-                got = self.held[hk] = HeldRateSeries(fn2, float(held_om), w0, rho_w)
+                got = self.held[hk] = HeldRateSeries(fn2, float(held_om), w0, rho_w * HeldRateSeries.RHO_FRACTION,
+                                                     n_w=HeldRateSeries.N_W)
             return got
         self.rented[key] = self.rented.get(key, 0) + int(periods)
         if self.rented[key] < self.BUY_PERIODS:
@@ -425,14 +469,25 @@ class SeriesCache:
 
 class HeldRateSeries:
     r"""The period map at one held rate ``Omega_h`` as a Taylor series in the NCO offset ``d = w - w0`` only:
-    ``M(Omega_h, w0 + d) = sum_m C_m d^m``, the coefficients from 16 exact maps on the circle ``|d| = rho_w``
-    (Cauchy's integral as an FFT, as :class:`~gyro_sim.emulator.period_map.RateFrequencySeries` in its
-    second variable; the map is entire in ``w``). It serves ``Omega = Omega_h`` exactly and
+    ``M(Omega_h, w0 + d) = sum_m C_m d^m``, the coefficients from ``n_w`` exact maps on the circle
+    ``|d| = rho_w`` (Cauchy's integral as an FFT, as :class:`~gyro_sim.emulator.period_map.RateFrequencySeries`
+    in its second variable; the map is entire in ``w``). It serves ``Omega = Omega_h`` exactly and
     ``|d| <= rho_w / 2``; at any other rate :meth:`at` gives the exact map. ``coef`` has the bivariate
     layout with one rate power, ``(1, n_w, rows, cols)``.
+
+    The cache builds it from :attr:`N_W` = 12 maps on :attr:`RHO_FRACTION` = 1/4 of the closed loop's NCO
+    radius (78.5 rad/s, a reach of 39 rad/s = 6.2 Hz for the Table-1 device, against a locked PLL's ~0.8 rad/s
+    and the ~20 rad/s by which a tuning step moves the drive resonance away from it early in the acquisition):
+    the same agreement with the exact maps as 16 maps on the full radius (2e-14 to 2e-13 of the map, their own
+    rounding; tested to 1e-12), at 3/4 of the cost of a new operating point (the tuning loop's commands).
+    8 maps leave 1e-11 on that radius and 6e-7 on the full one (aliasing); a reach of 9.8 rad/s sent the
+    periods after a tuning step to their exact maps.
     """
 
     max_rate_rad_s = float("inf")
+    #: exact maps per series, and its radius as a fraction of the closed loop's NCO radius (class docstring)
+    N_W = 12
+    RHO_FRACTION = 0.25
 
     def __init__(self, fn2, om_rad_s: float, w0_rad_s: float, rho_w_rad_s: float, n_w: int = 16):
         self.fn2, self.held_om, self.w0 = fn2, float(om_rad_s), float(w0_rad_s)

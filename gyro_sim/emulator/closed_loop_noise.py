@@ -12,8 +12,8 @@ frequency ``w = w_0 + d``, so here the basis spans a box in both:
 * :func:`noise_basis`: ``P`` from the eigen-decomposition of the row-normalised noise rows of the
   series (:class:`~gyro_sim.emulator.period_map.RateFrequencySeries`, or a held rate's
   :class:`~gyro_sim.emulator.closed_loop_fast.HeldRateSeries`) on a :data:`GRID` x :data:`GRID` grid of
-  ``|Omega| <= `` the series' rate reach and ``|d| <= `` :data:`BOX_FRACTION` of its NCO reach (3.1 rad/s,
-  0.5 Hz, for the Table-1 device: a locked PLL's ``d`` moves by ~0.1 rad/s), the directions whose
+  ``|Omega| <= `` the series' rate reach and ``|d| <= `` :data:`BOX_RAD_S` (pi rad/s = 0.5 Hz; a locked
+  PLL's ``d`` moves by ~0.8 rad/s in the Table-1 device with its default noise), the directions whose
   eigenvalue exceeds :data:`NOISE_REL_FLOOR` (as the open-loop basis). A function of the series' numbers
   alone: the same point gives the same basis in every path.
 * the fast path serves ``|d| <= `` :data:`REACH_BOXES` box half-widths; the rows move smoothly with
@@ -30,16 +30,18 @@ bring ``L L^T`` closer to ``G G^T``).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from gyro_sim.emulator.axis_maps import AxisMaps, real_form
 
-__all__ = ["noise_basis", "noise_rank", "eigen_factor", "reach_rad_s", "GRID", "BOX_FRACTION", "REACH_BOXES"]
+__all__ = ["noise_basis", "noise_rank", "eigen_factor", "reach_rad_s", "GRID", "BOX_RAD_S", "REACH_BOXES"]
 
 #: grid points per variable of the basis (rate and NCO offset)
 GRID = 7
-#: half-width of the basis' NCO-offset box, as a fraction of the series' NCO reach
-BOX_FRACTION = 0.02
+#: half-width of the basis' NCO-offset box (rad/s): 0.5 Hz, at most the series' own NCO reach
+BOX_RAD_S = math.pi
 #: the fast path's NCO-offset reach, in box half-widths (module docstring)
 REACH_BOXES = 4.0
 #: eigenvalues of the stacked, row-normalised Gram matrix kept (the open-loop basis' floor)
@@ -47,12 +49,12 @@ NOISE_REL_FLOOR = AxisMaps.NOISE_REL_FLOOR
 
 
 def _box(ser) -> float:
-    return BOX_FRACTION * ser.max_dw_rad_s
+    return min(BOX_RAD_S, ser.max_dw_rad_s)
 
 
 def reach_rad_s(ser) -> float:
-    """``|d|`` (rad/s) up to which the series' fixed basis serves its periods."""
-    return REACH_BOXES * _box(ser)
+    """``|d|`` (rad/s) up to which the series' fixed basis serves its periods (within the series' own reach)."""
+    return min(REACH_BOXES * _box(ser), ser.max_dw_rad_s)
 
 
 def _eig(ser, n_det: int):

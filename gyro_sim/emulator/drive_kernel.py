@@ -64,54 +64,66 @@ def drive_loops(k, s, th, wl, f0, pint, th_end, err_amp, T, w_start, k_pll, targ
         th_end[k, i] = t
 
 
-def state_block(k_from, k_to, b0, held, n1, n2, omega, prev, kick, euler, xs, c6, pre, w0, b_lo, b_hi, fast_ok,
-                U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end, err_amp, T, w_start, k_pll, target, agc):
-    """:func:`_state_block` after a check of every index it will write or read (compiled code has no bounds
-    checks: a short array would be written past its end); ``ValueError`` names the array."""
-    nz, m, a = (n2 if held else n1 * n2), k_to - b0, s.shape[0]
-    need = {"omega": (omega, 0, k_to), "prev": (prev, 0, k_to), "kick": (kick, 0, k_to), "U": (U, 0, k_to),
-            "U cols": (U, 2, 6), "Z": (Z, 0, k_to), "Z terms": (Z, 2, n1 * n2), "th0": (th0, 0, k_to),
-            "w_used": (w_used, 0, k_to), "s_end": (s_end, 0, k_to), "th_end": (th_end, 0, k_to),
-            "err_amp": (err_amp, 0, k_to), "c6 rows": (c6, 1, nz * 4), "pre": (pre, 1, m),
-            "pre rows": (pre, 2, nz * 4), "fast_ok": (fast_ok, 0, m)}
-    for name, (arr, ax, n) in need.items():
-        if arr.shape[ax] < n:
-            raise ValueError(f"state_block: {name} has {arr.shape[ax]} along axis {ax}, needs {n}")
-    per_axis = {"euler": (euler, 0), "xs": (xs, 0), "c6": (c6, 0), "pre": (pre, 0), "w0": (w0, 0), "b_lo": (b_lo, 0),
-                "b_hi": (b_hi, 0), "th": (th, 0), "wl": (wl, 0), "f0": (f0, 0), "pint": (pint, 0),
-                "w_start": (w_start, 0), "k_pll": (k_pll, 0), "omega": (omega, 1), "prev": (prev, 1), "U": (U, 1),
-                "Z": (Z, 1), "th0": (th0, 1), "w_used": (w_used, 1), "s_end": (s_end, 1), "th_end": (th_end, 1),
-                "err_amp": (err_amp, 2)}
-    for name, (arr, ax) in per_axis.items():
+def check_batch(n1, n2, omega, prev, kick, euler, xs, U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end,
+                err_amp, w_start, k_pll, fast_ok, pt) -> None:
+    """The extents :func:`_state_block` indexes in a batch's arrays (compiled code has no bounds checks: a short
+    array would be written past its end); ``ValueError`` names the array. Once per batch; :func:`state_block`
+    checks its block's own arrays."""
+    n, a = omega.shape
+    for name, arr, ax, need in (("prev", prev, 0, n), ("kick", kick, 0, n), ("U", U, 0, n), ("U cols", U, 2, 6),
+                                ("Z", Z, 0, n), ("Z terms", Z, 2, n1 * n2), ("th0", th0, 0, n),
+                                ("w_used", w_used, 0, n), ("s_end", s_end, 0, n), ("th_end", th_end, 0, n),
+                                ("err_amp", err_amp, 0, n), ("fast_ok", fast_ok, 0, n), ("pt", pt, 0, n),
+                                ("s rows", s, 1, 4), ("s_end rows", s_end, 2, 4), ("err_amp rows", err_amp, 1, 2)):
+        if arr.shape[ax] < need:
+            raise ValueError(f"state_block: {name} has {arr.shape[ax]} along axis {ax}, needs {need}")
+    for name, arr, ax in (("euler", euler, 0), ("xs", xs, 0), ("th", th, 0), ("wl", wl, 0), ("f0", f0, 0),
+                          ("pint", pint, 0), ("w_start", w_start, 0), ("k_pll", k_pll, 0), ("prev", prev, 1),
+                          ("U", U, 1), ("Z", Z, 1), ("th0", th0, 1), ("w_used", w_used, 1), ("s_end", s_end, 1),
+                          ("th_end", th_end, 1), ("err_amp", err_amp, 2), ("s", s, 0)):
         if arr.shape[ax] < a:
             raise ValueError(f"state_block: {name} has {arr.shape[ax]} axes along axis {ax}, needs {a}")
-    if s.shape[1] < 4 or s_end.shape[2] < 4 or err_amp.shape[1] < 2:
-        raise ValueError("state_block: s and s_end need 4 state rows, err_amp 2")
-    if k_from < b0 or k_to < k_from:
+
+
+def state_block(k_from, k_to, b0, held, n1, n2, omega, prev, kick, euler, xs, c6, pre, w0, b_lo, b_hi, fast_ok, pt,
+                U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end, err_amp, T, w_start, k_pll, target, agc):
+    """:func:`_state_block` after a check of its block's arrays (the batch's: :func:`check_batch`, once):
+    ``c6 (P, a, nz 4, 6)`` and ``w0, b_lo, b_hi (P, a)`` per operating point, ``pre (a, m, nz 4)`` of the block
+    from ``b0``, the points ``pt`` of its periods below ``P``; ``ValueError`` names the array."""
+    nz, a, npt = (n2 if held else n1 * n2), s.shape[0], c6.shape[0]
+    for name, arr, ax, need in (("c6 rows", c6, 2, nz * 4), ("c6 axes", c6, 1, a), ("pre", pre, 1, k_to - b0),
+                                ("pre rows", pre, 2, nz * 4), ("pre axes", pre, 0, a), ("w0", w0, 1, a),
+                                ("b_lo", b_lo, 1, a), ("b_hi", b_hi, 1, a), ("w0 points", w0, 0, npt),
+                                ("b_lo points", b_lo, 0, npt), ("b_hi points", b_hi, 0, npt)):
+        if arr.shape[ax] < need:
+            raise ValueError(f"state_block: {name} has {arr.shape[ax]} along axis {ax}, needs {need}")
+    if not (b0 <= k_from <= k_to <= min(len(pt), len(fast_ok))):
         raise ValueError(f"state_block: periods [{k_from}, {k_to}) not in the block from {b0}")
+    if k_to > k_from and not (0 <= pt[k_from:k_to].min() and pt[k_from:k_to].max() < npt):
+        raise ValueError(f"state_block: a point index outside the {npt} points")
     return _state_block(k_from, k_to, b0, held, n1, n2, omega, prev, kick, euler, xs, c6, pre, w0, b_lo, b_hi,
-                        fast_ok, U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end, err_amp,
+                        fast_ok, pt, U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end, err_amp,
                         T, w_start, k_pll, target, agc)
 
 
 @numba.njit(cache=True, nogil=True)
 def _state_block(k_from, k_to, b0, held, n1, n2, omega, prev, kick, euler, xs, c6, pre, w0, b_lo, b_hi, fast_ok,
-                 U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end, err_amp,
+                 pt, U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end, err_amp,
                  T, w_start, k_pll, target, agc):  # pragma: no cover
-    """Periods ``[k_from, k_to)`` of the block starting at ``b0`` (module docstring); returns the first period
-    it did not run (``k_to``: all of them). ``z[n n2 + m] = Omega^n d^m`` (``n1 n2`` terms); ``held``: the
-    rate's powers are in ``c6``/``pre``, whose ``n2`` terms take the first ``n2``, ``d^m``. Writes
-    ``U[k, :, :6]``, ``Z[k]``, ``th0[k]``, ``w_used[k]``, ``s_end[k]`` and the state ``s, th, wl, f0, pint``
-    in place."""
+    """Periods ``[k_from, k_to)`` of the block starting at ``b0`` (module docstring), period ``k`` on the
+    operating point ``pt[k]`` (its ``c6``, ``w0`` and bounds); returns the first period it did not run
+    (``k_to``: all of them). ``z[n n2 + m] = Omega^n d^m`` (``n1 n2`` terms); ``held``: the rate's powers
+    are in ``c6``/``pre``, whose ``n2`` terms take the first ``n2``, ``d^m``. Writes ``U[k, :, :6]``,
+    ``Z[k]``, ``th0[k]``, ``w_used[k]``, ``s_end[k]`` and the state ``s, th, wl, f0, pint`` in place."""
     a = s.shape[0]
     nz = n2 if held else n1 * n2
     q = np.empty(nz * 4)
     for k in range(k_from, k_to):
-        j = k - b0
-        if not fast_ok[j]:
+        j, q_pt = k - b0, pt[k]
+        if not fast_ok[k]:
             return k
         for i in range(a):
-            if not (b_lo[i] <= wl[i] <= b_hi[i]):
+            if not (b_lo[q_pt, i] <= wl[i] <= b_hi[q_pt, i]):
                 return k
         if kick[k]:
             for i in range(a):
@@ -127,7 +139,7 @@ def _state_block(k_from, k_to, b0, held, n1, n2, omega, prev, kick, euler, xs, c
             u[5] = f0[i] * math.sin(th[i])
             th0[k, i] = th[i]
             w_used[k, i] = wl[i]
-            d = wl[i] - w0[i]
+            d = wl[i] - w0[q_pt, i]
             z = Z[k, i]  # always all n1 n2 terms; with the rate held the first n2 (n = 0) are d^m
             pn = 1.0
             for n in range(n1):
@@ -139,7 +151,7 @@ def _state_block(k_from, k_to, b0, held, n1, n2, omega, prev, kick, euler, xs, c
             for r in range(nz * 4):
                 acc = pre[i, j, r]
                 for c in range(6):
-                    acc += c6[i, r, c] * u[c]
+                    acc += c6[q_pt, i, r, c] * u[c]
                 q[r] = acc
             for r in range(4):
                 acc = 0.0

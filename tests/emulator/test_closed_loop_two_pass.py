@@ -67,7 +67,7 @@ def test_noise_on_the_fixed_basis_keeps_the_covariance():
     assert 16 <= r <= (ser.coef.shape[3] - nd) // 2
     P = noise_basis(ser, nd, r)
     np.testing.assert_allclose(P.T @ P, np.eye(r), atol=1e-12)
-    reach = 0.08 * ser.max_dw_rad_s  # 12.6 rad/s (2 Hz): a locked PLL moves by ~0.1 rad/s
+    reach = 4 * math.pi  # 12.6 rad/s (2 Hz): a locked PLL moves by ~0.8 rad/s
     assert reach_rad_s(ser) == pytest.approx(reach)
     rng = np.random.default_rng(2)
 
@@ -156,3 +156,21 @@ def test_nulling_quantum_follows_the_command_noise():
     expect = 3 * loop.k_per_q * sigma * math.sqrt(g / (2 - g))
     assert loop.tracking and loop.quantum_n_m == pytest.approx(expect, rel=0.1)
     assert expect > 3 * loop.tol_n_m and moves < 100
+
+
+def test_held_rate_series_equals_the_exact_maps():
+    """A held rate's series (12 maps on 1/4 of the NCO radius, as the cache builds it) against the exact maps at
+    NCO offsets over its reach: within 1e-12 of the map (measured 2e-14 to 2e-13, the maps' own rounding: 16
+    maps on the full radius give the same); 12 maps on the full radius alias to 1e-11, 8 to 6e-7."""
+    from gyro_sim.emulator.closed_loop_fast import HeldRateSeries
+
+    e = GyroEmulator(EmulatorConfig.make(n_axes=1, device=SKEW, drive_mode="closed_loop"), seed=1, _calibrate=False)
+    it = e._out_int
+    ser, fn2 = it.series[0], it._fns[0]
+    rho = ser.rho_w * HeldRateSeries.RHO_FRACTION
+    h = HeldRateSeries(fn2, 0.5, ser.w0, rho, n_w=HeldRateSeries.N_W)
+    bad = HeldRateSeries(fn2, 0.5, ser.w0, ser.rho_w, n_w=8)
+    for d in (0.1, -0.8, 3.0, -20.0, 0.99 * h.max_dw_rad_s):
+        ex = fn2(np.array([0.5]), ser.w0 + d)[0]
+        assert np.abs(h.at(0.5, ser.w0 + d) - ex).max() < 1e-12 * np.abs(ex).max(), d
+        assert np.abs(bad.at(0.5, ser.w0 + d) - ex).max() > 1e-9 * np.abs(ex).max(), d

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from gyro_sim.emulator.drive_kernel import _state_block, drive_loops, state_block
+from gyro_sim.emulator.drive_kernel import _state_block, check_batch, drive_loops, state_block
 
 
 def _case(held: bool, n: int = 40, a: int = 3, n1: int = 3, n2: int = 4, seed: int = 0):
@@ -19,9 +19,9 @@ def _case(held: bool, n: int = 40, a: int = 3, n1: int = 3, n2: int = 4, seed: i
     kick = np.any(omega != prev, axis=1)
     args = dict(
         euler=rng.normal(0, 1e-3, (a, 2, 2)), xs=rng.normal(0, 1e-9, (a, 2)),
-        c6=rng.normal(0, 0.3, (a, nz * 4, 6)) / nz, pre=rng.normal(0, 1e-9, (a, n, nz * 4)),
-        w0=np.full(a, 1.0e5), b_lo=np.full(a, 1.0e5 - 50.0), b_hi=np.full(a, 1.0e5 + 50.0),
-        fast_ok=np.ones(n, dtype=bool))
+        c6=rng.normal(0, 0.3, (2, a, nz * 4, 6)) / nz, pre=rng.normal(0, 1e-9, (a, n, nz * 4)),
+        w0=np.full((2, a), 1.0e5), b_lo=np.full((2, a), 1.0e5 - 50.0), b_hi=np.full((2, a), 1.0e5 + 50.0),
+        fast_ok=np.ones(n, dtype=bool), pt=(np.arange(n) // 8 % 2).astype(np.intp))  # two points, alternating
     state = dict(s=rng.normal(0, 1e-6, (a, 4)), th=rng.uniform(0, 6, a), wl=1.0e5 + rng.normal(0, 1.0, a),
                  f0=np.full(a, 1e-7), pint=np.zeros(a))
     out = dict(U=np.zeros((n, a, 9)), Z=np.zeros((n, a, n1 * n2)), th0=np.zeros((n, a)), w_used=np.zeros((n, a)),
@@ -35,7 +35,7 @@ def _run(fn, case, k_from=0, k_to=None):
     st = {k: v.copy() for k, v in state.items()}
     ou = {k: v.copy() for k, v in out.items()}
     stop = fn(k_from, n if k_to is None else k_to, 0, held, n1, n2, omega, prev, kick, args["euler"], args["xs"],
-              args["c6"], args["pre"], args["w0"], args["b_lo"], args["b_hi"], args["fast_ok"],
+              args["c6"], args["pre"], args["w0"], args["b_lo"], args["b_hi"], args["fast_ok"], args["pt"],
               ou["U"], ou["Z"], ou["th0"], ou["w_used"], ou["s_end"], st["s"], st["th"], st["wl"], st["f0"],
               st["pint"], ou["th_end"], ou["err_amp"], *loop)
     return stop, st, ou
@@ -66,7 +66,7 @@ def test_state_pass_stops_at_the_first_period_out_of_reach():
     assert k == 17 and np.all(ou["s_end"][17:] == 0) and np.all(ou["s_end"][16] != 0)
     np.testing.assert_array_equal(st["s"], ou["s_end"][16])
     case = _case(True)
-    case[7]["b_hi"][1] = case[8]["wl"][1] - 1e-9  # axis 1 starts beyond its bound
+    case[7]["b_hi"][0, 1] = case[8]["wl"][1] - 1e-9  # axis 1 starts beyond its bound
     k, st, ou = _run(state_block, case)
     assert k == 0 and np.array_equal(st["s"], case[8]["s"])
 
@@ -75,9 +75,19 @@ def test_state_pass_refuses_short_arrays_by_name():
     """The compiled kernel has no bounds checks; its wrapper checks every extent it indexes (a short ``Z`` would
     otherwise be written past its end)."""
     case = list(_case(True))
-    case[9] = dict(case[9], Z=np.zeros((case[0], 3, case[3])))  # n2 terms, not n1 n2
-    with pytest.raises(ValueError, match="Z terms"):
+    case[7] = dict(case[7], c6=case[7]["c6"][:, :, :4])  # one term's rows
+    with pytest.raises(ValueError, match="c6 rows"):
         _run(state_block, tuple(case))
+    case = list(_case(False))
+    case[7] = dict(case[7], pt=np.full(case[0], 2, dtype=np.intp))  # a third point that is not there
+    with pytest.raises(ValueError, match="point index"):
+        _run(state_block, tuple(case))
+    c = _case(True)
+    n, held, n1, n2, omega, prev, kick, args, st, ou, loop = c
+    with pytest.raises(ValueError, match="Z terms"):
+        check_batch(n1, n2, omega, prev, kick, args["euler"], args["xs"], ou["U"], ou["Z"][:, :, :n2], ou["th0"],
+                    ou["w_used"], ou["s_end"], st["s"], st["th"], st["wl"], st["f0"], st["pint"], ou["th_end"],
+                    ou["err_amp"], loop[1], loop[2], args["fast_ok"], args["pt"])
 
 
 def test_drive_loop_rules_by_hand():
