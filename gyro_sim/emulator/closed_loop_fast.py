@@ -493,7 +493,10 @@ class HeldRateSeries:
         self.fn2, self.held_om, self.w0 = fn2, float(om_rad_s), float(w0_rad_s)
         self.rho_w = float(rho_w_rad_s)
         z = self.rho_w * np.exp(2j * np.pi * np.arange(n_w) / n_w)
-        vals = np.stack([fn2(np.array([self.held_om]), self.w0 + dz)[0] for dz in z])  # (n_w, rows, cols)
+        if getattr(fn2, "vector_w", False):  # all n_w maps in one call (fast_period_maps: w per rate)
+            vals = fn2(np.full(n_w, self.held_om), self.w0 + z)
+        else:
+            vals = np.stack([fn2(np.array([self.held_om]), self.w0 + dz)[0] for dz in z])  # (n_w, rows, cols)
         coef = np.fft.fft(vals, axis=0) / n_w  # the terms' sizes at |d| = rho_w
         size = np.abs(coef).reshape(n_w, -1).max(axis=1)
         coef *= (self.rho_w ** -np.arange(n_w, dtype=float)).reshape((n_w,) + (1,) * (coef.ndim - 1))

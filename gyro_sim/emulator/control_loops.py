@@ -22,7 +22,8 @@ at the end of each pilot pair (``2 N`` periods) from the two windows' means, eac
 second half (the first carries the switching transient through the sense mode and the rate filter).
 
 Speculative batches (cost only; the outputs are those of the windows). Without the pilot, whole
-windows run as one batch of the integrator (:attr:`ControlLoops.SPEC_WINDOWS`) and the loops are
+windows run as one batch of the integrator (8 to :attr:`ControlLoops.SPEC_WINDOWS`: doubled after a batch
+that ran whole, halved after one cut) and the loops are
 updated after it window by window from its outputs; at the first window whose update rebuilds, the
 integrator's state, noise stream and step count of the batch start are restored and the periods up
 to that window run again -- the same inputs and draws, so the same outputs as window by window --
@@ -148,8 +149,19 @@ class ControlLoops:
         """The pilot's sign in the current window: + in even windows, - in odd ones."""
         return 1.0 if (self.count // self.n) % 2 == 0 else -1.0
 
-    #: update windows per speculative batch (module docstring)
+    #: update windows per speculative batch, at most and at first (module docstring): the length adapts
     SPEC_WINDOWS = 64
+    SPEC_WINDOWS_MIN = 8
+
+    def _spec_windows(self) -> int:
+        """The next speculative batch's windows: doubled after a batch that ran whole, halved after one cut by a
+        rebuild (between :attr:`SPEC_WINDOWS_MIN` and :attr:`SPEC_WINDOWS`), so that the work a cut throws away
+        stays near the work it saves when the commands move often."""
+        return self.__dict__.setdefault("_spec_len", self.SPEC_WINDOWS_MIN)
+
+    def _spec_done(self, cut: bool) -> None:
+        n = self._spec_windows()
+        self._spec_len = max(self.SPEC_WINDOWS_MIN, n // 2) if cut else min(self.SPEC_WINDOWS, 2 * n)
     #: the integrator's state that a speculative batch restores (those it has)
     _STATE = ("s", "x", "tail", "theta", "phase_base", "phase_j", "omega_prev", "f0", "w", "pll_int", "xi",
               "xc")  # xi, xc: FTR's; phase_base, phase_j: the open loop's carrier phase
@@ -273,7 +285,7 @@ class ControlLoops:
         its start restored, the periods up to the cut run again (the same inputs and draws: the same
         outputs), then the rebuild. Returns the periods done."""
         emu = self.emu
-        m = min(self.SPEC_WINDOWS, (w.shape[0] - k) // self.n) * self.n
+        m = min(self._spec_windows(), (w.shape[0] - k) // self.n) * self.n
         restore = self._snapshot()
         part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
         si, sq = self._whole_windows(part, m // self.n)
@@ -284,12 +296,14 @@ class ControlLoops:
             if not self._window_end(rebuild=False):
                 continue
             e = (j + 1) * self.n
+            self._spec_done(cut=e < m)
             if e < m:  # the model changes after window j: its periods again from the batch start, then the rebuild
                 restore()
                 part = emu._run_physics(w[k:k + e], None if extra is None else extra[k:k + e])
             self._rebuild()
             parts.append(tuple(p[:e] for p in part))
             return e
+        self._spec_done(cut=False)
         parts.append(part)
         return m
 
@@ -303,7 +317,7 @@ class ControlLoops:
         plus, minus = self._pilot_pts.get((cmds, 1.0)), self._pilot_pts.get((cmds, -1.0))
         if plus is None or minus is None:
             return 0
-        wins = 2 * min(self.SPEC_WINDOWS // 2, (w.shape[0] - k) // (2 * n))
+        wins = 2 * min(self._spec_windows() // 2, (w.shape[0] - k) // (2 * n))
         sched = [(j * n, plus if j % 2 == 0 else minus) for j in range(wins)]
         restore = self._snapshot()
 
@@ -329,6 +343,7 @@ class ControlLoops:
                 continue
             self._toggled(j if moved else wins)  # the pilot's toggles inside the batch
             e = (j + 1) * n
+            self._spec_done(cut=moved and e < wins * n)
             if moved:
                 if e < wins * n:  # the commands move after window j: its periods again, then the rebuild
                     restore()

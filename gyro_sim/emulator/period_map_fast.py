@@ -83,7 +83,8 @@ def _mat_powers(E: np.ndarray, n: int) -> np.ndarray:
 
 
 def _generator(model, om: np.ndarray, w, tone) -> np.ndarray:
-    """``A_aug (N, n_a, n_a)``: mechanics with the full 2x2 stiffness, the phasor rotations, constants, tone."""
+    """``A_aug (N, n_a, n_a)``: mechanics with the full 2x2 stiffness, the phasor rotations at ``w (N,)``, constants,
+    tone."""
     na = 12 if tone is not None else 10
     N = len(om)
     m = model.mass_kg
@@ -103,9 +104,8 @@ def _generator(model, om: np.ndarray, w, tone) -> np.ndarray:
     A[:, 3, 2] = g / m[1]
     A[:, 2, 4] = A[:, 2, 8] = 1.0 / m[0]  # drive force u_d[0], constant f_c[0]
     A[:, 3, 6] = A[:, 3, 9] = 1.0 / m[1]  # sense force u_s[0], constant f_c[1]
-    wJ = np.array([[0.0, -w], [w, 0.0]])
-    A[:, 4:6, 4:6] = wJ
-    A[:, 6:8, 6:8] = wJ
+    for j in (4, 6):  # the phasors rotate at each map's own NCO frequency w (N,)
+        A[:, j, j + 1], A[:, j + 1, j] = -w, w
     if tone is not None:
         w_v, b_v = tone
         A[:, 10:12, 10:12] = np.array([[0.0, -w_v], [w_v, 0.0]])
@@ -178,7 +178,8 @@ def fast_period_maps(model, omegas, w_rad_s, h_s: float, D: int, R: int, fir_blo
     ----------
     model, omegas, w_rad_s, h_s, D, R, fir_blocks, gam, g_out, phi_ref_rad, sigma_force_n, sigma_pick_m
         As :func:`gyro_sim.emulator.period_map.period_maps` (``w_rad_s`` may be complex: the closed
-        loop's Cauchy integral in the NCO frequency).
+        loop's Cauchy integral in the NCO frequency; and one per rate, ``(N,)``: the maps of ``N``
+        ``(Omega, w)`` pairs in one call).
     feedthrough_m_per_n : float
         ``kappa``: the pickoff reads ``kappa`` times the drive force as displacement (m/N).
     tone : (float, array_like (2,)) or None
@@ -197,7 +198,7 @@ def fast_period_maps(model, omegas, w_rad_s, h_s: float, D: int, R: int, fir_blo
     N = len(om)
     K = fir_blocks.shape[0]
     n_iir = gam.shape[1]
-    w = complex(w_rad_s) if np.iscomplexobj(w_rad_s) else float(w_rad_s)
+    w = np.array(np.broadcast_to(w_rad_s, (N,)), dtype=complex if np.iscomplexobj(w_rad_s) else float)
     h = float(h_s)
     n_det = n_det_columns(tone is not None)
     n_in = n_det + (6 * R if noise else 0)
@@ -207,27 +208,27 @@ def fast_period_maps(model, omegas, w_rad_s, h_s: float, D: int, R: int, fir_blo
     e_p = np.zeros((N, na), dtype=complex)
     e_p[:, 1] = 1.0  # sense displacement
     P = _row_powers(e_p, E_h, D)  # (N, D, na)
-    ph = np.exp(-1j * w * h * np.arange(D))
-    W = np.einsum("bi,i,nij->nbj", fir_blocks, ph, P)  # (N, K, na)
+    ph = np.exp(-1j * w[:, None] * h * np.arange(D))  # (N, D)
+    W = np.einsum("bi,ni,nij->nbj", fir_blocks, ph, P)  # (N, K, na)
     S0 = fir_blocks.sum(axis=1)
-    S2 = fir_blocks @ np.exp(-2j * w * h * np.arange(D))
+    S2 = np.exp(-2j * w[:, None] * h * np.arange(D)) @ fir_blocks.T  # (N, K)
     rot_ref = 2.0 * np.exp(-1j * phi_ref_rad)
-    tau_step = w * h * D
+    tau_step = w * h * D  # (N,)
     jj = np.arange(R)
-    e_j = np.exp(-1j * tau_step * jj)  # e^{-i w tau_j}
-    e2_j = np.exp(-2j * tau_step * jj)
+    e_j = np.exp(-1j * tau_step[:, None] * jj)  # e^{-i w tau_j}: (N, R)
+    e2_j = np.exp(-2j * tau_step[:, None] * jj)
     Y = _mat_powers(E_D, R + 1)  # (N, R + 1, na, na)
     sel = [0, 1, 2, 3, 4, 5, 8, 9] + ([10, 11] if tone is not None else [])  # X_0 of the deterministic inputs
     c = np.zeros((N, R + K - 1, n_in), dtype=complex)
     # deterministic: X(tau_j) = E_D^j X_0, read by every FIR block
     Xd = Y[:, :R][:, :, :, sel]  # (N, R, na, n_det)
-    Z = np.einsum("nbk,njkc->njbc", W, Xd) * (rot_ref * e_j)[None, :, None, None]
+    Z = np.einsum("nbk,njkc->njbc", W, Xd) * (rot_ref * e_j)[:, :, None, None]
     # feedthrough: the pickoff reads kappa F~ (columns Re F~, Im F~), carrier-free like the pickoff noise
     if feedthrough_m_per_n:
         ft = np.zeros(n_det, dtype=complex)
         ft[4], ft[5] = feedthrough_m_per_n, 1j * feedthrough_m_per_n
-        Z += 0.5 * rot_ref * (S0[None, :, None] * ft[None, None, :] + S2[None, :, None] * e2_j[:, None, None]
-                              * np.conj(ft)[None, None, :])[None]
+        Z += 0.5 * rot_ref * (S0[None, None, :, None] * ft + S2[:, None, :, None] * e2_j[:, :, None, None]
+                              * np.conj(ft))
     _scatter(c[:, :, :n_det], Z, K)
     out = np.empty((N, 4 + 2 * (n_iir + 1), n_in), dtype=complex)
     out[:, 0:4, :n_det] = Y[:, R][:, 0:4][:, :, sel]
@@ -247,32 +248,32 @@ def _noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j,
     """The ``6 R`` noise columns of ``c`` (FIR outputs) and of ``out[:, 0:4]`` (the period-end state)."""
     N = c.shape[0]
     sig_d, sig_s = (float(x) for x in np.asarray(sigma_force_n, dtype=float))
-    rots = np.moveaxis(_rot(tau_step * np.arange(R)), -1, 0)  # (R, 2, 2): rot(w tau_i)
-    # u-part of X(tau_i^+) for interval i's drive (re, im) and sense (re, im) normals: (R, 4 u, 4 cols)
-    U = np.zeros((R, 4, 4), dtype=complex)
-    U[:, 0:2, 0:2] = sig_d * rots
-    U[:, 2:4, 2:4] = sig_s * rots
+    rots = np.moveaxis(_rot(tau_step[:, None] * np.arange(R)), (0, 1), (2, 3))  # (N, R, 2, 2): rot(w tau_i)
+    # u-part of X(tau_i^+) for interval i's drive (re, im) and sense (re, im) normals: (N, R, 4 u, 4 cols)
+    U = np.zeros((N, R, 4, 4), dtype=complex)
+    U[:, :, 0:2, 0:2] = sig_d * rots
+    U[:, :, 2:4, 2:4] = sig_s * rots
     Ph = Y[:, :R, 0:4, 0:4]  # Phi_D^p, p = 0 .. R-1
-    S = np.einsum("nsu,iuc->nisc", E_D[:, 0:4, 4:8], U)  # s(tau_{i+1}) per interval i: (N, R, 4, 4)
+    S = np.einsum("nsu,niuc->nisc", E_D[:, 0:4, 4:8], U)  # s(tau_{i+1}) per interval i: (N, R, 4, 4)
     # s part at tau_j (j > i): Phi_D^{j-1-i} S_i
     lag = np.arange(R)[:, None] - 1 - np.arange(R)[None, :]  # j - 1 - i
     T = np.zeros((N, R, R, 4, 4), dtype=complex)
     jj, ii = np.nonzero(lag >= 0)
     T[:, jj, ii] = np.einsum("npsk,npkc->npsc", Ph[:, lag[jj, ii]], S[:, ii])
     Zs = np.einsum("nbk,njikc->njbic", W[:, :, 0:4], T)  # (N, R j, K, R i, 4)
-    Zs += np.einsum("nbk,ikc->nbic", W[:, :, 4:8], U)[:, None] * np.eye(R)[None, :, None, :, None]  # own interval
-    Zs *= (rot_ref * e_j)[None, :, None, None, None]
+    Zs += np.einsum("nbk,nikc->nbic", W[:, :, 4:8], U)[:, None] * np.eye(R)[None, :, None, :, None]  # own interval
+    Zs *= (rot_ref * e_j)[:, :, None, None, None]
     cols = np.empty((R, 4), dtype=int)  # noise columns: drive (re, im) x R, then sense (re, im) x R
     cols[:, 0], cols[:, 1] = n_det + 2 * np.arange(R), n_det + 2 * np.arange(R) + 1
     cols[:, 2], cols[:, 3] = cols[:, 0] + 2 * R, cols[:, 1] + 2 * R
     Zf = np.zeros((N, R, K, c.shape[2]), dtype=complex)
     Zf[:, :, :, cols.ravel()] = Zs.reshape(N, R, K, 4 * R)
     # pickoff noise of interval j: n~ + conj(n~) e^{-2 i w tau}, in its own interval only
-    pk_re = 0.5 * rot_ref * sigma_pick_m * (S0[None, :] + S2[None, :] * e2_j[:, None])  # (R, K)
-    pk_im = 0.5j * rot_ref * sigma_pick_m * (S0[None, :] - S2[None, :] * e2_j[:, None])
+    pk_re = 0.5 * rot_ref * sigma_pick_m * (S0[None, None, :] + S2[:, None, :] * e2_j[:, :, None])  # (N, R, K)
+    pk_im = 0.5j * rot_ref * sigma_pick_m * (S0[None, None, :] - S2[:, None, :] * e2_j[:, :, None])
     for j in range(R):
-        Zf[:, j, :, n_det + 4 * R + 2 * j] += pk_re[j]
-        Zf[:, j, :, n_det + 4 * R + 2 * j + 1] += pk_im[j]
+        Zf[:, j, :, n_det + 4 * R + 2 * j] += pk_re[:, j]
+        Zf[:, j, :, n_det + 4 * R + 2 * j + 1] += pk_im[:, j]
     _scatter(c, Zf, K)
     send = np.einsum("nisk,nikc->nisc", Ph[:, R - 1 - np.arange(R)], S)  # Phi_D^{R-1-i} S_i: (N, R, 4, 4)
     out[:, 0:4, cols.ravel()] = np.swapaxes(send, 1, 2).reshape(N, 4, 4 * R)

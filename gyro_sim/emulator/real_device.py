@@ -518,6 +518,7 @@ class RealDevice:
         for i, m in enumerate(emu.models):
             fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
             integ._fns[i] = fn2 = (lambda om, w, fn=fn: fn(om, w))
+            fn2.vector_w = getattr(emu, "_ftr", None) is None  # fast_period_maps: one NCO frequency per rate
             # exact maps per period until the point has been rented long enough for its series (SeriesCache)
             key = model_key(m, float(force_sigma[i][0]), float(force_sigma[i][1]), float(pick_sigma[i]),
                             float(emu.phi_ref[i]), self._tone_key(i), float(self.kappa_m_per_n(m)), integ.noisy)

@@ -50,6 +50,24 @@ def test_fast_map_equals_todays_map(emu, case):
     assert np.array_equal(det, new[:, :, :N_FIXED])
 
 
+def test_one_call_over_rate_frequency_pairs_equals_one_call_per_frequency(emu):
+    """``w_rad_s`` as an array, one NCO frequency per rate (a held rate's series: its Cauchy circle in ``w`` in one
+    call): every map equals the scalar-``w`` call's to rounding (1e-13 of the row/column scale; the same
+    operations in another broadcast, measured 0), with feedthrough and a vibration tone on, real and complex
+    ``w``, and against today's map as well."""
+    w0 = float(emu.w_drive_nominal[0])
+    ws = w0 + 19.6 * np.exp(2j * np.pi * np.arange(6) / 6)
+    oms = np.array([0.5, 0.5, -3.0, 0.0, 70.0, 2.0 + 1.0j])
+    kw = dict(feedthrough_m_per_n=3e-4, tone=(2 * np.pi * 3100.0, np.array([1e-9, -2e-9])))
+    for w in (ws, ws.real):
+        one = fast_period_maps(*_args(emu, oms, w), **kw)
+        each = np.concatenate([fast_period_maps(*_args(emu, oms[j:j + 1], w[j]), **kw) for j in range(len(w))])
+        assert one.shape == each.shape and _rel(one, each) < 1e-13
+    old = np.concatenate([period_maps(*_args(emu, oms[j:j + 1], ws.real[j])) for j in range(2)])
+    new = fast_period_maps(*_args(emu, oms[:2], ws.real[:2]))
+    assert _rel(new, old) < 1e-12
+
+
 def test_thermal_map_table_interpolates_exact_maps():
     """A temperature window's interpolated maps (10 Chebyshev nodes on 20 K) against the exact map at
     random temperatures: every entry to 1e-12 (row and column scaled), noise factor included: its
