@@ -122,6 +122,18 @@ def _points(schedule, n: int):
     return pts, pt
 
 
+def _series_terms(ser, om_abs: float, d_abs: float, tol: float = 1e-16):
+    """``ser.terms(om_abs, d_abs, tol)`` at the arguments rounded up to the next quarter octave, cached on the
+    series (more terms, never fewer: the truncation rule holds; one lookup per batch instead of a scan)."""
+    q = (int(np.ceil(4 * np.log2(om_abs))) if om_abs > 1e-300 else -4000,
+         int(np.ceil(4 * np.log2(d_abs))) if d_abs > 1e-300 else -4000, tol)
+    cache = ser.__dict__.setdefault("_terms_q", {})
+    got = cache.get(q)
+    if got is None:
+        got = cache[q] = ser.terms(2.0 ** (q[0] / 4), 2.0 ** (q[1] / 4), tol=tol)
+    return got
+
+
 def _terms(pts, om_abs: np.ndarray, w: np.ndarray, reduced: bool = False):
     """``(n1, n2, bound)`` for the batch: the series' terms at ``|Omega|`` max and the frequency bound ``b``
     (per axis, from the points' centres; ``reduced``: within the noise basis' reach too)."""
@@ -134,7 +146,7 @@ def _terms(pts, om_abs: np.ndarray, w: np.ndarray, reduced: bool = False):
             bound[i] = min([bound[i]] + [reach_rad_s(p.series[i]) for p in pts])
     for p in pts:
         for i, ser in enumerate(p.series):
-            t1, t2 = ser.terms(float(om_abs[i]), float(bound[i]))
+            t1, t2 = _series_terms(ser, float(om_abs[i]), float(bound[i]))
             n1, n2 = max(n1, t1), max(n2, t2)
     return n1, n2, bound
 
@@ -189,7 +201,11 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     v[0] += integ.tail
     v[1:] += R[:-1, :, nn + 1:]
     integ.tail = R[-1, :, nn + 1:].copy()
-    bb = integ._lowpass(np.ascontiguousarray(np.transpose(v, (1, 2, 0))))
+    if n == 1:  # a one-period call (the node's tick): the LPF's recursion once, as the one-pass stepping
+        bb = (integ.x @ integ._out_x + v[0, :, nn])[None]
+        integ.x = integ.x @ integ.demod._AR_T + v[0, :, :nn]
+    else:
+        bb = integ._lowpass(np.ascontiguousarray(np.transpose(v, (1, 2, 0))))
     return (bb,) + out
 
 
@@ -224,7 +240,7 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols
     k = 0
     while k < n:  # a block of READOUT_BLOCK periods
         b0, nxt = k, min(k + READOUT_BLOCK, n)
-        held = bool(np.all(omega[k:nxt] == omega[k]))
+        held = nxt - k > 1 and bool(np.all(omega[k:nxt] == omega[k]))  # one period: its powers as they are
         c6, pre = _block_terms(pts, pt[k:nxt], pre_buf, U[k:nxt], omega[k], held, n1, n2)
         while k < nxt:
             k = state_block(k, nxt, b0, held, n1, n2, omega, prev, kick, euler, xs, c6, pre, *bounds, fast_ok, pt,
@@ -353,8 +369,8 @@ def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, 
             if got is None:
                 ax = [j for j, x in enumerate(p.series) if x is ser]
                 oa, da = float(om_abs[ax].max()), float(d_abs[ax].max())
-                t1d, t2d = ser.terms(oa, da)
-                t1n, t2n = ser.terms(oa, da, tol=NOISE_SERIES_TOL) if noisy else (1, 1)
+                t1d, t2d = _series_terms(ser, oa, da)
+                t1n, t2n = _series_terms(ser, oa, da, NOISE_SERIES_TOL) if noisy else (1, 1)
                 got = by_series[id(ser)] = (min(t1d, n1), min(t2d, n2), min(t1n, n1), min(t2n, n2))
             terms.append(got)
         for b0 in range(0, len(fast), READOUT_PERIODS):
@@ -368,7 +384,7 @@ def _readout_block(U, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, n
     groups = {}
     for i in range(U.shape[1]):
         om = omega[sel, i]
-        om0 = float(om[0]) if np.all(om == om[0]) else None
+        om0 = float(om[0]) if m > 1 and np.all(om == om[0]) else None
         groups.setdefault((id(p.series[i]), om0, terms[i]), []).append(i)
     for (_, om0, tm), ax in groups.items():
         t1d, t2d, t1n, t2n = tm
