@@ -43,7 +43,9 @@ Target: FTR / open loop <= 2 for each. ``--only-ftr`` runs just these rows.
 
 Then the **run-time loops** (issue 18): 3 axes, held 0.5 rad/s, default noise, 0.01 deg skew, one
 ``--seconds`` batch after a 2 s start-up, each architecture (quadrature nulled; PLL drive; auto
-mode-matched; matched and nulled) against the open-loop device in the same run. Target <= 2.
+mode-matched; matched and nulled) against the open-loop device in the same run. Target <= 2. Then the same
+architectures' one-period calls at the streamed rate (the node's tick), in microseconds per call against the
+open-loop device's, interleaved in the same run.
 
 Usage: ``python benchmarks/bench_emulator.py [--seconds 10] [--repeat 5] [--calls 2000] [--only-busy] [--only-ftr]``
 """
@@ -356,6 +358,39 @@ def loop_rows(args) -> dict:
     return times
 
 
+def loop_call_rows(args) -> dict:
+    """The node's tick with each run-time loop: one-period calls at the streamed rate (3 axes, default noise, 0.01 deg
+    skew, after a 6 s start-up), each architecture against the open-loop device, the rows interleaved, best of
+    ``--repeat`` loops of ``--calls`` // 4 calls. The microseconds per call at the output rate are the CPU share a
+    node's emulation needs (0.25 ms per call at 400 Hz: 10 % of a core)."""
+    from gyro_sim.physics.params import DeviceParams
+
+    dev = DeviceParams(cross_section_skew_rad=math.radians(0.01))
+    calls = max(50, args.calls // 4)
+    emus = {}
+    for label, kw in LOOP_ROWS:
+        emu = GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz, device=dev, **kw), seed=1)
+        emu.run(np.full((int(6 * args.rate_hz), 3), 0.5))
+        emus[label] = emu
+    k0 = [0]
+    best = {}
+    for _ in range(args.repeat):
+        ws = _streamed(k0[0], (calls, 1, 3), args.rate_hz)  # a fresh stretch of the stream every loop
+        k0[0] += calls
+        for label, emu in emus.items():
+            t0 = time.perf_counter()
+            for w in ws:
+                emu.run(w)
+            best[label] = min(best.get(label, float("inf")), (time.perf_counter() - t0) / calls)
+    base = best[LOOP_ROWS[0][0]]
+    print(f"\nrun-time loops, the node's tick (issue 18): one-period calls at the streamed rate, 3 axes, "
+          f"{args.rate_hz:g} Hz, best of {args.repeat} loops of {calls} calls interleaved")
+    print(f"{'architecture':40s} {'us/call':>9s} {'core share':>11s} {'/ open loop':>12s}")
+    for label, t in best.items():
+        print(f"{label:40s} {t * 1e6:9.0f} {100 * t * args.rate_hz:10.1f}% {t / base:12.2f}")
+    return best
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per batch")
@@ -371,6 +406,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.only_loops:
         loop_rows(args)
+        loop_call_rows(args)
         return
     if args.only_ftr:
         ftr_rows(args)
@@ -389,6 +425,7 @@ def main(argv=None):
     ftr_rows(args)
     ftr_combo_rows(args)
     loop_rows(args)
+    loop_call_rows(args)
     t0 = time.perf_counter()
     GyroEmulator(EmulatorConfig(n_axes=3), seed=1)
     print(f"\nconstruction (3 axes, output fidelity: series from 32 exact period maps + calibration): "

@@ -123,14 +123,17 @@ def _points(schedule, n: int):
 
 
 def _series_terms(ser, om_abs: float, d_abs: float, tol: float = 1e-16):
-    """``ser.terms(om_abs, d_abs, tol)`` at the arguments rounded up to the next quarter octave, cached on the
-    series (more terms, never fewer: the truncation rule holds; one lookup per batch instead of a scan)."""
-    q = (int(np.ceil(4 * np.log2(om_abs))) if om_abs > 1e-300 else -4000,
-         int(np.ceil(4 * np.log2(d_abs))) if d_abs > 1e-300 else -4000, tol)
+    """``ser.terms(om_abs, d_abs, tol)`` at the arguments rounded up to the next 1/16 octave (4.4 %), cached on the
+    series (never fewer terms: the truncation rule holds; a lookup per call instead of a scan; a quarter
+    octave took the frequency bound pi to 3.36 rad/s and one more term)."""
+    q = (int(np.ceil(16 * np.log2(om_abs))) if om_abs > 1e-300 else -16000,
+         int(np.ceil(16 * np.log2(d_abs))) if d_abs > 1e-300 else -16000, tol)
     cache = ser.__dict__.setdefault("_terms_q", {})
     got = cache.get(q)
     if got is None:
-        got = cache[q] = ser.terms(2.0 ** (q[0] / 4), 2.0 ** (q[1] / 4), tol=tol)
+        if len(cache) > 4096:
+            cache.clear()
+        got = cache[q] = ser.terms(2.0 ** (q[0] / 16), 2.0 ** (q[1] / 16), tol=tol)
     return got
 
 
