@@ -136,7 +136,8 @@ class ClosedLoopIntegrator(PeriodState):
             return run_two_pass(self, omega, extra, self._schedule)
         for i, p in enumerate(self.point):  # a rebuilt point: its series once its rented periods pay for it
             if p is not None:
-                held = float(omega[0, i]) if len(omega) and np.all(omega[:, i] == omega[0, i]) else None
+                held = (float(omega[0, i]) if len(omega) > 1 and np.all(omega[:, i] == omega[0, i])
+                        else None)  # one period says nothing of a held rate (a node streams a new one each tick)
                 ser = self.series[i] = p[0].get(p[1], p[2], p[3], *self.rho, periods=omega.shape[0], held_om=held)
                 self.point[i] = None if isinstance(ser, RateFrequencySeries) else p
         if self.two_pass and omega.shape[0] and all(s is not None for s in self.series):

@@ -441,11 +441,14 @@ class SeriesCache:
     A batch at a held rate (the loops' update windows at a held input) rents and buys the cheaper
     :class:`HeldRateSeries` of that rate instead (12 maps, after :attr:`HELD_BUY_PERIODS` periods at
     that rate: the same bound). At most :attr:`MAX` held-rate series (~0.4 MB each with noise) and
-    :attr:`MAX_BIVARIATE` bivariate ones (~6 MB each) are kept, first in, first out.
+    :attr:`MAX_BIVARIATE` bivariate ones (~6 MB each: the pilot's two points on 3 axes and a command's move;
+    4 thrashed under one-period calls, each point bought again every pilot pair) are kept, first in, first out.
+    One-period calls (the node's tick, a new rate each) always rent the bivariate series: a held rate's would
+    be bought per rate and never pay for itself.
     """
 
     MAX = 16
-    MAX_BIVARIATE = 4
+    MAX_BIVARIATE = 8
     #: periods of exact maps worth one series (0.2 s against ~1.6 ms per map, measured)
     BUY_PERIODS = 128
     #: periods of exact maps worth one held rate's series (:attr:`HeldRateSeries.N_W` maps)

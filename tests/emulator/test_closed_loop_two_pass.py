@@ -174,3 +174,26 @@ def test_held_rate_series_equals_the_exact_maps():
         ex = fn2(np.array([0.5]), ser.w0 + d)[0]
         assert np.abs(h.at(0.5, ser.w0 + d) - ex).max() < 1e-12 * np.abs(ex).max(), d
         assert np.abs(bad.at(0.5, ser.w0 + d) - ex).max() > 1e-9 * np.abs(ex).max(), d
+
+
+def test_one_period_calls_rent_the_bivariate_series(monkeypatch):
+    """A rebuilt closed-loop point under one-period calls (the node's tick, a new rate each call) rents towards its
+    bivariate series: one period says nothing of a held rate, and a held rate's series bought per rate would never
+    pay for itself under a streamed rate (each tick 3 exact maps, 5.5 ms for 3 axes with the tuning loop, against
+    ~1.1 ms on the series). Batches at a held rate still rent the held rate's series."""
+    seen = []
+    orig = SeriesCache.get
+
+    def get(self, key, fn2, w0, rho_om, rho_w, periods=0, held_om=None):
+        seen.append((periods, held_om))
+        return orig(self, key, fn2, w0, rho_om, rho_w, periods=periods, held_om=held_om)
+    monkeypatch.setattr(SeriesCache, "get", get)
+    e = GyroEmulator(EmulatorConfig.make(n_axes=1, device=SKEW, drive_mode="closed_loop", quadrature_nulling="on"),
+                     seed=3)
+    e.run(np.full((800, 1), 0.5))
+    assert any(p > 1 and h == 0.5 for p, h in seen)  # the batch at a held rate: its held rate's series
+    seen.clear()
+    t = np.arange(1200) / 400.0
+    for k in range(1200):
+        e.run(np.array([[np.sin(2 * np.pi * 3 * t[k])]]))
+    assert seen and all(p == 1 and h is None for p, h in seen)
