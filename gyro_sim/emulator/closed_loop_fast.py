@@ -366,16 +366,13 @@ def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, 
             continue
         om_abs = np.abs(omega[fast]).max(axis=0)
         d_abs = np.abs(w_used[fast] - p.w0).max(axis=0)
-        terms, by_series = [], {}  # the axes that share a series share its terms (at their largest |Omega|, |d|)
-        for ser in p.series:
-            got = by_series.get(id(ser))
-            if got is None:
-                ax = [j for j, x in enumerate(p.series) if x is ser]
-                oa, da = float(om_abs[ax].max()), float(d_abs[ax].max())
-                t1d, t2d = _series_terms(ser, oa, da)
-                t1n, t2n = _series_terms(ser, oa, da, NOISE_SERIES_TOL) if noisy else (1, 1)
-                got = by_series[id(ser)] = (min(t1d, n1), min(t2d, n2), min(t1n, n1), min(t2n, n2))
-            terms.append(got)
+        each = []  # every axis of the point takes the largest terms of its axes (one product for them all)
+        for i, ser in enumerate(p.series):
+            t1d, t2d = _series_terms(ser, float(om_abs[i]), float(d_abs[i]))
+            t1n, t2n = _series_terms(ser, float(om_abs[i]), float(d_abs[i]), NOISE_SERIES_TOL) if noisy else (1, 1)
+            each.append((t1d, t2d, t1n, t2n))
+        big = np.max(np.array(each), axis=0)
+        terms = [(min(int(big[0]), n1), min(int(big[1]), n2), min(int(big[2]), n1), min(int(big[3]), n2))] * len(each)
         for b0 in range(0, len(fast), READOUT_PERIODS):
             idx = fast[b0:b0 + READOUT_PERIODS]
             sel = slice(int(idx[0]), int(idx[-1]) + 1) if idx[-1] - idx[0] == len(idx) - 1 else idx
@@ -383,31 +380,45 @@ def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, 
 
 
 def _readout_block(U, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, noisy) -> None:
-    """One block ``sel`` (a slice, or the indices of a point's periods) of :func:`_readout_pass`."""
+    """One block ``sel`` (a slice, or the indices of a point's periods) of :func:`_readout_pass`: the axes grouped
+    by their held rate (or none) and terms; a group on one series as ``g m`` rows of one product, a group on
+    several (each axis its own tuning and nulling commands) as one batched product over its axes."""
     groups = {}
     for i in range(U.shape[1]):
         om = omega[sel, i]
         om0 = float(om[0]) if m > 1 and np.all(om == om[0]) else None
-        groups.setdefault((id(p.series[i]), om0, terms[i]), []).append(i)
-    for (_, om0, tm), ax in groups.items():
+        groups.setdefault((om0, terms[i]), []).append(i)
+    for (om0, tm), ax in groups.items():
         t1d, t2d, t1n, t2n = tm
         g = len(ax)
-        cd, cn = _readout_matrices(p, ax[0], om0, tm, nd, n1, n2, rr)
-        # all axes or one: views, or a copy of that axis' periods only (the pilot's points interleave)
-        def take(A, ax=ax, g=g):
+
+        def take(A, ax=ax, g=g):  # all axes or one: views, or a copy of those axes' periods only
             if isinstance(sel, slice):
                 return A[sel] if g == A.shape[1] else A[sel, ax[0]:ax[0] + 1] if g == 1 else A[sel][:, ax]
             if g == A.shape[1]:
                 return A[sel]
             return A[sel, ax[0]][:, None] if g == 1 else A[np.ix_(sel, ax)]
-        u = take(U).reshape(m * g, -1)
-        z = take(Z).reshape(m * g, n1, n2)
-        zd = z[:, 0, :t2d] if om0 is not None else z[:, :t1d, :t2d].reshape(m * g, -1)
-        y = np.matmul(zd[:, None], (u[:, :nd] @ cd).reshape(m * g, zd.shape[1], 2 * rr))[:, 0]
-        if noisy:
-            zn = z[:, 0, :t2n] if om0 is not None else z[:, :t1n, :t2n].reshape(m * g, -1)
-            y += np.matmul(zn[:, None], (u[:, nd:] @ cn).reshape(m * g, zn.shape[1], 2 * rr))[:, 0]
-        val = y.view(complex).reshape(m, g, rr) * np.exp(-1j * take(th0).reshape(m, g))[:, :, None]
+        u, z = take(U), take(Z).reshape(m, g, n1, n2)
+        zd = z[:, :, 0, :t2d] if om0 is not None else z[:, :, :t1d, :t2d].reshape(m, g, -1)
+        zn = z[:, :, 0, :t2n] if om0 is not None else z[:, :, :t1n, :t2n].reshape(m, g, -1)
+        mats = [_readout_matrices(p, i, om0, tm, nd, n1, n2, rr) for i in ax]
+        if all(p.series[i] is p.series[ax[0]] for i in ax):  # one series: g m rows of one product
+            cd, cn = mats[0]
+            uu = u.reshape(m * g, -1)
+            y = np.matmul(zd.reshape(m * g, 1, -1), (uu[:, :nd] @ cd).reshape(m * g, zd.shape[2], 2 * rr))[:, 0]
+            if noisy:
+                y += np.matmul(zn.reshape(m * g, 1, -1), (uu[:, nd:] @ cn).reshape(m * g, zn.shape[2], 2 * rr))[:, 0]
+            y = y.reshape(m, g, 2 * rr)
+        else:  # a batched product over the axes: (g, m, cols) @ (g, cols, T 2 rr)
+            ug = np.swapaxes(u, 0, 1)
+            cd, cn = np.stack([x[0] for x in mats]), np.stack([x[1] for x in mats])
+            pd = np.matmul(ug[:, :, :nd], cd).reshape(g, m, zd.shape[2], 2 * rr)
+            y = np.matmul(np.swapaxes(zd, 0, 1)[:, :, None, :], pd)[:, :, 0]
+            if noisy:
+                pn = np.matmul(ug[:, :, nd:], cn).reshape(g, m, zn.shape[2], 2 * rr)
+                y += np.matmul(np.swapaxes(zn, 0, 1)[:, :, None, :], pn)[:, :, 0]
+            y = np.ascontiguousarray(np.swapaxes(y, 0, 1))  # (m, g, 2 rr)
+        val = y.view(complex) * np.exp(-1j * take(th0).reshape(m, g))[:, :, None]
         if g == U.shape[1]:
             R[sel] = val
         elif g == 1:
