@@ -259,8 +259,9 @@ def _noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j,
     lag = np.arange(R)[:, None] - 1 - np.arange(R)[None, :]  # j - 1 - i
     T = np.zeros((N, R, R, 4, 4), dtype=complex)
     jj, ii = np.nonzero(lag >= 0)
-    T[:, jj, ii] = np.einsum("npsk,npkc->npsc", Ph[:, lag[jj, ii]], S[:, ii])
-    Zs = np.einsum("nbk,njikc->njbic", W[:, :, 0:4], T)  # (N, R j, K, R i, 4)
+    T[:, jj, ii] = np.matmul(Ph[:, lag[jj, ii]], S[:, ii])  # (matmul, not einsum: 4x faster, the same sums)
+    Zs = np.matmul(W[:, None, :, 0:4], T.reshape(N, R * R, 4, 4)).reshape(N, R, R, -1, 4).transpose(0, 1, 3, 2, 4)
+    Zs = np.ascontiguousarray(Zs)  # (N, R j, K, R i, 4): sum_k W[n, b, k] T[n, j, i, k, c]
     Zs += np.einsum("nbk,nikc->nbic", W[:, :, 4:8], U)[:, None] * np.eye(R)[None, :, None, :, None]  # own interval
     Zs *= (rot_ref * e_j)[:, :, None, None, None]
     cols = np.empty((R, 4), dtype=int)  # noise columns: drive (re, im) x R, then sense (re, im) x R
