@@ -96,8 +96,8 @@ quadrature electrodes in common mode the loop's design point is the softened dev
 (``softening_n_m``; the tuned plane's pull-in margin is that of the softened plane).
 
 Rebuild quantum: ``mode_match_tol_hz`` (noise-free and while acquiring), while tracking with noise
-three standard deviations of the bias command's own noise if larger (:attr:`ModeMatchingLoop.quantum_v`;
-as :mod:`gyro_sim.emulator.quadrature_nulling`).
+:data:`QUANTUM_SIGMAS` = 4 standard deviations of the bias command's own noise if larger
+(:attr:`ModeMatchingLoop.quantum_v`; as :mod:`gyro_sim.emulator.quadrature_nulling`).
 """
 from __future__ import annotations
 
@@ -114,12 +114,17 @@ from gyro_sim.physics.statics import equilibrium
 from gyro_sim.physics.tuning import max_bias_v
 from gyro_sim.validation import ParameterError
 
-__all__ = ["retuned", "sense_error_n_m", "window_gains", "ModeMatchingLoop", "ACQ_MIN_COS2", "ACQ_MAX_GAIN"]
+__all__ = ["retuned", "sense_error_n_m", "window_gains", "ModeMatchingLoop", "ACQ_MIN_COS2", "ACQ_MAX_GAIN",
+           "QUANTUM_SIGMAS"]
 
 #: acquisition takes the exact ``tan(delta) = (I+ - I-) / (Q+ - Q-)`` while ``cos^2(delta)`` reads above this
 #: (``|delta| < 82 deg``, ``|tan delta| < 7``: 12 Hz at Q = 1e4; beyond, the bounded detector's sign drives
 #: the bias towards the match)
 ACQ_MIN_COS2 = 0.02
+#: the tracking loops' rebuild quantum in standard deviations of their own command noise (module docstring; shared
+#: with :mod:`gyro_sim.emulator.quadrature_nulling`): 4 rather than 3 rebuilds 14 -> 8 times in 20 000 white windows
+#: (tested), and takes the matched + nulled device from 32 to 22 new operating points in 60 s (batches -40 %)
+QUANTUM_SIGMAS = 4.0
 #: the acquisition's largest fraction of the Newton step: ``e_{j+1} = (1 - g) e_j`` is monotone for ``g <= 1``;
 #: 0.8 leaves 20 % for the slope's change along the way (``de/dV`` of the design point) and the detector's lag
 ACQ_MAX_GAIN = 0.8
@@ -266,10 +271,11 @@ class ModeMatchingLoop:
 
     @property
     def quantum_v(self) -> float:
-        """The rebuild quantum (V): ``mode_match_tol_hz``'s, or while tracking three standard deviations of
-        the bias command's own noise ``sigma_e sqrt(g / (2 - g)) / |de/dV|`` if larger (module docstring)."""
+        """The rebuild quantum (V): ``mode_match_tol_hz``'s, or while tracking :data:`QUANTUM_SIGMAS` standard
+        deviations of the bias command's own noise ``sigma_e sqrt(g / (2 - g)) / |de/dV|`` if larger (module
+        docstring)."""
         g = self.gain_track
-        return max(self.tol_v, 3.0 * math.sqrt(self._var * g / (2.0 - g)) / abs(self.de_dv))
+        return max(self.tol_v, QUANTUM_SIGMAS * math.sqrt(self._var * g / (2.0 - g)) / abs(self.de_dv))
 
     @property
     def predicted_tan_delta(self) -> float:

@@ -31,10 +31,13 @@ so the residual quadrature is at most ``delta k / (2 gamma_c w)``. Noise-free (a
 deviation ``sigma_k = 2 gamma_c w sigma_Q sqrt(g / (2 - g))`` (below), ~7e-3 rad/s in the default noisy
 device: a quantum below it rebuilds at nearly every window (151 rebuilds in 10 s, 3 axes) for moves
 the loop cannot tell from its noise. So the quantum is ``max(2 gamma_c w quadrature_tol_rad_s,
-3 sigma_k)``, ``sigma_Q^2`` the tracking's running mean of ``(Q_j - <Q>)^2`` about its tracking average
-``<Q>`` (a settled nonzero residual is no noise; 5 rebuilds in 10 s; the residual
-then stays within three of the loop's own standard deviations, below its noise floor
-``sigma_Q``, which the window means show anyway).
+4 sigma_k)`` (:data:`~gyro_sim.emulator.mode_matching.QUANTUM_SIGMAS`), ``sigma_Q^2`` the tracking's running
+mean of ``(Q_j - <Q>)^2`` about its tracking average ``<Q>`` (a settled nonzero residual is no noise; the
+residual then stays within four of the loop's own standard deviations, ``4 sqrt(g / (2 - g))`` = 0.18 of
+its noise floor ``sigma_Q`` at the default tracking gain, which the window means show anyway). Each
+rebuild is a new operating point with its maps: four sigma rebuild 8 times in 20 000 white windows
+against three sigma's 14 (tested), and the matched + nulled device makes 22 new points in 60 s against 32
+(the run-time loops' cost, issue 18).
 
 The built correction sits on a grid of :data:`BUILT_STEPS` steps per quantum ``2 gamma_c w
 quadrature_tol_rad_s`` (``k_built = delta round(k / delta)``, 1e-6 rad/s of quadrature by default; the
@@ -72,7 +75,7 @@ from __future__ import annotations
 
 import math
 
-from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN
+from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN, QUANTUM_SIGMAS
 
 __all__ = ["QuadratureNullingLoop", "check_open_loop_detuning", "MAX_OPEN_LOOP_DETUNING"]
 
@@ -141,10 +144,10 @@ class QuadratureNullingLoop:
 
     @property
     def quantum_n_m(self) -> float:
-        """The rebuild quantum (N/m): ``quadrature_tol_rad_s``, or while tracking three standard deviations
+        """The rebuild quantum (N/m): ``quadrature_tol_rad_s``, or while tracking ``QUANTUM_SIGMAS`` standard deviations
         of the command's own noise ``k_per_q sigma_Q sqrt(g / (2 - g))`` if larger (module docstring)."""
         g = self.gain_track
-        return max(self.tol_n_m, 3.0 * self.k_per_q * math.sqrt(self._var * g / (2.0 - g)))
+        return max(self.tol_n_m, QUANTUM_SIGMAS * self.k_per_q * math.sqrt(self._var * g / (2.0 - g)))
 
     @property
     def voltage_v(self) -> float:

@@ -134,10 +134,10 @@ def test_open_loop_nulling_at_high_q_is_refused_by_name():
 
 
 def test_nulling_quantum_follows_the_command_noise():
-    """Tracking white window means of spread sigma about zero: the rebuild quantum becomes three standard
-    deviations of the integral command's own noise, 3 k_per_q sigma sqrt(g / (2 - g)) (within 10 %: the
-    running mean of Q^2 over ~1/g updates), and the command is rebuilt at few windows (14 of 20 000 measured,
-    < 100 asserted; with the fixed 1e-3 rad/s quantum 3807)."""
+    """Tracking white window means of spread sigma about zero: the rebuild quantum becomes QUANTUM_SIGMAS = 4
+    standard deviations of the integral command's own noise, 4 k_per_q sigma sqrt(g / (2 - g)) (within 10 %:
+    the running mean of Q^2 over ~1/g updates), and the command is rebuilt at few windows (8 of 20 000 measured,
+    < 12 asserted; 14 with three sigma, 3807 with the fixed 1e-3 rad/s quantum)."""
     from types import SimpleNamespace
 
     from gyro_sim.emulator.quadrature_nulling import QuadratureNullingLoop
@@ -153,9 +153,9 @@ def test_nulling_quantum_follows_the_command_noise():
     loop.update(-1.0)  # a sign change: tracking from here
     moves = sum(loop.update(float(q)) for q in sigma * rng.standard_normal(20000))
     g = loop.gain_track
-    expect = 3 * loop.k_per_q * sigma * math.sqrt(g / (2 - g))
+    expect = 4 * loop.k_per_q * sigma * math.sqrt(g / (2 - g))
     assert loop.tracking and loop.quantum_n_m == pytest.approx(expect, rel=0.1)
-    assert expect > 3 * loop.tol_n_m and moves < 100
+    assert expect > 3 * loop.tol_n_m and moves < 12
 
 
 def test_held_rate_series_equals_the_exact_maps():
