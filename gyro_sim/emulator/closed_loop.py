@@ -172,9 +172,7 @@ class ClosedLoopIntegrator(PeriodState):
                       else self.rng.standard_normal((a, M[0].shape[1] - self.n_det)))
                 y += np.stack([M[i][:, self.n_det:] @ xi[i] for i in range(a)])
             r = y[:, 4:] * np.conj(rot)[:, None]
-            v = r[:, :nn + 1] + self.tail
-            bb[k] = self.x @ self._out_x + v[:, nn]
-            self.x = self.x @ self.demod._AR_T + v[:, :nn]
+            bb[k] = self.lpf_period(r[:, :nn + 1] + self.tail)
             self.tail = r[:, nn + 1:]
             self.s = y[:, :4].real
             w_used[k] = self.w
@@ -183,6 +181,14 @@ class ClosedLoopIntegrator(PeriodState):
             th_end[k] = self.theta
             self.omega_prev = om.copy()
         return bb, s_end, th_end, w_used, locked
+
+    def lpf_period(self, v: np.ndarray) -> np.ndarray:
+        """One period of the LPF in state-space form: the output ``x c + v[:, n]`` (a,), then ``x <- x A^R + v[:, :n]``
+        (``v (a, n_iir + 1)``: this period's head plus the last one's tail; both steppings' one-period path)."""
+        nn = self.n_iir
+        out = self.x @ self._out_x + v[:, nn]
+        self.x = self.x @ self.demod._AR_T + v[:, :nn]
+        return out
 
     def _drive_loops_step(self, target) -> np.ndarray:
         """Period end: advance the NCO phase, then the PLL on the pickoff envelope's phase and the AGC on

@@ -31,12 +31,15 @@ before (the series at its own terms, or the exact map) and its readout rows at o
 held through a block of periods (:data:`READOUT_BLOCK`) the rate's powers are summed into the
 block's coefficients first (``n2`` terms instead of ``n1 n2``). The inputs known up front (constant
 forces, tone, the noise normals) reach the state rows through one GEMM per block; only the state
-and the drive phasor are applied per period, and the PLL/AGC rules run on floats per axis. The
-noise normals are drawn for the whole batch up front, period-major: the same stream as one draw per
-period. The result differs from the one-pass stepping by the order of the sums only (measured
-~2e-12 rad/s of the rate channel, 6e-14 of full scale, over 1200 noisy periods); the default device
-keeps the one-pass code (:mod:`gyro_sim.emulator.closed_loop`; pinned bit for bit), every real
-device's maps take this one.
+and the drive phasor are applied per period, and the PLL/AGC rules run compiled
+(:mod:`gyro_sim.emulator.drive_kernel`). The noise is drawn for the whole batch up front,
+period-major, as ``r`` normals per period and axis on each operating point's fixed basis
+(:mod:`gyro_sim.emulator.closed_loop_noise`: 46 for the Table-1 device, against the one-pass stepping's
+``6 R`` = 96 phasor normals; the same covariance to 1e-9, another stream). Given the same noise phasors
+(``_xi_source``, the full ``6 R`` columns) the result differs from the one-pass stepping by the order
+of the sums only (measured ~6e-14 of full scale, tested to 1e-12); the default device keeps the
+one-pass code (:mod:`gyro_sim.emulator.closed_loop`; pinned bit for bit), every real device's maps
+take this one.
 """
 from __future__ import annotations
 
@@ -52,10 +55,9 @@ __all__ = ["run_two_pass"]
 #: the frequency bound's floor (rad/s): 0.5 Hz, against a locked PLL's ~0.8 rad/s of jitter (module docstring)
 BOUND_MIN_RAD_S = math.pi
 
-#: periods per block of the readout GEMM (bounds its temporaries)
+#: periods per block of the state pass and per product of the readout pass (bounds their temporaries; 1024
+#: was no faster)
 READOUT_BLOCK = 256
-#: periods per product of the readout pass (per point: the pilot's two points interleave window by window)
-READOUT_PERIODS = 256
 
 
 class SpeculationAbort(Exception):
@@ -205,8 +207,7 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     v[1:] += R[:-1, :, nn + 1:]
     integ.tail = R[-1, :, nn + 1:].copy()
     if n == 1:  # a one-period call (the node's tick): the LPF's recursion once, as the one-pass stepping
-        bb = (integ.x @ integ._out_x + v[0, :, nn])[None]
-        integ.x = integ.x @ integ.demod._AR_T + v[0, :, :nn]
+        bb = integ.lpf_period(v[0])[None]
     else:
         bb = integ._lowpass(np.ascontiguousarray(np.transpose(v, (1, 2, 0))))
     return (bb,) + out
@@ -372,24 +373,24 @@ def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, 
             t1n, t2n = _series_terms(ser, float(om_abs[i]), float(d_abs[i]), NOISE_SERIES_TOL) if noisy else (1, 1)
             each.append((t1d, t2d, t1n, t2n))
         big = np.max(np.array(each), axis=0)
-        terms = [(min(int(big[0]), n1), min(int(big[1]), n2), min(int(big[2]), n1), min(int(big[3]), n2))] * len(each)
-        for b0 in range(0, len(fast), READOUT_PERIODS):
-            idx = fast[b0:b0 + READOUT_PERIODS]
+        terms = (min(int(big[0]), n1), min(int(big[1]), n2), min(int(big[2]), n1), min(int(big[3]), n2))
+        for b0 in range(0, len(fast), READOUT_BLOCK):
+            idx = fast[b0:b0 + READOUT_BLOCK]
             sel = slice(int(idx[0]), int(idx[-1]) + 1) if idx[-1] - idx[0] == len(idx) - 1 else idx
             _readout_block(U, Z, th0, R, p, sel, len(idx), terms, omega, n1, n2, nd, rr, noisy)
 
 
 def _readout_block(U, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, noisy) -> None:
-    """One block ``sel`` (a slice, or the indices of a point's periods) of :func:`_readout_pass`: the axes grouped
-    by their held rate (or none) and terms; a group on one series as ``g m`` rows of one product, a group on
-    several (each axis its own tuning and nulling commands) as one batched product over its axes."""
+    """One block ``sel`` (a slice, or the indices of a point's periods) of :func:`_readout_pass`, every axis on
+    the point's ``terms``: the axes grouped by their held rate (or none); a group on one series as ``g m`` rows
+    of one product, a group on several (each axis its own tuning and nulling commands) as one batched product
+    over its axes."""
     groups = {}
     for i in range(U.shape[1]):
         om = omega[sel, i]
-        om0 = float(om[0]) if m > 1 and np.all(om == om[0]) else None
-        groups.setdefault((om0, terms[i]), []).append(i)
-    for (om0, tm), ax in groups.items():
-        t1d, t2d, t1n, t2n = tm
+        groups.setdefault(float(om[0]) if m > 1 and np.all(om == om[0]) else None, []).append(i)
+    t1d, t2d, t1n, t2n = terms
+    for om0, ax in groups.items():
         g = len(ax)
 
         def take(A, ax=ax, g=g):  # all axes or one: views, or a copy of those axes' periods only
@@ -401,7 +402,7 @@ def _readout_block(U, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, n
         u, z = take(U), take(Z).reshape(m, g, n1, n2)
         zd = z[:, :, 0, :t2d] if om0 is not None else z[:, :, :t1d, :t2d].reshape(m, g, -1)
         zn = z[:, :, 0, :t2n] if om0 is not None else z[:, :, :t1n, :t2n].reshape(m, g, -1)
-        mats = [_readout_matrices(p, i, om0, tm, nd, n1, n2, rr) for i in ax]
+        mats = [_readout_matrices(p, i, om0, terms, nd, n1, n2, rr) for i in ax]
         if all(p.series[i] is p.series[ax[0]] for i in ax):  # one series: g m rows of one product
             cd, cn = mats[0]
             uu = u.reshape(m * g, -1)
@@ -488,8 +489,7 @@ class SeriesCache:
                     return None
                 if len(self.held) >= self.MAX:
                     self.held.pop(next(iter(self.held)))
-                got = self.held[hk] = HeldRateSeries(fn2, float(held_om), w0, rho_w * HeldRateSeries.RHO_FRACTION,
-                                                     n_w=HeldRateSeries.N_W)
+                got = self.held[hk] = HeldRateSeries(fn2, float(held_om), w0, rho_w * HeldRateSeries.RHO_FRACTION)
             return got
         self.rented[key] = self.rented.get(key, 0) + int(periods)
         if self.rented[key] < self.BUY_PERIODS:
@@ -522,7 +522,8 @@ class HeldRateSeries:
     N_W = 12
     RHO_FRACTION = 0.25
 
-    def __init__(self, fn2, om_rad_s: float, w0_rad_s: float, rho_w_rad_s: float, n_w: int = 16):
+    def __init__(self, fn2, om_rad_s: float, w0_rad_s: float, rho_w_rad_s: float, n_w: int | None = None):
+        n_w = self.N_W if n_w is None else int(n_w)
         self.fn2, self.held_om, self.w0 = fn2, float(om_rad_s), float(w0_rad_s)
         self.rho_w = float(rho_w_rad_s)
         z = self.rho_w * np.exp(2j * np.pi * np.arange(n_w) / n_w)

@@ -22,8 +22,8 @@ at the end of each pilot pair (``2 N`` periods) from the two windows' means, eac
 second half (the first carries the switching transient through the sense mode and the rate filter).
 
 Speculative batches (cost only; the outputs are those of the windows). Without the pilot, whole
-windows run as one batch of the integrator (8 to :attr:`ControlLoops.SPEC_WINDOWS`: doubled after a batch
-that ran whole, halved after one cut) and the loops are
+windows run as one batch of the integrator (:attr:`ControlLoops.SPEC_WINDOWS_MIN` to
+:attr:`ControlLoops.SPEC_WINDOWS`: doubled after a batch that ran whole, halved after one cut) and the loops are
 updated after it window by window from its outputs; at the first window whose update rebuilds, the
 integrator's state, noise stream and step count of the batch start are restored and the periods up
 to that window run again -- the same inputs and draws, so the same outputs as window by window --
@@ -153,15 +153,24 @@ class ControlLoops:
     SPEC_WINDOWS = 64
     SPEC_WINDOWS_MIN = 8
 
-    def _spec_windows(self) -> int:
-        """The next speculative batch's windows: doubled after a batch that ran whole, halved after one cut by a
-        rebuild (between :attr:`SPEC_WINDOWS_MIN` and :attr:`SPEC_WINDOWS`), so that the work a cut throws away
-        stays near the work it saves when the commands move often."""
-        return self.__dict__.setdefault("_spec_len", self.SPEC_WINDOWS_MIN)
+    #: the next speculative batch's windows (:meth:`_spec_done`)
+    _spec_len = SPEC_WINDOWS_MIN
 
     def _spec_done(self, cut: bool) -> None:
-        n = self._spec_windows()
+        """After a speculative batch: the next one's windows doubled if it ran whole, halved if a rebuild cut it
+        (between :attr:`SPEC_WINDOWS_MIN` and :attr:`SPEC_WINDOWS`), so that the work a cut throws away stays
+        near the work it saves when the commands move often."""
+        n = self._spec_len
         self._spec_len = max(self.SPEC_WINDOWS_MIN, n // 2) if cut else min(self.SPEC_WINDOWS, 2 * n)
+
+    def _whole_window_end(self, si, sq) -> bool:
+        """A whole window of a speculative batch, its sums given (:meth:`_whole_windows`): the window's end
+        without the rebuild; returns whether the update asked for one."""
+        self.sum_i += si
+        self.sum_q += sq
+        self.count += self.n
+        return self._window_end(rebuild=False)
+
     #: the integrator's state that a speculative batch restores (those it has)
     _STATE = ("s", "x", "tail", "theta", "phase_base", "phase_j", "omega_prev", "f0", "w", "pll_int", "xi",
               "xc")  # xi, xc: FTR's; phase_base, phase_j: the open loop's carrier phase
@@ -285,15 +294,12 @@ class ControlLoops:
         its start restored, the periods up to the cut run again (the same inputs and draws: the same
         outputs), then the rebuild. Returns the periods done."""
         emu = self.emu
-        m = min(self._spec_windows(), (w.shape[0] - k) // self.n) * self.n
+        m = min(self._spec_len, (w.shape[0] - k) // self.n) * self.n
         restore = self._snapshot()
         part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
         si, sq = self._whole_windows(part, m // self.n)
         for j in range(m // self.n):
-            self.sum_i += si[j]
-            self.sum_q += sq[j]
-            self.count += self.n
-            if not self._window_end(rebuild=False):
+            if not self._whole_window_end(si[j], sq[j]):
                 continue
             e = (j + 1) * self.n
             self._spec_done(cut=e < m)
@@ -317,7 +323,7 @@ class ControlLoops:
         plus, minus = self._pilot_pts.get((cmds, 1.0)), self._pilot_pts.get((cmds, -1.0))
         if plus is None or minus is None:
             return 0
-        wins = 2 * min(self._spec_windows() // 2, (w.shape[0] - k) // (2 * n))
+        wins = 2 * min(self._spec_len // 2, (w.shape[0] - k) // (2 * n))
         sched = [(j * n, plus if j % 2 == 0 else minus) for j in range(wins)]
         restore = self._snapshot()
 
@@ -335,10 +341,7 @@ class ControlLoops:
             return 0
         si, sq = self._whole_windows(part, wins)
         for j in range(wins):
-            self.sum_i += si[j]
-            self.sum_q += sq[j]
-            self.count += n
-            moved = self._window_end(rebuild=False)
+            moved = self._whole_window_end(si[j], sq[j])
             if not moved and j < wins - 1:
                 continue
             self._toggled(j if moved else wins)  # the pilot's toggles inside the batch

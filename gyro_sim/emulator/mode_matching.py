@@ -130,6 +130,12 @@ QUANTUM_SIGMAS = 4.0
 ACQ_MAX_GAIN = 0.8
 
 
+def sign_of(x) -> float:
+    """``float(np.sign(x))`` of a scalar without a numpy call (the loops' rules run once per window)."""
+    x = float(x)
+    return float((x > 0) - (x < 0))
+
+
 def retuned(model, plane: str, v_dc_v: float):
     """``model`` with ``plane``'s electrode at the DC bias ``v_dc_v`` (V), as ``build_model`` would build it:
     that plane's static equilibrium (on the drive plane at the effective ``V_d^2 + V_AC^2 / 2`` with
@@ -310,7 +316,7 @@ class ModeMatchingLoop:
         else:  # tracking: the linear, bounded detector (no division by a noisy dQ)
             e_k = (di / self.dq_ref) * self.w * self.c_s / (self.win_f * self.win_g)  # K_s - w^2 M_s (N/m)
         self.split_est_hz = e_k * self.hz_per_n_m
-        sign = float((float(e_k) > 0) - (float(e_k) < 0))  # np.sign's value, no numpy call per window
+        sign = sign_of(e_k)
         if not self.tracking and self._sign and sign and sign != self._sign:
             self.tracking, self._avg = True, self.split_est_hz
         self._sign = sign or self._sign

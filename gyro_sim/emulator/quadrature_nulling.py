@@ -75,7 +75,7 @@ from __future__ import annotations
 
 import math
 
-from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN, QUANTUM_SIGMAS
+from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN, QUANTUM_SIGMAS, sign_of
 
 __all__ = ["QuadratureNullingLoop", "check_open_loop_detuning", "MAX_OPEN_LOOP_DETUNING"]
 
@@ -160,7 +160,7 @@ class QuadratureNullingLoop:
         self.q_mean = float(q_mean)
         if not self.active:
             return False
-        sign = float((float(q_mean) > 0) - (float(q_mean) < 0))  # np.sign's value, no numpy call per window
+        sign = sign_of(q_mean)
         if not self.tracking and self._sign and sign and sign != self._sign:
             self.tracking, self._avg = True, float(q_mean)
         self._sign = sign or self._sign
