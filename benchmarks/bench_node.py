@@ -480,6 +480,8 @@ def main(argv=None) -> int:
     p.add_argument("--json", help="also write the results (node and bare rows) here")
     p.add_argument("--repeat", type=int, default=1,
                    help="run the whole set of cases this many times, interleaved; print medians and ranges")
+    p.add_argument("--node-param", action="append", default=[], metavar="NAME:=VALUE",
+                   help="one more node parameter for every case (repeatable), e.g. compute_ahead_s:=0.0005")
     p.add_argument("--busy", action="store_true", help="then every case again with one core busy (issue 19)")
     p.add_argument("--subscriber", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--bare-publisher", type=float, metavar="RATE", help=argparse.SUPPRESS)
@@ -496,6 +498,8 @@ def main(argv=None) -> int:
         return 0
     domain = int(os.environ.get("ROS_DOMAIN_ID", os.getpid() % 90 + 5))
     cases = [(f"held{r:g}", r, None, {}) for r in a.rates] + [(s, *STREAMS[s]) for s in a.streams]
+    extra = dict(kv.split(":=", 1) for kv in a.node_param)
+    cases = [(n, r, st, {**prm, **extra}) for n, r, st, prm in cases]
     print(f"gyro_sim node vs bare rclpy Imu publisher: {a.axes} axes, {a.duration:g} s per publisher "
           f"and case, {os.cpu_count()} CPUs, separate-process subscriber and stream")
     print(f"{'case':>8} {'pub':>4} {'input':>8} {'published':>10} {'delivered':>10} {'received':>9} "

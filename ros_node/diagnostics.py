@@ -56,7 +56,8 @@ class DiagnosticsMixin:
     def _end_window(self) -> None:
         """Start a new diagnostics window: the per-window counters return to zero."""
         self._window = dict(max_lag_ns=0, late_ticks=0, published=0, max_batch=0, resets=0, out_of_domain=0,
-                            inputs=0, late_computes=0, cb_max_ns=0, qwait_max_ns=0, lock_wait_max_ns=0,
+                            inputs=0, input_deferred=0, late_computes=0, cb_max_ns=0, qwait_max_ns=0,
+                            lock_wait_max_ns=0,
                             latency=deque(maxlen=8192), delays=deque(maxlen=8192), t0_ns=time.monotonic_ns())
 
     def _device_status(self, hw: str) -> DiagnosticStatus:
@@ -216,6 +217,8 @@ class DiagnosticsMixin:
             kv("callback time max [s]", w["cb_max_ns"] / _NS),
             kv("receive delay p99 [s]", float(np.percentile(dly, 99)) if dly.size else "none"),
             kv("queued inputs", self._input.pending),
+            kv("input deferred ticks in window", w["input_deferred"]),
+            kv("input deferred ticks", self.counters["input_deferred_ticks"]),
         ]
 
     def _publish_diagnostics(self) -> None:

@@ -94,7 +94,7 @@ class NodeEnvironment:
         self._set_ambient(float(msg.temperature) + CELSIUS_K)
 
     def _set_accel(self, v, rx_ns: int | None = None) -> None:
-        a = (float(v.x), float(v.y), float(v.z))
+        a = (float(v[0]), float(v[1]), float(v[2]))
         if not all(math.isfinite(c) for c in a):
             self.rejected += 1
             self.node.get_logger().warn(f"rejected non-finite acceleration {a} ({self.rejected} so far)",
@@ -106,13 +106,14 @@ class NodeEnvironment:
             self.accel, self.active = a, True
 
     def _on_accel(self, msg) -> None:
-        self._set_accel(msg.vector)
+        v = msg.vector
+        self._set_accel((v.x, v.y, v.z))
 
-    def from_imu(self, msg, rx_ns: int | None = None) -> None:
-        """The ground-truth Imu's ``linear_acceleration``, with ``acceleration_input:=imu``, received at
-        ``rx_ns`` (node clock; default now)."""
+    def from_imu(self, accel, rx_ns: int | None = None) -> None:
+        """The ground-truth Imu's ``linear_acceleration`` (m/s^2, x y z), with ``acceleration_input:=imu``,
+        received at ``rx_ns`` (node clock; default now)."""
         if self.acceleration_input == "imu":
-            self._set_accel(msg.linear_acceleration, rx_ns)
+            self._set_accel(accel, rx_ns)
 
     def take_periods(self, starts_ns, ends_ns, now_ns: int) -> np.ndarray | None:
         """The mean acceleration over each output period ``(starts_ns[j], ends_ns[j]]`` of this tick, ``(n, 3)``

@@ -111,6 +111,7 @@ class ManagedNodeMixin:
         now = self._now_ns()
         if now <= 0 or self._restart_grid_if_needed(now):
             return
+        self._input.restart()  # inputs keep coming: the newest is the held rate, none pile up
         k_last = self._last_due(now)
         if k_last > self._k:
             self.counters["skipped_inactive"] += k_last - self._k

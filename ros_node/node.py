@@ -117,6 +117,7 @@ from ros_node.heap import tune_heap
 from ros_node.input_stream import InputStream
 from ros_node.lockstep import InputAck
 from ros_node.pacer import PacerMixin
+from ros_node.polled_input import DEPTH, PolledInput, fields_of
 from ros_node.recording import RecordingMixin
 
 #: input subscription: best effort like ``qos_profile_sensor_data`` (so both reliable and best-effort
@@ -124,6 +125,15 @@ from ros_node.recording import RecordingMixin
 #: while the executor is busy is queued rather than dropped (every rejection is then counted)
 _INPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=100,
                         durability=qos_profile_sensor_data.durability)
+
+#: the same, deeper, for the input the pacer takes at each tick (ros_node.polled_input.DEPTH)
+_POLLED_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+                         durability=qos_profile_sensor_data.durability)
+
+#: the share of an output period a tick may spend taking queued input (the rest waits for the next tick)
+INPUT_BUDGET = 0.25
+#: at most one warning about rejected input per kind in this period [s] (each rejection is counted)
+_INPUT_WARN_PERIOD_S = 2.0
 
 NODE_NAME = "gyro_sim"
 _NS = 1_000_000_000
@@ -145,13 +155,13 @@ class GyroSimNode(PacerMixin, RecordingMixin, DiagnosticsMixin, Node):
         self._declare_parameters()
         self._lock = threading.RLock()  # pacer thread vs executor callbacks
         self._emu = self._recorder = self._pacer = self._timer = self._diag_timer = None
-        self._imu_pub = self._diag_pub = self._sub = self._stage = self._ack = None
+        self._imu_pub = self._diag_pub = self._sub = self._poll = self._stage = self._ack = None
         self._stop = threading.Event()
         self._builds = 0
         self.counters = dict(
             published=0, ticks=0, late_ticks=0, idle_ticks=0, dropped_samples=0, clock_resets=0,
             skipped_inactive=0, inputs_accepted=0, rejected_non_finite=0, rejected_out_of_order=0,
-            rejected_other=0, out_of_domain=0, emulator_resets=0,
+            rejected_other=0, out_of_domain=0, emulator_resets=0, input_deferred_ticks=0,
             param_changes_accepted=0, param_changes_rejected=0, errors=0,
         )
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -188,8 +198,10 @@ class GyroSimNode(PacerMixin, RecordingMixin, DiagnosticsMixin, Node):
         # the node-time sample grid, exact in integers: grid(k) = t0 + k * num // den (ros_node.timing)
         self._grid_num, self._grid_den = T.grid_fraction(self._rate_hz, float(v["sample_clock_ppm"]))
         self._period_ns = self._grid_num / self._grid_den
+        self._input_budget_ns = int(INPUT_BUDGET * self._period_ns)
         self._omega_cmd = (0.0, 0.0, 0.0)  # the last accepted command (diagnostics)
         self._input = InputStream()
+        self._input_warned: dict[str, float] = {}  # kind -> monotonic time of its last warning
         self._clip_emu = self._emu  # the emulator whose domain the held rate was clamped to
         self._last_input_stamp_ns: int | None = None
         self._last_input_rx_ns: int | None = None
@@ -218,8 +230,11 @@ class GyroSimNode(PacerMixin, RecordingMixin, DiagnosticsMixin, Node):
         self._input_topic = topic
         if v["record"]:
             self._recorder = self._open_recorder()
-        self._sub = self.create_subscription(self._input_class, topic, self._on_input, _INPUT_QOS,
-                                             raw=self._recorder is not None)
+        if self._sim_time:  # ticks in the executor: the input is an executor callback (lock-step acks)
+            self._sub = self.create_subscription(self._input_class, topic, self._on_input, _INPUT_QOS,
+                                                 raw=self._recorder is not None)
+        else:  # a pacer thread: it takes the queued inputs at each tick (ros_node.polled_input)
+            self._poll = PolledInput(self, self._input_class, topic, _POLLED_QOS)
         self._ack = InputAck.create(self)  # use_sim_time only: lock-step harnesses (ros_node.lockstep)
         self._env = NodeEnvironment(self, v)  # temperature and acceleration inputs (ros_node.environment)
         # Pacing: with the system clock a dedicated thread sleeps to each grid point (no
@@ -254,7 +269,8 @@ class GyroSimNode(PacerMixin, RecordingMixin, DiagnosticsMixin, Node):
             self._env.destroy()
             self._env = None
         for name, destroy in (("_timer", self.destroy_timer), ("_diag_timer", self.destroy_timer),
-                              ("_sub", self.destroy_subscription), ("_imu_pub", self.destroy_publisher),
+                              ("_sub", self.destroy_subscription), ("_poll", PolledInput.destroy),
+                              ("_imu_pub", self.destroy_publisher),
                               ("_diag_pub", self.destroy_publisher), ("_ack", InputAck.destroy)):
             entity = getattr(self, name)
             if entity is not None:
@@ -356,42 +372,66 @@ class GyroSimNode(PacerMixin, RecordingMixin, DiagnosticsMixin, Node):
 
     # ------------------------------------------------------------------ input
     def _on_input(self, msg) -> None:
-        """Input callback (executor thread): validate, then hand the rate to the pacer. No lock."""
+        """Input callback (executor thread, ``use_sim_time``): validate, then hand the rate to the pacer."""
+        self._input_one(msg, None)
+        if self._ack is not None:  # after the push: the next tick sees this input (ros_node.lockstep)
+            self._ack.handled(msg)
+
+    def _take_inputs(self) -> None:
+        """Pacer thread, at the start of each tick: the queued inputs, oldest first (ros_node.polled_input).
+
+        At most :data:`INPUT_BUDGET` of a period's time: a flood of input beyond what the node can
+        validate waits for the next tick (the subscription keeps its newest ``DEPTH``), counted as
+        ``input deferred`` in /diagnostics, and the tick goes on.
+        """
+        take = self._poll.take
+        deadline = time.perf_counter_ns() + self._input_budget_ns
+        got = take()
+        while got is not None:
+            self._input_one(got[0], got[1])
+            if time.perf_counter_ns() > deadline:
+                self.counters["input_deferred_ticks"] += 1
+                self._window["input_deferred"] += 1
+                return
+            got = take()
+
+    def _input_one(self, msg, rx_ns) -> None:
+        """One input message (raw bytes or a message), received at ``rx_ns`` (None: now). No lock."""
         t0 = time.perf_counter_ns()
         try:
-            self._accept_input(msg)
+            self._accept_input(msg, rx_ns)
         except Exception as exc:  # malformed input never crashes the node
             self.counters["rejected_other"] += 1
             self.get_logger().error(f"input rejected: {exc!r}", throttle_duration_sec=2.0)
         w = self._window
         w["inputs"] += 1
         w["cb_max_ns"] = max(w["cb_max_ns"], time.perf_counter_ns() - t0)
-        if self._ack is not None:  # after the push: the next tick sees this input (ros_node.lockstep)
-            self._ack.handled(msg)
 
-    def _accept_input(self, msg) -> None:
-        now = self._now_ns()
+    def _accept_input(self, msg, rx_ns=None) -> None:
+        now = self._now_ns() if rx_ns is None else rx_ns
+        imu = self._input_class is Imu
         if isinstance(msg, bytes):
-            raw = msg
-            msg = deserialize_message(raw, self._input_class)
-            self._recorder.write(self._rec_input_topic, raw, now if now > 0 else time.time_ns())
-        v = msg.angular_velocity if self._input_class is Imu else msg.vector
-        if self._input_class is Imu and self._env is not None:
-            self._env.from_imu(msg)  # with acceleration_input:=imu (ros_node.environment)
-        w = (v.x, v.y, v.z)
+            if self._recorder is not None:
+                self._recorder.write(self._rec_input_topic, msg, now if now > 0 else time.time_ns())
+            stamp, w, acc = (self._poll.decode(msg) if self._poll is not None
+                             else fields_of(deserialize_message(msg, self._input_class), imu))
+        else:
+            stamp, w, acc = fields_of(msg, imu)
+        if acc is not None and self._env is not None:
+            self._env.from_imu(acc, now)  # with acceleration_input:=imu (ros_node.environment)
         if not all(math.isfinite(c) for c in w):
-            self.counters["rejected_non_finite"] += 1
-            self.get_logger().warn(
-                f"rejected non-finite angular rate {w} on '{self._input_topic}' "
-                f"({self.counters['rejected_non_finite']} so far)", throttle_duration_sec=2.0)
+            c = self.counters
+            c["rejected_non_finite"] += 1
+            self._warn_input("non-finite", lambda: f"rejected non-finite angular rate {w} on '{self._input_topic}' "
+                                                   f"({c['rejected_non_finite']} so far)")
             return
-        stamp = _stamp_ns(msg.header.stamp)
-        if stamp != 0 and self._last_input_stamp_ns is not None and stamp < self._last_input_stamp_ns:
-            self.counters["rejected_out_of_order"] += 1
-            self.get_logger().warn(
-                f"rejected out-of-order command: stamp {stamp / _NS:.9f} s < last "
-                f"{self._last_input_stamp_ns / _NS:.9f} s "
-                f"({self.counters['rejected_out_of_order']} so far)", throttle_duration_sec=2.0)
+        last = self._last_input_stamp_ns
+        if stamp != 0 and last is not None and stamp < last:
+            c = self.counters
+            c["rejected_out_of_order"] += 1
+            self._warn_input("out-of-order", lambda: (
+                f"rejected out-of-order command: stamp {stamp // _NS}.{stamp % _NS:09d} s < last "
+                f"{last // _NS}.{last % _NS:09d} s ({c['rejected_out_of_order']} so far)"))
             return
         lim = self._rate_limits()
         if abs(w[0]) > lim[0] or abs(w[1]) > lim[1] or abs(w[2]) > lim[2]:
@@ -409,17 +449,32 @@ class GyroSimNode(PacerMixin, RecordingMixin, DiagnosticsMixin, Node):
 
     def _out_of_domain(self, w, lim):
         """A command beyond the validity domain: clamped (returned) or rejected (None); counted, warned."""
-        over = np.abs(w) > lim
-        self.counters["out_of_domain"] += 1
+        c = self.counters
+        c["out_of_domain"] += 1
         self._window["out_of_domain"] += 1
         clamp = self._values["input_limit_policy"] == "clamp"
-        self.get_logger().warn(
-            f"command {w} rad/s outside the validity domain |omega| <= "
-            f"{np.array2string(lim[over], precision=6)} rad/s on axis "
-            f"{''.join(a for a, o in zip('xyz', over, strict=False) if o)}: "
-            + ("clamped to the domain edge" if clamp else "rejected, last valid rate held")
-            + f" ({self.counters['out_of_domain']} so far)", throttle_duration_sec=2.0)
-        return tuple(float(x) for x in np.clip(w, -lim, lim)) if clamp else None
+
+        def text():
+            over = np.abs(w) > lim
+            return (f"command {w} rad/s outside the validity domain |omega| <= "
+                    f"{np.array2string(lim[over], precision=6)} rad/s on axis "
+                    f"{''.join(a for a, o in zip('xyz', over, strict=False) if o)}: "
+                    + ("clamped to the domain edge" if clamp else "rejected, last valid rate held")
+                    + f" ({c['out_of_domain']} so far)")
+
+        self._warn_input("out-of-domain", text)
+        if not clamp:
+            return None
+        return tuple(float(min(max(x, -m), m)) for x, m in zip(w, lim.tolist(), strict=True))
+
+    def _warn_input(self, kind: str, text) -> None:
+        """A warning about rejected input, at most one per kind every 2 s; ``text()`` is built only then
+        (a flood of bad input costs the pacer a counter increment per message, not a formatted line)."""
+        now = time.monotonic()
+        last = self._input_warned.get(kind)
+        if last is None or now - last >= _INPUT_WARN_PERIOD_S:
+            self._input_warned[kind] = now
+            self.get_logger().warn(text())
 
     def _period_rates(self, starts, ends, now_ns: int) -> np.ndarray:
         """The true rate held over each output period ``(starts[j], ends[j]]`` (n, 3) rad/s: the mean of

@@ -10,9 +10,10 @@ sleeps to the last one's ``t_k`` and publishes them (:meth:`PacerMixin._publish_
 publishes at once (``a = 0``), as the non-ideal output stage's pacer
 (:meth:`PacerMixin._pace_staged`, :mod:`ros_node.timing`) does.
 
-The host class provides the emulator call (``_run_emulator``), the per-period input hold
-(``_period_rates``), the publishing (``_emit``, ``_publish_batch``, ``_release``), the lock, the
-counters and the diagnostics window.
+The host class provides the input (``_take_inputs``: the queued messages, taken at the start of
+each tick from the pacer's own subscription, :mod:`ros_node.polled_input`), the emulator call
+(``_run_emulator``), the per-period input hold (``_period_rates``), the publishing (``_emit``,
+``_publish_batch``, ``_release``), the lock, the counters and the diagnostics window.
 """
 from __future__ import annotations
 
@@ -37,6 +38,8 @@ class PacerMixin:
                 wait = time.perf_counter_ns() - t0
                 if wait > self._window["lock_wait_max_ns"]:
                     self._window["lock_wait_max_ns"] = wait
+                if self._poll is not None:  # the inputs queued since the last tick (ros_node.polled_input)
+                    self._take_inputs()
                 self._tick_impl()
         except Exception as exc:  # keep publishing whatever happens
             self.counters["errors"] += 1
@@ -189,6 +192,8 @@ class PacerMixin:
     def _tick_staged(self) -> None:
         try:
             with self._lock:
+                if self._poll is not None:
+                    self._take_inputs()
                 self._tick_impl()
                 if self._stage is not None:
                     self._release(self._stage.due(self._now_ns()))

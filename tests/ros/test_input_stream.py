@@ -166,9 +166,7 @@ class _Node:
 
 
 def _a(x, y, z):
-    from types import SimpleNamespace
-
-    return SimpleNamespace(linear_acceleration=SimpleNamespace(x=x, y=y, z=z))
+    return (x, y, z)
 
 
 def test_acceleration_truth_is_the_velocity_conserving_period_mean():
