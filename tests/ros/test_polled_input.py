@@ -101,10 +101,9 @@ def test_reader_declines_what_it_does_not_understand():
 def test_live_subscription_in_namespace_taken_in_order_with_receive_times(ros):
     """A PolledInput on a namespaced node: resolved name, counted by the graph, messages taken oldest
     first with the middleware's receive times (ascending, not after the take), none for the executor."""
+    import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from sensor_msgs.msg import Imu
-
-    import rclpy
 
     node = rclpy.create_node("polled_probe", namespace="/robot7", context=ros.context)
     qos = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1000)
@@ -128,7 +127,7 @@ def test_live_subscription_in_namespace_taken_in_order_with_receive_times(ros):
         now = time.time_ns()
         assert [g[0] for g in got] == [float(i) for i in range(200)]
         rx = [g[1] for g in got]
-        assert all(b >= a for a, b in zip(rx, rx[1:])) and rx[-1] <= now and now - rx[0] < 5e9
+        assert all(b >= a for a, b in zip(rx[:-1], rx[1:], strict=True)) and rx[-1] <= now and now - rx[0] < 5e9
         assert node.subscriptions == [] or all(s.topic_name != poll.topic_name for s in node.subscriptions)
     finally:
         poll.destroy()
