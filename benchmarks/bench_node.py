@@ -36,6 +36,9 @@ It prints one table, two rows per case:
 * achieved publish rate (own count from /diagnostics) and delivered rate (subscriber), and the
   share of the expected samples (``rate x window``) the subscriber received,
 * p50 / p99 / max period jitter: |inter-arrival time - 1/rate| at the subscriber,
+* pub late: the most a sample was written after its stamp (the DDS source timestamp of the
+  message minus its header stamp, both the publisher's clock): a stall of the publisher shows
+  here, a stall of the subscriber only in the jitter,
 * share of late ticks (ticks that had to publish more than one sample), dropped samples, stamp gaps,
 * CPU share of each publisher process (utime + stime from /proc/<pid>/stat over the window,
   % of one core) and, on the node row, the ratio node / bare publisher.
@@ -236,9 +239,12 @@ def subscriber(duration: float, warmup: float) -> dict:
     qos = QoSProfile(depth=2000, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.BEST_EFFORT)
 
-    def on_imu(m):
+    sources = []
+
+    def on_imu(m, info):
         arr.append(time.monotonic_ns())
         stamps.append(m.header.stamp.sec * _NS + m.header.stamp.nanosec)
+        sources.append(info["source_timestamp"])  # when the publisher wrote it (its clock = the stamps')
 
     def on_diag(m):
         by = {st.name.rsplit(": ", 1)[-1]: {kv.key: kv.value for kv in st.values} for st in m.status}
@@ -266,7 +272,7 @@ def subscriber(duration: float, warmup: float) -> dict:
         rclpy.spin_once(node, timeout_sec=0.01)
     node.destroy_node()
     rclpy.try_shutdown()
-    return {"arrivals_ns": arr[i0:i1], "stamps_ns": stamps[i0:i1], "window_s": duration,
+    return {"arrivals_ns": arr[i0:i1], "stamps_ns": stamps[i0:i1], "sources_ns": sources[i0:i1], "window_s": duration,
             "diag_first": diags[d0 - 1][1] if d0 else None, "diag_last": diags[-1][1] if d0 else None,
             "diag_span_s": ((diags[-1][0] - diags[d0 - 1][0]) / 1e9) if d0 else None}
 
@@ -338,6 +344,9 @@ def _measure(cmd: list, rate: float, duration: float, env: dict, warmup: float, 
            "jitter_p50_ms": float(np.percentile(jit, 50) * 1e3),
            "jitter_p99_ms": float(np.percentile(jit, 99) * 1e3),
            "jitter_max_ms": float(np.max(jit) * 1e3),
+           # written this long after its stamp at most: a publisher's stall shows here, a subscriber's not
+           "publish_late_max_ms": float(np.max(np.asarray(res["sources_ns"], dtype=np.int64) - st) / 1e6)
+           if len(st) else float("nan"),
            "cpu_percent_of_one_core": 100.0 * (c1 - c0) / (w1 - w0),
            "stream": fed}
     out.update(_diag_figures(res))
@@ -390,7 +399,8 @@ def print_row(row: dict) -> None:
     print(f"{row['case']:>8} {row['publisher']:>4} {_f(row['input_hz'], '.1f', 8, 'Hz')} "
           f"{_f(row['published_hz'], '.1f', 10, 'Hz')} {row['delivered_hz']:8.1f}Hz "
           f"{100 * row['received_share']:8.2f}% {row['jitter_p50_ms']:8.3f}ms {row['jitter_p99_ms']:6.3f}ms "
-          f"{row['jitter_max_ms']:6.2f}ms {_f(None if late is None else 100 * late, '.2f', 10, '%')} "
+          f"{row['jitter_max_ms']:6.2f}ms {row['publish_late_max_ms']:8.2f}ms "
+          f"{_f(None if late is None else 100 * late, '.2f', 10, '%')} "
           f"{_f(row['dropped_samples'], 'd', 8)} {row['stamp_gaps']:5d} "
           f"{row['cpu_percent_of_one_core']:6.1f}% {_f(ratio, '.2f', 9)}", flush=True)
 
@@ -503,7 +513,7 @@ def main(argv=None) -> int:
     print(f"gyro_sim node vs bare rclpy Imu publisher: {a.axes} axes, {a.duration:g} s per publisher "
           f"and case, {os.cpu_count()} CPUs, separate-process subscriber and stream")
     print(f"{'case':>8} {'pub':>4} {'input':>8} {'published':>10} {'delivered':>10} {'received':>9} "
-          f"{'jitter p50':>10} {'p99':>8} {'max':>8} {'late ticks':>10} {'dropped':>8} {'gaps':>5} "
+          f"{'jitter p50':>10} {'p99':>8} {'max':>8} {'pub late':>10} {'late ticks':>10} {'dropped':>8} {'gaps':>5} "
           f"{'CPU':>7} {'node/bare':>9}")
     rows, nodes, runs = [], [], {name: [] for name, *_ in cases}
     for rep in range(a.repeat):  # the cases in turn, again and again: drifts of the machine hit all alike

@@ -1,12 +1,14 @@
-r"""The node's input stream: accepted rates handed from the executor to the pacer without a lock.
+r"""The node's input stream: accepted rates handed to the pacer's ticks without a lock.
 
 Threading
 ---------
-The input callback (executor thread) validates a message and appends ``(rx_ns, rate)`` to a
-``collections.deque``; the pacer thread pops them. ``deque.append`` and ``popleft`` are atomic
-in CPython, so neither side ever waits for the other: a tick never waits for input, and input
-never waits for a tick (the issue's requirement, measured in /diagnostics as ``lock wait``,
-which is the callback's own time, and ``queue wait``, the age of an input when a tick took it).
+The node's input path validates a message and appends ``(rx_ns, rate)`` to a
+``collections.deque``; the pacer's tick pops them. With the system clock both run in the pacer
+thread (each tick first takes the messages the middleware queued, :mod:`ros_node.polled_input`);
+with ``use_sim_time`` the input is an executor callback. ``deque.append`` and ``popleft`` are
+atomic in CPython, so neither side ever waits for the other: a tick never waits for input, and
+input never waits for a tick (measured in /diagnostics as ``queue wait``, the age of an input
+when a tick took it, and the callback time).
 
 Hold per output period
 ----------------------

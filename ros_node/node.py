@@ -9,8 +9,9 @@ Interface
 ---------
 Subscribes ``angular_rate_cmd`` (geometry_msgs/Vector3Stamped, rad/s, body frame), or
 with ``input_type:=imu`` a ground-truth ``imu_truth`` (sensor_msgs/Imu); ``input_topic``
-renames either. Both best effort, keep-last 100 (like ``qos_profile_sensor_data``, receives from
-reliable and best-effort publishers; the deeper queue absorbs bursts). The last accepted rate is held until the next
+renames either. Both best effort (like ``qos_profile_sensor_data``: receives from reliable and
+best-effort publishers), keep-last 1000 (the messages that may wait for one tick; 100 with
+``use_sim_time``, where the executor takes each at once). The last accepted rate is held until the next
 command. Rejected (counted, throttled warning, never fatal): non-finite values and a
 stamp older than the last accepted one (a zero stamp means "unstamped" and is not
 ordered). A finite command beyond the emulator's validity domain (``rate_limit_rad_s`` in its
@@ -53,13 +54,19 @@ Threading
 ---------
 Three threads, none of which waits for another's work:
 
-* the **executor** (main thread) runs the input callback, parameter changes, /diagnostics and the
-  lifecycle services. The input callback validates a message and appends the accepted rate with
-  its receive time to a lock-free queue (:mod:`ros_node.input_stream`): it never waits for a tick.
-* the **pacer** emulates and publishes. Each tick takes the queued inputs and holds, over each
-  output period, the mean of the input over that period (the angle-conserving hold, see
-  :mod:`ros_node.input_stream`); so a stream faster than the output rate never backs up a queue.
-  It never waits for input.
+* the **pacer** takes the input, emulates and publishes. At the start of each tick it takes every
+  input message queued since the last one from its own subscription (outside the executor, raw,
+  the two fields it needs read from the bytes, each with the middleware's receive time:
+  :mod:`ros_node.polled_input`), validates them and appends the accepted rates to the input
+  stream (:mod:`ros_node.input_stream`), which holds, over each output period, the mean of the
+  input over that period (the angle-conserving hold); so a stream faster than the output rate
+  never backs up a queue. A tick spends at most ``INPUT_BUDGET`` (a quarter) of a period on
+  input; a flood beyond that waits for the next tick (counted). Input never waits for a tick:
+  the middleware's own thread receives and timestamps it; a tick never waits for input.
+* the **executor** (main thread) runs parameter changes, /diagnostics, the environment inputs
+  and the lifecycle services; it has no work per input message. With ``use_sim_time`` it also
+  runs the ticks (an rclpy timer on the ROS clock) and the input is an ordinary callback that
+  appends to the same stream (a lock-step harness acknowledges each input, :mod:`ros_node.lockstep`).
 * the **recorder** (with ``record``) drains a bounded queue into the MCAP file
   (:mod:`ros_node.record_queue`): a slow or failing disk never delays a tick; an overflow drops
   recorded messages (counted), never ``/imu`` samples.
@@ -69,8 +76,8 @@ Three threads, none of which waits for another's work:
 ``_lock`` is held by a tick while it runs and, briefly, by a parameter change (to swap in the
 emulator it built outside the lock), by the lifecycle transitions and by /diagnostics (to read
 the counters): these are its only users. /diagnostics reports the input rate, the
-input-to-publish latency (mean and p99), the queue wait (receive to tick) and the pacer's lock
-wait, so an overloaded node says so.
+input-to-publish latency (mean and p99), the queue wait (receive to tick), the ticks that left
+input queued and the pacer's lock wait, so an overloaded node says so.
 
 Topics are relative (``imu``, ``angular_rate_cmd``): ``-r __ns:=/robot1`` moves them to
 ``/robot1/...``; ``/diagnostics`` stays global, its status names and hardware_id carry the
