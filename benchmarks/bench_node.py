@@ -11,11 +11,13 @@ streaming case, the same *separate-process* input stream:
    ``t0 + k / rate`` of the node clock and publishes each due sample with its grid stamp (the
    node wakes ``compute_ahead_s`` earlier to emulate, then sleeps to the same grid point), with
    ``sys.setswitchinterval(0.0002)``, while the main thread spins an executor. In a streaming
-   case it also subscribes to the stream (same type and QoS as the node's input: best effort,
-   keep-last 100) and publishes the latest value it received. It counts ticks, late ticks and
-   dropped samples like the node and reports them, with the inputs received, on a 1 Hz
-   ``/diagnostics``. Pacing, middleware, input and interpreter costs are therefore the same in
-   both runs, and the ratio isolates what the emulation costs;
+   case it also subscribes to the stream (the node's input type, best effort, keep-last 100)
+   through rclpy's executor, as a plain rclpy node does, and publishes the latest value it
+   received. It counts ticks, late ticks and dropped samples like the node and reports them, with
+   the inputs received, on a 1 Hz ``/diagnostics``. Pacing, middleware and interpreter costs are
+   therefore the same in both runs; the input's are not: the node takes its input at each tick
+   outside the executor (:mod:`ros_node.polled_input`), which costs less per message than the
+   executor's callback, so in a streaming case the ratio is the emulation's cost less that saving;
 2. the **gyro_sim node** through its installed executable (``axes`` as given, default device,
    the case's ``rate_hz`` and ``input_type``).
 
