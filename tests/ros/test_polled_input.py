@@ -133,3 +133,34 @@ def test_live_subscription_in_namespace_taken_in_order_with_receive_times(ros):
         poll.destroy()
         poll.destroy()  # idempotent
         node.destroy_node()
+
+
+def test_tick_takes_input_within_its_budget_then_defers():
+    """GyroSimNode._take_inputs on a stub: with a 1 ms budget and 0.3 ms per message it takes the
+    messages, oldest first, until the budget is spent (at most 4: after the 4th, >= 1.2 ms), counts one
+    deferred tick and leaves the rest queued; an empty queue costs nothing and defers nothing."""
+    from types import SimpleNamespace
+
+    from ros_node.node import GyroSimNode
+
+    queue = [(b"m%d" % i, i) for i in range(10)]
+    taken = []
+
+    def input_one(raw, rx):
+        t_end = time.perf_counter_ns() + 300_000
+        while time.perf_counter_ns() < t_end:
+            pass
+        taken.append((raw, rx))
+
+    stub = SimpleNamespace(_poll=SimpleNamespace(take=lambda: queue.pop(0) if queue else None),
+                           _input_one=input_one, _input_budget_ns=1_000_000,
+                           counters={"input_deferred_ticks": 0}, _window={"input_deferred": 0})
+    GyroSimNode._take_inputs(stub)
+    n = len(taken)  # each message takes >= 0.3 ms, so the 4th at the latest overruns 1 ms (fewer if preempted)
+    assert 1 <= n <= 4 and [r for r, _ in taken] == [b"m%d" % i for i in range(n)]
+    assert stub.counters["input_deferred_ticks"] == 1 and stub._window["input_deferred"] == 1
+    assert queue[0] == (b"m%d" % n, n) and len(queue) == 10 - n
+    queue.clear()
+    taken.clear()
+    GyroSimNode._take_inputs(stub)
+    assert taken == [] and stub.counters["input_deferred_ticks"] == 1
