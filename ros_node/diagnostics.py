@@ -39,19 +39,33 @@ class DiagnosticsMixin:
     def _status_prefix(self) -> str:
         return self.get_fully_qualified_name().lstrip("/")
 
-    def build_diagnostics(self) -> DiagnosticArray:
-        """The /diagnostics message of the current window (reads state only; see :meth:`_end_window`)."""
+    def build_diagnostics(self, counters: dict | None = None, window: dict | None = None) -> DiagnosticArray:
+        """The /diagnostics message of a window: ``counters`` and ``window`` as taken by
+        :meth:`_take_window` (default: the live ones; reads state only, see :meth:`_end_window`)."""
+        c = self.counters if counters is None else counters
+        w = self._window if window is None else window
         now = self.get_clock().now()
         arr = DiagnosticArray()
         arr.header.stamp = now.to_msg()
         hw = f"gyro_sim/{self.get_fully_qualified_name()}"
-        arr.status = [self._device_status(hw), self._realtime_status(hw, self.counters, self._window),
-                      self._input_status(now, hw, self.counters, self._window, kv)]
+        arr.status = [self._device_status(hw), self._realtime_status(hw, c, w),
+                      self._input_status(now, hw, c, w, kv)]
         if self._recorder is not None:
             arr.status.append(self._recording_status(hw))
         if getattr(self, "_accel", None) is not None and self._accel.enabled:  # accel_model (ros_node.accel)
             arr.status.append(self._accel.status(f"{self._status_prefix()}: accelerometer", hw))
         return arr
+
+    def _take_window(self) -> tuple[dict, dict]:
+        """Under the lock: a copy of the counters and the window that ends now (a new one starts).
+
+        What the pacer writes (counters, the window's figures and deques) is then read outside the
+        lock: building the message (~1 ms of Python, 4 ms on a loaded machine) no longer holds up a tick.
+        """
+        counters, window = dict(self.counters), self._window
+        window["t1_ns"] = time.monotonic_ns()
+        self._end_window()
+        return counters, window
 
     def _end_window(self) -> None:
         """Start a new diagnostics window: the per-window counters return to zero."""
@@ -169,6 +183,7 @@ class DiagnosticsMixin:
             kv("stale policy", self._values["stale_policy"]),
             kv("commanded rate [rad/s]", " ".join(f"{x:.6g}" for x in self._omega_cmd)),
             *self._stream_figures(w),
+            kv("input deferred ticks", c["input_deferred_ticks"]),
             kv("parameter changes accepted", c["param_changes_accepted"]),
             kv("parameter changes rejected", c["param_changes_rejected"]),
         ]
@@ -206,7 +221,7 @@ class DiagnosticsMixin:
 
     def _stream_figures(self, w: dict) -> list:
         """Input stream figures of the window: rate, input-to-publish latency, queue and callback times."""
-        span = max(time.monotonic_ns() - w["t0_ns"], 1) / _NS
+        span = max(w.get("t1_ns", time.monotonic_ns()) - w["t0_ns"], 1) / _NS
         lat = np.fromiter(w["latency"], dtype=float, count=len(w["latency"])) / _NS
         dly = np.fromiter(w["delays"], dtype=float, count=len(w["delays"])) / _NS
         return [
@@ -218,14 +233,13 @@ class DiagnosticsMixin:
             kv("receive delay p99 [s]", float(np.percentile(dly, 99)) if dly.size else "none"),
             kv("queued inputs", self._input.pending),
             kv("input deferred ticks in window", w["input_deferred"]),
-            kv("input deferred ticks", self.counters["input_deferred_ticks"]),
         ]
 
     def _publish_diagnostics(self) -> None:
         try:
-            with self._lock:
-                arr = self.build_diagnostics()
-                self._end_window()
+            with self._lock:  # only the snapshot: the message is built outside (the pacer goes on)
+                counters, window = self._take_window()
+            arr = self.build_diagnostics(counters, window)
             self._diag_pub.publish(arr)
             if self._recorder is not None:  # queued: the writer thread writes it (never this thread)
                 self._recorder.write(R.DIAGNOSTICS_TOPIC, serialize_message(arr), stamp_ns(arr.header.stamp))

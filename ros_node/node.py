@@ -74,10 +74,11 @@ Three threads, none of which waits for another's work:
   these threads allocate and free on each other's behalf then grows the heap a third as fast.
 
 ``_lock`` is held by a tick while it runs and, briefly, by a parameter change (to swap in the
-emulator it built outside the lock), by the lifecycle transitions and by /diagnostics (to read
-the counters): these are its only users. /diagnostics reports the input rate, the
-input-to-publish latency (mean and p99), the queue wait (receive to tick), the ticks that left
-input queued and the pacer's lock wait, so an overloaded node says so.
+emulator it built outside the lock), by the lifecycle transitions and by /diagnostics (to copy
+the counters and start a new window; the message, ~1 ms of Python, is built outside it): these are
+its only users. /diagnostics reports the input rate, the input-to-publish latency (mean and p99),
+the queue wait (receive to tick), the ticks that left input queued and the pacer's lock wait, so
+an overloaded node says so.
 
 Topics are relative (``imu``, ``angular_rate_cmd``): ``-r __ns:=/robot1`` moves them to
 ``/robot1/...``; ``/diagnostics`` stays global, its status names and hardware_id carry the

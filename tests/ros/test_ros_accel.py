@@ -147,9 +147,18 @@ def test_analyze_and_replay_take_the_pieces_as_one_run(accel_run, tmp_path):
     model = AccelErrorModel(accel_config("consumer_1deg_rt_h"), 3, seed=accel_seed(SEED), fs_hz=FS)
     sensed = (1 + model.scale_factor_error) * (truth @ model.axis_matrix.T) + model.turn_on_bias
     want_bias = (sensed - truth).mean(axis=0)
+    # the bias SE comes from N_BLOCKS block means, so (bias - want) / SE is Student-t with N_BLOCKS - 1
+    # degrees of freedom: 4 SE is exceeded by chance 0.3 % of the time per axis (it was, once in CI, at
+    # 4.07); the t quantile of a 1e-4 false alarm is 6.6, while a wrong turn-on bias or scale factor
+    # (>= 0.1 m/s^2 here) is hundreds of SE away
+    from scipy.stats import t as student_t
+
+    from gyro_sim.analysis.accel_report import N_BLOCKS
+
+    k_bias = float(student_t.ppf(1 - 0.5e-4, N_BLOCKS - 1))
     for j, ax in enumerate("xyz"):
         r = acc["axes"][ax]
-        assert abs(r["bias_m_s2"] - want_bias[j]) < 4 * r["bias_se_m_s2"], (ax, r, want_bias)
+        assert abs(r["bias_m_s2"] - want_bias[j]) < k_bias * r["bias_se_m_s2"], (ax, r, want_bias)
         sigma = 0.5 * (r["vrw_ci_m_s2_rthz"][1] - r["vrw_ci_m_s2_rthz"][0])  # 68 % chi-squared half-width
         assert abs(r["vrw_m_s2_rthz"] - r["vrw_published_m_s2_rthz"]) < 4 * sigma, (ax, r)
         # the fitted response to the truth's z: the model's (1 + s) A - I, column z
