@@ -52,7 +52,8 @@ and the node's input figures from /diagnostics (``input rate [Hz]``, ``latency m
 reports them.
 
     python benchmarks/bench_node.py [--duration 20] [--rates 400 1000] [--streams cmd100 imu400 imu1k]
-                                    [--axes 3] [--json out.json]
+                                    [--axes 3] [--json out.json] [--repeat N] [--busy]
+                                    [--node-param NAME:=VALUE ...]
 
 With ``--busy`` the same cases run again while a competing process spins on a core for the whole of
 each case (:class:`_common.Spinner`, issue 19), and a last table gives the node's late ticks,

@@ -107,7 +107,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu
 
@@ -125,7 +125,7 @@ from ros_node.heap import tune_heap
 from ros_node.input_stream import InputStream
 from ros_node.lockstep import InputAck
 from ros_node.pacer import PacerMixin
-from ros_node.polled_input import DEPTH, PolledInput, fields_of
+from ros_node.polled_input import DEPTH, PolledInput, decode_input, fields_of
 from ros_node.recording import RecordingMixin
 
 #: input subscription: best effort like ``qos_profile_sensor_data`` (so both reliable and best-effort
@@ -421,8 +421,7 @@ class GyroSimNode(PacerMixin, RecordingMixin, DiagnosticsMixin, Node):
         if isinstance(msg, bytes):
             if self._recorder is not None:
                 self._recorder.write(self._rec_input_topic, msg, now if now > 0 else time.time_ns())
-            stamp, w, acc = (self._poll.decode(msg) if self._poll is not None
-                             else fields_of(deserialize_message(msg, self._input_class), imu))
+            stamp, w, acc = decode_input(msg, self._input_class)  # the fast reader, else deserialised
         else:
             stamp, w, acc = fields_of(msg, imu)
         if acc is not None and self._env is not None:

@@ -60,7 +60,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.serialization import deserialize_message
 from rclpy.type_support import check_is_valid_msg_type
 
-__all__ = ["DEPTH", "PolledInput", "read_input"]
+__all__ = ["DEPTH", "PolledInput", "decode_input", "fields_of", "read_input"]
 
 #: queue depth of the polled subscription: the messages that may wait for one tick. 1000 holds
 #: 0.5 s of a 2 kHz stream (a tick that stalls that long, e.g. a closed loop's series build,
@@ -94,6 +94,14 @@ def read_input(buf: bytes, imu: bool):
     rate = vec.unpack_from(buf, o + off_w)
     accel = vec.unpack_from(buf, o + off_a) if imu else None
     return sec * _NS + nsec, rate, accel
+
+
+def decode_input(raw: bytes, msg_type):
+    """``(stamp_ns, rate, accel)`` of a raw input message of ``msg_type``: :func:`read_input`, else
+    rclpy's full deserialisation (what the fast reader declines)."""
+    imu = msg_type.__name__ == "Imu"
+    f = read_input(raw, imu)
+    return f if f is not None else fields_of(deserialize_message(raw, msg_type), imu)
 
 
 def fields_of(msg, imu: bool):
@@ -138,9 +146,8 @@ class PolledInput:
         return got[0], (rx if rx > 0 else time.time_ns())
 
     def decode(self, raw: bytes):
-        """``(stamp_ns, rate, accel)`` of a raw message: the fast reader, else full deserialisation."""
-        f = read_input(raw, self.imu)
-        return f if f is not None else fields_of(deserialize_message(raw, self.msg_type), self.imu)
+        """``(stamp_ns, rate, accel)`` of a raw message of this subscription (:func:`decode_input`)."""
+        return decode_input(raw, self.msg_type)
 
     def get_publisher_count(self) -> int:
         with self._handle:

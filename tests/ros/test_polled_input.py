@@ -128,7 +128,7 @@ def test_live_subscription_in_namespace_taken_in_order_with_receive_times(ros):
         assert [g[0] for g in got] == [float(i) for i in range(200)]
         rx = [g[1] for g in got]
         assert all(b >= a for a, b in zip(rx[:-1], rx[1:], strict=True)) and rx[-1] <= now and now - rx[0] < 5e9
-        assert node.subscriptions == [] or all(s.topic_name != poll.topic_name for s in node.subscriptions)
+        assert all(s.topic_name != poll.topic_name for s in node.subscriptions)  # no executor sees it
     finally:
         poll.destroy()
         poll.destroy()  # idempotent
