@@ -132,7 +132,7 @@ def _bare_diagnostics(node, c: dict):
     return node.create_timer(1.0, publish)
 
 
-def bare_publisher(rate: float, kind: str | None) -> int:
+def bare_publisher(rate: float, kind: str | None, namespace: str = "") -> int:
     """Hidden mode ``--bare-publisher RATE [--bare-input KIND]``: what a bare rclpy Imu publisher costs.
 
     A minimal rclpy node (like demo_nodes_py's talker) publishing a filled ``sensor_msgs/Imu``
@@ -159,7 +159,7 @@ def bare_publisher(rate: float, kind: str | None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    node = rclpy.create_node(BARE_NAME)
+    node = rclpy.create_node(BARE_NAME, namespace=namespace or None)
     pub = node.create_publisher(Imu, "imu", qos_profile_sensor_data)
     c = dict(ticks=0, late_ticks=0, published=0, dropped_samples=0, accepted=0)
     latest = [(0.01, -0.02, 0.03)]  # the latest input, swapped whole (one reference)
@@ -172,7 +172,7 @@ def bare_publisher(rate: float, kind: str | None) -> int:
             latest[0] = (v.x, v.y, v.z)
             c["accepted"] += 1
 
-        node.create_subscription(cls, STREAM_TOPICS[kind][1], on_input, input_qos())
+        node.create_subscription(cls, "/" + STREAM_TOPICS[kind][1], on_input, input_qos())
     _bare_diagnostics(node, c)
     msg = Imu()
     msg.header.frame_id = "imu_link"
@@ -225,12 +225,19 @@ def bare_publisher(rate: float, kind: str | None) -> int:
     return 0
 
 
-def subscriber(duration: float, warmup: float) -> dict:
-    """Runs in its own process: /imu arrivals and /diagnostics counters over the window.
+def subscriber(duration: float, warmup: float, topic: str = "imu", prefix: str | None = None,
+               sync: bool = False) -> dict:
+    """Runs in its own process: ``topic`` arrivals and /diagnostics counters over the window.
 
     The same code serves both publishers: from each /diagnostics it keeps the "real time" and
-    "input" statuses (the node's and the bare publisher's have the same keys where it matters).
+    "input" statuses (the node's and the bare publisher's have the same keys where it matters),
+    only those named ``<prefix>: ...`` if a prefix is given. The window is over the middleware's
+    reception timestamps (system clock), so that this process's own executor lag shows neither as
+    a gap nor as a burst. With ``sync`` it prints ``READY`` after the warmup and starts its window
+    at the system time (ns) it then reads from stdin, so that two subscribers measure the same
+    seconds (``--together``).
     """
+    import numpy as np
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -245,16 +252,17 @@ def subscriber(duration: float, warmup: float) -> dict:
     sources = []
 
     def on_imu(m, info):
-        arr.append(time.monotonic_ns())
+        arr.append(info["received_timestamp"])  # when the middleware got it (system clock), not when spun
         stamps.append(m.header.stamp.sec * _NS + m.header.stamp.nanosec)
         sources.append(info["source_timestamp"])  # when the publisher wrote it (its clock = the stamps')
 
     def on_diag(m):
-        by = {st.name.rsplit(": ", 1)[-1]: {kv.key: kv.value for kv in st.values} for st in m.status}
+        by = {st.name.rsplit(": ", 1)[-1]: {kv.key: kv.value for kv in st.values} for st in m.status
+              if prefix is None or st.name.startswith(prefix + ": ")}
         if "real time" in by:
-            diags.append((time.monotonic_ns(), {"rt": by["real time"], "input": by.get("input", {})}))
+            diags.append((time.time_ns(), {"rt": by["real time"], "input": by.get("input", {})}))
 
-    node.create_subscription(Imu, "imu", on_imu, qos)
+    node.create_subscription(Imu, topic, on_imu, qos)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
     end = time.monotonic() + 60
     while not arr and time.monotonic() < end:
@@ -262,17 +270,28 @@ def subscriber(duration: float, warmup: float) -> dict:
     t_w0 = time.monotonic() + warmup
     while time.monotonic() < t_w0:
         rclpy.spin_once(node, timeout_sec=0.01)
-    i0, d0 = len(arr), len(diags)
+    if sync:  # the window starts when the parent says (both subscribers of --together alike)
+        print("READY", flush=True)
+        t_start = int(sys.stdin.readline())
+    else:
+        t_start = time.time_ns()
+    t_end = t_start + int(duration * _NS)
     print("WINDOW_START", flush=True)
-    t_end = time.monotonic() + duration
-    while time.monotonic() < t_end:
+    while time.time_ns() < t_end + _NS // 2:  # then half a second more: what a lagging spin still holds
         rclpy.spin_once(node, timeout_sec=0.01)
     print("WINDOW_END", flush=True)
-    i1 = len(arr)
     n_d = len(diags)
     end = time.monotonic() + 2.5  # one more diagnostics
     while n_d and len(diags) <= n_d and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.01)
+    # the window by reception time: the subscriber's own executor lag is neither a gap nor a burst
+    order = np.argsort(np.asarray(arr, dtype=np.int64), kind="stable")
+    rx = np.asarray(arr, dtype=np.int64)[order]
+    i0, i1 = int(np.searchsorted(rx, t_start)), int(np.searchsorted(rx, t_end))
+    arr = rx.tolist()
+    stamps = np.asarray(stamps, dtype=np.int64)[order].tolist()
+    sources = np.asarray(sources, dtype=np.int64)[order].tolist()
+    d0 = sum(1 for t, _ in diags if t < t_start)
     node.destroy_node()
     rclpy.try_shutdown()
     return {"arrivals_ns": arr[i0:i1], "stamps_ns": stamps[i0:i1], "sources_ns": sources[i0:i1], "window_s": duration,
@@ -312,8 +331,6 @@ def _measure(cmd: list, rate: float, duration: float, env: dict, warmup: float, 
     """Start the stream (if any), ``cmd`` (a publisher) and the subscriber; the publisher's CPU over the window."""
     import tempfile
 
-    import numpy as np
-
     feed = start_streamer(__file__, *stream, env) if stream else None
     log = tempfile.TemporaryFile()
     pub = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=log)
@@ -335,6 +352,66 @@ def _measure(cmd: list, rate: float, duration: float, env: dict, warmup: float, 
         _stop(pub)
         fed = stop_streamer(feed) if feed else None
         log.close()
+    return _figures(res, rate, 100.0 * (c1 - c0) / (w1 - w0), fed)
+
+
+#: ``--together``: each publisher in its own namespace, its /diagnostics statuses named by this prefix
+TOGETHER = {"bare": ("/bench_bare", BARE_NAME), "node": ("/bench_node", "bench_node/gyro_sim")}
+
+
+def _measure_together(cmds: dict, rate: float, duration: float, env: dict, warmup: float,
+                      stream=None) -> dict:
+    """``--together``: both publishers at once, one subscriber each, the same window and stream.
+
+    ``cmds`` maps "bare" / "node" to a publisher's command (already in its :data:`TOGETHER`
+    namespace). Both subscribers report ``READY`` after their warmup; the window then starts at
+    one instant of the system clock for both, so a stall of
+    the machine falls on both publishers alike and the comparison is paired second by second.
+    """
+    import tempfile
+
+    feed = start_streamer(__file__, *stream, env) if stream else None
+    logs = {k: tempfile.TemporaryFile() for k in cmds}
+    pubs = {k: subprocess.Popen(c, env=env, stdout=subprocess.DEVNULL, stderr=logs[k]) for k, c in cmds.items()}
+    subs = {k: subprocess.Popen([sys.executable, __file__, "--subscriber", "--duration", str(duration),
+                                 "--warmup", str(warmup), "--topic", TOGETHER[k][0] + "/imu",
+                                 "--diag-prefix", TOGETHER[k][1], "--sync"],
+                                env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+            for k in cmds}
+    try:
+        for k, sub in subs.items():
+            line = sub.stdout.readline()
+            if "READY" not in line:
+                logs[k].seek(0)
+                raise RuntimeError(f"{k} subscriber failed: {line!r} (publisher exit code {pubs[k].poll()}): "
+                                   f"{logs[k].read()[-3000:].decode(errors='replace')}")
+        t_go = time.time_ns() + _NS // 5  # the subscribers' window (reception times, system clock)
+        for sub in subs.values():
+            sub.stdin.write(f"{t_go}\n")
+            sub.stdin.flush()
+        time.sleep(max(0.0, (t_go - time.time_ns()) / _NS))
+        c0, w0 = {k: _cpu_s(p.pid) for k, p in pubs.items()}, time.monotonic()
+        time.sleep(duration)
+        c1, w1 = {k: _cpu_s(p.pid) for k, p in pubs.items()}, time.monotonic()
+        res = {}
+        for k, sub in subs.items():
+            out = sub.communicate(timeout=60)[0]
+            res[k] = json.loads(out.split("WINDOW_END", 1)[1])
+    finally:
+        for sub in subs.values():
+            _stop(sub, signal.SIGKILL, 5.0)
+        for p in pubs.values():
+            _stop(p)
+        fed = stop_streamer(feed) if feed else None
+        for log in logs.values():
+            log.close()
+    return {k: _figures(res[k], rate, 100.0 * (c1[k] - c0[k]) / (w1 - w0), fed) for k in cmds}
+
+
+def _figures(res: dict, rate: float, cpu_percent: float, fed) -> dict:
+    """One publisher's row: the subscriber's arrivals and stamps, its CPU over the window, its /diagnostics."""
+    import numpy as np
+
     arr = np.asarray(res["arrivals_ns"], dtype=np.int64)
     st = np.asarray(res["stamps_ns"], dtype=np.int64)
     period = 1.0 / rate
@@ -350,15 +427,16 @@ def _measure(cmd: list, rate: float, duration: float, env: dict, warmup: float, 
            # written this long after its stamp at most: a publisher's stall shows here, a subscriber's not
            "publish_late_max_ms": float(np.max(np.asarray(res["sources_ns"], dtype=np.int64) - st) / 1e6)
            if len(st) else float("nan"),
-           "cpu_percent_of_one_core": 100.0 * (c1 - c0) / (w1 - w0),
+           "cpu_percent_of_one_core": cpu_percent,
            "stream": fed}
     out.update(_diag_figures(res))
     return out
 
 
 def run_case(name: str, rate: float, stream, params: dict, axes: int, duration: float, domain: int,
-             warmup: float) -> tuple[dict, dict]:
-    """One case: the bare publisher, then the gyro_sim node (installed executable), same stream."""
+             warmup: float, together: bool = False) -> tuple[dict, dict]:
+    """One case: the bare publisher, then the gyro_sim node (installed executable), same stream;
+    with ``together`` both at once (:func:`_measure_together`)."""
     from ament_index_python.packages import get_package_prefix
 
     env = ros_env(domain)
@@ -366,14 +444,23 @@ def run_case(name: str, rate: float, stream, params: dict, axes: int, duration: 
     bare_cmd = [sys.executable, __file__, "--bare-publisher", repr(float(rate))]
     if stream:
         bare_cmd += ["--bare-input", stream[0]]
-    bare = _measure(bare_cmd, rate, duration, env, warmup, stream)
-    bare.update(case=name, publisher="bare")
     exe = Path(get_package_prefix("gyro_sim")) / "lib" / "gyro_sim" / "node"
     node_cmd = [str(exe), "--ros-args", "-p", f"rate_hz:={float(rate)!r}", "-p", f"axes:={axes}"]
     for k, v in params.items():
         node_cmd += ["-p", f"{k}:={v}"]
-    node = _measure(node_cmd, rate, duration, env, warmup, stream)
-    node.update(case=name, publisher="node", axes=axes)
+    if together:
+        bare_cmd += ["--bare-namespace", TOGETHER["bare"][0]]
+        node_cmd += ["-r", f"__ns:={TOGETHER['node'][0]}"]
+        if stream:  # the node's input topic is relative: the one stream for both
+            topic = STREAM_TOPICS[stream[0]][1]
+            node_cmd += ["-r", f"{topic}:=/{topic}"]
+        both = _measure_together({"bare": bare_cmd, "node": node_cmd}, rate, duration, env, warmup, stream)
+        bare, node = both["bare"], both["node"]
+    else:
+        bare = _measure(bare_cmd, rate, duration, env, warmup, stream)
+        node = _measure(node_cmd, rate, duration, env, warmup, stream)
+    bare.update(case=name, publisher="bare", together=together)
+    node.update(case=name, publisher="node", axes=axes, together=together)
     cb = bare["cpu_percent_of_one_core"]
     node["bare_cpu_percent_of_one_core"] = cb
     node["cpu_ratio_node_over_bare"] = node["cpu_percent_of_one_core"] / cb if cb > 0 else None
@@ -462,7 +549,7 @@ def busy_pass(cases: list, a, domain: int, idle: list) -> list:
     rows, pairs = [], []
     for (name, rate, stream, params), node_idle in zip(cases, idle, strict=True):
         with Spinner() as sp:
-            bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup)
+            bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup, a.together)
         for r in (bare, node):
             r.update(busy=True, spinner_cpu_share=sp.cpu_share)
             print_row(r)
@@ -496,16 +583,23 @@ def main(argv=None) -> int:
     p.add_argument("--node-param", action="append", default=[], metavar="NAME:=VALUE",
                    help="one more node parameter for every case (repeatable), e.g. compute_ahead_s:=0.0005")
     p.add_argument("--busy", action="store_true", help="then every case again with one core busy (issue 19)")
+    p.add_argument("--together", action="store_true",
+                   help="run the bare publisher and the node at once (own namespaces, one window), so that "
+                        "the machine's stalls fall on both: the late-tick and jitter comparison is paired")
     p.add_argument("--subscriber", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--topic", default="imu", help=argparse.SUPPRESS)
+    p.add_argument("--diag-prefix", help=argparse.SUPPRESS)
+    p.add_argument("--sync", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--bare-namespace", default="", help=argparse.SUPPRESS)
     p.add_argument("--bare-publisher", type=float, metavar="RATE", help=argparse.SUPPRESS)
     p.add_argument("--bare-input", choices=list(STREAM_TOPICS), help=argparse.SUPPRESS)
     p.add_argument("--streamer", nargs=2, metavar=("KIND", "HZ"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.subscriber:
-        print(json.dumps(subscriber(a.duration, a.warmup)))
+        print(json.dumps(subscriber(a.duration, a.warmup, a.topic, a.diag_prefix, a.sync)))
         return 0
     if a.bare_publisher is not None:
-        return bare_publisher(a.bare_publisher, a.bare_input)
+        return bare_publisher(a.bare_publisher, a.bare_input, a.bare_namespace)
     if a.streamer:
         print(json.dumps(streamer(a.streamer[0], float(a.streamer[1]))), flush=True)
         return 0
@@ -521,7 +615,8 @@ def main(argv=None) -> int:
     rows, nodes, runs = [], [], {name: [] for name, *_ in cases}
     for rep in range(a.repeat):  # the cases in turn, again and again: drifts of the machine hit all alike
         for name, rate, stream, params in cases:
-            bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup)
+            bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup,
+                                  a.together)
             bare["repeat"] = node["repeat"] = rep
             rows += [bare, node]
             runs[name].append((bare, node))
