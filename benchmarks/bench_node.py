@@ -71,6 +71,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -116,15 +117,16 @@ def _bare_diagnostics(node, c: dict):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
     pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+    name = node.get_fully_qualified_name().lstrip("/")  # as the node's: "<namespace>/<name>"
 
     def publish():
         arr = DiagnosticArray()
         arr.header.stamp = node.get_clock().now().to_msg()
-        rt = DiagnosticStatus(name=f"{BARE_NAME}: real time", values=[
+        rt = DiagnosticStatus(name=f"{name}: real time", values=[
             KeyValue(key=key, value=str(c[name])) for key, name in (
                 ("ticks", "ticks"), ("late ticks", "late_ticks"), ("published", "published"),
                 ("dropped samples", "dropped_samples"))])
-        inp = DiagnosticStatus(name=f"{BARE_NAME}: input",
+        inp = DiagnosticStatus(name=f"{name}: input",
                                values=[KeyValue(key="accepted", value=str(c["accepted"]))])
         arr.status = [rt, inp]
         pub.publish(arr)
@@ -356,11 +358,13 @@ def _measure(cmd: list, rate: float, duration: float, env: dict, warmup: float, 
 
 
 #: ``--together``: each publisher in its own namespace, its /diagnostics statuses named by this prefix
-TOGETHER = {"bare": ("/bench_bare", BARE_NAME), "node": ("/bench_node", "bench_node/gyro_sim")}
+TOGETHER = {"bare": ("/bench_bare", f"bench_bare/{BARE_NAME}"), "node": ("/bench_node", "bench_node/gyro_sim")}
+#: ``--aa``: the second bare publisher takes the node's place (namespace and subscriber)
+AA_PREFIX = f"bench_node/{BARE_NAME}"
 
 
 def _measure_together(cmds: dict, rate: float, duration: float, env: dict, warmup: float,
-                      stream=None) -> dict:
+                      stream=None, prefixes: dict | None = None) -> dict:
     """``--together``: both publishers at once, one subscriber each, the same window and stream.
 
     ``cmds`` maps "bare" / "node" to a publisher's command (already in its :data:`TOGETHER`
@@ -370,12 +374,13 @@ def _measure_together(cmds: dict, rate: float, duration: float, env: dict, warmu
     """
     import tempfile
 
+    prefixes = prefixes or {}
     feed = start_streamer(__file__, *stream, env) if stream else None
     logs = {k: tempfile.TemporaryFile() for k in cmds}
     pubs = {k: subprocess.Popen(c, env=env, stdout=subprocess.DEVNULL, stderr=logs[k]) for k, c in cmds.items()}
     subs = {k: subprocess.Popen([sys.executable, __file__, "--subscriber", "--duration", str(duration),
                                  "--warmup", str(warmup), "--topic", TOGETHER[k][0] + "/imu",
-                                 "--diag-prefix", TOGETHER[k][1], "--sync"],
+                                 "--diag-prefix", prefixes.get(k, TOGETHER[k][1]), "--sync"],
                                 env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
             for k in cmds}
     try:
@@ -434,9 +439,10 @@ def _figures(res: dict, rate: float, cpu_percent: float, fed) -> dict:
 
 
 def run_case(name: str, rate: float, stream, params: dict, axes: int, duration: float, domain: int,
-             warmup: float, together: bool = False) -> tuple[dict, dict]:
+             warmup: float, together: bool = False, aa: bool = False) -> tuple[dict, dict]:
     """One case: the bare publisher, then the gyro_sim node (installed executable), same stream;
-    with ``together`` both at once (:func:`_measure_together`)."""
+    with ``together`` both at once (:func:`_measure_together`); with ``aa`` (and ``together``) a
+    second bare publisher in the node's place: the A/A calibration of the paired comparison."""
     from ament_index_python.packages import get_package_prefix
 
     env = ros_env(domain)
@@ -449,18 +455,22 @@ def run_case(name: str, rate: float, stream, params: dict, axes: int, duration: 
     for k, v in params.items():
         node_cmd += ["-p", f"{k}:={v}"]
     if together:
+        if aa:
+            node_cmd = bare_cmd + ["--bare-namespace", TOGETHER["node"][0]]
         bare_cmd += ["--bare-namespace", TOGETHER["bare"][0]]
-        node_cmd += ["-r", f"__ns:={TOGETHER['node'][0]}"]
-        if stream:  # the node's input topic is relative: the one stream for both
-            topic = STREAM_TOPICS[stream[0]][1]
-            node_cmd += ["-r", f"{topic}:=/{topic}"]
-        both = _measure_together({"bare": bare_cmd, "node": node_cmd}, rate, duration, env, warmup, stream)
+        if not aa:
+            node_cmd += ["-r", f"__ns:={TOGETHER['node'][0]}"]
+            if stream:  # the node's input topic is relative: the one stream for both
+                topic = STREAM_TOPICS[stream[0]][1]
+                node_cmd += ["-r", f"{topic}:=/{topic}"]
+        both = _measure_together({"bare": bare_cmd, "node": node_cmd}, rate, duration, env, warmup, stream,
+                                 {"node": AA_PREFIX} if aa else None)
         bare, node = both["bare"], both["node"]
     else:
         bare = _measure(bare_cmd, rate, duration, env, warmup, stream)
         node = _measure(node_cmd, rate, duration, env, warmup, stream)
     bare.update(case=name, publisher="bare", together=together)
-    node.update(case=name, publisher="node", axes=axes, together=together)
+    node.update(case=name, publisher="bare2" if aa else "node", axes=axes, together=together)
     cb = bare["cpu_percent_of_one_core"]
     node["bare_cpu_percent_of_one_core"] = cb
     node["cpu_ratio_node_over_bare"] = node["cpu_percent_of_one_core"] / cb if cb > 0 else None
@@ -541,6 +551,16 @@ def print_repeats(runs: dict) -> None:
                 f" vs {show(lim[len(lim) // 2])} [{show(lim[0])}-{show(lim[-1])}]")
             parts.append(f"{label} {show(v[len(v) // 2])} [{show(v[0])}-{show(v[-1])}]{ref} met {met}/{len(ts)}")
         print(f"{name:>8}: " + " | ".join(parts))
+    print("paired ratios node / bare per run (--together: the same seconds; --aa: two bare publishers, the "
+          "spread two identical ones show here)")
+    for name, pairs in runs.items():
+        parts = []
+        for key, label in (("late_tick_share", "late ticks"), ("jitter_p99_ms", "p99 jitter")):
+            r = sorted(n[key] / b[key] for b, n in pairs if n.get(key) is not None and b.get(key))
+            if r:
+                gm = math.exp(sum(math.log(x) for x in r if x > 0) / max(1, sum(x > 0 for x in r)))
+                parts.append(f"{label} median {r[len(r) // 2]:.2f} [{r[0]:.2f}-{r[-1]:.2f}] geometric mean {gm:.2f}")
+        print(f"{name:>8}: " + " | ".join(parts))
 
 
 def busy_pass(cases: list, a, domain: int, idle: list) -> list:
@@ -586,6 +606,9 @@ def main(argv=None) -> int:
     p.add_argument("--together", action="store_true",
                    help="run the bare publisher and the node at once (own namespaces, one window), so that "
                         "the machine's stalls fall on both: the late-tick and jitter comparison is paired")
+    p.add_argument("--aa", action="store_true",
+                   help="with --together: a second bare publisher instead of the node (the A/A calibration: how "
+                        "far two identical publishers' late ticks and jitter differ on this machine)")
     p.add_argument("--subscriber", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--topic", default="imu", help=argparse.SUPPRESS)
     p.add_argument("--diag-prefix", help=argparse.SUPPRESS)
@@ -595,6 +618,8 @@ def main(argv=None) -> int:
     p.add_argument("--bare-input", choices=list(STREAM_TOPICS), help=argparse.SUPPRESS)
     p.add_argument("--streamer", nargs=2, metavar=("KIND", "HZ"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
+    if a.aa and not a.together:
+        p.error("--aa needs --together (the two bare publishers run at once)")
     if a.subscriber:
         print(json.dumps(subscriber(a.duration, a.warmup, a.topic, a.diag_prefix, a.sync)))
         return 0
@@ -616,7 +641,7 @@ def main(argv=None) -> int:
     for rep in range(a.repeat):  # the cases in turn, again and again: drifts of the machine hit all alike
         for name, rate, stream, params in cases:
             bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup,
-                                  a.together)
+                                  a.together, a.aa)
             bare["repeat"] = node["repeat"] = rep
             rows += [bare, node]
             runs[name].append((bare, node))

@@ -21,10 +21,10 @@ Target (issue 16), per case with PASS / FAIL: the VmRSS slope no more than the s
 plus 100 kB/h.
 
     python benchmarks/bench_soak.py [--minutes 5] [--cases record norecord] [--held]
-                                    [--rate 400] [--cmd-hz 100] [--sample-s 3]
+                                    [--rate 400] [--cmd-hz 100] [--sample-s 3] [--split-s 60]
 
 Cases: ``record`` / ``norecord`` (stream on, unless ``--held``), ``record-split`` (recording
-in pieces of ``record_max_duration_s`` = 60 s, issue 19: each piece's summary is written and
+in pieces of ``record_max_duration_s`` = 60 s (``--split-s``), issue 19: each piece's summary is written and
 freed when it closes, so its need is 0 and memory must stay flat across pieces), ``record-nocmd`` /
 ``norecord-nocmd`` (no stream). Cases run one after the other (``--parallel``: at the
 same time, on domains ``--domain``, ``--domain`` + 1, ...; shares the CPUs). Loopback only
@@ -260,7 +260,7 @@ def print_table(rows) -> None:
               f"{'PASS' if r['target_met'] else 'FAIL'}")
     for r in rows:
         if r.get("pieces"):
-            print(f"  {r['case']}: {r['pieces']} pieces of {SPLIT_S:g} s, each complete with its summary")
+            print(f"  {r['case']}: {r['pieces']} pieces of {CASES[r['case']][2]:g} s, each complete with its summary")
     for r in rows:
         if r.get("chunks"):
             print(f"  {r['case']}: {r['chunks']} chunks, {r['chunk_index_bytes'] / r['chunks']:.0f} B "
@@ -276,6 +276,8 @@ def main(argv=None) -> int:
     p.add_argument("--cmd-hz", type=float, default=100.0, help="streamed command rate [Hz]")
     p.add_argument("--held", action="store_true", help="no input stream in any case (the node holds its rate)")
     p.add_argument("--sample-s", type=float, default=3.0, help="RSS sampling period [s]")
+    p.add_argument("--split-s", type=float, default=SPLIT_S,
+                   help="record-split: the piece length, record_max_duration_s [s]")
     p.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", os.getpid() % 90 + 5)))
     p.add_argument("--parallel", action="store_true", help="run the cases at the same time")
     p.add_argument("--workdir", help="node logs and recordings (default: a temporary directory)")
@@ -284,6 +286,9 @@ def main(argv=None) -> int:
     p.add_argument("--seconds", type=float, default=0.0, help=argparse.SUPPRESS)
     p.add_argument("--streamer", nargs=2, metavar=("KIND", "HZ"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
+    if a.split_s <= 0:
+        p.error(f"--split-s={a.split_s:g}: must be > 0 s")
+    CASES["record-split"] = (True, True, a.split_s)
     if a.client:
         print(json.dumps(client(a.seconds)), flush=True)
         return 0
