@@ -37,7 +37,7 @@ It prints one table, two rows per case:
 * input rate received (from each publisher's /diagnostics ``accepted`` counter),
 * achieved publish rate (own count from /diagnostics) and delivered rate (subscriber), and the
   share of the expected samples (``rate x window``) the subscriber received,
-* p50 / p99 / max period jitter: |inter-arrival time - 1/rate| at the subscriber,
+* p50 / p99 / max period jitter: |inter-arrival time - 1/rate| at the subscriber (reception times),
 * pub late: the most a sample was written after its stamp (the DDS source timestamp of the
   message minus its header stamp, both the publisher's clock): a stall of the publisher shows
   here, a stall of the subscriber only in the jitter,
@@ -53,7 +53,24 @@ reports them.
 
     python benchmarks/bench_node.py [--duration 20] [--rates 400 1000] [--streams cmd100 imu400 imu1k]
                                     [--axes 3] [--json out.json] [--repeat N] [--busy]
-                                    [--node-param NAME:=VALUE ...]
+                                    [--together [--aa]] [--node-param NAME:=VALUE ...]
+
+``--together`` runs the two publishers **at once** instead of one after the other: the bare one in
+the namespace ``/bench_bare``, the node in ``/bench_node`` (its input remapped to the one stream), one
+subscriber each, both windows the same seconds of the system clock (the subscribers wait for the
+parent's start instant). A stall of the machine -- on a VM the host's, which sets the late ticks
+and the p99 jitter of any publisher here -- then falls on both, and the late-tick and jitter
+comparison is paired second by second rather than between two windows a minute apart, whose
+machines differ by several times. Both publishers share the CPUs with the stream and two
+subscribers, so the figures are those of a loaded machine. ``--aa`` (with ``--together``) puts a
+second bare publisher in the node's place: the A/A calibration, how far two identical publishers'
+figures differ in the same seconds; ``--repeat`` prints the per-run paired ratios (median, range,
+geometric mean), the figures to compare between an A/B and an A/A run.
+
+The subscriber's window and jitter are over the middleware's reception timestamps
+(``received_timestamp`` of the message info, system clock), not the times its own executor
+handed it the messages: the subscriber's own lag on a loaded machine shows neither as a gap nor as
+a burst, and a window closes on what arrived within it.
 
 With ``--busy`` the same cases run again while a competing process spins on a core for the whole of
 each case (:class:`_common.Spinner`, issue 19), and a last table gives the node's late ticks,
