@@ -237,7 +237,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     P("max_catchup_s", None, float, 0.5,
       "If the node falls further behind than this, skip ahead (dropped samples counted) [s]",
       (0.001, 60.0)),
-    P("compute_ahead_s", None, float, 0.0005,
+    P("compute_ahead_s", None, float, 0.00125,
       "Emulate each sample this long before its stamp, from the input received until then, and "
       "publish it at its stamp (at most half a period; 0: emulate and publish at the stamp) [s]",
       (0.0, 0.1), read_only=True),
