@@ -134,16 +134,16 @@ def _bare_diagnostics(node, c: dict):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
     pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-    name = node.get_fully_qualified_name().lstrip("/")  # as the node's: "<namespace>/<name>"
+    prefix = node.get_fully_qualified_name().lstrip("/")  # as the node's: "<namespace>/<name>"
 
     def publish():
         arr = DiagnosticArray()
         arr.header.stamp = node.get_clock().now().to_msg()
-        rt = DiagnosticStatus(name=f"{name}: real time", values=[
+        rt = DiagnosticStatus(name=f"{prefix}: real time", values=[
             KeyValue(key=key, value=str(c[name])) for key, name in (
                 ("ticks", "ticks"), ("late ticks", "late_ticks"), ("published", "published"),
                 ("dropped samples", "dropped_samples"))])
-        inp = DiagnosticStatus(name=f"{name}: input",
+        inp = DiagnosticStatus(name=f"{prefix}: input",
                                values=[KeyValue(key="accepted", value=str(c["accepted"]))])
         arr.status = [rt, inp]
         pub.publish(arr)
@@ -586,7 +586,8 @@ def busy_pass(cases: list, a, domain: int, idle: list) -> list:
     rows, pairs = [], []
     for (name, rate, stream, params), node_idle in zip(cases, idle, strict=True):
         with Spinner() as sp:
-            bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup, a.together)
+            bare, node = run_case(name, rate, stream, params, a.axes, a.duration, domain, a.warmup, a.together,
+                                  a.aa)
         for r in (bare, node):
             r.update(busy=True, spinner_cpu_share=sp.cpu_share)
             print_row(r)

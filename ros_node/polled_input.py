@@ -145,10 +145,6 @@ class PolledInput:
         rx = got[1].get("received_timestamp") or 0
         return got[0], (rx if rx > 0 else time.time_ns())
 
-    def decode(self, raw: bytes):
-        """``(stamp_ns, rate, accel)`` of a raw message of this subscription (:func:`decode_input`)."""
-        return decode_input(raw, self.msg_type)
-
     def get_publisher_count(self) -> int:
         with self._handle:
             return self._handle.get_publisher_count()

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from ros_node.polled_input import PolledInput, read_input
+from ros_node.polled_input import PolledInput, decode_input, read_input
 
 pytestmark = pytest.mark.ros
 
@@ -123,7 +123,7 @@ def test_live_subscription_in_namespace_taken_in_order_with_receive_times(ros):
         time.sleep(0.3)
         got = []
         while (t := poll.take()) is not None:
-            got.append((poll.decode(t[0])[1][0], t[1]))
+            got.append((decode_input(t[0], poll.msg_type)[1][0], t[1]))
         now = time.time_ns()
         assert [g[0] for g in got] == [float(i) for i in range(200)]
         rx = [g[1] for g in got]
