@@ -19,7 +19,9 @@ and rates, and ``tests/emulator/test_default_pinned.py`` pins the emulator's out
   80-1024 samples for the shipped presets), its ticks and its catch-up batches (0.5 s of samples by
   default) never import it, however long the node runs -- the rule is per call, so a real-time
   process never pays the 0.5-2 s import mid-run. A longer call (a batch run's) imports it once and
-  from then on every call uses its C loop (a batch run says so up front with :func:`batch_run`).
+  from then on every call uses its C loop (a batch run says so up front with :func:`batch_run`, and
+  so does ``GyroEmulator.run`` of more than :data:`RECUR_BUDGET` periods: the closed loops' windows
+  would each stay under the budget and recur here at ~8 us a sample for the whole batch).
   Complex inputs and every other case call ``scipy.signal.lfilter``.
 
 Port of scipy's code (BSD-3-Clause, Copyright (c) 2001-2002 Enthought, Inc. 2003, SciPy

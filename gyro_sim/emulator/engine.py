@@ -41,6 +41,7 @@ import math
 
 import numpy as np
 
+from gyro_sim.emulator import dsp
 from gyro_sim.emulator.blas_threads import single_blas_thread
 from gyro_sim.emulator.carrier import CarrierPath
 from gyro_sim.emulator.closed_loop import ClosedLoopIntegrator
@@ -468,6 +469,8 @@ class GyroEmulator(CarrierPath):
             ``|omega| <= rate_limit_rad_s`` of its axis (:mod:`gyro_sim.emulator.domain`);
             the state is left untouched.
         """
+        if np.ndim(omega_rad_s) == 2 and len(omega_rad_s) > dsp.RECUR_BUDGET:
+            dsp.batch_run()  # a batch run: scipy's C recursions (the node's calls are shorter, :mod:`.dsp`)
         with single_blas_thread():
             if self._real.wants(temperature_k, acceleration_m_s2):  # a vibration tone, or an environment
                 return self._real.run(omega_rad_s, temperature_k, acceleration_m_s2)

@@ -91,3 +91,18 @@ def test_lfilter_hands_long_and_complex_runs_to_scipy(monkeypatch):
     assert same_bits(y, signal.lfilter([1.0], [1.0, -0.5], x, zi=[0.0])[0])
     yc, _ = dsp.lfilter([1.0], [1.0, -0.5 + 0.1j], x, zi=[0.0j])
     assert same_bits(yc, signal.lfilter([1.0], [1.0, -0.5 + 0.1j], x, zi=[0.0j])[0])
+
+
+def test_a_batch_longer_than_the_budget_is_a_batch_run(monkeypatch):
+    """``GyroEmulator.run`` of more than :data:`RECUR_BUDGET` periods takes scipy's C loop (a batch run: the closed
+    loops' windows would each stay under the budget and recur in numpy throughout); the node's calls never do."""
+    from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+
+    calls = []
+    monkeypatch.setattr(dsp, "batch_run", lambda: calls.append(1))
+    emu = GyroEmulator(EmulatorConfig.make(n_axes=1, thermomechanical_noise=False, pickoff_noise_f_rthz=0.0), seed=1)
+    emu.run(np.zeros((dsp.RECUR_BUDGET, 1)))
+    emu.run(np.zeros(1))
+    assert calls == []
+    emu.run(np.zeros((dsp.RECUR_BUDGET + 1, 1)))
+    assert calls == [1]
