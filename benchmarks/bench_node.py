@@ -251,16 +251,23 @@ def subscriber(duration: float, warmup: float, topic: str = "imu", prefix: str |
     The same code serves both publishers: from each /diagnostics it keeps the "real time" and
     "input" statuses (the node's and the bare publisher's have the same keys where it matters),
     only those named ``<prefix>: ...`` if a prefix is given. The window is over the middleware's
-    reception timestamps (system clock), so that this process's own executor lag shows neither as
-    a gap nor as a burst. With ``sync`` it prints ``READY`` after the warmup and starts its window
-    at the system time (ns) it then reads from stdin, so that two subscribers measure the same
-    seconds (``--together``).
+    reception timestamps (system clock), so that this process's own lag shows neither as a gap nor
+    as a burst. The samples are taken raw from a polled subscription every 5 ms
+    (:class:`ros_node.polled_input.PolledInput`, the stamp read from the bytes), not through the
+    executor: a Python message and an executor wake per sample cost a 400 Hz subscriber ~25 % of a
+    core, and two of them with ``--together`` saturated the 2-core machine, so that the
+    measurement loaded what it measured (at 1 kHz they fell behind and lost a third of the
+    samples from the queue, for both publishers alike). With ``sync`` it prints ``READY`` after
+    the warmup and starts its window at the system time (ns) it then reads from stdin, so that two
+    subscribers measure the same seconds (``--together``).
     """
     import numpy as np
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
+
+    from ros_node.polled_input import PolledInput, decode_input
 
     rclpy.init(args=[])
     node = rclpy.create_node("bench_subscriber")
@@ -269,11 +276,28 @@ def subscriber(duration: float, warmup: float, topic: str = "imu", prefix: str |
                      reliability=ReliabilityPolicy.BEST_EFFORT)
 
     sources = []
+    imu_sub = PolledInput(node, Imu, topic, qos)  # raw, polled: no executor wake or Python message per sample
 
-    def on_imu(m, info):
-        arr.append(info["received_timestamp"])  # when the middleware got it (system clock), not when spun
-        stamps.append(m.header.stamp.sec * _NS + m.header.stamp.nanosec)
-        sources.append(info["source_timestamp"])  # when the publisher wrote it (its clock = the stamps')
+    def drain() -> None:
+        while (got := imu_sub.take_raw()) is not None:
+            raw, info = got
+            arr.append(info["received_timestamp"])  # when the middleware got it (system clock), not when taken
+            stamps.append(decode_input(raw, Imu)[0])
+            sources.append(info["source_timestamp"])  # when the publisher wrote it (its clock = the stamps')
+
+    def spin(until_ns: int, poll_s: float = 0.005) -> None:
+        """Drain the samples every ``poll_s`` and spin the executor (/diagnostics only) every 50 ms, until
+        ``until_ns`` (system clock)."""
+        next_spin = 0
+        while True:
+            drain()
+            now = time.time_ns()
+            if now >= until_ns:
+                return
+            if now >= next_spin:
+                rclpy.spin_once(node, timeout_sec=0.0)
+                next_spin = now + 50_000_000
+            time.sleep(poll_s)
 
     def on_diag(m):
         by = {st.name.rsplit(": ", 1)[-1]: {kv.key: kv.value for kv in st.values} for st in m.status
@@ -281,14 +305,11 @@ def subscriber(duration: float, warmup: float, topic: str = "imu", prefix: str |
         if "real time" in by:
             diags.append((time.time_ns(), {"rt": by["real time"], "input": by.get("input", {})}))
 
-    node.create_subscription(Imu, topic, on_imu, qos)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
     end = time.monotonic() + 60
     while not arr and time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    t_w0 = time.monotonic() + warmup
-    while time.monotonic() < t_w0:
-        rclpy.spin_once(node, timeout_sec=0.01)
+        spin(time.time_ns() + 50_000_000)
+    spin(time.time_ns() + int(warmup * _NS))
     if sync:  # the window starts when the parent says (both subscribers of --together alike)
         print("READY", flush=True)
         t_start = int(sys.stdin.readline())
@@ -296,8 +317,7 @@ def subscriber(duration: float, warmup: float, topic: str = "imu", prefix: str |
         t_start = time.time_ns()
     t_end = t_start + int(duration * _NS)
     print("WINDOW_START", flush=True)
-    while time.time_ns() < t_end + _NS // 2:  # then half a second more: what a lagging spin still holds
-        rclpy.spin_once(node, timeout_sec=0.01)
+    spin(t_end + _NS // 2)  # then half a second more: what the queue still holds
     print("WINDOW_END", flush=True)
     n_d = len(diags)
     end = time.monotonic() + 2.5  # one more diagnostics

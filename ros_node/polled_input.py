@@ -137,13 +137,18 @@ class PolledInput:
 
     def take(self):
         """The oldest queued message as ``(raw bytes, receive time ns)``, or None if none is queued."""
-        h = self._handle
-        with h:
-            got = h.take_message(self.msg_type, True)
+        got = self.take_raw()
         if got is None:
             return None
         rx = got[1].get("received_timestamp") or 0
         return got[0], (rx if rx > 0 else time.time_ns())
+
+    def take_raw(self):
+        """The oldest queued message as ``(raw bytes, message info)`` (rclpy's info dict: ``received_timestamp``,
+        ``source_timestamp``, ns), or None if none is queued."""
+        h = self._handle
+        with h:
+            return h.take_message(self.msg_type, True)
 
     def get_publisher_count(self) -> int:
         with self._handle:
