@@ -104,8 +104,7 @@ class RecordQueue:
         self._next_piece = next_piece
         self._max_duration_ns = int(max_duration_ns) if next_piece is not None else 0
         self._max_bytes = int(max_bytes) if next_piece is not None else 0
-        self.piece = 0
-        self.pieces = [self.path]
+        self.piece = 0  # the current piece's index (its path: ``path``); no list of them: a node records for weeks
         self._piece_t0: int | None = None
         self._thread = threading.Thread(target=self._run, name="gyro_sim_recorder", daemon=True)
         self._thread.start()
@@ -260,7 +259,6 @@ class RecordQueue:
         self.piece += 1
         self.recorder = self._next_piece(self.piece)
         self.path = self.recorder.path
-        self.pieces.append(self.path)
         self._piece_t0 = t  # the /imu template (covariance, frame) carries over
 
     def close_reserve_bytes(self, step_bytes: int) -> int:

@@ -85,7 +85,7 @@ def test_size_split_closes_each_piece_at_the_limit(tmp_path):
     while q.pending and time.monotonic() < deadline:
         time.sleep(0.01)
     q.close()
-    assert len(made) == 8 and q.pieces == [m.path for m in made]
+    assert len(made) == 8 and q.piece == 7 and q.path == made[-1].path
     assert all(m.closed_at == 50_000 for m in made)  # items never split: 5 ticks per piece
     assert q.recorded == 400 and q.not_recorded == 0
 
