@@ -117,24 +117,26 @@ def flatten_metadata(metadata: Mapping[str, Any]) -> dict[str, str]:
         the key.
     """
     out: dict[str, str] = {}
-
-    def walk(prefix: str, node: Mapping) -> None:
-        for key, value in node.items():
-            if not isinstance(key, str):
-                where = f" (under {prefix[:-1]!r})" if prefix else ""
-                raise ValueError(f"metadata key {key!r}{where}: keys must be str")
-            full = prefix + _escape_key(key)
-            if isinstance(value, Mapping) and value:
-                walk(full + ".", value)
-            else:
-                try:
-                    out[full] = json.dumps(to_jsonable(dict(value) if isinstance(value, Mapping)
-                                                       else value), sort_keys=True, allow_nan=False)
-                except (TypeError, ValueError) as exc:
-                    raise TypeError(f"metadata[{full!r}]={value!r}: {exc}") from None
-
-    walk("", metadata)
+    _flatten_into(out, "", metadata)
     return out
+
+
+def _flatten_into(out: dict, prefix: str, node: Mapping) -> None:
+    """:func:`flatten_metadata`'s walk (a module function, not a closure that refers to itself: a node writes
+    the metadata of every piece of a split recording, and each such closure was a reference cycle)."""
+    for key, value in node.items():
+        if not isinstance(key, str):
+            where = f" (under {prefix[:-1]!r})" if prefix else ""
+            raise ValueError(f"metadata key {key!r}{where}: keys must be str")
+        full = prefix + _escape_key(key)
+        if isinstance(value, Mapping) and value:
+            _flatten_into(out, full + ".", value)
+        else:
+            try:
+                out[full] = json.dumps(to_jsonable(dict(value) if isinstance(value, Mapping)
+                                                   else value), sort_keys=True, allow_nan=False)
+            except (TypeError, ValueError) as exc:
+                raise TypeError(f"metadata[{full!r}]={value!r}: {exc}") from None
 
 
 def unflatten_metadata(flat: Mapping[str, str]) -> dict[str, Any]:

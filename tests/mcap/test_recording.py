@@ -1154,3 +1154,23 @@ def test_batch_writer_keeps_the_chunk_boundaries_of_single_writes(tmp_path, monk
     with open(tmp_path / "b.mcap", "rb") as f:
         n_chunks = len(make_reader(f).get_summary().chunk_indexes)
     assert n_chunks > 1  # the boundaries were exercised
+
+
+def test_flatten_metadata_leaves_no_reference_cycles():
+    """A node writes the metadata of every piece of a split recording: flattening it must leave nothing for the
+    cyclic garbage collector (a recursive closure did: four objects a piece)."""
+    import gc
+
+    from gyro_sim.mcap.metadata import flatten_metadata
+
+    gc.collect()
+    gc.set_debug(gc.DEBUG_SAVEALL)
+    try:
+        for _ in range(3):
+            flatten_metadata({"run": {"piece": {"index": 1, "base": "b"}, "topics": {"imu": "/imu"}}, "seed": 1})
+        gc.collect()
+        left = list(gc.garbage)
+    finally:
+        gc.set_debug(0)
+        gc.garbage.clear()
+    assert left == []
