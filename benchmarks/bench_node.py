@@ -331,6 +331,7 @@ def subscriber(duration: float, warmup: float, topic: str = "imu", prefix: str |
     stamps = np.asarray(stamps, dtype=np.int64)[order].tolist()
     sources = np.asarray(sources, dtype=np.int64)[order].tolist()
     d0 = sum(1 for t, _ in diags if t < t_start)
+    imu_sub.destroy()  # not the node's: destroy_node would leave it
     node.destroy_node()
     rclpy.try_shutdown()
     return {"arrivals_ns": arr[i0:i1], "stamps_ns": stamps[i0:i1], "sources_ns": sources[i0:i1], "window_s": duration,
