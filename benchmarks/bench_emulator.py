@@ -42,8 +42,11 @@ batches at a held 0.5 rad/s and at the 10 rad/s, 2 Hz sine, and the one-period s
 Target: FTR / open loop <= 2 for each. ``--only-ftr`` runs just these rows.
 
 Then the **run-time loops** (issue 18): 3 axes, held 0.5 rad/s, default noise, 0.01 deg skew, one
-``--seconds`` batch after a 2 s start-up, each architecture (quadrature nulled; PLL drive; auto
-mode-matched; matched and nulled) against the open-loop device in the same run. Target <= 2. Then the same
+``--seconds`` batch after a ``--settle-s`` (2 s) start-up, each architecture (quadrature nulled; PLL drive; auto
+mode-matched; matched and nulled) against the open-loop device in the same run. Target <= 2. The last column
+is against the PLL-drive device (the tuning loop needs the PLL: it tunes this device's stiffer drive plane).
+With ``--settle-s 60`` the loops have settled (the tuning's slow tracking has moved its last steps): the
+steady state a long run sees, where a 2 s start-up measures the settling too. Then the same
 architectures' one-period calls at the streamed rate (the node's tick), in microseconds per call against the
 open-loop device's, interleaved in the same run.
 
@@ -326,7 +329,7 @@ LOOP_ROWS = (("open loop, mismatched (0.01 deg skew)", {}),
 
 def loop_rows(args) -> dict:
     """Mode matching and quadrature nulling against the open-loop device: 3 axes, held 0.5 rad/s, default
-    noise, 0.01 deg skew, one batch of ``--seconds`` after a 2 s start-up (the loops locked), same run."""
+    noise, 0.01 deg skew, one batch of ``--seconds`` after a ``--settle-s`` start-up (the loops locked), same run."""
     import math
 
     from gyro_sim.physics.params import DeviceParams
@@ -337,7 +340,7 @@ def loop_rows(args) -> dict:
     emus = {}
     for label, kw in LOOP_ROWS:
         emu = GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz, device=dev, **kw), seed=1)
-        emu.run(w[:int(2 * args.rate_hz)])
+        emu.run(np.full((int(args.settle_s * args.rate_hz), 3), 0.5))
         emus[label] = emu
     best, nb = {}, {}
     for _ in range(args.repeat):  # interleaved: every row sees the same machine load; each batch runs on
@@ -348,13 +351,14 @@ def loop_rows(args) -> dict:
             best[label] = min(best.get(label, float("inf")), time.perf_counter() - t0)
             nb[label] = (emu._loops.rebuilds if emu._loops is not None else 0) - r0
     times = {label: (best[label], nb[label]) for label in emus}
-    base = times[LOOP_ROWS[0][0]][0]
+    base, pll = times[LOOP_ROWS[0][0]][0], times[LOOP_ROWS[2][0]][0]
     print(f"\nrun-time loops (issue 18): 3 axes, held 0.5 rad/s, default noise, {args.seconds:g} s batches after "
-          f"2 s, best of {args.repeat} interleaved (rebuilds: the last batch's)")
-    print(f"{'architecture':40s} {'wall (s)':>9s} {'x real time':>12s} {'rebuilds':>9s} {'/ open loop':>12s}")
+          f"{args.settle_s:g} s, best of {args.repeat} interleaved (rebuilds: the last batch's)")
+    print(f"{'architecture':40s} {'wall (s)':>9s} {'x real time':>12s} {'rebuilds':>9s} {'/ open loop':>12s} "
+          f"{'/ PLL drive':>12s}")
     for label, (t, nb) in times.items():
         verdict = "PASS" if t / base <= ARCH_RATIO_LIMIT else "FAIL"
-        print(f"{label:40s} {t:9.3f} {args.seconds / t:12.0f} {nb:9d} {t / base:8.2f} {verdict}")
+        print(f"{label:40s} {t:9.3f} {args.seconds / t:12.0f} {nb:9d} {t / base:8.2f} {verdict} {t / pll:12.2f}")
     return times
 
 
@@ -395,6 +399,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per batch")
     ap.add_argument("--rate-hz", type=float, default=400.0)
+    ap.add_argument("--settle-s", type=float, default=2.0, help="run-time loops: simulated start-up before the batches")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--calls", type=int, default=2000, help="periods per timed loop of the node's calls")
     ap.add_argument("--ramp-s", type=float, default=3600.0, help="simulated seconds of the all-effects rows")

@@ -454,13 +454,16 @@ class SeriesCache:
     :class:`HeldRateSeries` of that rate instead (12 maps, after :attr:`HELD_BUY_PERIODS` periods at
     that rate: the same bound). At most :attr:`MAX` held-rate series (~0.4 MB each with noise) and
     :attr:`MAX_BIVARIATE` bivariate ones (~6 MB each: the pilot's two points on 3 axes and a command's move;
-    4 thrashed under one-period calls, each point bought again every pilot pair) are kept, first in, first out.
+    4 thrashed under one-period calls, each point bought again every pilot pair) are kept, the least recently
+    used out first (a settled loop's few built levels stay: :func:`~gyro_sim.emulator.mode_matching.built_level`).
     One-period calls (the node's tick, a new rate each) always rent the bivariate series: a held rate's would
     be bought per rate and never pay for itself.
     """
 
     MAX = 16
     MAX_BIVARIATE = 8
+    #: rent counts kept (a count is a key's bytes and an int; cleared beyond: a long run's memory stays flat)
+    MAX_RENTED = 4096
     #: periods of exact maps worth one series (0.2 s against ~1.6 ms per map, measured)
     BUY_PERIODS = 128
     #: periods of exact maps worth one held rate's series (:attr:`HeldRateSeries.N_W` maps)
@@ -477,13 +480,18 @@ class SeriesCache:
         while it is rented."""
         from gyro_sim.emulator.period_map import RateFrequencySeries
 
+        if len(self.rented) > self.MAX_RENTED:  # a week's temperature ramp: the counts of points long left
+            self.rented.clear()
         got = self.series.get(key)
         if got is not None:
+            self.series[key] = self.series.pop(key)  # the most recently used last: the first out is the least
             return got
         if held_om is not None:  # a held rate: its own series (rented by rate)
             hk = (key, float(held_om))
             got = self.held.get(hk)
-            if got is None:
+            if got is not None:
+                self.held[hk] = self.held.pop(hk)
+            else:
                 self.rented[hk] = self.rented.get(hk, 0) + int(periods)
                 if self.rented[hk] < self.HELD_BUY_PERIODS:
                     return None

@@ -98,6 +98,15 @@ quadrature electrodes in common mode the loop's design point is the softened dev
 Rebuild quantum: ``mode_match_tol_hz`` (noise-free and while acquiring), while tracking with noise
 :data:`QUANTUM_SIGMAS` = 4 standard deviations of the bias command's own noise if larger
 (:attr:`ModeMatchingLoop.quantum_v`; as :mod:`gyro_sim.emulator.quadrature_nulling`).
+
+Built levels (:func:`built_level`): while that noise quantum is in force, the bias is built on the levels
+``V_design + g Z`` with ``g`` the largest power-of-two multiple of the tolerance's ``delta V`` at most half
+the quantum (so ``g`` in ``(q / 4, q / 2]``), not at the command itself: a DAC's output levels. A loop
+that has settled wanders over a few levels and comes back to them, and a level once built keeps its
+operating point's maps and series (cached by the model's bytes, shared by like axes), where a bias built at
+the command was a new point at every move (each ~10 held-rate maps for the pilot's two points). The
+rounding adds at most ``g / 2 <= q / 4`` (one of the command's own standard deviations) to the
+hysteresis' ``q``; noise-free and while acquiring (quantum ``delta V``) the bias is the command, as before.
 """
 from __future__ import annotations
 
@@ -115,7 +124,7 @@ from gyro_sim.physics.tuning import max_bias_v
 from gyro_sim.validation import ParameterError
 
 __all__ = ["retuned", "sense_error_n_m", "window_gains", "ModeMatchingLoop", "ACQ_MIN_COS2", "ACQ_MAX_GAIN",
-           "QUANTUM_SIGMAS"]
+           "QUANTUM_SIGMAS", "built_level"]
 
 #: acquisition takes the exact ``tan(delta) = (I+ - I-) / (Q+ - Q-)`` while ``cos^2(delta)`` reads above this
 #: (``|delta| < 82 deg``, ``|tan delta| < 7``: 12 Hz at Q = 1e4; beyond, the bounded detector's sign drives
@@ -128,6 +137,17 @@ QUANTUM_SIGMAS = 4.0
 #: the acquisition's largest fraction of the Newton step: ``e_{j+1} = (1 - g) e_j`` is monotone for ``g <= 1``;
 #: 0.8 leaves 20 % for the slope's change along the way (``de/dV`` of the design point) and the detector's lag
 ACQ_MAX_GAIN = 0.8
+
+
+def built_level(x: float, quantum: float, tol: float, step: float, anchor: float = 0.0) -> float | None:
+    """The level a tracking loop builds its command ``x`` at once it has moved by more than ``quantum`` (module
+    docstring, *Built levels*): ``anchor + g round((x - anchor) / g)``, ``g = step 2^m`` the largest such at most
+    ``quantum / 2``. None while the quantum is the tolerance ``tol`` (noise-free, acquiring: the caller builds at
+    the command) or too small for a level above ``step``."""
+    if not quantum > tol or quantum < 4.0 * step:
+        return None
+    g = step * 2.0 ** math.floor(math.log2(quantum / (2.0 * step)))
+    return anchor + g * round((x - anchor) / g)
 
 
 def sign_of(x) -> float:
@@ -326,7 +346,9 @@ class ModeMatchingLoop:
         self.v = float(min(max(float(self.v - g * e_k / self.de_dv), 0.0), self.v_max))  # np.clip's value
         if self.tracking:  # the estimate's spread, and the quantum against the command's own noise
             self._var += self.gain_track * (e_k**2 - self._var)
-        if abs(self.v - self.v_built) > self.quantum_v:
-            self.v_built = self.v
+        q = self.quantum_v
+        if abs(self.v - self.v_built) > q:
+            lv = built_level(self.v, q, self.tol_v, self.tol_v, self.v_design)  # a DAC's level (module docstring)
+            self.v_built = self.v if lv is None else float(min(max(lv, 0.0), self.v_max))
             return True
         return False

@@ -46,6 +46,9 @@ same run computes ``k`` with a different rounding in a batch and one period at a
 means are sums in another order, ~1e-16 relative); on the grid both build the same model bit for bit,
 hence the same period maps and the same noise basis (an eigenbasis, whose weak directions a 1e-13
 change of the model turns by up to ~1e-6 or flips: 1e-5 rad/s of the noise after a rebuild otherwise).
+While the noise quantum is in force the correction is built on the coarser levels of
+:func:`~gyro_sim.emulator.mode_matching.built_level` instead (power-of-two multiples of the grid step, at most
+half the quantum: a settled loop comes back to levels it has built, whose maps are kept).
 
 Noise: the window mean of ``Q`` has the spread ``sigma_Q`` and an integral loop of gain ``g`` holds the
 correction to ``sigma_Q sqrt(g / (2 - g))`` of quadrature; the loop acquires at ``quadrature_lock_rate_1_s``
@@ -75,7 +78,7 @@ from __future__ import annotations
 
 import math
 
-from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN, QUANTUM_SIGMAS, sign_of
+from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN, QUANTUM_SIGMAS, built_level, sign_of
 
 __all__ = ["QuadratureNullingLoop", "check_open_loop_detuning", "MAX_OPEN_LOOP_DETUNING"]
 
@@ -172,8 +175,11 @@ class QuadratureNullingLoop:
         self.k = float(min(max(float(k), -self.k_max), self.k_max))  # np.clip's value
         if self.tracking:  # the window mean's spread (about its tracking average), and the quantum against it
             self._var += self.gain_track * ((q_mean - self._avg)**2 - self._var)
-        if abs(self.k - self.k_built) > self.quantum_n_m:
-            k_grid = self.step_n_m * round(self.k / self.step_n_m)  # on the grid: the same bits in any split
+        q = self.quantum_n_m
+        if abs(self.k - self.k_built) > q:
+            k_grid = built_level(self.k, q, self.tol_n_m, self.step_n_m)  # tracking with noise: a level, as the tuning
+            if k_grid is None:
+                k_grid = self.step_n_m * round(self.k / self.step_n_m)  # on the grid: the same bits in any split
             self.k_built = float(min(max(float(k_grid), -self.k_max), self.k_max))
             return True
         return False

@@ -136,8 +136,9 @@ def test_open_loop_nulling_at_high_q_is_refused_by_name():
 def test_nulling_quantum_follows_the_command_noise():
     """Tracking white window means of spread sigma about zero: the rebuild quantum becomes QUANTUM_SIGMAS = 4
     standard deviations of the integral command's own noise, 4 k_per_q sigma sqrt(g / (2 - g)) (within 10 %:
-    the running mean of Q^2 over ~1/g updates), and the command is rebuilt at few windows (8 of 20 000 measured,
-    < 12 asserted; 14 with three sigma, 3807 with the fixed 1e-3 rad/s quantum)."""
+    the running mean of Q^2 over ~1/g updates), and the command is rebuilt at few windows (12 of 20 000 measured,
+    < 16 asserted; 3807 with the fixed 1e-3 rad/s quantum) on fewer levels (6 measured: built_level's, revisited;
+    at the command itself, 8 moves were 8 new operating points)."""
     from types import SimpleNamespace
 
     from gyro_sim.emulator.quadrature_nulling import QuadratureNullingLoop
@@ -151,11 +152,15 @@ def test_nulling_quantum_follows_the_command_noise():
     sigma = 0.15
     loop.update(1.0)
     loop.update(-1.0)  # a sign change: tracking from here
-    moves = sum(loop.update(float(q)) for q in sigma * rng.standard_normal(20000))
+    moves, levels = 0, set()
+    for q in sigma * rng.standard_normal(20000):
+        if loop.update(float(q)):
+            moves += 1
+            levels.add(loop.k_built)
     g = loop.gain_track
     expect = 4 * loop.k_per_q * sigma * math.sqrt(g / (2 - g))
     assert loop.tracking and loop.quantum_n_m == pytest.approx(expect, rel=0.1)
-    assert expect > 3 * loop.tol_n_m and moves < 12
+    assert expect > 3 * loop.tol_n_m and moves < 16 and len(levels) < moves
 
 
 def test_held_rate_series_equals_the_exact_maps():
@@ -197,3 +202,24 @@ def test_one_period_calls_rent_the_bivariate_series(monkeypatch):
     for k in range(1200):
         e.run(np.array([[np.sin(2 * np.pi * 3 * t[k])]]))
     assert seen and all(p == 1 and h is None for p, h in seen)
+
+
+def test_built_level_truth_table():
+    """built_level: None while the quantum is the tolerance (or below four steps); else the nearest point of
+    ``anchor + g Z``, ``g = step 2^m`` the largest at most half the quantum (so in (q/4, q/2])."""
+    from gyro_sim.emulator.mode_matching import built_level
+
+    assert built_level(1.234, 1.0, 1.0, 0.1) is None  # the tolerance: at the command
+    assert built_level(1.234, 0.3, 0.1, 0.1) is None  # below four steps
+    #        x      q    tol  step anchor  ->  g        level
+    rows = [(1.234, 1.0, 0.1, 0.1, 0.0, 0.4, 1.2),
+            (1.234, 0.8, 0.1, 0.1, 0.0, 0.4, 1.2),
+            (1.234, 0.79, 0.1, 0.1, 0.0, 0.2, 1.2),
+            (1.334, 0.79, 0.1, 0.1, 0.0, 0.2, 1.4),
+            (1.234, 0.79, 0.1, 0.1, 0.05, 0.2, 1.25),
+            (-0.31, 0.5, 0.01, 0.01, 0.0, 0.16, -0.32)]
+    for x, q, tol, step, anchor, g, level in rows:
+        got = built_level(x, q, tol, step, anchor)
+        assert got == pytest.approx(level, abs=1e-12), (x, q, got)
+        assert q / 4 < g <= q / 2 and abs(got - x) <= g / 2 + 1e-12
+
