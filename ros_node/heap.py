@@ -19,15 +19,6 @@ streamed commands, 60 s pieces), two soaks side by side, with and without: +2.78
 against +8.68 +- 0.70 MB/h over the second half, and 2.3 MB less resident memory. The user's own
 ``MALLOC_ARENA_MAX`` / ``MALLOC_MMAP_THRESHOLD_`` environment variables win (the setting is left as
 they made it). Other C libraries (musl): nothing is done.
-
-:func:`trim_heap` (called by a split recording's writer thread between two pieces, after the closed
-piece's summary and chunk buffers were freed) calls glibc's ``malloc_trim(0)``: every arena's free
-pages go back to the system (``madvise(MADV_DONTNEED)`` on whole free pages inside the heaps, and
-the heaps' tops), so the resident memory is what is in use. Without it, the node's RssAnon grew
-by about 1-2 MB/h across 5 s pieces while its Python objects and glibc's in-use bytes stayed flat: the
-writer's arena touched free space of its heap for the first time (``/proc/<pid>/smaps``: the second
-arena's heaps +348 / +144 kB resident at unchanged size over 10 min). It costs a walk of the free
-lists, about a millisecond, once a piece, on the writer thread.
 """
 from __future__ import annotations
 
@@ -35,7 +26,7 @@ import ctypes
 import ctypes.util
 import os
 
-__all__ = ["tune_heap", "trim_heap"]
+__all__ = ["tune_heap"]
 
 #: ``mallopt`` parameters (glibc ``malloc.h``)
 M_MMAP_THRESHOLD = -3
@@ -44,39 +35,16 @@ M_ARENA_MAX = -8
 SETTINGS = ((M_ARENA_MAX, 2, "MALLOC_ARENA_MAX"), (M_MMAP_THRESHOLD, 128 * 1024, "MALLOC_MMAP_THRESHOLD_"))
 
 
-def _libc():
-    try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-    except OSError:
-        return None
-
-
 def tune_heap() -> dict:
     """Apply :data:`SETTINGS` through glibc's ``mallopt``; returns ``{environment name: applied}``
     (empty without glibc). Never raises."""
     try:
-        mallopt = _libc().mallopt
-    except AttributeError:  # no C library found, or not glibc
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
         return {}
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     done = {}
     for param, value, env in SETTINGS:
         done[env] = False if env in os.environ else bool(mallopt(param, value))
     return done
-
-
-_TRIM = []  # the bound malloc_trim, once looked up ([None]: not glibc)
-
-
-def trim_heap() -> bool:
-    """Return the C heap's free pages to the system (glibc ``malloc_trim(0)``; module docstring). Returns
-    whether memory was released (False without glibc). Never raises."""
-    if not _TRIM:
-        try:
-            fn = _libc().malloc_trim
-            fn.argtypes, fn.restype = [ctypes.c_size_t], ctypes.c_int
-        except AttributeError:
-            fn = None
-        _TRIM.append(fn)
-    fn = _TRIM[0]
-    return bool(fn(0)) if fn is not None else False

@@ -20,7 +20,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import Imu
 
-from ros_node import heap
 from ros_node import recorder as R
 from ros_node.record_queue import RecordQueue
 
@@ -67,10 +66,7 @@ class RecordingMixin:
         run["topics"] = topics
 
         def piece(k: int) -> R.RunRecorder:
-            """Piece ``k`` of the run (the whole run when not splitting): its file, metadata and channels. From the
-            second piece on (the writer thread, the last piece closed and freed) the C heap is trimmed first."""
-            if k:
-                heap.trim_heap()
+            """Piece ``k`` of the run (the whole run when not splitting): its file, metadata and channels."""
             path = d / (f"{base}_{k}.mcap" if split else f"{base}.mcap")
             desc = dict(run, piece={"index": k, "base": base, "split": split})
             rec = R.RunRecorder(path, config=self._config, figures=self._figures, seed=v["seed"], run=desc)
