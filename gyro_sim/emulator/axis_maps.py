@@ -33,6 +33,12 @@ period at any rate is ``L(Omega_k) eta_k``, exact in distribution to that floor,
 function of ``Omega_k``, and the same whether the periods are stepped one at a time or in a
 batch. Beyond the series (``|Omega| > rho / 2``) ``L`` comes from the eigen-decomposition of the
 exact ``Sigma`` at that rate (cached), padded to ``r`` columns.
+
+Every such basis and factor has its columns' signs fixed (:func:`canonical_signs`): an eigenvector is
+defined up to its sign, and which sign LAPACK returns depends on its kernel (AVX2 or AVX-512, the BLAS
+core's blocking). With the sign left to it, one seed gave a different noise realisation on another CPU
+(the same covariance, 13 % of the rate apart in a 200-period default run); with it the realisations
+agree to the rounding of the decomposition (its vectors to ~1e-10 where the eigenvalues are 0.6 % apart).
 """
 from __future__ import annotations
 
@@ -40,7 +46,17 @@ import numpy as np
 
 from gyro_sim.emulator.period_map import N_FIXED, RateSeries
 
-__all__ = ["AxisMaps", "real_form", "grid_noise_basis"]
+__all__ = ["AxisMaps", "real_form", "grid_noise_basis", "canonical_signs"]
+
+
+def canonical_signs(V: np.ndarray) -> np.ndarray:
+    """``V (n, k)`` with each column's sign fixed: its entry of largest magnitude positive (among entries within
+    1e-6 of that magnitude, the first), so that an eigenvector is the same vector whichever LAPACK kernel
+    found it (module docstring)."""
+    mag = np.abs(V)
+    idx = np.argmax(mag >= (1.0 - 1e-6) * mag.max(axis=0), axis=0)
+    sign = np.where(V[idx, np.arange(V.shape[1])] < 0, -1.0, 1.0)
+    return V * sign
 
 
 def real_form(g: np.ndarray) -> np.ndarray:
@@ -57,7 +73,7 @@ def grid_noise_basis(G: np.ndarray, g_ref: np.ndarray, rank: int) -> np.ndarray:
     d0 = np.where(d0 > 0, d0, 1.0)
     stack = (G / d0[:, None]).reshape(-1, G.shape[-1])
     _, V = np.linalg.eigh(stack.T @ stack)  # ascending
-    return np.ascontiguousarray(V[:, ::-1][:, :rank])
+    return np.ascontiguousarray(canonical_signs(V[:, ::-1][:, :rank]))
 
 
 class AxisMaps:
@@ -119,7 +135,7 @@ class AxisMaps:
             stack = (g / d0[:, None]).reshape(-1, g.shape[2])
             lam, V = np.linalg.eigh(stack.T @ stack)  # right singular vectors: sv^2 = lam (ascending)
             r = max(1, int(np.count_nonzero(lam > self.NOISE_REL_FLOOR)))
-            P = V[:, ::-1][:, :r]
+            P = canonical_signs(V[:, ::-1][:, :r])
             got = self._basis_cache = (P, real_form(coef) @ P)
         return got
 
@@ -173,7 +189,7 @@ class AxisMaps:
         d_safe = np.where(d > 0, d, 1.0)
         lam, V = np.linalg.eigh(S / np.outer(d_safe, d_safe))  # ascending
         r = min(self.noise_rank, len(lam))
-        L = d[:, None] * (V[:, -r:] * np.sqrt(np.maximum(lam[-r:], 0.0)))
+        L = d[:, None] * (canonical_signs(V[:, -r:]) * np.sqrt(np.maximum(lam[-r:], 0.0)))
         if r < self.noise_rank:
             L = np.concatenate([np.zeros((L.shape[0], self.noise_rank - r)), L], axis=1)
         return L

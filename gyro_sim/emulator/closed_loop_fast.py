@@ -88,30 +88,49 @@ def _stacks(ser, n1: int, n2: int, cols: int, r=None):
 
 
 class _Point:
-    """An operating point of a batch: its series per axis, their coefficient stacks and NCO bounds."""
+    """An operating point of a batch: its series per axis, their coefficient stacks and NCO bounds. A run keeps
+    its last few points (:func:`_points`), so a one-period call at the same point reuses their stacks."""
 
     def __init__(self, series: list):
         self.series = list(series)
         self.w0 = np.array([x.w0 for x in self.series])
+        self.max_rate = np.array([x.max_rate_rad_s for x in self.series])
+        self.held = [(i, x.held_om) for i, x in enumerate(self.series) if getattr(x, "held_om", None) is not None]
+        self._setups, self._ranks = {}, {}
+
+    def rank(self, n_det: int) -> int:
+        """The largest noise rank of its series (:func:`~gyro_sim.emulator.closed_loop_noise.noise_rank`)."""
+        got = self._ranks.get(n_det)
+        if got is None:
+            got = self._ranks[n_det] = max(noise_rank(x, n_det) for x in self.series)
+        return got
 
     def setup(self, n1: int, n2: int, bound, cols: int, r=None) -> None:
-        self.stacks = [_stacks(x, n1, n2, cols, r) for x in self.series]
         self.key = (n1, n2, cols, r)
-        self.c6 = np.stack([np.ascontiguousarray(x[0].T) for x in self.stacks])  # (a, n1 n2 4, 6)
+        got = self._setups.get(self.key)
+        if got is None:
+            stacks = [_stacks(x, n1, n2, cols, r) for x in self.series]
+            got = self._setups[self.key] = (stacks, np.stack([np.ascontiguousarray(x[0].T) for x in stacks]))
+        self.stacks, self.c6 = got  # c6: (a, n1 n2 4, 6)
         self.b_lo, self.b_hi = self.w0 - bound, self.w0 + bound
 
     def fast_ok(self, om: np.ndarray) -> np.ndarray:
         """Which of the periods ``om (m, a)`` its series serve (the rate within reach, a held rate's own)."""
-        ok = np.all(np.abs(om) <= np.array([x.max_rate_rad_s for x in self.series]), axis=1)
-        for i, x in enumerate(self.series):  # a held rate's series serves that rate only
-            if getattr(x, "held_om", None) is not None:
-                ok &= om[:, i] == x.held_om
+        ok = np.all(np.abs(om) <= self.max_rate, axis=1)
+        for i, held_om in self.held:  # a held rate's series serves that rate only
+            ok &= om[:, i] == held_om
         return ok
 
 
-def _points(schedule, n: int):
+#: operating points a run keeps for its next calls (:func:`_points`): the pilot alternates two. No more: a kept
+#: point holds its series, and these two are the most recently used of the :class:`SeriesCache`'s
+POINTS_KEPT = 2
+
+
+def _points(schedule, n: int, kept=None):
     """The distinct operating points of a schedule ``[(start, series per axis)]`` (the pilot alternates two) and
-    the point of every period ``(n,)``."""
+    the point of every period ``(n,)``. ``kept``: a run's dict of its last :data:`POINTS_KEPT` points (by their
+    series), reused."""
     pts, index = [], {}
     pt = np.empty(n, dtype=np.intp)
     for j, (start, series) in enumerate(schedule):
@@ -119,24 +138,52 @@ def _points(schedule, n: int):
         key = tuple(id(x) for x in series)
         if key not in index:
             index[key] = len(pts)
-            pts.append(_Point(series))
+            p = None if kept is None else kept.pop(key, None)
+            if p is None or any(a is not b for a, b in zip(p.series, series, strict=True)):
+                p = _Point(series)
+            if kept is not None:
+                kept[key] = p  # the most recent last
+                while len(kept) > POINTS_KEPT:
+                    kept.pop(next(iter(kept)))
+            pts.append(p)
         pt[start:stop] = index[key]
     return pts, pt
 
 
 def _series_terms(ser, om_abs: float, d_abs: float, tol: float = 1e-16):
     """``ser.terms(om_abs, d_abs, tol)`` at the arguments rounded up to the next 1/16 octave (4.4 %), cached on the
-    series (never fewer terms: the truncation rule holds; a lookup per call instead of a scan; a quarter
-    octave took the frequency bound pi to 3.36 rad/s and one more term)."""
-    q = (int(np.ceil(16 * np.log2(om_abs))) if om_abs > 1e-300 else -16000,
-         int(np.ceil(16 * np.log2(d_abs))) if d_abs > 1e-300 else -16000, tol)
+    series (never fewer terms: the truncation rule holds; a quarter octave took the frequency bound pi to
+    3.36 rad/s and one more term). A miss evaluates the rule compiled
+    (:func:`~gyro_sim.emulator.drive_kernel.terms_rule`, on the powers the rule itself computes): a one-period
+    call's rate and NCO offset are new nearly every period, and the cache's keys then number thousands."""
+    q = (math.ceil(16 * math.log2(om_abs)) if om_abs > 1e-300 else -16000,
+         math.ceil(16 * math.log2(d_abs)) if d_abs > 1e-300 else -16000, tol)
     cache = ser.__dict__.setdefault("_terms_q", {})
     got = cache.get(q)
     if got is None:
         if len(cache) > 4096:
             cache.clear()
-        got = cache[q] = ser.terms(2.0 ** (q[0] / 16), 2.0 ** (q[1] / 16), tol=tol)
+        got = cache[q] = _terms_rule(ser, 2.0 ** (q[0] / 16), 2.0 ** (q[1] / 16), tol)
     return got
+
+
+def _terms_rule(ser, om_abs: float, d_abs: float, tol: float):
+    """``ser.terms(om_abs, d_abs, tol)`` (:class:`~gyro_sim.emulator.period_map.RateFrequencySeries` or
+    :class:`HeldRateSeries`), the powers as the rule computes them, the rest compiled: the same terms."""
+    from gyro_sim.emulator.drive_kernel import terms_rule
+
+    size = ser._size
+    q2 = max(d_abs, 1e-300) / ser.max_dw_rad_s
+    if size.ndim == 1:  # a held rate's series: (1, n_w) terms, the rate's powers none
+        ar = ser.__dict__.get("_terms_ar")
+        if ar is None:
+            ar = ser.__dict__["_terms_ar"] = (np.ones(1), np.arange(len(size)), size[None])
+        return terms_rule(ar[2], ar[0], q2 ** ar[1], tol, 1, len(size) // 2 + 2)
+    ar = ser.__dict__.get("_terms_ar")
+    if ar is None:
+        ar = ser.__dict__["_terms_ar"] = (np.arange(size.shape[0]), np.arange(size.shape[1]))
+    q1 = max(om_abs, 1e-300) / ser.max_rate_rad_s
+    return terms_rule(size, q1 ** ar[0], q2 ** ar[1], tol, size.shape[0] // 2 + 2, size.shape[1] // 2 + 2)
 
 
 def _terms(pts, om_abs: np.ndarray, w: np.ndarray, reduced: bool = False):
@@ -182,12 +229,13 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     their stiffness only: no re-referencing between them); None: the installed series throughout. A
     scheduled period outside its series' reach raises :class:`SpeculationAbort`."""
     n, a = omega.shape
-    pts, pt = _points(schedule if schedule is not None else [(0, integ.series)], n)
+    pts, pt = _points(schedule if schedule is not None else [(0, integ.series)], n,
+                      integ.__dict__.setdefault("_points_kept", {}))
     noise = integ.noisy or integ._xi_source is not None
     cols = pts[0].series[0].coef.shape[3] if noise else integ.n_det
     r = None  # the noise on each point's fixed basis of r directions (closed_loop_noise); given phasors: as they are
     if noise and integ._xi_source is None:
-        r = max(noise_rank(x, integ.n_det) for p in pts for x in p.series)
+        r = max(p.rank(integ.n_det) for p in pts)
         cols = integ.n_det + r
     n1, n2, bound = _terms(pts, np.abs(omega).max(axis=0), integ.w, r is not None)
     fast_ok = np.empty(n, dtype=bool)

@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from gyro_sim.emulator.axis_maps import AxisMaps, real_form
+from gyro_sim.emulator.axis_maps import AxisMaps, canonical_signs, real_form
 
 __all__ = ["noise_basis", "noise_rank", "eigen_factor", "reach_rad_s", "GRID", "BOX_RAD_S", "REACH_BOXES"]
 
@@ -75,7 +75,7 @@ def _eig(ser, n_det: int):
         d0 = np.where(d0 > 0, d0, 1.0)
         stack = (G / d0[:, None]).reshape(-1, G.shape[-1])
         lam, V = np.linalg.eigh(stack.T @ stack)
-        got = ser.__dict__[key] = (lam[::-1], np.ascontiguousarray(V[:, ::-1]))
+        got = ser.__dict__[key] = (lam[::-1], np.ascontiguousarray(canonical_signs(V[:, ::-1])))
     return got
 
 
@@ -100,5 +100,5 @@ def eigen_factor(g: np.ndarray, r: int) -> np.ndarray:
     lam, V = np.linalg.eigh(S / np.outer(d_safe, d_safe))  # ascending
     k = min(r, len(lam))
     L = np.zeros((G.shape[0], r))
-    L[:, r - k:] = d[:, None] * (V[:, -k:] * np.sqrt(np.maximum(lam[-k:], 0.0)))
+    L[:, r - k:] = d[:, None] * (canonical_signs(V[:, -k:]) * np.sqrt(np.maximum(lam[-k:], 0.0)))
     return L

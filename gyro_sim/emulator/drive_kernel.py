@@ -32,6 +32,13 @@ reach: the caller runs that period with its full map (:func:`~gyro_sim.emulator.
 and resumes. The result equals the numpy stepping to the order of its sums (tested against the
 interpreted kernel, ``_state_block.py_func``, and the one-pass stepping). The compiled code has no bounds
 checks, so :func:`state_block` checks every extent it indexes first.
+
+:func:`terms_rule` is the series' truncation rule (:meth:`RateFrequencySeries.terms
+<gyro_sim.emulator.period_map.RateFrequencySeries.terms>`: the largest row and column of the terms
+``size_nm q_1^n q_2^m`` above ``tol``) on powers the caller computed as the rule does: the same products in
+the same order, so the same numbers of terms (tested against the rule on a grid of arguments). A one-period
+call asks for it ~9 times, at a rate and NCO offset that change every period; the interpreted rule took
+~50 us a call.
 """
 from __future__ import annotations
 
@@ -40,7 +47,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["state_block", "drive_loops"]
+__all__ = ["state_block", "drive_loops", "terms_rule"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -62,6 +69,23 @@ def drive_loops(k, s, th, wl, f0, pint, th_end, err_amp, T, w_start, k_pll, targ
         err_amp[k, 0, i] = e
         err_amp[k, 1, i] = amp
         th_end[k, i] = t
+
+
+@numba.njit(cache=True, nogil=True)
+def terms_rule(size, p1, p2, tol, cap1, cap2):  # pragma: no cover
+    """``(n1, n2)``: the largest ``n, m`` with ``size[n, m] (p1[n] p2[m]) > tol``, plus 2, at most ``cap1, cap2``;
+    ``(1, 1)`` if none (``size (n1, n2)``; ``p1, p2`` the powers of the two relative arguments)."""
+    r_max, c_max = -1, -1
+    for n in range(size.shape[0]):
+        for m in range(size.shape[1]):
+            if size[n, m] * (p1[n] * p2[m]) > tol:
+                if n > r_max:
+                    r_max = n
+                if m > c_max:
+                    c_max = m
+    if r_max < 0:
+        return 1, 1
+    return min(cap1, r_max + 2), min(cap2, c_max + 2)
 
 
 def check_batch(n1, n2, omega, prev, kick, euler, xs, U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end,

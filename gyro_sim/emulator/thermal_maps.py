@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from gyro_sim.emulator.axis_maps import AxisMaps, grid_noise_basis, real_form
+from gyro_sim.emulator.axis_maps import AxisMaps, canonical_signs, grid_noise_basis, real_form
 from gyro_sim.emulator.period_map import RateSeries
 
 __all__ = ["ThermalMapTable", "ThermalAxisMaps", "barycentric_weights"]
@@ -214,7 +214,7 @@ class ThermalMapTable:
         d0 = np.where(d0 > 0, d0, 1.0)
         stack = (G / d0[None, :, None]).reshape(-1, G.shape[2])
         lam, V = np.linalg.eigh(stack.T @ stack)
-        return V[:, ::-1][:, :self.rank]
+        return canonical_signs(V[:, ::-1][:, :self.rank])
 
     #: rates of the nodes' exact maps that fix a window's noise basis (``-rho/2, 0, rho/2``; module docstring):
     #: the window's covariance is reproduced to ~4e-10 of ``sigma_i sigma_j``, set by the rank cap (5 or 11

@@ -223,3 +223,26 @@ def test_built_level_truth_table():
         assert got == pytest.approx(level, abs=1e-12), (x, q, got)
         assert q / 4 < g <= q / 2 and abs(got - x) <= g / 2 + 1e-12
 
+
+
+def test_compiled_terms_rule_equals_the_series_rule():
+    """The two-pass run's compiled truncation rule (``drive_kernel.terms_rule`` on the rule's own powers) gives the
+    same numbers of terms as the series' interpreted rule, for both series types, on a grid of 1/16 octaves over
+    40 octaves of both arguments (where the counts step from (1, 1) to the caps) and both tolerances: any
+    difference is a failure (the two must make the same products)."""
+    from gyro_sim.emulator.closed_loop_fast import NOISE_SERIES_TOL, HeldRateSeries, _terms_rule
+
+    e = GyroEmulator(EmulatorConfig.make(n_axes=1, device=SKEW, drive_mode="closed_loop"), seed=1, _calibrate=False)
+    ser, fn2 = e._out_int.series[0], e._out_int._fns[0]
+    held = HeldRateSeries(fn2, 0.5, ser.w0, ser.rho_w * HeldRateSeries.RHO_FRACTION, n_w=HeldRateSeries.N_W)
+    counts = set()
+    for x in (ser, held):
+        om_max = getattr(x, "max_rate_rad_s", 1.0)
+        for g1 in range(-640, 17, 7):
+            for g2 in range(-640, 17, 5):
+                for tol in (1e-16, NOISE_SERIES_TOL):
+                    a, b = 2.0 ** (g1 / 16) * om_max, 2.0 ** (g2 / 16) * x.max_dw_rad_s
+                    got = _terms_rule(x, a, b, tol)
+                    assert got == x.terms(a, b, tol=tol), (type(x).__name__, g1, g2, tol)
+                    counts.add(got)
+    assert len(counts) > 20  # the grid crosses the rule's steps, not one corner of it
