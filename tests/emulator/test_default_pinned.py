@@ -11,7 +11,7 @@ code path changed.
 Bits are a property of the machine as well as of the code: numpy's SIMD loops (AVX2 or AVX-512) and
 OpenBLAS's kernel for the CPU round differently (the same tree gave rates 1e-13 of full scale apart
 on two machines). So the file holds one set of pins per machine class, each with the class's
-signature (:func:`signature`: numpy's widest SIMD extension and the two OpenBLAS cores): on a
+signature (:func:`signature`: numpy's widest SIMD extension and the OpenBLAS cores of numpy and scipy): on a
 machine of a recorded class the outputs must be those bits; elsewhere they must agree with a set to
 1e-9 of full scale (the mission's agreement between the integrators; machines measured 2e-12 apart),
 and figures to 1e-12. The two open-loop noisy cases were regenerated when the noise bases got their
@@ -36,15 +36,18 @@ TOL_FULL_SCALE, TOL_FIGURE = 1e-9, 1e-12
 
 def signature() -> str:
     """This machine's class for the pins: numpy's widest SIMD extension in use and the OpenBLAS cores of numpy
-    and scipy (``threadpoolctl``), e.g. ``"AVX2 / OpenBLAS Haswell / Haswell"``."""
+    and scipy (``threadpoolctl``), e.g. ``"AVX2 / OpenBLAS Haswell"``."""
     import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS)
     import threadpoolctl
     from numpy._core._multiarray_umath import __cpu_features__ as feats
 
     simd = next((k for k in ("AVX512_SPR", "AVX512_ICL", "AVX512_SKX", "AVX512F", "AVX2", "SSE42", "ASIMD")
                  if feats.get(k)), "none")
-    cores = [i.get("architecture") or "?" for i in threadpoolctl.threadpool_info() if i.get("internal_api") == "openblas"]
-    return f"{simd} / OpenBLAS {' / '.join(dict.fromkeys(cores)) if len(set(cores)) == 1 else ' / '.join(cores)}"
+    cores = [i.get("architecture") or "?" for i in threadpoolctl.threadpool_info()
+             if i.get("internal_api") == "openblas"]
+    return f"{simd} / OpenBLAS {' / '.join(dict.fromkeys(cores))}"  # the distinct cores, in load order
+
+
 QUIET = dict(thermomechanical_noise=False, pickoff_noise_f_rthz=0.0)
 FIELDS = ("rate_rad_s", "rate_i_rad_s", "quadrature_rad_s", "drive_amplitude_m")
 
