@@ -207,14 +207,39 @@ def test_accelerometer_section_of_a_design(tmp_path):
     assert _accelerometer(Namespace(**{**vars(args), "accel_grade": "none"}), out) is None
 
 
+def _same_but_rounding(got: str, want: str, rel: float = 1e-10) -> bool:
+    """Line by line the same text, numbers within ``rel`` of each other (another machine's libm and BLAS round
+    the last digits differently: measured 2e-16 to 1.7e-12, the latter a mode split of 8.5 Hz between two
+    34.5 kHz frequencies)."""
+    a, b = got.splitlines(), want.splitlines()
+    if len(a) != len(b):
+        return False
+    for x, y in zip(a, b, strict=True):
+        if x == y:
+            continue
+        kx, _, vx = x.rpartition(": ")
+        ky, _, vy = y.rpartition(": ")
+        try:
+            fx, fy = float(vx), float(vy)
+        except ValueError:
+            return False
+        if kx != ky or not math.isclose(fx, fy, rel_tol=rel, abs_tol=0.0):
+            return False
+    return True
+
+
 def test_regenerating_a_table1_preset_reproduces_the_shipped_file(tmp_path):
-    """The command in paper_air.yaml's header, to another path, writes the shipped file byte for byte,
+    """The command in paper_air.yaml's header, to another path, writes the shipped file: byte for byte on the
+    machine that wrote it, elsewhere line for line with its numbers within 1e-10 (:func:`_same_but_rounding`),
     its accelerometer: section (industrial grade) included."""
     from gyro_sim.design.record import TABLE1_ACCELEROMETER, write_table1_preset
 
     out = write_table1_preset(tmp_path / "paper_air.yaml", package_pressure_pa=101325.0)
-    assert out.read_text() == (PRESETS_DIR / "paper_air.yaml").read_text()
+    shipped = (PRESETS_DIR / "paper_air.yaml").read_text()
+    assert out.read_text() == shipped or _same_but_rounding(out.read_text(), shipped)
     assert yaml_section(out, "accelerometer") == TABLE1_ACCELEROMETER
+    moved = shipped.replace("q_squeeze_film: 267.99", "q_squeeze_film: 267.98")
+    assert moved != shipped and not _same_but_rounding(out.read_text(), moved)  # a real change is not rounding
 
 
 def test_cli_infeasible_names_the_binding_constraint(cli):
