@@ -428,6 +428,20 @@ def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, 
             _readout_block(U, Z, th0, R, p, sel, len(idx), terms, omega, n1, n2, nd, rr, noisy)
 
 
+def _stacked(p, mats: list) -> tuple:
+    """The axes' readout matrices ``mats`` stacked ``(g, cols, T 2 rr)``, deterministic and noise columns apart,
+    kept on the point for those matrices (a few sets: each axis on its own tuning, one-period calls stack the same
+    ones every period; a copy each time cost ~60 us of a ~1.4 ms tick)."""
+    kept = p.__dict__.setdefault("_mat_stacks", {})
+    key = tuple(id(x) for x in mats)
+    got = kept.get(key)
+    if got is None or any(a is not b for a, b in zip(got[0], mats, strict=True)):
+        if len(kept) >= 4:
+            kept.pop(next(iter(kept)))
+        got = kept[key] = (list(mats), np.stack([x[0] for x in mats]), np.stack([x[1] for x in mats]))
+    return got[1], got[2]
+
+
 def _readout_block(U, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, noisy) -> None:
     """One block ``sel`` (a slice, or the indices of a point's periods) of :func:`_readout_pass`, every axis on
     the point's ``terms``: the axes grouped by their held rate (or none); a group on one series as ``g m`` rows
@@ -460,7 +474,7 @@ def _readout_block(U, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, n
             y = y.reshape(m, g, 2 * rr)
         else:  # a batched product over the axes: (g, m, cols) @ (g, cols, T 2 rr)
             ug = np.swapaxes(u, 0, 1)
-            cd, cn = np.stack([x[0] for x in mats]), np.stack([x[1] for x in mats])
+            cd, cn = _stacked(p, mats)
             pd = np.matmul(ug[:, :, :nd], cd).reshape(g, m, zd.shape[2], 2 * rr)
             y = np.matmul(np.swapaxes(zd, 0, 1)[:, :, None, :], pd)[:, :, 0]
             if noisy:
