@@ -408,7 +408,13 @@ def main(argv=None):
     ap.add_argument("--only-busy", action="store_true", help="only the one-core-busy rows")
     ap.add_argument("--only-ftr", action="store_true", help="only the open-loop / force-to-rebalance rows")
     ap.add_argument("--only-loops", action="store_true", help="only the run-time loops' rows (issue 18)")
+    ap.add_argument("--only-streaming", action="store_true",
+                    help="only the throughput rows and the node's calls at a changing rate (issue 16)")
     args = ap.parse_args(argv)
+    if args.only_streaming:
+        throughput_rows(args)
+        streaming_rows(args)
+        return
     if args.only_loops:
         loop_rows(args)
         loop_call_rows(args)
