@@ -224,7 +224,6 @@ def test_built_level_truth_table():
         assert q / 4 < g <= q / 2 and abs(got - x) <= g / 2 + 1e-12
 
 
-
 def test_compiled_terms_rule_equals_the_series_rule():
     """The two-pass run's compiled truncation rule (``drive_kernel.terms_rule`` on the rule's own powers) gives the
     same numbers of terms as the series' interpreted rule, for both series types, on a grid of 1/16 octaves over
