@@ -56,12 +56,15 @@ def test_temperature_topic_and_accel_cmd_move_the_device(ros):
         pub_a.publish(msg_a)
         return False
 
+    def both_arrived(d) -> bool:  # the two topics are matched apart: on a busy host one can lag the other
+        return (d is not None and abs(float(d["device temperature [K]"]) - 313.15) < 0.05
+                and d["linear acceleration [m/s^2]"].split()[-1] == "9.81")
+
     end = ros.node.get_clock().now().nanoseconds + 30 * 10**9
     while ros.node.get_clock().now().nanoseconds < end:
         send()
         ros.spin_for(0.2)
-        d = _gyro(diags)
-        if d is not None and abs(float(d["device temperature [K]"]) - 313.15) < 0.05:
+        if both_arrived(_gyro(diags)):
             break
     d = _wait_device_temperature(ros, diags, 313.15, timeout=5.0)
     f1 = float(d["drive natural frequency [Hz]"])
