@@ -64,12 +64,18 @@ class RecordingMixin:
         if self._accel.enabled:  # the accelerometer's truth per sample (ros_node.accel)
             topics["linear_acceleration"] = self.get_namespace().rstrip("/") + R.LINEAR_ACCELERATION_TOPIC
         run["topics"] = topics
+        #: the configuration's flat dict, made once per configuration (a parameter change makes another):
+        #: ``EmulatorConfig.to_dict`` (``dataclasses.asdict``/``fields``) builds tuples of 8 and 18 items that
+        #: CPython 3.11 parks on free lists nothing else draws from, ~0.47 kB a piece until those fill (~0.56 MB)
+        config_dict = {}
 
         def piece(k: int) -> R.RunRecorder:
             """Piece ``k`` of the run (the whole run when not splitting): its file, metadata and channels."""
             path = d / (f"{base}_{k}.mcap" if split else f"{base}.mcap")
             desc = dict(run, piece={"index": k, "base": base, "split": split})
-            rec = R.RunRecorder(path, config=self._config, figures=self._figures, seed=v["seed"], run=desc)
+            if config_dict.get("of") is not self._config:
+                config_dict.update(of=self._config, flat=self._config.to_dict())
+            rec = R.RunRecorder(path, config=config_dict["flat"], figures=self._figures, seed=v["seed"], run=desc)
             rec.add_channel(self._rec_input_topic, self._input_class, reliable=False)
             rec.add_channel(topics["imu"], Imu, reliable=False)
             for topic in topics["internals"]:
