@@ -1,12 +1,13 @@
 """Shared fixtures. The ROS fixtures start the real node (installed executable) over Fast DDS.
 
-Every ROS test gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and its own ROS_DOMAIN_ID
-(from the pid and a counter), so concurrent runs never see each other and no traffic
-leaves loopback.
+Every ROS test gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and its own ROS_DOMAIN_ID, leased
+exclusively on this machine (:class:`ros_node.harness.DomainLease`, an ``flock`` per domain), so
+concurrent runs (the suite's parallel workers, other jobs on the host) never see each other and no
+traffic leaves loopback.
 """
 from __future__ import annotations
 
-import itertools
+import collections
 import os
 import signal
 import subprocess
@@ -16,12 +17,25 @@ from pathlib import Path
 
 import pytest
 
-_domain_counter = itertools.count()
+#: the leases :func:`_unique_domain_id` handed out, the most recent held (a test that calls it is over
+#: long before eight more have been taken)
+_held_leases = collections.deque()
+_HELD_MAX = 8
+
+
+def _lease():
+    from ros_node.harness import DomainLease  # here: the core's tests never load the ROS layer
+
+    return DomainLease()
 
 
 def _unique_domain_id() -> int:
-    """1..100, different for each test of this process and (likely) across processes."""
-    return 1 + (os.getpid() * 13 + next(_domain_counter) * 7) % 100
+    """A domain no other process on this machine holds, kept while the next few are taken."""
+    lease = _lease()
+    _held_leases.append(lease)
+    while len(_held_leases) > _HELD_MAX:
+        _held_leases.popleft().release()
+    return lease.domain_id
 
 
 def ros_base_env(domain_id: int) -> dict:
@@ -204,14 +218,21 @@ def ament_prefix(monkeypatch):
 
 @pytest.fixture
 def ros_domain_id(monkeypatch):
-    dom = _unique_domain_id()
+    lease = _lease()  # held for the test, released after its teardown
+    try:
+        yield from _ros_domain(monkeypatch, lease.domain_id)
+    finally:
+        lease.release()
+
+
+def _ros_domain(monkeypatch, dom: int):
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     monkeypatch.setenv("ROS_DOMAIN_ID", str(dom))
     monkeypatch.setenv("RMW_IMPLEMENTATION", os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"))
     monkeypatch.setenv("FASTDDS_BUILTIN_TRANSPORTS", os.environ.get("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4"))
     env = ros_base_env(dom)
     monkeypatch.setenv("AMENT_PREFIX_PATH", env["AMENT_PREFIX_PATH"])
-    return dom
+    yield dom
 
 
 @pytest.fixture
