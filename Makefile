@@ -42,15 +42,9 @@ run: $(STAMP)
 	$(VENV)/bin/gyro-sim demo --out-dir recordings
 	@echo; rec=$$(ls -t recordings/*.mcap | head -n 1); $(VENV)/bin/gyro-sim analyze "$$rec" --summary
 
-# The suite in two parts (docs/INSTALL.md, "The test suite"): the tests that need no quiet machine in
-# TEST_WORKERS processes (pytest-xdist), then the ROS tests one at a time -- they measure delivery,
-# latency and timing against a real node, and a CPU-bound test beside them would be their noise.
-TEST_WORKERS ?= 2
-
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q -ra --durations=15 -n $(TEST_WORKERS) --doctest-modules tests gyro_sim --ignore=tests/ros
-	$(PY) -m pytest -q -ra --durations=15 tests/ros
+	$(PY) -m pytest -q -ra --durations=25 --doctest-modules tests gyro_sim
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

@@ -1,9 +1,9 @@
 """Shared fixtures. The ROS fixtures start the real node (installed executable) over Fast DDS.
 
 Every ROS test gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and its own ROS_DOMAIN_ID, leased
-exclusively on this machine (:class:`ros_node.harness.DomainLease`, an ``flock`` per domain), so
-concurrent runs (the suite's parallel workers, other jobs on the host) never see each other and no
-traffic leaves loopback.
+exclusively on this machine (:class:`ros_node.harness.DomainLease`, an ``flock`` per domain, 215-232
+tried first: away from the 0-101 that ad-hoc tools and soaks pick), so two suites on one host never
+share a domain, and no traffic leaves loopback.
 """
 from __future__ import annotations
 
