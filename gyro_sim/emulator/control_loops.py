@@ -171,6 +171,12 @@ class ControlLoops:
         self.count += self.n
         return self._window_end(rebuild=False)
 
+    def _whole_window_means(self, i_mean: np.ndarray, q_mean: np.ndarray) -> bool:
+        """:meth:`_whole_window_end` of a window whose sums were zero at its start, its channel means given (the
+        same numbers: ``(0 + s) / n`` is ``s / n``); returns whether the update asked for a rebuild."""
+        self.count += self.n
+        return self._update(i_mean, q_mean)
+
     #: the integrator's state that a speculative batch restores (those it has)
     _STATE = ("s", "x", "tail", "theta", "phase_base", "phase_j", "omega_prev", "f0", "w", "pll_int", "xi",
               "xc")  # xi, xc: FTR's; phase_base, phase_j: the open loop's carrier phase
@@ -298,8 +304,10 @@ class ControlLoops:
         restore = self._snapshot()
         part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
         si, sq = self._whole_windows(part, m // self.n)
+        n_avg = self.n - self.n_skip  # from a window's start, its sums zero: each window's means at once
+        mi, mq = (si / n_avg, sq / n_avg) if not (self.sum_i.any() or self.sum_q.any()) else (None, None)
         for j in range(m // self.n):
-            if not self._whole_window_end(si[j], sq[j]):
+            if not (self._whole_window_end(si[j], sq[j]) if mi is None else self._whole_window_means(mi[j], mq[j])):
                 continue
             e = (j + 1) * self.n
             self._spec_done(cut=e < m)
@@ -340,8 +348,10 @@ class ControlLoops:
             restore()
             return 0
         si, sq = self._whole_windows(part, wins)
+        n_avg = self.n - self.n_skip  # the batch starts at a pair's start, its sums zero: each window's means at once
+        mi, mq = (si / n_avg, sq / n_avg) if not (self.sum_i.any() or self.sum_q.any()) else (None, None)
         for j in range(wins):
-            moved = self._whole_window_end(si[j], sq[j])
+            moved = self._whole_window_end(si[j], sq[j]) if mi is None else self._whole_window_means(mi[j], mq[j])
             if not moved and j < wins - 1:
                 continue
             self._toggled(j if moved else wins)  # the pilot's toggles inside the batch
@@ -362,48 +372,56 @@ class ControlLoops:
         self.emu._real.rebuilds += windows
 
     def _update(self, i_mean: np.ndarray, q_mean: np.ndarray) -> bool:
-        """The loops at a window's end (with the pilot: a pair's end, from both windows' means)."""
+        """The loops at a window's end (with the pilot: a pair's end, from both windows' means). The few numbers
+        per axis as Python floats (the same IEEE arithmetic as numpy's on arrays of 3, a tenth of the overhead:
+        one update ran ~17 us, 4 ms of a settled 10 s batch)."""
+        i_mean, q_mean = i_mean.tolist(), q_mean.tolist()
+        di = dq = i_avg = None
         if self.pilot:
             if (self.count // self.n) % 2 == 1:  # the + window ended
-                self._plus = (i_mean.copy(), q_mean.copy())
+                self._plus = (i_mean, q_mean)
                 return False
             (ip, qp), self._plus = self._plus, None
-            di, dq, i_avg, q_mean = ip - i_mean, qp - q_mean, 0.5 * (ip + i_mean), 0.5 * (qp + q_mean)
-        t = self.count * self.emu.config.dt_s
+            di = [a - b for a, b in zip(ip, i_mean, strict=True)]
+            dq = [a - b for a, b in zip(qp, q_mean, strict=True)]
+            i_avg = [0.5 * (a + b) for a, b in zip(ip, i_mean, strict=True)]
+            q_mean = [0.5 * (a + b) for a, b in zip(qp, q_mean, strict=True)]
+        emu = self.emu
+        t = self.count * emu.config.dt_s
         #: no update during the drive start-up; the tuning also skips a pair that follows its own bias change
         #: (the step's transient through the sense mode and the rate filter reaches into it)
-        started = t > self.emu.startup_s
-        settled = started and not self._moved and t > self.emu.startup_s + 2 * self.n * self.emu.config.dt_s
-        exact = np.zeros(self.emu.n_axes, dtype=bool)
+        started = t > emu.startup_s
+        settled = started and not self._moved and t > emu.startup_s + 2 * self.n * emu.config.dt_s
+        exact = [False] * emu.n_axes
         if self.pilot and settled:
             q_mean, exact = self._pilot_referenced(di, dq, i_avg, q_mean)
         rebuild = moved = False
-        for i in range(self.emu.n_axes):
+        lock_mm, lock_qn = self.lock_time_s["mode_matching"], self.lock_time_s["quadrature_nulling"]
+        for i in range(emu.n_axes):
             mm, qn = self.mm[i], self.qn[i]
             #: with nulling, the tuning waits for its lock: an uncancelled coupling of ~ a half-bandwidth (the
             #: skew's 1.8 at Q = 1e4) couples the modes and biases the detector (docs/PHYSICS.md)
-            if mm is not None and settled and (qn is None or qn.saturated
-                                               or self.lock_time_s["quadrature_nulling"][i] is not None):
-                r = mm.update(float(di[i]), float(dq[i]))
+            if mm is not None and settled and (qn is None or qn.saturated or lock_qn[i] is not None):
+                r = mm.update(di[i], dq[i])
                 rebuild, moved = rebuild or r, moved or r
-                if mm.locked and self.lock_time_s["mode_matching"][i] is None:
-                    self.lock_time_s["mode_matching"][i] = t
+                if mm.locked and lock_mm[i] is None:
+                    lock_mm[i] = t
             if qn is not None and started:
-                rebuild |= qn.update(float(q_mean[i]), exact=bool(exact[i]))
-                if qn.locked and self.lock_time_s["quadrature_nulling"][i] is None:
-                    self.lock_time_s["quadrature_nulling"][i] = t
+                rebuild |= qn.update(q_mean[i], exact=exact[i])
+                if qn.locked and lock_qn[i] is None:
+                    lock_qn[i] = t
         self._moved = moved
         return rebuild
 
-    def _pilot_referenced(self, di, dq, i_avg, q_avg) -> np.ndarray:
+    def _pilot_referenced(self, di, dq, i_avg, q_avg) -> tuple:
         """The nulling loop's quadrature per axis against the pilot while the tuning acquires: the static coupling
         and the pilot reach the readout through the same ``H_ss``, so ``Q_c = dQ_ref F Re(z / dz)`` (``z = I + iQ``
         the pair's mean, ``dz`` the pilot's difference, ``dQ_ref F`` its matched reading; the rate, at 90 deg,
         drops out) reads the coupling's quadrature at any split, where the plain ``Q`` reads ``cos^2 delta`` of
         it and the rest in ``I`` (docs/PHYSICS.md). Tracking (noise) and without the tuning: the plain ``Q``.
-        Returns the quadrature (rad/s) and where it is the pilot-referenced one."""
-        out = np.array(q_avg, dtype=float)
-        exact = np.zeros(out.shape, dtype=bool)
+        Returns the quadrature (rad/s) and where it is the pilot-referenced one, as lists per axis."""
+        out = [float(x) for x in q_avg]
+        exact = [False] * len(out)
         for i, mm in enumerate(self.mm):
             if mm is None or mm.tracking or self.qn[i] is None or self.qn[i].tracking:
                 continue
