@@ -204,25 +204,22 @@ def _terms(pts, om_abs: np.ndarray, w: np.ndarray, reduced: bool = False):
 
 
 def _inputs(integ, omega, extra, cols: int):
-    """The periods' input vectors but the state and drive phasor (written per period): the deterministic
-    columns ``U (n, a, n_det)`` and the noise normals ``N (n, a, cols - n_det)``, a contiguous array of their
-    own (drawn in place: no copy into ``U``'s columns), or None without noise."""
+    """The periods' input vectors ``(n, a, cols)`` but the state and drive phasor (written per period)."""
     n, a = omega.shape
     nd = integ.n_det
-    U = np.empty((n, a, nd))  # columns 0-5 (state, drive phasor): written by the state pass, period by period
+    U = np.empty((n, a, cols))  # columns 0-5 (state, drive phasor): written by the state pass, period by period
     np.multiply((omega**2)[:, :, None], integ._cfxs[None], out=U[:, :, 6:8])
     if extra is not None:
         U[:, :, 6:8] += extra[:, :, :2]
         U[:, :, 8:nd] = extra[:, :, 2:]
     else:
         U[:, :, 8:nd] = 0.0
-    N = None
     if cols > nd:
         if integ._xi_source is not None:
-            N = np.ascontiguousarray(np.swapaxes(integ._xi_source(n), 0, 1))
+            U[:, :, nd:] = np.swapaxes(integ._xi_source(n), 0, 1)
         else:
-            N = integ.rng.standard_normal((n, a, cols - nd))
-    return U, N
+            U[:, :, nd:] = integ.rng.standard_normal((n, a, cols - nd))
+    return U
 
 
 def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
@@ -245,13 +242,13 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     for j, p in enumerate(pts):
         p.setup(n1, n2, bound, cols, r)
         fast_ok[pt == j] = p.fast_ok(omega[pt == j])
-    U, N = _inputs(integ, omega, extra, cols)
+    U = _inputs(integ, omega, extra, cols)
     Z = np.empty((n, a, n1 * n2))
     th0 = np.empty((n, a))
     R = np.empty((n, a, pts[0].series[0].coef.shape[2] - 4), dtype=complex)
     slow = np.zeros(n, dtype=bool)
-    out = _state_pass(integ, omega, U, N, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, schedule is not None, r)
-    _readout_pass(U, N, Z, th0, R, slow, pts, pt, n1, n2, omega, out[2], integ.n_det)
+    out = _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, schedule is not None, r)
+    _readout_pass(U, Z, th0, R, slow, pts, pt, n1, n2, omega, out[2], integ.n_det)
     nn = integ.n_iir
     v = R[:, :, :nn + 1].copy()
     v[0] += integ.tail
@@ -264,7 +261,7 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     return (bb,) + out
 
 
-def _state_pass(integ, omega, U, N, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, abort, r=None):
+def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, abort, r=None):
     """Pass 1 (module docstring): the state and the drive loops, period by period, in the compiled kernel
     (:mod:`gyro_sim.emulator.drive_kernel`) block by block, each period on its point ``pt``; the inputs known
     up front (constant forces, tone, noise) through the state rows per block of periods and point as one GEMM;
@@ -296,8 +293,7 @@ def _state_pass(integ, omega, U, N, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, c
     while k < n:  # a block of READOUT_BLOCK periods
         b0, nxt = k, min(k + READOUT_BLOCK, n)
         held = nxt - k > 1 and bool(np.all(omega[k:nxt] == omega[k]))  # one period: its powers as they are
-        c6, pre = _block_terms(pts, pt[k:nxt], pre_buf, U[k:nxt], None if N is None else N[k:nxt], omega[k],
-                               held, n1, n2)
+        c6, pre = _block_terms(pts, pt[k:nxt], pre_buf, U[k:nxt], omega[k], held, n1, n2)
         while k < nxt:
             k = state_block(k, nxt, b0, held, n1, n2, omega, prev, kick, euler, xs, c6, pre, *bounds, fast_ok, pt,
                             U, Z, th0, w_used, s_end, s, th, wl, f0, pint, th_end, err_amp, *loop_args)
@@ -305,7 +301,7 @@ def _state_pass(integ, omega, U, N, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, c
                 break
             if abort:
                 raise SpeculationAbort(k)
-            _full_map_period(integ, k, omega, prev, kick, U, N, th0, w_used, R, slow, s, th, wl, f0, cols, r)
+            _full_map_period(integ, k, omega, prev, kick, U, th0, w_used, R, slow, s, th, wl, f0, cols, r)
             s_end[k] = s
             drive_loops(k, s, th, wl, f0, pint, th_end, err_amp, *loop_args)
             k += 1
@@ -316,7 +312,7 @@ def _state_pass(integ, omega, U, N, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, c
     return s_end, th_end, w_used, locked
 
 
-def _full_map_period(integ, k, omega, prev, kick, U, N, th0, w_used, R, slow, s, th, wl, f0, cols, r=None) -> None:
+def _full_map_period(integ, k, omega, prev, kick, U, th0, w_used, R, slow, s, th, wl, f0, cols, r=None) -> None:
     """Period ``k`` outside the series' reach (the start-up's pull-in, a re-tuned drive): its full map (the
     series at its own terms, or the exact map) and its readout rows at once; ``s`` updated in place. ``r``:
     the noise drawn as ``r`` normals, through the period's own eigen factor
@@ -329,14 +325,13 @@ def _full_map_period(integ, k, omega, prev, kick, U, N, th0, w_used, R, slow, s,
     th0[k] = th
     w_used[k] = wl
     slow[k] = True
-    if r is None:  # noise-free (cols: the deterministic ones) or given phasors (N: all their columns)
-        uk = u if N is None else np.concatenate([u, N[k]], axis=1)
-        y = np.stack([integ._map(i, float(omega[k, i]), float(wl[i]))[:, :cols] @ uk[i] for i in range(len(wl))])
+    if r is None:
+        y = np.stack([integ._map(i, float(omega[k, i]), float(wl[i]))[:, :cols] @ u[i] for i in range(len(wl))])
     else:
         nd, y = cols - r, np.empty((len(wl), R.shape[2] + 4), dtype=complex)
         for i in range(len(wl)):
             M = integ._map(i, float(omega[k, i]), float(wl[i]))
-            ln = eigen_factor(M[:, nd:], r) @ N[k, i]  # real form: s, Re(rows), Im(rows)
+            ln = eigen_factor(M[:, nd:], r) @ u[i, nd:]  # real form: s, Re(rows), Im(rows)
             rr = M.shape[0] - 4
             y[i] = M[:, :nd] @ u[i, :nd]
             y[i, :4] += ln[:4]
@@ -356,12 +351,11 @@ def _held(ser, key, om: float, build):
     return got
 
 
-def _block_terms(pts, pt_blk, pre_buf, U_blk, N_blk, om, held: bool, n1: int, n2: int):
+def _block_terms(pts, pt_blk, pre_buf, U_blk, om, held: bool, n1: int, n2: int):
     """A block's state-row terms: the phasor/state coefficients ``c6 (P, a, nz 4, 6)`` of every point and the
-    known inputs' share ``pre (a, m, nz 4)`` (the deterministic columns ``U_blk`` and the noise ``N_blk``, or
-    None), each period's through its own point (``nz``: ``n2`` with the rate held through the block, its powers
-    summed into the coefficients once per rate and point, else ``n1 n2``)."""
-    a, m, nk = U_blk.shape[1], U_blk.shape[0], U_blk.shape[2] - 6
+    known inputs' share ``pre (a, m, nz 4)``, each period's through its own point (``nz``: ``n2`` with the rate
+    held through the block, its powers summed into the coefficients once per rate and point, else ``n1 n2``)."""
+    a, m = U_blk.shape[1], U_blk.shape[0]
     nz = n2 if held else n1 * n2
     pre = pre_buf.reshape(-1)[:a * pre_buf.shape[1] * nz * 4].reshape(a, pre_buf.shape[1], nz * 4)
     rows = [slice(0, m)] if len(pts) == 1 else [np.nonzero(pt_blk == j)[0] for j in range(len(pts))]
@@ -377,14 +371,9 @@ def _block_terms(pts, pt_blk, pre_buf, U_blk, N_blk, om, held: bool, n1: int, n2
             else:
                 c6[j, i], st = p.c6[i], p.stacks[i][1]
             if len(pts) == 1:
-                np.matmul(U_blk[:, i, 6:], st[:nk], out=pre[i, :m])
-                if N_blk is not None:
-                    pre[i, :m] += N_blk[:, i] @ st[nk:]
+                np.matmul(U_blk[:, i, 6:], st, out=pre[i, :m])
             elif len(rows[j]):
-                got = U_blk[rows[j], i, 6:] @ st[:nk]
-                if N_blk is not None:
-                    got += N_blk[rows[j], i] @ st[nk:]
-                pre[i, rows[j]] = got
+                pre[i, rows[j]] = U_blk[rows[j], i, 6:] @ st
     return c6, pre
 
 
@@ -411,7 +400,7 @@ def _readout_matrices(pt, i: int, om, terms, nd: int, n1: int, n2: int, rr: int)
     return _held(pt.series[i], ("readout", terms) + pt.key, None if om is None else float(om), build)
 
 
-def _readout_pass(U, N, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, nd: int):
+def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, nd: int):
     """Pass 2 (module docstring): the readout rows of the series periods, point by point (all of a point's
     periods together, wherever the pilot put them) in blocks: for the axes that share a series, a rate and
     terms at once, ``P = u @ C`` (the deterministic and the noise columns apart, :func:`_readout_matrices`; a
@@ -419,7 +408,7 @@ def _readout_pass(U, N, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_use
     own rule at the point's largest ``|Omega|`` and ``|d|`` (``Z`` holds all ``n1 n2``; not the state pass'
     bound), to 1e-16 for the deterministic columns and to :data:`NOISE_SERIES_TOL` for the noise."""
     rr = R.shape[2]
-    noisy = N is not None
+    noisy = U.shape[2] > nd
     for j, p in enumerate(pts):
         fast = np.nonzero(~slow & (pt == j))[0]
         if not len(fast):
@@ -436,7 +425,7 @@ def _readout_pass(U, N, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_use
         for b0 in range(0, len(fast), READOUT_BLOCK):
             idx = fast[b0:b0 + READOUT_BLOCK]
             sel = slice(int(idx[0]), int(idx[-1]) + 1) if idx[-1] - idx[0] == len(idx) - 1 else idx
-            _readout_block(U, N, Z, th0, R, p, sel, len(idx), terms, omega, n1, n2, nd, rr, noisy)
+            _readout_block(U, Z, th0, R, p, sel, len(idx), terms, omega, n1, n2, nd, rr, noisy)
 
 
 def _stacked(p, mats: list) -> tuple:
@@ -453,7 +442,7 @@ def _stacked(p, mats: list) -> tuple:
     return got[1], got[2]
 
 
-def _readout_block(U, N, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, noisy) -> None:
+def _readout_block(U, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, noisy) -> None:
     """One block ``sel`` (a slice, or the indices of a point's periods) of :func:`_readout_pass`, every axis on
     the point's ``terms``: the axes grouped by their held rate (or none); a group on one series as ``g m`` rows
     of one product, a group on several (each axis its own tuning and nulling commands) as one batched product
@@ -479,18 +468,17 @@ def _readout_block(U, N, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr
         if all(p.series[i] is p.series[ax[0]] for i in ax):  # one series: g m rows of one product
             cd, cn = mats[0]
             uu = u.reshape(m * g, -1)
-            y = np.matmul(zd.reshape(m * g, 1, -1), (uu @ cd).reshape(m * g, zd.shape[2], 2 * rr))[:, 0]
+            y = np.matmul(zd.reshape(m * g, 1, -1), (uu[:, :nd] @ cd).reshape(m * g, zd.shape[2], 2 * rr))[:, 0]
             if noisy:
-                nn = take(N).reshape(m * g, -1)
-                y += np.matmul(zn.reshape(m * g, 1, -1), (nn @ cn).reshape(m * g, zn.shape[2], 2 * rr))[:, 0]
+                y += np.matmul(zn.reshape(m * g, 1, -1), (uu[:, nd:] @ cn).reshape(m * g, zn.shape[2], 2 * rr))[:, 0]
             y = y.reshape(m, g, 2 * rr)
         else:  # a batched product over the axes: (g, m, cols) @ (g, cols, T 2 rr)
             ug = np.swapaxes(u, 0, 1)
             cd, cn = _stacked(p, mats)
-            pd = np.matmul(ug, cd).reshape(g, m, zd.shape[2], 2 * rr)
+            pd = np.matmul(ug[:, :, :nd], cd).reshape(g, m, zd.shape[2], 2 * rr)
             y = np.matmul(np.swapaxes(zd, 0, 1)[:, :, None, :], pd)[:, :, 0]
             if noisy:
-                pn = np.matmul(np.swapaxes(take(N), 0, 1), cn).reshape(g, m, zn.shape[2], 2 * rr)
+                pn = np.matmul(ug[:, :, nd:], cn).reshape(g, m, zn.shape[2], 2 * rr)
                 y += np.matmul(np.swapaxes(zn, 0, 1)[:, :, None, :], pn)[:, :, 0]
             y = np.ascontiguousarray(np.swapaxes(y, 0, 1))  # (m, g, 2 rr)
         val = y.view(complex) * np.exp(-1j * take(th0).reshape(m, g))[:, :, None]
