@@ -219,20 +219,16 @@ def ament_prefix(monkeypatch):
 @pytest.fixture
 def ros_domain_id(monkeypatch):
     lease = _lease()  # held for the test, released after its teardown
-    try:
-        yield from _ros_domain(monkeypatch, lease.domain_id)
-    finally:
-        lease.release()
-
-
-def _ros_domain(monkeypatch, dom: int):
+    dom = lease.domain_id
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     monkeypatch.setenv("ROS_DOMAIN_ID", str(dom))
     monkeypatch.setenv("RMW_IMPLEMENTATION", os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"))
     monkeypatch.setenv("FASTDDS_BUILTIN_TRANSPORTS", os.environ.get("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4"))
-    env = ros_base_env(dom)
-    monkeypatch.setenv("AMENT_PREFIX_PATH", env["AMENT_PREFIX_PATH"])
-    yield dom
+    monkeypatch.setenv("AMENT_PREFIX_PATH", ros_base_env(dom)["AMENT_PREFIX_PATH"])
+    try:
+        yield dom
+    finally:
+        lease.release()
 
 
 @pytest.fixture

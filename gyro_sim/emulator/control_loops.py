@@ -163,17 +163,11 @@ class ControlLoops:
         n = self._spec_len
         self._spec_len = max(self.SPEC_WINDOWS_MIN, n // 2) if cut else min(self.SPEC_WINDOWS, 2 * n)
 
-    def _whole_window_end(self, si, sq) -> bool:
-        """A whole window of a speculative batch, its sums given (:meth:`_whole_windows`): the window's end
-        without the rebuild; returns whether the update asked for one."""
-        self.sum_i += si
-        self.sum_q += sq
-        self.count += self.n
-        return self._window_end(rebuild=False)
-
-    def _whole_window_means(self, i_mean: np.ndarray, q_mean: np.ndarray) -> bool:
-        """:meth:`_whole_window_end` of a window whose sums were zero at its start, its channel means given (the
-        same numbers: ``(0 + s) / n`` is ``s / n``); returns whether the update asked for a rebuild."""
+    def _whole_window_end(self, i_mean, q_mean) -> bool:
+        """A whole window of a speculative batch, its channel means given (:meth:`_whole_windows`): the window's end
+        without the rebuild; returns whether the update asked for one. Such a batch starts at a window's start,
+        where the running sums are zero (each window's end clears them), so these are the means
+        :meth:`_window_end` would take: ``(0 + s) / n`` is ``s / n``."""
         self.count += self.n
         return self._update(i_mean, q_mean)
 
@@ -252,10 +246,11 @@ class ControlLoops:
         return due
 
     def _whole_windows(self, part, windows: int):
-        """The sums of ``windows`` whole windows of ``part`` (from a window's start), all at once: ``(W, a)``
+        """The means of ``windows`` whole windows of ``part`` (from a window's start), all at once: ``(W, a)``
         for the rate and the quadrature channel, each window's first ``n_skip`` periods left out."""
         n, a = self.n, part[0].shape[1]
-        return tuple(p[:windows * n].reshape(windows, n, a)[:, self.n_skip:].sum(axis=1) for p in part[:2])
+        return tuple(p[:windows * n].reshape(windows, n, a)[:, self.n_skip:].sum(axis=1) / (n - self.n_skip)
+                     for p in part[:2])
 
     def _rebuild(self) -> None:
         real = self.emu._real
@@ -303,11 +298,9 @@ class ControlLoops:
         m = min(self._spec_len, (w.shape[0] - k) // self.n) * self.n
         restore = self._snapshot()
         part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
-        si, sq = self._whole_windows(part, m // self.n)
-        n_avg = self.n - self.n_skip  # from a window's start, its sums zero: each window's means at once
-        mi, mq = (si / n_avg, sq / n_avg) if not (self.sum_i.any() or self.sum_q.any()) else (None, None)
+        mi, mq = self._whole_windows(part, m // self.n)
         for j in range(m // self.n):
-            if not (self._whole_window_end(si[j], sq[j]) if mi is None else self._whole_window_means(mi[j], mq[j])):
+            if not self._whole_window_end(mi[j], mq[j]):
                 continue
             e = (j + 1) * self.n
             self._spec_done(cut=e < m)
@@ -347,11 +340,9 @@ class ControlLoops:
         except SpeculationAbort:  # a period outside the series' reach: windows as before
             restore()
             return 0
-        si, sq = self._whole_windows(part, wins)
-        n_avg = self.n - self.n_skip  # the batch starts at a pair's start, its sums zero: each window's means at once
-        mi, mq = (si / n_avg, sq / n_avg) if not (self.sum_i.any() or self.sum_q.any()) else (None, None)
+        mi, mq = self._whole_windows(part, wins)
         for j in range(wins):
-            moved = self._whole_window_end(si[j], sq[j]) if mi is None else self._whole_window_means(mi[j], mq[j])
+            moved = self._whole_window_end(mi[j], mq[j])
             if not moved and j < wins - 1:
                 continue
             self._toggled(j if moved else wins)  # the pilot's toggles inside the batch
@@ -373,8 +364,8 @@ class ControlLoops:
 
     def _update(self, i_mean: np.ndarray, q_mean: np.ndarray) -> bool:
         """The loops at a window's end (with the pilot: a pair's end, from both windows' means). The few numbers
-        per axis as Python floats (the same IEEE arithmetic as numpy's on arrays of 3, a tenth of the overhead:
-        one update ran ~17 us, 4 ms of a settled 10 s batch)."""
+        per axis as Python floats: the same IEEE arithmetic as numpy's on arrays of three, without an array
+        operation's overhead for each (a settled 10 s batch makes 250 of these calls)."""
         i_mean, q_mean = i_mean.tolist(), q_mean.tolist()
         di = dq = i_avg = None
         if self.pilot:
@@ -420,7 +411,7 @@ class ControlLoops:
         drops out) reads the coupling's quadrature at any split, where the plain ``Q`` reads ``cos^2 delta`` of
         it and the rest in ``I`` (docs/PHYSICS.md). Tracking (noise) and without the tuning: the plain ``Q``.
         Returns the quadrature (rad/s) and where it is the pilot-referenced one, as lists per axis."""
-        out = [float(x) for x in q_avg]
+        out = list(q_avg)
         exact = [False] * len(out)
         for i, mm in enumerate(self.mm):
             if mm is None or mm.tracking or self.qn[i] is None or self.qn[i].tracking:

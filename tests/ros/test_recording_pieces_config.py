@@ -73,6 +73,7 @@ def test_pieces_carry_the_config_converted_once(tmp_path, monkeypatch):
     from ros_node import recorder as R
 
     node = _stand_in(tmp_path)
+    q0 = node._config.quality_factor
     calls = []
     real = EmulatorConfig.to_dict
     monkeypatch.setattr(EmulatorConfig, "to_dict", lambda self: calls.append(1) or real(self))
@@ -94,5 +95,5 @@ def test_pieces_carry_the_config_converted_once(tmp_path, monkeypatch):
     metas = [R.read_metadata(p.path) for p in pieces]
     assert [m["run"]["piece"]["index"] for m in metas] == list(range(7))
     assert all(m["config"] == metas[0]["config"] for m in metas[:6])
-    assert metas[6]["config"]["quality_factor"] == 2 * metas[0]["config"]["quality_factor"]
-    assert metas[0]["config"] == R.read_metadata(pieces[0].path)["config"] != {}
+    assert metas[0]["config"]["quality_factor"] == q0  # the node's configuration, not a stale or empty one
+    assert metas[6]["config"]["quality_factor"] == 2 * q0
