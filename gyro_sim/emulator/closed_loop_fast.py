@@ -238,6 +238,13 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
         r = max(p.rank(integ.n_det) for p in pts)
         cols = integ.n_det + r
     n1, n2, bound = _terms(pts, np.abs(omega).max(axis=0), integ.w, r is not None)
+    if n == 1 and schedule is None:  # a one-period call (the node's tick): one compiled kernel if it serves
+        from gyro_sim.emulator.closed_loop_tick import run_one_period
+
+        pts[0].setup(n1, n2, bound, cols, r)
+        got = run_one_period(integ, omega, extra, pts, n1, n2, cols, r)
+        if got is not None:
+            return got
     fast_ok = np.empty(n, dtype=bool)
     for j, p in enumerate(pts):
         p.setup(n1, n2, bound, cols, r)

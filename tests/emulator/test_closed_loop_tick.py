@@ -1,0 +1,75 @@
+"""The closed-loop drive's one-period kernel (:mod:`gyro_sim.emulator.closed_loop_tick`, issue 18 item 6) against
+an independent check: the two-pass stepping's general path on the same draws, one period at a time."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import gyro_sim.emulator.closed_loop_tick as tick
+from gyro_sim.emulator import EmulatorConfig, GyroEmulator
+from gyro_sim.physics.params import DeviceParams
+
+FS = math.radians(2000.0)
+SKEW = DeviceParams(cross_section_skew_rad=math.radians(0.01))
+
+
+def _streamed(n: int) -> np.ndarray:
+    """A rate that changes every period (three incommensurate sines, 1 rad/s), ``(n, 1, 3)``."""
+    t = np.arange(n)[:, None] / 400.0
+    return np.sin(2 * np.pi * t * np.array([2.0, 3.0, 5.0]) * np.sqrt(2.0))[:, None, :]
+
+
+@pytest.mark.parametrize("kw, share", [(dict(), 0.95), (dict(mode_matching="auto"), 0.25)],
+                         ids=["pll", "mode-matched"])
+def test_one_period_kernel_equals_the_general_path(monkeypatch, kw, share):
+    """One-period calls with the kernel and with the general path (the kernel refused), from the same seed: the
+    same noise draws, so the outputs agree to the order of the sums and the readout's extra terms (below the
+    series' truncation, module docstring): 1e-12 of full scale (measured 6e-14 to 7e-14 with noise and without).
+    The kernel serves every period of the PLL drive (after the start-up's pull-in); the mode-matched device moves
+    its tuning during these calls, 6 s in (its new points' rented periods take the general path: 146 of 400
+    served)."""
+    def make():
+        e = GyroEmulator(EmulatorConfig.make(n_axes=3, device=SKEW, drive_mode="closed_loop", **kw), seed=3)
+        e.run(np.full((2400, 3), 0.5))
+        return e
+
+    ws = _streamed(400)
+    served = [0]
+    real = tick.run_one_period
+
+    def counted(*args):
+        got = real(*args)
+        served[0] += got is not None
+        return got
+    monkeypatch.setattr(tick, "run_one_period", counted)
+    a = make()
+    ya = [a.run(w) for w in ws]
+    assert served[0] >= share * len(ws), served
+    monkeypatch.setattr(tick, "run_one_period", lambda *args: None)
+    b = make()
+    yb = [b.run(w) for w in ws]
+    for f in ("rate_i_rad_s", "quadrature_rad_s"):
+        ga, gb = (np.concatenate([getattr(o, f) for o in y]) for y in (ya, yb))
+        assert np.std(ga) > 0.05  # the noise is there
+        assert np.max(np.abs(ga - gb)) < 1e-12 * FS, f
+    np.testing.assert_allclose(np.concatenate([o.drive_amplitude_m for o in ya]),
+                               np.concatenate([o.drive_amplitude_m for o in yb]), rtol=1e-12)
+    np.testing.assert_array_equal(np.concatenate([o.locked for o in ya]), np.concatenate([o.locked for o in yb]))
+
+
+def test_kernel_refuses_short_arrays_by_name():
+    """The compiled kernel has no bounds checks: a short array is refused before it runs, by name."""
+    a, n1, n2, cols, rr = 3, 2, 2, 10, 3
+    z = np.zeros
+    args = dict(n1=n1, n2=n2, om=z(a), prev=z(a), euler=z((a, 2, 2)), xs=z((a, 2)), U=z((a, cols)),
+                c6=z((a, n1 * n2 * 4, 6)), st=z((a, cols - 6, n1 * n2 * 4)), rd=z((a, cols, 2 * n1 * n2 * rr)),
+                w0=z(a), s=z((a, 4)), th=z(a), wl=np.ones(a), f0=z(a), pint=z(a), th_end=z((1, a)),
+                err_amp=z((1, 2, a)), R=z((a, rr), dtype=complex), T=1e-3, w_start=np.ones(a), k_pll=z(a),
+                target=1.0, agc=0.1)
+    tick.tick_kernel(**args)  # all extents right: runs
+    with pytest.raises(ValueError, match="rd rows"):
+        tick.tick_kernel(**dict(args, rd=z((a, cols, 2 * n1 * n2 * rr - 1))))
+    with pytest.raises(ValueError, match="st cols"):
+        tick.tick_kernel(**dict(args, st=z((a, cols - 7, n1 * n2 * 4))))
