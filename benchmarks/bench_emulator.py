@@ -364,9 +364,11 @@ def loop_rows(args) -> dict:
 
 def loop_call_rows(args) -> dict:
     """The node's tick with each run-time loop: one-period calls at the streamed rate (3 axes, default noise, 0.01 deg
-    skew, after a 6 s start-up), each architecture against the open-loop device, the rows interleaved, best of
-    ``--repeat`` loops of ``--calls`` // 4 calls. The microseconds per call at the output rate are the CPU share a
-    node's emulation needs (0.25 ms per call at 400 Hz: 10 % of a core)."""
+    skew, after a start-up of ``--settle-s``, at least 6 s), each architecture against the open-loop device, the rows
+    interleaved, ``--repeat`` loops of ``--calls`` // 4 calls: the best loop, and the mean over all loops with the
+    share of time in calls longer than a period (a rebuilt point's rented exact maps, a series bought). The
+    microseconds per call at the output rate are the CPU share a node's emulation needs (0.25 ms per call at
+    400 Hz: 10 % of a core)."""
     from gyro_sim.physics.params import DeviceParams
 
     dev = DeviceParams(cross_section_skew_rad=math.radians(0.01))
@@ -374,24 +376,36 @@ def loop_call_rows(args) -> dict:
     emus = {}
     for label, kw in LOOP_ROWS:
         emu = GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz, device=dev, **kw), seed=1)
-        emu.run(np.full((int(6 * args.rate_hz), 3), 0.5))
+        emu.run(np.full((int(max(6.0, args.settle_s) * args.rate_hz), 3), 0.5))
         emus[label] = emu
     k0 = [0]
-    best = {}
+    best, total, slow = {}, {}, {}
     for _ in range(args.repeat):
         ws = _streamed(k0[0], (calls, 1, 3), args.rate_hz)  # a fresh stretch of the stream every loop
         k0[0] += calls
         for label, emu in emus.items():
             t0 = time.perf_counter()
             for w in ws:
+                t1 = time.perf_counter()
                 emu.run(w)
-            best[label] = min(best.get(label, float("inf")), (time.perf_counter() - t0) / calls)
-    base = best[LOOP_ROWS[0][0]]
+                dt = time.perf_counter() - t1
+                if dt > 1.0 / args.rate_hz:  # longer than a period: the node falls behind (rentals, a series bought)
+                    slow[label] = slow.get(label, 0.0) + dt
+            t = time.perf_counter() - t0
+            best[label] = min(best.get(label, float("inf")), t / calls)
+            total[label] = total.get(label, 0.0) + t
+    base, n_all = best[LOOP_ROWS[0][0]], args.repeat * calls
+    mean_base = total[LOOP_ROWS[0][0]] / n_all
     print(f"\nrun-time loops, the node's tick (issue 18): one-period calls at the streamed rate, 3 axes, "
-          f"{args.rate_hz:g} Hz, best of {args.repeat} loops of {calls} calls interleaved")
-    print(f"{'architecture':40s} {'us/call':>9s} {'core share':>11s} {'/ open loop':>12s}")
+          f"{args.rate_hz:g} Hz, {args.repeat} loops of {calls} calls interleaved: the best loop, and the mean over "
+          f"all of them with the share of the time in calls longer than a period (the loops' rebuilds: exact maps "
+          f"rented, series bought)")
+    print(f"{'architecture':40s} {'us/call':>9s} {'core share':>11s} {'/ open loop':>12s} {'mean us':>9s} "
+          f"{'/ open loop':>12s} {'in long calls':>14s}")
     for label, t in best.items():
-        print(f"{label:40s} {t * 1e6:9.0f} {100 * t * args.rate_hz:10.1f}% {t / base:12.2f}")
+        m = total[label] / n_all
+        print(f"{label:40s} {t * 1e6:9.0f} {100 * t * args.rate_hz:10.1f}% {t / base:12.2f} {m * 1e6:9.0f} "
+              f"{m / mean_base:12.2f} {100 * slow.get(label, 0.0) / total[label]:13.0f}%")
     return best
 
 

@@ -229,6 +229,12 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     their stiffness only: no re-referencing between them); None: the installed series throughout. A
     scheduled period outside its series' reach raises :class:`SpeculationAbort`."""
     n, a = omega.shape
+    if n == 1 and schedule is None:  # a one-period call (the node's tick): one compiled kernel where it serves
+        from gyro_sim.emulator.closed_loop_tick import run_one_period
+
+        got = run_one_period(integ, omega, extra)
+        if got is not None:
+            return got
     pts, pt = _points(schedule if schedule is not None else [(0, integ.series)], n,
                       integ.__dict__.setdefault("_points_kept", {}))
     noise = integ.noisy or integ._xi_source is not None
@@ -238,13 +244,6 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
         r = max(p.rank(integ.n_det) for p in pts)
         cols = integ.n_det + r
     n1, n2, bound = _terms(pts, np.abs(omega).max(axis=0), integ.w, r is not None)
-    if n == 1 and schedule is None:  # a one-period call (the node's tick): one compiled kernel if it serves
-        from gyro_sim.emulator.closed_loop_tick import run_one_period
-
-        pts[0].setup(n1, n2, bound, cols, r)
-        got = run_one_period(integ, omega, extra, pts, n1, n2, cols, r)
-        if got is not None:
-            return got
     fast_ok = np.empty(n, dtype=bool)
     for j, p in enumerate(pts):
         p.setup(n1, n2, bound, cols, r)

@@ -26,10 +26,18 @@ below the series' own truncation:
 * the sums run in another order (rounding: ~1e-16 of the map).
 
 The products are contiguous axpy loops over the readout's ``2 n_1 n_2 r_r`` coefficients per input
-column, which the compiler vectorises. A period that the series do not serve (a rate beyond its reach,
-an NCO offset beyond the bound, a held-rate series) returns None before anything is drawn or moved: the
-caller runs the general path, which draws the same noise. Tested against the general path (the same
-draws: 1e-12 of full scale) and through it against the one-pass stepping and the carrier path.
+column, which the compiler vectorises; the input vector, the FIR tails, the LPF's recursion
+``out = x c + v_n``, ``x <- x A^R + v_{0:n}`` and the lock flags are in the same kernel.
+
+The interpreted part is a plan per operating point (:class:`_Plan`, the last few kept on the integrator by
+their series): the NCO bound is the general path's floor ``b = min(pi, reach)`` (a locked PLL's ``|d|``
+stays below ``b / 2``, where the general path takes that floor too), and the terms are the truncation rule's
+at ``|Omega|`` rounded up to a power of two (never fewer terms; an axis' key is its rate's binary exponent),
+each key's stacks kept. A period that the plan does not serve (a rate beyond the series' reach, an NCO
+offset beyond ``b / 2``: the start-up's pull-in, a re-tuned drive; a held-rate series; given noise phasors)
+returns None before anything is drawn or moved: the caller runs the general path, which draws the same
+noise. Tested against the general path (the same draws: 1e-12 of full scale) and through it against the
+one-pass stepping and the carrier path.
 """
 from __future__ import annotations
 
@@ -42,89 +50,156 @@ from gyro_sim.emulator.drive_kernel import drive_loops
 
 __all__ = ["run_one_period", "tick_kernel"]
 
-
-def _tick_stacks(p) -> tuple:
-    """The point's state-input and readout stacks of every axis for its current terms ``p.key``:
-    ``(a, cols - 6, n_z 4)`` and ``(a, cols, 2 n_z r_r)`` (kept on the point: one-period calls reuse them)."""
-    kept = p.__dict__.setdefault("_tick", {})
-    got = kept.get(p.key)
-    if got is None:
-        if len(kept) >= 4:
-            kept.pop(next(iter(kept)))
-        got = kept[p.key] = (np.stack([x[1] for x in p.stacks]), np.stack([x[2] for x in p.stacks]))
-    return got
+#: binary exponent of the smallest rate key (``|Omega| < 2^-40`` rad/s takes the terms at ``2^-40``)
+MIN_EXPONENT = -40
 
 
-def run_one_period(integ, omega: np.ndarray, extra, pts, n1: int, n2: int, cols: int, r):
-    """One period ``omega (1, a)`` of :func:`~gyro_sim.emulator.closed_loop_fast.run_two_pass` on its single
-    point ``pts[0]`` (set up for ``(n1, n2, cols, r)``), the module docstring's kernel; returns the same tuple,
-    or None (before any draw or state change) where the series do not serve the period."""
-    from gyro_sim.emulator.closed_loop_fast import _inputs
+class _Plan:
+    """The one-period calls' plan at one operating point (the installed series of every axis): its point, noise
+    rank and columns, NCO bound, and per rate key (the axes' binary exponents of ``|Omega|``) the terms and the
+    coefficient stacks the kernel takes."""
 
-    p = pts[0]
+    def __init__(self, integ):
+        from gyro_sim.emulator.closed_loop_fast import BOUND_MIN_RAD_S, _points
+        from gyro_sim.emulator.closed_loop_noise import reach_rad_s
+
+        self.series = list(integ.series)
+        pts, _ = _points([(0, self.series)], 1, integ.__dict__.setdefault("_points_kept", {}))
+        self.point = p = pts[0]
+        self.serves = not p.held and integ._xi_source is None
+        self.r = p.rank(integ.n_det) if integ.noisy else None
+        self.cols = integ.n_det + (self.r or 0)
+        bound = [min(x.max_dw_rad_s, BOUND_MIN_RAD_S, reach_rad_s(x) if integ.noisy else math.inf)
+                 for x in self.series]
+        self.bound = np.array(bound)
+        #: |d| below which the general path's bound is this floor (2 |d| <= pi) and the series serve it
+        self.d_max = [min(b, 0.5 * BOUND_MIN_RAD_S) for b in bound]
+        self.w0, self.max_rate = p.w0.tolist(), p.max_rate.tolist()
+        self.keys = {}
+
+    def at(self, key: tuple) -> tuple:
+        """``(n1, n2, c6, st, rd)`` for the rate key ``key`` (kept)."""
+        from gyro_sim.emulator.closed_loop_fast import _series_terms
+
+        got = self.keys.get(key)
+        if got is None:
+            n1 = n2 = 1
+            for i, ser in enumerate(self.series):
+                t1, t2 = _series_terms(ser, 2.0 ** key[i], float(self.bound[i]))
+                n1, n2 = max(n1, t1), max(n2, t2)
+            p = self.point
+            p.setup(n1, n2, self.bound, self.cols, self.r)
+            st, rd = np.stack([x[1] for x in p.stacks]), np.stack([x[2] for x in p.stacks])
+            if len(self.keys) > 64:
+                self.keys.clear()
+            got = self.keys[key] = (n1, n2, p.c6, st, rd)
+        return got
+
+
+#: plans an integrator keeps (the mode-matching pilot alternates two points every update window)
+PLANS_KEPT = 4
+
+
+def _plan(integ):
+    """The integrator's plan at its installed series, kept by their identities (the last :data:`PLANS_KEPT`)."""
+    plans = integ.__dict__.setdefault("_tick_plans", {})
+    key = tuple(id(x) for x in integ.series)
+    plan = plans.get(key)
+    if plan is None or any(a is not b for a, b in zip(plan.series, integ.series, strict=True)):
+        plan = _Plan(integ)
+        if len(plans) >= PLANS_KEPT:
+            plans.pop(next(iter(plans)))
+    else:
+        del plans[key]  # the most recently used last
+    plans[key] = plan
+    return plan
+
+
+def run_one_period(integ, omega: np.ndarray, extra):
+    """One period ``omega (1, a)`` of :func:`~gyro_sim.emulator.closed_loop_fast.run_two_pass` in the module
+    docstring's kernel; returns the same tuple, or None (before any draw or state change) where the plan does
+    not serve the period."""
+    plan = _plan(integ)
     om = omega[0]
-    wl = np.array(integ.w, dtype=float)
-    if p.held or not (np.all(np.abs(om) <= p.max_rate) and np.all((p.b_lo <= wl) & (wl <= p.b_hi))):
+    if not plan.serves:
         return None
-    a = om.shape[0]
-    st, rd = _tick_stacks(p)
-    U = _inputs(integ, omega, extra, cols)[0]  # (a, cols): the draws, as the general path's
+    key = []
+    for i, (o, w) in enumerate(zip(om.tolist(), integ.w.tolist(), strict=True)):
+        if abs(o) > plan.max_rate[i] or abs(w - plan.w0[i]) > plan.d_max[i]:
+            return None
+        key.append(max(math.frexp(o)[1], MIN_EXPONENT))
+    n1, n2, c6, st, rd = plan.at(tuple(key))
+    a, nd = om.shape[0], integ.n_det
+    xi = integ.rng.standard_normal((1, a, plan.r))[0] if plan.r else np.empty((a, 0))  # the general path's draw
+    ex = np.zeros((a, nd - 6)) if extra is None else extra[0]
     lp = integ.loop
-    target = float(lp["target_m"])
     zero = np.zeros(a)
-    w_start, k_pll = zero + lp["w_start"], zero + lp["k_pll"]
+    loop = np.stack([zero + lp["w_start"], zero + lp["k_pll"]])
+    par = np.array([integ.T_s, lp["target_m"], lp["agc_gain"], lp["lock_phase_rad"], lp["lock_amplitude_fraction"]],
+                   dtype=float)
     s = np.array(integ.s, dtype=float)
-    th, f0, pint = np.array(integ.theta, dtype=float), np.array(integ.f0, dtype=float), np.array(integ.pll_int,
-                                                                                                 dtype=float)
-    th_end, err_amp, w_used = np.empty((1, a)), np.empty((1, 2, a)), wl.copy()
-    rr = rd.shape[2] // (2 * n1 * n2)
-    R = np.empty((a, rr), dtype=complex)
-    prev = np.ascontiguousarray(integ.omega_prev, dtype=float)
-    tick_kernel(n1, n2, np.ascontiguousarray(om, dtype=float), prev, integ._euler, integ._xs, U, p.c6, st, rd,
-                p.w0, s, th, wl, f0, pint, th_end, err_amp, R, float(integ.T_s), w_start, k_pll, target,
-                float(lp["agc_gain"]))
-    integ.s, integ.theta, integ.w, integ.f0, integ.pll_int = s, th, wl, f0, pint
+    th, wl = np.array(integ.theta, dtype=float), np.array(integ.w, dtype=float)
+    f0, pint = np.array(integ.f0, dtype=float), np.array(integ.pll_int, dtype=float)
+    x, tail = np.array(integ.x, dtype=complex), np.array(integ.tail, dtype=complex)
+    w_used = wl.copy()
+    bb, th_end, err_amp = np.empty((1, a), dtype=complex), np.empty((1, a)), np.empty((1, 2, a))
+    locked = np.empty((1, a), dtype=np.bool_)
+    tick_kernel(n1, n2, np.ascontiguousarray(om, dtype=float), np.ascontiguousarray(integ.omega_prev, dtype=float),
+                integ._euler, integ._xs, integ._cfxs, ex, xi, np.empty((a, plan.cols)), c6, st, rd,
+                np.asarray(plan.point.w0, dtype=float), s, th, wl, f0, pint, x, tail, integ._out_x,
+                np.ascontiguousarray(integ.demod._AR_T), loop, par, bb, th_end, err_amp, locked)
+    integ.s, integ.theta, integ.w, integ.f0, integ.pll_int, integ.x, integ.tail = s, th, wl, f0, pint, x, tail
     integ.omega_prev = om.copy()
-    nn = integ.n_iir
-    bb = integ.lpf_period(R[:, :nn + 1] + integ.tail)[None]
-    integ.tail = R[:, nn + 1:].copy()
-    locked = ((np.abs(err_amp[:, 0]) < lp["lock_phase_rad"])
-              & (np.abs(err_amp[:, 1] / target - 1) < lp["lock_amplitude_fraction"]))
     return bb, s[None].copy(), th_end, w_used[None], locked
 
 
-def tick_kernel(n1, n2, om, prev, euler, xs, U, c6, st, rd, w0, s, th, wl, f0, pint, th_end, err_amp, R, T, w_start,
-                k_pll, target, agc) -> None:
+def tick_kernel(n1, n2, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rd, w0, s, th, wl, f0, pint, x, tail, out_x,
+                ar_t, loop, par, bb, th_end, err_amp, locked) -> None:
     """:func:`_tick` after a check of every extent it indexes (compiled code has none); ``ValueError`` names the
-    array. ``c6 (a, n_z 4, 6)``, ``st (a, cols - 6, n_z 4)``, ``rd (a, cols, 2 n_z r_r)`` (``n_z = n1 n2``),
-    ``U (a, cols)``, ``R (a, r_r)`` complex; the state ``s (a, 4), th, wl, f0, pint (a,)`` updated in place."""
-    a, nz = om.shape[0], n1 * n2
-    cols, rr = U.shape[1], R.shape[1]
-    for name, arr, ax, need in (("prev", prev, 0, a), ("euler", euler, 0, a), ("xs", xs, 0, a), ("U", U, 0, a),
-                                ("c6", c6, 0, a), ("c6 rows", c6, 1, nz * 4), ("c6 cols", c6, 2, 6), ("st", st, 0, a),
-                                ("st cols", st, 1, cols - 6), ("st rows", st, 2, nz * 4), ("rd", rd, 0, a),
-                                ("rd cols", rd, 1, cols), ("rd rows", rd, 2, 2 * nz * rr), ("w0", w0, 0, a),
-                                ("s", s, 0, a), ("s rows", s, 1, 4), ("th", th, 0, a), ("wl", wl, 0, a),
-                                ("f0", f0, 0, a), ("pint", pint, 0, a), ("th_end", th_end, 1, a),
-                                ("err_amp", err_amp, 2, a), ("R", R, 0, a), ("w_start", w_start, 0, a),
-                                ("k_pll", k_pll, 0, a)):
+    array. Per axis (``a``): ``cfxs (a, 2)`` the centrifugal load per rate squared, ``ex (a, n_d - 6)`` the real
+    device's inputs, ``xi (a, r)`` the noise normals, ``U (a, cols = n_d + r)`` the input vector's buffer;
+    ``c6 (a, n_z 4, 6)``, ``st (a, cols - 6, n_z 4)``, ``rd (a, cols, 2 n_z r_r)`` (``n_z = n1 n2``); the state
+    ``s (a, 4), th, wl, f0, pint (a,)``, the LPF's ``x (a, n)`` and the FIR tails ``tail (a, r_r - n - 1)``, updated
+    in place (``n``: ``ar_t (n, n)``, ``out_x (n,)``); ``loop (2, a)``: ``w_start`` and ``k_pll``; ``par``:
+    ``T, target, agc, lock phase, lock amplitude fraction``; written: ``bb, th_end, locked (1, a)``,
+    ``err_amp (1, 2, a)``."""
+    a, nz, nd = om.shape[0], n1 * n2, 6 + ex.shape[1]
+    cols, nn = U.shape[1], ar_t.shape[0]
+    rr = rd.shape[2] // max(1, 2 * nz)
+    n_tail = max(nn + 1, rr - nn - 1)
+    for name, arr, ax, need in (("prev", prev, 0, a), ("euler", euler, 0, a), ("xs", xs, 0, a), ("cfxs", cfxs, 0, a),
+                                ("ex", ex, 0, a), ("xi", xi, 0, a), ("xi cols", xi, 1, cols - nd), ("U", U, 0, a),
+                                ("U cols", U, 1, nd), ("c6", c6, 0, a), ("c6 rows", c6, 1, nz * 4),
+                                ("c6 cols", c6, 2, 6), ("st", st, 0, a), ("st cols", st, 1, cols - 6),
+                                ("st rows", st, 2, nz * 4), ("rd", rd, 0, a), ("rd cols", rd, 1, cols),
+                                ("w0", w0, 0, a), ("s", s, 0, a), ("s rows", s, 1, 4), ("th", th, 0, a),
+                                ("wl", wl, 0, a), ("f0", f0, 0, a), ("pint", pint, 0, a), ("x", x, 0, a),
+                                ("x cols", x, 1, nn), ("tail", tail, 0, a), ("tail cols", tail, 1, n_tail),
+                                ("out_x", out_x, 0, nn), ("ar_t cols", ar_t, 1, nn), ("loop", loop, 0, 2),
+                                ("loop axes", loop, 1, a), ("par", par, 0, 5), ("bb", bb, 1, a),
+                                ("th_end", th_end, 1, a), ("err_amp", err_amp, 2, a), ("locked", locked, 1, a)):
         if arr.shape[ax] < need:
             raise ValueError(f"tick_kernel: {name} has {arr.shape[ax]} along axis {ax}, needs {need}")
-    if cols < 6:
-        raise ValueError(f"tick_kernel: U has {cols} columns, needs at least 6")
-    _tick(n1, n2, om, prev, euler, xs, U, c6, st, rd, w0, s, th, wl, f0, pint, th_end, err_amp, R, T, w_start,
-          k_pll, target, agc)
+    if rd.shape[2] != 2 * nz * rr or rr <= nn:
+        raise ValueError(f"tick_kernel: rd has {rd.shape[2]} rows, not 2 x {nz} terms x r_r readout rows (> {nn})")
+    if cols < nd:
+        raise ValueError(f"tick_kernel: U has {cols} columns, needs at least {nd}")
+    _tick(n1, n2, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rd, w0, s, th, wl, f0, pint, x, tail, out_x, ar_t,
+          loop, par, bb, th_end, err_amp, locked)
 
 
 @numba.njit(cache=True, nogil=True)
-def _tick(n1, n2, om, prev, euler, xs, U, c6, st, rd, w0, s, th, wl, f0, pint, th_end, err_amp, R, T, w_start,
-          k_pll, target, agc):  # pragma: no cover
-    """The module docstring's period for every axis, then the drive loops."""
-    a, nz = om.shape[0], n1 * n2
-    cols, rr = U.shape[1], R.shape[1]
+def _tick(n1, n2, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rd, w0, s, th, wl, f0, pint, x, tail, out_x, ar_t,
+          loop, par, bb, th_end, err_amp, locked):  # pragma: no cover
+    """The module docstring's period for every axis, then the drive loops, the FIR tails and the LPF."""
+    a, nz, nd = om.shape[0], n1 * n2, 6 + ex.shape[1]
+    cols, nn = U.shape[1], ar_t.shape[0]
+    rr = rd.shape[2] // (2 * nz)
     z = np.empty(nz)
     q = np.empty(nz * 4)
     acc = np.empty(2 * nz * rr)
+    R = np.empty(rr, dtype=np.complex128)
+    xn = np.empty(nn, dtype=np.complex128)
     for i in range(a):
         dw = om[i] - prev[i]
         if dw != 0.0:
@@ -136,6 +211,13 @@ def _tick(n1, n2, om, prev, euler, xs, U, c6, st, rd, w0, s, th, wl, f0, pint, t
             u[c] = s[i, c]
         u[4] = f0[i] * math.cos(th[i])
         u[5] = f0[i] * math.sin(th[i])
+        o2 = om[i] ** 2
+        for c in range(2):
+            u[6 + c] = o2 * cfxs[i, c]
+        for c in range(nd - 6):
+            u[6 + c] = u[6 + c] + ex[i, c] if c < 2 else ex[i, c]
+        for c in range(cols - nd):
+            u[nd + c] = xi[i, c]
         d = wl[i] - w0[i]
         pn = 1.0
         for n in range(n1):
@@ -165,10 +247,27 @@ def _tick(n1, n2, om, prev, euler, xs, U, c6, st, rd, w0, s, th, wl, f0, pint, t
             for t in range(nz):
                 yr += z[t] * acc[2 * (t * rr + k)]
                 yi += z[t] * acc[2 * (t * rr + k) + 1]
-            R[i, k] = complex(yr * cs + yi * sn, yi * cs - yr * sn)  # (yr + i yi) e^{-i theta}
+            R[k] = complex(yr * cs + yi * sn, yi * cs - yr * sn)  # (yr + i yi) e^{-i theta}
+        for k in range(nn + 1):  # this period's FIR head and the last one's tail, then the LPF
+            R[k] += tail[i, k]
+        out = R[nn]
+        for k in range(nn):
+            out += x[i, k] * out_x[k]
+        for k in range(nn):
+            v2 = R[k]
+            for j in range(nn):
+                v2 += x[i, j] * ar_t[j, k]
+            xn[k] = v2
+        for k in range(nn):
+            x[i, k] = xn[k]
+        for k in range(rr - nn - 1):
+            tail[i, k] = R[nn + 1 + k]
+        bb[0, i] = out
         for r in range(4):
             v = 0.0
             for t in range(nz):
                 v += z[t] * q[t * 4 + r]
             s[i, r] = v
-    drive_loops(0, s, th, wl, f0, pint, th_end, err_amp, T, w_start, k_pll, target, agc)
+    drive_loops(0, s, th, wl, f0, pint, th_end, err_amp, par[0], loop[0], loop[1], par[1], par[2])
+    for i in range(a):
+        locked[0, i] = abs(err_amp[0, 0, i]) < par[3] and abs(err_amp[0, 1, i] / par[1] - 1.0) < par[4]

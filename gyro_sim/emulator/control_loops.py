@@ -195,6 +195,8 @@ class ControlLoops:
             k += self._advance(w, extra, k, parts, spec, pilot_spec)
             if env is not None and self.rebuilds != built and k < n:
                 extra[k:] = emu._real._extras(*(None if x is None else x[k:] for x in env))
+        if len(parts) == 1:  # one window's part (the node's tick): its arrays as they are
+            return parts[0]
         return tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
 
     def _advance(self, w, extra, k: int, parts: list, spec: bool, pilot_spec: bool) -> int:

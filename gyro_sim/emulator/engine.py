@@ -493,6 +493,8 @@ class GyroEmulator(CarrierPath):
     def _validated(self, omega_rad_s) -> np.ndarray:
         """The rates as ``(n_steps, n_axes)``; ``ValueError`` (state untouched) as :meth:`run` says."""
         w = np.asarray(omega_rad_s, dtype=float)
+        if w.ndim == 2 and w.shape[1] == self.n_axes and (np.abs(w) <= self.rate_limit_rad_s).all():
+            return w  # finite (NaN fails the comparison) and within the domain: the checks below would pass
         if w.ndim == 1:
             w = w.reshape(1, -1) if w.size == self.n_axes else w.reshape(-1, 1)
         if w.ndim != 2 or w.shape[1] != self.n_axes:

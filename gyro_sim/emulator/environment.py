@@ -97,6 +97,18 @@ class ThermalLag:
         return starts
 
 
+    def advance_one(self) -> np.ndarray:
+        """:meth:`advance` for one period at the held ambient (the node's tick): the same arithmetic on scalars
+        (the recursion's first step, ``z_0 + b_0 x_0``), the start temperature ``(1,)`` returned."""
+        amb = self.ambient_k
+        if self.tau_s == 0.0:
+            self.device_k = amb
+            return np.array([amb])
+        a, start = self._decay, self.device_k
+        self.device_k = a * start + (1.0 - a) * amb
+        return np.array([start])
+
+
 def plane_accelerations(accel_m_s2: np.ndarray, n_axes: int) -> np.ndarray:
     """``(A_drive, A_sense)`` of each device ``(n, n_axes, 2)`` from body-frame specific forces ``(n, 3)``."""
     acc = np.asarray(accel_m_s2, dtype=float)

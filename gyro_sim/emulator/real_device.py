@@ -290,6 +290,10 @@ class RealDevice:
         """``GyroEmulator.run`` through the environment: the ambient temperature (K) and the body-frame
         specific force (m/s^2) of each period (held, like the rate; ``None`` holds the last), the tone."""
         emu = self.emu
+        if temperature_k is None and acceleration_m_s2 is None and self.env_on and np.shape(omega_rad_s)[:1] == (1,):
+            out = self._run_one(omega_rad_s)
+            if out is not None:
+                return out
         w = emu._validated(omega_rad_s)
         n, a = w.shape
         amb = self._per_period(temperature_k, n, self.thermal.ambient_k, "temperature_k")
@@ -324,6 +328,31 @@ class RealDevice:
         out = emu._assemble(w, phys)
         out.device_temperature_k = temps
         return out
+
+    def _run_one(self, omega_rad_s):
+        """:meth:`run` for one period at the held environment (the node's tick with the loops on): the same steps,
+        the thermal lag and the rebuild test on scalars; None (nothing moved) where the period starts with a
+        rebuild (the general path makes it)."""
+        emu, th, cfg = self.emu, self.thermal, self.emu.config
+        w = emu._validated(omega_rad_s)
+        held = self._held
+        if held is None or held[0] is not self.accel:  # the held specific force's planes (1, a, 2)
+            held = self._held = (self.accel, plane_accelerations(self.accel[None], emu.n_axes))
+        planes = held[1]
+        t0 = th.ambient_k if th.tau_s == 0.0 else th.device_k  # the period's start temperature (advance's first)
+        if abs(t0 - float(self.t_built)) > cfg.temperature_tol_k or np.any(
+                np.abs(planes[0] - self.a_built) > cfg.acceleration_tol_m_s2):
+            return None
+        temps = th.advance_one()
+        env = (temps, planes, self.tone_clock.advance(1) if self.tone is not None else None)
+        extra = self._extras(*env)
+        loops = getattr(emu, "_loops", None)
+        out = emu._assemble(w, emu._run_physics(w, extra) if loops is None else loops.run_physics(w, extra, env))
+        out.device_temperature_k = temps
+        return out
+
+    #: the held specific force and its planes (:meth:`_run_one`)
+    _held = None
 
     def _extras(self, temps, planes, tone) -> np.ndarray:
         """The per-period inputs ``(m, a, n_x)``: the constant forces (the inertial load of the acceleration

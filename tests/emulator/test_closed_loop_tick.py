@@ -61,15 +61,18 @@ def test_one_period_kernel_equals_the_general_path(monkeypatch, kw, share):
 
 def test_kernel_refuses_short_arrays_by_name():
     """The compiled kernel has no bounds checks: a short array is refused before it runs, by name."""
-    a, n1, n2, cols, rr = 3, 2, 2, 10, 3
-    z = np.zeros
-    args = dict(n1=n1, n2=n2, om=z(a), prev=z(a), euler=z((a, 2, 2)), xs=z((a, 2)), U=z((a, cols)),
-                c6=z((a, n1 * n2 * 4, 6)), st=z((a, cols - 6, n1 * n2 * 4)), rd=z((a, cols, 2 * n1 * n2 * rr)),
-                w0=z(a), s=z((a, 4)), th=z(a), wl=np.ones(a), f0=z(a), pint=z(a), th_end=z((1, a)),
-                err_amp=z((1, 2, a)), R=z((a, rr), dtype=complex), T=1e-3, w_start=np.ones(a), k_pll=z(a),
-                target=1.0, agc=0.1)
+    a, n1, n2, nd, r, nn = 3, 2, 2, 8, 4, 2
+    cols, rr, z = nd + r, 2 * nn + 2, np.zeros
+    args = dict(n1=n1, n2=n2, om=z(a), prev=z(a), euler=z((a, 2, 2)), xs=z((a, 2)), cfxs=z((a, 2)), ex=z((a, nd - 6)),
+                xi=z((a, r)), U=z((a, cols)), c6=z((a, n1 * n2 * 4, 6)), st=z((a, cols - 6, n1 * n2 * 4)),
+                rd=z((a, cols, 2 * n1 * n2 * rr)), w0=z(a), s=z((a, 4)), th=z(a), wl=np.ones(a), f0=z(a), pint=z(a),
+                x=z((a, nn), dtype=complex), tail=z((a, nn + 1), dtype=complex), out_x=z(nn, dtype=complex),
+                ar_t=z((nn, nn)), loop=np.ones((2, a)), par=np.array([1e-3, 1.0, 0.1, 0.1, 0.1]),
+                bb=z((1, a), dtype=complex), th_end=z((1, a)), err_amp=z((1, 2, a)), locked=z((1, a), dtype=bool))
     tick.tick_kernel(**args)  # all extents right: runs
-    with pytest.raises(ValueError, match="rd rows"):
+    for name, bad in (("st cols", z((a, cols - 7, n1 * n2 * 4))), ("tail cols", z((a, nn), dtype=complex)),
+                      ("xi cols", z((a, r - 1))), ("c6 rows", z((a, n1 * n2 * 4 - 1, 6)))):
+        with pytest.raises(ValueError, match=name):
+            tick.tick_kernel(**dict(args, **{name.split()[0]: bad}))
+    with pytest.raises(ValueError, match="rd has"):
         tick.tick_kernel(**dict(args, rd=z((a, cols, 2 * n1 * n2 * rr - 1))))
-    with pytest.raises(ValueError, match="st cols"):
-        tick.tick_kernel(**dict(args, st=z((a, cols - 7, n1 * n2 * 4))))

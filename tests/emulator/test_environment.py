@@ -9,7 +9,8 @@
 * the open-loop drive detunes as the exact receptance says, the PLL tracks the resonance;
 * the emulated bias g-sensitivity against the figure (a central difference of the steady state);
 * the output-rate and carrier integrators, every error on at once, to 1e-9 of full scale;
-* one-period calls (the node) against one batch.
+* one-period calls (the node) against one batch, and the held environment's one-period path against the
+  general one, bit for bit.
 """
 from __future__ import annotations
 
@@ -216,6 +217,45 @@ def test_one_period_calls_through_the_environment_equal_one_batch():
     got = np.concatenate([emu.run(wh[k:k + 1], temperature_k=T[k:k + 1], acceleration_m_s2=acc[k:k + 1]).rate_rad_s
                           for k in range(120)])
     assert np.std(whole) > 0.1 and np.max(np.abs(got - whole)) < 1e-9 * FS
+
+
+def test_held_environment_one_period_path_is_the_general_one(monkeypatch):
+    """The node's tick at a held environment (:meth:`RealDevice._run_one`: the thermal lag and the rebuild test on
+    scalars) against the general path (the fast path refused): bit for bit, with noise, a vibration tone and the
+    quadrature nulling on, while the device relaxes towards a new ambient through its rebuilds (the fast path
+    hands the rebuild periods to the general one); the scalar lag equals the recursion bit for bit."""
+    from gyro_sim.emulator.real_device import RealDevice
+
+    lag, ref = ThermalLag(300.0, 0.5, 0.0025), ThermalLag(300.0, 0.5, 0.0025)
+    ref.advance(np.array([330.0]))
+    lag.advance(np.array([330.0]))
+    assert all(lag.advance_one()[0] == ref.advance(np.array([330.0]))[0] for _ in range(300))
+    assert lag.device_k == ref.device_k
+
+    def make():
+        e = _emu(n_axes=3, seed=6, device=SKEW, quadrature_nulling="on", thermal_time_constant_s=0.5,
+                 vibration_m_s2=0.5, vibration_frequency_hz=30.0)
+        e.run(np.full((40, 3), 0.2), temperature_k=300.4, acceleration_m_s2=[0.0, 0.0, 9.8])
+        return e
+    w = np.full((160, 1, 3), 0.2) + 0.01 * np.sin(np.arange(160))[:, None, None]
+    fast = [0, 0]
+    real = RealDevice._run_one
+
+    def counted(self, om):
+        got = real(self, om)
+        fast[got is None] += 1
+        return got
+    monkeypatch.setattr(RealDevice, "_run_one", counted)
+    a = make()
+    oa = [a.run(x) for x in w]
+    assert fast[0] > 100 and fast[1] >= 5, fast  # both paths taken: held periods and rebuilds
+    monkeypatch.setattr(RealDevice, "_run_one", lambda self, om: None)
+    b = make()
+    ob = [b.run(x) for x in w]
+    for f in ("rate_rad_s", "quadrature_rad_s", "device_temperature_k"):
+        ga, gb = (np.concatenate([getattr(o, f) for o in y]) for y in (oa, ob))
+        assert np.array_equal(ga, gb), f
+    assert np.std(np.concatenate([o.rate_rad_s for o in oa])) > 0.05  # the noise is there
 
 
 def test_environment_inputs_are_checked():

@@ -274,6 +274,10 @@ class SensorErrorModel:
 
     def apply_with_flags(self, true_values, fs_hz: float):
         """Like :meth:`apply`, also returning the saturation flags: ``(measured, saturated)``."""
+        if (self.clip_only and fs_hz == self._fs and type(true_values) is np.ndarray and true_values.ndim == 2
+                and true_values.shape[1] == self.n_axes and true_values.dtype == np.float64
+                and np.isfinite(true_values).all()):  # bound and valid, nothing to generate: :meth:`clip`'s result
+            return self.clip(true_values)
         x, one_d = self._validate(true_values)
         self._bind(fs_hz)
         out, sat, _ = self._run(x, False)

@@ -82,6 +82,13 @@ def test_saturation_in_the_model():
     clipped, sat = model.clip(x)
     ref, ref_sat = ImuErrorModel(ErrorModelConfig(measurement_range_rad_s=5.0), 3, seed=0).apply_with_flags(x, 100.0)
     assert np.array_equal(clipped, ref) and np.array_equal(sat, ref_sat)
+    # bound, the passive model's apply_with_flags is clip's result; its checks still hold
+    again, again_sat = model.apply_with_flags(x, 100.0)
+    assert np.array_equal(again, ref) and np.array_equal(again_sat, ref_sat)
+    with pytest.raises(ValueError, match="not finite"):
+        model.apply_with_flags(np.array([[np.nan, 0.0, 0.0]]), 100.0)
+    with pytest.raises(ValueError, match="fs_hz"):
+        model.apply_with_flags(x, 200.0)
 
 
 def test_per_run_draws_have_the_configured_spread():
