@@ -78,21 +78,34 @@ class _Plan:
         self.keys = {}
 
     def at(self, key: tuple) -> tuple:
-        """``(n1, n2, c6, st, rd)`` for the rate key ``key`` (kept)."""
-        from gyro_sim.emulator.closed_loop_fast import _series_terms
+        """``(n1, n2, t1n, t2n, c6, st, rdd, rdn)`` for the rate key ``key`` (kept): the state's and the
+        deterministic readout's terms ``n1 x n2``, the noise readout's ``t1n x t2n`` (the rule to
+        :data:`~gyro_sim.emulator.closed_loop_fast.NOISE_SERIES_TOL`, as the general path's noise rows), and the
+        stacks: ``rdd (a, n_d, 2 n1 n2 r_r)``, ``rdn (a, r, 2 t1n t2n r_r)``."""
+        from gyro_sim.emulator.closed_loop_fast import NOISE_SERIES_TOL, _series_terms
 
         got = self.keys.get(key)
         if got is None:
-            n1 = n2 = 1
+            n1 = n2 = t1n = t2n = 1
             for i, ser in enumerate(self.series):
                 t1, t2 = _series_terms(ser, 2.0 ** key[i], float(self.bound[i]))
                 n1, n2 = max(n1, t1), max(n2, t2)
-            p = self.point
+                if self.r:
+                    t1, t2 = _series_terms(ser, 2.0 ** key[i], float(self.bound[i]), NOISE_SERIES_TOL)
+                    t1n, t2n = max(t1n, t1), max(t2n, t2)
+            t1n, t2n = min(t1n, n1), min(t2n, n2)
+            p, nd = self.point, self.cols - (self.r or 0)
             p.setup(n1, n2, self.bound, self.cols, self.r)
-            st, rd = np.stack([x[1] for x in p.stacks]), np.stack([x[2] for x in p.stacks])
+            st = np.stack([x[1] for x in p.stacks])
+            # the readout rows (a, cols, n1, n2, rr): the deterministic columns on all terms, the noise on its own
+            rdc = np.stack([x[2].view(complex).reshape(self.cols, n1, n2, -1) for x in p.stacks])
+            a = rdc.shape[0]
+            rdd = np.ascontiguousarray(rdc[:, :nd]).view(float).reshape(a, nd, -1)
+            rdn = np.ascontiguousarray(rdc[:, nd:, :t1n, :t2n]).view(float).reshape(a, self.cols - nd,
+                                                                                   2 * t1n * t2n * rdc.shape[4])
             if len(self.keys) > 64:
                 self.keys.clear()
-            got = self.keys[key] = (n1, n2, p.c6, st, rd)
+            got = self.keys[key] = (n1, n2, t1n, t2n, p.c6, st, rdd, rdn)
         return got
 
 
@@ -115,6 +128,21 @@ def _plan(integ):
     return plan
 
 
+def _loop_arrays(integ) -> tuple:
+    """The drive loops' gains as the kernel takes them, ``(w_start, k_pll) (2, a)`` and ``par`` (kept on the
+    integrator for its loop dict's values)."""
+    lp = integ.loop
+    vals = (lp["w_start"], lp["k_pll"], lp["target_m"], lp["agc_gain"], lp["lock_phase_rad"],
+            lp["lock_amplitude_fraction"], integ.T_s)
+    got = integ.__dict__.get("_tick_loop")
+    if got is None or any(a is not b for a, b in zip(got[0], vals, strict=True)):
+        zero = np.zeros(len(integ.w))
+        loop = np.stack([zero + vals[0], zero + vals[1]])
+        par = np.array([vals[6], vals[2], vals[3], vals[4], vals[5]], dtype=float)
+        got = integ._tick_loop = (vals, loop, par)
+    return got[1], got[2]
+
+
 def run_one_period(integ, omega: np.ndarray, extra):
     """One period ``omega (1, a)`` of :func:`~gyro_sim.emulator.closed_loop_fast.run_two_pass` in the module
     docstring's kernel; returns the same tuple, or None (before any draw or state change) where the plan does
@@ -128,15 +156,11 @@ def run_one_period(integ, omega: np.ndarray, extra):
         if abs(o) > plan.max_rate[i] or abs(w - plan.w0[i]) > plan.d_max[i]:
             return None
         key.append(max(math.frexp(o)[1], MIN_EXPONENT))
-    n1, n2, c6, st, rd = plan.at(tuple(key))
+    n1, n2, t1n, t2n, c6, st, rdd, rdn = plan.at(tuple(key))
     a, nd = om.shape[0], integ.n_det
     xi = integ.rng.standard_normal((1, a, plan.r))[0] if plan.r else np.empty((a, 0))  # the general path's draw
     ex = np.zeros((a, nd - 6)) if extra is None else extra[0]
-    lp = integ.loop
-    zero = np.zeros(a)
-    loop = np.stack([zero + lp["w_start"], zero + lp["k_pll"]])
-    par = np.array([integ.T_s, lp["target_m"], lp["agc_gain"], lp["lock_phase_rad"], lp["lock_amplitude_fraction"]],
-                   dtype=float)
+    loop, par = _loop_arrays(integ)
     s = np.array(integ.s, dtype=float)
     th, wl = np.array(integ.theta, dtype=float), np.array(integ.w, dtype=float)
     f0, pint = np.array(integ.f0, dtype=float), np.array(integ.pll_int, dtype=float)
@@ -144,8 +168,9 @@ def run_one_period(integ, omega: np.ndarray, extra):
     w_used = wl.copy()
     bb, th_end, err_amp = np.empty((1, a), dtype=complex), np.empty((1, a)), np.empty((1, 2, a))
     locked = np.empty((1, a), dtype=np.bool_)
-    tick_kernel(n1, n2, np.ascontiguousarray(om, dtype=float), np.ascontiguousarray(integ.omega_prev, dtype=float),
-                integ._euler, integ._xs, integ._cfxs, ex, xi, np.empty((a, plan.cols)), c6, st, rd,
+    tick_kernel(n1, n2, t1n, t2n, np.ascontiguousarray(om, dtype=float),
+                np.ascontiguousarray(integ.omega_prev, dtype=float), integ._euler, integ._xs, integ._cfxs, ex, xi,
+                np.empty((a, plan.cols)), c6, st, rdd, rdn,
                 np.asarray(plan.point.w0, dtype=float), s, th, wl, f0, pint, x, tail, integ._out_x,
                 np.ascontiguousarray(integ.demod._AR_T), loop, par, bb, th_end, err_amp, locked)
     integ.s, integ.theta, integ.w, integ.f0, integ.pll_int, integ.x, integ.tail = s, th, wl, f0, pint, x, tail
@@ -153,25 +178,27 @@ def run_one_period(integ, omega: np.ndarray, extra):
     return bb, s[None].copy(), th_end, w_used[None], locked
 
 
-def tick_kernel(n1, n2, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rd, w0, s, th, wl, f0, pint, x, tail, out_x,
-                ar_t, loop, par, bb, th_end, err_amp, locked) -> None:
+def tick_kernel(n1, n2, t1n, t2n, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rdd, rdn, w0, s, th, wl, f0, pint, x,
+                tail, out_x, ar_t, loop, par, bb, th_end, err_amp, locked) -> None:
     """:func:`_tick` after a check of every extent it indexes (compiled code has none); ``ValueError`` names the
     array. Per axis (``a``): ``cfxs (a, 2)`` the centrifugal load per rate squared, ``ex (a, n_d - 6)`` the real
     device's inputs, ``xi (a, r)`` the noise normals, ``U (a, cols = n_d + r)`` the input vector's buffer;
-    ``c6 (a, n_z 4, 6)``, ``st (a, cols - 6, n_z 4)``, ``rd (a, cols, 2 n_z r_r)`` (``n_z = n1 n2``); the state
-    ``s (a, 4), th, wl, f0, pint (a,)``, the LPF's ``x (a, n)`` and the FIR tails ``tail (a, r_r - n - 1)``, updated
-    in place (``n``: ``ar_t (n, n)``, ``out_x (n,)``); ``loop (2, a)``: ``w_start`` and ``k_pll``; ``par``:
-    ``T, target, agc, lock phase, lock amplitude fraction``; written: ``bb, th_end, locked (1, a)``,
-    ``err_amp (1, 2, a)``."""
+    ``c6 (a, n_z 4, 6)``, ``st (a, cols - 6, n_z 4)`` (``n_z = n1 n2``), the readout's ``rdd (a, n_d, 2 n_z r_r)``
+    and ``rdn (a, r, 2 t1n t2n r_r)`` (``t1n <= n1, t2n <= n2``); the state ``s (a, 4), th, wl, f0, pint (a,)``,
+    the LPF's ``x (a, n)`` and the FIR tails ``tail (a, r_r - n - 1)``, updated in place (``n``: ``ar_t (n, n)``,
+    ``out_x (n,)``); ``loop (2, a)``: ``w_start`` and ``k_pll``; ``par``: ``T, target, agc, lock phase, lock
+    amplitude fraction``; written: ``bb, th_end, locked (1, a)``, ``err_amp (1, 2, a)``."""
     a, nz, nd = om.shape[0], n1 * n2, 6 + ex.shape[1]
     cols, nn = U.shape[1], ar_t.shape[0]
-    rr = rd.shape[2] // max(1, 2 * nz)
+    rr = rdd.shape[2] // max(1, 2 * nz)
     n_tail = max(nn + 1, rr - nn - 1)
     for name, arr, ax, need in (("prev", prev, 0, a), ("euler", euler, 0, a), ("xs", xs, 0, a), ("cfxs", cfxs, 0, a),
                                 ("ex", ex, 0, a), ("xi", xi, 0, a), ("xi cols", xi, 1, cols - nd), ("U", U, 0, a),
                                 ("U cols", U, 1, nd), ("c6", c6, 0, a), ("c6 rows", c6, 1, nz * 4),
                                 ("c6 cols", c6, 2, 6), ("st", st, 0, a), ("st cols", st, 1, cols - 6),
-                                ("st rows", st, 2, nz * 4), ("rd", rd, 0, a), ("rd cols", rd, 1, cols),
+                                ("st rows", st, 2, nz * 4), ("rdd", rdd, 0, a), ("rdd cols", rdd, 1, nd),
+                                ("rdn", rdn, 0, a), ("rdn cols", rdn, 1, cols - nd),
+                                ("rdn rows", rdn, 2, 2 * t1n * t2n * rr),
                                 ("w0", w0, 0, a), ("s", s, 0, a), ("s rows", s, 1, 4), ("th", th, 0, a),
                                 ("wl", wl, 0, a), ("f0", f0, 0, a), ("pint", pint, 0, a), ("x", x, 0, a),
                                 ("x cols", x, 1, nn), ("tail", tail, 0, a), ("tail cols", tail, 1, n_tail),
@@ -180,24 +207,26 @@ def tick_kernel(n1, n2, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rd, w0, s,
                                 ("th_end", th_end, 1, a), ("err_amp", err_amp, 2, a), ("locked", locked, 1, a)):
         if arr.shape[ax] < need:
             raise ValueError(f"tick_kernel: {name} has {arr.shape[ax]} along axis {ax}, needs {need}")
-    if rd.shape[2] != 2 * nz * rr or rr <= nn:
-        raise ValueError(f"tick_kernel: rd has {rd.shape[2]} rows, not 2 x {nz} terms x r_r readout rows (> {nn})")
-    if cols < nd:
-        raise ValueError(f"tick_kernel: U has {cols} columns, needs at least {nd}")
-    _tick(n1, n2, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rd, w0, s, th, wl, f0, pint, x, tail, out_x, ar_t,
-          loop, par, bb, th_end, err_amp, locked)
+    if rdd.shape[2] != 2 * nz * rr or rr <= nn:
+        raise ValueError(f"tick_kernel: rdd has {rdd.shape[2]} rows, not 2 x {nz} terms x r_r readout rows (> {nn})")
+    if not (1 <= t1n <= n1 and 1 <= t2n <= n2) or cols < nd:
+        raise ValueError(f"tick_kernel: noise terms {t1n} x {t2n} beyond {n1} x {n2}, or {cols} columns below {nd}")
+    _tick(n1, n2, t1n, t2n, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rdd, rdn, w0, s, th, wl, f0, pint, x, tail,
+          out_x, ar_t, loop, par, bb, th_end, err_amp, locked)
 
 
 @numba.njit(cache=True, nogil=True)
-def _tick(n1, n2, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rd, w0, s, th, wl, f0, pint, x, tail, out_x, ar_t,
-          loop, par, bb, th_end, err_amp, locked):  # pragma: no cover
+def _tick(n1, n2, t1n, t2n, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rdd, rdn, w0, s, th, wl, f0, pint, x, tail,
+          out_x, ar_t, loop, par, bb, th_end, err_amp, locked):  # pragma: no cover
     """The module docstring's period for every axis, then the drive loops, the FIR tails and the LPF."""
     a, nz, nd = om.shape[0], n1 * n2, 6 + ex.shape[1]
     cols, nn = U.shape[1], ar_t.shape[0]
-    rr = rd.shape[2] // (2 * nz)
+    rr = rdd.shape[2] // (2 * nz)
+    nzn = t1n * t2n
     z = np.empty(nz)
     q = np.empty(nz * 4)
     acc = np.empty(2 * nz * rr)
+    accn = np.empty(2 * nzn * rr)
     R = np.empty(rr, dtype=np.complex128)
     xn = np.empty(nn, dtype=np.complex128)
     for i in range(a):
@@ -235,18 +264,29 @@ def _tick(n1, n2, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rd, w0, s, th, w
             uc = u[6 + c]
             for j in range(nz * 4):
                 q[j] += st[i, c, j] * uc
-        for j in range(2 * nz * rr):  # the readout rows: an axpy per input column
+        for j in range(2 * nz * rr):  # the readout rows: an axpy per input column, deterministic then noise
             acc[j] = 0.0
-        for c in range(cols):
+        for c in range(nd):
             uc = u[c]
             for j in range(2 * nz * rr):
-                acc[j] += rd[i, c, j] * uc
+                acc[j] += rdd[i, c, j] * uc
+        for j in range(2 * nzn * rr):
+            accn[j] = 0.0
+        for c in range(cols - nd):
+            uc = u[nd + c]
+            for j in range(2 * nzn * rr):
+                accn[j] += rdn[i, c, j] * uc
         cs, sn = math.cos(th[i]), math.sin(th[i])
         for k in range(rr):
             yr, yi = 0.0, 0.0
             for t in range(nz):
                 yr += z[t] * acc[2 * (t * rr + k)]
                 yi += z[t] * acc[2 * (t * rr + k) + 1]
+            for n in range(t1n):
+                for m in range(t2n):
+                    zt, t = z[n * n2 + m], n * t2n + m
+                    yr += zt * accn[2 * (t * rr + k)]
+                    yi += zt * accn[2 * (t * rr + k) + 1]
             R[k] = complex(yr * cs + yi * sn, yi * cs - yr * sn)  # (yr + i yi) e^{-i theta}
         for k in range(nn + 1):  # this period's FIR head and the last one's tail, then the LPF
             R[k] += tail[i, k]

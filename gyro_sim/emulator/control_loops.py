@@ -211,8 +211,10 @@ class ControlLoops:
             if done:
                 return done
         part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
-        # the series this window ran on (from the first rebuild on: the construction's point has no pilot)
-        if pilot_spec and self.rebuilds and all(x is not None for x in integ.series):
+        # the series this window ran on (from the first rebuild on: the construction's point has no pilot), as at the
+        # window's last period (a rented point's series bought inside the window; none is dropped before its end)
+        if (pilot_spec and self.rebuilds and (self.count + m) % self.n == 0
+                and all(x is not None for x in integ.series)):
             if len(self._pilot_pts) > 16:
                 self._pilot_pts.clear()
             self._pilot_pts[(self._cmds(), self.pilot_sign())] = list(integ.series)
@@ -231,8 +233,13 @@ class ControlLoops:
         for one (a command moved)."""
         j0 = self.count % self.n  # the window's index of the part's first period
         skip = max(0, self.n_skip - j0)  # the window's first periods carry the last change's transient
-        self.sum_i += part[0][skip:].sum(axis=0)
-        self.sum_q += part[1][skip:].sum(axis=0)
+        if m == 1:  # a one-period part (the node's tick): its row is its sum
+            if not skip:
+                self.sum_i += part[0][0]
+                self.sum_q += part[1][0]
+        else:
+            self.sum_i += part[0][skip:].sum(axis=0)
+            self.sum_q += part[1][skip:].sum(axis=0)
         self.count += m
         return self._window_end(rebuild) if self.count % self.n == 0 else False
 

@@ -582,10 +582,6 @@ class GyroEmulator(CarrierPath):
     def _run_output_rate(self, w: np.ndarray, extra=None):
         """Output-rate fidelity: exact period maps (:mod:`gyro_sim.emulator.output_rate`)."""
         n, a = w.shape
-        rate_i = np.empty((n, a))
-        quad = np.empty((n, a))
-        amp = np.empty((n, a))
-        phase = np.empty((n, a))
         if self._closed:
             bb, s_end, th_end, w_used, locked = self._out_int.run(w, extra)
             env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / w_used) * np.exp(-1j * th_end)
@@ -599,6 +595,10 @@ class GyroEmulator(CarrierPath):
                 w_used / (2 * np.pi),
                 locked,
             )
+        rate_i = np.empty((n, a))
+        quad = np.empty((n, a))
+        amp = np.empty((n, a))
+        phase = np.empty((n, a))
         for s0 in range(0, n, self.OUTPUT_BATCH_STEPS):
             s1 = min(n, s0 + self.OUTPUT_BATCH_STEPS)
             bb, s_end, th_end = self._out_int.run(w[s0:s1], None if extra is None else extra[s0:s1])

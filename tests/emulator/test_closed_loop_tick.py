@@ -63,16 +63,20 @@ def test_kernel_refuses_short_arrays_by_name():
     """The compiled kernel has no bounds checks: a short array is refused before it runs, by name."""
     a, n1, n2, nd, r, nn = 3, 2, 2, 8, 4, 2
     cols, rr, z = nd + r, 2 * nn + 2, np.zeros
-    args = dict(n1=n1, n2=n2, om=z(a), prev=z(a), euler=z((a, 2, 2)), xs=z((a, 2)), cfxs=z((a, 2)), ex=z((a, nd - 6)),
-                xi=z((a, r)), U=z((a, cols)), c6=z((a, n1 * n2 * 4, 6)), st=z((a, cols - 6, n1 * n2 * 4)),
-                rd=z((a, cols, 2 * n1 * n2 * rr)), w0=z(a), s=z((a, 4)), th=z(a), wl=np.ones(a), f0=z(a), pint=z(a),
-                x=z((a, nn), dtype=complex), tail=z((a, nn + 1), dtype=complex), out_x=z(nn, dtype=complex),
-                ar_t=z((nn, nn)), loop=np.ones((2, a)), par=np.array([1e-3, 1.0, 0.1, 0.1, 0.1]),
-                bb=z((1, a), dtype=complex), th_end=z((1, a)), err_amp=z((1, 2, a)), locked=z((1, a), dtype=bool))
+    args = dict(n1=n1, n2=n2, t1n=1, t2n=2, om=z(a), prev=z(a), euler=z((a, 2, 2)), xs=z((a, 2)), cfxs=z((a, 2)),
+                ex=z((a, nd - 6)), xi=z((a, r)), U=z((a, cols)), c6=z((a, n1 * n2 * 4, 6)),
+                st=z((a, cols - 6, n1 * n2 * 4)), rdd=z((a, nd, 2 * n1 * n2 * rr)), rdn=z((a, r, 2 * 1 * 2 * rr)),
+                w0=z(a), s=z((a, 4)), th=z(a), wl=np.ones(a), f0=z(a), pint=z(a), x=z((a, nn), dtype=complex),
+                tail=z((a, nn + 1), dtype=complex), out_x=z(nn, dtype=complex), ar_t=z((nn, nn)),
+                loop=np.ones((2, a)), par=np.array([1e-3, 1.0, 0.1, 0.1, 0.1]), bb=z((1, a), dtype=complex),
+                th_end=z((1, a)), err_amp=z((1, 2, a)), locked=z((1, a), dtype=bool))
     tick.tick_kernel(**args)  # all extents right: runs
     for name, bad in (("st cols", z((a, cols - 7, n1 * n2 * 4))), ("tail cols", z((a, nn), dtype=complex)),
-                      ("xi cols", z((a, r - 1))), ("c6 rows", z((a, n1 * n2 * 4 - 1, 6)))):
+                      ("xi cols", z((a, r - 1))), ("c6 rows", z((a, n1 * n2 * 4 - 1, 6))),
+                      ("rdn rows", z((a, r, 2 * 1 * 2 * rr - 1))), ("rdd cols", z((a, nd - 1, 2 * n1 * n2 * rr)))):
         with pytest.raises(ValueError, match=name):
             tick.tick_kernel(**dict(args, **{name.split()[0]: bad}))
-    with pytest.raises(ValueError, match="rd has"):
-        tick.tick_kernel(**dict(args, rd=z((a, cols, 2 * n1 * n2 * rr - 1))))
+    with pytest.raises(ValueError, match="rdd has"):
+        tick.tick_kernel(**dict(args, rdd=z((a, nd, 2 * n1 * n2 * rr - 1))))
+    with pytest.raises(ValueError, match="noise terms"):
+        tick.tick_kernel(**dict(args, t2n=3, rdn=z((a, r, 2 * 1 * 3 * rr))))
