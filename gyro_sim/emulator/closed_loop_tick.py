@@ -46,7 +46,7 @@ import math
 import numba
 import numpy as np
 
-from gyro_sim.emulator.drive_kernel import drive_loops
+from gyro_sim.emulator.drive_kernel import drive_loops, monomials
 
 __all__ = ["run_one_period", "tick_kernel"]
 
@@ -247,14 +247,7 @@ def _tick(n1, n2, t1n, t2n, om, prev, euler, xs, cfxs, ex, xi, U, c6, st, rdd, r
             u[6 + c] = u[6 + c] + ex[i, c] if c < 2 else ex[i, c]
         for c in range(cols - nd):
             u[nd + c] = xi[i, c]
-        d = wl[i] - w0[i]
-        pn = 1.0
-        for n in range(n1):
-            pw = pn
-            for m in range(n2):
-                z[n * n2 + m] = pw
-                pw *= d
-            pn *= om[i]
+        monomials(z, n1, n2, om[i], wl[i] - w0[i])
         for j in range(nz * 4):  # the state rows: the six per-period columns, then the known inputs
             v = 0.0
             for c in range(6):

@@ -47,7 +47,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["state_block", "drive_loops", "terms_rule"]
+__all__ = ["state_block", "drive_loops", "terms_rule", "monomials"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -69,6 +69,18 @@ def drive_loops(k, s, th, wl, f0, pint, th_end, err_amp, T, w_start, k_pll, targ
         err_amp[k, 0, i] = e
         err_amp[k, 1, i] = amp
         th_end[k, i] = t
+
+
+@numba.njit(cache=True, nogil=True)
+def monomials(z, n1, n2, om, d):  # pragma: no cover
+    """``z[n n2 + m] = Omega^n d^m`` for ``n < n1, m < n2``, the powers by repeated products."""
+    pn = 1.0
+    for n in range(n1):
+        p = pn
+        for m in range(n2):
+            z[n * n2 + m] = p
+            p *= d
+        pn *= om
 
 
 @numba.njit(cache=True, nogil=True)
@@ -163,15 +175,8 @@ def _state_block(k_from, k_to, b0, held, n1, n2, omega, prev, kick, euler, xs, c
             u[5] = f0[i] * math.sin(th[i])
             th0[k, i] = th[i]
             w_used[k, i] = wl[i]
-            d = wl[i] - w0[q_pt, i]
             z = Z[k, i]  # always all n1 n2 terms; with the rate held the first n2 (n = 0) are d^m
-            pn = 1.0
-            for n in range(n1):
-                p = pn
-                for m in range(n2):
-                    z[n * n2 + m] = p
-                    p *= d
-                pn *= omega[k, i]
+            monomials(z, n1, n2, omega[k, i], wl[i] - w0[q_pt, i])
             for r in range(nz * 4):
                 acc = pre[i, j, r]
                 for c in range(6):
