@@ -21,21 +21,22 @@ def _streamed(n: int) -> np.ndarray:
     return np.sin(2 * np.pi * t * np.array([2.0, 3.0, 5.0]) * np.sqrt(2.0))[:, None, :]
 
 
-@pytest.mark.parametrize("kw, share", [(dict(), 0.95), (dict(mode_matching="auto"), 0.25)],
+@pytest.mark.parametrize("kw, settle, calls, share", [(dict(), 1200, 240, 0.95),
+                                                      (dict(mode_matching="auto"), 2400, 400, 0.25)],
                          ids=["pll", "mode-matched"])
-def test_one_period_kernel_equals_the_general_path(monkeypatch, kw, share):
+def test_one_period_kernel_equals_the_general_path(monkeypatch, kw, settle, calls, share):
     """One-period calls with the kernel and with the general path (the kernel refused), from the same seed: the
     same noise draws, so the outputs agree to the order of the sums and the readout's extra terms (below the
     series' truncation, module docstring): 1e-12 of full scale (measured 6e-14 to 7e-14 with noise and without).
     The kernel serves every period of the PLL drive (after the start-up's pull-in); the mode-matched device moves
-    its tuning during these calls, 6 s in (its new points' rented periods take the general path: 146 of 400
-    served)."""
+    its tuning during these calls, 6 s in, and its pilot's two points rent exact maps for 128 one-period calls
+    each before their series are bought (the general path: 146 of 400 served)."""
     def make():
         e = GyroEmulator(EmulatorConfig.make(n_axes=3, device=SKEW, drive_mode="closed_loop", **kw), seed=3)
-        e.run(np.full((2400, 3), 0.5))
+        e.run(np.full((settle, 3), 0.5))
         return e
 
-    ws = _streamed(400)
+    ws = _streamed(calls)
     served = [0]
     real = tick.run_one_period
 
