@@ -143,8 +143,14 @@ def _expm(A: np.ndarray) -> np.ndarray:
     One scaling for the whole batch (the largest infinity norm brought to 1/2), Horner's scheme to
     :data:`_TAYLOR_ORDER`, then the squarings: a handful of batched products, against
     :func:`scipy.linalg.expm`'s per-matrix Pade selection (which dominated the cost here). Tested
-    against :func:`scipy.linalg.expm` to 1e-14.
+    against :func:`scipy.linalg.expm` to 1e-14. A few matrices at once (a rented map, one per period) take the
+    same algorithm compiled (:mod:`gyro_sim.emulator.period_map_kernel`: numpy's per-product overhead was most of
+    their cost).
     """
+    from gyro_sim.emulator.period_map_kernel import MAX_BATCH, expm_taylor
+
+    if 0 < A.shape[0] <= MAX_BATCH:
+        return expm_taylor(A, _TAYLOR_ORDER)
     norm = float(np.abs(A).sum(axis=-1).max()) if A.size else 0.0
     sq = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
     X = A / 2.0**sq
@@ -245,9 +251,16 @@ def fast_period_maps(model, omegas, w_rad_s, h_s: float, D: int, R: int, fir_blo
 
 def _noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j, S0, S2, sigma_force_n,
                    sigma_pick_m):
-    """The ``6 R`` noise columns of ``c`` (FIR outputs) and of ``out[:, 0:4]`` (the period-end state)."""
+    """The ``6 R`` noise columns of ``c`` (FIR outputs) and of ``out[:, 0:4]`` (the period-end state); a few maps at
+    real NCO frequencies compiled (:func:`~gyro_sim.emulator.period_map_kernel.noise_columns`: the same terms)."""
+    from gyro_sim.emulator.period_map_kernel import MAX_BATCH, noise_columns
+
     N = c.shape[0]
     sig_d, sig_s = (float(x) for x in np.asarray(sigma_force_n, dtype=float))
+    if N <= MAX_BATCH and not np.iscomplexobj(tau_step):
+        noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j, S0, S2, sig_d, sig_s,
+                      float(sigma_pick_m))
+        return
     rots = np.moveaxis(_rot(tau_step[:, None] * np.arange(R)), (0, 1), (2, 3))  # (N, R, 2, 2): rot(w tau_i)
     # u-part of X(tau_i^+) for interval i's drive (re, im) and sense (re, im) normals: (N, R, 4 u, 4 cols)
     U = np.zeros((N, R, 4, 4), dtype=complex)

@@ -50,11 +50,15 @@ def test_fast_map_equals_todays_map(emu, case):
     assert np.array_equal(det, new[:, :, :N_FIXED])
 
 
-def test_one_call_over_rate_frequency_pairs_equals_one_call_per_frequency(emu):
+def test_one_call_over_rate_frequency_pairs_equals_one_call_per_frequency(emu, monkeypatch):
     """``w_rad_s`` as an array, one NCO frequency per rate (a held rate's series: its Cauchy circle in ``w`` in one
     call): every map equals the scalar-``w`` call's to rounding (1e-13 of the row/column scale; the same
     operations in another broadcast, measured 0), with feedthrough and a vibration tone on, real and complex
-    ``w``, and against today's map as well."""
+    ``w``, and against today's map as well. The single maps' compiled steps (:mod:`.period_map_kernel`) sum in
+    another order: within 1e-11 (measured 4.4e-12, the tone's generator, whose ``E_D`` takes 14 squarings:
+    numpy's and the compiled exponential agree with scipy's Pade ``expm`` to 1.0e-12 and 7.6e-13)."""
+    import gyro_sim.emulator.period_map_kernel as kernel
+
     w0 = float(emu.w_drive_nominal[0])
     ws = w0 + 19.6 * np.exp(2j * np.pi * np.arange(6) / 6)
     oms = np.array([0.5, 0.5, -3.0, 0.0, 70.0, 2.0 + 1.0j])
@@ -62,7 +66,11 @@ def test_one_call_over_rate_frequency_pairs_equals_one_call_per_frequency(emu):
     for w in (ws, ws.real):
         one = fast_period_maps(*_args(emu, oms, w), **kw)
         each = np.concatenate([fast_period_maps(*_args(emu, oms[j:j + 1], w[j]), **kw) for j in range(len(w))])
-        assert one.shape == each.shape and _rel(one, each) < 1e-13
+        assert one.shape == each.shape and 0 < _rel(one, each) < 1e-11
+        with monkeypatch.context() as m:
+            m.setattr(kernel, "MAX_BATCH", 0)  # the single maps on numpy's batched products too
+            each = np.concatenate([fast_period_maps(*_args(emu, oms[j:j + 1], w[j]), **kw) for j in range(len(w))])
+        assert _rel(one, each) < 1e-13
     old = np.concatenate([period_maps(*_args(emu, oms[j:j + 1], ws.real[j])) for j in range(2)])
     new = fast_period_maps(*_args(emu, oms[:2], ws.real[:2]))
     assert _rel(new, old) < 1e-12
@@ -91,3 +99,34 @@ def test_thermal_map_table_interpolates_exact_maps():
             S = G @ G.T
             d = np.sqrt(np.diag(S))
             assert np.max(np.abs(L @ L.T - S) / np.outer(d, d)) < 1e-9, (T, om)
+
+
+def test_compiled_exponential_and_noise_columns_equal_numpy_and_scipy(emu, monkeypatch):
+    """The single maps' compiled steps (:mod:`gyro_sim.emulator.period_map_kernel`) against independent checks:
+    the exponential against scipy's Pade ``expm`` (1e-13 of the row/column scale over one sample, a whole
+    interval of the drive at a 70 rad/s rate; measured ~7e-15 and ~8e-13 for numpy's batched one as well), and a
+    whole map with its noise columns against the numpy steps at real NCO frequencies (1e-12: the sums' order;
+    measured 2e-14 to 1.5e-13)."""
+    import scipy.linalg
+
+    import gyro_sim.emulator.period_map_fast as pmf
+    from gyro_sim.emulator.period_map_kernel import expm_taylor
+
+    model, h, D, w0 = emu.models[0], emu.h_s, emu.D, float(emu.w_drive_nominal[0])
+    Aug = pmf._generator(model, np.array([70.0]), np.array([w0 + 3.0]), None)
+    for t in (h, h * D):
+        X = Aug * t / np.abs(Aug * t).sum(-1).max() * 40.0  # a norm of 40: six squarings
+        ref = scipy.linalg.expm(X[0])
+        got = expm_taylor(X, 16)[0]
+        scale = np.sqrt(np.outer(np.abs(ref).max(axis=1), np.abs(ref).max(axis=0)))
+        assert np.max(np.abs(got - ref) / scale) < 1e-13
+    with pytest.raises(ValueError, match="must be"):
+        expm_taylor(np.zeros((2, 3)), 16)
+    for om, dw in ((0.37, 0.0), (-3.0, 2.1), (25.0, -5.0)):
+        new = fast_period_maps(*_args(emu, np.array([om]), w0 + dw))
+        with monkeypatch.context() as m:
+            import gyro_sim.emulator.period_map_kernel as kernel
+
+            m.setattr(kernel, "MAX_BATCH", 0)
+            old = fast_period_maps(*_args(emu, np.array([om]), w0 + dw))
+        assert 0 < _rel(new, old) < 1e-12, om
