@@ -510,7 +510,7 @@ class SeriesCache:
     r"""The bivariate series of the operating points a closed-loop run stays at (rent or buy).
 
     After a rebuild (:meth:`RealDevice._swap_closed <gyro_sim.emulator.real_device.RealDevice._swap_closed>`)
-    each period's map is exact at its own rate and NCO frequency (one map per period and axis, ~1.6 ms;
+    each period's map is exact at its own rate and NCO frequency (one map per period and axis, ~0.6 ms;
     the "rent"). An operating point's :class:`~gyro_sim.emulator.period_map.RateFrequencySeries` costs
     ``16 x 16`` exact maps on its Cauchy circles, about :attr:`BUY_PERIODS` periods' worth (the "buy").
     The cache counts the periods each point has been rented for (over all its visits: the mode-matching
@@ -532,7 +532,8 @@ class SeriesCache:
     MAX_BIVARIATE = 8
     #: rent counts kept (a count is a key's bytes and an int; cleared beyond: a long run's memory stays flat)
     MAX_RENTED = 4096
-    #: periods of exact maps worth one series (0.2 s against ~1.6 ms per map, measured)
+    #: periods of exact maps worth one series (~80 ms against ~0.6 ms per map, measured with the compiled steps of
+    #: :mod:`~gyro_sim.emulator.period_map_kernel`; 0.2 s against ~1.6 ms before them)
     BUY_PERIODS = 128
     #: periods of exact maps worth one held rate's series (:attr:`HeldRateSeries.N_W` maps)
     HELD_BUY_PERIODS = 12

@@ -143,9 +143,9 @@ def _expm(A: np.ndarray) -> np.ndarray:
     One scaling for the whole batch (the largest infinity norm brought to 1/2), Horner's scheme to
     :data:`_TAYLOR_ORDER`, then the squarings: a handful of batched products, against
     :func:`scipy.linalg.expm`'s per-matrix Pade selection (which dominated the cost here). Tested
-    against :func:`scipy.linalg.expm` to 1e-14. A few matrices at once (a rented map, one per period) take the
-    same algorithm compiled (:mod:`gyro_sim.emulator.period_map_kernel`: numpy's per-product overhead was most of
-    their cost).
+    against :func:`scipy.linalg.expm` to 1e-14. Batches up to
+    :data:`~gyro_sim.emulator.period_map_kernel.MAX_BATCH` take the same algorithm compiled
+    (:mod:`gyro_sim.emulator.period_map_kernel`: numpy's per-product overhead was most of their cost).
     """
     from gyro_sim.emulator.period_map_kernel import MAX_BATCH, expm_taylor
 
@@ -251,13 +251,14 @@ def fast_period_maps(model, omegas, w_rad_s, h_s: float, D: int, R: int, fir_blo
 
 def _noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j, S0, S2, sigma_force_n,
                    sigma_pick_m):
-    """The ``6 R`` noise columns of ``c`` (FIR outputs) and of ``out[:, 0:4]`` (the period-end state); a few maps at
-    real NCO frequencies compiled (:func:`~gyro_sim.emulator.period_map_kernel.noise_columns`: the same terms)."""
+    """The ``6 R`` noise columns of ``c`` (FIR outputs) and of ``out[:, 0:4]`` (the period-end state); compiled up
+    to :data:`~gyro_sim.emulator.period_map_kernel.MAX_BATCH` maps
+    (:func:`~gyro_sim.emulator.period_map_kernel.noise_columns`: the same terms)."""
     from gyro_sim.emulator.period_map_kernel import MAX_BATCH, noise_columns
 
     N = c.shape[0]
     sig_d, sig_s = (float(x) for x in np.asarray(sigma_force_n, dtype=float))
-    if N <= MAX_BATCH and not np.iscomplexobj(tau_step):
+    if N <= MAX_BATCH:
         noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j, S0, S2, sig_d, sig_s,
                       float(sigma_pick_m))
         return

@@ -3,9 +3,9 @@ r"""The one-map steps of :func:`~gyro_sim.emulator.period_map_fast.fast_period_m
 A rebuilt operating point rents an exact map per period until its series pays for itself
 (:class:`~gyro_sim.emulator.closed_loop_fast.SeriesCache`); under one-period calls (the node's tick) each of
 those maps is a call of :func:`~gyro_sim.emulator.period_map_fast.fast_period_maps` with one ``(Omega, w)``
-pair, about a millisecond, most of it numpy's per-call overhead on 10 x 10 matrices: the batched matrix
-exponential's ~25 products (:func:`~gyro_sim.emulator.period_map_fast._expm`) took ~0.3 ms of a map. Here
-the same algorithm runs as plain loops:
+pair, ~1.3 ms, most of it numpy's per-call overhead on 10 x 10 matrices: the batched matrix exponential's
+~25 products (:func:`~gyro_sim.emulator.period_map_fast._expm`) took ~0.3 ms of a map, the noise columns'
+dozens of small einsums ~0.8 ms. Here the same algorithm runs as plain loops:
 
 .. math::
 
@@ -16,13 +16,14 @@ one scaling ``s`` for the whole batch (the largest infinity norm brought to 1/2:
 ``< 2 (1/2)^{17} / 17! ~ 4e-20`` relative), Horner's scheme in the same order, then the squarings. The
 sums of each product run in another order than numpy's, so the result equals
 :func:`~gyro_sim.emulator.period_map_fast._expm` to rounding (tested to 1e-14 of the norm against it and
-against :func:`scipy.linalg.expm`). The map's ``6 R`` noise columns (~0.8 ms of a map, dozens of small
-einsums) run as loops too (:func:`noise_columns`: the same terms, each product's sums in loop order; tested
-against the numpy columns to 1e-13 of their size). Both for batches of at most :data:`MAX_BATCH` maps (the
-series' contours, hundreds at once, stay with numpy's batched products).
+against :func:`scipy.linalg.expm`). The map's ``6 R`` noise columns run as loops too (:func:`noise_columns`:
+the same terms, each product's sums in loop order; a whole map tested against the numpy steps to 1e-12 of the
+row/column scale). Measured: a rented map ~1.26 -> ~0.63 ms, a bivariate series' 256 maps ~308 -> ~78 ms. The
+numpy steps stay as the tests' second method (:data:`MAX_BATCH` = 0).
 """
 from __future__ import annotations
 
+import cmath
 import math
 
 import numba
@@ -30,8 +31,9 @@ import numpy as np
 
 __all__ = ["expm_taylor", "noise_columns", "MAX_BATCH"]
 
-#: the largest batch the compiled exponential takes (beyond, numpy's batched products are as fast)
-MAX_BATCH = 4
+#: the largest batch of maps the compiled steps take (every batch the emulator makes: a rented map, a held rate's
+#: 12, a series' 256); beyond, and with 0 (the tests' second method), numpy's batched steps
+MAX_BATCH = 1 << 20
 
 
 def expm_taylor(A: np.ndarray, order: int) -> np.ndarray:
@@ -94,9 +96,9 @@ def _expm_taylor(A, scale, sq, order, out):  # pragma: no cover
 
 def noise_columns(c, out, Y, W, E_D, R: int, K: int, n_det: int, tau_step, rot_ref, e_j, e2_j, S0, S2, sig_d: float,
                   sig_s: float, sig_p: float) -> None:
-    """:func:`~gyro_sim.emulator.period_map_fast._noise_columns` compiled, for real NCO frequencies (``tau_step``
-    real): the same terms (read that function's comments), each product's sums in loop order. The extents are
-    checked first (compiled code has none); ``ValueError`` names the array."""
+    """:func:`~gyro_sim.emulator.period_map_fast._noise_columns` compiled: the same terms (read that function's
+    comments), each product's sums in loop order; ``tau_step`` real or complex (a Cauchy contour in the NCO
+    frequency). The extents are checked first (compiled code has none); ``ValueError`` names the array."""
     N, n_in = c.shape[0], c.shape[2]
     for name, arr, ax, need in (("c rows", c, 1, R + K - 1), ("c cols", c, 2, n_det + 6 * R), ("out", out, 0, N),
                                 ("out cols", out, 2, n_det + 6 * R), ("Y", Y, 0, N), ("Y powers", Y, 1, R + 1),
@@ -107,7 +109,7 @@ def noise_columns(c, out, Y, W, E_D, R: int, K: int, n_det: int, tau_step, rot_r
             raise ValueError(f"noise_columns: {name} has {arr.shape[ax]} along axis {ax}, needs {need}")
     if n_in < n_det + 6 * R or out.shape[1] < 4:
         raise ValueError(f"noise_columns: {n_in} input columns, needs {n_det + 6 * R}")
-    _noise_columns(c, out, Y, W, E_D, R, K, n_det, np.ascontiguousarray(tau_step, dtype=float), complex(rot_ref),
+    _noise_columns(c, out, Y, W, E_D, R, K, n_det, np.ascontiguousarray(tau_step, dtype=complex), complex(rot_ref),
                    e_j, e2_j, np.ascontiguousarray(S0, dtype=complex), S2, float(sig_d), float(sig_s), float(sig_p))
 
 
@@ -126,7 +128,7 @@ def _noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j,
         col[i, 2], col[i, 3] = n_det + 2 * R + 2 * i, n_det + 2 * R + 2 * i + 1
     for n in range(N):
         for i in range(R):  # U: interval i's normals into the phasors, rot(w tau_i); S_i = [E_D]_{s,u} U_i
-            cs, sn = math.cos(tau_step[n] * i), math.sin(tau_step[n] * i)
+            cs, sn = cmath.cos(tau_step[n] * i), cmath.sin(tau_step[n] * i)
             U[i, 0, 0], U[i, 0, 1], U[i, 1, 0], U[i, 1, 1] = sig_d * cs, -sig_d * sn, sig_d * sn, sig_d * cs
             U[i, 2, 2], U[i, 2, 3], U[i, 3, 2], U[i, 3, 3] = sig_s * cs, -sig_s * sn, sig_s * sn, sig_s * cs
             for r in range(4):

@@ -54,9 +54,10 @@ def test_one_call_over_rate_frequency_pairs_equals_one_call_per_frequency(emu, m
     """``w_rad_s`` as an array, one NCO frequency per rate (a held rate's series: its Cauchy circle in ``w`` in one
     call): every map equals the scalar-``w`` call's to rounding (1e-13 of the row/column scale; the same
     operations in another broadcast, measured 0), with feedthrough and a vibration tone on, real and complex
-    ``w``, and against today's map as well. The single maps' compiled steps (:mod:`.period_map_kernel`) sum in
-    another order: within 1e-11 (measured 4.4e-12, the tone's generator, whose ``E_D`` takes 14 squarings:
-    numpy's and the compiled exponential agree with scipy's Pade ``expm`` to 1.0e-12 and 7.6e-13)."""
+    ``w``, and against today's map as well; on the compiled steps (:mod:`.period_map_kernel`) and on numpy's.
+    The two sum in another order: within 1e-11 of each other (measured 4.4e-12, the tone's generator, whose
+    ``E_D`` takes 14 squarings: numpy's and the compiled exponential agree with scipy's Pade ``expm`` to 1.0e-12
+    and 7.6e-13)."""
     import gyro_sim.emulator.period_map_kernel as kernel
 
     w0 = float(emu.w_drive_nominal[0])
@@ -66,11 +67,13 @@ def test_one_call_over_rate_frequency_pairs_equals_one_call_per_frequency(emu, m
     for w in (ws, ws.real):
         one = fast_period_maps(*_args(emu, oms, w), **kw)
         each = np.concatenate([fast_period_maps(*_args(emu, oms[j:j + 1], w[j]), **kw) for j in range(len(w))])
-        assert one.shape == each.shape and 0 < _rel(one, each) < 1e-11
+        assert one.shape == each.shape and _rel(one, each) < 1e-13
         with monkeypatch.context() as m:
-            m.setattr(kernel, "MAX_BATCH", 0)  # the single maps on numpy's batched products too
-            each = np.concatenate([fast_period_maps(*_args(emu, oms[j:j + 1], w[j]), **kw) for j in range(len(w))])
-        assert _rel(one, each) < 1e-13
+            m.setattr(kernel, "MAX_BATCH", 0)  # numpy's batched steps
+            one_np = fast_period_maps(*_args(emu, oms, w), **kw)
+            each_np = np.concatenate([fast_period_maps(*_args(emu, oms[j:j + 1], w[j]), **kw)
+                                      for j in range(len(w))])
+        assert _rel(one_np, each_np) < 1e-13 and 0 < _rel(one, one_np) < 1e-11
     old = np.concatenate([period_maps(*_args(emu, oms[j:j + 1], ws.real[j])) for j in range(2)])
     new = fast_period_maps(*_args(emu, oms[:2], ws.real[:2]))
     assert _rel(new, old) < 1e-12
@@ -105,8 +108,8 @@ def test_compiled_exponential_and_noise_columns_equal_numpy_and_scipy(emu, monke
     """The single maps' compiled steps (:mod:`gyro_sim.emulator.period_map_kernel`) against independent checks:
     the exponential against scipy's Pade ``expm`` (1e-13 of the row/column scale over one sample, a whole
     interval of the drive at a 70 rad/s rate; measured ~7e-15 and ~8e-13 for numpy's batched one as well), and a
-    whole map with its noise columns against the numpy steps at real NCO frequencies (1e-12: the sums' order;
-    measured 2e-14 to 1.5e-13)."""
+    whole map with its noise columns against the numpy steps, at real NCO frequencies and on a complex one (a
+    series' contour) (1e-12: the sums' order; measured 2e-14 to 1.5e-13)."""
     import scipy.linalg
 
     import gyro_sim.emulator.period_map_fast as pmf
@@ -122,7 +125,7 @@ def test_compiled_exponential_and_noise_columns_equal_numpy_and_scipy(emu, monke
         assert np.max(np.abs(got - ref) / scale) < 1e-13
     with pytest.raises(ValueError, match="must be"):
         expm_taylor(np.zeros((2, 3)), 16)
-    for om, dw in ((0.37, 0.0), (-3.0, 2.1), (25.0, -5.0)):
+    for om, dw in ((0.37, 0.0), (-3.0, 2.1), (25.0, -5.0), (3.0 + 1.0j, 40.0 * np.exp(0.7j))):
         new = fast_period_maps(*_args(emu, np.array([om]), w0 + dw))
         with monkeypatch.context() as m:
             import gyro_sim.emulator.period_map_kernel as kernel
