@@ -273,14 +273,29 @@ class RateFrequencySeries:
             return 1, 1
         return int(min(n1 // 2 + 2, big[:, 0].max() + 2)), int(min(n2 // 2 + 2, big[:, 1].max() + 2))
 
+    def _terms_table(self, om_abs: np.ndarray, dw_abs: np.ndarray, tol: float = 1e-16) -> np.ndarray:
+        """:meth:`terms` at every pair of ``om_abs (A,)`` and ``dw_abs (B,)``, ``(A, B, 2)``: the same products in
+        the same order, all pairs at once (a new series' lookup table: 41 x 41 calls took ~60 ms)."""
+        q1 = np.maximum(om_abs, 1e-300) / self.max_rate_rad_s
+        q2 = np.maximum(dw_abs, 1e-300) / self.max_dw_rad_s
+        n1, n2 = self._size.shape
+        p1 = q1[:, None] ** np.arange(n1)[None, :]  # (A, n1), each power as the scalar rule takes it
+        p2 = q2[:, None] ** np.arange(n2)[None, :]
+        big = self._size[None, None] * (p1[:, None, :, None] * p2[None, :, None, :]) > tol  # (A, B, n1, n2)
+        rows, cols = big.any(axis=3), big.any(axis=2)
+        r_max = np.where(rows.any(axis=2), n1 - 1 - np.argmax(rows[..., ::-1], axis=2), -1)
+        c_max = np.where(cols.any(axis=2), n2 - 1 - np.argmax(cols[..., ::-1], axis=2), -1)
+        out = np.stack([np.minimum(n1 // 2 + 2, r_max + 2), np.minimum(n2 // 2 + 2, c_max + 2)], axis=2)
+        out[r_max < 0] = 1
+        return out
+
     def _terms_fast(self, om_abs: float, dw_abs: float):
         """:meth:`terms` from a lookup table on a 1/16-octave grid of both arguments (conservative)."""
         tab = getattr(self, "_tab", None)
         if tab is None:
             g = 2.0 ** (np.arange(-40 * 16, 1) / 16.0)  # relative to the maxima: 2^-40 .. 1
             self._tab_g = g
-            self._tab = tab = np.array([[self.terms(a * self.max_rate_rad_s, b * self.max_dw_rad_s) for b in g[::16]]
-                                        for a in g[::16]])
+            self._tab = tab = self._terms_table(g[::16] * self.max_rate_rad_s, g[::16] * self.max_dw_rad_s)
         i = min(int(np.searchsorted(self._tab_g[::16], om_abs / self.max_rate_rad_s)), tab.shape[0] - 1)
         j = min(int(np.searchsorted(self._tab_g[::16], dw_abs / self.max_dw_rad_s)), tab.shape[1] - 1)
         return int(tab[i, j, 0]), int(tab[i, j, 1])

@@ -245,3 +245,19 @@ def test_compiled_terms_rule_equals_the_series_rule():
                     assert got == x.terms(a, b, tol=tol), (type(x).__name__, g1, g2, tol)
                     counts.add(got)
     assert len(counts) > 20  # the grid crosses the rule's steps, not one corner of it
+
+
+def test_series_lookup_table_is_the_rule_at_every_pair():
+    """A new bivariate series' lookup table (``RateFrequencySeries._terms_table``: every pair of its 1/16-octave grid
+    at once) equals the interpreted rule pair by pair, on the table's own grid and at an off-grid one, and at a
+    tolerance no term passes ((1, 1) everywhere): any difference is a failure (the same products)."""
+    e = GyroEmulator(EmulatorConfig.make(n_axes=1, device=SKEW, drive_mode="closed_loop"), seed=1, _calibrate=False)
+    ser = e._out_int.series[0]
+    for g in (2.0 ** (np.arange(-640, 1, 16) / 16.0), 2.0 ** (np.arange(-603, 17, 13) / 16.0)):
+        a, b = g * ser.max_rate_rad_s, g[::-1] * ser.max_dw_rad_s
+        for tol in (1e-16, 1e-9, 1e300):
+            want = np.array([[ser.terms(x, y, tol=tol) for y in b] for x in a])
+            got = ser._terms_table(a, b, tol)
+            assert np.array_equal(got, want), tol
+            assert tol < 1 or np.all(got == 1)
+    assert len(np.unique(ser._terms_table(a, b)[..., 0])) > 4  # the grid crosses the rule's steps
