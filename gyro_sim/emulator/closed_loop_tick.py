@@ -75,38 +75,54 @@ class _Plan:
         #: |d| below which the general path's bound is this floor (2 |d| <= pi) and the series serve it
         self.d_max = [min(b, 0.5 * BOUND_MIN_RAD_S) for b in bound]
         self.w0, self.max_rate = p.w0.tolist(), p.max_rate.tolist()
-        self.keys = {}
+        self.keys, self.stacks = {}, {}
+
+    #: rate keys kept (their terms: four ints each) and coefficient stacks kept (one per distinct terms, ~1.3 MB
+    #: each for the Table-1 device's 3 axes: a streamed rate's keys number hundreds, their terms a few)
+    MAX_KEYS = 4096
+    MAX_STACKS = 6
 
     def at(self, key: tuple) -> tuple:
-        """``(n1, n2, t1n, t2n, c6, st, rdd, rdn)`` for the rate key ``key`` (kept): the state's and the
-        deterministic readout's terms ``n1 x n2``, the noise readout's ``t1n x t2n`` (the rule to
+        """``(n1, n2, t1n, t2n, c6, st, rdd, rdn)`` for the rate key ``key``: the state's and the deterministic
+        readout's terms ``n1 x n2``, the noise readout's ``t1n x t2n`` (the rule to
         :data:`~gyro_sim.emulator.closed_loop_fast.NOISE_SERIES_TOL`, as the general path's noise rows), and the
-        stacks: ``rdd (a, n_d, 2 n1 n2 r_r)``, ``rdn (a, r, 2 t1n t2n r_r)``."""
+        stacks of those terms: ``rdd (a, n_d, 2 n1 n2 r_r)``, ``rdn (a, r, 2 t1n t2n r_r)`` (:data:`MAX_KEYS`
+        keys' terms and :data:`MAX_STACKS` stacks kept)."""
+        terms = self.keys.get(key)
+        if terms is None:
+            if len(self.keys) >= self.MAX_KEYS:
+                self.keys.clear()
+            terms = self.keys[key] = self._terms(key)
+        got = self.stacks.get(terms)
+        if got is None:
+            if len(self.stacks) >= self.MAX_STACKS:
+                self.stacks.pop(next(iter(self.stacks)))
+            got = self.stacks[terms] = terms + self._stacks(*terms)
+        return got
+
+    def _terms(self, key: tuple) -> tuple:
         from gyro_sim.emulator.closed_loop_fast import NOISE_SERIES_TOL, _series_terms
 
-        got = self.keys.get(key)
-        if got is None:
-            n1 = n2 = t1n = t2n = 1
-            for i, ser in enumerate(self.series):
-                t1, t2 = _series_terms(ser, 2.0 ** key[i], float(self.bound[i]))
-                n1, n2 = max(n1, t1), max(n2, t2)
-                if self.r:
-                    t1, t2 = _series_terms(ser, 2.0 ** key[i], float(self.bound[i]), NOISE_SERIES_TOL)
-                    t1n, t2n = max(t1n, t1), max(t2n, t2)
-            t1n, t2n = min(t1n, n1), min(t2n, n2)
-            p, nd = self.point, self.cols - (self.r or 0)
-            p.setup(n1, n2, self.bound, self.cols, self.r)
-            st = np.stack([x[1] for x in p.stacks])
-            # the readout rows (a, cols, n1, n2, rr): the deterministic columns on all terms, the noise on its own
-            rdc = np.stack([x[2].view(complex).reshape(self.cols, n1, n2, -1) for x in p.stacks])
-            a = rdc.shape[0]
-            rdd = np.ascontiguousarray(rdc[:, :nd]).view(float).reshape(a, nd, -1)
-            rdn = np.ascontiguousarray(rdc[:, nd:, :t1n, :t2n]).view(float).reshape(a, self.cols - nd,
-                                                                                   2 * t1n * t2n * rdc.shape[4])
-            if len(self.keys) > 64:
-                self.keys.clear()
-            got = self.keys[key] = (n1, n2, t1n, t2n, p.c6, st, rdd, rdn)
-        return got
+        n1 = n2 = t1n = t2n = 1
+        for i, ser in enumerate(self.series):
+            t1, t2 = _series_terms(ser, 2.0 ** key[i], float(self.bound[i]))
+            n1, n2 = max(n1, t1), max(n2, t2)
+            if self.r:
+                t1, t2 = _series_terms(ser, 2.0 ** key[i], float(self.bound[i]), NOISE_SERIES_TOL)
+                t1n, t2n = max(t1n, t1), max(t2n, t2)
+        return n1, n2, min(t1n, n1), min(t2n, n2)
+
+    def _stacks(self, n1: int, n2: int, t1n: int, t2n: int) -> tuple:
+        p, nd = self.point, self.cols - (self.r or 0)
+        p.setup(n1, n2, self.bound, self.cols, self.r)
+        st = np.stack([x[1] for x in p.stacks])
+        # the readout rows (a, cols, n1, n2, rr): the deterministic columns on all terms, the noise on its own
+        rdc = np.stack([x[2].view(complex).reshape(self.cols, n1, n2, -1) for x in p.stacks])
+        a = rdc.shape[0]
+        rdd = np.ascontiguousarray(rdc[:, :nd]).view(float).reshape(a, nd, -1)
+        rdn = np.ascontiguousarray(rdc[:, nd:, :t1n, :t2n]).view(float).reshape(a, self.cols - nd,
+                                                                               2 * t1n * t2n * rdc.shape[4])
+        return p.c6, st, rdd, rdn
 
 
 #: plans an integrator keeps (the mode-matching pilot alternates two points every update window)

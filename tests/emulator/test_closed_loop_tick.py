@@ -81,3 +81,21 @@ def test_kernel_refuses_short_arrays_by_name():
         tick.tick_kernel(**dict(args, rdd=z((a, nd, 2 * n1 * n2 * rr - 1))))
     with pytest.raises(ValueError, match="noise terms"):
         tick.tick_kernel(**dict(args, t2n=3, rdn=z((a, r, 2 * 1 * 3 * rr))))
+
+
+def test_plan_keeps_one_stack_per_distinct_terms():
+    """A streamed rate's keys (the axes' binary exponents of |Omega|) number dozens, their terms a few: the plan
+    keeps one coefficient stack (~1.3 MB for 3 axes) per distinct terms, shared by the keys that have them (a
+    stack per key held ~80 MB after 20 s of a streamed rate)."""
+    e = GyroEmulator(EmulatorConfig.make(n_axes=3, device=SKEW, drive_mode="closed_loop"), seed=3)
+    e.run(np.full((1200, 3), 0.5))
+    for w in _streamed(1200):
+        e.run(w)
+    (plan,) = e._out_int._tick_plans.values()
+    distinct = set(plan.keys.values())
+    assert len(plan.keys) > 2 * len(distinct) and len(plan.stacks) == len(distinct) <= plan.MAX_STACKS
+    got = [plan.at(k) for k in plan.keys]
+    by_terms = {}
+    for k, g in zip(plan.keys, got, strict=True):
+        assert g[:4] == plan.keys[k]
+        assert by_terms.setdefault(g[:4], g[6]) is g[6]  # one readout stack per terms
