@@ -215,7 +215,7 @@ def fast_period_maps(model, omegas, w_rad_s, h_s: float, D: int, R: int, fir_blo
     e_p[:, 1] = 1.0  # sense displacement
     P = _row_powers(e_p, E_h, D)  # (N, D, na)
     ph = np.exp(-1j * w[:, None] * h * np.arange(D))  # (N, D)
-    W = np.einsum("bi,ni,nij->nbj", fir_blocks, ph, P)  # (N, K, na)
+    W = np.matmul(fir_blocks[None] * ph[:, None, :], P)  # (N, K, na): sum_i h_b[i] e^{-i w i h} P[n, i] (BLAS)
     S0 = fir_blocks.sum(axis=1)
     S2 = np.exp(-2j * w[:, None] * h * np.arange(D)) @ fir_blocks.T  # (N, K)
     rot_ref = 2.0 * np.exp(-1j * phi_ref_rad)
@@ -228,7 +228,7 @@ def fast_period_maps(model, omegas, w_rad_s, h_s: float, D: int, R: int, fir_blo
     c = np.zeros((N, R + K - 1, n_in), dtype=complex)
     # deterministic: X(tau_j) = E_D^j X_0, read by every FIR block
     Xd = Y[:, :R][:, :, :, sel]  # (N, R, na, n_det)
-    Z = np.einsum("nbk,njkc->njbc", W, Xd) * (rot_ref * e_j)[:, :, None, None]
+    Z = np.matmul(W[:, None], Xd) * (rot_ref * e_j)[:, :, None, None]  # (N, R, K, n_det): W X(tau_j)
     # feedthrough: the pickoff reads kappa F~ (columns Re F~, Im F~), carrier-free like the pickoff noise
     if feedthrough_m_per_n:
         ft = np.zeros(n_det, dtype=complex)
@@ -241,11 +241,12 @@ def fast_period_maps(model, omegas, w_rad_s, h_s: float, D: int, R: int, fir_blo
     if noise:
         _noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j, S0, S2,
                        sigma_force_n, sigma_pick_m)
-    out[:, 4:4 + n_iir] = np.einsum("nmc,mi->nic", c[:, :R], gam)
-    out[:, 4 + n_iir] = np.einsum("nmc,m->nc", c[:, :R], g_out)
+    # the LPF head and tail projections (products, not einsums: BLAS, a third of a single map's cost before)
+    out[:, 4:4 + n_iir] = np.matmul(gam.T, c[:, :R])
+    out[:, 4 + n_iir] = np.matmul(g_out, c[:, :R])
     t0 = 4 + n_iir + 1
-    out[:, t0:t0 + n_iir] = np.einsum("nmc,mi->nic", c[:, R:], gam[:K - 1])
-    out[:, t0 + n_iir] = np.einsum("nmc,m->nc", c[:, R:], g_out[:K - 1])
+    out[:, t0:t0 + n_iir] = np.matmul(gam[:K - 1].T, c[:, R:])
+    out[:, t0 + n_iir] = np.matmul(g_out[:K - 1], c[:, R:])
     return out
 
 

@@ -18,8 +18,9 @@ sums of each product run in another order than numpy's, so the result equals
 :func:`~gyro_sim.emulator.period_map_fast._expm` to rounding (tested to 1e-14 of the norm against it and
 against :func:`scipy.linalg.expm`). The map's ``6 R`` noise columns run as loops too (:func:`noise_columns`:
 the same terms, each product's sums in loop order; a whole map tested against the numpy steps to 1e-12 of the
-row/column scale). Measured: a rented map ~1.26 -> ~0.63 ms, a bivariate series' 256 maps ~308 -> ~78 ms. The
-numpy steps stay as the tests' second method (:data:`MAX_BATCH` = 0).
+row/column scale). Measured: a rented map ~1.26 -> ~0.63 ms, a bivariate series' 256 maps ~308 -> ~78 ms
+(the FIR rows' and LPF projections' einsums as BLAS products besides: a rented map ~0.46 ms). The numpy steps
+stay as the tests' second method (:data:`MAX_BATCH` = 0).
 """
 from __future__ import annotations
 
