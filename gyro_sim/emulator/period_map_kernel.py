@@ -115,6 +115,18 @@ def noise_columns(c, out, Y, W, E_D, R: int, K: int, n_det: int, tau_step, rot_r
 
 
 @numba.njit(cache=True, nogil=True)
+def _power_times(Y, n, p, S, i, T):  # pragma: no cover
+    """``T = [Y_n^p]_{s,s} S_i``: the mechanical block of the ``p``-th interval power times interval ``i``'s
+    state response (4 x 4)."""
+    for r in range(4):
+        for q in range(4):
+            v = 0.0j
+            for u in range(4):
+                v += Y[n, p, r, u] * S[i, u, q]
+            T[r, q] = v
+
+
+@numba.njit(cache=True, nogil=True)
 def _noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j, S0, S2, sig_d, sig_s,
                    sig_p):  # pragma: no cover
     """The loops of :func:`noise_columns`, map by map."""
@@ -147,13 +159,7 @@ def _noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j,
                     for q in range(4):
                         Zs[b, q] = 0.0
                 if i <= j - 1:  # T = Phi_D^{j-1-i} S_i, read by the FIR rows W[:, 0:4]
-                    p = j - 1 - i
-                    for r in range(4):
-                        for q in range(4):
-                            v = 0.0j
-                            for u in range(4):
-                                v += Y[n, p, r, u] * S[i, u, q]
-                            T[r, q] = v
+                    _power_times(Y, n, j - 1 - i, S, i, T)
                     for b in range(K):
                         for q in range(4):
                             v = 0.0j
@@ -178,13 +184,10 @@ def _noise_columns(c, out, Y, W, E_D, R, K, n_det, tau_step, rot_ref, e_j, e2_j,
                 c[n, row, n_det + 4 * R + 2 * j] += 0.5 * rot_ref * sig_p * (S0[b] + a2)
                 c[n, row, n_det + 4 * R + 2 * j + 1] += 0.5j * rot_ref * sig_p * (S0[b] - a2)
         for i in range(R):  # the period-end state: Phi_D^{R-1-i} S_i
-            p = R - 1 - i
+            _power_times(Y, n, R - 1 - i, S, i, T)
             for r in range(4):
                 for q in range(4):
-                    v = 0.0j
-                    for u in range(4):
-                        v += Y[n, p, r, u] * S[i, u, q]
-                    out[n, r, col[i, q]] = v
+                    out[n, r, col[i, q]] = T[r, q]
         for r in range(4):  # the pickoff noise does not move the mechanics
             for q in range(2 * R):
                 out[n, r, n_det + 4 * R + q] = 0.0
