@@ -33,10 +33,10 @@ The interpreted part is a plan per operating point (:class:`_Plan`, the last few
 their series): the NCO bound is the general path's floor ``b = min(pi, reach)`` (a locked PLL's ``|d|``
 stays below ``b / 2``, where the general path takes that floor too), and the terms are the truncation rule's
 at ``|Omega|`` rounded up to a power of two (never fewer terms; an axis' key is its rate's binary exponent),
-each key's stacks kept. A period that the plan does not serve (a rate beyond the series' reach, an NCO
-offset beyond ``b / 2``: the start-up's pull-in, a re-tuned drive; a held-rate series; given noise phasors)
-returns None before anything is drawn or moved: the caller runs the general path, which draws the same
-noise. Tested against the general path (the same draws: 1e-12 of full scale) and through it against the
+the coefficient stacks kept once per distinct terms. A period that the plan does not serve (a rate beyond the
+series' reach, an NCO offset beyond ``b / 2``: the start-up's pull-in, a re-tuned drive; a held-rate series;
+given noise phasors) returns None before anything is drawn or moved: the caller runs the general path, which
+draws the same noise. Tested against the general path (the same draws: 1e-12 of full scale) and through it against the
 one-pass stepping and the carrier path.
 """
 from __future__ import annotations

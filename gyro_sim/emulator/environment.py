@@ -96,7 +96,6 @@ class ThermalLag:
             self.device_k, self.ambient_k = float(ends[-1]), float(amb[-1])
         return starts
 
-
     def advance_one(self) -> np.ndarray:
         """:meth:`advance` for one period at the held ambient (the node's tick): the same arithmetic on scalars
         (the recursion's first step, ``z_0 + b_0 x_0``), the start temperature ``(1,)`` returned."""

@@ -104,8 +104,10 @@ def noise_columns(c, out, Y, W, E_D, R: int, K: int, n_det: int, tau_step, rot_r
     for name, arr, ax, need in (("c rows", c, 1, R + K - 1), ("c cols", c, 2, n_det + 6 * R), ("out", out, 0, N),
                                 ("out cols", out, 2, n_det + 6 * R), ("Y", Y, 0, N), ("Y powers", Y, 1, R + 1),
                                 ("Y dim", Y, 2, 8), ("W", W, 0, N), ("W blocks", W, 1, K), ("W dim", W, 2, 8),
-                                ("E_D", E_D, 0, N), ("E_D dim", E_D, 1, 8), ("tau_step", tau_step, 0, N),
-                                ("e_j", e_j, 1, R), ("e2_j", e2_j, 1, R), ("S0", S0, 0, K), ("S2", S2, 1, K)):
+                                ("E_D", E_D, 0, N), ("E_D dim", E_D, 1, 8), ("E_D cols", E_D, 2, 8),
+                                ("tau_step", tau_step, 0, N), ("e_j", e_j, 0, N), ("e_j intervals", e_j, 1, R),
+                                ("e2_j", e2_j, 0, N), ("e2_j intervals", e2_j, 1, R), ("S0", S0, 0, K),
+                                ("S2", S2, 0, N), ("S2 blocks", S2, 1, K)):
         if arr.shape[ax] < need:
             raise ValueError(f"noise_columns: {name} has {arr.shape[ax]} along axis {ax}, needs {need}")
     if n_in < n_det + 6 * R or out.shape[1] < 4:

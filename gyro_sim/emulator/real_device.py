@@ -345,30 +345,21 @@ class RealDevice:
             return None
         temps = th.advance_one()
         env = (temps, planes, self.tone_clock.advance(1) if self.tone is not None else None)
-        extra = self._extras(*env, held=held)
+        extra = self._extras(*env)
         loops = getattr(emu, "_loops", None)
         out = emu._assemble(w, emu._run_physics(w, extra) if loops is None else loops.run_physics(w, extra, env))
         out.device_temperature_k = temps
         return out
 
-    #: the held specific force and its planes (:meth:`_run_one`), and their inertial load (:meth:`_extras`)
+    #: the held specific force and its planes (:meth:`_run_one`)
     _held = None
-    _held_load = None
 
-    def _extras(self, temps, planes, tone, held=None) -> np.ndarray:
+    def _extras(self, temps, planes, tone) -> np.ndarray:
         """The per-period inputs ``(m, a, n_x)``: the constant forces (the inertial load of the acceleration
-        change, the static point's thermal drift), then the tone's phasor. ``held``: :meth:`_run_one`'s held planes
-        record, on which the inertial load of one period is kept (for the built point and models it was made at)."""
+        change, the static point's thermal drift), then the tone's phasor."""
         m, a = len(temps), self.emu.n_axes
         x = np.zeros((m, a, self.n_x))
-        if held is not None:
-            got = self._held_load
-            if got is None or got[0] is not held or got[1] is not self.a_built or got[2] is not self.emu.models:
-                got = self._held_load = (held, self.a_built, self.emu.models,
-                                         -self._inertial()[None] * (planes - self.a_built[None]))
-            x[:, :, 0:2] = got[3]
-        else:
-            x[:, :, 0:2] = -self._inertial()[None] * (planes - self.a_built[None])
+        x[:, :, 0:2] = -self._inertial()[None] * (planes - self.a_built[None])
         dT = temps - self.t_built
         if np.any(dT):
             x[:, :, 0:2] += dT[:, None, None] * self._drift_force()[None]

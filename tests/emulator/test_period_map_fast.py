@@ -125,6 +125,16 @@ def test_compiled_exponential_and_noise_columns_equal_numpy_and_scipy(emu, monke
         assert np.max(np.abs(got - ref) / scale) < 1e-13
     with pytest.raises(ValueError, match="must be"):
         expm_taylor(np.zeros((2, 3)), 16)
+    from gyro_sim.emulator.period_map_kernel import noise_columns
+
+    N, R, K, nd = 2, 3, 2, 8
+    z = np.zeros
+    args = [z((N, R + K - 1, nd + 6 * R), complex), z((N, 14, nd + 6 * R), complex), z((N, R + 1, 10, 10), complex),
+            z((N, K, 10), complex), z((N, 10, 10), complex), R, K, nd, z(N), 1.0, z((N, R), complex),
+            z((N, R), complex), z(K), z((N, K), complex), 1.0, 1.0, 1.0]
+    noise_columns(*args)  # all extents right: runs
+    with pytest.raises(ValueError, match="S2 has 1 along axis 0"):  # one map's row where two are indexed
+        noise_columns(*args[:13], z((1, K), complex), *args[14:])
     for om, dw in ((0.37, 0.0), (-3.0, 2.1), (25.0, -5.0), (3.0 + 1.0j, 40.0 * np.exp(0.7j))):
         new = fast_period_maps(*_args(emu, np.array([om]), w0 + dw))
         with monkeypatch.context() as m:
