@@ -171,7 +171,7 @@ def run_one_period(integ, omega: np.ndarray, extra):
     for i, (o, w) in enumerate(zip(om.tolist(), integ.w.tolist(), strict=True)):
         if abs(o) > plan.max_rate[i] or abs(w - plan.w0[i]) > plan.d_max[i]:
             return None
-        key.append(max(math.frexp(o)[1], MIN_EXPONENT))
+        key.append(max(math.frexp(o)[1], MIN_EXPONENT) if o else MIN_EXPONENT)  # frexp(0) is 0: 1 rad/s's terms
     n1, n2, t1n, t2n, c6, st, rdd, rdn = plan.at(tuple(key))
     a, nd = om.shape[0], integ.n_det
     xi = integ.rng.standard_normal((1, a, plan.r))[0] if plan.r else np.empty((a, 0))  # the general path's draw
