@@ -27,6 +27,7 @@ import numpy as np
 from gyro_sim.emulator.closed_loop_fast import run_two_pass
 from gyro_sim.emulator.output_rate import OutputRateIntegrator, PeriodState
 from gyro_sim.emulator.period_map import N_FIXED, RateFrequencySeries, period_maps
+from gyro_sim.emulator.series_cache import held_view
 
 __all__ = ["ClosedLoopIntegrator"]
 
@@ -141,7 +142,14 @@ class ClosedLoopIntegrator(PeriodState):
                 ser = self.series[i] = p[0].get(p[1], p[2], p[3], *self.rho, periods=omega.shape[0], held_om=held)
                 self.point[i] = None if isinstance(ser, RateFrequencySeries) else p
         if self.two_pass and omega.shape[0] and all(s is not None for s in self.series):
-            return run_two_pass(self, omega, extra)
+            views = self._held_views(omega)
+            if views is None:
+                return run_two_pass(self, omega, extra)
+            installed, self.series = self.series, views
+            try:
+                return run_two_pass(self, omega, extra)
+            finally:
+                self.series = installed
         n, a = omega.shape
         bb = np.empty((n, a), dtype=complex)
         s_end = np.empty((n, a, 4))
@@ -181,6 +189,24 @@ class ClosedLoopIntegrator(PeriodState):
             th_end[k] = self.theta
             self.omega_prev = om.copy()
         return bb, s_end, th_end, w_used, locked
+
+    def _held_views(self, omega: np.ndarray):
+        """The series per axis for a noisy batch whose rate every axis holds: each bivariate series' view at its
+        axis' rate (:class:`~gyro_sim.emulator.series_cache.HeldRateView`: its own, smaller noise basis) once that
+        rate has run long enough to pay for it (:func:`~gyro_sim.emulator.series_cache.held_view`); None: the
+        installed series (a streamed rate, a one-period call, a noise-free or given-noise run, a held-rate series
+        already, a view not yet paid for)."""
+        if not self.noisy or self._xi_source is not None or len(omega) < 2 or np.any(omega != omega[0]):
+            return None
+        if not all(isinstance(x, RateFrequencySeries) for x in self.series):
+            return None
+        got = {}  # axes on one series at one rate: one view, its periods counted once
+        for i, x in enumerate(self.series):
+            key = (id(x), float(omega[0, i]))
+            if key not in got:
+                got[key] = held_view(x, key[1], len(omega))
+        views = [got[(id(x), float(omega[0, i]))] for i, x in enumerate(self.series)]
+        return None if any(v is None for v in views) else views
 
     def lpf_period(self, v: np.ndarray) -> np.ndarray:
         """One period of the LPF in state-space form: the output ``x c + v[:, n]`` (a,), then ``x <- x A^R + v[:, :n]``

@@ -168,8 +168,10 @@ def _series_terms(ser, om_abs: float, d_abs: float, tol: float = 1e-16):
 
 
 def _terms_rule(ser, om_abs: float, d_abs: float, tol: float):
-    """``ser.terms(om_abs, d_abs, tol)`` (:class:`~gyro_sim.emulator.period_map.RateFrequencySeries` or
-    :class:`HeldRateSeries`), the powers as the rule computes them, the rest compiled: the same terms."""
+    """``ser.terms(om_abs, d_abs, tol)`` (:class:`~gyro_sim.emulator.period_map.RateFrequencySeries`, or a held
+    rate's :class:`~gyro_sim.emulator.series_cache.HeldRateSeries` or
+    :class:`~gyro_sim.emulator.series_cache.HeldRateView`), the powers as the rule computes them, the rest compiled:
+    the same terms."""
     from gyro_sim.emulator.drive_kernel import terms_rule
 
     size = ser._size
@@ -452,12 +454,16 @@ def _readout_block(U, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, n
     """One block ``sel`` (a slice, or the indices of a point's periods) of :func:`_readout_pass`, every axis on
     the point's ``terms``: the axes grouped by their held rate (or none); a group on one series as ``g m`` rows
     of one product, a group on several (each axis its own tuning and nulling commands) as one batched product
-    over its axes."""
+    over its axes; then the terms' contraction, the carrier's rotation and the scatter into ``R``, compiled
+    (:func:`~gyro_sim.emulator.readout_kernel.contract`)."""
+    from gyro_sim.emulator.readout_kernel import contract  # numba: with a closed loop
+
     groups = {}
     for i in range(U.shape[1]):
         om = omega[sel, i]
         groups.setdefault(float(om[0]) if m > 1 and np.all(om == om[0]) else None, []).append(i)
     t1d, t2d, t1n, t2n = terms
+    rows = np.arange(sel.start, sel.stop) if isinstance(sel, slice) else sel
     for om0, ax in groups.items():
         g = len(ax)
 
@@ -471,159 +477,17 @@ def _readout_block(U, Z, th0, R, p, sel, m: int, terms, omega, n1, n2, nd, rr, n
         zd = z[:, :, 0, :t2d] if om0 is not None else z[:, :, :t1d, :t2d].reshape(m, g, -1)
         zn = z[:, :, 0, :t2n] if om0 is not None else z[:, :, :t1n, :t2n].reshape(m, g, -1)
         mats = [_readout_matrices(p, i, om0, terms, nd, n1, n2, rr) for i in ax]
-        if all(p.series[i] is p.series[ax[0]] for i in ax):  # one series: g m rows of one product
+        kmajor = all(p.series[i] is p.series[ax[0]] for i in ax)
+        if kmajor:  # one series: g m rows of one product, row k g + j
             cd, cn = mats[0]
             uu = u.reshape(m * g, -1)
-            y = np.matmul(zd.reshape(m * g, 1, -1), (uu[:, :nd] @ cd).reshape(m * g, zd.shape[2], 2 * rr))[:, 0]
-            if noisy:
-                y += np.matmul(zn.reshape(m * g, 1, -1), (uu[:, nd:] @ cn).reshape(m * g, zn.shape[2], 2 * rr))[:, 0]
-            y = y.reshape(m, g, 2 * rr)
-        else:  # a batched product over the axes: (g, m, cols) @ (g, cols, T 2 rr)
+            pd = (uu[:, :nd] @ cd).reshape(m * g, zd.shape[2], 2 * rr)
+            pn = (uu[:, nd:] @ cn).reshape(m * g, zn.shape[2], 2 * rr) if noisy else None
+        else:  # a batched product over the axes: (g, m, cols) @ (g, cols, T 2 rr), row j m + k
             ug = np.swapaxes(u, 0, 1)
             cd, cn = _stacked(p, mats)
-            pd = np.matmul(ug[:, :, :nd], cd).reshape(g, m, zd.shape[2], 2 * rr)
-            y = np.matmul(np.swapaxes(zd, 0, 1)[:, :, None, :], pd)[:, :, 0]
-            if noisy:
-                pn = np.matmul(ug[:, :, nd:], cn).reshape(g, m, zn.shape[2], 2 * rr)
-                y += np.matmul(np.swapaxes(zn, 0, 1)[:, :, None, :], pn)[:, :, 0]
-            y = np.ascontiguousarray(np.swapaxes(y, 0, 1))  # (m, g, 2 rr)
-        val = y.view(complex) * np.exp(-1j * take(th0).reshape(m, g))[:, :, None]
-        if g == U.shape[1]:
-            R[sel] = val
-        elif g == 1:
-            R[sel, ax[0]] = val[:, 0]
-        else:
-            R[np.ix_(sel, ax)] = val
-
-
-def model_key(model, *extra) -> bytes:
-    """A key of everything a model's period maps depend on (its numbers, exactly) and ``extra``."""
-    parts = [repr(model.op).encode(), repr(extra).encode()]
-    for name in ("mass_kg", "stiffness_bending_n_m", "stiffness_electrostatic_n_m", "centrifugal_kg", "damping_n_s_m",
-                 "euler_kg", "static_offset_m"):
-        parts.append(np.asarray(getattr(model, name), dtype=float).tobytes())
-    parts.append(np.array([model.coriolis_kg, model.drive_force_per_vac_n_v, model.stiffness_coupling_n_m]).tobytes())
-    return b"|".join(parts)
-
-
-class SeriesCache:
-    r"""The bivariate series of the operating points a closed-loop run stays at (rent or buy).
-
-    After a rebuild (:meth:`RealDevice._swap_closed <gyro_sim.emulator.real_device.RealDevice._swap_closed>`)
-    each period's map is exact at its own rate and NCO frequency (one map per period and axis, ~0.6 ms;
-    the "rent"). An operating point's :class:`~gyro_sim.emulator.period_map.RateFrequencySeries` costs
-    ``16 x 16`` exact maps on its Cauchy circles, about :attr:`BUY_PERIODS` periods' worth (the "buy").
-    The cache counts the periods each point has been rented for (over all its visits: the mode-matching
-    pilot alternates between two points, like axes share a point, a temperature hold stays at one) and
-    buys the series once they reach :attr:`BUY_PERIODS`: a point never costs more than twice its
-    cheaper option (the ski-rental bound), a point used long is served by its series from then on, a
-    point seen for a few periods (a temperature ramp's, a noisy loop's command) keeps the exact maps.
-    A batch at a held rate (the loops' update windows at a held input) rents and buys the cheaper
-    :class:`HeldRateSeries` of that rate instead (12 maps, after :attr:`HELD_BUY_PERIODS` periods at
-    that rate: the same bound). At most :attr:`MAX` held-rate series (~0.4 MB each with noise) and
-    :attr:`MAX_BIVARIATE` bivariate ones (~6 MB each: the pilot's two points on 3 axes and a command's move;
-    4 thrashed under one-period calls, each point bought again every pilot pair) are kept, the least recently
-    used out first (a settled loop's few built levels stay: :func:`~gyro_sim.emulator.mode_matching.built_level`).
-    One-period calls (the node's tick, a new rate each) always rent the bivariate series: a held rate's would
-    be bought per rate and never pay for itself.
-    """
-
-    MAX = 16
-    MAX_BIVARIATE = 8
-    #: rent counts kept (a count is a key's bytes and an int; cleared beyond: a long run's memory stays flat)
-    MAX_RENTED = 4096
-    #: periods of exact maps worth one series (~80 ms against ~0.6 ms per map, measured with the compiled steps of
-    #: :mod:`~gyro_sim.emulator.period_map_kernel`; 0.2 s against ~1.6 ms before them)
-    BUY_PERIODS = 128
-    #: periods of exact maps worth one held rate's series (:attr:`HeldRateSeries.N_W` maps)
-    HELD_BUY_PERIODS = 12
-
-    def __init__(self):
-        self.rented = {}
-        self.series = {}
-        self.held = {}
-
-    def get(self, key: bytes, fn2, w0: float, rho_om: float, rho_w: float, periods: int = 0, held_om=None):
-        """The key's series, after ``periods`` more periods rented at it; with the rate held at ``held_om``
-        (rad/s) through them, the held rate's :class:`HeldRateSeries` from :attr:`HELD_BUY_PERIODS` on; None
-        while it is rented."""
-        from gyro_sim.emulator.period_map import RateFrequencySeries
-
-        if len(self.rented) > self.MAX_RENTED:  # a week's temperature ramp: the counts of points long left
-            self.rented.clear()
-        got = self.series.get(key)
-        if got is not None:
-            self.series[key] = self.series.pop(key)  # the most recently used last: the first out is the least
-            return got
-        if held_om is not None:  # a held rate: its own series (rented by rate)
-            hk = (key, float(held_om))
-            got = self.held.get(hk)
-            if got is not None:
-                self.held[hk] = self.held.pop(hk)
-            else:
-                self.rented[hk] = self.rented.get(hk, 0) + int(periods)
-                if self.rented[hk] < self.HELD_BUY_PERIODS:
-                    return None
-                if len(self.held) >= self.MAX:
-                    self.held.pop(next(iter(self.held)))
-                got = self.held[hk] = HeldRateSeries(fn2, float(held_om), w0, rho_w * HeldRateSeries.RHO_FRACTION)
-            return got
-        self.rented[key] = self.rented.get(key, 0) + int(periods)
-        if self.rented[key] < self.BUY_PERIODS:
-            return None
-        if len(self.series) >= self.MAX_BIVARIATE:
-            self.series.pop(next(iter(self.series)))
-        got = self.series[key] = RateFrequencySeries(fn2, w0, rho_om, rho_w)
-        return got
-
-
-class HeldRateSeries:
-    r"""The period map at one held rate ``Omega_h`` as a Taylor series in the NCO offset ``d = w - w0`` only:
-    ``M(Omega_h, w0 + d) = sum_m C_m d^m``, the coefficients from ``n_w`` exact maps on the circle
-    ``|d| = rho_w`` (Cauchy's integral as an FFT, as :class:`~gyro_sim.emulator.period_map.RateFrequencySeries`
-    in its second variable; the map is entire in ``w``). It serves ``Omega = Omega_h`` exactly and
-    ``|d| <= rho_w / 2``; at any other rate :meth:`at` gives the exact map. ``coef`` has the bivariate
-    layout with one rate power, ``(1, n_w, rows, cols)``.
-
-    The cache builds it from :attr:`N_W` = 12 maps on :attr:`RHO_FRACTION` = 1/4 of the closed loop's NCO
-    radius (78.5 rad/s, a reach of 39 rad/s = 6.2 Hz for the Table-1 device, against a locked PLL's ~0.8 rad/s
-    and the ~20 rad/s by which a tuning step moves the drive resonance away from it early in the acquisition):
-    the same agreement with the exact maps as 16 maps on the full radius (2e-14 to 2e-13 of the map, their own
-    rounding; tested to 1e-12), at 3/4 of the cost of a new operating point (the tuning loop's commands).
-    8 maps leave 1e-11 on that radius and 6e-7 on the full one (aliasing); a reach of 9.8 rad/s sent the
-    periods after a tuning step to their exact maps.
-    """
-
-    max_rate_rad_s = float("inf")
-    #: exact maps per series, and its radius as a fraction of the closed loop's NCO radius (class docstring)
-    N_W = 12
-    RHO_FRACTION = 0.25
-
-    def __init__(self, fn2, om_rad_s: float, w0_rad_s: float, rho_w_rad_s: float, n_w: int | None = None):
-        n_w = self.N_W if n_w is None else int(n_w)
-        self.fn2, self.held_om, self.w0 = fn2, float(om_rad_s), float(w0_rad_s)
-        self.rho_w = float(rho_w_rad_s)
-        z = self.rho_w * np.exp(2j * np.pi * np.arange(n_w) / n_w)
-        if getattr(fn2, "vector_w", False):  # all n_w maps in one call (fast_period_maps: w per rate)
-            vals = fn2(np.full(n_w, self.held_om), self.w0 + z)
-        else:
-            vals = np.stack([fn2(np.array([self.held_om]), self.w0 + dz)[0] for dz in z])  # (n_w, rows, cols)
-        coef = np.fft.fft(vals, axis=0) / n_w  # the terms' sizes at |d| = rho_w
-        size = np.abs(coef).reshape(n_w, -1).max(axis=1)
-        coef *= (self.rho_w ** -np.arange(n_w, dtype=float)).reshape((n_w,) + (1,) * (coef.ndim - 1))
-        self.coef = coef[None]
-        self._size = size / size.max() * 0.5 ** np.arange(n_w)
-        self.max_dw_rad_s = 0.5 * self.rho_w
-
-    def terms(self, om_abs: float, dw_abs: float, tol: float = 1e-16):
-        """``(1, n_w)`` terms for ``|d| <= dw_abs`` (the rule of ``RateFrequencySeries.terms``)."""
-        q = max(dw_abs, 1e-300) / self.max_dw_rad_s
-        big = np.nonzero(self._size * q ** np.arange(len(self._size)) > tol)[0]
-        return 1, int(min(len(self._size) // 2 + 2, big.max() + 2)) if len(big) else 1
-
-    def at(self, om: float, w: float, cols: slice = slice(None)) -> np.ndarray:
-        d = w - self.w0
-        if om != self.held_om or abs(d) > self.max_dw_rad_s:
-            return self.fn2(np.array([om]), w)[0][:, cols]
-        n2 = self.terms(0.0, abs(d))[1]
-        return np.tensordot(d ** np.arange(n2), self.coef[0, :n2, :, cols], axes=1)
+            pd = np.matmul(ug[:, :, :nd], cd).reshape(g * m, zd.shape[2], 2 * rr)
+            pn = np.matmul(ug[:, :, nd:], cn).reshape(g * m, zn.shape[2], 2 * rr) if noisy else None
+        if pn is None:  # noise-free: no noise terms
+            pn, zn = np.empty((m * g, 0, 2 * rr)), zd[:, :, :0]
+        contract(pd, pn, zd, zn, take(th0).reshape(m, g), rows, np.asarray(ax, dtype=np.intp), kmajor, R)

@@ -11,11 +11,14 @@ frequency ``w = w_0 + d``, so here the basis spans a box in both:
 
 * :func:`noise_basis`: ``P`` from the eigen-decomposition of the row-normalised noise rows of the
   series (:class:`~gyro_sim.emulator.period_map.RateFrequencySeries`, or a held rate's
-  :class:`~gyro_sim.emulator.closed_loop_fast.HeldRateSeries`) on a :data:`GRID` x :data:`GRID` grid of
+  :class:`~gyro_sim.emulator.series_cache.HeldRateSeries`) on a :data:`GRID` x :data:`GRID` grid of
   ``|Omega| <= `` the series' rate reach and ``|d| <= `` :data:`BOX_RAD_S` (pi rad/s = 0.5 Hz; a locked
   PLL's ``d`` moves by ~0.8 rad/s in the Table-1 device with its default noise), the directions whose
   eigenvalue exceeds :data:`NOISE_REL_FLOOR` (as the open-loop basis). A function of the series' numbers
-  alone: the same point gives the same basis in every path.
+  alone: the same point gives the same basis in every path. A series at one held rate
+  (:class:`~gyro_sim.emulator.series_cache.HeldRateSeries`, :class:`~gyro_sim.emulator.series_cache.HeldRateView`)
+  has no rate to span, so its grid spans the whole reach below in ``d``: 30 directions, ``L L^T`` within 2e-10
+  over that reach (on the box alone, 28 directions left 1.3e-9 at the reach's edge).
 * the fast path serves ``|d| <= `` :data:`REACH_BOXES` box half-widths; the rows move smoothly with
   ``d``, and the covariance is reproduced to ~1e-11 of ``sigma_i sigma_j`` there (tested to 1e-9 at
   random points of that reach). Measured for the Table-1 device: rank 46 of 96 (the rate reach alone:
@@ -65,8 +68,9 @@ def _eig(ser, n_det: int):
         held = getattr(ser, "held_om", None)
         om_max = 0.0 if held is not None else ser.max_rate_rad_s
         oms = np.array([held]) if held is not None else np.linspace(-om_max, om_max, GRID)
-        ds = np.linspace(-_box(ser), _box(ser), GRID)
-        n1, n2 = ser.terms(om_max, _box(ser))
+        box = _box(ser) if held is None else reach_rad_s(ser)  # one rate: the grid spans the whole reach
+        ds = np.linspace(-box, box, GRID)
+        n1, n2 = ser.terms(om_max, box)
         c = ser.coef[:n1, :n2, :, n_det:]  # (n1, n2, rows, 6 R)
         pw_om = (oms[:, None] ** np.arange(n1)) if held is None else np.ones((1, 1))
         g = np.einsum("an,bm,nmrc->abrc", pw_om, ds[:, None] ** np.arange(n2), c)

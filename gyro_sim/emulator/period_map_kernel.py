@@ -1,7 +1,7 @@
 r"""The one-map steps of :func:`~gyro_sim.emulator.period_map_fast.fast_period_maps`, compiled.
 
 A rebuilt operating point rents an exact map per period until its series pays for itself
-(:class:`~gyro_sim.emulator.closed_loop_fast.SeriesCache`); under one-period calls (the node's tick) each of
+(:class:`~gyro_sim.emulator.series_cache.SeriesCache`); under one-period calls (the node's tick) each of
 those maps is a call of :func:`~gyro_sim.emulator.period_map_fast.fast_period_maps` with one ``(Omega, w)``
 pair, ~1.3 ms, most of it numpy's per-call overhead on 10 x 10 matrices: the batched matrix exponential's
 ~25 products (:func:`~gyro_sim.emulator.period_map_fast._expm`) took ~0.3 ms of a map, the noise columns'

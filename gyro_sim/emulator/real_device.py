@@ -39,12 +39,12 @@ import math
 import numpy as np
 
 from gyro_sim.emulator.axis_maps import AxisMaps, grid_noise_basis, real_form
-from gyro_sim.emulator.closed_loop_fast import SeriesCache, model_key
 from gyro_sim.emulator.environment import ThermalLag, ToneClock, plane_accelerations, rebuild_points, tone_planes
 from gyro_sim.emulator.epochs import Epoch, held_epochs
 from gyro_sim.emulator.operating_point import OperatingPointTable, accelerated_model
 from gyro_sim.emulator.period_map import RateFrequencySeries, RateSeries
 from gyro_sim.emulator.period_map_fast import fast_period_maps, n_det_columns
+from gyro_sim.emulator.series_cache import SeriesCache, model_key
 from gyro_sim.emulator.thermal_maps import ThermalAxisMaps, ThermalMapTable
 from gyro_sim.physics.damping import physical_operating_point
 from gyro_sim.physics.dynamics import SENSE, build_model

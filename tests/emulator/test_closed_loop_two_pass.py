@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from gyro_sim.emulator import EmulatorConfig, GyroEmulator
-from gyro_sim.emulator.closed_loop_fast import SeriesCache
 from gyro_sim.emulator.mode_matching import ACQ_MAX_GAIN
+from gyro_sim.emulator.series_cache import SeriesCache
 from gyro_sim.physics.params import DeviceParams
 from gyro_sim.validation import ParameterError
 
@@ -167,7 +167,7 @@ def test_held_rate_series_equals_the_exact_maps():
     """A held rate's series (12 maps on 1/4 of the NCO radius, as the cache builds it) against the exact maps at
     NCO offsets over its reach: within 1e-12 of the map (measured 2e-14 to 2e-13, the maps' own rounding: 16
     maps on the full radius give the same); 12 maps on the full radius alias to 1e-11, 8 to 6e-7."""
-    from gyro_sim.emulator.closed_loop_fast import HeldRateSeries
+    from gyro_sim.emulator.series_cache import HeldRateSeries
 
     e = GyroEmulator(EmulatorConfig.make(n_axes=1, device=SKEW, drive_mode="closed_loop"), seed=1, _calibrate=False)
     it = e._out_int
@@ -229,13 +229,14 @@ def test_compiled_terms_rule_equals_the_series_rule():
     same numbers of terms as the series' interpreted rule, for both series types, on a grid of 1/16 octaves over
     40 octaves of both arguments (where the counts step from (1, 1) to the caps) and both tolerances: any
     difference is a failure (the two must make the same products)."""
-    from gyro_sim.emulator.closed_loop_fast import NOISE_SERIES_TOL, HeldRateSeries, _terms_rule
+    from gyro_sim.emulator.closed_loop_fast import NOISE_SERIES_TOL, _terms_rule
+    from gyro_sim.emulator.series_cache import HeldRateSeries, HeldRateView
 
     e = GyroEmulator(EmulatorConfig.make(n_axes=1, device=SKEW, drive_mode="closed_loop"), seed=1, _calibrate=False)
     ser, fn2 = e._out_int.series[0], e._out_int._fns[0]
     held = HeldRateSeries(fn2, 0.5, ser.w0, ser.rho_w * HeldRateSeries.RHO_FRACTION, n_w=HeldRateSeries.N_W)
     counts = set()
-    for x in (ser, held):
+    for x in (ser, held, HeldRateView(ser, 0.5)):
         om_max = getattr(x, "max_rate_rad_s", 1.0)
         for g1 in range(-640, 17, 7):
             for g2 in range(-640, 17, 5):
@@ -261,3 +262,85 @@ def test_series_lookup_table_is_the_rule_at_every_pair():
             assert np.array_equal(got, want), tol
             assert tol < 1 or np.all(got == 1)
     assert len(np.unique(ser._terms_table(a, b)[..., 0])) > 4  # the grid crosses the rule's steps
+
+
+def test_held_rate_view_is_the_bivariate_series_at_that_rate():
+    """A bivariate series seen at a held rate (``HeldRateView``: its coefficients summed over the rate's powers)
+    against the series itself: the same map within 1e-13 of the map at NCO offsets over the series' reach (the sums'
+    rounding), the series' own map at any other rate or beyond the reach; the same numbers of terms as the
+    bivariate rule at that rate (its ``n_w``); and its own noise basis: fewer directions (30 against 46 for the
+    Table-1 device), and ``L L^T = G G^T`` within 1e-9 of ``sigma_i sigma_j`` at that rate over the basis' reach,
+    which the same basis misses at another rate (the check can fail)."""
+    from gyro_sim.emulator.axis_maps import real_form
+    from gyro_sim.emulator.closed_loop_noise import noise_basis, noise_rank, reach_rad_s
+    from gyro_sim.emulator.series_cache import HeldRateView
+
+    e = GyroEmulator(EmulatorConfig.make(n_axes=1, device=SKEW, drive_mode="closed_loop"), seed=1, _calibrate=False)
+    it = e._out_int
+    ser, nd = it.series[0], it.n_det
+    v = HeldRateView(ser, 0.5)
+    for d in (0.0, 0.1, -0.8, 3.0, -20.0, 0.99 * v.max_dw_rad_s):
+        ref = ser.at(0.5, ser.w0 + d)
+        assert np.abs(v.at(0.5, ser.w0 + d) - ref).max() < 1e-13 * np.abs(ref).max(), d
+        assert v.terms(0.5, abs(d) + 1e-3) == (1, ser.terms(0.5, abs(d) + 1e-3)[1]), d
+    for om, w in ((0.6, ser.w0 + 1.0), (0.5, ser.w0 + 1.01 * v.max_dw_rad_s)):
+        np.testing.assert_array_equal(v.at(om, w), ser.at(om, w))
+    r, r_full = noise_rank(v, nd), noise_rank(ser, nd)
+    assert 16 <= r < r_full - 10  # measured 30 of 46
+    P = noise_basis(v, nd, r)
+
+    def rel(om, d):
+        G = real_form(it._fns[0](np.array([om]), ser.w0 + d)[0][:, nd:])
+        L, S = G @ P, G @ G.T
+        sd = np.sqrt(np.diag(S))
+        return np.abs((L @ L.T - S) / np.outer(sd, sd)).max()
+    reach = reach_rad_s(v)
+    for d in np.random.default_rng(4).uniform(-1, 1, 5) * reach:
+        assert rel(0.5, d) < 1e-9, d
+    assert rel(5.0, 0.0) > 1e-7  # another rate: outside the view's basis
+
+
+def test_held_views_are_bought_after_their_periods(monkeypatch):
+    """``held_view`` counts a held rate's periods on the series and gives its view from VIEW_BUY_PERIODS on (then the
+    same object), at most VIEWS_KEPT rates; a noisy PLL batch at a held rate runs on the views once bought (the
+    installed series back after it), a streamed one never, and a noise-free run through views equals the bivariate
+    series' within 1e-12 of full scale (the state pass and readout at one rate power: the sums' rounding)."""
+    import gyro_sim.emulator.closed_loop as cl
+    from gyro_sim.emulator.closed_loop_fast import run_two_pass
+    from gyro_sim.emulator.series_cache import VIEW_BUY_PERIODS, VIEWS_KEPT, HeldRateView, held_view
+
+    e = GyroEmulator(EmulatorConfig.make(n_axes=3, device=SKEW, drive_mode="closed_loop"), seed=1, _calibrate=False)
+    it = e._out_int
+    ser = it.series[0]
+    assert held_view(ser, 0.25, VIEW_BUY_PERIODS - 1) is None
+    v = held_view(ser, 0.25, 1)
+    assert isinstance(v, HeldRateView) and held_view(ser, 0.25, 1) is v
+    for k in range(VIEWS_KEPT):
+        held_view(ser, 1.0 + k, VIEW_BUY_PERIODS)
+    assert 0.25 not in ser._held_views and len(ser._held_views) == VIEWS_KEPT
+    seen = []
+
+    def spy(integ, omega, extra=None, schedule=None):
+        seen.append([type(x).__name__ for x in integ.series])
+        return run_two_pass(integ, omega, extra, schedule)
+    monkeypatch.setattr(cl, "run_two_pass", spy)
+    e.run(np.full((VIEW_BUY_PERIODS // 2, 3), 0.5))
+    e.run(np.full((VIEW_BUY_PERIODS // 2, 3), 0.5))
+    e.run(np.full((400, 3), 0.5))
+    assert seen == [["RateFrequencySeries"] * 3] + [["HeldRateView"] * 3] * 2  # the count takes the batch in
+    assert all(type(x).__name__ == "RateFrequencySeries" for x in it.series)
+    seen.clear()
+    e.run(np.linspace(0.1, 0.2, 1200)[:, None] * np.ones(3))
+    assert seen == [["RateFrequencySeries"] * 3]
+
+    def quiet():
+        q = GyroEmulator(EmulatorConfig.make(n_axes=3, device=SKEW, drive_mode="closed_loop", noise="off"), seed=1,
+                         _calibrate=False)
+        q.run(np.full((400, 3), 0.5))
+        return q
+    a, b = quiet(), quiet()
+    b._out_int.series = [HeldRateView(x, 0.5) for x in b._out_int.series]
+    oa, ob = a.run(np.full((600, 3), 0.5)), b.run(np.full((600, 3), 0.5))
+    assert np.abs(oa.rate_i_rad_s).min() > 0.4  # the held 0.5 rad/s, read
+    for f in ("rate_i_rad_s", "quadrature_rad_s"):
+        assert np.max(np.abs(getattr(oa, f) - getattr(ob, f))) < 1e-12 * FS, f
