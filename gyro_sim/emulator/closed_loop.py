@@ -126,6 +126,7 @@ class ClosedLoopIntegrator(PeriodState):
     _lpf_sections = OutputRateIntegrator._lpf_sections
     _lpf_powers = OutputRateIntegrator._lpf_powers
     _lowpass = OutputRateIntegrator._lowpass
+    _lpf_advance = OutputRateIntegrator._lpf_advance
 
     def run(self, omega: np.ndarray, extra=None):
         """Advance ``n`` periods; returns ``bb (n, a)``, ``s_end (n, a, 4)``, ``theta_end (n, a)``,
@@ -133,6 +134,7 @@ class ClosedLoopIntegrator(PeriodState):
 
         ``extra (n, a, n_det - 6)``: the real device's inputs per period (added constant forces on
         drive and sense, then the vibration tone's phasor), or None (today's device)."""
+        self._last_batch = None  # a cut (cut_last_batch) takes this run's record only
         if self._schedule is not None:  # the loops' pilot batch (control_loops): the given points' series
             return run_two_pass(self, omega, extra, self._schedule)
         for i, p in enumerate(self.point):  # a rebuilt point: its series once its rented periods pay for it
@@ -207,6 +209,36 @@ class ClosedLoopIntegrator(PeriodState):
                 got[key] = held_view(x, key[1], len(omega))
         views = [got[(id(x), float(omega[0, i]))] for i, x in enumerate(self.series)]
         return None if any(v is None for v in views) else views
+
+    #: the last run's :class:`~gyro_sim.emulator.closed_loop_fast.BatchRecord` (a two-pass batch), or None
+    _last_batch = None
+
+    def cut_last_batch(self, e: int, n: int) -> bool:
+        """The state as if the last run, a batch of ``n`` periods, had run its first ``e`` only: the loops' speculative
+        batch cut at a rebuild after period ``e`` (:mod:`gyro_sim.emulator.control_loops`) without running those
+        periods again. From the batch's record: the state, NCO phase and frequency, drive force, PLL integrator
+        and FIR tail at the end of period ``e - 1`` (computed there anyway), the LPF state
+        ``x_e = x_0 A^e + sum_{j<e} v_j A^(e-1-j)`` (:meth:`_lpf_advance`, the blocks a run of ``e`` periods
+        takes), and the noise stream put where ``e`` periods leave it (its start restored, ``e`` periods' normals
+        drawn again: the draws are period-major). The outputs of those periods are the batch's; a run of ``e``
+        periods gives the same to the rounding of its sums (its numbers of terms follow its own largest
+        ``|Omega|`` and ``|d|``; tested). Returns False (nothing changed) without a record of such a batch: the
+        caller runs the periods again."""
+        rec = self._last_batch
+        if rec is None or rec.n != n or not 1 <= e <= n:
+            return False
+        self._last_batch = None
+        if e == n:
+            return True
+        k = e - 1
+        self.s, self.theta, self.w = rec.s_end[k].copy(), rec.th_end[k].copy(), rec.w_used[e].copy()
+        self.f0, self.pll_int = rec.ends[k, 0].copy(), rec.ends[k, 1].copy()
+        self.omega_prev, self.tail = np.array(rec.omega[k], dtype=float), rec.tails[k].copy()
+        self.x = self._lpf_advance(rec.x0, rec.vt[:, :, :e])
+        if rec.draw is not None:
+            self.rng.bit_generator.state = rec.rng_state
+            self.rng.standard_normal((e,) + rec.draw)
+        return True
 
     def lpf_period(self, v: np.ndarray) -> np.ndarray:
         """One period of the LPF in state-space form: the output ``x c + v[:, n]`` (a,), then ``x <- x A^R + v[:, :n]``

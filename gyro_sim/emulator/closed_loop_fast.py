@@ -50,7 +50,7 @@ import numpy as np
 from gyro_sim.emulator.axis_maps import AxisMaps
 from gyro_sim.emulator.closed_loop_noise import eigen_factor, noise_basis, noise_rank, reach_rad_s
 
-__all__ = ["run_two_pass"]
+__all__ = ["run_two_pass", "BatchRecord"]
 
 #: the frequency bound's floor (rad/s): 0.5 Hz, against a locked PLL's ~0.8 rad/s of jitter (module docstring)
 BOUND_MIN_RAD_S = math.pi
@@ -246,6 +246,8 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
         r = max(p.rank(integ.n_det) for p in pts)
         cols = integ.n_det + r
     n1, n2, bound = _terms(pts, np.abs(omega).max(axis=0), integ.w, r is not None)
+    draws = r is not None and integ.rng is not None
+    rng0 = integ.rng.bit_generator.state if draws else None  # the batch's record (BatchRecord): its stream's start
     fast_ok = np.empty(n, dtype=bool)
     for j, p in enumerate(pts):
         p.setup(n1, n2, bound, cols, r)
@@ -264,9 +266,28 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     integ.tail = R[-1, :, nn + 1:].copy()
     if n == 1:  # a one-period call (the node's tick): the LPF's recursion once, as the one-pass stepping
         bb = integ.lpf_period(v[0])[None]
-    else:
-        bb = integ._lowpass(np.ascontiguousarray(np.transpose(v, (1, 2, 0))))
-    return (bb,) + out
+        return (bb,) + out[:4]
+    x0, vt = integ.x, np.ascontiguousarray(np.transpose(v, (1, 2, 0)))
+    bb = integ._lowpass(vt)
+    integ._last_batch = BatchRecord(n, x0, vt, R[:, :, nn + 1:], out[0], out[1], out[2], out[4], omega,
+                                    rng0, (a, cols - integ.n_det) if draws else None)
+    return (bb,) + out[:4]
+
+
+class BatchRecord:
+    """What a batch of :func:`run_two_pass` leaves for a cut after its first ``e`` periods
+    (:meth:`ClosedLoopIntegrator.cut_last_batch <gyro_sim.emulator.closed_loop.ClosedLoopIntegrator.cut_last_batch>`):
+    the period-end states it computed anyway, the LPF's start state and inputs ``vt (a, n_iir + 1, n)``, the FIR
+    tails ``(n, a, rr - n_iir - 1)``, ``ends (n, 2, a)`` (the drive force and PLL integrator), the rates, the noise
+    stream's state at the batch start and the shape ``(a, r)`` of a period's draw (None: nothing drawn). Valid until
+    the next run (the arrays are the batch's own)."""
+
+    __slots__ = ("n", "x0", "vt", "tails", "s_end", "th_end", "w_used", "ends", "omega", "rng_state", "draw")
+
+    def __init__(self, n, x0, vt, tails, s_end, th_end, w_used, ends, omega, rng_state, draw):
+        self.n, self.x0, self.vt, self.tails = n, x0, vt, tails
+        self.s_end, self.th_end, self.w_used, self.ends = s_end, th_end, w_used, ends
+        self.omega, self.rng_state, self.draw = omega, rng_state, draw
 
 
 def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, abort, r=None):
@@ -281,7 +302,7 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols
     s_end = np.empty((n, a, 4))
     th_end = np.empty((n, a))
     w_used = np.empty((n, a))
-    err_amp = np.empty((n, 2, a))
+    err_amp = np.empty((n, 4 if n > 1 else 2, a))  # (e, |env|) and, for a batch's record, (F_0, I) at period end
     lp = integ.loop
     target, agc, T = float(lp["target_m"]), float(lp["agc_gain"]), float(integ.T_s)
     w_start = np.ascontiguousarray(np.broadcast_to(lp["w_start"], (a,)), dtype=float)
@@ -317,7 +338,7 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols
     integ.omega_prev = omega[-1].copy()
     locked = ((np.abs(err_amp[:, 0]) < lp["lock_phase_rad"])
               & (np.abs(err_amp[:, 1] / target - 1) < lp["lock_amplitude_fraction"]))
-    return s_end, th_end, w_used, locked
+    return s_end, th_end, w_used, locked, err_amp[:, 2:4]
 
 
 def _full_map_period(integ, k, omega, prev, kick, U, th0, w_used, R, slow, s, th, wl, f0, cols, r=None) -> None:

@@ -149,8 +149,10 @@ class ControlLoops:
         """The pilot's sign in the current window: + in even windows, - in odd ones."""
         return 1.0 if (self.count // self.n) % 2 == 0 else -1.0
 
-    #: update windows per speculative batch, at most and at first (module docstring): the length adapts
-    SPEC_WINDOWS = 64
+    #: update windows per speculative batch, at most and at first (module docstring): the length adapts. 256 windows
+    #: (4096 periods of 16 at 400 Hz, a whole 10 s batch in one): each batch has a fixed cost (its points, terms,
+    #: LPF set-up, ~0.7 ms with the pilot), and a settled 10 s batch took 28.1 / 26.8 / 25.1 ms at 64 / 128 / 256
+    SPEC_WINDOWS = 256
     SPEC_WINDOWS_MIN = 8
 
     #: the next speculative batch's windows (:meth:`_spec_done`)
@@ -305,7 +307,7 @@ class ControlLoops:
         outputs), then the rebuild. Returns the periods done."""
         emu = self.emu
         m = min(self._spec_len, (w.shape[0] - k) // self.n) * self.n
-        restore = self._snapshot()
+        restore, steps = self._snapshot(), emu._steps
         part = emu._run_physics(w[k:k + m], None if extra is None else extra[k:k + m])
         mi, mq = self._whole_windows(part, m // self.n)
         for j in range(m // self.n):
@@ -313,8 +315,8 @@ class ControlLoops:
                 continue
             e = (j + 1) * self.n
             self._spec_done(cut=e < m)
-            if e < m:  # the model changes after window j: its periods again from the batch start, then the rebuild
-                restore()
+            if e < m and not self._cut(e, m, steps):  # the model changes after window j: its periods again from
+                restore()  # the batch start, then the rebuild
                 part = emu._run_physics(w[k:k + e], None if extra is None else extra[k:k + e])
             self._rebuild()
             parts.append(tuple(p[:e] for p in part))
@@ -335,7 +337,7 @@ class ControlLoops:
             return 0
         wins = 2 * min(self._spec_len // 2, (w.shape[0] - k) // (2 * n))
         sched = [(j * n, plus if j % 2 == 0 else minus) for j in range(wins)]
-        restore = self._snapshot()
+        restore, steps = self._snapshot(), emu._steps
 
         def batch(e):
             integ._schedule = sched[:e // n]
@@ -358,13 +360,28 @@ class ControlLoops:
             e = (j + 1) * n
             self._spec_done(cut=moved and e < wins * n)
             if moved:
-                if e < wins * n:  # the commands move after window j: its periods again, then the rebuild
-                    restore()
+                if e < wins * n and not self._cut(e, wins * n, steps):  # the commands move after window j: its
+                    restore()  # periods again, then the rebuild
                     part = batch(e)
                 self._rebuild()
             parts.append(tuple(p[:e] for p in part))
             return e
         return 0  # not reached
+
+    def _cut(self, e: int, m: int, steps: int) -> bool:
+        """A speculative batch of ``m`` periods cut after its first ``e`` without running them again, where the
+        integrator can (:meth:`ClosedLoopIntegrator.cut_last_batch
+        <gyro_sim.emulator.closed_loop.ClosedLoopIntegrator.cut_last_batch>`: the closed-loop drive's two-pass
+        batches): its state at the cut from the batch's own record, the step count and drive figures with it.
+        A cut at window ``j`` of 256 re-ran ``j`` windows: the matched and nulled device's settled 10 s batches
+        ran 8600 periods for 4000 (``m`` up to :attr:`SPEC_WINDOWS` windows). False: the caller runs them again."""
+        emu, integ = self.emu, self.emu._out_int
+        cut = getattr(integ, "cut_last_batch", None)
+        if cut is None or not cut(e, m):
+            return False
+        emu._steps = steps + e
+        emu._w, emu._f0 = integ.w.copy(), integ.f0.copy()
+        return True
 
     def _toggled(self, windows: int) -> None:
         """Count the pilot toggles a batch made by switching series (the windows' rebuilds)."""

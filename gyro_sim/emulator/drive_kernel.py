@@ -53,7 +53,8 @@ __all__ = ["state_block", "drive_loops", "terms_rule", "monomials"]
 @numba.njit(cache=True, nogil=True)
 def drive_loops(k, s, th, wl, f0, pint, th_end, err_amp, T, w_start, k_pll, target, agc):  # pragma: no cover
     """The loop rules of the module docstring after period ``k`` for every axis, in place; ``th_end[k]`` and
-    ``err_amp[k] = (e, |env|)`` recorded."""
+    ``err_amp[k] = (e, |env|)`` recorded, and ``(F_0, I)`` after them in rows 2-3 if ``err_amp`` has them (a batch
+    that may be cut: :meth:`~gyro_sim.emulator.closed_loop.ClosedLoopIntegrator.cut_last_batch`)."""
     two_pi = 2.0 * math.pi
     for i in range(s.shape[0]):
         wi = wl[i]
@@ -68,6 +69,9 @@ def drive_loops(k, s, th, wl, f0, pint, th_end, err_amp, T, w_start, k_pll, targ
         f0[i] = max(f0[i] * (1.0 + agc * (target - amp) / target), 0.0)
         err_amp[k, 0, i] = e
         err_amp[k, 1, i] = amp
+        if err_amp.shape[1] >= 4:  # a batch's record: the period-end drive force and PLL integrator too
+            err_amp[k, 2, i] = f0[i]
+            err_amp[k, 3, i] = pint[i]
         th_end[k, i] = t
 
 

@@ -596,15 +596,22 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
             col += t.shape[1]
             q, _ = dsp.lfilter([1.0], den, g, axis=1, zi=x0 @ zmap)
             y += q
-        x = self.x
+        self.x = self._lpf_advance(self.x, v)
+        bb = np.empty((n, a), dtype=complex)
+        bb.real, bb.imag = y[:a].T, y[a:].T
+        return bb
+
+
+    def _lpf_advance(self, x, v):
+        """The LPF state ``x (a, n_iir)`` after the periods of ``v (a, n_iir + 1, n)``: ``x_n = x_0 A^n +
+        sum_j v_j A^(n-1-j)``, one product per block of :attr:`LPF_BLOCK` periods (:meth:`_lpf_powers`)."""
+        a, m1, n = v.shape
+        nn = m1 - 1
         for s0 in range(0, n, self.LPF_BLOCK):
             s1 = min(n, s0 + self.LPF_BLOCK)
             An, stack = self._lpf_powers(s1 - s0)
             x = x @ An + v[:, :nn, s0:s1].reshape(a, -1) @ stack
-        self.x = x
-        bb = np.empty((n, a), dtype=complex)
-        bb.real, bb.imag = y[:a].T, y[a:].T
-        return bb
+        return x
 
 
 def _map_fn(model, w, h_s, D, R, demod, phi_ref, force_sigma, pick_sigma):

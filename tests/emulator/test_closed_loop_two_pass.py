@@ -344,3 +344,42 @@ def test_held_views_are_bought_after_their_periods(monkeypatch):
     assert np.abs(oa.rate_i_rad_s).min() > 0.4  # the held 0.5 rad/s, read
     for f in ("rate_i_rad_s", "quadrature_rad_s"):
         assert np.max(np.abs(getattr(oa, f) - getattr(ob, f))) < 1e-12 * FS, f
+
+
+def test_a_cut_speculative_batch_equals_running_its_periods_again(monkeypatch):
+    """The loops' speculative batches cut at a rebuild (``ControlLoops._cut``: the integrator's state at the cut
+    from the batch's own record) against running the periods up to the cut again (the path before it, and the one
+    for integrators without a record): the matched and nulled device, default noise, through its acquisition's
+    rebuilds. Every output within 1e-12 of full scale (the two differ in their numbers of series terms only: the
+    sums' rounding; measured ~1e-15), the same rebuilds, and the noise streams where they were (the later
+    batches agree too: a cut that left the stream behind, or the LPF state, the FIR tail, the drive force or the
+    PLL integrator of another period, fails here by far more)."""
+    import gyro_sim.emulator.closed_loop as cl
+    from gyro_sim.emulator.control_loops import ControlLoops
+
+    cfg = EmulatorConfig.make(n_axes=3, device=SKEW, drive_mode="closed_loop", mode_matching="auto",
+                              quadrature_nulling="on")
+    cuts = []
+    orig = ControlLoops._cut
+
+    def counted(self, e, m, steps):
+        got = orig(self, e, m, steps)
+        cuts.append(got)
+        return got
+    monkeypatch.setattr(ControlLoops, "_cut", counted)
+
+    def run():
+        e = GyroEmulator(cfg, seed=7)
+        return [e.run(np.full((n, 3), 0.5)) for n in (1200, 1600, 800)], e
+    a, ea = run()
+    assert any(cuts)  # cut without running again
+    cuts.clear()
+    monkeypatch.setattr(cl.ClosedLoopIntegrator, "cut_last_batch", lambda self, e, n: False)
+    b, eb = run()
+    assert cuts and not any(cuts)
+    assert ea._loops.rebuilds == eb._loops.rebuilds > 10
+    assert np.std(a[0].rate_i_rad_s) > 0.05  # the noise is there
+    for oa, ob in zip(a, b, strict=True):
+        for f in ("rate_i_rad_s", "quadrature_rad_s"):
+            assert np.max(np.abs(getattr(oa, f) - getattr(ob, f))) < 1e-12 * FS, f
+        np.testing.assert_allclose(oa.drive_amplitude_m, ob.drive_amplitude_m, rtol=1e-12)
