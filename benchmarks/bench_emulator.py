@@ -329,7 +329,10 @@ LOOP_ROWS = (("open loop, mismatched (0.01 deg skew)", {}),
 
 def loop_rows(args) -> dict:
     """Mode matching and quadrature nulling against the open-loop device: 3 axes, held 0.5 rad/s, default
-    noise, 0.01 deg skew, one batch of ``--seconds`` after a ``--settle-s`` start-up (the loops locked), same run."""
+    noise, 0.01 deg skew, ``--repeat`` consecutive batches of ``--seconds`` after a ``--settle-s`` start-up (the loops
+    locked), the rows interleaved in this run: the best batch (one without a move of the loops' commands: the
+    architecture's own cost) and the mean over all of them (what a long run costs: the moves' rebuilt operating
+    points, their new series and the speculative batches they cut; the moves counted, the pilot's toggles not)."""
     import math
 
     from gyro_sim.physics.params import DeviceParams
@@ -342,24 +345,32 @@ def loop_rows(args) -> dict:
         emu = GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz, device=dev, **kw), seed=1)
         emu.run(np.full((int(args.settle_s * args.rate_hz), 3), 0.5))
         emus[label] = emu
-    best, nb = {}, {}
-    for _ in range(args.repeat):  # interleaved: every row sees the same machine load; each batch runs on
+    best, total, moves = {}, {}, {}
+    for label, emu in emus.items():
+        moves[label] = -(emu._loops.moves if emu._loops is not None else 0)
+    for _ in range(args.repeat):  # interleaved: every row sees the same machine load
         for label, emu in emus.items():
-            r0 = emu._loops.rebuilds if emu._loops is not None else 0
             t0 = time.perf_counter()
             emu.run(w)
-            best[label] = min(best.get(label, float("inf")), time.perf_counter() - t0)
-            nb[label] = (emu._loops.rebuilds if emu._loops is not None else 0) - r0
-    times = {label: (best[label], nb[label]) for label in emus}
-    base, pll = times[LOOP_ROWS[0][0]][0], times[LOOP_ROWS[2][0]][0]
-    print(f"\nrun-time loops (issue 18): 3 axes, held 0.5 rad/s, default noise, {args.seconds:g} s batches after "
-          f"{args.settle_s:g} s, best of {args.repeat} interleaved (rebuilds: the last batch's)")
-    print(f"{'architecture':40s} {'wall (s)':>9s} {'x real time':>12s} {'rebuilds':>9s} {'/ open loop':>12s} "
-          f"{'/ PLL drive':>12s}")
-    for label, (t, nb) in times.items():
-        verdict = "PASS" if t / base <= ARCH_RATIO_LIMIT else "FAIL"
-        print(f"{label:40s} {t:9.3f} {args.seconds / t:12.0f} {nb:9d} {t / base:8.2f} {verdict} {t / pll:12.2f}")
-    return times
+            t = time.perf_counter() - t0
+            best[label] = min(best.get(label, float("inf")), t)
+            total[label] = total.get(label, 0.0) + t
+    for label, emu in emus.items():
+        moves[label] += emu._loops.moves if emu._loops is not None else 0
+    base, pll = best[LOOP_ROWS[0][0]], best[LOOP_ROWS[2][0]]
+    mean_base = total[LOOP_ROWS[0][0]] / args.repeat
+    print(f"\nrun-time loops (issue 18): 3 axes, held 0.5 rad/s, default noise, {args.repeat} consecutive "
+          f"{args.seconds:g} s batches after {args.settle_s:g} s, the rows interleaved: the best batch, and the mean "
+          f"over all with the loops' moves in them")
+    print(f"{'architecture':40s} {'best (s)':>9s} {'/ open loop':>12s} {'/ PLL drive':>12s} {'mean (s)':>9s} "
+          f"{'/ open loop':>12s} {'moves':>6s}")
+    for label, t in best.items():
+        m = total[label] / args.repeat
+        v1 = "PASS" if t / base <= ARCH_RATIO_LIMIT else "FAIL"
+        v2 = "PASS" if m / mean_base <= ARCH_RATIO_LIMIT else "FAIL"
+        print(f"{label:40s} {t:9.4f} {t / base:7.2f} {v1} {t / pll:12.2f} {m:9.4f} {m / mean_base:7.2f} {v2} "
+              f"{moves[label]:6d}")
+    return {label: (best[label], total[label] / args.repeat, moves[label]) for label in best}
 
 
 def loop_call_rows(args) -> dict:

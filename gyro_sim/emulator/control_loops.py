@@ -23,11 +23,14 @@ second half (the first carries the switching transient through the sense mode an
 
 Speculative batches (cost only; the outputs are those of the windows). Without the pilot, whole
 windows run as one batch of the integrator (:attr:`ControlLoops.SPEC_WINDOWS_MIN` to
-:attr:`ControlLoops.SPEC_WINDOWS`: doubled after a batch that ran whole, halved after one cut) and the loops are
-updated after it window by window from its outputs; at the first window whose update rebuilds, the
-integrator's state, noise stream and step count of the batch start are restored and the periods up
-to that window run again -- the same inputs and draws, so the same outputs as window by window --
-before the rebuild. With the pilot and the closed-loop drive's two-pass stepping, whole pairs run
+:attr:`ControlLoops.SPEC_WINDOWS`, ``sqrt(2 c G)`` for a running mean ``G`` of the windows between the commands'
+moves: :meth:`ControlLoops._spec_done`) and the loops are updated after it window by window from its outputs; at
+the first window whose update rebuilds, the batch is cut there: the closed-loop drive's integrator takes its state
+at the cut from the batch's own record (:meth:`ClosedLoopIntegrator.cut_last_batch
+<gyro_sim.emulator.closed_loop.ClosedLoopIntegrator.cut_last_batch>`); the others have their state, noise stream
+and step count of the batch start restored and run the periods up to that window again -- the same inputs and
+draws, so the same outputs as window by window -- before the rebuild. With the pilot and the closed-loop drive's
+two-pass stepping, whole pairs run
 on the two pilot points' series (recorded as they were installed at the current commands), switched
 window by window inside one batch (:func:`~gyro_sim.emulator.closed_loop_fast.run_two_pass`'s
 schedule; the two points differ in their cross-stiffness only: no static offset, force per volt or
@@ -149,21 +152,34 @@ class ControlLoops:
         """The pilot's sign in the current window: + in even windows, - in odd ones."""
         return 1.0 if (self.count // self.n) % 2 == 0 else -1.0
 
-    #: update windows per speculative batch, at most and at first (module docstring): the length adapts. 256 windows
-    #: (4096 periods of 16 at 400 Hz, a whole 10 s batch in one): each batch has a fixed cost (its points, terms,
-    #: LPF set-up, ~0.7 ms with the pilot), and a settled 10 s batch took 28.1 / 26.8 / 25.1 ms at 64 / 128 / 256
+    #: update windows per speculative batch, at most and at first (module docstring: the length follows the windows
+    #: between the commands' moves)
     SPEC_WINDOWS = 256
     SPEC_WINDOWS_MIN = 8
+    #: a speculative batch's fixed cost in update windows' worth: its points, terms and LPF set-up, ~1 ms against
+    #: ~0.1 ms a window of 3 axes with the pilot (a settled 10 s batch as 4 batches or 1: 28.1 / 25.1 ms)
+    SPEC_COST_WINDOWS = 10.0
+    #: the weight of the latest gap between moves in their running mean
+    SPEC_GAP_WEIGHT = 0.25
 
     #: the next speculative batch's windows (:meth:`_spec_done`)
     _spec_len = SPEC_WINDOWS_MIN
+    #: the running mean of the windows between the commands' moves, and the windows since the last
+    _gap = float(SPEC_WINDOWS)
+    _since = 0
+    #: updates whose commands moved (a rebuild of the operating point; the pilot's toggles not counted)
+    moves = 0
 
-    def _spec_done(self, cut: bool) -> None:
-        """After a speculative batch: the next one's windows doubled if it ran whole, halved if a rebuild cut it
-        (between :attr:`SPEC_WINDOWS_MIN` and :attr:`SPEC_WINDOWS`), so that the work a cut throws away stays
-        near the work it saves when the commands move often."""
-        n = self._spec_len
-        self._spec_len = max(self.SPEC_WINDOWS_MIN, n // 2) if cut else min(self.SPEC_WINDOWS, 2 * n)
+    def _spec_done(self) -> None:
+        """The next speculative batch's windows, ``L = sqrt(2 c G)`` (Young's interval for checkpoints, J. W. Young,
+        CACM 17:530, 1974): a batch of ``L`` windows does ``min(X, L)`` windows of work before the first move after
+        ``X`` windows (mean ``G``: the running mean of the gaps, at least the windows since the last move) at the
+        cost of ``c + L`` (``c``: :attr:`SPEC_COST_WINDOWS`); for ``c << L << G``, ``E[min(X, L)] ~ L - L^2 / 2G``
+        and the work per cost is largest at ``L = sqrt(2 c G)``. Between :attr:`SPEC_WINDOWS_MIN` and
+        :attr:`SPEC_WINDOWS`, even (pilot pairs)."""
+        g = max(self._gap, float(self._since))
+        length = int(np.sqrt(2.0 * self.SPEC_COST_WINDOWS * g))
+        self._spec_len = min(self.SPEC_WINDOWS, max(self.SPEC_WINDOWS_MIN, length + length % 2))
 
     def _whole_window_end(self, i_mean, q_mean) -> bool:
         """A whole window of a speculative batch, its channel means given (:meth:`_whole_windows`): the window's end
@@ -314,14 +330,14 @@ class ControlLoops:
             if not self._whole_window_end(mi[j], mq[j]):
                 continue
             e = (j + 1) * self.n
-            self._spec_done(cut=e < m)
+            self._spec_done()
             if e < m and not self._cut(e, m, steps):  # the model changes after window j: its periods again from
                 restore()  # the batch start, then the rebuild
                 part = emu._run_physics(w[k:k + e], None if extra is None else extra[k:k + e])
             self._rebuild()
             parts.append(tuple(p[:e] for p in part))
             return e
-        self._spec_done(cut=False)
+        self._spec_done()
         parts.append(part)
         return m
 
@@ -358,7 +374,7 @@ class ControlLoops:
                 continue
             self._toggled(j if moved else wins)  # the pilot's toggles inside the batch
             e = (j + 1) * n
-            self._spec_done(cut=moved and e < wins * n)
+            self._spec_done()
             if moved:
                 if e < wins * n and not self._cut(e, wins * n, steps):  # the commands move after window j: its
                     restore()  # periods again, then the rebuild
@@ -393,6 +409,7 @@ class ControlLoops:
         per axis as Python floats: the same IEEE arithmetic as numpy's on arrays of three, without an array
         operation's overhead for each (a settled 10 s batch makes 250 of these calls)."""
         i_mean, q_mean = i_mean.tolist(), q_mean.tolist()
+        self._since += 1  # the windows between moves (_spec_done)
         di = dq = i_avg = None
         if self.pilot:
             if (self.count // self.n) % 2 == 1:  # the + window ended
@@ -428,6 +445,10 @@ class ControlLoops:
                 if qn.locked and lock_qn[i] is None:
                     lock_qn[i] = t
         self._moved = moved
+        if rebuild:
+            self.moves += 1
+            self._gap += self.SPEC_GAP_WEIGHT * (self._since - self._gap)
+            self._since = 0
         return rebuild
 
     def _pilot_referenced(self, di, dq, i_avg, q_avg) -> tuple:
