@@ -58,6 +58,13 @@ BOUND_MIN_RAD_S = math.pi
 #: periods per block of the state pass and per product of the readout pass (bounds their temporaries; 1024
 #: was no faster)
 READOUT_BLOCK = 256
+#: periods per product of the readout pass in a batch whose rate every axis holds (its terms ``n2`` only, not
+#: ``n1 n2``: ~2 MB of products for 3 axes; 256 / 512 / 1024 took the PLL's settled 10 s batch 17.6 / 16.7 /
+#: 16.2 ms, the matched device's 23.5 / 22.7 / 22.8 ms)
+HELD_READOUT_BLOCK = 1024
+#: periods per block of the state pass in a batch whose rate every axis holds (:func:`_state_pass`; bounds its
+#: known inputs' products, ~3 MB for 3 axes)
+HELD_STATE_BLOCK = 4096
 
 
 class SpeculationAbort(Exception):
@@ -131,11 +138,13 @@ def _points(schedule, n: int, kept=None):
     """The distinct operating points of a schedule ``[(start, series per axis)]`` (the pilot alternates two) and
     the point of every period ``(n,)``. ``kept``: a run's dict of its last :data:`POINTS_KEPT` points (by their
     series), reused."""
-    pts, index = [], {}
+    pts, index, keys = [], {}, {}
     pt = np.empty(n, dtype=np.intp)
     for j, (start, series) in enumerate(schedule):
         stop = schedule[j + 1][0] if j + 1 < len(schedule) else n
-        key = tuple(id(x) for x in series)
+        key = keys.get(id(series))  # the pilot's schedule repeats its two lists of series
+        if key is None:
+            key = keys[id(series)] = tuple(id(x) for x in series)
         if key not in index:
             index[key] = len(pts)
             p = None if kept is None else kept.pop(key, None)
@@ -298,7 +307,12 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols
     from gyro_sim.emulator.drive_kernel import check_batch, drive_loops, state_block  # numba: with a closed loop
 
     n, a = omega.shape
-    pre_buf = np.empty((a, min(n, READOUT_BLOCK), n1 * n2 * 4))
+    #: a batch at a held rate takes its state rows' terms in blocks of HELD_STATE_BLOCK periods: the same
+    #: coefficients throughout, the known inputs' products one GEMM per point and axis (the pilot's two points
+    #: interleaved: 96 GEMMs of 128 rows per 10 s became 6)
+    held_all = n > 1 and bool(np.all(omega == omega[0]))
+    blk = HELD_STATE_BLOCK if held_all else READOUT_BLOCK
+    pre_buf = np.empty((a, min(n, blk), n1 * n2 * 4))
     s_end = np.empty((n, a, 4))
     th_end = np.empty((n, a))
     w_used = np.empty((n, a))
@@ -320,8 +334,8 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols
     loop_args = (T, w_start, k_pll, target, agc)
     k = 0
     while k < n:  # a block of READOUT_BLOCK periods
-        b0, nxt = k, min(k + READOUT_BLOCK, n)
-        held = nxt - k > 1 and bool(np.all(omega[k:nxt] == omega[k]))  # one period: its powers as they are
+        b0, nxt = k, min(k + blk, n)
+        held = held_all or (nxt - k > 1 and bool(np.all(omega[k:nxt] == omega[k])))  # one period: its own powers
         c6, pre = _block_terms(pts, pt[k:nxt], pre_buf, U[k:nxt], omega[k], held, n1, n2)
         while k < nxt:
             k = state_block(k, nxt, b0, held, n1, n2, omega, prev, kick, euler, xs, c6, pre, *bounds, fast_ok, pt,
@@ -438,6 +452,7 @@ def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, 
     bound), to 1e-16 for the deterministic columns and to :data:`NOISE_SERIES_TOL` for the noise."""
     rr = R.shape[2]
     noisy = U.shape[2] > nd
+    blk = HELD_READOUT_BLOCK if len(omega) > 1 and np.all(omega == omega[0]) else READOUT_BLOCK
     for j, p in enumerate(pts):
         fast = np.nonzero(~slow & (pt == j))[0]
         if not len(fast):
@@ -451,8 +466,8 @@ def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, 
             each.append((t1d, t2d, t1n, t2n))
         big = np.max(np.array(each), axis=0)
         terms = (min(int(big[0]), n1), min(int(big[1]), n2), min(int(big[2]), n1), min(int(big[3]), n2))
-        for b0 in range(0, len(fast), READOUT_BLOCK):
-            idx = fast[b0:b0 + READOUT_BLOCK]
+        for b0 in range(0, len(fast), blk):
+            idx = fast[b0:b0 + blk]
             sel = slice(int(idx[0]), int(idx[-1]) + 1) if idx[-1] - idx[0] == len(idx) - 1 else idx
             _readout_block(U, Z, th0, R, p, sel, len(idx), terms, omega, n1, n2, nd, rr, noisy)
 
