@@ -595,6 +595,14 @@ class GyroEmulator(CarrierPath):
                 w_used / (2 * np.pi),
                 locked,
             )
+        if n == 1:  # one period (a real device's tick): the batch's arithmetic without its arrays and loop
+            bb, s_end, th_end = self._out_int.run(w, extra)
+            self._steps += 1
+            env = (s_end[0, :, DRIVE] - 1j * s_end[0, :, 2 + DRIVE] / self._w) * np.exp(-1j * th_end[0])
+            amp = np.abs(env)
+            locked = np.abs(amp / self.drive_amplitude_m - 1) < self.config.lock_amplitude_tol_fraction
+            return ((self.scale_factor * bb[0].real)[None], (-self.scale_factor * bb[0].imag)[None], amp[None],
+                    np.angle(env)[None], (self._w / (2 * np.pi))[None], locked[None])
         rate_i = np.empty((n, a))
         quad = np.empty((n, a))
         amp = np.empty((n, a))

@@ -358,6 +358,10 @@ class RealDevice:
         """The per-period inputs ``(m, a, n_x)``: the constant forces (the inertial load of the acceleration
         change, the static point's thermal drift), then the tone's phasor."""
         m, a = len(temps), self.emu.n_axes
+        if m == 1 and tone is None and temps[0] == self.t_built:  # a tick at the built point: no drift force
+            held = self._extras_held
+            if held is not None and held[0] is planes and held[1] is self.a_built and held[2] is self.emu.models:
+                return held[3].copy()
         x = np.zeros((m, a, self.n_x))
         x[:, :, 0:2] = -self._inertial()[None] * (planes - self.a_built[None])
         dT = temps - self.t_built
@@ -366,7 +370,13 @@ class RealDevice:
         if tone is not None:
             x[:, :, 2] = tone.real[:, None]
             x[:, :, 3] = tone.imag[:, None]
+        elif m == 1 and temps[0] == self.t_built:
+            self._extras_held = (planes, self.a_built, self.emu.models, x.copy())
         return x
+
+    #: a tick's inputs at the built point for the held planes, the built planes and models they were made for
+    #: (:meth:`_extras`: the inertial load of the planes' offset only, ~10 us a tick otherwise)
+    _extras_held = None
 
     def _inertial(self) -> np.ndarray:
         return np.array([m.inertial_coupling_kg for m in self.emu.models])
