@@ -95,7 +95,26 @@ class SeriesCache:
         return got
 
 
-class HeldRateSeries:
+class _OneRate:
+    """A series at one held rate ``held_om`` in the NCO offset ``d = w - w0``: ``coef (1, n_w, rows, cols)``, term
+    sizes ``_size (n_w,)`` at ``|d| = max_dw_rad_s``; beyond (another rate, ``|d| > max_dw_rad_s``) ``_beyond``."""
+
+    def terms(self, om_abs: float, dw_abs: float, tol: float = 1e-16):
+        """``(1, n_w)`` terms for ``|d| <= dw_abs`` (the rule of ``RateFrequencySeries.terms``; ``om_abs``: the held
+        rate's)."""
+        q = max(dw_abs, 1e-300) / self.max_dw_rad_s
+        big = np.nonzero(self._size * q ** np.arange(len(self._size)) > tol)[0]
+        return 1, int(min(len(self._size) // 2 + 2, big.max() + 2)) if len(big) else 1
+
+    def at(self, om: float, w: float, cols: slice = slice(None)) -> np.ndarray:
+        d = w - self.w0
+        if om != self.held_om or abs(d) > self.max_dw_rad_s:
+            return self._beyond(om, w, cols)
+        n2 = self.terms(0.0, abs(d))[1]
+        return np.tensordot(d ** np.arange(n2), self.coef[0, :n2, :, cols], axes=1)
+
+
+class HeldRateSeries(_OneRate):
     r"""The period map at one held rate ``Omega_h`` as a Taylor series in the NCO offset ``d = w - w0`` only:
     ``M(Omega_h, w0 + d) = sum_m C_m d^m``, the coefficients from ``n_w`` exact maps on the circle
     ``|d| = rho_w`` (Cauchy's integral as an FFT, as :class:`~gyro_sim.emulator.period_map.RateFrequencySeries`
@@ -133,21 +152,11 @@ class HeldRateSeries:
         self._size = size / size.max() * 0.5 ** np.arange(n_w)
         self.max_dw_rad_s = 0.5 * self.rho_w
 
-    def terms(self, om_abs: float, dw_abs: float, tol: float = 1e-16):
-        """``(1, n_w)`` terms for ``|d| <= dw_abs`` (the rule of ``RateFrequencySeries.terms``)."""
-        q = max(dw_abs, 1e-300) / self.max_dw_rad_s
-        big = np.nonzero(self._size * q ** np.arange(len(self._size)) > tol)[0]
-        return 1, int(min(len(self._size) // 2 + 2, big.max() + 2)) if len(big) else 1
-
-    def at(self, om: float, w: float, cols: slice = slice(None)) -> np.ndarray:
-        d = w - self.w0
-        if om != self.held_om or abs(d) > self.max_dw_rad_s:
-            return self.fn2(np.array([om]), w)[0][:, cols]
-        n2 = self.terms(0.0, abs(d))[1]
-        return np.tensordot(d ** np.arange(n2), self.coef[0, :n2, :, cols], axes=1)
+    def _beyond(self, om: float, w: float, cols) -> np.ndarray:
+        return self.fn2(np.array([om]), w)[0][:, cols]
 
 
-class HeldRateView:
+class HeldRateView(_OneRate):
     r"""A bivariate series seen at one held rate ``Omega_h``: ``C_m = sum_n Omega_h^n C_nm``, so that
     ``M(Omega_h, w0 + d) = sum_m C_m d^m`` with the bivariate series' own coefficients (no new maps), in the layout
     of :class:`HeldRateSeries` (``coef (1, n_w, rows, cols)``, ``held_om``).
@@ -177,19 +186,8 @@ class HeldRateView:
         self._size = (base._size * (q1 ** np.arange(n1))[:, None]).max(axis=0)
         self.max_rate_rad_s, self.max_dw_rad_s = base.max_rate_rad_s, base.max_dw_rad_s
 
-    def terms(self, om_abs: float, dw_abs: float, tol: float = 1e-16):
-        """``(1, n_w)`` for ``|d| <= dw_abs`` (``om_abs``: the held rate's, in ``_size``), the rule of
-        :meth:`HeldRateSeries.terms`."""
-        q = max(dw_abs, 1e-300) / self.max_dw_rad_s
-        big = np.nonzero(self._size * q ** np.arange(len(self._size)) > tol)[0]
-        return 1, int(min(len(self._size) // 2 + 2, big.max() + 2)) if len(big) else 1
-
-    def at(self, om: float, w: float, cols: slice = slice(None)) -> np.ndarray:
-        d = w - self.w0
-        if om != self.held_om or abs(d) > self.max_dw_rad_s:
-            return self.base.at(om, w, cols)
-        n2 = self.terms(0.0, abs(d))[1]
-        return np.tensordot(d ** np.arange(n2), self.coef[0, :n2, :, cols], axes=1)
+    def _beyond(self, om: float, w: float, cols) -> np.ndarray:
+        return self.base.at(om, w, cols)
 
 
 #: periods a bivariate series must have run at one held rate before a batch there takes its
