@@ -346,19 +346,21 @@ def test_held_views_are_bought_after_their_periods(monkeypatch):
         assert np.max(np.abs(getattr(oa, f) - getattr(ob, f))) < 1e-12 * FS, f
 
 
-def test_a_cut_speculative_batch_equals_running_its_periods_again(monkeypatch):
+@pytest.mark.parametrize("loops", [dict(mode_matching="auto", quadrature_nulling="on"), dict(quadrature_nulling="on")],
+                         ids=["pilot", "nulling"])
+def test_a_cut_speculative_batch_equals_running_its_periods_again(monkeypatch, loops):
     """The loops' speculative batches cut at a rebuild (``ControlLoops._cut``: the integrator's state at the cut
     from the batch's own record) against running the periods up to the cut again (the path before it, and the one
     for integrators without a record): the matched and nulled device, default noise, through its acquisition's
-    rebuilds. Every output within 1e-12 of full scale (the two differ in their numbers of series terms only: the
-    sums' rounding; measured ~1e-15), the same rebuilds, and the noise streams where they were (the later
+    rebuilds, and the PLL drive with nulling alone (whole windows, no pilot). Every output within 1e-12 of full
+    scale (the two differ in their numbers of series terms only: the sums' rounding; measured ~1e-15), the same
+    rebuilds, and the noise streams where they were (the later
     batches agree too: a cut that left the stream behind, or the LPF state, the FIR tail, the drive force or the
     PLL integrator of another period, fails here by far more)."""
     import gyro_sim.emulator.closed_loop as cl
     from gyro_sim.emulator.control_loops import ControlLoops
 
-    cfg = EmulatorConfig.make(n_axes=3, device=SKEW, drive_mode="closed_loop", mode_matching="auto",
-                              quadrature_nulling="on")
+    cfg = EmulatorConfig.make(n_axes=3, device=SKEW, drive_mode="closed_loop", **loops)
     cuts = []
     orig = ControlLoops._cut
 
@@ -377,7 +379,7 @@ def test_a_cut_speculative_batch_equals_running_its_periods_again(monkeypatch):
     monkeypatch.setattr(cl.ClosedLoopIntegrator, "cut_last_batch", lambda self, e, n: False)
     b, eb = run()
     assert cuts and not any(cuts)
-    assert ea._loops.rebuilds == eb._loops.rebuilds > 10
+    assert ea._loops.rebuilds == eb._loops.rebuilds > 3
     assert np.std(a[0].rate_i_rad_s) > 0.05  # the noise is there
     for oa, ob in zip(a, b, strict=True):
         for f in ("rate_i_rad_s", "quadrature_rad_s"):
