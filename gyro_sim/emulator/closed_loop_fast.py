@@ -266,8 +266,9 @@ def run_two_pass(integ, omega: np.ndarray, extra=None, schedule=None):
     th0 = np.empty((n, a))
     R = np.empty((n, a, pts[0].series[0].coef.shape[2] - 4), dtype=complex)
     slow = np.zeros(n, dtype=bool)
-    out = _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, schedule is not None, r)
-    _readout_pass(U, Z, th0, R, slow, pts, pt, n1, n2, omega, out[2], integ.n_det)
+    held = n > 1 and bool(np.all(omega == omega[0]))  # every axis holds its rate through the batch
+    out = _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, schedule is not None, r, held)
+    _readout_pass(U, Z, th0, R, slow, pts, pt, n1, n2, omega, out[2], integ.n_det, held)
     nn = integ.n_iir
     v = R[:, :, :nn + 1].copy()
     v[0] += integ.tail
@@ -299,7 +300,7 @@ class BatchRecord:
         self.omega, self.rng_state, self.draw = omega, rng_state, draw
 
 
-def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, abort, r=None):
+def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols, abort, r=None, held_all=False):
     """Pass 1 (module docstring): the state and the drive loops, period by period, in the compiled kernel
     (:mod:`gyro_sim.emulator.drive_kernel`) block by block, each period on its point ``pt``; the inputs known
     up front (constant forces, tone, noise) through the state rows per block of periods and point as one GEMM;
@@ -307,10 +308,9 @@ def _state_pass(integ, omega, U, Z, th0, R, slow, pts, pt, fast_ok, n1, n2, cols
     from gyro_sim.emulator.drive_kernel import check_batch, drive_loops, state_block  # numba: with a closed loop
 
     n, a = omega.shape
-    #: a batch at a held rate takes its state rows' terms in blocks of HELD_STATE_BLOCK periods: the same
-    #: coefficients throughout, the known inputs' products one GEMM per point and axis (the pilot's two points
-    #: interleaved: 96 GEMMs of 128 rows per 10 s became 6)
-    held_all = n > 1 and bool(np.all(omega == omega[0]))
+    # a batch at a held rate takes its state rows' terms in blocks of HELD_STATE_BLOCK periods: the same
+    # coefficients throughout, the known inputs' products one GEMM per point and axis (the pilot's two points
+    # interleaved: 96 GEMMs of 128 rows per 10 s became 6)
     blk = HELD_STATE_BLOCK if held_all else READOUT_BLOCK
     pre_buf = np.empty((a, min(n, blk), n1 * n2 * 4))
     s_end = np.empty((n, a, 4))
@@ -443,7 +443,7 @@ def _readout_matrices(pt, i: int, om, terms, nd: int, n1: int, n2: int, rr: int)
     return _held(pt.series[i], ("readout", terms) + pt.key, None if om is None else float(om), build)
 
 
-def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, nd: int):
+def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, nd: int, held_all: bool = False):
     """Pass 2 (module docstring): the readout rows of the series periods, point by point (all of a point's
     periods together, wherever the pilot put them) in blocks: for the axes that share a series, a rate and
     terms at once, ``P = u @ C`` (the deterministic and the noise columns apart, :func:`_readout_matrices`; a
@@ -452,7 +452,7 @@ def _readout_pass(U, Z, th0, R, slow, pts, pt, n1: int, n2: int, omega, w_used, 
     bound), to 1e-16 for the deterministic columns and to :data:`NOISE_SERIES_TOL` for the noise."""
     rr = R.shape[2]
     noisy = U.shape[2] > nd
-    blk = HELD_READOUT_BLOCK if len(omega) > 1 and np.all(omega == omega[0]) else READOUT_BLOCK
+    blk = HELD_READOUT_BLOCK if held_all else READOUT_BLOCK
     for j, p in enumerate(pts):
         fast = np.nonzero(~slow & (pt == j))[0]
         if not len(fast):

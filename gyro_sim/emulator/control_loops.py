@@ -30,11 +30,10 @@ at the cut from the batch's own record (:meth:`ClosedLoopIntegrator.cut_last_bat
 <gyro_sim.emulator.closed_loop.ClosedLoopIntegrator.cut_last_batch>`); the others have their state, noise stream
 and step count of the batch start restored and run the periods up to that window again -- the same inputs and
 draws, so the same outputs as window by window -- before the rebuild. With the pilot and the closed-loop drive's
-two-pass stepping, whole pairs run
-on the two pilot points' series (recorded as they were installed at the current commands), switched
-window by window inside one batch (:func:`~gyro_sim.emulator.closed_loop_fast.run_two_pass`'s
-schedule; the two points differ in their cross-stiffness only: no static offset, force per volt or
-noise moves between them), cut at the first window whose commands move. Noise-free, a pilot run
+two-pass stepping, whole pairs run on the two pilot points' series (recorded as they were installed at the current
+commands), switched window by window inside one batch (:func:`~gyro_sim.emulator.closed_loop_fast.run_two_pass`'s
+schedule; the two points differ in their cross-stiffness only: no static offset, force per volt or noise moves
+between them), cut at the first window whose commands move. Noise-free, a pilot run
 equals the window-by-window one to 2e-17 rad/s and the carrier path to 1e-9 of full scale (tested).
 
 Both loops together: the quadrature electrodes in common mode (:func:`electrodes_for`; the constant softening
@@ -318,9 +317,10 @@ class ControlLoops:
 
     def _speculate(self, w, extra, k: int, parts: list) -> int:
         """Whole windows from period ``k`` in one batch, the loops updated after it window by window; at the
-        first window whose update asks for a rebuild the batch is cut there: the state and noise stream of
-        its start restored, the periods up to the cut run again (the same inputs and draws: the same
-        outputs), then the rebuild. Returns the periods done."""
+        first window whose update asks for a rebuild the batch is cut there (:meth:`_cut`: the integrator's state
+        at the cut from the batch's record; without one, the state and noise stream of its start restored and the
+        periods up to the cut run again: the same inputs and draws, the same outputs), then the rebuild. Returns
+        the periods done."""
         emu = self.emu
         m = min(self._spec_len, (w.shape[0] - k) // self.n) * self.n
         restore, steps = self._snapshot(), emu._steps

@@ -584,41 +584,33 @@ class GyroEmulator(CarrierPath):
         n, a = w.shape
         if self._closed:
             bb, s_end, th_end, w_used, locked = self._out_int.run(w, extra)
-            env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / w_used) * np.exp(-1j * th_end)
             self._steps += n
             self._w, self._f0 = self._out_int.w.copy(), self._out_int.f0.copy()
-            return (
-                self.scale_factor[None, :] * bb.real,
-                -self.scale_factor[None, :] * bb.imag,
-                np.abs(env),
-                np.angle(env),
-                w_used / (2 * np.pi),
-                locked,
-            )
-        if n == 1:  # one period (a real device's tick): the batch's arithmetic without its arrays and loop
+            return self._channels(bb, s_end, th_end, w_used) + (w_used / (2 * np.pi), locked)
+        if n == 1:  # a real device's tick: one period's rows (numpy's 1-D operations, ~5 us less than on (1, a))
             bb, s_end, th_end = self._out_int.run(w, extra)
-            self._steps += 1
-            env = (s_end[0, :, DRIVE] - 1j * s_end[0, :, 2 + DRIVE] / self._w) * np.exp(-1j * th_end[0])
-            amp = np.abs(env)
-            locked = np.abs(amp / self.drive_amplitude_m - 1) < self.config.lock_amplitude_tol_fraction
-            return ((self.scale_factor * bb[0].real)[None], (-self.scale_factor * bb[0].imag)[None], amp[None],
-                    np.angle(env)[None], (self._w / (2 * np.pi))[None], locked[None])
-        rate_i = np.empty((n, a))
-        quad = np.empty((n, a))
-        amp = np.empty((n, a))
-        phase = np.empty((n, a))
-        for s0 in range(0, n, self.OUTPUT_BATCH_STEPS):
-            s1 = min(n, s0 + self.OUTPUT_BATCH_STEPS)
-            bb, s_end, th_end = self._out_int.run(w[s0:s1], None if extra is None else extra[s0:s1])
-            rate_i[s0:s1] = self.scale_factor[None, :] * bb.real
-            quad[s0:s1] = -self.scale_factor[None, :] * bb.imag
-            env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / self._w[None, :]) * np.exp(-1j * th_end)
-            amp[s0:s1] = np.abs(env)
-            phase[s0:s1] = np.angle(env)
+            rate_i, quad, amp, phase = (x[None] for x in self._channels(bb[0], s_end[0], th_end[0], self._w))
+        elif n <= self.OUTPUT_BATCH_STEPS:  # one call of the integrator
+            rate_i, quad, amp, phase = self._channels(*self._out_int.run(w, extra), self._w)
+        else:
+            rate_i, quad, amp, phase = (np.empty((n, a)) for _ in range(4))
+            for s0 in range(0, n, self.OUTPUT_BATCH_STEPS):
+                s1 = min(n, s0 + self.OUTPUT_BATCH_STEPS)
+                rate_i[s0:s1], quad[s0:s1], amp[s0:s1], phase[s0:s1] = self._channels(
+                    *self._out_int.run(w[s0:s1], None if extra is None else extra[s0:s1]), self._w)
         self._steps += n
-        freq = np.broadcast_to(self._w / (2 * np.pi), (n, a)).copy()
-        locked = np.abs(amp / self.drive_amplitude_m[None, :] - 1) < self.config.lock_amplitude_tol_fraction
+        freq = np.empty((n, a))
+        freq[:] = self._w / (2 * np.pi)  # (np.broadcast_to and a copy took ~10 us of a ~150 us tick)
+        locked = np.abs(amp / self.drive_amplitude_m - 1) < self.config.lock_amplitude_tol_fraction
         return rate_i, quad, amp, phase, freq, locked
+
+    def _channels(self, bb, s_end, th_end, w_nco):
+        """The in-phase and quadrature rate channels (rad/s) of the integrator's LPF outputs ``bb (n, a)`` and the
+        drive pickoff's envelope amplitude (m) and phase (rad) from the period-end states ``s_end (n, a, 4)`` and
+        carrier phases ``th_end (n, a)`` at the NCO frequencies ``w_nco`` (rad/s; ``(n, a)`` or ``(a,)``); one period's
+        rows ``(a,)``, ``(a, 4)``, ``(a,)`` give ``(a,)``."""
+        env = (s_end[..., DRIVE] - 1j * s_end[..., 2 + DRIVE] / w_nco) * np.exp(-1j * th_end)
+        return self.scale_factor * bb.real, -self.scale_factor * bb.imag, np.abs(env), np.angle(env)
 
     # --------------------------------------------------------------- figures
     def rate_noise_density(self) -> dict:

@@ -601,7 +601,6 @@ class OutputRateIntegrator(OnePeriodSteps, PeriodState):
         bb.real, bb.imag = y[:a].T, y[a:].T
         return bb
 
-
     def _lpf_advance(self, x, v):
         """The LPF state ``x (a, n_iir)`` after the periods of ``v (a, n_iir + 1, n)``: ``x_n = x_0 A^n +
         sum_j v_j A^(n-1-j)``, one product per block of :attr:`LPF_BLOCK` periods (:meth:`_lpf_powers`)."""
