@@ -99,6 +99,24 @@ Rebuild quantum: ``mode_match_tol_hz`` (noise-free and while acquiring), while t
 :data:`QUANTUM_SIGMAS` = 4 standard deviations of the bias command's own noise if larger
 (:attr:`ModeMatchingLoop.quantum_v`; as :mod:`gyro_sim.emulator.quadrature_nulling`).
 
+Read at the command: between rebuilds the device is the built bias ``V_b``'s while the integrator holds its
+command ``V``. A detector read at ``V_b`` alone gives the integrator no feedback of its own moves inside the
+quantum: ``V`` integrates the estimate's noise as a random walk (``g sigma_e sqrt(j) / |de/dV|`` after ``j``
+pairs) and crosses a quantum of ``k`` stationary spreads ``s = sigma_e sqrt(g / (2 - g)) / |de/dV|`` after
+``~k^2 / (g (2 - g))`` pairs: a rebuild every ~2000 pairs at ``k = 4``, each a new operating point with its maps,
+for moves the loop cannot tell from its noise. While the noise quantum is in force the update therefore takes
+the detector at the command, to first order in ``V - V_b`` (``|V - V_b| <= q``; the design slope):
+
+.. math::  e_k' = e_k + \frac{de}{dV} (V_j - V_b), \qquad
+           V_{j+1} - V^* = (1 - g)(V_j - V^*) - g\, n_j / (de/dV),
+
+the continuous-bias loop: stationary, of spread ``s`` (tested: 1.01 s, against 1.6 s and 24 rebuilds in 20 000
+pairs read at ``V_b``). A rebuild then needs a ``4 s`` excursion of a stationary loop, ~1e3 correlation times
+``1 / g``, and the built bias follows the command's slow moves (a temperature ramp) but not its noise; the
+device stays within a quantum of the command, as before. The split, the lock and their averages are read at
+``V_b`` (the device's own), the quantum's running variance at the command. Noise-free and while acquiring the
+quantum is the tolerance and the read is ``V_b``'s: those runs are unchanged bit for bit.
+
 Built levels (:func:`built_level`): while that noise quantum is in force, the bias is built on the levels
 ``V_design + g Z`` with ``g`` the largest power-of-two multiple of the tolerance's ``delta V`` at most half
 the quantum (so ``g`` in ``(q / 4, q / 2]``), not at the command itself: a DAC's output levels. A loop
@@ -131,8 +149,9 @@ __all__ = ["retuned", "sense_error_n_m", "window_gains", "ModeMatchingLoop", "AC
 #: the bias towards the match)
 ACQ_MIN_COS2 = 0.02
 #: the tracking loops' rebuild quantum in standard deviations of their own command noise (module docstring; shared
-#: with :mod:`gyro_sim.emulator.quadrature_nulling`): 4 rather than 3 rebuilds 14 -> 8 times in 20 000 white windows
-#: (tested), and takes the matched + nulled device from 32 to 22 new operating points in 60 s (batches -40 %)
+#: with :mod:`gyro_sim.emulator.quadrature_nulling`): read at the command, a stationary loop's excursion beyond it
+#: takes ~1e3 correlation times (no rebuild in 20 000 white windows, tested); read at the built level, 4 rather than
+#: 3 rebuilt 14 -> 8 times there and took the matched + nulled device from 32 to 22 new operating points in 60 s
 QUANTUM_SIGMAS = 4.0
 #: the acquisition's largest fraction of the Newton step: ``e_{j+1} = (1 - g) e_j`` is monotone for ``g <= 1``;
 #: 0.8 leaves 20 % for the slope's change along the way (``de/dV`` of the design point) and the detector's lag
@@ -343,6 +362,8 @@ class ModeMatchingLoop:
         g = self.gain_track if self.tracking else self.gain_acq
         self._avg += self.gain_track * (self.split_est_hz - self._avg)
         self.locked = abs(self.split_est_hz) < self.lock_hz or (self.tracking and abs(self._avg) < self.lock_hz)
+        if self.quantum_v > self.tol_v:  # the noise quantum: read at the command, not the built level (docstring)
+            e_k += self.de_dv * (self.v - self.v_built)
         self.v = float(min(max(float(self.v - g * e_k / self.de_dv), 0.0), self.v_max))  # np.clip's value
         if self.tracking:  # the estimate's spread, and the quantum against the command's own noise
             self._var += self.gain_track * (e_k**2 - self._var)

@@ -39,6 +39,15 @@ rebuild is a new operating point with its maps: four sigma rebuild 8 times in 20
 against three sigma's 14 (tested), and the matched + nulled device makes 22 new points in 60 s against 32
 (the run-time loops' cost, issue 18).
 
+Read at the command (as :mod:`~gyro_sim.emulator.mode_matching`'s tuning): between rebuilds the device is the
+built correction's, ``k_built``, while the integrator holds ``k``. While the noise quantum is in force the update
+takes the window mean at the command, ``Q_j' = Q_j - (k_j - k_built) / (2 gamma_c w)`` (exact: ``Q`` is linear
+in ``k_q``), so that ``e_{j+1} = (1 - g) e_j`` holds for ``e = k_vw + k`` between rebuilds too: the command is the
+stationary loop of spread ``sigma_k`` (tested: 0.96 sigma_k, against 1.76 sigma_k and 22 rebuilds in 20 000
+windows read at ``k_built``, where it random-walks between rebuilds), and a rebuild needs a four-sigma excursion
+(~1e3 correlation times ``1 / g``). The quadrature channel, the lock and their averages are the device's, read
+at ``k_built``. Noise-free and while acquiring the read is ``k_built``'s: those runs are unchanged bit for bit.
+
 The built correction sits on a grid of :data:`BUILT_STEPS` steps per quantum ``2 gamma_c w
 quadrature_tol_rad_s`` (``k_built = delta round(k / delta)``, 1e-6 rad/s of quadrature by default; the
 loop's own state ``k`` is not rounded): a DAC's step, far below every residual the loop can tell. The
@@ -170,7 +179,10 @@ class QuadratureNullingLoop:
         self._avg += self.gain_track * (q_mean - self._avg)
         self.locked = abs(q_mean) < self.lock_tol or (self.tracking and abs(self._avg) < self.lock_tol)
         g = self.gain_track if self.tracking else (self.gain_exact if exact else self.gain)
-        k = self.k + g * self.k_per_q * q_mean
+        q_cmd = q_mean
+        if self.quantum_n_m > self.tol_n_m:  # the noise quantum: read at the command, not the built level (docstring)
+            q_cmd = q_mean - (self.k - self.k_built) / self.k_per_q
+        k = self.k + g * self.k_per_q * q_cmd
         self.saturated = abs(k) > self.k_max
         self.k = float(min(max(float(k), -self.k_max), self.k_max))  # np.clip's value
         if self.tracking:  # the window mean's spread (about its tracking average), and the quantum against it

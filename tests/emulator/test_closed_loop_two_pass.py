@@ -133,34 +133,78 @@ def test_open_loop_nulling_at_high_q_is_refused_by_name():
         GyroEmulator(cfg, seed=0, _calibrate=False)
 
 
+def _tracked(update, read, cmd, built, sigma: float, n: int, seed: int):
+    """``n`` windows of a tracking loop (``update(x)`` True at a rebuild) whose detector reads ``read()`` (the plant
+    at the built command) plus white noise of spread ``sigma``: the commands after the first quarter (the quantum's
+    running variance settled), the rebuilds and the levels built."""
+    cmds, moves, levels = [], 0, set()
+    for j, x in enumerate(sigma * np.random.default_rng(seed).standard_normal(n)):
+        if update(read() + float(x)):
+            moves += 1
+            levels.add(built())
+        if j >= n // 4:
+            cmds.append(cmd())
+    return np.array(cmds), moves, levels
+
+
 def test_nulling_quantum_follows_the_command_noise():
-    """Tracking white window means of spread sigma about zero: the rebuild quantum becomes QUANTUM_SIGMAS = 4
-    standard deviations of the integral command's own noise, 4 k_per_q sigma sqrt(g / (2 - g)) (within 10 %:
-    the running mean of Q^2 over ~1/g updates), and the command is rebuilt at few windows (12 of 20 000 measured,
-    < 16 asserted; 3807 with the fixed 1e-3 rad/s quantum) on fewer levels (6 measured: built_level's, revisited;
-    at the command itself, 8 moves were 8 new operating points)."""
+    """Tracking with white window means of spread sigma about the plant's quadrature at the built correction,
+    ``Q = -(k_vw + k_built) / k_per_q``: the rebuild quantum becomes QUANTUM_SIGMAS = 4 standard deviations of the
+    integral command's own noise, ``4 k_per_q sigma sqrt(g / (2 - g))`` (within 10 %: the running mean of Q^2 over
+    ~1/g updates). Read at the command (the built level's offset added back: the module docstring's *Read at the
+    command*), the command is the stationary loop whose spread that is: its standard deviation over 15 000 windows
+    (60 correlation times ``1 / g``: ~9 % sampling error) is the formula's within 35 % (measured 0.96); read at the
+    built level it random-walks between rebuilds (measured: 1.76x the spread, 22 rebuilds on 8 levels). It is
+    rebuilt at few windows (0 of 20 000 measured, < 3 asserted: a 4-sigma excursion of a stationary loop takes ~1e3
+    correlation times) and stays within a quantum of the true null."""
     from types import SimpleNamespace
 
     from gyro_sim.emulator.quadrature_nulling import QuadratureNullingLoop
 
     cfg = SimpleNamespace(drive_mode="closed_loop", quadrature_tol_rad_s=1e-3, quadrature_lock_rate_1_s=10.0,
                           quadrature_track_rate_1_s=0.1, quadrature_lock_tol_rad_s=0.01)
-    model = SimpleNamespace(coriolis_kg=1e-9, stiffness_coupling_n_m=0.0)
+    k_vw = 3e-6
+    model = SimpleNamespace(coriolis_kg=1e-9, stiffness_coupling_n_m=k_vw)
     el = SimpleNamespace(max_correction_n_m=1.0, voltage_v=lambda k: 0.0)
     loop = QuadratureNullingLoop(model, 2e5, el, cfg, 0.04)
-    rng = np.random.default_rng(3)
-    sigma = 0.15
     loop.update(1.0)
     loop.update(-1.0)  # a sign change: tracking from here
-    moves, levels = 0, set()
-    for q in sigma * rng.standard_normal(20000):
-        if loop.update(float(q)):
-            moves += 1
-            levels.add(loop.k_built)
+    loop.k = loop.k_built = -k_vw  # at the null, as the acquisition leaves it
+    sigma = 0.15
+    cmds, moves, levels = _tracked(loop.update, lambda: -(k_vw + loop.k_built) / loop.k_per_q, lambda: loop.k,
+                                   lambda: loop.k_built, sigma, 20000, seed=3)
     g = loop.gain_track
-    expect = 4 * loop.k_per_q * sigma * math.sqrt(g / (2 - g))
-    assert loop.tracking and loop.quantum_n_m == pytest.approx(expect, rel=0.1)
-    assert expect > 3 * loop.tol_n_m and moves < 16 and len(levels) < moves
+    spread = loop.k_per_q * sigma * math.sqrt(g / (2 - g))
+    assert loop.tracking and loop.quantum_n_m == pytest.approx(4 * spread, rel=0.1)
+    assert 4 * spread > 3 * loop.tol_n_m and moves < 3 and len(levels) <= moves
+    assert cmds.std() == pytest.approx(spread, rel=0.35)
+    assert abs(loop.k_built + k_vw) < loop.quantum_n_m
+
+
+def test_tuning_command_is_the_stationary_loop():
+    """The tuning loop tracking with the pilot's detector read at the built bias, ``e = de/dV (V_built - V*)``
+    (the linear plant about the match ``V*``) plus white noise of spread ``sigma_e``: read at the command (the
+    built level's offset added back), the bias command's spread is the stationary loop's ``sigma_e sqrt(g / (2 -
+    g)) / |de/dV|`` within 35 % (15 000 pairs, 60 correlation times: ~9 % sampling error; measured 1.01); read at
+    the built level it random-walks (measured: 1.62x the spread, 24 rebuilds on 24 levels). Few rebuilds (0
+    measured, < 3 asserted), and the built bias within a quantum of the match."""
+    e = GyroEmulator(EmulatorConfig.make(n_axes=1, device=SKEW, drive_mode="closed_loop", mode_matching="auto"),
+                     seed=0, _calibrate=False)
+    mm = e._loops.mm[0]
+    v_star = mm.v_design + 0.01
+    unit = mm.dq_ref * mm.win_f * mm.win_g / (mm.w * mm.c_s)  # di per N/m of K_s - w^2 M_s (the tracking detector)
+    mm.update(unit, mm.dq_ref)
+    mm.update(-unit, mm.dq_ref)  # a sign change: tracking from here
+    mm.v = mm.v_built = v_star
+    sigma_n_m = 20.0 * mm.tol_v * abs(mm.de_dv)
+    cmds, moves, levels = _tracked(lambda di: mm.update(di, mm.dq_ref), lambda: unit * mm.de_dv * (mm.v_built - v_star),
+                                   lambda: mm.v, lambda: mm.v_built, sigma_n_m * unit, 20000, seed=4)
+    g = mm.gain_track
+    spread = sigma_n_m * math.sqrt(g / (2 - g)) / abs(mm.de_dv)
+    assert mm.tracking and mm.quantum_v == pytest.approx(4 * spread, rel=0.1)
+    assert 4 * spread > 3 * mm.tol_v and moves < 3 and len(levels) <= moves
+    assert cmds.std() == pytest.approx(spread, rel=0.35)
+    assert abs(mm.v_built - v_star) < mm.quantum_v
 
 
 def test_held_rate_series_equals_the_exact_maps():
