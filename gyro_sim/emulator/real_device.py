@@ -177,6 +177,11 @@ class RealDevice:
         self.rebuilds = 0
         self._series_cache = SeriesCache()  # the closed loop's operating points seen twice
         self._lazy_maps = {}  # the open loop's exact-map operating points, by model (_open_maps)
+        self._closed_points = {}  # the closed loop's map functions and points, by model (_closed_point)
+        #: a tick's inputs at the built point, by the identities of the held planes, the built planes and the models
+        #: they were made for (:meth:`_extras`: the inertial load of the planes' offset only, ~10 us a tick otherwise;
+        #: the objects are replaced, never changed in place, when they move; kept with them: no id reused)
+        self._extras_held = {}
         self.kappa = np.array([self.kappa_m_per_n(m) for m in emu.models])
         if self.phase_error_rad:
             emu.phi_ref = emu.phi_ref + self.phase_error_rad
@@ -358,9 +363,12 @@ class RealDevice:
         """The per-period inputs ``(m, a, n_x)``: the constant forces (the inertial load of the acceleration
         change, the static point's thermal drift), then the tone's phasor."""
         m, a = len(temps), self.emu.n_axes
-        if m == 1 and tone is None and temps[0] == self.t_built:  # a tick at the built point: no drift force
-            held = self._extras_held
-            if held is not None and held[0] is planes and held[1] is self.a_built and held[2] is self.emu.models:
+        at_built = m == 1 and tone is None and temps[0] == self.t_built
+        if at_built:  # a tick at the built point: no drift force
+            models = tuple(self.emu.models)
+            held = self._extras_held.get((id(planes), id(self.a_built)) + tuple(map(id, models)))
+            if held is not None and held[0] is planes and held[1] is self.a_built and all(
+                    a is b for a, b in zip(held[2], models, strict=True)):
                 return held[3].copy()
         x = np.zeros((m, a, self.n_x))
         x[:, :, 0:2] = -self._inertial()[None] * (planes - self.a_built[None])
@@ -370,13 +378,12 @@ class RealDevice:
         if tone is not None:
             x[:, :, 2] = tone.real[:, None]
             x[:, :, 3] = tone.imag[:, None]
-        elif m == 1 and temps[0] == self.t_built:
-            self._extras_held = (planes, self.a_built, self.emu.models, x.copy())
+        elif at_built:
+            if len(self._extras_held) >= 4:  # the pilot's two points, a move's two new ones
+                self._extras_held.clear()
+            self._extras_held[(id(planes), id(self.a_built)) + tuple(map(id, models))] = (planes, self.a_built,
+                                                                                          models, x.copy())
         return x
-
-    #: a tick's inputs at the built point for the held planes, the built planes and models they were made for
-    #: (:meth:`_extras`: the inertial load of the planes' offset only, ~10 us a tick otherwise)
-    _extras_held = None
 
     def _inertial(self) -> np.ndarray:
         return np.array([m.inertial_coupling_kg for m in self.emu.models])
@@ -555,18 +562,34 @@ class RealDevice:
     def _swap_closed(self, integ, dxs, fpv, force_sigma, pick_sigma) -> None:
         emu = self.emu
         for i, m in enumerate(emu.models):
-            fn = self._map_fn(i, m, force_sigma[i], pick_sigma[i], noise=integ.noisy)
-            integ._fns[i] = fn2 = (lambda om, w, fn=fn: fn(om, w))
-            fn2.vector_w = getattr(emu, "_ftr", None) is None  # fast_period_maps: one NCO frequency per rate
+            integ._fns[i], point = self._closed_point(integ, i, m, force_sigma[i], pick_sigma[i])
             # exact maps per period until the point has been rented long enough for its series (SeriesCache)
-            key = model_key(m, float(force_sigma[i][0]), float(force_sigma[i][1]), float(pick_sigma[i]),
-                            float(emu.phi_ref[i]), self._tone_key(i), float(self.kappa_m_per_n(m)), integ.noisy)
             integ.series[i] = None
-            integ.point[i] = (self._series_cache, key, fn2, float(m.natural_frequencies_rad_s()[0]))
+            integ.point[i] = point
         integ.two_pass = True
         self._device_terms(integ)
         integ.f0 = integ.f0 * fpv
         integ.s[:, :2] += dxs
+
+    def _closed_point(self, integ, i: int, m, force_sigma, pick_sigma) -> tuple:
+        """Axis ``i``'s period-map function at model ``m`` and its point ``(cache, key, function, drive natural
+        frequency)`` for the closed-loop integrator; kept by the model's identity and the numbers besides it (the
+        pilot's two points come back every update pair: their key's bytes and eigenvalues not made again)."""
+        emu = self.emu
+        args = (i, float(force_sigma[0]), float(force_sigma[1]), float(pick_sigma), float(emu.phi_ref[i]),
+                self._tone_key(i), bool(integ.noisy))
+        got = self._closed_points.get(id(m))
+        if got is not None and got[0] is m and got[1] == args:
+            return got[2]
+        fn = self._map_fn(i, m, force_sigma, pick_sigma, noise=integ.noisy)
+        fn2 = (lambda om, w, fn=fn: fn(om, w))
+        fn2.vector_w = getattr(emu, "_ftr", None) is None  # fast_period_maps: one NCO frequency per rate
+        key = model_key(m, *args[1:5], args[5], float(self.kappa_m_per_n(m)), args[6])
+        out = (fn2, (self._series_cache, key, fn2, float(m.natural_frequencies_rad_s()[0])))
+        if len(self._closed_points) >= 8 * emu.n_axes:
+            self._closed_points.clear()
+        self._closed_points[id(m)] = (m, args, out)  # the model held: its id not reused while kept
+        return out
 
     def _swap_carrier(self, dxs) -> None:
         emu = self.emu
