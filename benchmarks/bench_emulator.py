@@ -373,13 +373,20 @@ def loop_rows(args) -> dict:
     return {label: (best[label], total[label] / args.repeat, moves[label]) for label in best}
 
 
+#: one-period calls (2 s at 400 Hz) after the batch start-up and before the timed loops of :func:`loop_call_rows`:
+#: a node makes one-period calls from its start, which rent and buy their points' bivariate series (80 ms each) the
+#: batch start-up did not need (its held-rate series); timed right after the batches, those purchases (~0.5 s for
+#: the pilot's points of 3 axes) were a switch from batches to ticks that no node makes
+TICK_WARMUP_CALLS = 800
+
+
 def loop_call_rows(args) -> dict:
     """The node's tick with each run-time loop: one-period calls at the streamed rate (3 axes, default noise, 0.01 deg
-    skew, after a start-up of ``--settle-s``, at least 6 s), each architecture against the open-loop device, the rows
-    interleaved, ``--repeat`` loops of ``--calls`` // 4 calls: the best loop, and the mean over all loops with the
-    share of time in calls longer than a period (a rebuilt point's rented exact maps, a series bought). The
-    microseconds per call at the output rate are the CPU share a node's emulation needs (0.25 ms per call at
-    400 Hz: 10 % of a core)."""
+    skew, after a start-up of ``--settle-s``, at least 6 s, then :data:`TICK_WARMUP_CALLS` one-period calls), each
+    architecture against the open-loop device, the rows interleaved, ``--repeat`` loops of ``--calls`` // 4 calls:
+    the best loop, and the mean over all loops with the share of time in calls longer than a period (a rebuilt
+    point's rented exact maps, a series bought). The microseconds per call at the output rate are the CPU share a
+    node's emulation needs (0.25 ms per call at 400 Hz: 10 % of a core)."""
     from gyro_sim.physics.params import DeviceParams
 
     dev = DeviceParams(cross_section_skew_rad=math.radians(0.01))
@@ -388,6 +395,8 @@ def loop_call_rows(args) -> dict:
     for label, kw in LOOP_ROWS:
         emu = GyroEmulator(EmulatorConfig.make(n_axes=3, output_rate_hz=args.rate_hz, device=dev, **kw), seed=1)
         emu.run(np.full((int(max(6.0, args.settle_s) * args.rate_hz), 3), 0.5))
+        for w in _streamed(-TICK_WARMUP_CALLS, (TICK_WARMUP_CALLS, 1, 3), args.rate_hz):
+            emu.run(w)  # one-period calls before the timed ones, as a node has made them all along
         emus[label] = emu
     k0 = [0]
     best, total, slow = {}, {}, {}

@@ -36,8 +36,11 @@ at ``|Omega|`` rounded up to a power of two (never fewer terms; an axis' key is 
 the coefficient stacks kept once per distinct terms. A period that the plan does not serve (a rate beyond the
 series' reach, an NCO offset beyond ``b / 2``: the start-up's pull-in, a re-tuned drive; a held-rate series;
 given noise phasors) returns None before anything is drawn or moved: the caller runs the general path, which
-draws the same noise. Tested against the general path (the same draws: 1e-12 of full scale) and through it against the
-one-pass stepping and the carrier path.
+draws the same noise. The kernel's extents are checked (:func:`tick_kernel`, ~12 us) at a plan's first tick and
+again whenever one that can change between ticks has (the terms, the inputs', the noise draw's, the LPF's and FIR
+tails', the device terms'); the plan's stacks and the integrator's filter arrays are made once with theirs.
+Tested against the general path (the same draws: 1e-12 of full scale) and through it against the one-pass
+stepping and the carrier path.
 """
 from __future__ import annotations
 
@@ -64,6 +67,8 @@ class _Plan:
         from gyro_sim.emulator.closed_loop_noise import reach_rad_s
 
         self.series = list(integ.series)
+        #: the extents :func:`tick_kernel` last checked with this plan (:func:`run_one_period`)
+        self.checked = None
         pts, _ = _points([(0, self.series)], 1, integ.__dict__.setdefault("_points_kept", {}))
         self.point = p = pts[0]
         self.serves = not p.held and integ._xi_source is None
@@ -184,11 +189,16 @@ def run_one_period(integ, omega: np.ndarray, extra):
     w_used = wl.copy()
     bb, th_end, err_amp = np.empty((1, a), dtype=complex), np.empty((1, a)), np.empty((1, 2, a))
     locked = np.empty((1, a), dtype=np.bool_)
-    tick_kernel(n1, n2, t1n, t2n, np.ascontiguousarray(om, dtype=float),
-                np.ascontiguousarray(integ.omega_prev, dtype=float), integ._euler, integ._xs, integ._cfxs, ex, xi,
-                np.empty((a, plan.cols)), c6, st, rdd, rdn,
-                np.asarray(plan.point.w0, dtype=float), s, th, wl, f0, pint, x, tail, integ._out_x,
-                np.ascontiguousarray(integ.demod._AR_T), loop, par, bb, th_end, err_amp, locked)
+    # the extents are checked (tick_kernel) at a plan's first tick and whenever an array that can change shape
+    # between ticks has: the plan's own arrays and the integrator's constant ones keep theirs (module docstring)
+    sig = (n1, n2, t1n, t2n, ex.shape, xi.shape, x.shape, tail.shape, integ._euler.shape, integ._cfxs.shape)
+    kernel = _tick if plan.checked == sig else tick_kernel
+    kernel(n1, n2, t1n, t2n, np.ascontiguousarray(om, dtype=float),
+           np.ascontiguousarray(integ.omega_prev, dtype=float), integ._euler, integ._xs, integ._cfxs, ex, xi,
+           np.empty((a, plan.cols)), c6, st, rdd, rdn,
+           np.asarray(plan.point.w0, dtype=float), s, th, wl, f0, pint, x, tail, integ._out_x,
+           np.ascontiguousarray(integ.demod._AR_T), loop, par, bb, th_end, err_amp, locked)
+    plan.checked = sig
     integ.s, integ.theta, integ.w, integ.f0, integ.pll_int, integ.x, integ.tail = s, th, wl, f0, pint, x, tail
     integ.omega_prev = om.copy()
     return bb, s[None].copy(), th_end, w_used[None], locked

@@ -341,12 +341,13 @@ class RealDevice:
         emu, th, cfg = self.emu, self.thermal, self.emu.config
         w = emu._validated(omega_rad_s)
         held = self._held
-        if held is None or held[0] is not self.accel:  # the held specific force's planes (1, a, 2)
-            held = self._held = (self.accel, plane_accelerations(self.accel[None], emu.n_axes))
+        if held is None or held[0] is not self.accel or held[2] is not self.a_built:
+            planes = plane_accelerations(self.accel[None], emu.n_axes)  # the held specific force's planes (1, a, 2)
+            moved = bool(np.any(np.abs(planes[0] - self.a_built) > cfg.acceleration_tol_m_s2))
+            held = self._held = (self.accel, planes, self.a_built, moved)  # both replaced, never changed in place
         planes = held[1]
         t0 = th.ambient_k if th.tau_s == 0.0 else th.device_k  # the period's start temperature (advance's first)
-        if abs(t0 - float(self.t_built)) > cfg.temperature_tol_k or np.any(
-                np.abs(planes[0] - self.a_built) > cfg.acceleration_tol_m_s2):
+        if held[3] or abs(t0 - float(self.t_built)) > cfg.temperature_tol_k:
             return None
         temps = th.advance_one()
         env = (temps, planes, self.tone_clock.advance(1) if self.tone is not None else None)
@@ -356,7 +357,8 @@ class RealDevice:
         out.device_temperature_k = temps
         return out
 
-    #: the held specific force and its planes (:meth:`_run_one`)
+    #: the held specific force, its planes, the built planes and whether they differ beyond the tolerance
+    #: (:meth:`_run_one`)
     _held = None
 
     def _extras(self, temps, planes, tone) -> np.ndarray:
@@ -474,7 +476,9 @@ class RealDevice:
             self._swap_open(integ, planes, T, dxs, fpv, force_sigma, pick_sigma)
         else:
             self._swap_closed(integ, dxs, fpv, force_sigma, pick_sigma)
-        self.t_built, self.a_built = float(T), np.array(planes, dtype=float)
+        if planes is not self.a_built:  # a loop's rebuild keeps the built planes' object (the ticks' memos key on it)
+            self.a_built = np.array(planes, dtype=float)
+        self.t_built = float(T)
         self._drift = None
         self.rebuilds += 1
 
