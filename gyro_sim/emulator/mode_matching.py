@@ -305,6 +305,7 @@ class ModeMatchingLoop:
         self._sign = 0.0
         self._avg = 0.0
         self._var = 0.0  # tracking: the running mean of e_k^2 ((N/m)^2)
+        self._quantum = self.tol_v  # quantum_v (_set_var)
         self.lock_hz = cfg.mode_match_lock_hz
         #: the pilot's cross-stiffness amplitude (N/m): +-k_p on the quadrature electrodes, window by window
         self.k_pilot = 2.0 * model.coriolis_kg * self.w * cfg.mode_match_pilot_rad_s
@@ -319,8 +320,14 @@ class ModeMatchingLoop:
         """The rebuild quantum (V): ``mode_match_tol_hz``'s, or while tracking :data:`QUANTUM_SIGMAS` standard
         deviations of the bias command's own noise ``sigma_e sqrt(g / (2 - g)) / |de/dV|`` if larger (module
         docstring)."""
+        return self._quantum
+
+    def _set_var(self, var: float) -> None:
+        """The tracking's running mean of ``e_k^2`` and the quantum it sets (:attr:`quantum_v`, made once here: the
+        update reads it twice)."""
         g = self.gain_track
-        return max(self.tol_v, QUANTUM_SIGMAS * math.sqrt(self._var * g / (2.0 - g)) / abs(self.de_dv))
+        self._var = var
+        self._quantum = max(self.tol_v, QUANTUM_SIGMAS * math.sqrt(var * g / (2.0 - g)) / abs(self.de_dv))
 
     @property
     def predicted_tan_delta(self) -> float:
@@ -366,7 +373,7 @@ class ModeMatchingLoop:
             e_k += self.de_dv * (self.v - self.v_built)
         self.v = float(min(max(float(self.v - g * e_k / self.de_dv), 0.0), self.v_max))  # np.clip's value
         if self.tracking:  # the estimate's spread, and the quantum against the command's own noise
-            self._var += self.gain_track * (e_k**2 - self._var)
+            self._set_var(self._var + self.gain_track * (e_k**2 - self._var))
         q = self.quantum_v
         if abs(self.v - self.v_built) > q:
             lv = built_level(self.v, q, self.tol_v, self.tol_v, self.v_design)  # a DAC's level (module docstring)

@@ -147,6 +147,7 @@ class QuadratureNullingLoop:
         self._sign = 0.0
         self._avg = 0.0
         self._var = 0.0  # tracking: the running mean of Q_j^2 (rad^2/s^2)
+        self._quantum = self.tol_n_m  # quantum_n_m (_set_var)
         self.lock_tol = cfg.quadrature_lock_tol_rad_s
         self.k = self.k_built = 0.0
         self.q_mean = float("nan")
@@ -158,8 +159,14 @@ class QuadratureNullingLoop:
     def quantum_n_m(self) -> float:
         """The rebuild quantum (N/m): ``quadrature_tol_rad_s``, or while tracking ``QUANTUM_SIGMAS`` standard deviations
         of the command's own noise ``k_per_q sigma_Q sqrt(g / (2 - g))`` if larger (module docstring)."""
+        return self._quantum
+
+    def _set_var(self, var: float) -> None:
+        """The tracking's running mean of ``(Q_j - <Q>)^2`` and the quantum it sets (:attr:`quantum_n_m`, made once
+        here: the update reads it twice)."""
         g = self.gain_track
-        return max(self.tol_n_m, QUANTUM_SIGMAS * self.k_per_q * math.sqrt(self._var * g / (2.0 - g)))
+        self._var = var
+        self._quantum = max(self.tol_n_m, QUANTUM_SIGMAS * self.k_per_q * math.sqrt(var * g / (2.0 - g)))
 
     @property
     def voltage_v(self) -> float:
@@ -186,7 +193,7 @@ class QuadratureNullingLoop:
         self.saturated = abs(k) > self.k_max
         self.k = float(min(max(float(k), -self.k_max), self.k_max))  # np.clip's value
         if self.tracking:  # the window mean's spread (about its tracking average), and the quantum against it
-            self._var += self.gain_track * ((q_mean - self._avg)**2 - self._var)
+            self._set_var(self._var + self.gain_track * ((q_mean - self._avg)**2 - self._var))
         q = self.quantum_n_m
         if abs(self.k - self.k_built) > q:
             k_grid = built_level(self.k, q, self.tol_n_m, self.step_n_m)  # tracking with noise: a level, as the tuning
