@@ -180,7 +180,8 @@ class RealDevice:
         self._closed_points = {}  # the closed loop's map functions and points, by model (_closed_point)
         #: a tick's inputs at the built point, by the identities of the held planes, the built planes and the models
         #: they were made for (:meth:`_extras`: the inertial load of the planes' offset only, ~10 us a tick otherwise;
-        #: the objects are replaced, never changed in place, when they move; kept with them: no id reused)
+        #: the objects are replaced, never changed in place, when they move; each entry holds them, so that no other
+        #: object can have their ids while it is kept)
         self._extras_held = {}
         self.kappa = np.array([self.kappa_m_per_n(m) for m in emu.models])
         if self.phase_error_rad:
@@ -369,8 +370,7 @@ class RealDevice:
         if at_built:  # a tick at the built point: no drift force
             models = tuple(self.emu.models)
             held = self._extras_held.get((id(planes), id(self.a_built)) + tuple(map(id, models)))
-            if held is not None and held[0] is planes and held[1] is self.a_built and all(
-                    a is b for a, b in zip(held[2], models, strict=True)):
+            if held is not None:  # the entry holds its objects alive: no other object has their ids
                 return held[3].copy()
         x = np.zeros((m, a, self.n_x))
         x[:, :, 0:2] = -self._inertial()[None] * (planes - self.a_built[None])
