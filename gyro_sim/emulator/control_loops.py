@@ -266,7 +266,7 @@ class ControlLoops:
         n_avg = self.n - self.n_skip
         due = self._update(self.sum_i / n_avg, self.sum_q / n_avg)
         if (due or self.pilot) and rebuild:  # the pilot toggles every window
-            self._rebuild()
+            self._rebuild(toggle=not due)
         self.sum_i[:] = 0.0
         self.sum_q[:] = 0.0
         return due
@@ -278,9 +278,13 @@ class ControlLoops:
         return tuple(p[:windows * n].reshape(windows, n, a)[:, self.n_skip:].sum(axis=1) / (n - self.n_skip)
                      for p in part[:2])
 
-    def _rebuild(self) -> None:
+    def _rebuild(self, toggle: bool = False) -> None:
+        """The operating point at the loops' built commands; ``toggle``: only the pilot's sign moved (the
+        closed-loop drive's integrator takes its other point's models and map functions alone:
+        :meth:`RealDevice.toggle <gyro_sim.emulator.real_device.RealDevice.toggle>`)."""
         real = self.emu._real
-        real._rebuild(real.t_built, real.a_built)
+        if not (toggle and real.toggle()):
+            real._rebuild(real.t_built, real.a_built)
         self.rebuilds += 1
 
     def _snapshot(self):

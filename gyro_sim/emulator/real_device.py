@@ -482,6 +482,28 @@ class RealDevice:
         self._drift = None
         self.rebuilds += 1
 
+    def toggle(self) -> bool:
+        """The loops' pilot toggle at the built environment (:meth:`ControlLoops._rebuild
+        <gyro_sim.emulator.control_loops.ControlLoops._rebuild>`): the models there with the actuators' new pilot
+        sign, their map functions and points installed in the closed-loop drive's integrator, and nothing else.
+        The pilot's two points differ in their cross-stiffness only (:mod:`~gyro_sim.emulator.control_loops`: no
+        static offset, force per volt, damping or noise sigma moves), so the full rebuild's re-reference (zero),
+        force-per-volt ratio (one), sigmas and device terms are the installed ones (tested: equal to the full
+        rebuild bit for bit); ~20 us against its ~75. False, nothing done, without that integrator."""
+        emu = self.emu
+        integ = emu._out_int
+        if integ is None or hasattr(integ, "maps") or not getattr(integ, "two_pass", False):
+            return False
+        new = self._models_at(self.t_built, self.a_built)
+        for i, m in enumerate(new):
+            integ._fns[i], integ.point[i] = self._closed_point(integ, i, m, emu._force_sigma[i], emu._pick_sigma[i])
+            integ.series[i] = None
+        emu.models = new
+        integ.models = list(new)
+        self._drift = None
+        self.rebuilds += 1
+        return True
+
     def _device_terms(self, integ) -> None:
         ms = self.emu.models
         integ.models = list(ms)

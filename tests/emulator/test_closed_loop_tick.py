@@ -99,3 +99,40 @@ def test_plan_keeps_one_stack_per_distinct_terms():
     for k, g in zip(plan.keys, got, strict=True):
         assert g[:4] == plan.keys[k]
         assert by_terms.setdefault(g[:4], g[6]) is g[6]  # one readout stack per terms
+
+
+@pytest.mark.parametrize("nulling", ["off", "on"])
+def test_pilot_toggle_equals_the_full_rebuild(monkeypatch, nulling):
+    """The pilot's toggle (RealDevice.toggle: the other point's models and map functions alone) against the full
+    rebuild at every toggle: the same outputs bit for bit (the points differ in their cross-stiffness only: the
+    re-reference is zero, the force-per-volt ratio one, the sigmas and device terms equal) through a noisy batch,
+    one-period calls at a streamed rate and a held one, and at an ambient 0.02 K off the built point (below the
+    0.025 K tolerance: the drift force from the current point's models, whose coupling the pilot's sign sets;
+    a toggle that leaves the emulator's models behind fails there). Every toggle is made this way (a move's
+    window rebuilds in full)."""
+    from gyro_sim.emulator.real_device import RealDevice
+
+    skew = DeviceParams(cross_section_skew_rad=math.radians(0.01))
+    k = np.arange(600)
+    stream = 0.5 + 0.8 * np.sin(2 * np.pi * 2.8 * k / 400.0)
+    made = []
+    orig = RealDevice.toggle
+
+    def run(fast):
+        e = GyroEmulator(EmulatorConfig.make(n_axes=1, device=skew, drive_mode="closed_loop", mode_matching="auto",
+                                             quadrature_nulling=nulling), seed=3)
+        outs = [e.run(np.full((2400, 1), 0.5)).rate_rad_s]
+        outs += [e.run(np.array([[x]])).rate_rad_s for x in stream]
+        outs += [e.run(np.array([[0.3]])).quadrature_rad_s for _ in range(200)]
+        outs += [e.run(np.array([[0.3]]), temperature_k=300.02).rate_rad_s for _ in range(100)]
+        return np.concatenate([o.ravel() for o in outs]), e._loops.rebuilds
+
+    def counted(self):
+        made.append(orig(self))
+        return made[-1]
+    monkeypatch.setattr(RealDevice, "toggle", counted)
+    fast, n_fast = run(True)
+    monkeypatch.setattr(RealDevice, "toggle", lambda self: False)
+    full, n_full = run(False)
+    assert np.array_equal(fast, full) and n_fast == n_full
+    assert all(made) and len(made) > 20
