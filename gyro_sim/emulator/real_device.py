@@ -494,12 +494,9 @@ class RealDevice:
         integ = emu._out_int
         if integ is None or hasattr(integ, "maps") or not getattr(integ, "two_pass", False):
             return False
-        new = self._models_at(self.t_built, self.a_built)
-        for i, m in enumerate(new):
-            integ._fns[i], integ.point[i] = self._closed_point(integ, i, m, emu._force_sigma[i], emu._pick_sigma[i])
-            integ.series[i] = None
-        emu.models = new
-        integ.models = list(new)
+        emu.models = self._models_at(self.t_built, self.a_built)
+        self._install_points(integ, emu._force_sigma, emu._pick_sigma)
+        integ.models = list(emu.models)
         self._drift = None
         self.rebuilds += 1
         return True
@@ -586,16 +583,18 @@ class RealDevice:
         return self._map_fn(i, m, fs, ps, noise=noisy), terms
 
     def _swap_closed(self, integ, dxs, fpv, force_sigma, pick_sigma) -> None:
-        emu = self.emu
-        for i, m in enumerate(emu.models):
-            integ._fns[i], point = self._closed_point(integ, i, m, force_sigma[i], pick_sigma[i])
-            # exact maps per period until the point has been rented long enough for its series (SeriesCache)
-            integ.series[i] = None
-            integ.point[i] = point
+        self._install_points(integ, force_sigma, pick_sigma)
         integ.two_pass = True
         self._device_terms(integ)
         integ.f0 = integ.f0 * fpv
         integ.s[:, :2] += dxs
+
+    def _install_points(self, integ, force_sigma, pick_sigma) -> None:
+        """The closed-loop integrator's map functions and points at the emulator's models; each axis serves exact maps
+        per period until its point has been rented long enough for its series (:class:`SeriesCache`)."""
+        for i, m in enumerate(self.emu.models):
+            integ._fns[i], integ.point[i] = self._closed_point(integ, i, m, force_sigma[i], pick_sigma[i])
+            integ.series[i] = None
 
     def _closed_point(self, integ, i: int, m, force_sigma, pick_sigma) -> tuple:
         """Axis ``i``'s period-map function at model ``m`` and its point ``(cache, key, function, drive natural
@@ -605,7 +604,7 @@ class RealDevice:
         args = (i, float(force_sigma[0]), float(force_sigma[1]), float(pick_sigma), float(emu.phi_ref[i]),
                 self._tone_key(i), bool(integ.noisy))
         got = self._closed_points.get(id(m))
-        if got is not None and got[0] is m and got[1] == args:
+        if got is not None and got[1] == args:  # the entry holds its model alive: no other object has its id
             return got[2]
         fn = self._map_fn(i, m, force_sigma, pick_sigma, noise=integ.noisy)
         fn2 = (lambda om, w, fn=fn: fn(om, w))

@@ -133,18 +133,16 @@ def test_open_loop_nulling_at_high_q_is_refused_by_name():
         GyroEmulator(cfg, seed=0, _calibrate=False)
 
 
-def _tracked(update, read, cmd, built, sigma: float, n: int, seed: int):
+def _tracked(update, read, cmd, sigma: float, n: int, seed: int):
     """``n`` windows of a tracking loop (``update(x)`` True at a rebuild) whose detector reads ``read()`` (the plant
     at the built command) plus white noise of spread ``sigma``: the commands after the first quarter (the quantum's
-    running variance settled), the rebuilds and the levels built."""
-    cmds, moves, levels = [], 0, set()
+    running variance settled) and the rebuilds."""
+    cmds, moves = [], 0
     for j, x in enumerate(sigma * np.random.default_rng(seed).standard_normal(n)):
-        if update(read() + float(x)):
-            moves += 1
-            levels.add(built())
+        moves += bool(update(read() + float(x)))
         if j >= n // 4:
             cmds.append(cmd())
-    return np.array(cmds), moves, levels
+    return np.array(cmds), moves
 
 
 def test_nulling_quantum_follows_the_command_noise():
@@ -171,12 +169,12 @@ def test_nulling_quantum_follows_the_command_noise():
     loop.update(-1.0)  # a sign change: tracking from here
     loop.k = loop.k_built = -k_vw  # at the null, as the acquisition leaves it
     sigma = 0.15
-    cmds, moves, levels = _tracked(loop.update, lambda: -(k_vw + loop.k_built) / loop.k_per_q, lambda: loop.k,
-                                   lambda: loop.k_built, sigma, 20000, seed=3)
+    cmds, moves = _tracked(loop.update, lambda: -(k_vw + loop.k_built) / loop.k_per_q, lambda: loop.k, sigma, 20000,
+                           seed=3)
     g = loop.gain_track
     spread = loop.k_per_q * sigma * math.sqrt(g / (2 - g))
     assert loop.tracking and loop.quantum_n_m == pytest.approx(4 * spread, rel=0.1)
-    assert 4 * spread > 3 * loop.tol_n_m and moves < 3 and len(levels) <= moves
+    assert 4 * spread > 3 * loop.tol_n_m and moves < 3
     assert cmds.std() == pytest.approx(spread, rel=0.35)
     assert abs(loop.k_built + k_vw) < loop.quantum_n_m
 
@@ -197,12 +195,12 @@ def test_tuning_command_is_the_stationary_loop():
     mm.update(-unit, mm.dq_ref)  # a sign change: tracking from here
     mm.v = mm.v_built = v_star
     sigma_n_m = 20.0 * mm.tol_v * abs(mm.de_dv)
-    cmds, moves, levels = _tracked(lambda di: mm.update(di, mm.dq_ref), lambda: unit * mm.de_dv * (mm.v_built - v_star),
-                                   lambda: mm.v, lambda: mm.v_built, sigma_n_m * unit, 20000, seed=4)
+    cmds, moves = _tracked(lambda di: mm.update(di, mm.dq_ref), lambda: unit * mm.de_dv * (mm.v_built - v_star),
+                           lambda: mm.v, sigma_n_m * unit, 20000, seed=4)
     g = mm.gain_track
     spread = sigma_n_m * math.sqrt(g / (2 - g)) / abs(mm.de_dv)
     assert mm.tracking and mm.quantum_v == pytest.approx(4 * spread, rel=0.1)
-    assert 4 * spread > 3 * mm.tol_v and moves < 3 and len(levels) <= moves
+    assert 4 * spread > 3 * mm.tol_v and moves < 3
     assert cmds.std() == pytest.approx(spread, rel=0.35)
     assert abs(mm.v_built - v_star) < mm.quantum_v
 
